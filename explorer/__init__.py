@@ -1,0 +1,47 @@
+"""explorer: two-view geometry made visible, on a numpy core.
+
+Conventions (docs/conventions.md): pixels with the origin at the top-left pixel; points
+(N, 2); lines (N, 3) with a x + b y + c = 0; x2^T F x1 = 0; x2 ~ H x1; X2 = R X1 + t.
+"""
+
+from explorer.adapters.fundamental import ANCHOR_METHODS
+from explorer.failure import EstimationFailure, FailedEstimationError
+from explorer.fundamental import ALL_METHODS, estimate_fundamental
+from explorer.geometry.epipolar import epipolar_lines, epipoles, sampson_residuals, symmetric_residuals
+from explorer.geometry.fundamental.compare import epipolar_rms, frobenius_difference, fundamental_distance
+from explorer.geometry.fundamental.estimate import FUNDAMENTAL_METHODS
+from explorer.geometry.fundamental.result import FundamentalResult
+from explorer.geometry.fundamental.uncertainty import (
+    EpipolarBand,
+    FundamentalCovariance,
+    covariance_analytic,
+    covariance_monte_carlo,
+    epipolar_band,
+)
+from explorer.pairs import Pair, list_pairs, load_pair
+
+__all__ = [
+    "ALL_METHODS",
+    "ANCHOR_METHODS",
+    "FUNDAMENTAL_METHODS",
+    "EpipolarBand",
+    "EstimationFailure",
+    "FailedEstimationError",
+    "FundamentalCovariance",
+    "FundamentalResult",
+    "Pair",
+    "covariance_analytic",
+    "covariance_monte_carlo",
+    "epipolar_band",
+    "epipolar_lines",
+    "epipolar_rms",
+    "epipoles",
+    "estimate_fundamental",
+    "frobenius_difference",
+    "fundamental_distance",
+    "list_pairs",
+    "load_pair",
+    "sampson_residuals",
+    "symmetric_residuals",
+]
+__version__ = "0.1.0"

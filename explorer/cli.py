@@ -1,0 +1,103 @@
+"""The command line: ``explorer estimate PAIR --method lmeds`` and friends."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+import numpy as np
+from tqdm import tqdm
+
+from explorer.fundamental import ALL_METHODS, estimate_fundamental
+from explorer.geometry.epipolar import rms, symmetric_residuals
+from explorer.pairs import list_pairs, load_pair
+
+ROBUST = {"lmeds", "ransac", "msac", "lo_ransac"}
+
+
+def tqdm_progress(desc: str):
+    """A ``progress(done, total)`` callable drawing a tqdm bar (command line)."""
+    bar = {"bar": None}
+
+    def update(done, total):
+        if bar["bar"] is None:
+            bar["bar"] = tqdm(total=total, desc=desc, leave=False)
+        bar["bar"].n = done
+        bar["bar"].refresh()
+        if done >= total:
+            bar["bar"].close()
+
+    return update
+
+
+def _estimate(pair, method, seed, progress=True):
+    x1, x2 = pair.matches(0) if 1 in pair.label_meaning else pair.matches()
+    opts = {"progress": tqdm_progress(method)} if progress and method in ROBUST and sys.stderr.isatty() else {}
+    return estimate_fundamental(x1, x2, method, rng=seed, **opts), x1, x2
+
+
+def _score(pair, F):
+    """RMS epipolar distance on the hand-annotated (label 1) matches, or None."""
+    if 1 not in pair.label_meaning:
+        return None
+    g1, g2 = pair.matches(1)
+    return rms(symmetric_residuals(F, g1, g2)) if len(g1) else None
+
+
+def _report(pair, method, seed) -> int:
+    res, x1, x2 = _estimate(pair, method, seed)
+    print(f"pair {pair.name}: {len(x1)} matches, method {method}")
+    if not res:
+        print(f"failed: {res.reason}")
+        return 1
+    np.set_printoptions(precision=6, suppress=False)
+    print("F (x2^T F x1 = 0, unit Frobenius norm) =")
+    print(res.F)
+    e1, e2 = res.epipole_pixels
+    print(f"epipoles: e1 = ({e1[0]:.2f}, {e1[1]:.2f}) px, e2 = ({e2[0]:.2f}, {e2[1]:.2f}) px")
+    print(f"inliers: {res.n_inliers} of {len(x1)}; RMS epipolar distance on them {res.rms:.3f} px")
+    gt = _score(pair, res.F)
+    if gt is not None:
+        print(f"RMS epipolar distance on the hand-annotated matches: {gt:.3f} px")
+    print(f"iterations: {res.iterations}; time {res.elapsed * 1e3:.1f} ms")
+    for w in res.warnings:
+        print(f"warning: {w}")
+    return 0
+
+
+def _compare(pair, seed) -> int:
+    print(f"pair {pair.name}: every method, RMS epipolar distance in pixels")
+    print(f"{'method':16s} {'inliers':>8s} {'RMS in':>8s} {'RMS hand':>9s} {'ms':>8s}")
+    for method in ALL_METHODS:
+        res, x1, x2 = _estimate(pair, method, seed, progress=False)
+        if not res:
+            print(f"{method:16s} failed: {res.reason}")
+            continue
+        gt = _score(pair, res.F)
+        gts = f"{gt:9.3f}" if gt is not None else f"{'-':>9s}"
+        print(f"{method:16s} {res.n_inliers:8d} {res.rms:8.3f} {gts} {res.elapsed * 1e3:8.1f}")
+    return 0
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="explorer", description="Two-view geometry explorer")
+    sub = parser.add_subparsers(dest="command", required=True)
+    est = sub.add_parser("estimate", help="estimate F on a pair's matches")
+    est.add_argument("pair", help=f"a bundled pair ({', '.join(list_pairs())}) or a pair folder")
+    est.add_argument("--method", default="lmeds", choices=ALL_METHODS)
+    est.add_argument("--seed", type=int, default=0, help="seed of the robust methods' sampling")
+    est.add_argument("--all", action="store_true", help="run every method and print a table")
+    sub.add_parser("pairs", help="list the bundled sample pairs")
+    args = parser.parse_args(argv)
+    if args.command == "pairs":
+        print("\n".join(list_pairs()))
+        return 0
+    try:
+        pair = load_pair(args.pair)
+    except ValueError as exc:
+        parser.error(str(exc))
+    return _compare(pair, args.seed) if args.all else _report(pair, args.method, args.seed)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""The numpy-only geometry core: homogeneous helpers, epipolar residuals, estimators of F."""

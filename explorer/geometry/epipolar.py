@@ -1,0 +1,131 @@
+"""Epipolar lines, epipoles and residuals, in our convention x2^T F x1 = 0.
+
+F maps a point x1 of image 1 to its epipolar line l2 = F x1 in image 2, and x2 to
+l1 = F^T x2 in image 1. (The review writes m^T F m' = 0: its F is our F^T.) All distances
+are in pixels of the image the point lives in.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from explorer.geometry.homogeneous import to_homogeneous
+
+
+def epipolar_lines(F: np.ndarray, x: np.ndarray, *, from_image: int = 1) -> np.ndarray:
+    """Epipolar lines (N, 3), a x + b y + c = 0, of (N, 2) points.
+
+    ``from_image=1``: lines in image 2 of points of image 1 (F x1);
+    ``from_image=2``: lines in image 1 of points of image 2 (F^T x2).
+    Lines are scaled so that a^2 + b^2 = 1 where possible.
+    """
+    M = F if from_image == 1 else F.T
+    lines = to_homogeneous(x) @ M.T
+    n = np.hypot(lines[:, 0], lines[:, 1])
+    return lines / np.where(n > 0, n, 1.0)[:, None]
+
+
+def epipoles(F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Homogeneous unit epipoles (e1, e2): F e1 = 0 (image 1) and F^T e2 = 0 (image 2)."""
+    U, _, Vt = np.linalg.svd(F)
+    return Vt[-1], U[:, -1]
+
+
+def epipole_pixels(e: np.ndarray) -> np.ndarray:
+    """Pixel position (2,) of a homogeneous epipole; +/-inf components when at infinity."""
+    if abs(e[2]) < 1e-15 * np.linalg.norm(e):
+        with np.errstate(divide="ignore"):
+            return np.copysign(np.inf, e[:2]) * (np.abs(e[:2]) > 0)
+    return e[:2] / e[2]
+
+
+def algebraic_residuals(F: np.ndarray, x1: np.ndarray, x2: np.ndarray) -> np.ndarray:
+    """x2^T F x1 for each match (N,)."""
+    return np.einsum("ij,ij->i", to_homogeneous(x2) @ F, to_homogeneous(x1))
+
+
+def _line_terms(F, x1, x2):
+    h1, h2 = to_homogeneous(x1), to_homogeneous(x2)
+    l2 = h1 @ F.T  # lines in image 2
+    l1 = h2 @ F  # lines in image 1
+    r = np.einsum("ij,ij->i", l2, h2)
+    return r, l1, l2
+
+
+def epipolar_distances(F: np.ndarray, x1: np.ndarray, x2: np.ndarray):
+    """Signed distances (d1, d2), each (N,), in pixels (review eq. 14).
+
+    d1: from x1 to its epipolar line F^T x2 in image 1; d2: from x2 to F x1 in image 2.
+    A match whose line is undefined (point at the epipole) gets the distance 0.
+    """
+    r, l1, l2 = _line_terms(F, x1, x2)
+    n1 = np.hypot(l1[:, 0], l1[:, 1])
+    n2 = np.hypot(l2[:, 0], l2[:, 1])
+    d1 = np.divide(r, n1, out=np.zeros_like(r), where=n1 > 0)
+    d2 = np.divide(r, n2, out=np.zeros_like(r), where=n2 > 0)
+    return d1, d2
+
+
+def symmetric_residuals(F: np.ndarray, x1: np.ndarray, x2: np.ndarray) -> np.ndarray:
+    """Per-match RMS of the two point-to-epipolar-line distances, sqrt((d1^2 + d2^2)/2), px.
+
+    The RMS column of the review's Table 1 is sqrt(mean(residual^2)) of these.
+    """
+    d1, d2 = epipolar_distances(F, x1, x2)
+    return np.sqrt(0.5 * (d1 * d1 + d2 * d2))
+
+
+def sampson_residuals(F: np.ndarray, x1: np.ndarray, x2: np.ndarray) -> np.ndarray:
+    """Signed gradient-weighted (Sampson) residuals f_i / g_i of review section 3.5, px."""
+    r, l1, l2 = _line_terms(F, x1, x2)
+    g = np.sqrt(l1[:, 0] ** 2 + l1[:, 1] ** 2 + l2[:, 0] ** 2 + l2[:, 1] ** 2)
+    return np.divide(r, g, out=np.zeros_like(r), where=g > 0)
+
+
+def rms(residuals: np.ndarray) -> float:
+    """Root mean square of a residual vector (0.0 for an empty one)."""
+    return float(np.sqrt(np.mean(residuals**2))) if residuals.size else 0.0
+
+
+def batch_squared_distances(
+    Fs: np.ndarray, x1h: np.ndarray, x2h: np.ndarray, kind: str = "symmetric", *, scales=(1.0, 1.0), dtype=np.float64
+) -> np.ndarray:
+    """Squared residuals (M, N) of N homogeneous matches under M matrices Fs (M, 3, 3).
+
+    ``symmetric``: d1^2 + d2^2 (the LMedS residual of review 3.7.2);
+    ``sampson``: (x2^T F x1)^2 / (l1^2 + l2^2 + l1'^2 + l2'^2) (review 3.5).
+    ``scales`` = (s1, s2): when the points and Fs are Hartley-normalized (x = T x_pixel with
+    scale s), the line gradients are divided by s to give pixel distances. Written as five
+    matrix products so that BLAS does the work for many models at once; ``dtype`` float32
+    halves the memory traffic when ranking many models (use it on normalized data only).
+    """
+    M = Fs.shape[0]
+    F = np.ascontiguousarray(Fs, dtype=dtype)
+    h1, h2 = np.ascontiguousarray(x1h.T, dtype=dtype), np.ascontiguousarray(x2h.T, dtype=dtype)
+    U = (h2[:, None, :] * h1[None, :, :]).reshape(9, -1)
+    r = F.reshape(M, 9) @ U  # (M, N) algebraic residuals
+    rows = np.ascontiguousarray(F[:, :2, :]).reshape(2 * M, 3) @ h1  # l2 = F x1, first two
+    cols = np.ascontiguousarray(F[:, :, :2].transpose(0, 2, 1)).reshape(2 * M, 3) @ h2  # l1 = F^T x2
+    a, b = rows[0::2], rows[1::2]
+    c, d = cols[0::2], cols[1::2]
+    r *= r
+    n2 = a * a
+    n2 += b * b
+    n1 = c * c
+    n1 += d * d
+    s1, s2 = scales
+    if s1 != 1.0 or s2 != 1.0:  # pixel line gradients: image 1 lines scale with s1
+        n1 *= dtype(s1 * s1)
+        n2 *= dtype(s2 * s2)
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        if kind == "sampson":
+            n1 += n2
+            r /= n1
+        else:
+            s = n1 + n2
+            n1 *= n2
+            r *= s
+            r /= n1
+    if dtype == np.float64:  # a point at an epipole: distance 0, as in epipolar_distances
+        r[~np.isfinite(r)] = 0.0
+    return r  # float32 ranking path: such entries stay inf/NaN and rank last (np.fmin, partition)

@@ -1,0 +1,62 @@
+"""Data that cannot determine F (review section 5.2), detected before and after estimation."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from explorer.geometry.epipolar import symmetric_residuals
+from explorer.geometry.fundamental.design import Normalization, design_matrix
+from explorer.geometry.fundamental.linear import eigen_solution
+from explorer.geometry.homography_dlt import homography_support
+
+# A homography explaining at least this share of the inliers makes F undetermined ...
+DEGENERATE_SHARE = 0.95
+# ... and at least this share earns a warning.
+WARN_SHARE = 0.6
+
+
+def _spread(x: np.ndarray) -> tuple[float, float]:
+    c = x - x.mean(axis=0)
+    s = np.linalg.svd(c, compute_uv=False) if len(x) > 1 else np.zeros(2)
+    return float(s[0]), float(s[1]) if s.size > 1 else 0.0
+
+
+def configuration_problem(x1: np.ndarray, x2: np.ndarray) -> str | None:
+    """A reason string when the points alone rule out an estimate of F, else None."""
+    for name, x in (("image 1", x1), ("image 2", x2)):
+        big, small = _spread(x)
+        scale = 1.0 + float(np.abs(x).max(initial=0.0))
+        if big <= 1e-9 * scale:
+            return f"all points of {name} coincide"
+        if small <= 1e-9 * big:
+            return f"the points of {name} are collinear"
+    return None
+
+
+def noise_threshold(x1, x2) -> float:
+    """A pixel tolerance for 'explained by a homography': about the 95 % quantile of the
+    transfer errors under the noise the matches show, 3 x the median residual of the
+    normalized 8-point F (independent of the method being checked), at least 0.5 px."""
+    norm = Normalization(x1, x2)
+    F = norm.denormalize(eigen_solution(design_matrix(norm.x1, norm.x2)))
+    return max(3.0 * float(np.median(symmetric_residuals(F, x1, x2))), 0.5)
+
+
+def planar_degeneracy(x1, x2, inliers, rng):
+    """(failure_reason | None, warning | None, share) for a homography that explains the
+    inliers: a plane or a pure rotation (review 5.2), where F is not determined."""
+    idx = np.flatnonzero(inliers)
+    if idx.size < 8:
+        return None, None, 0.0
+    threshold = noise_threshold(x1[idx], x2[idx])
+    support = homography_support(x1[idx], x2[idx], threshold, rng)
+    share = float(support.mean())
+    msg = (
+        f"one homography explains {100 * share:.0f}% of the {idx.size} inlier matches "
+        f"(within {threshold:.2g} px): the scene is planar or the camera only rotated"
+    )
+    if share >= DEGENERATE_SHARE:
+        return msg + ", so F is not determined (review section 5.2)", None, share
+    if share >= WARN_SHARE:
+        return None, msg + "; F rests on the few matches off that plane", share
+    return None, None, share

@@ -1,0 +1,52 @@
+"""The fundamental-matrix kernel for the generic robust loops (7-point minimal solver).
+
+Models live in the Hartley-normalized frame of all the matches (well conditioned, so that
+many models can be ranked in float32); residuals are pixel distances; ``to_pixels`` maps a
+model back to the pixel frame.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from explorer.geometry.epipolar import batch_squared_distances
+from explorer.geometry.fundamental.design import Normalization, design_matrix
+from explorer.geometry.fundamental.linear import eigen_solution
+from explorer.geometry.fundamental.seven_point import seven_point_batch
+from explorer.geometry.homogeneous import to_homogeneous
+
+
+class FundamentalKernel:
+    """``residual``: 'symmetric' (d1^2 + d2^2) or 'sampson'; both squared pixels."""
+
+    sample_size = 7
+    n_params = 7
+
+    def __init__(self, x1: np.ndarray, x2: np.ndarray, residual: str = "symmetric"):
+        self.norm = Normalization(x1, x2)
+        self.U = design_matrix(self.norm.x1, self.norm.x2)
+        self.x1h, self.x2h = to_homogeneous(self.norm.x1), to_homogeneous(self.norm.x2)
+        # a pixel line (F x1) equals T2^T (Fn xn1): its gradient is s2 times the normalized one
+        self.scales = (self.norm.T1[0, 0], self.norm.T2[0, 0])
+        self.n = x1.shape[0]
+        self.residual = residual
+
+    def fit_minimal(self, idx: np.ndarray):
+        return seven_point_batch(self.U[idx])
+
+    def residuals_sq(self, models: np.ndarray) -> np.ndarray:
+        dtype = np.float32 if models.shape[0] > 2 else np.float64
+        return batch_squared_distances(models, self.x1h, self.x2h, self.residual, scales=self.scales, dtype=dtype)
+
+    def fit(self, mask: np.ndarray):
+        if np.count_nonzero(mask) < 8:
+            return None
+        return eigen_solution(self.U[mask])
+
+    def to_pixels(self, model: np.ndarray) -> np.ndarray:
+        F = self.norm.denormalize(model)
+        return F / np.linalg.norm(F)
+
+    def from_pixels(self, F: np.ndarray) -> np.ndarray:
+        Fn = self.norm.normalize(F)
+        return Fn / np.linalg.norm(Fn)

@@ -1,0 +1,246 @@
+"""The estimators of F, one function per method of the review, named after its sections.
+
+Each method function takes validated pixel matches (x1, x2), a numpy Generator ``rng``,
+a :class:`~explorer.progress.Control` and its options, and returns a dict with at least
+``F`` (pixel frame, any scale) and optionally ``inliers``, ``iterations``, ``solutions``,
+``warnings`` and ``info``; or a str, the reason the data could not determine F.
+:func:`explorer.geometry.fundamental.estimate.estimate_fundamental` wraps them.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from explorer.geometry.epipolar import sampson_residuals, symmetric_residuals
+from explorer.geometry.fundamental.analytic_rank2 import analytic_rank2_solution
+from explorer.geometry.fundamental.criteria import epipolar_criterion, gradient_criterion
+from explorer.geometry.fundamental.design import Normalization, design_matrix
+from explorer.geometry.fundamental.kernel import FundamentalKernel
+from explorer.geometry.fundamental.linear import best_fixed_coefficient, eigen_solution
+from explorer.geometry.fundamental.nonlinear import refine
+from explorer.geometry.fundamental.reprojection import reprojection_criterion
+from explorer.geometry.fundamental.seven_point import seven_point_solutions
+from explorer.geometry.homogeneous import enforce_rank2, to_homogeneous
+from explorer.robust.lmeds import lmeds as lmeds_loop
+from explorer.robust.losses import HARD_REJECTION, LOSSES, robust_sigma
+from explorer.robust.ransac import ransac as ransac_loop
+from explorer.robust.sampling import BucketSampler, trials_needed
+
+CRITERIA = {"epipolar": epipolar_criterion, "gradient": gradient_criterion, "reprojection": reprojection_criterion}
+
+
+def seven_point(x1, x2, rng, control, *, normalize=True):
+    """Section 3.1. All real solutions of the cubic; F is the one of least RMS residual."""
+    norm = Normalization(x1, x2, normalize)
+    sols = [norm.denormalize(F) for F in seven_point_solutions(norm.x1, norm.x2)]
+    if not sols:
+        return "the 7-point system is rank deficient: the matches do not determine F"
+    costs = [np.mean(symmetric_residuals(F, x1, x2) ** 2) for F in sols]
+    return {"F": sols[int(np.argmin(costs))], "solutions": sols}
+
+
+def linear(x1, x2, rng, control, *, rank2=True, normalize=False):
+    """Section 3.2.1: one coefficient set to -1, all nine tried, the best kept."""
+    norm = Normalization(x1, x2, normalize)
+    F = best_fixed_coefficient(design_matrix(norm.x1, norm.x2), x1, x2, rank2=rank2, to_pixels=norm.denormalize)
+    if F is None:
+        return "every one of the nine least-squares systems is rank deficient"
+    return {"F": norm.denormalize(F)}
+
+
+def eigen(x1, x2, rng, control, *, rank2=True, normalize=False):
+    """Section 3.2.2 (with 3.2.3 when rank2): the least eigenvector of U_n^T U_n."""
+    norm = Normalization(x1, x2, normalize)
+    return {"F": norm.denormalize(eigen_solution(design_matrix(norm.x1, norm.x2), rank2=rank2))}
+
+
+def normalized(x1, x2, rng, control, *, rank2=True):
+    """Section 3.2.5: Hartley's isotropic scaling, then the eigen method."""
+    return eigen(x1, x2, rng, control, rank2=rank2, normalize=True)
+
+
+def analytic_rank2(x1, x2, rng, control, *, normalize=True):
+    """Section 3.3: rank 2 imposed inside the linear solution, 36 coefficient pairs."""
+    norm = Normalization(x1, x2, normalize)
+    F, n_cand = analytic_rank2_solution(design_matrix(norm.x1, norm.x2))
+    if F is None:
+        return "no coefficient pair gives a rank-2 solution"
+    return {"F": norm.denormalize(F), "info": {"candidates": n_cand}}
+
+
+def iterative_linear(x1, x2, rng, control, *, normalize=True, max_iter=10, tol=1e-10, rank2=True):
+    """Section 3.4.1: the 8-point algorithm reweighted by w_i of eq. (16) until F settles."""
+    norm = Normalization(x1, x2, normalize)
+    U = design_matrix(norm.x1, norm.x2)
+    Fn = eigen_solution(U, rank2=False)
+    it = 0
+    for it in range(1, max_iter + 1):
+        F = norm.denormalize(Fn)
+        F = F / np.linalg.norm(F)
+        w = _epipolar_weights(F, x1, x2)
+        Fn_new = eigen_solution(U * w[:, None], rank2=False)
+        change = min(np.linalg.norm(Fn_new - Fn), np.linalg.norm(Fn_new + Fn))
+        Fn = Fn_new
+        if change < tol:
+            break
+    Fn = enforce_rank2(Fn) if rank2 else Fn
+    return {"F": norm.denormalize(Fn), "iterations": it}
+
+
+def _epipolar_weights(F, x1, x2):
+    """w_i of eq. (16): sqrt(1/(l1^2 + l2^2) + 1/(l1'^2 + l2'^2)) for a pixel F."""
+    l2 = to_homogeneous(x1) @ F.T
+    l1 = to_homogeneous(x2) @ F
+    n1 = l1[:, 0] ** 2 + l1[:, 1] ** 2
+    n2 = l2[:, 0] ** 2 + l2[:, 1] ** 2
+    floor = 1e-12 * max(n1.max(initial=0.0), n2.max(initial=0.0), 1e-300)
+    return np.sqrt(1.0 / np.maximum(n1, floor) + 1.0 / np.maximum(n2, floor))
+
+
+def _initial(x1, x2, rng, control, init):
+    start = METHOD_FUNCTIONS[init](x1, x2, rng, control)
+    if isinstance(start, str):
+        return start
+    return enforce_rank2(start["F"])
+
+
+def _minimize(x1, x2, rng, control, criterion, *, init, max_iter, sqrt_w=None, F0=None):
+    F0 = _initial(x1, x2, rng, control, init) if F0 is None else F0
+    if isinstance(F0, str):
+        return F0
+    ref = refine(x1, x2, F0, CRITERIA[criterion], norm=Normalization(x1, x2), sqrt_w=sqrt_w, max_iter=max_iter)
+    info = {"map": (ref.map.i0, ref.map.j0, ref.map.k), "map_switches": ref.lm.switches, "cost": ref.lm.cost}
+    warnings = () if ref.lm.converged else (f"Levenberg-Marquardt stopped after {max_iter} iterations",)
+    return {"F": ref.F, "iterations": ref.lm.iterations, "info": info, "warnings": warnings, "refined": ref}
+
+
+def nonlinear(x1, x2, rng, control, *, init="normalized", max_iter=100):
+    """Section 3.4.2: distances to epipolar lines in both images (eq. 15), LM over the
+    36-map parameterization, starting from ``init``."""
+    return _minimize(x1, x2, rng, control, "epipolar", init=init, max_iter=max_iter)
+
+
+def gradient(x1, x2, rng, control, *, init="normalized", max_iter=100):
+    """Section 3.5: gradient-weighted epipolar errors f_i / g_i (eq. 21)."""
+    return _minimize(x1, x2, rng, control, "gradient", init=init, max_iter=max_iter)
+
+
+def reprojection(x1, x2, rng, control, *, init="gradient", max_iter=50):
+    """Section 3.6: distances between observations and reprojections, the structure
+    separated from F as in eq. (23)."""
+    return _minimize(x1, x2, rng, control, "reprojection", init=init, max_iter=max_iter)
+
+
+def m_estimator(x1, x2, rng, control, *, loss="tukey", c=None, init="normalized", max_iter=20, tol=1e-8):
+    """Section 3.7.1: iteratively reweighted least squares on the gradient-weighted
+    residuals, robust sigma by eq. (29), weights w(r / sigma) of ``loss``."""
+    weight, c_default = LOSSES[loss]
+    c = c_default if c is None else c
+    F = _initial(x1, x2, rng, control, init)
+    if isinstance(F, str):
+        return F
+    norm = Normalization(x1, x2)
+    sigma, w, it = 0.0, np.ones(len(x1)), 0
+    for it in range(1, max_iter + 1):
+        r = sampson_residuals(F, x1, x2)
+        sigma = robust_sigma(r, 7)
+        if sigma <= 0:
+            break
+        w = weight(r / sigma, c)
+        if np.count_nonzero(w > 0) < 8:
+            return f"the {loss} weights leave fewer than 8 matches (robust sigma {sigma:.3g} px)"
+        ref = refine(x1, x2, F, gradient_criterion, norm=norm, sqrt_w=np.sqrt(w), max_iter=20)
+        Fa, Fb = F / np.linalg.norm(F), ref.F / np.linalg.norm(ref.F)
+        F = ref.F
+        if min(np.linalg.norm(Fa - Fb), np.linalg.norm(Fa + Fb)) < tol:
+            break
+    r = sampson_residuals(F, x1, x2)
+    inliers = w > 0 if loss in HARD_REJECTION else np.abs(r) <= 2.5 * max(sigma, 1e-300)
+    return {"F": F, "inliers": inliers, "iterations": it, "info": {"sigma": sigma, "loss": loss, "c": c}}
+
+
+def _sampler(x1, bucketing, buckets):
+    sampler = BucketSampler(x1, 7, buckets if bucketing else 1)
+    warnings = ()
+    if bucketing and not sampler.bucketed:
+        warnings = (f"fewer than 7 of the {buckets}x{buckets} buckets hold matches: sampled uniformly",)
+    return sampler, warnings
+
+
+def _refine_inliers(x1, x2, kernel, outcome, rng, control, refine_f, limit_sq, rounds=3):
+    """Step 5 of LMedS / the final fit of RANSAC: the nonlinear method (eq. 15) on the
+    inliers, the inliers recomputed under the refined F (squared residual <= limit_sq),
+    repeated until the inlier set stops changing (at most ``rounds`` times)."""
+    F, inliers = kernel.to_pixels(outcome.model), outcome.inliers
+    for _ in range(rounds if refine_f else 0):
+        if np.count_nonzero(inliers) < 8:
+            break
+        out = _minimize(x1[inliers], x2[inliers], rng, control, "epipolar", init=None, max_iter=50, F0=F)
+        if isinstance(out, str):
+            break
+        F = out["F"]
+        new = kernel.residuals_sq(kernel.from_pixels(F)[None])[0] <= limit_sq
+        if np.array_equal(new, inliers):
+            break
+        inliers = new
+    return F, inliers
+
+
+def lmeds(
+    x1, x2, rng, control, *, n_samples=None, outlier_fraction=0.4, confidence=0.99, bucketing=True, buckets=8, refine=True
+):
+    """Section 3.7.2: least median of squares with 7-point subsamples and bucketing."""
+    m = trials_needed(outlier_fraction, confidence, 7) if n_samples is None else n_samples
+    sampler, warnings = _sampler(x1, bucketing, buckets)
+    kernel = FundamentalKernel(x1, x2, "symmetric")
+    out = lmeds_loop(kernel, sampler, n_samples=m, rng=rng, control=control)
+    if out is None:
+        return "no subsample gave a fundamental matrix (degenerate or repeated matches)"
+    limit = (2.5 * out.info["sigma"]) ** 2
+    F, inliers = _refine_inliers(x1, x2, kernel, out, rng, control, refine, limit)
+    return {"F": F, "inliers": inliers, "iterations": out.iterations, "info": out.info, "warnings": warnings}
+
+
+def _ransac_family(x1, x2, rng, control, variant, threshold, confidence, max_iter, bucketing, buckets, refine):
+    sampler, warnings = _sampler(x1, bucketing, buckets)
+    kernel = FundamentalKernel(x1, x2, "sampson")
+    out = ransac_loop(
+        kernel, sampler, threshold=threshold, confidence=confidence, max_iter=max_iter, rng=rng, variant=variant, control=control
+    )
+    if out is None:
+        return "no subsample gave a fundamental matrix (degenerate or repeated matches)"
+    F, inliers = _refine_inliers(x1, x2, kernel, out, rng, control, refine, threshold**2)
+    return {"F": F, "inliers": inliers, "iterations": out.iterations, "info": out.info, "warnings": warnings}
+
+
+def ransac(x1, x2, rng, control, *, threshold=1.0, confidence=0.99, max_iter=10000, bucketing=False, buckets=8, refine=True):
+    """Section 3.9: RANSAC with 7-point subsamples; ``threshold`` on the Sampson distance, px."""
+    return _ransac_family(x1, x2, rng, control, "ransac", threshold, confidence, max_iter, bucketing, buckets, refine)
+
+
+def msac(x1, x2, rng, control, *, threshold=1.0, confidence=0.99, max_iter=10000, bucketing=False, buckets=8, refine=True):
+    """MSAC (Torr and Zisserman 2000): truncated quadratic cost instead of the inlier count."""
+    return _ransac_family(x1, x2, rng, control, "msac", threshold, confidence, max_iter, bucketing, buckets, refine)
+
+
+def lo_ransac(x1, x2, rng, control, *, threshold=1.0, confidence=0.99, max_iter=10000, bucketing=False, buckets=8, refine=True):
+    """LO-RANSAC (Chum, Matas and Kittler 2003): each new best model locally optimized."""
+    return _ransac_family(x1, x2, rng, control, "lo", threshold, confidence, max_iter, bucketing, buckets, refine)
+
+
+METHOD_FUNCTIONS = {
+    "seven_point": seven_point,
+    "linear": linear,
+    "eigen": eigen,
+    "normalized": normalized,
+    "analytic_rank2": analytic_rank2,
+    "iterative_linear": iterative_linear,
+    "nonlinear": nonlinear,
+    "gradient": gradient,
+    "reprojection": reprojection,
+    "m_estimator": m_estimator,
+    "lmeds": lmeds,
+    "ransac": ransac,
+    "msac": msac,
+    "lo_ransac": lo_ransac,
+}

@@ -1,0 +1,33 @@
+"""Minimizing the distances between observations and reprojections (review 3.6).
+
+The structure is separated from F as in eq. (23): for each value of the 7 parameters of
+F, every match is moved to the closest pair of points that satisfies the epipolar
+constraint exactly (the reprojection of the best 3D point for that F, computed by
+:func:`explorer.geometry.epipolar_correction.correct_matches`), and the outer
+Levenberg-Marquardt works on the 7-D space only. Its Jacobian is a forward difference
+along each of the 7 parameter directions.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from explorer.geometry.epipolar_correction import correct_matches
+
+
+def reprojection_residuals(F, x1, x2):
+    """(4N,) residuals [x1 - x1c, x2 - x2c] (pixels) for the optimal correction under F."""
+    c1, c2 = correct_matches(F, x1, x2)
+    return np.concatenate([(x1 - c1).ravel(), (x2 - c2).ravel()])
+
+
+def reprojection_criterion(F, dF, x1h, x2h):
+    x1, x2 = x1h[:, :2], x2h[:, :2]
+    r = reprojection_residuals(F, x1, x2)
+    J = np.empty((r.size, dF.shape[1]))
+    scale = np.linalg.norm(F)
+    for q in range(dF.shape[1]):
+        d = dF[:, q].reshape(3, 3)
+        h = 1e-7 * scale / max(np.linalg.norm(d), 1e-300)
+        J[:, q] = (reprojection_residuals(F + h * d, x1, x2) - r) / h
+    return r, J

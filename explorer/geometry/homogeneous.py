@@ -1,0 +1,65 @@
+"""Homogeneous coordinates, Hartley's normalization and the unit-norm sign rule.
+
+Conventions (docs/conventions.md): points are (N, 2) pixel arrays with the origin at the
+top-left pixel; lines are (N, 3) arrays (a, b, c) with a x + b y + c = 0.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def to_homogeneous(x: np.ndarray) -> np.ndarray:
+    """(N, 2) points -> (N, 3) homogeneous points with last coordinate 1."""
+    return np.concatenate([x, np.ones((x.shape[0], 1))], axis=1)
+
+
+def skew(v: np.ndarray) -> np.ndarray:
+    """The 3x3 antisymmetric matrix [v]x with [v]x w = v x w."""
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
+def hartley_transform(x: np.ndarray) -> np.ndarray:
+    """Hartley's isotropic normalization (review section 3.2.5) of (N, 2) points.
+
+    Returns the 3x3 similarity T that moves the centroid to the origin and scales the
+    points so that their mean distance from it is sqrt(2). When all points coincide the
+    scale is 1 (the caller detects that degeneracy separately).
+    """
+    c = x.mean(axis=0)
+    mean_dist = np.mean(np.linalg.norm(x - c, axis=1))
+    s = np.sqrt(2.0) / mean_dist if mean_dist > 1e-12 * (1.0 + np.abs(c).max()) else 1.0
+    return np.array([[s, 0.0, -s * c[0]], [0.0, s, -s * c[1]], [0.0, 0.0, 1.0]])
+
+
+def apply_transform(T: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """Apply a 3x3 affine transform (last row 0, 0, 1) to (N, 2) points."""
+    return x @ T[:2, :2].T + T[:2, 2]
+
+
+def normalize_matrix(M: np.ndarray) -> np.ndarray:
+    """Scale M to unit Frobenius norm with the sign rule of docs/conventions.md.
+
+    Sign rule: the entry of largest absolute value is positive (the first such entry in
+    row-major order on ties). Works on (..., 3, 3) stacks. A zero matrix is returned as is.
+    """
+    M = np.asarray(M, dtype=np.float64)
+    flat = M.reshape(M.shape[:-2] + (-1,))
+    norm = np.linalg.norm(flat, axis=-1, keepdims=True)
+    norm = np.where(norm > 0, norm, 1.0)
+    idx = np.argmax(np.abs(flat), axis=-1)[..., None]
+    sign = np.sign(np.take_along_axis(flat, idx, axis=-1))
+    sign = np.where(sign == 0, 1.0, sign)
+    return (flat * (sign / norm)).reshape(M.shape)
+
+
+def enforce_rank2(F: np.ndarray) -> np.ndarray:
+    """Closest rank-2 matrix in Frobenius norm (review section 3.2.3 and appendix B)."""
+    U, s, Vt = np.linalg.svd(F)
+    s[..., -1] = 0.0
+    return (U * s[..., None, :]) @ Vt
+
+
+def null_vector(M: np.ndarray) -> np.ndarray:
+    """Unit right null vector (least right singular vector) of a matrix or a stack."""
+    return np.linalg.svd(M)[2][..., -1, :]

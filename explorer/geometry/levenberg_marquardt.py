@@ -1,0 +1,86 @@
+"""A small Levenberg-Marquardt least-squares solver (Marquardt's diagonal scaling).
+
+It exists beside scipy.optimize.least_squares because the nonlinear estimators of F switch
+between the 36 maps of their parameterization during the minimization (review 3.4.2),
+which needs a hook between accepted steps, and because F refinement is on the hot path of
+LMedS and RANSAC (a few 7x7 solves, no per-call set-up).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+
+@dataclass
+class LMResult:
+    p: np.ndarray
+    cost: float  # sum of squared residuals at p
+    iterations: int
+    converged: bool
+    JtJ: np.ndarray  # Gauss-Newton Hessian / 2 at p (in the final parameterization)
+    n_residuals: int
+    switches: int = 0  # parameterization changes made by the hook
+
+
+def levenberg_marquardt(
+    fun: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]],
+    p0: np.ndarray,
+    *,
+    max_iter: int = 100,
+    ftol: float = 1e-12,
+    xtol: float = 1e-12,
+    on_accept: Callable | None = None,
+) -> LMResult:
+    """Minimize ||r(p)||^2 where ``fun(p) -> (r, J)``.
+
+    ``on_accept(p) -> (p_new, fun_new) | None`` may change the parameterization after an
+    accepted step (it returns the same point in new coordinates and the new residual
+    function); the damping is then reset.
+    """
+    p = np.asarray(p0, dtype=np.float64).copy()
+    r, J = fun(p)
+    cost = float(r @ r)
+    lam = 1e-3
+    switches = 0
+    converged = False
+    it = 0
+    for it in range(1, max_iter + 1):
+        g = J.T @ r
+        A = J.T @ J
+        diag = np.maximum(np.diag(A), 1e-12 * max(1.0, np.max(np.diag(A))))
+        improved = False
+        while lam < 1e16:
+            try:
+                step = np.linalg.solve(A + lam * np.diag(diag), -g)
+            except np.linalg.LinAlgError:
+                lam *= 10.0
+                continue
+            p_new = p + step
+            r_new, J_new = fun(p_new)
+            cost_new = float(r_new @ r_new)
+            if np.isfinite(cost_new) and cost_new <= cost:
+                improved = True
+                break
+            lam *= 10.0
+        if not improved:
+            converged = True
+            break
+        small_step = np.linalg.norm(step) <= xtol * (np.linalg.norm(p) + xtol)
+        small_gain = cost - cost_new <= ftol * max(cost, 1e-300)
+        p, r, J, cost = p_new, r_new, J_new, cost_new
+        lam = max(lam / 10.0, 1e-12)
+        if on_accept is not None:
+            switched = on_accept(p)
+            if switched is not None:
+                p, fun = switched
+                r, J = fun(p)
+                cost = float(r @ r)
+                lam = 1e-3
+                switches += 1
+        if small_step or small_gain:
+            converged = True
+            break
+    return LMResult(p, cost, it, converged, J.T @ J, r.size, switches)

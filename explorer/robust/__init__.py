@@ -1,0 +1,1 @@
+"""Robust estimation: M-estimators, LMedS, RANSAC and their samplers (numpy only)."""

@@ -1,0 +1,30 @@
+"""What the generic robust loops need from a model (F here; H in the planar engine)."""
+
+from __future__ import annotations
+
+from typing import Protocol
+
+import numpy as np
+
+
+class Kernel(Protocol):
+    """A model family fitted to N matches.
+
+    sample_size : minimal number of matches per subsample.
+    n_params : degrees of freedom (for the small-sample factor of eq. 29).
+    n : number of matches.
+    fit_minimal(idx (B, k)) -> (models (B, m, ...), valid (B, m)) : all models of each
+        subsample (m = most models a minimal sample can give, 3 for F's 7-point).
+    residuals_sq(models (M, ...)) -> (M, N) : squared residuals in pixels^2.
+    fit(mask (N,) bool) -> model | None : a least-squares fit to the masked matches.
+    """
+
+    sample_size: int
+    n_params: int
+    n: int
+
+    def fit_minimal(self, idx: np.ndarray): ...
+
+    def residuals_sq(self, models: np.ndarray) -> np.ndarray: ...
+
+    def fit(self, mask: np.ndarray): ...

@@ -1,0 +1,83 @@
+"""RANSAC (Fischler and Bolles 1981; review 3.9), MSAC and LO-RANSAC, generic over a
+:class:`Kernel`.
+
+* ``ransac``: the score is the number of matches with residual <= threshold.
+* ``msac`` (Torr and Zisserman 2000): the cost sum_i min(r_i^2, t^2).
+* ``lo`` (Chum, Matas and Kittler 2003): RANSAC scoring, and every new best model is
+  locally optimized by iterated least squares on its inliers with a threshold shrinking
+  from 3 t to t.
+The number of subsamples adapts to the best inlier ratio seen (eq. 30) up to ``max_iter``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from explorer.progress import Control
+from explorer.robust.lmeds import RobustOutcome
+from explorer.robust.sampling import trials_needed
+
+VARIANTS = ("ransac", "msac", "lo")
+LO_STEPS = (3.0, 2.0, 1.5, 1.0)
+
+
+def _cost(r2, t2, variant):
+    if variant == "msac":
+        return np.fmin(r2, t2).sum(axis=-1)
+    return -np.count_nonzero(r2 <= t2, axis=-1).astype(float)
+
+
+def _local_optimization(kernel, model, t2, variant):
+    best_model, best_cost = model, _cost(kernel.residuals_sq(model[None])[0], t2, variant)
+    current = model
+    for mult in LO_STEPS:
+        mask = kernel.residuals_sq(current[None])[0] <= mult * mult * t2
+        fitted = kernel.fit(mask)
+        if fitted is None:
+            break
+        current = fitted
+        cost = _cost(kernel.residuals_sq(current[None])[0], t2, variant)
+        if cost < best_cost:
+            best_model, best_cost = current, cost
+    return best_model, best_cost
+
+
+def ransac(
+    kernel,
+    sampler,
+    *,
+    threshold: float,
+    confidence: float,
+    max_iter: int,
+    rng,
+    variant: str = "ransac",
+    control: Control | None = None,
+    batch: int = 32,
+):
+    """Return a :class:`RobustOutcome` or None when no subsample gave a model."""
+    t2 = threshold * threshold
+    control = control or Control(total=max_iter)
+    needed, done = max_iter, 0
+    best_cost, best_model, lo_runs = np.inf, None, 0
+    score_variant = "ransac" if variant == "lo" else variant
+    while done < needed:
+        b = min(batch, needed - done)
+        models, valid = kernel.fit_minimal(sampler.sample(rng, b))
+        done += b
+        cand = models[valid]
+        if cand.shape[0]:
+            cost = _cost(kernel.residuals_sq(cand), t2, score_variant)
+            j = int(np.argmin(cost))
+            if cost[j] < best_cost:
+                best_cost, best_model = float(cost[j]), cand[j]
+                if variant == "lo":
+                    best_model, best_cost = _local_optimization(kernel, best_model, t2, score_variant)
+                    lo_runs += 1
+                n_in = np.count_nonzero(kernel.residuals_sq(best_model[None])[0] <= t2)
+                needed = min(max_iter, max(done, trials_needed(1.0 - n_in / kernel.n, confidence, kernel.sample_size)))
+        control.total = needed
+        control.step(done)
+    if best_model is None:
+        return None
+    inliers = kernel.residuals_sq(best_model[None])[0] <= t2
+    return RobustOutcome(best_model, inliers, done, {"local_optimizations": lo_runs, "threshold": threshold})

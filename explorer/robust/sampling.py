@@ -1,0 +1,62 @@
+"""Random subsamples for LMedS and RANSAC, vectorized; with Zhang's bucketing (3.7.2)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+def trials_needed(outlier_fraction: float, confidence: float, sample_size: int) -> int:
+    """m = log(1 - P) / log(1 - (1 - eps)^p) (review eq. 30), rounded up; >= 1.
+
+    163 for eps = 0.4, P = 0.99, p = 7.
+    """
+    good = (1.0 - outlier_fraction) ** sample_size
+    if good >= 1.0:
+        return 1
+    if good <= 0.0:
+        return 2**31 - 1
+    return max(1, math.ceil(math.log(1.0 - confidence) / math.log1p(-good)))
+
+
+def weighted_subsets(rng: np.random.Generator, weights: np.ndarray, k: int, size: int) -> np.ndarray:
+    """``size`` subsets of k distinct indices, each drawn sequentially without replacement
+    with probability proportional to ``weights`` (Gumbel top-k). (size, k) int."""
+    with np.errstate(divide="ignore"):
+        logw = np.log(weights)
+    keys = logw[None, :] - np.log(-np.log(rng.random((size, weights.size))))
+    return np.argpartition(-keys, k - 1, axis=1)[:, :k]
+
+
+def uniform_subsets(rng: np.random.Generator, n: int, k: int, size: int) -> np.ndarray:
+    """``size`` subsets of k distinct indices out of n, uniformly. (size, k) int."""
+    return weighted_subsets(rng, np.ones(n), k, size)
+
+
+class BucketSampler:
+    """Zhang's regularly random selection (review 3.7.2, Figs. 2 and 3).
+
+    The bounding box of the points of image 1 is divided into b x b buckets; empty buckets
+    are dropped; a subsample takes k mutually different buckets, each with probability
+    proportional to its number of matches, and one random match in each. Falls back to
+    uniform sampling (``self.bucketed`` False) when fewer than k buckets are occupied.
+    """
+
+    def __init__(self, x1: np.ndarray, k: int, buckets: int = 8):
+        lo, hi = x1.min(axis=0), x1.max(axis=0)
+        span = np.where(hi - lo > 0, hi - lo, 1.0)
+        cell = np.minimum(((x1 - lo) / span * buckets).astype(int), buckets - 1)
+        ids = cell[:, 1] * buckets + cell[:, 0]
+        self.order = np.argsort(ids, kind="stable")
+        uniq, start, count = np.unique(ids[self.order], return_index=True, return_counts=True)
+        self.start, self.count = start, count
+        self.k, self.n = k, x1.shape[0]
+        self.bucketed = uniq.size >= k
+
+    def sample(self, rng: np.random.Generator, size: int) -> np.ndarray:
+        if not self.bucketed:
+            return uniform_subsets(rng, self.n, self.k, size)
+        b = weighted_subsets(rng, self.count.astype(float), self.k, size)
+        pick = self.start[b] + (rng.random(b.shape) * self.count[b]).astype(int)
+        return self.order[pick]
