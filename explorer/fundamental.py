@@ -16,7 +16,10 @@ def estimate_fundamental(x1, x2, method: str = "lmeds", *, rng=None, **options):
     return _core_estimate(x1, x2, method, rng=rng, **options)
 
 
-estimate_fundamental.__doc__ = (_core_estimate.__doc__ or "") + """
+estimate_fundamental.__doc__ = (
+    (_core_estimate.__doc__ or "")
+    + """
     The names in ``explorer.ANCHOR_METHODS`` run OpenCV or kornia instead (see
     :func:`explorer.adapters.estimate_fundamental_anchor`).
     """
+)

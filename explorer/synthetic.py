@@ -86,8 +86,19 @@ def _visible_points(rng, n, K1, K2, R, t, size, depth):
 
 
 def make_scene(
-    K1, K2, R, t, n: int, *, rng, image_size=(512, 512), depth=(2.0, 6.0), noise=0.0,
-    outlier_fraction=0.0, n_bad_location=0, bad_location_error=5.0,
+    K1,
+    K2,
+    R,
+    t,
+    n: int,
+    *,
+    rng,
+    image_size=(512, 512),
+    depth=(2.0, 6.0),
+    noise=0.0,
+    outlier_fraction=0.0,
+    n_bad_location=0,
+    bad_location_error=5.0,
 ) -> TwoViewScene:
     """N matches of random points visible in both cameras, with Gaussian pixel noise of
     std ``noise`` on each coordinate, a share ``outlier_fraction`` of false matches (the
@@ -117,8 +128,19 @@ def random_scene(n: int = 100, *, rng, image_size=(640, 480), focal=600.0, noise
     d = rng.normal(size=3)
     t = d / np.linalg.norm(d)
     K = intrinsics(focal, image_size)
-    return make_scene(K, K, R, t, n, rng=rng, image_size=image_size, depth=(3.0, 8.0), noise=noise,
-                      outlier_fraction=outlier_fraction, **kw)
+    return make_scene(
+        K,
+        K,
+        R,
+        t,
+        n,
+        rng=rng,
+        image_size=image_size,
+        depth=(3.0, 8.0),
+        noise=noise,
+        outlier_fraction=outlier_fraction,
+        **kw,
+    )
 
 
 def zhang_like_scene(*, rng, n=241, noise=0.7, n_bad_location=5, bad_location_error=4.0) -> TwoViewScene:
@@ -132,5 +154,16 @@ def zhang_like_scene(*, rng, n=241, noise=0.7, n_bad_location=5, bad_location_er
     C2 = 0.4 * np.array([0.49, -0.86, 0.07])  # camera 2's centre in camera 1's frame
     R = rotation([0.3, 0.2, 1.0], np.deg2rad(9.0)) @ rotation([1.0, 0.6, 0.0], np.deg2rad(-11.0))
     t = -R @ C2
-    return make_scene(K1, K2, R, t, n, rng=rng, image_size=size, depth=(1.5, 4.0), noise=noise,
-                      n_bad_location=n_bad_location, bad_location_error=bad_location_error)
+    return make_scene(
+        K1,
+        K2,
+        R,
+        t,
+        n,
+        rng=rng,
+        image_size=size,
+        depth=(1.5, 4.0),
+        noise=noise,
+        n_bad_location=n_bad_location,
+        bad_location_error=bad_location_error,
+    )

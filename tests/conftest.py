@@ -31,3 +31,17 @@ def scene(rng):
 @pytest.fixture
 def exact_scene(rng):
     return random_scene(60, rng=rng, noise=0.0)
+
+
+def _hypothesis_profiles():
+    import os
+
+    from hypothesis import settings
+
+    # CI runs the same examples every time: a failure there is reproducible, never luck
+    settings.register_profile("ci", derandomize=True, database=None)
+    if os.environ.get("CI"):
+        settings.load_profile("ci")
+
+
+_hypothesis_profiles()

@@ -5,8 +5,14 @@ import subprocess
 import sys
 from pathlib import Path
 
-CORE = ["explorer/geometry", "explorer/robust", "explorer/synthetic.py", "explorer/failure.py",
-        "explorer/_validate.py", "explorer/progress.py"]
+CORE = [
+    "explorer/geometry",
+    "explorer/robust",
+    "explorer/synthetic.py",
+    "explorer/failure.py",
+    "explorer/_validate.py",
+    "explorer/progress.py",
+]
 ALLOWED = {"numpy", "scipy", "explorer", "__future__"}
 ROOT = Path(__file__).resolve().parent.parent
 

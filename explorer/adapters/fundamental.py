@@ -15,8 +15,12 @@ from explorer.geometry.epipolar import symmetric_residuals
 from explorer.geometry.fundamental.result import FundamentalResult
 from explorer.geometry.homogeneous import normalize_matrix
 
-_CV2_FLAGS = {"opencv_8point": "FM_8POINT", "opencv_lmeds": "FM_LMEDS", "opencv_ransac": "FM_RANSAC",
-              "opencv_magsac": "USAC_MAGSAC"}
+_CV2_FLAGS = {
+    "opencv_8point": "FM_8POINT",
+    "opencv_lmeds": "FM_LMEDS",
+    "opencv_ransac": "FM_RANSAC",
+    "opencv_magsac": "USAC_MAGSAC",
+}
 ANCHOR_METHODS = (*_CV2_FLAGS, "kornia_ransac")
 
 

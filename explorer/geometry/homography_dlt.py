@@ -23,17 +23,20 @@ def homography_rows(x1: np.ndarray, x2: np.ndarray) -> np.ndarray:
     return np.stack([r1, r2], axis=-2).reshape(x1.shape[:-2] + (-1, 9))
 
 
-def dlt_homographies(x1: np.ndarray, x2: np.ndarray, norm: Normalization | None = None):
-    """Homographies (B, 3, 3) in pixels from stacks of point sets (B, n>=4, 2), with a
-    validity mask (B,): False where the system is rank deficient (e.g. 3 collinear)."""
-    n1, n2 = (norm.x1, norm.x2) if norm is not None else (x1, x2)
-    A = homography_rows(n1, n2)
-    _, s, Vt = np.linalg.svd(A)
-    Hn = Vt[:, -1].reshape(-1, 3, 3)
-    valid = s[:, 7] > 1e-9 * s[:, 0]
-    if norm is not None:
-        Hn = np.linalg.inv(norm.T2) @ Hn @ norm.T1
-    return Hn, valid
+def dlt_homographies(x1: np.ndarray, x2: np.ndarray):
+    """Homographies (B, 3, 3) from stacks of point sets (B, n>=4, 2) (normalize them
+    first), with a validity mask (B,): False where the system is rank deficient (e.g.
+    three of four points collinear)."""
+    _, s, Vt = np.linalg.svd(homography_rows(x1, x2))
+    return Vt[:, -1].reshape(-1, 3, 3), s[:, 7] > 1e-9 * s[:, 0]
+
+
+def normalized_dlt(x1: np.ndarray, x2: np.ndarray):
+    """The normalized DLT homography (3, 3) in pixels of (N >= 4, 2) matches, or None when
+    the matches do not determine it."""
+    norm = Normalization(x1, x2)
+    H, ok = dlt_homographies(norm.x1[None], norm.x2[None])
+    return np.linalg.inv(norm.T2) @ H[0] @ norm.T1 if ok[0] else None
 
 
 def transfer_errors_sq(Hs: np.ndarray, x1h: np.ndarray, x2: np.ndarray) -> np.ndarray:
@@ -48,16 +51,29 @@ def transfer_errors_sq(Hs: np.ndarray, x1h: np.ndarray, x2: np.ndarray) -> np.nd
 
 
 def homography_support(x1: np.ndarray, x2: np.ndarray, threshold: float, rng, n_samples: int = 100) -> np.ndarray:
-    """Mask (N,) of the matches explained by the best of ``n_samples`` 4-point
-    homographies (transfer error <= threshold px). All False when none is valid."""
+    """Mask (N,) of the matches explained by a homography (transfer error <= threshold px):
+    the best of ``n_samples`` 4-point homographies, refitted by the normalized DLT on its
+    inliers until its support stops growing. All False when none is valid."""
     n = x1.shape[0]
     if n < 4:
         return np.zeros(n, bool)
     norm = Normalization(x1, x2)
+    x1h = to_homogeneous(x1)
     idx = uniform_subsets(rng, n, 4, n_samples)
     Hs, valid = dlt_homographies(norm.x1[idx], norm.x2[idx])
-    Hs = np.linalg.inv(norm.T2) @ Hs @ norm.T1
     if not np.any(valid):
         return np.zeros(n, bool)
-    inl = transfer_errors_sq(Hs[valid], to_homogeneous(x1), x2) <= threshold**2
-    return inl[int(np.argmax(inl.sum(axis=1)))]
+    Hs = np.linalg.inv(norm.T2) @ Hs[valid] @ norm.T1
+    inl = transfer_errors_sq(Hs, x1h, x2) <= threshold**2
+    best = inl[int(np.argmax(inl.sum(axis=1)))]
+    for _ in range(5):
+        if best.sum() < 4:
+            break
+        H = normalized_dlt(x1[best], x2[best])
+        if H is None:
+            break
+        new = transfer_errors_sq(H[None], x1h, x2)[0] <= threshold**2
+        if new.sum() <= best.sum():
+            break
+        best = new
+    return best

@@ -8,8 +8,8 @@ LMedS and RANSAC (a few 7x7 solves, no per-call set-up).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 

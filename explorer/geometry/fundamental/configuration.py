@@ -34,12 +34,17 @@ def configuration_problem(x1: np.ndarray, x2: np.ndarray) -> str | None:
 
 
 def noise_threshold(x1, x2) -> float:
-    """A pixel tolerance for 'explained by a homography': about the 95 % quantile of the
-    transfer errors under the noise the matches show, 3 x the median residual of the
-    normalized 8-point F (independent of the method being checked), at least 0.5 px."""
+    """A pixel tolerance for 'explained by a homography', from the residuals of the
+    normalized 8-point F (independent of the method being checked).
+
+    With noise sigma on each coordinate, a point-to-epipolar-line residual is about
+    |N(0, 2 sigma^2)| (median 0.95 sigma) while a transfer error |x2 - H x1| is Rayleigh
+    with scale sqrt(2) sigma (95 % quantile 3.5 sigma): 3.6 medians. On data that really
+    are explained by a homography, F also fits part of the noise, which shrinks its
+    residuals; 5 medians (at least 0.5 px) keeps the 95 % quantile inside."""
     norm = Normalization(x1, x2)
     F = norm.denormalize(eigen_solution(design_matrix(norm.x1, norm.x2)))
-    return max(3.0 * float(np.median(symmetric_residuals(F, x1, x2))), 0.5)
+    return max(5.0 * float(np.median(symmetric_residuals(F, x1, x2))), 0.5)
 
 
 def planar_degeneracy(x1, x2, inliers, rng):

@@ -71,7 +71,12 @@ def _outlier_fraction(x, name):
 
 
 _RANSAC_OPTIONS = {
-    "threshold": _pos, "confidence": _prob, "max_iter": _int, "bucketing": _bool, "buckets": _buckets, "refine": _bool,
+    "threshold": _pos,
+    "confidence": _prob,
+    "max_iter": _int,
+    "bucketing": _bool,
+    "buckets": _buckets,
+    "refine": _bool,
 }
 
 # method -> (minimum number of matches, {option: validator})
@@ -86,10 +91,17 @@ SPECS = {
     "gradient": (8, {"init": _init, "max_iter": _int}),
     "reprojection": (8, {"init": _init, "max_iter": _int}),
     "m_estimator": (8, {"loss": _loss, "c": _c, "init": _init, "max_iter": _int, "tol": _pos}),
-    "lmeds": (8, {
-        "n_samples": _n_samples, "outlier_fraction": _outlier_fraction, "confidence": _prob,
-        "bucketing": _bool, "buckets": _buckets, "refine": _bool,
-    }),
+    "lmeds": (
+        8,
+        {
+            "n_samples": _n_samples,
+            "outlier_fraction": _outlier_fraction,
+            "confidence": _prob,
+            "bucketing": _bool,
+            "buckets": _buckets,
+            "refine": _bool,
+        },
+    ),
     "ransac": (8, _RANSAC_OPTIONS),
     "msac": (8, _RANSAC_OPTIONS),
     "lo_ransac": (8, _RANSAC_OPTIONS),
@@ -157,15 +169,15 @@ def estimate_fundamental(x1, x2, method: str = "lmeds", *, rng=None, **options):
     if problem:
         return fail(problem)
     try:
-        with np.errstate(all="ignore"):
+        with np.errstate(all="ignore"):  # results are checked for finiteness below
             out = METHOD_FUNCTIONS[method](x1, x2, gen, control, **opts)
+            if isinstance(out, str):
+                return fail(out)
+            return _finish(method, out, x1, x2, gen, check, opts, t0, fail)
     except Cancelled as exc:
         return fail(str(exc))
     except np.linalg.LinAlgError as exc:
         return fail(f"the linear algebra failed on these data ({exc})")
-    if isinstance(out, str):
-        return fail(out)
-    return _finish(method, out, x1, x2, gen, check, opts, t0, fail)
 
 
 def _finish(method, out, x1, x2, gen, check, opts, t0, fail):

@@ -187,7 +187,17 @@ def _refine_inliers(x1, x2, kernel, outcome, rng, control, refine_f, limit_sq, r
 
 
 def lmeds(
-    x1, x2, rng, control, *, n_samples=None, outlier_fraction=0.4, confidence=0.99, bucketing=True, buckets=8, refine=True
+    x1,
+    x2,
+    rng,
+    control,
+    *,
+    n_samples=None,
+    outlier_fraction=0.4,
+    confidence=0.99,
+    bucketing=True,
+    buckets=8,
+    refine=True,
 ):
     """Section 3.7.2: least median of squares with 7-point subsamples and bucketing."""
     m = trials_needed(outlier_fraction, confidence, 7) if n_samples is None else n_samples
@@ -205,7 +215,14 @@ def _ransac_family(x1, x2, rng, control, variant, threshold, confidence, max_ite
     sampler, warnings = _sampler(x1, bucketing, buckets)
     kernel = FundamentalKernel(x1, x2, "sampson")
     out = ransac_loop(
-        kernel, sampler, threshold=threshold, confidence=confidence, max_iter=max_iter, rng=rng, variant=variant, control=control
+        kernel,
+        sampler,
+        threshold=threshold,
+        confidence=confidence,
+        max_iter=max_iter,
+        rng=rng,
+        variant=variant,
+        control=control,
     )
     if out is None:
         return "no subsample gave a fundamental matrix (degenerate or repeated matches)"
@@ -213,17 +230,23 @@ def _ransac_family(x1, x2, rng, control, variant, threshold, confidence, max_ite
     return {"F": F, "inliers": inliers, "iterations": out.iterations, "info": out.info, "warnings": warnings}
 
 
-def ransac(x1, x2, rng, control, *, threshold=1.0, confidence=0.99, max_iter=10000, bucketing=False, buckets=8, refine=True):
+def ransac(
+    x1, x2, rng, control, *, threshold=1.0, confidence=0.99, max_iter=10000, bucketing=False, buckets=8, refine=True
+):
     """Section 3.9: RANSAC with 7-point subsamples; ``threshold`` on the Sampson distance, px."""
     return _ransac_family(x1, x2, rng, control, "ransac", threshold, confidence, max_iter, bucketing, buckets, refine)
 
 
-def msac(x1, x2, rng, control, *, threshold=1.0, confidence=0.99, max_iter=10000, bucketing=False, buckets=8, refine=True):
+def msac(
+    x1, x2, rng, control, *, threshold=1.0, confidence=0.99, max_iter=10000, bucketing=False, buckets=8, refine=True
+):
     """MSAC (Torr and Zisserman 2000): truncated quadratic cost instead of the inlier count."""
     return _ransac_family(x1, x2, rng, control, "msac", threshold, confidence, max_iter, bucketing, buckets, refine)
 
 
-def lo_ransac(x1, x2, rng, control, *, threshold=1.0, confidence=0.99, max_iter=10000, bucketing=False, buckets=8, refine=True):
+def lo_ransac(
+    x1, x2, rng, control, *, threshold=1.0, confidence=0.99, max_iter=10000, bucketing=False, buckets=8, refine=True
+):
     """LO-RANSAC (Chum, Matas and Kittler 2003): each new best model locally optimized."""
     return _ransac_family(x1, x2, rng, control, "lo", threshold, confidence, max_iter, bucketing, buckets, refine)
 

@@ -4,7 +4,7 @@ The structure is separated from F as in eq. (23): for each value of the 7 parame
 F, every match is moved to the closest pair of points that satisfies the epipolar
 constraint exactly (the reprojection of the best 3D point for that F, computed by
 :func:`explorer.geometry.epipolar_correction.correct_matches`), and the outer
-Levenberg-Marquardt works on the 7-D space only. Its Jacobian is a forward difference
+Levenberg-Marquardt works on the 7-D space only. Its Jacobian is a central difference
 along each of the 7 parameter directions.
 """
 
@@ -28,6 +28,6 @@ def reprojection_criterion(F, dF, x1h, x2h):
     scale = np.linalg.norm(F)
     for q in range(dF.shape[1]):
         d = dF[:, q].reshape(3, 3)
-        h = 1e-7 * scale / max(np.linalg.norm(d), 1e-300)
-        J[:, q] = (reprojection_residuals(F + h * d, x1, x2) - r) / h
+        h = 1e-6 * scale / max(np.linalg.norm(d), 1e-300)
+        J[:, q] = (reprojection_residuals(F + h * d, x1, x2) - reprojection_residuals(F - h * d, x1, x2)) / (2 * h)
     return r, J

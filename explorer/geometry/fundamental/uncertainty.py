@@ -18,13 +18,13 @@ import numpy as np
 from scipy.stats import chi2
 
 from explorer import _validate as v
+from explorer.failure import EstimationFailure
 from explorer.geometry.epipolar import sampson_residuals
 from explorer.geometry.epipolar_correction import correct_matches
 from explorer.geometry.fundamental.criteria import gradient_criterion
 from explorer.geometry.fundamental.design import Normalization
 from explorer.geometry.fundamental.parameterization import Map, choose_map, from_params, to_params
 from explorer.geometry.homogeneous import normalize_matrix, to_homogeneous
-from explorer.failure import EstimationFailure
 from explorer.progress import Control
 
 
@@ -136,6 +136,7 @@ def covariance_monte_carlo(
 
 def _epipole_cov(F, cov_F, image):
     """First-order covariance of the pixel epipole, from the null vector of F or F^T."""
+
     def epi(f):
         M = f.reshape(3, 3) if image == 1 else f.reshape(3, 3).T
         e = np.linalg.svd(M)[2][-1]

@@ -1,0 +1,131 @@
+"""A caller's mistake raises ValueError naming the parameter; data that cannot determine F
+returns a falsy failure with a reason."""
+
+import threading
+
+import numpy as np
+import pytest
+
+import explorer
+from explorer.synthetic import intrinsics, make_scene, random_scene, rotation
+
+
+@pytest.fixture
+def pts(rng):
+    s = random_scene(40, rng=rng, noise=0.3)
+    return s.x1, s.x2
+
+
+@pytest.mark.parametrize(
+    "x1, x2, match",
+    [
+        (np.zeros((10, 3)), np.zeros((10, 2)), "x1"),
+        (np.zeros((10, 2)), np.zeros(10), "x2"),
+        (np.zeros((10, 2)), np.zeros((9, 2)), "same length"),
+        (np.full((10, 2), np.nan), np.zeros((10, 2)), "x1 contains NaN"),
+        (np.zeros((10, 2)), np.full((10, 2), np.inf), "x2 contains NaN or inf"),
+        ([["a", "b"]] * 10, np.zeros((10, 2)), "x1"),
+        (np.zeros((5, 2)), np.zeros((5, 2)), "at least 8"),
+    ],
+)
+def test_bad_arrays(x1, x2, match):
+    with pytest.raises(ValueError, match=match):
+        explorer.estimate_fundamental(x1, x2, "normalized")
+
+
+@pytest.mark.parametrize(
+    "method, options, match",
+    [
+        ("nope", {}, "method"),
+        ("ransac", {"threshold": -1.0}, "threshold"),
+        ("ransac", {"threshold": 0}, "threshold"),
+        ("ransac", {"confidence": 1.5}, "confidence"),
+        ("lmeds", {"n_samples": 0}, "n_samples"),
+        ("lmeds", {"n_samples": 2.5}, "n_samples"),
+        ("lmeds", {"buckets": 0}, "buckets"),
+        ("lmeds", {"outlier_fraction": 1.0}, "outlier_fraction"),
+        ("m_estimator", {"loss": "l1"}, "loss"),
+        ("nonlinear", {"init": "lmeds"}, "init"),
+        ("normalized", {"bogus": 1}, "bogus"),
+        ("normalized", {"rank2": "yes"}, "rank2"),
+        ("normalized", {"degeneracy_check": 1}, "degeneracy_check"),
+        ("lmeds", {"progress": 3}, "progress"),
+    ],
+)
+def test_bad_options(pts, method, options, match):
+    with pytest.raises(ValueError, match=match):
+        explorer.estimate_fundamental(*pts, method, **options)
+
+
+def test_bad_rng(pts):
+    with pytest.raises(ValueError, match="rng"):
+        explorer.estimate_fundamental(*pts, "lmeds", rng="seed")
+
+
+def test_seven_point_needs_seven(pts):
+    assert explorer.estimate_fundamental(pts[0][:7], pts[1][:7], "seven_point")
+    with pytest.raises(ValueError, match="at least 7"):
+        explorer.estimate_fundamental(pts[0][:6], pts[1][:6], "seven_point")
+
+
+@pytest.mark.parametrize("method", explorer.FUNDAMENTAL_METHODS)
+def test_identical_points_fail_with_reason(method):
+    x = np.tile([[10.0, 20.0]], (30, 1))
+    r = explorer.estimate_fundamental(x, x + 1, method)
+    assert not r and "coincide" in r.reason
+    with pytest.raises(explorer.FailedEstimationError, match="coincide"):
+        _ = r.F
+
+
+@pytest.mark.parametrize("method", explorer.FUNDAMENTAL_METHODS)
+def test_collinear_points_fail(method, rng):
+    t = rng.uniform(0, 100, 30)
+    x1 = np.c_[t, 2 * t + 3]
+    x2 = rng.uniform(0, 100, (30, 2))
+    r = explorer.estimate_fundamental(x1, x2, method)
+    assert not r and "collinear" in r.reason
+
+
+def _rotation_scene(rng, n=120):
+    K = intrinsics(600.0, (640, 480))
+    return make_scene(K, K, rotation([0.2, 1, 0], 0.2), np.zeros(3), n, rng=rng, noise=0.3)
+
+
+@pytest.mark.parametrize("method", ["normalized", "nonlinear", "lmeds", "ransac", "m_estimator"])
+def test_pure_rotation_fails(method, rng):
+    s = _rotation_scene(rng)
+    r = explorer.estimate_fundamental(s.x1, s.x2, method, rng=0)
+    assert not r and "homography" in r.reason and "rotated" in r.reason
+
+
+def _plane_scene(rng, n, off_plane=0):
+    K = intrinsics(600.0, (640, 480))
+    R, t = rotation([0.1, 1, 0.2], 0.15), np.array([0.5, 0.1, 0.05])
+    s = make_scene(K, K, R, t, n, rng=rng, noise=0.3)
+    # move all but off_plane points onto the plane z = 5 along their rays of camera 1
+    X = s.X.copy()
+    X[off_plane:] *= (5.0 / X[off_plane:, 2])[:, None]
+    from explorer.synthetic import project
+
+    x1, x2 = project(K, X), project(K, X @ R.T + t)
+    return x1 + rng.normal(0, 0.3, x1.shape), x2 + rng.normal(0, 0.3, x2.shape)
+
+
+def test_planar_scene_fails_and_almost_planar_warns(rng):
+    x1, x2 = _plane_scene(rng, 150)
+    r = explorer.estimate_fundamental(x1, x2, "lmeds", rng=0)
+    assert not r and "planar" in r.reason
+    x1, x2 = _plane_scene(rng, 150, off_plane=30)
+    r = explorer.estimate_fundamental(x1, x2, "lmeds", rng=0)
+    assert r and any("homography explains" in w for w in r.warnings)
+    assert explorer.estimate_fundamental(x1, x2, "lmeds", rng=0, degeneracy_check=False).warnings == ()
+
+
+def test_cancel_gives_a_failure_and_progress_is_reported(pts):
+    seen = []
+    r = explorer.estimate_fundamental(*pts, "lmeds", n_samples=1000, progress=lambda d, t: seen.append((d, t)))
+    assert r and seen[-1] == (1000, 1000)
+    ev = threading.Event()
+    ev.set()
+    r = explorer.estimate_fundamental(*pts, "lmeds", n_samples=1000, cancel=ev)
+    assert not r and "cancelled" in r.reason

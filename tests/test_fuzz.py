@@ -1,0 +1,73 @@
+"""Property-based tests: random and hostile arrays never give NaN, a crash or a hang."""
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+
+import explorer
+from explorer.geometry.fundamental.compare import fundamental_distance
+
+FAST = [m for m in explorer.FUNDAMENTAL_METHODS if m not in ("reprojection",)]
+
+coords = st.one_of(
+    st.floats(-1e4, 1e4, allow_nan=False, allow_infinity=False),
+    st.sampled_from([0.0, 1.0, -1.0, 1e-9, 511.0, 1e4]),
+)
+
+
+@st.composite
+def matches(draw, n_min=8, n_max=40):
+    n = draw(st.integers(n_min, n_max))
+    x1 = draw(arrays(np.float64, (n, 2), elements=coords))
+    kind = draw(st.sampled_from(["random", "copy", "shift", "dupes"]))
+    if kind == "copy":
+        x2 = x1.copy()
+    elif kind == "shift":
+        x2 = x1 + draw(st.floats(-50, 50))
+    else:
+        x2 = draw(arrays(np.float64, (n, 2), elements=coords))
+    if kind == "dupes":
+        x1[: n // 2] = x1[0]
+    return x1, x2
+
+
+def _check(r, n):
+    if r:
+        assert r.F.shape == (3, 3) and np.all(np.isfinite(r.F))
+        assert np.isclose(np.linalg.norm(r.F), 1.0)
+        assert r.residuals.shape == (n,) and np.all(np.isfinite(r.residuals))
+        assert r.inliers.shape == (n,) and r.inliers.dtype == bool
+        assert all(np.all(np.isfinite(e)) or np.any(np.isinf(e)) for e in r.epipole_pixels)
+        assert not np.any(np.isnan(np.concatenate(r.epipole_pixels)))
+    else:
+        assert isinstance(r.reason, str) and r.reason
+
+
+@pytest.mark.parametrize("method", FAST)
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(data=matches())
+def test_estimators_never_give_garbage(method, data):
+    x1, x2 = data
+    r = explorer.estimate_fundamental(x1, x2, method, rng=0, **({"n_samples": 30} if method == "lmeds" else {}))
+    _check(r, len(x1))
+
+
+@settings(max_examples=10, deadline=None)
+@given(data=matches(n_max=15))
+def test_reprojection_never_gives_garbage(data):
+    _check(explorer.estimate_fundamental(*data, "reprojection"), len(data[0]))
+
+
+@settings(max_examples=30, deadline=None)
+@given(
+    arrays(np.float64, (3, 3), elements=st.floats(-10, 10, allow_nan=False)),
+    arrays(np.float64, (3, 3), elements=st.floats(-10, 10, allow_nan=False)),
+)
+def test_distance_is_finite_or_refuses(F1, F2):
+    try:
+        d = fundamental_distance(F1, F2, (100, 80), n_samples=200, rng=0)
+    except ValueError:
+        return
+    assert np.isfinite(d) and d >= 0
