@@ -143,11 +143,12 @@ def random_scene(n: int = 100, *, rng, image_size=(640, 480), focal=600.0, noise
     )
 
 
-def zhang_like_scene(*, rng, n=241, noise=0.7, n_bad_location=5, bad_location_error=4.0) -> TwoViewScene:
+def zhang_like_scene(*, rng, n=241, noise=0.6, n_bad_location=5, bad_location_error=6.0) -> TwoViewScene:
     """A calibrated pair built like the review's section 4 example: 512 x 512 images, the
     two cameras almost in one plane so that both epipoles lie far outside the images
-    (near (5.2e3, -8.3e3) and (1.6e3, -2.4e3)), 241 matches, noise giving an RMS of about
-    1 px under the true F, and a few poorly localized points."""
+    (near (5.2e3, -8.3e3) and (2.3e3, -2.3e3)), 241 matches, noise giving an RMS of about
+    1 px under the true F (the Calib. row's 0.99), and 5 poorly localized points (6 px off;
+    the review's LMedS found 5 such outliers)."""
     size = (512, 512)
     K1 = intrinsics(700.0, size)
     K2 = np.array([[690.0, 0.0, 250.0], [0.0, 695.0, 262.0], [0.0, 0.0, 1.0]])

@@ -100,14 +100,15 @@ def batch_squared_distances(
     halves the memory traffic when ranking many models (use it on normalized data only).
     """
     M = Fs.shape[0]
-    F = np.ascontiguousarray(Fs, dtype=dtype)
-    h1, h2 = np.ascontiguousarray(x1h.T, dtype=dtype), np.ascontiguousarray(x2h.T, dtype=dtype)
-    U = (h2[:, None, :] * h1[None, :, :]).reshape(9, -1)
-    r = F.reshape(M, 9) @ U  # (M, N) algebraic residuals
-    rows = np.ascontiguousarray(F[:, :2, :]).reshape(2 * M, 3) @ h1  # l2 = F x1, first two
-    cols = np.ascontiguousarray(F[:, :, :2].transpose(0, 2, 1)).reshape(2 * M, 3) @ h2  # l1 = F^T x2
-    a, b = rows[0::2], rows[1::2]
-    c, d = cols[0::2], cols[1::2]
+    F = Fs.astype(dtype, copy=False)
+    h1, h2 = x1h.T.astype(dtype), x2h.T.astype(dtype)
+    # one product: [r; l2_0; l2_1; l1_0; l1_1] = C @ [kron(x2, x1); x1; x2], C (5M, 15)
+    basis = np.concatenate([(h2[:, None, :] * h1[None, :, :]).reshape(9, -1), h1, h2])
+    C = np.zeros((5, M, 15), dtype)
+    C[0, :, :9] = F.reshape(M, 9)
+    C[1, :, 9:12], C[2, :, 9:12] = F[:, 0, :], F[:, 1, :]
+    C[3, :, 12:], C[4, :, 12:] = F[:, :, 0], F[:, :, 1]
+    r, a, b, c, d = (C.reshape(5 * M, 15) @ basis).reshape(5, M, -1)
     r *= r
     n2 = a * a
     n2 += b * b

@@ -27,7 +27,8 @@ def dlt_homographies(x1: np.ndarray, x2: np.ndarray):
     """Homographies (B, 3, 3) from stacks of point sets (B, n>=4, 2) (normalize them
     first), with a validity mask (B,): False where the system is rank deficient (e.g.
     three of four points collinear)."""
-    _, s, Vt = np.linalg.svd(homography_rows(x1, x2))
+    A = homography_rows(x1, x2)
+    _, s, Vt = np.linalg.svd(A, full_matrices=A.shape[-2] < 9)  # 4 points: 8 rows, keep the null vector
     return Vt[:, -1].reshape(-1, 3, 3), s[:, 7] > 1e-9 * s[:, 0]
 
 

@@ -37,8 +37,8 @@ class Refined:
 
 
 def _should_switch(Fn: np.ndarray, current: Map) -> Map | None:
-    best = choose_map(Fn)
     crit = map_criterion(Fn)
+    best = choose_map(Fn, crit)
     entries = np.abs(block(Fn, current.i0, current.j0)).ravel()
     worse_map = crit[best.i0, best.j0] > SWITCH_FACTOR * crit[current.i0, current.j0]
     worse_k = entries.max() > SWITCH_FACTOR * entries[current.k]

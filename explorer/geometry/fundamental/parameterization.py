@@ -14,6 +14,7 @@ R = [I, -(x, y)^T] -- eq. (19) of the review, transposed to our convention.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -45,7 +46,9 @@ def map_criterion(F: np.ndarray) -> np.ndarray:
     """
     F = F / np.linalg.norm(F)
     e1, e2 = epipoles(F)
-    cof = np.stack([np.cross(F[1], F[2]), np.cross(F[2], F[0]), np.cross(F[0], F[1])])
+    # cofactors: rows of F (cyclically shifted) crossed, written out for speed
+    a, b = F[[1, 2, 0]], F[[2, 0, 1]]
+    cof = a[:, [1, 2, 0]] * b[:, [2, 0, 1]] - a[:, [2, 0, 1]] * b[:, [1, 2, 0]]
     with np.errstate(divide="ignore", invalid="ignore"):
         out = cof**2 * (np.linalg.norm(e2) / np.abs(e2))[:, None] * (np.linalg.norm(e1) / np.abs(e1))[None, :]
     return np.where(np.isfinite(out), out, 0.0)
@@ -56,9 +59,9 @@ def block(F: np.ndarray, i0: int, j0: int) -> np.ndarray:
     return F[np.ix_(_OTHERS[i0], _OTHERS[j0])]
 
 
-def choose_map(F: np.ndarray) -> Map:
-    """The best of the 36 maps for F (rank 2 or nearly so)."""
-    crit = map_criterion(F)
+def choose_map(F: np.ndarray, crit: np.ndarray | None = None) -> Map:
+    """The best of the 36 maps for F (rank 2 or nearly so); ``crit`` = map_criterion(F)."""
+    crit = map_criterion(F) if crit is None else crit
     i0, j0 = np.unravel_index(int(np.argmax(crit)), (3, 3))
     return Map(int(i0), int(j0), int(np.argmax(np.abs(block(F, i0, j0)).ravel())))
 
@@ -82,10 +85,8 @@ def from_params(p: np.ndarray, m: Map, *, jacobian: bool = False):
     B = b.reshape(2, 2)
     L = np.array([[1.0, 0.0], [0.0, 1.0], [-xp, -yp]])
     R = np.array([[1.0, 0.0, -x], [0.0, 1.0, -y]])
-    rows = list(_OTHERS[m.i0]) + [m.i0]
-    cols = list(_OTHERS[m.j0]) + [m.j0]
-    inv_r, inv_c = np.argsort(rows), np.argsort(cols)
-    F = (L @ B @ R)[np.ix_(inv_r, inv_c)]
+    inv_r, inv_c = _inverse_order(m.i0), _inverse_order(m.j0)
+    F = (L @ B @ R)[inv_r][:, inv_c]
     if not jacobian:
         return F
     dR = np.zeros((2, 2, 3))
@@ -97,5 +98,11 @@ def from_params(p: np.ndarray, m: Map, *, jacobian: bool = False):
         E = np.zeros(4)
         E[idx] = 1.0
         parts.append(L @ E.reshape(2, 2) @ R)
-    J = np.stack([P[np.ix_(inv_r, inv_c)].ravel() for P in parts], axis=1)
+    J = np.stack(parts)[:, inv_r][:, :, inv_c].reshape(7, 9).T
     return F, J
+
+
+@lru_cache(maxsize=3)
+def _inverse_order(i0: int) -> np.ndarray:
+    """Indices that undo the reordering (others of i0, then i0)."""
+    return np.argsort(list(_OTHERS[i0]) + [i0])

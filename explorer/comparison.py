@@ -1,0 +1,130 @@
+"""The review's Table 1 and Table 2 for any set of methods on any matches.
+
+``compare_methods`` runs the chosen estimators (the review's methods and the anchor
+libraries) on the same matches and returns, per method, Delta F against a reference, both
+epipoles, the RMS point-to-epipolar-line distance and the time (Table 1), and the matrix
+of Laveau distances between all of them and the reference (Table 2).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from explorer.fundamental import estimate_fundamental
+from explorer.geometry.epipolar import epipole_pixels, epipoles, rms, symmetric_residuals
+from explorer.geometry.fundamental.compare import frobenius_difference, fundamental_distance
+
+
+@dataclass
+class MethodRow:
+    """One row of Table 1. ``F`` is None when the method failed (``reason`` says why)."""
+
+    name: str
+    F: np.ndarray | None
+    delta_F: float | None  # Frobenius difference to the reference (fraction)
+    e1: np.ndarray | None  # epipole in image 1, pixels
+    e2: np.ndarray | None  # epipole in image 2, pixels
+    rms: float | None  # RMS distance of all the given matches to their epipolar lines, px
+    seconds: float
+    n_inliers: int = 0
+    reason: str = ""
+
+
+@dataclass
+class Comparison:
+    rows: list
+    names: list  # row/column labels of ``distances`` (the reference first when given)
+    distances: np.ndarray  # Laveau distances (pixels), symmetric, NaN-free (-1 where n/a)
+    reference: str | None = None
+    info: dict = field(default_factory=dict)
+
+    def row(self, name: str) -> MethodRow:
+        return next(r for r in self.rows if r.name == name)
+
+    def distance(self, a: str, b: str) -> float:
+        return float(self.distances[self.names.index(a), self.names.index(b)])
+
+
+def _row(name, F, ref, x1, x2, seconds, n_inliers=0):
+    e1, e2 = epipoles(F)
+    return MethodRow(
+        name,
+        F,
+        frobenius_difference(F, ref) if ref is not None else None,
+        epipole_pixels(e1),
+        epipole_pixels(e2),
+        rms(symmetric_residuals(F, x1, x2)),
+        seconds,
+        n_inliers,
+    )
+
+
+def compare_methods(
+    x1,
+    x2,
+    methods,
+    image_size,
+    *,
+    reference=None,
+    reference_name="Calib.",
+    n_samples=50000,
+    rng=0,
+    options=None,
+    progress=None,
+) -> Comparison:
+    """Run ``methods`` (names of ``explorer.ALL_METHODS``) on (N, 2) matches x1, x2.
+
+    ``reference``: an optional ground-truth F (its row comes first, named
+    ``reference_name``). ``options``: {method: {option: value}}. ``n_samples``: Laveau's
+    N. ``progress(done, total)`` is called after each method and each distance.
+    """
+    options = options or {}
+    rows = []
+    if reference is not None:
+        rows.append(_row(reference_name, np.asarray(reference, float), reference, x1, x2, 0.0, len(x1)))
+    total = len(methods)
+    for k, m in enumerate(methods):
+        res = estimate_fundamental(x1, x2, m, rng=rng, **options.get(m, {}))
+        if res:
+            rows.append(_row(m, res.F, reference, x1, x2, res.elapsed, res.n_inliers))
+        else:
+            rows.append(MethodRow(m, None, None, None, None, None, res.elapsed, 0, res.reason))
+        if progress:
+            progress(k + 1, total)
+    ok = [r for r in rows if r.F is not None]
+    names = [r.name for r in ok]
+    D = np.zeros((len(ok), len(ok)))
+    for i in range(len(ok)):
+        for j in range(i + 1, len(ok)):
+            D[i, j] = D[j, i] = fundamental_distance(ok[i].F, ok[j].F, image_size, n_samples, rng=rng)
+    return Comparison(rows, names, D, reference_name if reference is not None else None)
+
+
+def table1_markdown(c: Comparison) -> str:
+    """Table 1 as Markdown (Delta F in percent, epipoles and RMS in pixels, time in ms)."""
+    lines = [
+        "| method | ΔF | e (x) | e (y) | e' (x) | e' (y) | RMS | inliers | time (ms) |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for r in c.rows:
+        if r.F is None:
+            lines.append(f"| {r.name} | failed: {r.reason} |||||||| ")
+            continue
+        df = f"{100 * r.delta_F:.2f}%" if r.delta_F is not None else ""
+        lines.append(
+            f"| {r.name} | {df} | {r.e1[0]:.1f} | {r.e1[1]:.1f} | {r.e2[0]:.1f} | {r.e2[1]:.1f} | "
+            f"{r.rms:.3f} | {r.n_inliers} | {1e3 * r.seconds:.1f} |"
+        )
+    return "\n".join(lines)
+
+
+def table2_markdown(c: Comparison) -> str:
+    """Table 2 as Markdown: the upper triangle of Laveau distances in pixels."""
+    n = c.names
+    lines = ["| | " + " | ".join(n[1:]) + " |", "|---" * len(n) + "|"]
+    for i in range(len(n) - 1):
+        cells = ["" if j <= i else f"{c.distances[i, j]:.2f}" for j in range(1, len(n))]
+        lines.append(f"| {n[i]} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
