@@ -1,0 +1,10 @@
+"""The conclusions of the review's section 4.1 (Tables 1 and 2), asserted on the synthetic
+pair built like the paper's (benchmarks/zhang_tables.py gives the full tables)."""
+
+from benchmarks.zhang_tables import mean_distances, ordering_checks
+
+
+def test_review_ordering_holds():
+    d = mean_distances(seeds=4, samples=5000)
+    failed = [name for name, ok in ordering_checks(d).items() if not ok]
+    assert not failed, (failed, d)
