@@ -22,6 +22,7 @@ def tqdm_progress(desc: str):
     def update(done, total):
         if bar["bar"] is None:
             bar["bar"] = tqdm(total=total, desc=desc, leave=False)
+        bar["bar"].total = total
         bar["bar"].n = done
         bar["bar"].refresh()
         if done >= total:
@@ -79,6 +80,39 @@ def _compare(pair, seed) -> int:
     return 0
 
 
+def _uncertainty(pair, method, trials, seed) -> int:
+    from explorer.geometry.fundamental.uncertainty import covariance_analytic, covariance_monte_carlo
+
+    res, x1, x2 = _estimate(pair, method, seed, progress=False)
+    if not res:
+        print(f"failed: {res.reason}")
+        return 1
+    x1, x2 = x1[res.inliers], x2[res.inliers]
+    ca = covariance_analytic(res.F, x1, x2)
+    cm = covariance_monte_carlo(
+        res.F,
+        x1,
+        x2,
+        lambda a, b: estimate_fundamental(a, b, method, rng=seed, degeneracy_check=False).F,
+        n_trials=trials,
+        rng=seed,
+        progress=tqdm_progress("Monte Carlo") if sys.stderr.isatty() else None,
+    )
+    if not cm:
+        print(f"Monte Carlo failed: {cm.reason}")
+        return 1
+    print(f"pair {pair.name}, method {method}, {len(x1)} inliers, noise sigma {ca.sigma:.3f} px")
+    for image in (1, 2):
+        e = res.epipole_pixels[image - 1]
+        sa = np.sqrt(np.diag(ca.epipole_covariance(image)))
+        sm = np.sqrt(np.diag(cm.epipole_covariance(image)))
+        print(
+            f"epipole {image}: ({e[0]:.1f}, {e[1]:.1f}) px; std analytic ({sa[0]:.2f}, {sa[1]:.2f}), "
+            f"Monte Carlo over {cm.n_trials} trials ({sm[0]:.2f}, {sm[1]:.2f}) px"
+        )
+    return 0
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="explorer", description="Two-view geometry explorer")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -87,6 +121,11 @@ def main(argv=None) -> int:
     est.add_argument("--method", default="lmeds", choices=ALL_METHODS)
     est.add_argument("--seed", type=int, default=0, help="seed of the robust methods' sampling")
     est.add_argument("--all", action="store_true", help="run every method and print a table")
+    unc = sub.add_parser("uncertainty", help="covariance of F: analytic (eq. 39-40) and Monte Carlo (eq. 32)")
+    unc.add_argument("pair")
+    unc.add_argument("--method", default="nonlinear", choices=ALL_METHODS)
+    unc.add_argument("--trials", type=int, default=100)
+    unc.add_argument("--seed", type=int, default=0)
     sub.add_parser("pairs", help="list the bundled sample pairs")
     args = parser.parse_args(argv)
     if args.command == "pairs":
@@ -96,6 +135,8 @@ def main(argv=None) -> int:
         pair = load_pair(args.pair)
     except ValueError as exc:
         parser.error(str(exc))
+    if args.command == "uncertainty":
+        return _uncertainty(pair, args.method, args.trials, args.seed)
     return _compare(pair, args.seed) if args.all else _report(pair, args.method, args.seed)
 
 

@@ -44,3 +44,9 @@ def test_cli_all_methods_table(capsys):
 def test_console_script_runs():
     out = subprocess.run([sys.executable, "-m", "explorer.cli", "pairs"], capture_output=True, text=True, check=True)
     assert "corridor" in out.stdout
+
+
+def test_cli_uncertainty(capsys):
+    assert main(["uncertainty", "corridor", "--method", "nonlinear", "--trials", "20"]) == 0
+    out = capsys.readouterr().out
+    assert "epipole 1" in out and "Monte Carlo over 20 trials" in out

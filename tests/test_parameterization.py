@@ -76,14 +76,20 @@ def test_criterion_jacobians_match_finite_differences(criterion, scene):
     assert np.allclose(J, Jn, rtol=1e-3, atol=1e-5 * np.abs(Jn).max())
 
 
-def test_map_switch_happens_when_the_epipole_crosses_to_infinity(rng):
-    """An initial F whose epipole is near the line at infinity in one coordinate, while the
-    true epipole is elsewhere: the minimization must change maps and still converge."""
-    import explorer
-    from explorer.synthetic import intrinsics, make_scene, rotation
+def test_map_switch_happens_when_the_epipole_moves_into_the_image(rng):
+    """Forward motion (epipole inside the image, the homogeneous component largest),
+    started from a sideways motion (epipole far right, x component largest): the
+    minimization must change maps on the way and still reach the truth."""
+    from explorer.geometry.fundamental.criteria import epipolar_criterion
+    from explorer.geometry.fundamental.design import Normalization
+    from explorer.geometry.fundamental.nonlinear import refine
+    from explorer.synthetic import fundamental_from_motion, intrinsics, make_scene, rotation
 
-    K = intrinsics(500.0, (640, 480))
-    s = make_scene(K, K, rotation([0, 1, 0], 0.1), np.array([1.0, 0.05, 0.02]), 150, rng=rng, noise=0.3)
-    r = explorer.estimate_fundamental(s.x1, s.x2, "nonlinear")
-    assert r and f_error(r.F, s.F) < 0.05
-    assert "map_switches" in r.info
+    K, R = intrinsics(500.0, (640, 480)), rotation([0, 1, 0], 0.05)
+    s = make_scene(K, K, R, np.array([0.05, 0.02, 1.0]), 150, rng=rng, noise=0.3, depth=(3, 10))
+    for t0 in ([1, 0, 0.3], [1, 0.2, 0.5]):
+        F0 = fundamental_from_motion(K, K, R, np.array(t0, float))
+        assert choose_map(Normalization(s.x1, s.x2).normalize(F0)).j0 != 2
+        ref = refine(s.x1, s.x2, F0, epipolar_criterion, norm=Normalization(s.x1, s.x2))
+        assert ref.lm.switches >= 1 and ref.map.j0 == 2
+        assert f_error(ref.F, s.F) < 5e-3

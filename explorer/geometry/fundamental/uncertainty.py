@@ -77,7 +77,12 @@ def _pixel_F(p, m, norm):
 def covariance_analytic(F, x1, x2) -> FundamentalCovariance:
     """First-order covariance of F estimated from matches (x1, x2) (N, 2) pixels, by
     eq. (39)-(40) with the gradient-weighted criterion (review 3.5), whose terms
-    f_i / g_i each have the variance sigma^2 of the pixel noise."""
+    f_i / g_i each have the variance sigma^2 of the pixel noise.
+
+    It is the covariance of the minimizer of that criterion (the ``gradient`` and, to
+    first order, ``nonlinear`` methods) on these matches: pass the inliers. Estimators
+    that use the data less efficiently (LMedS's minimal samples, the linear methods) vary
+    more; :func:`covariance_monte_carlo` measures any estimator."""
     x1, x2, norm, m, p = _setup(F, x1, x2)
     Fp, dF = _pixel_F(p, m, norm)
     r, J = gradient_criterion(Fp, dF, to_homogeneous(x1), to_homogeneous(x2))
