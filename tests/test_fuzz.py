@@ -71,3 +71,17 @@ def test_distance_is_finite_or_refuses(F1, F2):
     except ValueError:
         return
     assert np.isfinite(d) and d >= 0
+
+
+@settings(max_examples=40, deadline=None)
+@given(data=matches(n_min=9))
+def test_uncertainty_is_finite_wherever_F_is(data):
+    x1, x2 = data
+    r = explorer.estimate_fundamental(x1, x2, "normalized")
+    if not r:
+        return
+    c = explorer.covariance_analytic(r.F, x1, x2)
+    assert np.all(np.isfinite(c.cov_F)) and np.all(np.isfinite(c.cov_params)) and np.isfinite(c.sigma)
+    band = explorer.epipolar_band(r.F, c.cov_F, x1[0])
+    up, lo = band.boundary((640, 480), 30)
+    assert np.all(np.isfinite(up)) and np.all(np.isfinite(lo))

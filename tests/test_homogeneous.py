@@ -44,3 +44,11 @@ def test_normalization_round_trip(rng):
     # the algebraic residual is the same in both frames
     U, Un = design_matrix(x1, x2), design_matrix(n.x1, n.x2)
     assert np.allclose(U @ n.denormalize(Fn).ravel(), Un @ Fn.ravel())
+
+
+def test_epipole_at_infinity_has_no_nan():
+    from explorer.geometry.epipolar import epipole_pixels
+
+    assert np.array_equal(epipole_pixels(np.array([1.0, 0.0, 0.0])), [np.inf, 0.0])
+    assert np.array_equal(epipole_pixels(np.array([-1.0, 2.0, 0.0])), [-np.inf, np.inf])
+    assert np.allclose(epipole_pixels(np.array([2.0, 4.0, 2.0])), [1.0, 2.0])

@@ -34,8 +34,7 @@ def epipoles(F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 def epipole_pixels(e: np.ndarray) -> np.ndarray:
     """Pixel position (2,) of a homogeneous epipole; +/-inf components when at infinity."""
     if abs(e[2]) < 1e-15 * np.linalg.norm(e):
-        with np.errstate(divide="ignore"):
-            return np.copysign(np.inf, e[:2]) * (np.abs(e[:2]) > 0)
+        return np.where(np.abs(e[:2]) > 0, np.copysign(np.inf, e[:2]), 0.0)
     return e[:2] / e[2]
 
 

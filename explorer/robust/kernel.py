@@ -28,3 +28,15 @@ class Kernel(Protocol):
     def residuals_sq(self, models: np.ndarray) -> np.ndarray: ...
 
     def fit(self, mask: np.ndarray): ...
+
+
+def best_of_batch(kernel, sampler, rng, size: int, cost):
+    """Draw ``size`` subsamples, fit every minimal model, and return (cost, model) of the
+    model of least ``cost(residuals_sq (M, N)) -> (M,)``; (inf, None) when none is valid."""
+    models, valid = kernel.fit_minimal(sampler.sample(rng, size))
+    cand = models[valid]
+    if not cand.shape[0]:
+        return np.inf, None
+    c = cost(kernel.residuals_sq(cand))
+    j = int(np.argmin(c))
+    return float(c[j]), cand[j]

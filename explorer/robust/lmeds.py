@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from explorer.progress import Control
+from explorer.robust.kernel import best_of_batch
 
 
 @dataclass
@@ -33,15 +34,10 @@ def lmeds(kernel, sampler, *, n_samples: int, rng, control: Control | None = Non
     h = kernel.n // 2  # the median order statistic (the upper one for even n)
     while done < n_samples:
         b = min(batch, n_samples - done)
-        models, valid = kernel.fit_minimal(sampler.sample(rng, b))
+        med, model = best_of_batch(kernel, sampler, rng, b, lambda r2: np.partition(r2, h, axis=1)[:, h])
         done += b
-        cand = models[valid]
-        if cand.shape[0]:
-            r2 = kernel.residuals_sq(cand)
-            med = np.partition(r2, h, axis=1)[:, h]
-            j = int(np.argmin(med))
-            if med[j] < best_med:
-                best_med, best_model = float(med[j]), cand[j]
+        if med < best_med:
+            best_med, best_model = med, model
         control.step(done)
     if best_model is None:
         return None

@@ -14,6 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from explorer.progress import Control
+from explorer.robust.kernel import best_of_batch
 from explorer.robust.lmeds import RobustOutcome
 from explorer.robust.sampling import trials_needed
 
@@ -62,19 +63,15 @@ def ransac(
     score_variant = "ransac" if variant == "lo" else variant
     while done < needed:
         b = min(batch, needed - done)
-        models, valid = kernel.fit_minimal(sampler.sample(rng, b))
+        cost, model = best_of_batch(kernel, sampler, rng, b, lambda r2: _cost(r2, t2, score_variant))
         done += b
-        cand = models[valid]
-        if cand.shape[0]:
-            cost = _cost(kernel.residuals_sq(cand), t2, score_variant)
-            j = int(np.argmin(cost))
-            if cost[j] < best_cost:
-                best_cost, best_model = float(cost[j]), cand[j]
-                if variant == "lo":
-                    best_model, best_cost = _local_optimization(kernel, best_model, t2, score_variant)
-                    lo_runs += 1
-                n_in = np.count_nonzero(kernel.residuals_sq(best_model[None])[0] <= t2)
-                needed = min(max_iter, max(done, trials_needed(1.0 - n_in / kernel.n, confidence, kernel.sample_size)))
+        if cost < best_cost:
+            best_cost, best_model = cost, model
+            if variant == "lo":
+                best_model, best_cost = _local_optimization(kernel, best_model, t2, score_variant)
+                lo_runs += 1
+            n_in = np.count_nonzero(kernel.residuals_sq(best_model[None])[0] <= t2)
+            needed = min(max_iter, max(done, trials_needed(1.0 - n_in / kernel.n, confidence, kernel.sample_size)))
         control.total = needed
         control.step(done)
     if best_model is None:
