@@ -6,8 +6,14 @@ Conventions (docs/conventions.md): pixels with the origin at the top-left pixel;
 
 from explorer.adapters.fundamental import ANCHOR_METHODS
 from explorer.failure import EstimationFailure, FailedEstimationError
-from explorer.fundamental import ALL_METHODS, estimate_fundamental
-from explorer.geometry.epipolar import epipolar_lines, epipoles, sampson_residuals, symmetric_residuals
+from explorer.fundamental import (
+    ALL_METHODS,
+    epipolar_lines,
+    epipoles,
+    estimate_fundamental,
+    sampson_residuals,
+    symmetric_residuals,
+)
 from explorer.geometry.fundamental.compare import epipolar_rms, frobenius_difference, fundamental_distance
 from explorer.geometry.fundamental.estimate import FUNDAMENTAL_METHODS
 from explorer.geometry.fundamental.result import FundamentalResult

@@ -85,3 +85,35 @@ def test_uncertainty_is_finite_wherever_F_is(data):
     band = explorer.epipolar_band(r.F, c.cov_F, x1[0])
     up, lo = band.boundary((640, 480), 30)
     assert np.all(np.isfinite(up)) and np.all(np.isfinite(lo))
+
+
+hostile = st.one_of(
+    arrays(np.float64, st.tuples(st.integers(0, 6), st.integers(0, 4)), elements=st.floats(allow_nan=True)),
+    st.just([[1, 2], [3, "x"]]),
+    st.just(None),
+    st.just(np.full((5, 2), np.inf)),
+)
+
+
+@settings(max_examples=60, deadline=None)
+@given(a=hostile, b=hostile)
+def test_public_helpers_reject_or_answer(a, b):
+    F = np.array([[0, 0, 0], [0, 0, -1.0], [0, 1.0, 0]])
+    calls = [
+        lambda: explorer.symmetric_residuals(F, a, b),
+        lambda: explorer.sampson_residuals(F, a, b),
+        lambda: explorer.epipolar_lines(F, a),
+        lambda: explorer.epipolar_rms(F, a, b),
+        lambda: explorer.epipoles(a),
+        lambda: explorer.frobenius_difference(a, F),
+        lambda: explorer.estimate_fundamental(a, b, "normalized"),
+        lambda: explorer.covariance_analytic(F, a, b),
+    ]
+    for call in calls:
+        try:
+            out = call()
+        except ValueError:
+            continue
+        for arr in out if isinstance(out, tuple) else (out,):
+            if isinstance(arr, np.ndarray):
+                assert not np.any(np.isnan(arr))

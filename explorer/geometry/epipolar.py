@@ -27,7 +27,8 @@ def epipolar_lines(F: np.ndarray, x: np.ndarray, *, from_image: int = 1) -> np.n
 
 def epipoles(F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Homogeneous unit epipoles (e1, e2): F e1 = 0 (image 1) and F^T e2 = 0 (image 2)."""
-    U, _, Vt = np.linalg.svd(F)
+    big = np.abs(F).max()
+    U, _, Vt = np.linalg.svd(F / big if big > 0 else F)
     return Vt[-1], U[:, -1]
 
 
@@ -60,9 +61,16 @@ def epipolar_distances(F: np.ndarray, x1: np.ndarray, x2: np.ndarray):
     r, l1, l2 = _line_terms(F, x1, x2)
     n1 = np.hypot(l1[:, 0], l1[:, 1])
     n2 = np.hypot(l2[:, 0], l2[:, 1])
-    d1 = np.divide(r, n1, out=np.zeros_like(r), where=n1 > 0)
-    d2 = np.divide(r, n2, out=np.zeros_like(r), where=n2 > 0)
-    return d1, d2
+    return _safe_ratio(r, n1, l1), _safe_ratio(r, n2, l2)
+
+
+def _safe_ratio(r, n, lines):
+    """r / n, and 0 where the line's normal (a, b) vanishes next to the line itself: the
+    point sits at the epipole and its epipolar line is undefined."""
+    ok = n > 1e-12 * np.abs(lines).max(axis=1)
+    with np.errstate(over="ignore"):
+        out = np.divide(r, n, out=np.zeros_like(r), where=ok)
+    return np.where(np.isfinite(out), out, 0.0)
 
 
 def symmetric_residuals(F: np.ndarray, x1: np.ndarray, x2: np.ndarray) -> np.ndarray:
@@ -78,7 +86,7 @@ def sampson_residuals(F: np.ndarray, x1: np.ndarray, x2: np.ndarray) -> np.ndarr
     """Signed gradient-weighted (Sampson) residuals f_i / g_i of review section 3.5, px."""
     r, l1, l2 = _line_terms(F, x1, x2)
     g = np.sqrt(l1[:, 0] ** 2 + l1[:, 1] ** 2 + l2[:, 0] ** 2 + l2[:, 1] ** 2)
-    return np.divide(r, g, out=np.zeros_like(r), where=g > 0)
+    return _safe_ratio(r, g, np.concatenate([l1, l2], axis=1))
 
 
 def rms(residuals: np.ndarray) -> float:

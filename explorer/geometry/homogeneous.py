@@ -45,6 +45,8 @@ def normalize_matrix(M: np.ndarray) -> np.ndarray:
     """
     M = np.asarray(M, dtype=np.float64)
     flat = M.reshape(M.shape[:-2] + (-1,))
+    big = np.max(np.abs(flat), axis=-1, keepdims=True)
+    flat = flat / np.where(big > 0, big, 1.0)  # no overflow in the norm for huge entries
     norm = np.linalg.norm(flat, axis=-1, keepdims=True)
     norm = np.where(norm > 0, norm, 1.0)
     idx = np.argmax(np.abs(flat), axis=-1)[..., None]

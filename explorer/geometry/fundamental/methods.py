@@ -111,7 +111,7 @@ def _minimize(x1, x2, rng, control, criterion, *, init, max_iter, sqrt_w=None, F
     ref = refine(x1, x2, F0, CRITERIA[criterion], norm=Normalization(x1, x2), sqrt_w=sqrt_w, max_iter=max_iter)
     info = {"map": (ref.map.i0, ref.map.j0, ref.map.k), "map_switches": ref.lm.switches, "cost": ref.lm.cost}
     warnings = () if ref.lm.converged else (f"Levenberg-Marquardt stopped after {max_iter} iterations",)
-    return {"F": ref.F, "iterations": ref.lm.iterations, "info": info, "warnings": warnings, "refined": ref}
+    return {"F": ref.F, "iterations": ref.lm.iterations, "info": info, "warnings": warnings}
 
 
 def nonlinear(x1, x2, rng, control, *, init="normalized", max_iter=100):

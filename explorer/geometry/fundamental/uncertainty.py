@@ -15,7 +15,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.stats import chi2
 
 from explorer import _validate as v
 from explorer.failure import EstimationFailure
@@ -199,10 +198,15 @@ class EpipolarBand:
         return q[good] + u1[good, None] * nrm, q[good] + u2[good, None] * nrm
 
 
-def epipolar_band(F, cov_F, x, *, from_image: int = 1, confidence: float = 0.95) -> EpipolarBand:
+def epipolar_band(
+    F, cov_F, x, *, from_image: int = 1, confidence: float = 0.95, k: float | None = None
+) -> EpipolarBand:
     """The epipolar band of the pixel point x (2,) of image ``from_image`` in the other
     image, from F (3, 3) and the (9, 9) covariance of F.ravel() (e.g. ``cov.cov_F``).
-    k^2 is the chi-square quantile with 2 degrees of freedom (a line has two)."""
+
+    The band holds the lines within k standard deviations of the epipolar line: give
+    ``k`` directly, or ``confidence``, whose k^2 is the chi-square quantile with 2 degrees
+    of freedom (a line has two), -2 ln(1 - confidence)."""
     F = normalize_matrix(v.as_matrix3(F, "F"))
     cov_F = np.asarray(cov_F, float)
     if cov_F.shape != (9, 9) or not np.all(np.isfinite(cov_F)):
@@ -210,9 +214,11 @@ def epipolar_band(F, cov_F, x, *, from_image: int = 1, confidence: float = 0.95)
     xh = np.append(v.as_points(np.reshape(x, (1, 2)), "x")[0], 1.0)
     v.choice(from_image, "from_image", (1, 2))
     conf = v.probability(confidence, "confidence")
+    if k is not None:
+        v.positive(k, "k")
     # l = F x (from image 1) or F^T x (from image 2); dl/dvec(F), row-major
     J = np.kron(np.eye(3), xh) if from_image == 1 else np.kron(xh, np.eye(3))
     line = (F @ xh) if from_image == 1 else (F.T @ xh)
     cov_l = J @ cov_F @ J.T
-    k2 = float(chi2.ppf(conf, 2))
+    k2 = float(k) ** 2 if k is not None else float(-2.0 * np.log1p(-conf))
     return EpipolarBand(line, cov_l, np.outer(line, line) - k2 * cov_l, k2)
