@@ -28,14 +28,17 @@ import explorer  # noqa: E402
 from explorer.synthetic import random_scene  # noqa: E402
 
 
-def median_ms(fn, repeats):
-    fn()
-    ts = []
+def paired_ms(ours, anchor, repeats):
+    """Medians (ms) of ``ours`` and ``anchor``, called alternately so both see the same
+    machine state (this machine is shared: only such paired ratios are meaningful)."""
+    ours(), anchor()
+    a, b = [], []
     for _ in range(repeats):
-        t = time.perf_counter()
-        fn()
-        ts.append(time.perf_counter() - t)
-    return 1e3 * float(np.median(ts))
+        for fn, acc in ((ours, a), (anchor, b)):
+            t = time.perf_counter()
+            fn()
+            acc.append(time.perf_counter() - t)
+    return 1e3 * float(np.median(a)), 1e3 * float(np.median(b))
 
 
 def main(argv=None):
@@ -50,66 +53,67 @@ def main(argv=None):
     c1, c2 = clean.x1, clean.x2
     t1, t2 = torch.from_numpy(c1)[None], torch.from_numpy(c2)[None]
     est = explorer.estimate_fundamental
-    rows = [
+    cases = [
         (
             "lmeds, 163 subsamples, 1000 matches (30 % outliers)",
-            median_ms(lambda: est(x1, x2, "lmeds", rng=0, degeneracy_check=False), a.repeats),
+            lambda: est(x1, x2, "lmeds", rng=0, degeneracy_check=False),
             "cv2 FM_LMEDS",
-            median_ms(lambda: cv2.findFundamentalMat(x1, x2, cv2.FM_LMEDS), a.repeats),
+            lambda: cv2.findFundamentalMat(x1, x2, cv2.FM_LMEDS),
         ),
         (
             "lmeds, same, with the degeneracy check",
-            median_ms(lambda: est(x1, x2, "lmeds", rng=0), a.repeats),
+            lambda: est(x1, x2, "lmeds", rng=0),
             "cv2 FM_LMEDS",
-            median_ms(lambda: cv2.findFundamentalMat(x1, x2, cv2.FM_LMEDS), a.repeats),
+            lambda: cv2.findFundamentalMat(x1, x2, cv2.FM_LMEDS),
         ),
         (
             "ransac, 1000 matches (30 % outliers), threshold 1 px",
-            median_ms(lambda: est(x1, x2, "ransac", rng=0, degeneracy_check=False), a.repeats),
+            lambda: est(x1, x2, "ransac", rng=0, degeneracy_check=False),
             "cv2 FM_RANSAC",
-            median_ms(lambda: cv2.findFundamentalMat(x1, x2, cv2.FM_RANSAC, 1.0, 0.99), a.repeats),
+            lambda: cv2.findFundamentalMat(x1, x2, cv2.FM_RANSAC, 1.0, 0.99),
         ),
         (
             "lo_ransac, same",
-            median_ms(lambda: est(x1, x2, "lo_ransac", rng=0, degeneracy_check=False), a.repeats),
+            lambda: est(x1, x2, "lo_ransac", rng=0, degeneracy_check=False),
             "kornia RANSAC('fundamental')",
-            median_ms(lambda: est(x1, x2, "kornia_ransac", rng=0), max(3, a.repeats // 5)),
+            lambda: est(x1, x2, "kornia_ransac", rng=0),
         ),
         (
             "normalized, 1000 matches",
-            median_ms(lambda: est(c1, c2, "normalized", degeneracy_check=False), a.repeats),
+            lambda: est(c1, c2, "normalized", degeneracy_check=False),
             "cv2 FM_8POINT",
-            median_ms(lambda: cv2.findFundamentalMat(c1, c2, cv2.FM_8POINT), a.repeats),
+            lambda: cv2.findFundamentalMat(c1, c2, cv2.FM_8POINT),
         ),
         (
             "normalized, 1000 matches",
-            median_ms(lambda: est(c1, c2, "normalized", degeneracy_check=False), a.repeats),
+            lambda: est(c1, c2, "normalized", degeneracy_check=False),
             "kornia find_fundamental 8POINT",
-            median_ms(lambda: find_fundamental(t1, t2, method="8POINT"), a.repeats),
+            lambda: find_fundamental(t1, t2, method="8POINT"),
         ),
         (
             "nonlinear, 500 matches",
-            median_ms(lambda: est(c1[:500], c2[:500], "nonlinear", degeneracy_check=False), a.repeats),
+            lambda: est(c1[:500], c2[:500], "nonlinear", degeneracy_check=False),
             "cv2 FM_8POINT (500)",
-            median_ms(lambda: cv2.findFundamentalMat(c1[:500], c2[:500], cv2.FM_8POINT), a.repeats),
+            lambda: cv2.findFundamentalMat(c1[:500], c2[:500], cv2.FM_8POINT),
         ),
         (
             "gradient, 500 matches",
-            median_ms(lambda: est(c1[:500], c2[:500], "gradient", degeneracy_check=False), a.repeats),
+            lambda: est(c1[:500], c2[:500], "gradient", degeneracy_check=False),
             "cv2 USAC_MAGSAC (500)",
-            median_ms(lambda: cv2.findFundamentalMat(c1[:500], c2[:500], cv2.USAC_MAGSAC, 1.0, 0.99, 1000), a.repeats),
+            lambda: cv2.findFundamentalMat(c1[:500], c2[:500], cv2.USAC_MAGSAC, 1.0, 0.99, 1000),
         ),
     ]
+    rows = [(n, *paired_ms(f, g, a.repeats), an) for n, f, an, g in cases]
     lines = [
         "# Speed, side by side",
         "",
         f"Command: `python benchmarks/speed.py --repeats {a.repeats}`; {platform.processor() or platform.machine()}, "
         f"numpy {np.__version__}, OpenCV {cv2.__version__}, torch {torch.__version__} (1 thread). Median of "
-        f"{a.repeats} runs; ratio = ours / anchor (below 1: we are faster).",
+        f"{a.repeats} runs, ours and the anchor called alternately; ratio = ours / anchor (below 1: we are faster).",
         "",
         "| ours | ms | anchor | ms | ratio |",
         "|---|---:|---|---:|---:|",
-        *[f"| {n} | {t:.2f} | {an} | {ta:.2f} | {t / ta:.2f} |" for n, t, an, ta in rows],
+        *[f"| {n} | {t:.2f} | {an} | {ta:.2f} | {t / ta:.2f} |" for n, t, ta, an in rows],
         "",
         "Targets: lmeds within 2x of FM_LMEDS (first row), normalized under 1 ms, nonlinear under 20 ms.",
         "",
