@@ -8,7 +8,7 @@ from pathlib import Path
 CORE = [
     "explorer/geometry",
     "explorer/robust",
-    "explorer/synthetic.py",
+    "explorer/synthetic",
     "explorer/failure.py",
     "explorer/_validate.py",
     "explorer/progress.py",
