@@ -49,8 +49,9 @@ def _check(x1, x2, labels, scores, s1, s2, segment_scores):
     return out
 
 
-def save_matches(path, *, x1=None, x2=None, labels=None, scores=None, s1=None, s2=None, segment_scores=None,
-                 meta=None) -> Path:
+def save_matches(
+    path, *, x1=None, x2=None, labels=None, scores=None, s1=None, s2=None, segment_scores=None, meta=None
+) -> Path:
     """Write matches to ``path`` (.csv, .npz or .json) atomically; returns the path."""
     path = Path(path)
     v.choice(path.suffix.lower(), "path suffix", SUFFIXES)
@@ -63,19 +64,33 @@ def save_matches(path, *, x1=None, x2=None, labels=None, scores=None, s1=None, s
         np.savez(buf, meta=np.array(json.dumps(meta)), **data)
         return atomic_write_bytes(path, buf.getvalue())
     if suffix == ".json":
-        body = {k: np.where(np.isnan(val), None, val).tolist() if val.dtype.kind == "f" else val.tolist()
-                for k, val in data.items()}
+        body = {
+            k: np.where(np.isnan(val), None, val).tolist() if val.dtype.kind == "f" else val.tolist()
+            for k, val in data.items()
+        }
         return atomic_write_text(path, json.dumps({"meta": meta, **body}, indent=1) + "\n")
     out = io.StringIO()
     out.write("# " + json.dumps(meta) + "\n")
     w = csv.writer(out, lineterminator="\n")
     w.writerow(_HEADER)
     for i in range(len(data.get("x1", ()))):
-        w.writerow(["point", *map(_num, data["x1"][i]), *map(_num, data["x2"][i]), "", "", "", "",
-                    int(data["labels"][i]), _num(data["scores"][i])])
+        w.writerow(
+            [
+                "point",
+                *map(_num, data["x1"][i]),
+                *map(_num, data["x2"][i]),
+                "",
+                "",
+                "",
+                "",
+                int(data["labels"][i]),
+                _num(data["scores"][i]),
+            ]
+        )
     for i in range(len(data.get("s1", ()))):
-        w.writerow(["segment", *map(_num, data["s1"][i]), *map(_num, data["s2"][i]), "",
-                    _num(data["segment_scores"][i])])
+        w.writerow(
+            ["segment", *map(_num, data["s1"][i]), *map(_num, data["s2"][i]), "", _num(data["segment_scores"][i])]
+        )
     return atomic_write_text(path, out.getvalue())
 
 
@@ -103,9 +118,17 @@ def load_matches(path) -> dict:
                 out["meta"] = json.loads(str(z["meta"])) if "meta" in z.files else {}
         elif path.suffix.lower() == ".json":
             raw = json.loads(path.read_text())
-            out = {k: np.array([[np.nan if e is None else e for e in r] if isinstance(r, list) else
-                                (np.nan if r is None else r) for r in val], float)
-                   for k, val in raw.items() if k != "meta"}
+            out = {
+                k: np.array(
+                    [
+                        [np.nan if e is None else e for e in r] if isinstance(r, list) else (np.nan if r is None else r)
+                        for r in val
+                    ],
+                    float,
+                )
+                for k, val in raw.items()
+                if k != "meta"
+            }
             out["meta"] = raw.get("meta", {})
         else:
             out = _read_csv(path)
@@ -119,15 +142,22 @@ def load_matches(path) -> dict:
             out[k] = np.asarray(out[k], float).reshape(-1, 4)
     if "labels" in out:
         out["labels"] = np.asarray(out["labels"]).astype(int)
-    _check(out.get("x1"), out.get("x2"), out.get("labels"), out.get("scores"),
-           out.get("s1"), out.get("s2"), out.get("segment_scores"))
+    _check(
+        out.get("x1"),
+        out.get("x2"),
+        out.get("labels"),
+        out.get("scores"),
+        out.get("s1"),
+        out.get("s2"),
+        out.get("segment_scores"),
+    )
     return out
 
 
 def _read_csv(path: Path) -> dict:
     lines = path.read_text().splitlines()
     meta = json.loads(lines[0][2:]) if lines and lines[0].startswith("# ") else {}
-    rows = list(csv.reader(lines[1 if meta or lines[0].startswith("#") else 0:]))
+    rows = list(csv.reader(lines[1 if meta or lines[0].startswith("#") else 0 :]))
     if not rows or rows[0] != _HEADER:
         raise ValueError(f"expected the header {','.join(_HEADER)}")
     pts = [r for r in rows[1:] if r and r[0] == "point"]
@@ -137,8 +167,12 @@ def _read_csv(path: Path) -> dict:
     out = {"meta": meta}
     if pts:
         p = np.array([_floats(r[1:5], 4) for r in pts])
-        out.update(x1=p[:, :2], x2=p[:, 2:], labels=np.array([int(r[9]) for r in pts]),
-                   scores=np.array([float(r[10]) if r[10] else np.nan for r in pts]))
+        out.update(
+            x1=p[:, :2],
+            x2=p[:, 2:],
+            labels=np.array([int(r[9]) for r in pts]),
+            scores=np.array([float(r[10]) if r[10] else np.nan for r in pts]),
+        )
     if segs:
         s = np.array([_floats(r[1:9], 8) for r in segs])
         out.update(s1=s[:, :4], s2=s[:, 4:], segment_scores=np.array([float(r[10]) if r[10] else np.nan for r in segs]))

@@ -80,9 +80,7 @@ class Pair:
         ``scales`` ((sx1, sy1), (sx2, sy2)), e.g. from the ``scale`` of the loaded images."""
         s1, s2 = scales
         S1, S2 = scale_matrix(s1), scale_matrix(s2)
-        sizes = tuple(
-            (round(w * s[0]), round(h * s[1])) for (w, h), s in zip(self.image_sizes, (s1, s2), strict=True)
-        )
+        sizes = tuple((round(w * s[0]), round(h * s[1])) for (w, h), s in zip(self.image_sizes, (s1, s2), strict=True))
         val = None
         if self.validation is not None:
             val = (scale_points(self.validation[0], s1), scale_points(self.validation[1], s2))
@@ -92,9 +90,20 @@ class Pair:
         if "H" in ref:
             ref["H"] = S2 @ ref["H"] @ np.linalg.inv(S1)
         return Pair(
-            self.name, self.folder, self.images, sizes, scale_points(self.x1, s1), scale_points(self.x2, s2),
-            self.labels, self.label_meaning, None if self.K1 is None else S1 @ self.K1,
-            None if self.K2 is None else S2 @ self.K2, ref, val, self.label_maps, self.manifest,
+            self.name,
+            self.folder,
+            self.images,
+            sizes,
+            scale_points(self.x1, s1),
+            scale_points(self.x2, s2),
+            self.labels,
+            self.label_meaning,
+            None if self.K1 is None else S1 @ self.K1,
+            None if self.K2 is None else S2 @ self.K2,
+            ref,
+            val,
+            self.label_maps,
+            self.manifest,
         )
 
 
@@ -168,14 +177,35 @@ def _from_folder(folder: Path) -> Pair:
         v1, v2, _ = read_matches(folder / man["validation"]["file"], man["validation"]["format"])
         val = (v1, v2)
     maps = tuple(folder / p for p in man.get("label_maps", ()))
-    return Pair(man.get("name", folder.name), folder, images, sizes, x1, x2, labels, meaning, K1, K2,
-                _reference(man, where), val, maps, man)
+    return Pair(
+        man.get("name", folder.name),
+        folder,
+        images,
+        sizes,
+        x1,
+        x2,
+        labels,
+        meaning,
+        K1,
+        K2,
+        _reference(man, where),
+        val,
+        maps,
+        man,
+    )
 
 
 def _from_images(paths) -> Pair:
     loaded = [load_image(p) for p in paths]  # reads them: a clear error if unreadable
-    return Pair("user pair", None, tuple(Path(p) for p in paths), tuple(im.size for im in loaded),
-                np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0, int))
+    return Pair(
+        "user pair",
+        None,
+        tuple(Path(p) for p in paths),
+        tuple(im.size for im in loaded),
+        np.zeros((0, 2)),
+        np.zeros((0, 2)),
+        np.zeros(0, int),
+    )
 
 
 def load_pair(name_or_folder_or_two_paths) -> Pair:

@@ -44,7 +44,9 @@ def _u8(img: np.ndarray) -> np.ndarray:
 
 
 def _matches_text(x1, x2, labels) -> str:
-    return "".join(f"{a:.6f} {b:.6f} 1 {c:.6f} {d:.6f} 1 {k}\n" for (a, b), (c, d), k in zip(x1, x2, labels, strict=True))
+    return "".join(
+        f"{a:.6f} {b:.6f} 1 {c:.6f} {d:.6f} 1 {k}\n" for (a, b), (c, d), k in zip(x1, x2, labels, strict=True)
+    )
 
 
 def _camera_ref(cam) -> dict:
@@ -71,21 +73,33 @@ def corridor(out: Path, seed=1988):
     man = {
         "name": "synthetic_corridor",
         "description": "A rendered, textured corridor (floor, two walls, ceiling, end wall) seen by two cameras "
-                       "moving down it, in the spirit of Faugeras & Lustman's Fig. 7; exact ground truth.",
-        "images": ["corridor1.png", "corridor2.png"], "image_sizes": [list(c1.image_size), list(c2.image_size)],
+        "moving down it, in the spirit of Faugeras & Lustman's Fig. 7; exact ground truth.",
+        "images": ["corridor1.png", "corridor2.png"],
+        "image_sizes": [list(c1.image_size), list(c2.image_size)],
         "label_maps": ["labels1.png", "labels2.png"],
         "intrinsics": {"K1": c1.K.tolist(), "K2": c2.K.tolist()},
         "reference": {**_camera_ref(c2), "F": world.fundamental().tolist(), "planes": planes},
-        "matches": {"file": "corridor_matches.txt", "format": "x1 y1 1 x2 y2 1 label",
-                    "labels": {str(k): f"exact match on plane {k} ({v})" for k, v in names.items()}},
-        "synthetic": True, "generator": GENERATOR, "seed": seed, "source": "explorer", "license": LICENSE,
+        "matches": {
+            "file": "corridor_matches.txt",
+            "format": "x1 y1 1 x2 y2 1 label",
+            "labels": {str(k): f"exact match on plane {k} ({v})" for k, v in names.items()},
+        },
+        "synthetic": True,
+        "generator": GENERATOR,
+        "seed": seed,
+        "source": "explorer",
+        "license": LICENSE,
     }
-    _write(folder, man, "# synthetic_corridor\n\n" + man["description"] + "\n\n"
-           "- `corridor1.png`, `corridor2.png`: the two views (640 x 480, grey).\n"
-           "- `labels1.png`, `labels2.png`: per-pixel plane labels (0 none, 1 floor, 2 left wall, 3 right wall, "
-           "4 ceiling, 5 end wall).\n- `corridor_matches.txt`: 600 exact matches `x1 y1 1 x2 y2 1 label`.\n"
-           "- `manifest.json`: K1, K2, R, t (X2 = R X1 + t), F, each plane's n . X = d in camera 1.\n\n"
-           f"Rendered by `{GENERATOR}` (seed {seed}); rerunning reproduces it.\n")
+    _write(
+        folder,
+        man,
+        "# synthetic_corridor\n\n" + man["description"] + "\n\n"
+        "- `corridor1.png`, `corridor2.png`: the two views (640 x 480, grey).\n"
+        "- `labels1.png`, `labels2.png`: per-pixel plane labels (0 none, 1 floor, 2 left wall, 3 right wall, "
+        "4 ceiling, 5 end wall).\n- `corridor_matches.txt`: 600 exact matches `x1 y1 1 x2 y2 1 label`.\n"
+        "- `manifest.json`: K1, K2, R, t (X2 = R X1 + t), F, each plane's n . X = d in camera 1.\n\n"
+        f"Rendered by `{GENERATOR}` (seed {seed}); rerunning reproduces it.\n",
+    )
 
 
 def grid(out: Path, rows=7, cols=9, square=0.03):
@@ -95,34 +109,63 @@ def grid(out: Path, rows=7, cols=9, square=0.03):
         _png(folder / f"grid{k + 1}.png", _u8(world.render(k)[0]))
     ij, X, pix = grid_corners(world, rows, cols, square)
     atomic_write_text(folder / "grid_matches.txt", _matches_text(pix[0], pix[1], np.ones(len(ij), int)))
-    atomic_write_text(folder / "grid_corners.txt", "# i j X Y Z x1 y1 x2 y2 x3 y3\n" + "".join(
-        f"{i} {j} " + " ".join(f"{v:.6f}" for v in (*Xk, *p1, *p2, *p3)) + "\n"
-        for (i, j), Xk, p1, p2, p3 in zip(ij, X, *pix, strict=True)))
+    atomic_write_text(
+        folder / "grid_corners.txt",
+        "# i j X Y Z x1 y1 x2 y2 x3 y3\n"
+        + "".join(
+            f"{i} {j} " + " ".join(f"{v:.6f}" for v in (*Xk, *p1, *p2, *p3)) + "\n"
+            for (i, j), Xk, p1, p2, p3 in zip(ij, X, *pix, strict=True)
+        ),
+    )
     c1, c2, c3 = world.cameras
     n, d = world.plane(1)
     man = {
         "name": "synthetic_grid",
         "description": f"A planar calibration grid ({rows} x {cols} squares of {1000 * square:.0f} mm) seen by three "
-                       "cameras, as in Faugeras & Lustman's Fig. 9; the pair is views 1 and 2.",
-        "images": ["grid1.png", "grid2.png"], "image_sizes": [list(c1.image_size), list(c2.image_size)],
+        "cameras, as in Faugeras & Lustman's Fig. 9; the pair is views 1 and 2.",
+        "images": ["grid1.png", "grid2.png"],
+        "image_sizes": [list(c1.image_size), list(c2.image_size)],
         "intrinsics": {"K1": c1.K.tolist(), "K2": c2.K.tolist()},
-        "reference": {**_camera_ref(c2), "H": world.homography(1).tolist(), "F": world.fundamental().tolist(),
-                      "planes": [{"label": 1, "name": "grid", "n": n.tolist(), "d": d}]},
-        "matches": {"file": "grid_matches.txt", "format": "x1 y1 1 x2 y2 1 label",
-                    "labels": {"1": "exact grid corner, views 1 and 2"}},
-        "grid": {"rows": rows, "cols": cols, "square": square, "corners_file": "grid_corners.txt",
-                 "units": "metres, the grid's plane in camera 1's frame"},
-        "third_view": {"image": "grid3.png", "K": c3.K.tolist(), **_camera_ref(c3),
-                       "H": world.homography(1, k=2).tolist()},
-        "synthetic": True, "generator": GENERATOR, "source": "explorer", "license": LICENSE,
+        "reference": {
+            **_camera_ref(c2),
+            "H": world.homography(1).tolist(),
+            "F": world.fundamental().tolist(),
+            "planes": [{"label": 1, "name": "grid", "n": n.tolist(), "d": d}],
+        },
+        "matches": {
+            "file": "grid_matches.txt",
+            "format": "x1 y1 1 x2 y2 1 label",
+            "labels": {"1": "exact grid corner, views 1 and 2"},
+        },
+        "grid": {
+            "rows": rows,
+            "cols": cols,
+            "square": square,
+            "corners_file": "grid_corners.txt",
+            "units": "metres, the grid's plane in camera 1's frame",
+        },
+        "third_view": {
+            "image": "grid3.png",
+            "K": c3.K.tolist(),
+            **_camera_ref(c3),
+            "H": world.homography(1, k=2).tolist(),
+        },
+        "synthetic": True,
+        "generator": GENERATOR,
+        "source": "explorer",
+        "license": LICENSE,
     }
-    _write(folder, man, "# synthetic_grid\n\n" + man["description"] + "\n\n"
-           "- `grid1.png`, `grid2.png`, `grid3.png`: three views (640 x 480).\n"
-           "- `grid_matches.txt`: the 80 inner corners matched between views 1 and 2.\n"
-           "- `grid_corners.txt`: `i j X Y Z x1 y1 x2 y2 x3 y3`, grid index, 3D point (camera 1 frame, metres) "
-           "and the pixels in each view.\n- `manifest.json`: intrinsics and motions of all three cameras, "
-           "the plane and its homographies.\n\n"
-           f"Rendered by `{GENERATOR}`; rerunning reproduces it.\n")
+    _write(
+        folder,
+        man,
+        "# synthetic_grid\n\n" + man["description"] + "\n\n"
+        "- `grid1.png`, `grid2.png`, `grid3.png`: three views (640 x 480).\n"
+        "- `grid_matches.txt`: the 80 inner corners matched between views 1 and 2.\n"
+        "- `grid_corners.txt`: `i j X Y Z x1 y1 x2 y2 x3 y3`, grid index, 3D point (camera 1 frame, metres) "
+        "and the pixels in each view.\n- `manifest.json`: intrinsics and motions of all three cameras, "
+        "the plane and its homographies.\n\n"
+        f"Rendered by `{GENERATOR}`; rerunning reproduces it.\n",
+    )
 
 
 def _dots(size, pts, sigma=1.2):
@@ -147,17 +190,29 @@ def points(out: Path, seed=1996):
     man = {
         "name": "synthetic_points",
         "description": "200 random 3D points seen by two cameras (random rotation, unit baseline), drawn as dots; "
-                       "the exact matches, for the review's experiments (add noise and outliers with "
-                       "explorer.synthetic.make_scene).",
-        "images": ["points1.png", "points2.png"], "image_sizes": [list(s.image_size)] * 2,
+        "the exact matches, for the review's experiments (add noise and outliers with "
+        "explorer.synthetic.make_scene).",
+        "images": ["points1.png", "points2.png"],
+        "image_sizes": [list(s.image_size)] * 2,
         "intrinsics": {"K1": s.K1.tolist(), "K2": s.K2.tolist()},
         "reference": {"R": s.R.tolist(), "t": s.t.tolist(), "F": s.F.tolist()},
-        "matches": {"file": "points_matches.txt", "format": "x1 y1 1 x2 y2 1 label",
-                    "labels": {"0": "exact match of a random 3D point"}},
-        "synthetic": True, "generator": GENERATOR, "seed": seed, "source": "explorer", "license": LICENSE,
+        "matches": {
+            "file": "points_matches.txt",
+            "format": "x1 y1 1 x2 y2 1 label",
+            "labels": {"0": "exact match of a random 3D point"},
+        },
+        "synthetic": True,
+        "generator": GENERATOR,
+        "seed": seed,
+        "source": "explorer",
+        "license": LICENSE,
     }
-    _write(folder, man, "# synthetic_points\n\n" + man["description"] + "\n\n"
-           f"Rendered by `{GENERATOR}` (seed {seed}); rerunning reproduces it.\n")
+    _write(
+        folder,
+        man,
+        "# synthetic_points\n\n" + man["description"] + "\n\n"
+        f"Rendered by `{GENERATOR}` (seed {seed}); rerunning reproduces it.\n",
+    )
 
 
 def main(argv=None):

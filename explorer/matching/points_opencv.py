@@ -42,8 +42,9 @@ def _ratio_best(desc_a, desc_b, norm, ratio):
     return best, score
 
 
-def match_opencv(image1, image2, method: str = "sift", *, max_features: int = 4000, ratio: float = 0.8,
-                 mutual: bool = True) -> PointMatches:
+def match_opencv(
+    image1, image2, method: str = "sift", *, max_features: int = 4000, ratio: float = 0.8, mutual: bool = True
+) -> PointMatches:
     """Detect, describe and match points between two images with OpenCV.
 
     image1, image2 : (H, W) or (H, W, 3) arrays (uint8, uint16 or float in [0, 1]).
@@ -73,7 +74,16 @@ def match_opencv(image1, image2, method: str = "sift", *, max_features: int = 40
     p1 = np.array([k1[i].pt for i in idx]).reshape(-1, 2)
     p2 = np.array([k2[fwd[i]].pt for i in idx]).reshape(-1, 2)
     return PointMatches(
-        p1, p2, score[idx], method, time.perf_counter() - t0, (len(k1), len(k2)),
+        p1,
+        p2,
+        score[idx],
+        method,
+        time.perf_counter() - t0,
+        (len(k1), len(k2)),
         {"max_features": max_features, "ratio": ratio, "mutual": mutual},
-        {"score": "1 - d1/d2 (ratio test margin)"},
+        {
+            "score": "1 - d1/d2 (ratio test margin)",
+            "keypoints1": np.array([k.pt for k in k1]).reshape(-1, 2),
+            "keypoints2": np.array([k.pt for k in k2]).reshape(-1, 2),
+        },
     )

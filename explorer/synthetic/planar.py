@@ -68,12 +68,29 @@ class PlanarWorld:
 
 def _patch(label, origin, u, v, size, rng, texels_per_unit):
     shape = (max(32, int(size[1] * texels_per_unit)), max(32, int(size[0] * texels_per_unit)))
-    return Patch(label, np.asarray(origin, float), np.asarray(u, float), np.asarray(v, float), size,
-                 texture(rng, shape, rectangles=int(0.02 * shape[0] * shape[1] ** 0.5)))
+    return Patch(
+        label,
+        np.asarray(origin, float),
+        np.asarray(u, float),
+        np.asarray(v, float),
+        size,
+        texture(rng, shape, rectangles=int(0.02 * shape[0] * shape[1] ** 0.5)),
+    )
 
 
-def corridor_world(*, rng, image_size=(640, 480), focal=500.0, width=3.0, height=2.4, length=16.0,
-                   forward=0.6, sideways=0.1, yaw_deg=3.0, texels_per_unit=96) -> PlanarWorld:
+def corridor_world(
+    *,
+    rng,
+    image_size=(640, 480),
+    focal=500.0,
+    width=3.0,
+    height=2.4,
+    length=16.0,
+    forward=0.6,
+    sideways=0.1,
+    yaw_deg=3.0,
+    texels_per_unit=96,
+) -> PlanarWorld:
     """A textured corridor seen by two cameras.
 
     The corridor spans x in [-width/2, width/2], y in [-height/2, height/2] (y down: the
@@ -106,8 +123,9 @@ def chequerboard(rows: int, cols: int, texels: int = 24) -> np.ndarray:
     return np.kron(img, np.ones((texels, texels)))
 
 
-def grid_world(*, rows=7, cols=9, square=0.03, n_cameras=2, image_size=(640, 480), focal=700.0,
-               distance=0.6) -> PlanarWorld:
+def grid_world(
+    *, rows=7, cols=9, square=0.03, n_cameras=2, image_size=(640, 480), focal=700.0, distance=0.6
+) -> PlanarWorld:
     """A planar chequerboard of rows x cols squares of side ``square`` (with a one-square
     white border) at ``distance`` in front of camera 1, tilted, seen by ``n_cameras``
     (2 or 3) cameras placed around it, all looking at its centre. Label 1."""
