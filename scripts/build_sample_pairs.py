@@ -91,7 +91,8 @@ def plane_pair(ds, out, name, stem, size, what):
                 (
                     f"{stem}_pts.txt",
                     "one match a row, `x1 y1 1 x2 y2 1 label`: label 0 = outlier, k = on plane k; "
-                    "score plane grouping by the misclassification error after the best one-to-one assignment of planes",
+                    "score plane grouping by the misclassification error after the best one-to-one "
+                    "assignment of planes",
                 ),
             ],
             "AdelaideRMF (Wong et al. 2011), multi-homography part",
