@@ -24,6 +24,8 @@ from explorer.geometry.fundamental.uncertainty import (
     covariance_monte_carlo,
     epipolar_band,
 )
+from explorer.images import LoadedImage, load_image
+from explorer.matches_io import load_matches, save_matches
 from explorer.pairs import Pair, list_pairs, load_pair
 
 __all__ = [
@@ -35,6 +37,7 @@ __all__ = [
     "FailedEstimationError",
     "FundamentalCovariance",
     "FundamentalResult",
+    "LoadedImage",
     "Pair",
     "covariance_analytic",
     "covariance_monte_carlo",
@@ -46,8 +49,11 @@ __all__ = [
     "frobenius_difference",
     "fundamental_distance",
     "list_pairs",
+    "load_image",
+    "load_matches",
     "load_pair",
     "sampson_residuals",
+    "save_matches",
     "symmetric_residuals",
 ]
 __version__ = "0.1.0"

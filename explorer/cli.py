@@ -113,6 +113,37 @@ def _uncertainty(pair, method, trials, seed) -> int:
     return 0
 
 
+def _match(pair, method, lines, out, max_size) -> int:
+    from explorer.matches_io import save_matches
+    from explorer.matching import match_points, match_segments
+
+    im1, im2 = pair.load_images(max_size=max_size)
+    pm = match_points(im1.pixels, im2.pixels, method)
+    print(
+        f"pair {pair.name}: {len(pm)} {method} matches from {pm.n_keypoints[0]} and {pm.n_keypoints[1]} keypoints "
+        f"in {pm.elapsed * 1e3:.0f} ms"
+    )
+    seg = {}
+    if lines:
+        sm = match_segments(im1.pixels, im2.pixels)
+        print(
+            f"{len(sm)} segment matches from {sm.n_segments[0]} and {sm.n_segments[1]} segments "
+            f"in {sm.elapsed * 1e3:.0f} ms"
+        )
+        seg = {"s1": sm.s1, "s2": sm.s2, "segment_scores": sm.scores}
+    res = estimate_fundamental(pm.x1, pm.x2, "lmeds", rng=0) if len(pm) >= 8 else None
+    if res:
+        print(f"LMedS F: {res.n_inliers} inliers, RMS {res.rms:.3f} px")
+        gt = _score(pair.scaled((im1.scale, im2.scale)), res.F)
+        if gt is not None:
+            print(f"RMS epipolar distance on the hand-annotated matches: {gt:.3f} px")
+    if out:
+        meta = {"pair": pair.name, "matcher": method, "scales": [list(im1.scale), list(im2.scale)]}
+        path = save_matches(out, x1=pm.x1, x2=pm.x2, scores=pm.scores, meta=meta, **seg)
+        print(f"saved to {path}")
+    return 0
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="explorer", description="Two-view geometry explorer")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -126,14 +157,23 @@ def main(argv=None) -> int:
     unc.add_argument("--method", default="nonlinear", choices=ALL_METHODS)
     unc.add_argument("--trials", type=int, default=100)
     unc.add_argument("--seed", type=int, default=0)
+    mat = sub.add_parser("match", help="match points (and segments) between a pair's images")
+    mat.add_argument("pair", help="a bundled pair, a pair folder, or two image files")
+    mat.add_argument("image2", nargs="?", help="with two image files: the second")
+    mat.add_argument("--method", default="sift", help="point matcher (sift, orb, akaze, kornia_sift, harris_zncc, ...)")
+    mat.add_argument("--lines", action="store_true", help="also detect and match line segments")
+    mat.add_argument("--out", help="save the matches (.csv, .npz or .json)")
+    mat.add_argument("--max-size", type=int, default=None, help="downscale images to this longer side first")
     sub.add_parser("pairs", help="list the bundled sample pairs")
     args = parser.parse_args(argv)
     if args.command == "pairs":
         print("\n".join(list_pairs()))
         return 0
     try:
-        pair = load_pair(args.pair)
-    except ValueError as exc:
+        pair = load_pair((args.pair, args.image2) if getattr(args, "image2", None) else args.pair)
+        if args.command == "match":
+            return _match(pair, args.method, args.lines, args.out, args.max_size)
+    except (ValueError, FileNotFoundError) as exc:
         parser.error(str(exc))
     if args.command == "uncertainty":
         return _uncertainty(pair, args.method, args.trials, args.seed)

@@ -74,3 +74,69 @@ def score_matches(matches, truth, *, tolerance: float = 3.0) -> MatchScore:
         possible = int(np.count_nonzero(ok1 & (d <= tolerance))) if d is not None else 0
         recall = float(correct.sum() / possible) if possible else None
     return MatchScore(float(correct.mean()) if n else 1.0, int(correct.sum()), n, recall, tolerance)
+
+
+def segment_homographies(labels1: np.ndarray, labels2: np.ndarray, homographies: dict):
+    """For segments of a piecewise-planar pair: ``f(s1 (N, 4)) -> (H (N, 3, 3), valid (N,))``,
+    the homography of the plane under each segment's midpoint in image 1, valid when that
+    plane is seen around the carried midpoint in image 2 (a 3 x 3 neighbourhood, so that
+    segments on the edges where planes meet count)."""
+    h1, w1 = labels1.shape
+    h2, w2 = labels2.shape
+
+    def f(s1):
+        mid = 0.5 * (s1[:, :2] + s1[:, 2:])
+        r = np.clip(np.rint(mid).astype(int), 0, [w1 - 1, h1 - 1])
+        lab = labels1[r[:, 1], r[:, 0]]
+        H = np.zeros((len(s1), 3, 3))
+        ok = np.zeros(len(s1), bool)
+        for k, Hk in homographies.items():
+            m = lab == k
+            H[m] = Hk
+            if np.any(m):
+                p = np.c_[mid[m], np.ones(m.sum())] @ Hk.T
+                q = np.rint(p[:, :2] / p[:, 2:3]).astype(int)
+                seen = np.zeros(m.sum(), bool)
+                for dy in (-1, 0, 1):
+                    for dx in (-1, 0, 1):
+                        qq = np.clip(q + [dx, dy], 0, [w2 - 1, h2 - 1])
+                        seen |= labels2[qq[:, 1], qq[:, 0]] == k
+                inside = (q[:, 0] >= 0) & (q[:, 0] < w2) & (q[:, 1] >= 0) & (q[:, 1] < h2) & (p[:, 2] > 0)
+                ok[m] = seen & inside
+        return H, ok
+
+    return f
+
+
+def score_segment_matches(matches, homographies_of, *, tolerance: float = 2.0, min_overlap: float = 0.5) -> MatchScore:
+    """Precision of :class:`SegmentMatches`. ``homographies_of(s1) -> (H (N, 3, 3), valid)``
+    gives the true homography under each segment of image 1 (:func:`segment_homographies`,
+    or ``lambda s: (np.broadcast_to(H, (len(s), 3, 3)), np.ones(len(s), bool))``). A match is
+    correct when both endpoints of s1 carried by it lie within ``tolerance`` px of the line
+    of s2 and the carried segment overlaps s2 by ``min_overlap`` of the shorter of the two
+    (endpoints need not correspond). Matches without a valid truth count as wrong."""
+    from explorer.matching.result import segments_to_lines
+
+    s1, s2 = matches.s1, matches.s2
+    H, ok = homographies_of(s1)
+    pa = np.einsum("nij,nj->ni", H, np.c_[s1[:, :2], np.ones(len(s1))])
+    pb = np.einsum("nij,nj->ni", H, np.c_[s1[:, 2:], np.ones(len(s1))])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        a, b = pa[:, :2] / pa[:, 2:3], pb[:, :2] / pb[:, 2:3]
+    ok = ok & np.all(np.isfinite(a), axis=1) & np.all(np.isfinite(b), axis=1)
+    a, b = np.where(ok[:, None], a, 0.0), np.where(ok[:, None], b, 0.0)
+    lines = segments_to_lines(s2)
+    dist = np.maximum(
+        np.abs(np.einsum("ij,ij->i", np.c_[a, np.ones(len(a))], lines)),
+        np.abs(np.einsum("ij,ij->i", np.c_[b, np.ones(len(b))], lines)),
+    )
+    d = s2[:, 2:] - s2[:, :2]
+    length = np.linalg.norm(d, axis=1)
+    u = d / np.maximum(length, 1e-12)[:, None]
+    ta, tb = np.einsum("ij,ij->i", a - s2[:, :2], u), np.einsum("ij,ij->i", b - s2[:, :2], u)
+    lo, hi = np.minimum(ta, tb), np.maximum(ta, tb)
+    overlap = np.clip(np.minimum(hi, length) - np.maximum(lo, 0.0), 0.0, None)
+    shorter = np.maximum(np.minimum(hi - lo, length), 1e-12)
+    correct = ok & (dist <= tolerance) & (overlap >= min_overlap * shorter)
+    n = len(matches)
+    return MatchScore(float(correct.mean()) if n else 1.0, int(correct.sum()), n, None, tolerance)

@@ -58,12 +58,15 @@ def harris_corners(gray: np.ndarray, max_corners: int, quality: float, min_dista
     (N, 2) float64 corners (x, y) in pixels, origin at the centre of the top-left pixel,
     strongest first.
     """
-    c = cv2.goodFeaturesToTrack(gray, int(max_corners), float(quality), float(min_distance), blockSize=3,
-                                useHarrisDetector=True, k=0.04)
+    c = cv2.goodFeaturesToTrack(
+        gray, int(max_corners), float(quality), float(min_distance), blockSize=3, useHarrisDetector=True, k=0.04
+    )
     if c is None or len(c) == 0:
         return np.zeros((0, 2))
-    criteria = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 30, 0.01)
-    c = cv2.cornerSubPix(gray, np.ascontiguousarray(c, np.float32), (5, 5), (-1, -1), criteria)
+    half = min(5, (min(gray.shape) - 5) // 2)  # cornerSubPix needs an image of 2 half + 5 pixels
+    if half >= 1:
+        criteria = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 30, 0.01)
+        c = cv2.cornerSubPix(gray, np.ascontiguousarray(c, np.float32), (half, half), (-1, -1), criteria)
     return c.reshape(-1, 2).astype(np.float64)
 
 
@@ -91,8 +94,9 @@ def zncc_windows(gray: np.ndarray, points: np.ndarray, w: int) -> np.ndarray:
     xs = base[:, 0, None, None] + d[None, None, :]  # (N, 1, 2w+1)
     ys = base[:, 1, None, None] + d[None, :, None]  # (N, 2w+1, 1)
     fx, fy = fx[:, None, None], fy[:, None, None]
-    win = ((1 - fy) * ((1 - fx) * img[ys, xs] + fx * img[ys, xs + 1])
-           + fy * ((1 - fx) * img[ys + 1, xs] + fx * img[ys + 1, xs + 1]))
+    win = (1 - fy) * ((1 - fx) * img[ys, xs] + fx * img[ys, xs + 1]) + fy * (
+        (1 - fx) * img[ys + 1, xs] + fx * img[ys + 1, xs + 1]
+    )
     win = win.reshape(len(p), (2 * w + 1) ** 2)
     win -= win.mean(axis=1, keepdims=True)
     norm = np.linalg.norm(win, axis=1, keepdims=True)
@@ -111,15 +115,15 @@ def _best_pairs(c1, c2, f1, f2, max_disparity):
     col_best = np.full(n2, -np.inf)
     step = max(1, _BLOCK // max(n2, 1))
     for s in range(0, n1 if n2 >= 1 else 0, step):
-        z = f1[s:s + step] @ f2.T
-        far = np.abs(c1[s:s + step, None, :] - c2[None, :, :]).max(axis=2) > max_disparity
+        z = f1[s : s + step] @ f2.T
+        far = np.abs(c1[s : s + step, None, :] - c2[None, :, :]).max(axis=2) > max_disparity
         z[far] = -np.inf
         rows = np.arange(len(z))
         j = np.argmax(z, axis=1)
-        best[s:s + step], best_j[s:s + step] = z[rows, j], j
+        best[s : s + step], best_j[s : s + step] = z[rows, j], j
         z[rows, j] = -np.inf
-        second[s:s + step] = z.max(axis=1) if n2 > 1 else -np.inf
-        z[rows, j] = best[s:s + step]
+        second[s : s + step] = z.max(axis=1) if n2 > 1 else -np.inf
+        z[rows, j] = best[s : s + step]
         i = np.argmax(z, axis=0)
         zi = z[i, np.arange(n2)]
         better = zi > col_best  # strict: the first block wins ties, as argmax does within a block
@@ -127,9 +131,18 @@ def _best_pairs(c1, c2, f1, f2, max_disparity):
     return best_j, best, second, col_i, col_best
 
 
-def match_harris(image1, image2, *, max_corners: int = 1000, quality: float = 0.01, min_distance: float = 5,
-                 window: int = 7, max_disparity: float | None = None, min_zncc: float = 0.8,
-                 uniqueness: float | None = None) -> PointMatches:
+def match_harris(
+    image1,
+    image2,
+    *,
+    max_corners: int = 1000,
+    quality: float = 0.01,
+    min_distance: float = 5,
+    window: int = 7,
+    max_disparity: float | None = None,
+    min_zncc: float = 0.8,
+    uniqueness: float | None = None,
+) -> PointMatches:
     """Match Harris corners of two images by ZNCC, keeping mutual best pairs.
 
     Parameters
@@ -169,13 +182,27 @@ def match_harris(image1, image2, *, max_corners: int = 1000, quality: float = 0.
     f1, f2 = zncc_windows(g1, c1, window), zncc_windows(g2, c2, window)
     best_j, best, second, col_i, _ = _best_pairs(c1, c2, f1, f2, max_disparity)
     keep = (best_j >= 0) & (best >= min_zncc)
-    keep &= col_i[np.maximum(best_j, 0)] == np.arange(len(c1))
+    if len(c2):
+        keep &= col_i[np.maximum(best_j, 0)] == np.arange(len(c1))
     if uniqueness is not None:
         keep &= ~(second > uniqueness * best)
     idx = np.flatnonzero(keep)
-    options = {"max_corners": max_corners, "quality": quality, "min_distance": min_distance, "window": window,
-               "max_disparity": float(max_disparity), "min_zncc": min_zncc, "uniqueness": uniqueness}
+    options = {
+        "max_corners": max_corners,
+        "quality": quality,
+        "min_distance": min_distance,
+        "window": window,
+        "max_disparity": float(max_disparity),
+        "min_zncc": min_zncc,
+        "uniqueness": uniqueness,
+    }
     return PointMatches(
-        c1[idx], c2[best_j[idx]], best[idx], "harris_zncc", time.perf_counter() - t0, (len(c1), len(c2)),
-        options, {"score": "ZNCC of the (2w+1)x(2w+1) grey windows, in [-1, 1]"},
+        c1[idx],
+        c2[best_j[idx]],
+        best[idx],
+        "harris_zncc",
+        time.perf_counter() - t0,
+        (len(c1), len(c2)),
+        options,
+        {"score": "ZNCC of the (2w+1)x(2w+1) grey windows, in [-1, 1]", "keypoints1": c1, "keypoints2": c2},
     )

@@ -34,12 +34,17 @@ WEIGHTS_ENV = "EXPLORER_WEIGHTS_DIR"
 # The files kornia 0.9.2 caches in <torch.hub.get_dir()>/checkpoints (the base name of the first
 # URL, or the file_name it passes), then the names the files have at their download address.
 # (what, accepted file names, where kornia gets it)
-_LOFTR = ("LoFTR outdoor weights", ("loftr_outdoor.ckpt",),
-          "https://huggingface.co/kornia/loftr/resolve/main/loftr_outdoor.ckpt")
-_DISK = ("DISK depth weights", ("depth-save.pth",),
-         "https://huggingface.co/kornia/disk/resolve/main/depth-save.pth")
-_LIGHTGLUE_DISK = ("LightGlue weights for DISK", ("disk_lightglue_v0-1_arxiv-pth", "disk_lightglue.pth"),
-                   "https://github.com/cvg/LightGlue/releases/download/v0.1_arxiv/disk_lightglue.pth")
+_LOFTR = (
+    "LoFTR outdoor weights",
+    ("loftr_outdoor.ckpt",),
+    "https://huggingface.co/kornia/loftr/resolve/main/loftr_outdoor.ckpt",
+)
+_DISK = ("DISK depth weights", ("depth-save.pth",), "https://huggingface.co/kornia/disk/resolve/main/depth-save.pth")
+_LIGHTGLUE_DISK = (
+    "LightGlue weights for DISK",
+    ("disk_lightglue_v0-1_arxiv-pth", "disk_lightglue.pth"),
+    "https://github.com/cvg/LightGlue/releases/download/v0.1_arxiv/disk_lightglue.pth",
+)
 WEIGHT_FILES = {"loftr": (_LOFTR,), "disk": (_DISK,), "lightglue_disk": (_DISK, _LIGHTGLUE_DISK)}
 
 
@@ -67,8 +72,9 @@ def _sift_features(sift, gray: np.ndarray):
     return KF.get_laf_center(lafs)[0][filled].double().numpy(), descs[0][filled]
 
 
-def match_kornia_sift(image1, image2, *, num_features: int = 2000, ratio: float = 0.8,
-                      mutual: bool = True) -> PointMatches:
+def match_kornia_sift(
+    image1, image2, *, num_features: int = 2000, ratio: float = 0.8, mutual: bool = True
+) -> PointMatches:
     """Detect DoG scale-space keypoints with SIFT descriptors in kornia and match them.
 
     Parameters
@@ -110,9 +116,18 @@ def match_kornia_sift(image1, image2, *, num_features: int = 2000, ratio: float 
         ratios, idx = (KF.match_smnn if mutual else KF.match_snn)(d1, d2, ratio)
     idx, ratios = idx.numpy().reshape(-1, 2), ratios.double().numpy().reshape(-1)
     return PointMatches(
-        k1[idx[:, 0]], k2[idx[:, 1]], 1.0 - ratios, "kornia_sift", time.perf_counter() - t0, (len(k1), len(k2)),
+        k1[idx[:, 0]],
+        k2[idx[:, 1]],
+        1.0 - ratios,
+        "kornia_sift",
+        time.perf_counter() - t0,
+        (len(k1), len(k2)),
         {"num_features": num_features, "ratio": ratio, "mutual": mutual},
-        {"score": "1 - d1/d2, d1/d2 the nearest-to-second-nearest RootSIFT distance ratio"},
+        {
+            "score": "1 - d1/d2, d1/d2 the nearest-to-second-nearest RootSIFT distance ratio",
+            "keypoints1": k1,
+            "keypoints2": k2,
+        },
     )
 
 
@@ -210,8 +225,13 @@ def _run_loftr(g1, g2, paths, min_confidence):
     # LoFTR puts the centre of pixel (x, y) at (x + 0.5, y + 0.5): shift to ours
     k1 = out["keypoints0"].double().numpy()[keep] - 0.5
     k2 = out["keypoints1"].double().numpy()[keep] - 0.5
-    return (k1, k2, out["confidence"].double().numpy()[keep], (_cells(g1), _cells(g2)),
-            "LoFTR coarse matching confidence (dual softmax), in [0, 1]; n_keypoints counts coarse cells")
+    return (
+        k1,
+        k2,
+        out["confidence"].double().numpy()[keep],
+        (_cells(g1), _cells(g2)),
+        "LoFTR coarse matching confidence (dual softmax), in [0, 1]; n_keypoints counts coarse cells",
+    )
 
 
 def _disk_model(path):
@@ -236,8 +256,13 @@ def _run_disk(g1, g2, paths, num_features, ratio):
     k2, d2 = _disk_features(model, g2, num_features)
     ratios, idx = KF.match_smnn(d1, d2, ratio)
     idx = idx.numpy().reshape(-1, 2)
-    return (k1.double().numpy()[idx[:, 0]], k2.double().numpy()[idx[:, 1]], 1.0 - ratios.double().numpy().ravel(),
-            (len(k1), len(k2)), "1 - d1/d2 of DISK descriptors (mutual nearest neighbours, ratio test both ways)")
+    return (
+        k1.double().numpy()[idx[:, 0]],
+        k2.double().numpy()[idx[:, 1]],
+        1.0 - ratios.double().numpy().ravel(),
+        (len(k1), len(k2)),
+        "1 - d1/d2 of DISK descriptors (mutual nearest neighbours, ratio test both ways)",
+    )
 
 
 def _lightglue_disk(path, filter_threshold):
@@ -247,8 +272,12 @@ def _lightglue_disk(path, filter_threshold):
     model = LightGlue(features=None, **conf, filter_threshold=filter_threshold)  # no weights, no download
     state = {k.removeprefix("matcher."): val for k, val in _load(path).items()}
     for i in range(model.conf.n_layers):  # the renaming kornia applies to the published checkpoint
-        state = {k.replace(f"self_attn.{i}", f"transformers.{i}.self_attn")
-                 .replace(f"cross_attn.{i}", f"transformers.{i}.cross_attn"): val for k, val in state.items()}
+        state = {
+            k.replace(f"self_attn.{i}", f"transformers.{i}.self_attn").replace(
+                f"cross_attn.{i}", f"transformers.{i}.cross_attn"
+            ): val
+            for k, val in state.items()
+        }
     missing = model.load_state_dict(state, strict=False).missing_keys
     if set(missing) & set(dict(model.named_parameters())):
         raise RuntimeError(f"{path} is not a LightGlue checkpoint for DISK: it lacks {missing[:3]}")
@@ -269,8 +298,13 @@ def _run_lightglue_disk(g1, g2, paths, num_features, filter_threshold):
 
     out = model({"image0": side(k1, d1, g1), "image1": side(k2, d2, g2)})
     idx = out["matches"][0].numpy().reshape(-1, 2)
-    return (k1.double().numpy()[idx[:, 0]], k2.double().numpy()[idx[:, 1]], out["scores"][0].double().numpy(),
-            (len(k1), len(k2)), "LightGlue matching score (assignment probability), in [0, 1]")
+    return (
+        k1.double().numpy()[idx[:, 0]],
+        k2.double().numpy()[idx[:, 1]],
+        out["scores"][0].double().numpy(),
+        (len(k1), len(k2)),
+        "LightGlue matching score (assignment probability), in [0, 1]",
+    )
 
 
 _RUNNERS = {"loftr": _run_loftr, "disk": _run_disk, "lightglue_disk": _run_lightglue_disk}
@@ -314,5 +348,13 @@ def match_learned(image1, image2, name: str, **opts) -> PointMatches:
     t0 = time.perf_counter()
     with torch.inference_mode():
         k1, k2, scores, n, meaning = _RUNNERS[name](g1, g2, found, **options)
-    return PointMatches(k1, k2, scores, name, time.perf_counter() - t0, n, options,
-                        {"score": meaning, "weights": [str(p) for p in found]})
+    return PointMatches(
+        k1,
+        k2,
+        scores,
+        name,
+        time.perf_counter() - t0,
+        n,
+        options,
+        {"score": meaning, "weights": [str(p) for p in found]},
+    )

@@ -67,9 +67,9 @@ def match_opencv(
     d2 = d2 if d2 is not None else np.zeros((0, 32), np.uint8)
     fwd, score = _ratio_best(d1, d2, norm, ratio)
     keep = fwd >= 0
-    if mutual:
+    if mutual and np.any(keep):
         back, _ = _ratio_best(d2, d1, norm, ratio)
-        keep &= (fwd >= 0) & (back[np.maximum(fwd, 0)] == np.arange(len(fwd)))
+        keep &= back[np.maximum(fwd, 0)] == np.arange(len(fwd))
     idx = np.flatnonzero(keep)
     p1 = np.array([k1[i].pt for i in idx]).reshape(-1, 2)
     p2 = np.array([k2[fwd[i]].pt for i in idx]).reshape(-1, 2)

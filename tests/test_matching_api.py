@@ -1,0 +1,121 @@
+"""match_points / match_segments behind one API; evaluation helpers; hostile images."""
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+
+import explorer
+from explorer.cli import main
+from explorer.matching import (
+    POINT_MATCHERS,
+    available_matchers,
+    homography_truth,
+    match_points,
+    match_segments,
+    score_matches,
+)
+from explorer.matching.evaluate import score_segment_matches, segment_homographies
+from explorer.matching.result import PointMatches
+
+CLASSIC = ["sift", "orb", "akaze", "kornia_sift", "harris_zncc"]
+
+
+@pytest.fixture(scope="module")
+def rendered():
+    p = explorer.load_pair("synthetic_corridor")
+    a, b = (im.pixels for im in p.load_images())
+    l1, l2 = p.load_label_maps()
+    R, t = p.reference["R"], p.reference["t"]
+    Hs = {
+        pl["label"]: p.K2 @ (R + np.outer(t, pl["n"]) / pl["d"]) @ np.linalg.inv(p.K1) for pl in p.reference["planes"]
+    }
+    return a, b, l1, l2, Hs
+
+
+def test_every_classic_matcher_through_the_dispatcher(rendered):
+    a, b, l1, l2, Hs = rendered
+    from explorer.matching import planar_truth
+
+    for m in CLASSIC:
+        r = match_points(a, b, m)
+        s = score_matches(r, planar_truth(l1, l2, Hs))
+        assert r.method == m and s.precision > 0.9 and s.n_correct > 200 and s.recall > 0.3, (m, s)
+
+
+def test_learned_matchers_report_missing_weights(rendered, monkeypatch, tmp_path):
+    monkeypatch.setenv("EXPLORER_WEIGHTS_DIR", str(tmp_path))
+    status = available_matchers()
+    assert all(status[m][0] for m in CLASSIC)
+    for m in ("loftr", "disk", "lightglue_disk"):
+        ok, msg = status[m]
+        if not ok:
+            assert "Nothing is downloaded" in msg
+            with pytest.raises(FileNotFoundError, match="weights missing"):
+                match_points(rendered[0], rendered[1], m)
+    assert set(POINT_MATCHERS) == set(status)
+
+
+def test_dispatcher_rejects_bad_method_and_options(rendered):
+    with pytest.raises(ValueError, match="method"):
+        match_points(rendered[0], rendered[1], "surf")
+    with pytest.raises(ValueError, match="bogus"):
+        match_points(rendered[0], rendered[1], "sift", bogus=3)
+
+
+def test_segments_on_the_rendered_corridor(rendered):
+    """Model-free segment matching on a forward motion through a corridor of repeated
+    rectangles: measured precision 0.58 (default) and 0.74 (min_score 0.8)."""
+    a, b, l1, l2, Hs = rendered
+    hom = segment_homographies(l1, l2, Hs)
+    loose = score_segment_matches(match_segments(a, b), hom)
+    strict = score_segment_matches(match_segments(a, b, min_score=0.8), hom)
+    assert loose.precision > 0.45 and loose.n_correct > 80
+    assert strict.precision > loose.precision and strict.precision > 0.6
+
+
+def test_evaluation_helpers_against_known_answers():
+    H = np.array([[1.0, 0, 10], [0, 1, -5], [0, 0, 1]])
+    x1 = np.array([[0.0, 0.0], [50, 50], [5, 5]])
+    x2 = np.array([[10.0, -5.0], [60, 45.5], [100, 100]])
+    m = PointMatches(x1, x2, np.ones(3), "test")
+    s = score_matches(m, homography_truth(H, (200, 200)))
+    assert s.n_correct == 1  # the first point maps outside (y = -5): not valid
+    assert s.precision == pytest.approx(1 / 3)
+
+
+def test_cli_match_saves_what_it_found(tmp_path, capsys):
+    out = tmp_path / "m.json"
+    assert main(["match", "corridor", "--method", "orb", "--lines", "--out", str(out)]) == 0
+    d = explorer.load_matches(out)
+    assert len(d["x1"]) > 100 and len(d["s1"]) > 50 and d["meta"]["matcher"] == "orb"
+    assert "hand-annotated" in capsys.readouterr().out
+
+
+hostile_image = st.one_of(
+    arrays(np.uint8, st.tuples(st.integers(8, 80), st.integers(8, 80)), elements=st.integers(0, 255)),
+    st.integers(0, 255).map(lambda v: np.full((40, 50), v, np.uint8)),
+    arrays(np.float64, (30, 30, 3), elements=st.floats(0, 1)),
+    arrays(np.uint16, (32, 40), elements=st.integers(0, 65535)),
+)
+
+
+@settings(max_examples=15, deadline=None)
+@given(a=hostile_image, b=hostile_image, method=st.sampled_from(["sift", "orb", "akaze", "harris_zncc"]))
+def test_matchers_on_hostile_images_answer_or_refuse(a, b, method):
+    try:
+        r = match_points(a, b, method)
+    except ValueError:
+        return
+    assert np.all(np.isfinite(r.x1)) and np.all(np.isfinite(r.x2)) and np.all(np.isfinite(r.scores))
+
+
+@settings(max_examples=10, deadline=None)
+@given(a=hostile_image, b=hostile_image)
+def test_segments_on_hostile_images_answer_or_refuse(a, b):
+    try:
+        r = match_segments(a, b)
+    except ValueError:
+        return
+    assert np.all(np.isfinite(r.s1)) and np.all(np.isfinite(r.scores))
