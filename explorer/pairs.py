@@ -68,8 +68,16 @@ class Pair:
 
     def load_images(self, *, max_size: int | None = None):
         """The two images as :class:`explorer.images.LoadedImage` (downscaled when asked;
-        then use :meth:`scaled` for coordinates and intrinsics that match them)."""
-        return tuple(load_image(p, max_size=max_size) for p in self.images)
+        then use :meth:`scaled` for coordinates and intrinsics that match them). Raises
+        ``ValueError`` when a file's size is not the one the pair's matches refer to."""
+        out = tuple(load_image(p, max_size=max_size) for p in self.images)
+        for k, (im, size) in enumerate(zip(out, self.image_sizes, strict=True)):
+            if tuple(im.original_size) != tuple(size):
+                raise ValueError(
+                    f"image {k + 1} ({im.path.name}) is {im.original_size[0]} x {im.original_size[1]} but the pair "
+                    f"expects {size[0]} x {size[1]}: its matches and intrinsics would not fit it"
+                )
+        return out
 
     def load_label_maps(self):
         """Per-pixel plane labels (H, W) uint8 of both images (0: no plane), or ()."""

@@ -110,3 +110,28 @@ def test_scaled_pair_keeps_the_geometry():
     q = p.scaled(((0.5, 0.5), (0.5, 0.5)))
     assert explorer.epipolar_rms(q.reference["F"], q.x1, q.x2) < 1e-5
     assert q.image_sizes == ((320, 240), (320, 240))
+
+
+def test_a_file_of_the_wrong_size_is_refused(tmp_path):
+    import shutil
+
+    src = ROOT / "sample_pairs" / "corridor"
+    for f in src.iterdir():
+        shutil.copy(f, tmp_path / f.name)
+    from PIL import Image
+
+    Image.new("L", (300, 200)).save(tmp_path / "corrB.png")
+    with pytest.raises(ValueError, match="expects 512 x 512"):
+        explorer.load_pair(tmp_path).load_images()
+
+
+def test_perturbed_synthetic_matches_for_experiments(rng):
+    from explorer.synthetic import perturb_matches
+
+    p = explorer.load_pair("synthetic_corridor")
+    x1, x2, out = perturb_matches(p.x1, p.x2, rng=rng, noise=0.5, outlier_fraction=0.3, image_size=p.image_sizes[1])
+    assert out.sum() == round(0.3 * len(p.x1))
+    r = explorer.estimate_fundamental(x1, x2, "lmeds", rng=0)
+    assert r and np.mean(r.inliers[~out]) > 0.9 and np.mean(r.inliers[out]) < 0.1
+    # the error of F at the exact matches: about 0.5 sqrt(14 / 420) = 0.09 px for an efficient fit
+    assert explorer.epipolar_rms(r.F, p.x1, p.x2) < 0.3

@@ -168,3 +168,18 @@ def zhang_like_scene(*, rng, n=241, noise=0.6, n_bad_location=5, bad_location_er
         n_bad_location=n_bad_location,
         bad_location_error=bad_location_error,
     )
+
+
+def perturb_matches(x1, x2, *, rng, noise=0.0, outlier_fraction=0.0, image_size=None):
+    """Noisy copies of exact matches (N, 2): Gaussian noise of std ``noise`` px on every
+    coordinate of both images, and a share ``outlier_fraction`` of false matches whose
+    second point is a random pixel of ``image_size`` (w, h) (default: the bounding box of
+    x2). Returns (x1, x2, outliers (N,) bool)."""
+    x1 = np.asarray(x1, float) + rng.normal(0.0, noise, np.shape(x1))
+    x2 = np.asarray(x2, float) + rng.normal(0.0, noise, np.shape(x2))
+    n = len(x1)
+    out = np.zeros(n, bool)
+    out[rng.permutation(n)[: int(round(outlier_fraction * n))]] = True
+    lo, hi = (np.zeros(2), np.asarray(image_size, float) - 1) if image_size is not None else (x2.min(0), x2.max(0))
+    x2[out] = rng.uniform(lo, hi, (int(out.sum()), 2))
+    return x1, x2, out
