@@ -9,6 +9,8 @@ CORE = [
     "explorer/geometry",
     "explorer/robust",
     "explorer/synthetic",
+    "explorer/planar",
+    "explorer/kalman",
     "explorer/failure.py",
     "explorer/_validate.py",
     "explorer/progress.py",

@@ -1,0 +1,2 @@
+"""The extended Kalman filter for implicit measurement equations (Faugeras & Lustman 1988,
+appendix), numpy only."""
