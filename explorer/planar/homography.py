@@ -1,0 +1,280 @@
+"""Estimating the collineation A (x2 ~ A x1) of a plane from point and line matches
+(Faugeras & Lustman, sections 3 and 7).
+
+Methods (``HOMOGRAPHY_METHODS``):
+
+* ``a33``: the paper's least squares with a33 = 1 (eq. 17 for points, eq. 6 for lines);
+* ``dlt``: the normalized direct linear transform (unit-norm A, Hartley normalization);
+* ``kalman``: the extended Kalman filter of the appendix, with pixel covariances;
+* ``ransac`` and ``lmeds``: robust, over samples of four primitives (points and lines
+  mixed), refitted by ``dlt`` on the inliers.
+Any mix of at least four primitives works; degenerate sets (three of four points
+collinear, concurrent lines ...) give a falsy failure with the reason.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from explorer import _validate as v
+from explorer.failure import EstimationFailure
+from explorer.geometry.homogeneous import normalize_matrix
+from explorer.planar.primitives import Primitives, as_primitives, design, normalizing_transforms, residuals, transform
+from explorer.progress import Cancelled, Control
+from explorer.robust.lmeds import lmeds as lmeds_loop
+from explorer.robust.ransac import ransac as ransac_loop
+from explorer.robust.sampling import trials_needed, uniform_subsets
+
+HOMOGRAPHY_METHODS = ("a33", "dlt", "kalman", "ransac", "lmeds")
+DEGENERATE = (
+    "the primitives are not projectively independent (three of four points collinear, concurrent lines, "
+    "or two points with two lines, which give only 7 independent equations)"
+)
+
+
+@dataclass
+class HomographyResult:
+    """A successful estimate (truthy): ``H`` (3, 3) with x2 ~ H x1, unit Frobenius norm and
+    the sign rule; ``inliers_points`` (N,), ``inliers_lines`` (M,) bool; ``residuals_points``
+    (N,) transfer errors in image 2 and ``residuals_lines`` (M,) (see
+    :func:`explorer.planar.primitives.residuals`), pixels; ``cov`` (9, 9) of H.ravel() when
+    the method gives one (kalman); method, iterations, elapsed, warnings, info."""
+
+    H: np.ndarray
+    inliers_points: np.ndarray
+    inliers_lines: np.ndarray
+    residuals_points: np.ndarray
+    residuals_lines: np.ndarray
+    method: str
+    iterations: int = 1
+    elapsed: float = 0.0
+    warnings: tuple = ()
+    cov: np.ndarray | None = None
+    info: dict = field(default_factory=dict)
+
+    def __bool__(self) -> bool:
+        return True
+
+    @property
+    def n_inliers(self) -> int:
+        return int(self.inliers_points.sum() + self.inliers_lines.sum())
+
+    @property
+    def rms(self) -> float:
+        r = np.concatenate([self.residuals_points[self.inliers_points], self.residuals_lines[self.inliers_lines]])
+        return float(np.sqrt(np.mean(r**2))) if r.size else 0.0
+
+
+def _solve(rows: np.ndarray, a33: bool):
+    """Unit-norm h of least ||rows h|| (or a33 = 1 least squares); None if undetermined."""
+    if a33:
+        sol, _, rank, s = np.linalg.lstsq(rows[:, :8], -rows[:, 8], rcond=None)
+        if rank < 8 or s[-1] <= 1e-10 * s[0]:
+            return None
+        return np.append(sol, 1.0).reshape(3, 3)
+    if rows.shape[0] < 8:
+        return None
+    _, s, Vt = np.linalg.svd(rows, full_matrices=rows.shape[0] < 9)
+    if s[7] <= 1e-10 * s[0]:
+        return None
+    return Vt[-1].reshape(3, 3)
+
+
+def linear_homography(prim: Primitives, *, a33: bool = False, normalize: bool = True):
+    """A from all the primitives by linear least squares (in pixels), or None."""
+    T1, T2 = normalizing_transforms(prim) if normalize else (np.eye(3), np.eye(3))
+    An = _solve(design(transform(prim, T1, T2)), a33)
+    if An is None:
+        return None
+    A = np.linalg.inv(T2) @ An @ T1
+    return A if np.all(np.isfinite(A)) and abs(np.linalg.det(A / np.abs(A).max())) > 1e-12 else None
+
+
+class HomographyKernel:
+    """Four-primitive samples for the generic robust loops; residuals in squared pixels."""
+
+    sample_size = 4
+    n_params = 8
+
+    def __init__(self, prim: Primitives):
+        self.prim = prim
+        self.T1, self.T2 = normalizing_transforms(prim)
+        self.rows = design(transform(prim, self.T1, self.T2)).reshape(-1, 2, 9)
+        self.n = len(prim)
+
+    def fit_minimal(self, idx: np.ndarray):
+        A = self.rows[idx].reshape(len(idx), 8, 9)
+        _, s, Vt = np.linalg.svd(A, full_matrices=True)
+        H = np.linalg.inv(self.T2) @ Vt[:, -1].reshape(-1, 3, 3) @ self.T1
+        valid = s[:, 7] > 1e-9 * s[:, 0]
+        return H[:, None], valid[:, None]
+
+    def residuals_sq(self, models: np.ndarray) -> np.ndarray:
+        out = np.stack([np.concatenate(residuals(H, self.prim)) for H in models])
+        return out * out
+
+    def fit(self, mask: np.ndarray):
+        n = self.prim.n_points
+        sub = _subset(self.prim, mask[:n], mask[n:])
+        return linear_homography(sub) if len(sub) >= 4 else None
+
+    def to_pixels(self, model):
+        return model
+
+
+def _subset(prim: Primitives, pmask, lmask) -> Primitives:
+    return Primitives(
+        prim.x1[pmask],
+        prim.x2[pmask],
+        prim.l1[lmask],
+        prim.l2[lmask],
+        None if prim.s1 is None else prim.s1[lmask],
+        None if prim.s2 is None else prim.s2[lmask],
+    )
+
+
+class _Sampler:
+    def __init__(self, n):
+        self.n = n
+
+    def sample(self, rng, size):
+        return uniform_subsets(rng, self.n, 4, size)
+
+
+def _robust(prim, method, rng, control, threshold, confidence, max_iter, n_samples):
+    kernel = HomographyKernel(prim)
+    if method == "ransac":
+        out = ransac_loop(
+            kernel,
+            _Sampler(len(prim)),
+            threshold=threshold,
+            confidence=confidence,
+            max_iter=max_iter,
+            rng=rng,
+            variant="lo",
+            control=control,
+        )
+    else:
+        m = n_samples if n_samples is not None else trials_needed(0.4, confidence, 4)
+        out = lmeds_loop(kernel, _Sampler(len(prim)), n_samples=m, rng=rng, control=control)
+    if out is None:
+        return DEGENERATE
+    limit = threshold**2 if method == "ransac" else (2.5 * out.info["sigma"]) ** 2
+    H, inliers = out.model, out.inliers
+    for _ in range(3):
+        refit = kernel.fit(inliers)
+        if refit is None:
+            break
+        new = kernel.residuals_sq(refit[None])[0] <= limit
+        H = refit
+        if np.array_equal(new, inliers):
+            break
+        inliers = new
+    return {"H": H, "inliers": inliers, "iterations": out.iterations, "info": dict(out.info)}
+
+
+def _kalman(prim, sigma, confidence):
+    from explorer.kalman.homography import kalman_homography
+
+    lines1 = prim.s1 if prim.s1 is not None else (prim.l1 if prim.n_lines else None)
+    lines2 = prim.s2 if prim.s2 is not None else (prim.l2 if prim.n_lines else None)
+    res = kalman_homography(
+        prim.x1 if prim.n_points else None,
+        prim.x2 if prim.n_points else None,
+        lines1,
+        lines2,
+        sigma=sigma,
+        confidence=confidence,
+    )
+    if not res:
+        return res.reason
+    return {"H": res.A, "cov": getattr(res, "cov_A", None), "info": {"kalman": res}}
+
+
+def estimate_homography(
+    x1=None,
+    x2=None,
+    lines1=None,
+    lines2=None,
+    *,
+    method: str = "dlt",
+    rng=None,
+    threshold: float = 2.0,
+    confidence: float = 0.99,
+    max_iter: int = 5000,
+    n_samples=None,
+    sigma: float = 1.0,
+    gate_confidence=None,
+    progress=None,
+    cancel=None,
+):
+    """Estimate the collineation x2 ~ H x1 of a plane from points and/or lines.
+
+    x1, x2 : (N, 2) matched pixel points of image 1 and image 2 (optional).
+    lines1, lines2 : (M, 3) matched homogeneous lines (a x + b y + c = 0), or (M, 4)
+        matched segments (x_a, y_a, x_b, y_b) whose endpoints need not correspond (optional).
+    method : one of ``HOMOGRAPHY_METHODS``. threshold : inlier threshold in pixels (ransac).
+    sigma : pixel noise for the Kalman filter; gate_confidence : its Mahalanobis gate
+    (None: accept every match). rng : seed or Generator for the robust methods.
+
+    Returns :class:`HomographyResult` or a falsy :class:`EstimationFailure` when the data do
+    not determine H. Fewer than four primitives is a caller's mistake (ValueError).
+    """
+    t0 = time.perf_counter()
+    v.choice(method, "method", HOMOGRAPHY_METHODS)
+    prim = as_primitives(x1, x2, lines1, lines2)
+    if len(prim) < 4:
+        raise ValueError(f"x1/x2, lines1/lines2: need at least 4 primitives (points + lines), got {len(prim)}")
+    v.positive(threshold, "threshold")
+    v.probability(confidence, "confidence")
+    v.positive(sigma, "sigma")
+    gen = np.random.default_rng(rng) if not isinstance(rng, np.random.Generator) else rng
+    control = Control(progress, cancel)
+    try:
+        with np.errstate(all="ignore"):
+            out = _run(prim, method, gen, control, threshold, confidence, max_iter, n_samples, sigma, gate_confidence)
+    except Cancelled as exc:
+        return EstimationFailure(method, str(exc), time.perf_counter() - t0)
+    if isinstance(out, str):
+        return EstimationFailure(method, out, time.perf_counter() - t0)
+    return _finish(prim, method, out, t0)
+
+
+def _run(prim, method, gen, control, threshold, confidence, max_iter, n_samples, sigma, gate_confidence):
+    if method in ("a33", "dlt"):
+        H = linear_homography(prim, a33=method == "a33", normalize=method == "dlt")
+        return DEGENERATE if H is None else {"H": H}
+    if method == "kalman":
+        return _kalman(prim, sigma, gate_confidence)
+    return _robust(prim, method, gen, control, threshold, confidence, max_iter, n_samples)
+
+
+def _finish(prim, method, out, t0):
+    H = out["H"]
+    if not np.all(np.isfinite(H)) or np.linalg.matrix_rank(H / np.abs(H).max(), tol=1e-10) < 3:
+        return EstimationFailure(method, "the estimate is singular: " + DEGENERATE, time.perf_counter() - t0)
+    s = np.sign(normalize_matrix(H).ravel() @ H.ravel())
+    Hn = normalize_matrix(H)
+    rp, rl = residuals(Hn, prim)
+    inl = out.get("inliers", np.ones(len(prim), bool))
+    cov = out.get("cov")
+    if cov is not None:  # covariance of the unit-norm, sign-ruled H
+        f = H.ravel()
+        J = s * (np.eye(9) - np.outer(f, f) / (f @ f)) / np.linalg.norm(f)
+        cov = J @ cov @ J.T
+    return HomographyResult(
+        Hn,
+        inl[: prim.n_points],
+        inl[prim.n_points :],
+        rp,
+        rl,
+        method,
+        int(out.get("iterations", 1)),
+        time.perf_counter() - t0,
+        (),
+        cov,
+        out.get("info", {}),
+    )
