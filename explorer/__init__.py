@@ -27,11 +27,21 @@ from explorer.geometry.fundamental.uncertainty import (
 from explorer.images import LoadedImage, load_image
 from explorer.matches_io import load_matches, save_matches
 from explorer.pairs import Pair, list_pairs, load_pair
+from explorer.planar import (
+    HOMOGRAPHY_METHODS,
+    calibrate_from_grid,
+    decompose_homography,
+    decompose_pixel_homography,
+    estimate_homography,
+    grow_planes,
+    prune,
+)
 
 __all__ = [
     "ALL_METHODS",
     "ANCHOR_METHODS",
     "FUNDAMENTAL_METHODS",
+    "HOMOGRAPHY_METHODS",
     "EpipolarBand",
     "EstimationFailure",
     "FailedEstimationError",
@@ -39,19 +49,25 @@ __all__ = [
     "FundamentalResult",
     "LoadedImage",
     "Pair",
+    "calibrate_from_grid",
     "covariance_analytic",
     "covariance_monte_carlo",
+    "decompose_homography",
+    "decompose_pixel_homography",
     "epipolar_band",
     "epipolar_lines",
     "epipolar_rms",
     "epipoles",
     "estimate_fundamental",
+    "estimate_homography",
     "frobenius_difference",
     "fundamental_distance",
+    "grow_planes",
     "list_pairs",
     "load_image",
     "load_matches",
     "load_pair",
+    "prune",
     "sampson_residuals",
     "save_matches",
     "symmetric_residuals",

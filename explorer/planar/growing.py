@@ -1,0 +1,606 @@
+"""Growing planes by hypothesis, prediction and verification (Faugeras & Lustman, section 9).
+
+Two modes:
+
+* ``grouping``: tentative point (and segment) matches from a feature matcher, outliers
+  included, are split into planes. A hypothesis takes four nearby matches (the paper's
+  "n >= 4 primitives supposed coplanar"), A is estimated from them, and the Kalman filter
+  of the appendix then predicts every other match: a match inside the Mahalanobis gate
+  (eq. 28-29, chi-square at ``confidence``) is accepted and refines A (eq. 23-25), nearest
+  first, pass after pass until none is added. A hypothesis that stops below
+  ``min_support`` matches is abandoned; of ``hypotheses`` tries the best becomes a plane, its
+  matches are removed, and the search goes on for the next plane.
+* ``matching``: detected but unmatched keypoints of both images. Hypotheses are formed
+  from a few seed matches (``seeds``); A predicts where each keypoint of image 1 must be in
+  image 2 and the keypoint of image 2 inside the gate (the only one, or clearly the nearest)
+  becomes a match and refines A.
+
+Every step is recorded as an :class:`Event` (hypothesis formed, prediction pass, match
+accepted or rejected with its Mahalanobis distance, plane accepted or abandoned) so that
+the whole run can be replayed step by step (:meth:`PlaneGrowth.replay`).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from explorer import _validate as v
+from explorer.geometry.homogeneous import normalize_matrix
+from explorer.planar.homography import linear_homography
+from explorer.planar.primitives import as_primitives
+from explorer.progress import Cancelled, Control
+
+MODES = ("grouping", "matching")
+
+
+@dataclass
+class Event:
+    """One step: ``kind`` in {'hypothesis', 'pass', 'accept', 'reject', 'plane', 'abandon'};
+    ``hypothesis`` its id; ``plane`` the plane label when one is being grown or accepted;
+    ``data``: the step's numbers (indices, Mahalanobis distances, A, predictions ...)."""
+
+    kind: str
+    hypothesis: int
+    plane: int
+    data: dict = field(default_factory=dict)
+
+
+@dataclass
+class Plane:
+    """A found plane: ``label`` (>= 1), ``H`` (3, 3) x2 ~ H x1 (unit norm), ``cov`` (8, 8)
+    covariance of its Kalman state (a33 = 1), ``members`` (indices of matches, or of
+    keypoint pairs in matching mode), ``decomposition`` and ``pruning`` when K1, K2 were
+    given (the eight candidates and their verdicts)."""
+
+    label: int
+    H: np.ndarray
+    cov: np.ndarray
+    members: np.ndarray
+    decomposition: object = None
+    pruning: object = None
+
+
+@dataclass
+class PlaneGrowth:
+    """Result of :func:`grow_planes`: per-match ``labels`` (0 = on no plane), ``planes``,
+    the full ``events`` history, and for matching mode the found ``matches`` (K, 2) index
+    pairs (keypoint of image 1, keypoint of image 2) with their plane in ``labels``."""
+
+    mode: str
+    labels: np.ndarray
+    planes: list
+    events: list
+    elapsed: float
+    matches: np.ndarray | None = None
+    info: dict = field(default_factory=dict)
+
+    def __bool__(self) -> bool:
+        return True
+
+    def replay(self, k: int) -> dict:
+        """The state after the first ``k`` events: current labels, the hypothesis being
+        grown (id, support so far, its A) and the planes accepted so far."""
+        labels = np.zeros_like(self.labels)
+        support, hyp, A, planes = [], None, None, []
+        for ev in self.events[:k]:
+            if ev.kind == "hypothesis":
+                hyp, support, A = ev.hypothesis, [], ev.data["A"]
+            elif ev.kind == "accept":
+                support.append(ev.data["index"])
+            elif ev.kind == "pass" and "A" in ev.data:
+                A = ev.data["A"]
+            elif ev.kind == "plane":
+                labels[np.asarray(ev.data["members"], int)] = ev.plane
+                planes.append(ev.plane)
+                support, hyp = [], None
+            elif ev.kind == "abandon":
+                support, hyp = [], None
+            elif ev.kind == "reject" and ev.data.get("stage") == "verification" and ev.data["index"] in support:
+                support.remove(ev.data["index"])
+        return {"labels": labels, "hypothesis": hyp, "support": np.array(support, int), "A": A, "planes": planes}
+
+
+# --- the Kalman state of A (a33 = 1), vectorized over matches, in Hartley-normalized frames
+
+
+def _A(a):
+    return np.append(a, 1.0).reshape(3, 3)
+
+
+def _linearize(a, X1, X2):
+    """Eq. (17) at many matches: f (K, 2), df/da (K, 2, 8), df/dx (K, 2, 4) with
+    x = (x1, y1, x2, y2)."""
+    x1, y1, x2, y2 = X1[:, 0], X1[:, 1], X2[:, 0], X2[:, 1]
+    w = a[6] * x1 + a[7] * y1 + 1.0
+    f = np.stack([a[0] * x1 + a[1] * y1 + a[2] - x2 * w, a[3] * x1 + a[4] * y1 + a[5] - y2 * w], axis=1)
+    k = len(x1)
+    one, zero = np.ones(k), np.zeros(k)
+    Ja = np.stack(
+        [
+            np.stack([x1, y1, one, zero, zero, zero, -x2 * x1, -x2 * y1], 1),
+            np.stack([zero, zero, zero, x1, y1, one, -y2 * x1, -y2 * y1], 1),
+        ],
+        axis=1,
+    )
+    Jx = np.stack(
+        [
+            np.stack([a[0] - x2 * a[6], a[1] - x2 * a[7], -w, zero], 1),
+            np.stack([a[3] - y2 * a[6], a[4] - y2 * a[7], zero, -w], 1),
+        ],
+        axis=1,
+    )
+    return f, Ja, Jx
+
+
+def mahalanobis(a, S, X1, X2, lam):
+    """Generalized Mahalanobis distances (K,) of eq. (28) for point matches under the state
+    (a, S); ``lam`` (4,) the variances of (x1, y1, x2, y2)."""
+    f, Ja, Jx = _linearize(a, X1, X2)
+    Q = np.einsum("kij,j,klj->kil", Jx, lam, Jx) + np.einsum("kij,jl,kml->kim", Ja, S, Ja)
+    det = Q[:, 0, 0] * Q[:, 1, 1] - Q[:, 0, 1] * Q[:, 1, 0]
+    inv = np.stack([np.stack([Q[:, 1, 1], -Q[:, 0, 1]], 1), np.stack([-Q[:, 1, 0], Q[:, 0, 0]], 1)], 1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        d = np.einsum("ki,kij,kj->k", f, inv, f) / det
+    return np.where(np.isfinite(d) & (det > 0), d, np.inf)
+
+
+def _cov(P):
+    """The state covariance S = P^-1 (pseudo-inverse when the information is singular)."""
+    try:
+        return np.linalg.inv(P)
+    except np.linalg.LinAlgError:
+        return np.linalg.pinv(P)
+
+
+def information_update(a, P, X1, X2, lam):
+    """Kalman update (23)-(26) with a batch of point measurements, in information form:
+    P' = P + sum M^T W^-1 M and a' solving P' a' = P a + sum M^T W^-1 y, with M = df/da,
+    W = df/dx Lambda df/dx^T, y = -f + M a (eq. 22) -- the same estimate as updating with
+    them one at a time (eq. 27). Returns (a', P')."""
+    f, Ja, Jx = _linearize(a, X1, X2)
+    W = np.einsum("kij,j,klj->kil", Jx, lam, Jx)
+    Wi = np.linalg.pinv(W)  # pseudo-inverse: a match at w = 0 carries no information
+    y = -f + np.einsum("kij,j->ki", Ja, a)
+    Pn = P + np.einsum("kji,kjl,klm->im", Ja, Wi, Ja)
+    rhs = P @ a + np.einsum("kji,kjl,kl->i", Ja, Wi, y)
+    try:
+        return np.linalg.solve(Pn, rhs), Pn
+    except np.linalg.LinAlgError:  # the matches do not determine A (e.g. all collinear)
+        return np.linalg.lstsq(Pn, rhs, rcond=None)[0], Pn + 1e-12 * np.eye(8)
+
+
+def _chi2_2(confidence):
+    return float(-2.0 * np.log1p(-confidence))  # chi-square quantile with 2 dof
+
+
+class _Frames:
+    """Hartley frames of both images and the pixel noise in them."""
+
+    def __init__(self, pts1, pts2, sigma):
+        from explorer.geometry.homogeneous import hartley_transform
+
+        self.T1, self.T2 = hartley_transform(pts1), hartley_transform(pts2)
+        s1, s2 = self.T1[0, 0], self.T2[0, 0]
+        self.lam = np.array([s1, s1, s2, s2]) ** 2 * sigma**2
+
+    def n1(self, x):
+        return x @ self.T1[:2, :2].T + self.T1[:2, 2]
+
+    def n2(self, x):
+        return x @ self.T2[:2, :2].T + self.T2[:2, 2]
+
+    def pixel_H(self, a):
+        return normalize_matrix(np.linalg.inv(self.T2) @ _A(a) @ self.T1)
+
+
+def _seed_state(X1, X2, lam):
+    """State (a, P) from four (or more) seed matches, or None if they are degenerate."""
+    from explorer.planar.primitives import Primitives
+
+    prim = Primitives(X1, X2, np.zeros((0, 3)), np.zeros((0, 3)), None, None)
+    A = linear_homography(prim, normalize=False)
+    if A is None or abs(A[2, 2]) < 1e-9 * np.abs(A).max():
+        return None
+    a = (A / A[2, 2]).ravel()[:8]
+    a, P = information_update(a, np.eye(8) * 1e-8, X1, X2, lam)  # a weak prior, then the seeds
+    return a, P
+
+
+def _seed_indices(rng, pool_pts, k=4, spread=6):
+    """A random match of the pool and three of its ``spread`` nearest neighbours in image 1."""
+    i = rng.integers(len(pool_pts))
+    d = np.linalg.norm(pool_pts - pool_pts[i], axis=1)
+    near = np.argsort(d)[1 : spread + 1]
+    if len(near) < k - 1:
+        return None
+    return np.r_[i, rng.choice(near, k - 1, replace=False)]
+
+
+def _by_distance(X1, cand, centre):
+    """Candidates ordered by their distance in image 1 from the hypothesis' centre."""
+    return cand[np.argsort(np.linalg.norm(X1[cand] - centre, axis=1), kind="stable")]
+
+
+def _chunks(n, first=8):
+    """Slices of doubling size over range(n): the region grows outwards, and the state is
+    refined by the nearer matches before the farther ones are tested."""
+    start, size = 0, first
+    while start < n:
+        yield slice(start, start + size)
+        start, size = start + size, 2 * size
+
+
+def _grow(a, P, X1, X2, pool, lam, gate, max_passes, events, hyp, plane, record, centre):
+    """Grow one hypothesis over the matches ``pool`` (indices into X1, X2), nearest first:
+    each chunk of candidates is gated with the current state (eq. 28-29) and the accepted
+    ones update it (eq. 23-26) before the next, farther chunk. Passes repeat over what is
+    left until one adds nothing. Returns (a, P, support indices)."""
+    support = np.zeros(len(X1), bool)
+    for p in range(max_passes):
+        cand = _by_distance(X1, pool[~support[pool]], centre)
+        added, rej, rej_d = 0, [], []
+        for sl in _chunks(len(cand)):
+            c = cand[sl]
+            d = mahalanobis(a, _cov(P), X1[c], X2[c], lam)
+            ok = d < gate
+            for i, di in zip(c[ok], d[ok], strict=True):
+                events.append(Event("accept", hyp, plane, {"index": int(i), "distance": float(di)}))
+            if record:
+                near = ~ok & (d < 4 * gate)
+                rej.append(c[near])
+                rej_d.append(d[near])
+            if np.any(ok):
+                support[c[ok]] = True
+                added += int(ok.sum())
+                a, P = information_update(a, P, X1[c[ok]], X2[c[ok]], lam)
+        data = {"candidates": len(cand), "accepted": added, "gate": gate, "pass": p}
+        if record and rej:
+            data.update(rejected=np.concatenate(rej), rejected_distance=np.concatenate(rej_d))
+        events.append(Event("pass", hyp, plane, data))
+        if added == 0:
+            break
+    return _verify(a, P, X1, X2, support, lam, gate, events, hyp, plane)
+
+
+def _verify(a, P, X1, X2, support, lam, gate, events, hyp, plane, rounds=3):
+    """Re-test every accepted match against the final state (matches accepted early, while
+    the gate was wide, may not fit the plane the others define) and refit A from those that
+    do, until none is dropped."""
+    sup = np.flatnonzero(support)
+    for _ in range(rounds):
+        if len(sup) < 4:
+            break
+        d = mahalanobis(a, _cov(P), X1[sup], X2[sup], lam)
+        bad = d >= gate
+        if not np.any(bad):
+            break
+        for i, di in zip(sup[bad], d[bad], strict=True):
+            events.append(
+                Event("reject", hyp, plane, {"index": int(i), "distance": float(di), "stage": "verification"})
+            )
+        sup = sup[~bad]
+        a, P = information_update(a, np.eye(8) * 1e-8, X1[sup], X2[sup], lam)
+        a, P = information_update(a, np.eye(8) * 1e-8, X1[sup], X2[sup], lam)  # relinearized at the refit
+    return a, P, sup
+
+
+def _group(x1, x2, frames, gate, min_support, max_planes, hypotheses, rng, control, events, record, max_passes):
+    X1, X2 = frames.n1(x1), frames.n2(x2)
+    labels = np.zeros(len(x1), int)
+    planes, hyp = [], 0
+    while len(planes) < max_planes:
+        pool = np.flatnonzero(labels == 0)
+        if len(pool) < max(min_support, 4):
+            break
+        best = None
+        for _ in range(hypotheses):
+            control.step(hyp)
+            seed = _seed_indices(rng, X1[pool])
+            hyp += 1
+            if seed is None:
+                continue
+            seed = pool[seed]
+            state = _seed_state(X1[seed], X2[seed], frames.lam)
+            if state is None:
+                events.append(Event("abandon", hyp, 0, {"reason": "degenerate seed", "seed": seed}))
+                continue
+            events.append(Event("hypothesis", hyp, len(planes) + 1, {"seed": seed, "A": frames.pixel_H(state[0])}))
+            try:
+                a, P, sup = _grow(
+                    *state,
+                    X1,
+                    X2,
+                    pool,
+                    frames.lam,
+                    gate,
+                    max_passes,
+                    events,
+                    hyp,
+                    len(planes) + 1,
+                    record,
+                    X1[seed].mean(axis=0),
+                )
+            except np.linalg.LinAlgError:
+                events.append(Event("abandon", hyp, 0, {"reason": "numerically degenerate state"}))
+                continue
+            if len(sup) < min_support:
+                events.append(Event("abandon", hyp, 0, {"reason": f"only {len(sup)} matches (< {min_support})"}))
+                continue
+            events.append(Event("candidate", hyp, len(planes) + 1, {"support": len(sup)}))
+            if best is None or len(sup) > len(best[2]):
+                best = (a, P, sup, hyp)
+        if best is None:
+            break
+        a, P, sup, h = best
+        label = len(planes) + 1
+        labels[sup] = label
+        planes.append(Plane(label, frames.pixel_H(a), _cov(P), sup))
+        events.append(Event("plane", h, label, {"members": sup, "A": planes[-1].H}))
+    return labels, planes, hyp
+
+
+def _predict(a, S, X1, lam):
+    """Predicted points A x1 (K, 2) of image 2 and their covariance (K, 2, 2) (state and
+    both images' noise), from the implicit form at x2 = prediction divided by w^2."""
+    h = X1 @ _A(a)[:, :2].T + _A(a)[:, 2]
+    w = h[:, 2]
+    p = h[:, :2] / w[:, None]
+    _, Ja, Jx = _linearize(a, X1, p)
+    Q = np.einsum("kij,j,klj->kil", Jx, lam, Jx) + np.einsum("kij,jl,kml->kim", Ja, S, Ja)
+    return p, Q / (w**2)[:, None, None]
+
+
+def _match_pass(a, P, K1n, K2n, cand1, free2, lam, gate, ambiguity, tree):
+    """Prediction and verification for the keypoints ``cand1`` of image 1: (i, j, d) of
+    the accepted pairs: the keypoint j of image 2 inside the gate of i's prediction that is
+    the only one, or nearer than ``ambiguity`` times the second; one claim per j."""
+    S = _cov(P)
+    if len(cand1) == 0:
+        return np.zeros((0, 3))
+    p, Q = _predict(a, S, K1n[cand1], lam)
+    radius = np.sqrt(gate * np.linalg.eigvalsh(Q)[:, -1])
+    ok = np.isfinite(radius) & np.all(np.isfinite(p), axis=1) & (radius < 1.0)  # < half the normalized image
+    if not np.any(ok):
+        return np.zeros((0, 3))
+    lists = tree.query_ball_point(p[ok], radius[ok])
+    counts = np.array([len(x) for x in lists])
+    if counts.sum() == 0:
+        return np.zeros((0, 3))
+    pk = np.repeat(np.flatnonzero(ok), counts)
+    pj = np.concatenate([np.asarray(x, int) for x in lists if len(x)])
+    keep = free2[pj]
+    pk, pj = pk[keep], pj[keep]
+    if len(pk) == 0:
+        return np.zeros((0, 3))
+    d = mahalanobis(a, S, K1n[cand1[pk]], K2n[pj], lam)
+    order = np.lexsort((d, pk))
+    pk, pj, d = pk[order], pj[order], d[order]
+    first = np.flatnonzero(np.r_[True, pk[1:] != pk[:-1]])
+    second = first + 1
+    has2 = (second < len(pk)) & (np.r_[pk, -1][np.minimum(second, len(pk))] == pk[first])
+    d2 = np.where(has2, d[np.minimum(second, len(pk) - 1)], np.inf)
+    good = (d[first] < gate) & (d[first] < ambiguity * d2)
+    out = np.c_[cand1[pk[first[good]]], pj[first[good]], d[first[good]]]
+    if len(out) == 0:
+        return out
+    order = np.lexsort((out[:, 2], out[:, 1]))  # per keypoint of image 2, the nearest claim
+    out = out[order]
+    return out[np.r_[True, out[1:, 1] != out[:-1, 1]]]
+
+
+def _match(
+    k1, k2, s1, s2, frames, gate, min_support, max_planes, hypotheses, rng, control, events, max_passes, ambiguity
+):
+    from scipy.spatial import cKDTree
+
+    K1n, K2n, S1n, S2n = frames.n1(k1), frames.n2(k2), frames.n1(s1), frames.n2(s2)
+    tree = cKDTree(K2n)
+    used1, used2 = np.zeros(len(k1), bool), np.zeros(len(k2), bool)
+    found, planes, hyp = [], [], 0
+    while len(planes) < max_planes:
+        best = None
+        for _ in range(hypotheses):
+            control.step(hyp)
+            hyp += 1
+            seed = _seed_indices(rng, S1n)
+            state = None if seed is None else _seed_state(S1n[seed], S2n[seed], frames.lam)
+            if state is None:
+                continue
+            label = len(planes) + 1
+            events.append(Event("hypothesis", hyp, label, {"seed": seed, "A": frames.pixel_H(state[0])}))
+            a, P = state
+            f1, f2, got = ~used1, ~used2, []
+            centre = S1n[seed].mean(axis=0)
+            for p in range(max_passes):
+                added = 0
+                cand = _by_distance(K1n, np.flatnonzero(f1), centre)
+                for sl in _chunks(len(cand)):
+                    acc = _match_pass(a, P, K1n, K2n, cand[sl][f1[cand[sl]]], f2, frames.lam, gate, ambiguity, tree)
+                    if len(acc) == 0:
+                        continue
+                    i, j = acc[:, 0].astype(int), acc[:, 1].astype(int)
+                    for ii, jj, dd in acc:
+                        events.append(
+                            Event("accept", hyp, label, {"index": int(ii), "match": int(jj), "distance": float(dd)})
+                        )
+                    f1[i], f2[j] = False, False
+                    got.append(acc)
+                    added += len(acc)
+                    a, P = information_update(a, P, K1n[i], K2n[j], frames.lam)
+                events.append(Event("pass", hyp, label, {"pass": p, "accepted": added, "gate": gate}))
+                if added == 0:
+                    break
+            got = np.concatenate(got) if got else np.zeros((0, 3))
+            if len(got) >= 4:  # re-test every pair against the final state, as in grouping mode
+                i, j = got[:, 0].astype(int), got[:, 1].astype(int)
+                d = mahalanobis(a, _cov(P), K1n[i], K2n[j], frames.lam)
+                bad = d >= gate
+                for ii, jj, dd in zip(i[bad], j[bad], d[bad], strict=True):
+                    events.append(
+                        Event(
+                            "reject",
+                            hyp,
+                            label,
+                            {"index": int(ii), "match": int(jj), "distance": float(dd), "stage": "verification"},
+                        )
+                    )
+                got = got[~bad]
+            if len(got) < min_support:
+                events.append(Event("abandon", hyp, 0, {"reason": f"only {len(got)} matches (< {min_support})"}))
+                continue
+            if best is None or len(got) > len(best[2]):
+                best = (a, P, got, hyp)
+        if best is None:
+            break
+        a, P, got, h = best
+        label = len(planes) + 1
+        i, j = got[:, 0].astype(int), got[:, 1].astype(int)
+        used1[i], used2[j] = True, True
+        offset = sum(len(f) for f in found)
+        rows = np.arange(offset, offset + len(i))
+        found.append(np.c_[i, j, np.full(len(i), label)])
+        planes.append(Plane(label, frames.pixel_H(a), _cov(P), rows))
+        events.append(Event("plane", h, label, {"members": rows, "keypoints1": i, "keypoints2": j, "A": planes[-1].H}))
+    m = np.concatenate(found) if found else np.zeros((0, 3), int)
+    return m, planes, hyp
+
+
+def _decompose(planes, K1, K2, pts1, pts2):
+    from explorer.planar.decomposition import decompose_pixel_homography, prune
+
+    for pl, (x1, x2) in zip(planes, zip(pts1, pts2, strict=True), strict=True):
+        dec = decompose_pixel_homography(pl.H, K1, K2)
+        if not dec:
+            continue
+        n1 = np.c_[x1, np.ones(len(x1))] @ np.linalg.inv(K1).T
+        n2 = np.c_[x2, np.ones(len(x2))] @ np.linalg.inv(K2).T
+        pl.decomposition, pl.pruning = dec, prune(dec, n1[:, :2] / n1[:, 2:], n2[:, :2] / n2[:, 2:])
+
+
+def _common_motion(planes):
+    """Section 6: the motion chosen by the two largest planes' Proposition-4 survivors
+    (their common (R, t direction)), or None."""
+    from explorer.planar.disambiguation import by_second_plane
+
+    with_pruning = sorted((p for p in planes if p.pruning is not None), key=lambda p: -len(p.members))
+    if len(with_pruning) < 2:
+        return None
+    a, b = with_pruning[:2]
+    choice = by_second_plane(a.pruning.after_proposition4, b.pruning.after_proposition4)
+    return {"planes": (a.label, b.label), "choice": choice} if choice else None
+
+
+def grow_planes(
+    x1=None,
+    x2=None,
+    *,
+    mode: str = "grouping",
+    keypoints1=None,
+    keypoints2=None,
+    sigma: float = 1.0,
+    confidence: float = 0.99,
+    min_support: int = 20,
+    max_planes: int = 8,
+    hypotheses: int = 100,
+    max_passes: int = 20,
+    ambiguity: float = 0.25,
+    K1=None,
+    K2=None,
+    rng=None,
+    record: bool = False,
+    progress=None,
+    cancel=None,
+) -> PlaneGrowth:
+    """Find planes by hypothesis, prediction and verification (section 9).
+
+    grouping mode : x1, x2 (N, 2) tentative pixel matches (outliers allowed).
+    matching mode : keypoints1 (N1, 2), keypoints2 (N2, 2) detected, unmatched pixel
+        points; x1, x2 a few seed matches from which hypotheses are formed.
+    sigma : pixel noise (std) of every coordinate. confidence : of the Mahalanobis gate
+        (chi-square, 2 dof). min_support : matches a hypothesis needs to become a plane.
+    hypotheses : tries per plane (the best is kept). ambiguity : in matching mode, the
+        nearest candidate must be below this fraction of the second's distance.
+    K1, K2 : intrinsics (3, 3); when given, each plane carries its decomposition into the
+        eight candidates and their pruning, and ``info['motion']`` the motion on which the
+        two largest planes agree (section 6, disambiguation by a second plane).
+        record : keep the rejected candidates of every
+        pass in the events (for the app's display; more memory).
+    Returns :class:`PlaneGrowth`; ``labels`` are per tentative match (grouping) or per found
+    match (matching), 0 for no plane.
+    """
+    t0 = time.perf_counter()
+    v.choice(mode, "mode", MODES)
+    v.positive(sigma, "sigma")
+    v.probability(confidence, "confidence")
+    for name, val in (
+        ("min_support", min_support),
+        ("max_planes", max_planes),
+        ("hypotheses", hypotheses),
+        ("max_passes", max_passes),
+    ):
+        v.positive(val, name, integer=True)
+    v.probability(ambiguity, "ambiguity")
+    if (K1 is None) != (K2 is None):
+        raise ValueError("K1 and K2 must be given together")
+    gen = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
+    control, events, gate = Control(progress, cancel, total=hypotheses * max_planes), [], _chi2_2(confidence)
+    prim = as_primitives(x1, x2)
+    try:
+        with np.errstate(all="ignore"):
+            if mode == "grouping":
+                if prim.n_points < 4:
+                    raise ValueError(f"x1, x2: grouping needs at least 4 matches, got {prim.n_points}")
+                frames = _Frames(prim.x1, prim.x2, sigma)
+                labels, planes, nh = _group(
+                    prim.x1,
+                    prim.x2,
+                    frames,
+                    gate,
+                    min_support,
+                    max_planes,
+                    hypotheses,
+                    gen,
+                    control,
+                    events,
+                    record,
+                    max_passes,
+                )
+                matches, pts = None, [(prim.x1[p.members], prim.x2[p.members]) for p in planes]
+            else:
+                k1, k2 = (
+                    v.as_points(keypoints1, "keypoints1", min_count=4),
+                    v.as_points(keypoints2, "keypoints2", min_count=4),
+                )
+                if prim.n_points < 4:
+                    raise ValueError(f"x1, x2: matching needs at least 4 seed matches, got {prim.n_points}")
+                frames = _Frames(k1, k2, sigma)
+                m, planes, nh = _match(
+                    k1,
+                    k2,
+                    prim.x1,
+                    prim.x2,
+                    frames,
+                    gate,
+                    min_support,
+                    max_planes,
+                    hypotheses,
+                    gen,
+                    control,
+                    events,
+                    max_passes,
+                    ambiguity,
+                )
+                labels, matches = m[:, 2].astype(int), m[:, :2].astype(int)
+                pts = [(k1[matches[p.members, 0]], k2[matches[p.members, 1]]) for p in planes]
+    except Cancelled as exc:
+        from explorer.failure import EstimationFailure
+
+        return EstimationFailure("grow_planes", str(exc), time.perf_counter() - t0)
+    info = {"hypotheses": nh, "gate": gate}
+    if K1 is not None and planes:
+        _decompose(planes, v.as_matrix3(K1, "K1"), v.as_matrix3(K2, "K2"), *zip(*pts))
+        info["motion"] = _common_motion(planes)
+    return PlaneGrowth(mode, labels, planes, events, time.perf_counter() - t0, matches, info)

@@ -1,0 +1,149 @@
+"""Growing planes by hypothesis, prediction and verification (section 9)."""
+
+import numpy as np
+import pytest
+from scipy.optimize import linear_sum_assignment
+
+import explorer
+from explorer.planar.epipolar_transfer import fundamental_from_plane_motion, points_from_line_match
+from explorer.planar.growing import grow_planes, information_update, mahalanobis
+
+
+def misclassification(found, truth):
+    """Share of matches whose found label differs from the truth after the best one-to-one
+    assignment of found planes to true planes (the AdelaideRMF score)."""
+    kf, kt = np.unique(found), np.unique(truth)
+    C = np.array([[np.sum((found == f) & (truth == t)) for t in kt] for f in kf])
+    r, c = linear_sum_assignment(-C)
+    mapping = {kf[i]: kt[j] for i, j in zip(r, c, strict=True)}
+    return float(np.mean(np.array([mapping.get(f, -1) for f in found]) != truth))
+
+
+@pytest.fixture(scope="module")
+def corridor():
+    p = explorer.load_pair("synthetic_corridor")
+    return p
+
+
+def test_grouping_splits_the_rendered_corridor_into_its_planes(corridor):
+    rng = np.random.default_rng(3)
+    p = corridor
+    x1 = p.x1 + rng.normal(0, 0.3, p.x1.shape)
+    x2 = p.x2 + rng.normal(0, 0.3, p.x2.shape)
+    out = rng.random(len(x1)) < 0.2
+    x2[out] = rng.uniform(0, [639, 479], (out.sum(), 2))
+    truth = np.where(out, 0, p.labels)
+    g = grow_planes(x1, x2, sigma=0.3, rng=0, min_support=15)
+    assert misclassification(g.labels, truth) < 0.15
+    assert len(g.planes) >= 3
+    for pl in g.planes:
+        assert np.isclose(np.linalg.norm(pl.H), 1) and pl.cov.shape == (8, 8)
+
+
+@pytest.mark.parametrize("name, bound", [("elderhalla", 0.1), ("unihouse", 0.12)])
+def test_grouping_on_adelaide_pairs(name, bound):
+    """Measured over seeds 0-3: elderhalla 1.4-6 %, unihouse 2.5-6 % misclassified."""
+    p = explorer.load_pair(name)
+    g = grow_planes(p.x1, p.x2, sigma=1.0, rng=1)
+    assert misclassification(g.labels, p.labels) < bound
+
+
+def test_events_replay_to_the_final_labels(corridor):
+    p = corridor
+    g = grow_planes(p.x1, p.x2, sigma=0.3, rng=0, min_support=15, max_planes=3, hypotheses=10, record=True)
+    kinds = {e.kind for e in g.events}
+    assert {"hypothesis", "pass", "accept", "plane"} <= kinds
+    final = g.replay(len(g.events))
+    assert np.array_equal(final["labels"], g.labels)
+    first_plane = next(k for k, e in enumerate(g.events) if e.kind == "plane")
+    mid = g.replay(first_plane + 1)
+    assert mid["planes"] == [1] and np.all(mid["labels"][g.labels == 1] == 1)
+    assert any("rejected" in e.data for e in g.events if e.kind == "pass")
+
+
+def test_matching_mode_finds_matches_among_unmatched_keypoints(corridor):
+    from explorer.matching import match_points, planar_truth, score_matches
+    from explorer.matching.result import PointMatches
+
+    p = corridor
+    im1, im2 = p.load_images()
+    m = match_points(im1.pixels, im2.pixels, "sift")
+    k1, k2 = m.info["keypoints1"], m.info["keypoints2"]
+    seeds = np.random.default_rng(0).choice(len(m), 40, replace=False)
+    g = grow_planes(
+        m.x1[seeds],
+        m.x2[seeds],
+        mode="matching",
+        keypoints1=k1,
+        keypoints2=k2,
+        sigma=0.3,
+        ambiguity=0.1,
+        rng=0,
+        hypotheses=10,
+        K1=p.K1,
+        K2=p.K2,
+    )
+    l1, l2 = p.load_label_maps()
+    R, t = p.reference["R"], p.reference["t"]
+    Hs = {
+        pl["label"]: p.K2 @ (R + np.outer(t, pl["n"]) / pl["d"]) @ np.linalg.inv(p.K1) for pl in p.reference["planes"]
+    }
+    pm = PointMatches(
+        k1[g.matches[:, 0]],
+        k2[g.matches[:, 1]],
+        np.ones(len(g.matches)),
+        "grow",
+        info={"keypoints1": k1, "keypoints2": k2},
+    )
+    s = score_matches(pm, planar_truth(l1, l2, Hs))
+    # measured: precision 0.88, recall 0.49 with sigma 0.3 (the renders' keypoints are precise)
+    assert s.precision > 0.75 and s.recall > 0.35
+    # the two largest planes agree on one motion (section 6); measured 0.1-0.23 degrees, t within 1.4 degrees
+    assert all(pl.pruning is not None for pl in g.planes)
+    c = g.info["motion"]["choice"].chosen[0]
+    angle = np.degrees(np.arccos(np.clip((np.trace(c.R.T @ R) - 1) / 2, -1, 1)))
+    tdir = np.degrees(np.arccos(abs(c.t @ t) / np.linalg.norm(c.t) / np.linalg.norm(t)))
+    assert angle < 1.0 and tdir < 5.0
+
+
+def test_information_update_equals_sequential_updates(rng):
+    """Eq. (27): one batch update equals the same measurements applied one at a time when
+    both are linearized at the same state."""
+    a = np.array([1.0, 0.02, 0.1, -0.01, 0.98, -0.05, 0.01, -0.02])
+    X1 = rng.normal(0, 1, (12, 2))
+    A = np.append(a, 1).reshape(3, 3)
+    q = np.c_[X1, np.ones(12)] @ A.T
+    X2 = q[:, :2] / q[:, 2:] + rng.normal(0, 0.01, (12, 2))
+    lam = np.full(4, 1e-4)
+    P0 = np.eye(8) * 1e-2
+    batch_a, batch_P = information_update(a, P0, X1, X2, lam)
+    seq_P = P0
+    for k in range(12):  # linearized at a as well: the information form is additive
+        _, seq_P = information_update(a, seq_P, X1[k : k + 1], X2[k : k + 1], lam)
+    assert np.allclose(seq_P, batch_P)
+    d = mahalanobis(batch_a, np.linalg.inv(batch_P), X1, X2, lam)
+    assert np.all(d < 20)
+
+
+def test_line_match_gives_two_point_matches(corridor):
+    p = corridor
+    F = fundamental_from_plane_motion(p.reference["R"], p.reference["t"], p.K1, p.K2)
+    assert explorer.frobenius_difference(F, p.reference["F"]) < 1e-9
+    a, b = p.x1[:2], p.x2[:2]  # a segment of image 1 and the line through the true points in image 2
+    l2 = np.cross(np.r_[b[0], 1], np.r_[b[1], 1])
+    x1, x2 = points_from_line_match(F, np.r_[a[0], a[1]], l2)
+    assert np.allclose(x2, b, atol=1e-6) and np.allclose(x1, a)
+
+
+def test_bad_input():
+    x = np.random.default_rng(0).random((10, 2))
+    with pytest.raises(ValueError, match="mode"):
+        grow_planes(x, x, mode="magic")
+    with pytest.raises(ValueError, match="at least 4"):
+        grow_planes(x[:3], x[:3])
+    with pytest.raises(ValueError, match="keypoints1"):
+        grow_planes(x, x, mode="matching", keypoints1=None, keypoints2=x)
+    with pytest.raises(ValueError, match="K1 and K2"):
+        grow_planes(x, x, K1=np.eye(3))
+    with pytest.raises(ValueError, match="sigma"):
+        grow_planes(x, x, sigma=0)
