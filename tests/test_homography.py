@@ -122,3 +122,19 @@ def test_bad_input(rng):
         estimate_homography(x, x, method="ransac", threshold=-1)
     with pytest.raises(ValueError, match="both"):
         estimate_homography(lines1=np.ones((4, 3)), lines2=np.ones((4, 4)))
+
+
+def test_kalman_covariance_is_consistent(rng):
+    """Over seeded trials the normalized estimation error squared of H (through the 8
+    parameters of the filter, a33 = 1) averages about 8."""
+    nees = []
+    for _ in range(60):
+        H = _H(rng)
+        x1 = rng.uniform(0, 640, (30, 2))
+        x2 = _map(H, x1) + rng.normal(0, 0.5, (30, 2))
+        x1 = x1 + rng.normal(0, 0.5, (30, 2))  # the filter's model: noise of sigma in both images
+        r = estimate_homography(x1, x2, method="kalman", sigma=0.5)
+        k = r.info["kalman"]
+        e = k.params - (H / H[2, 2]).ravel()[:8]
+        nees.append(e @ np.linalg.solve(k.cov_params, e))
+    assert 6 < np.mean(nees) < 10
