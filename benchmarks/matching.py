@@ -26,11 +26,7 @@ from explorer.matching.evaluate import score_segment_matches, segment_homographi
 
 
 def _planar(pair):
-    R, t = pair.reference["R"], pair.reference["t"]
-    return {
-        pl["label"]: pair.K2 @ (R + np.outer(t, pl["n"]) / pl["d"]) @ np.linalg.inv(pair.K1)
-        for pl in pair.reference["planes"]
-    }
+    return pair.plane_homographies()
 
 
 def main():

@@ -21,21 +21,13 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-from scipy.optimize import linear_sum_assignment
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 import explorer  # noqa: E402
 from explorer.matching import match_points, planar_truth, score_matches  # noqa: E402
+from explorer.matching.evaluate import misclassification  # noqa: E402
 from explorer.matching.result import PointMatches  # noqa: E402
-
-
-def misclassification(found, truth):
-    kf, kt = np.unique(found), np.unique(truth)
-    C = np.array([[np.sum((found == f) & (truth == t)) for t in kt] for f in kf])
-    r, c = linear_sum_assignment(-C)
-    mapping = {kf[i]: kt[j] for i, j in zip(r, c, strict=True)}
-    return float(np.mean(np.array([mapping.get(f, -1) for f in found]) != truth))
 
 
 def sequential_ransac(x1, x2, seed, threshold=3.0, min_inliers=20, max_planes=8):
@@ -83,9 +75,7 @@ def matching_rows(seeds):
     k1, k2 = m.info["keypoints1"], m.info["keypoints2"]
     l1, l2 = p.load_label_maps()
     R, t = p.reference["R"], p.reference["t"]
-    Hs = {
-        pl["label"]: p.K2 @ (R + np.outer(t, pl["n"]) / pl["d"]) @ np.linalg.inv(p.K1) for pl in p.reference["planes"]
-    }
+    Hs = p.plane_homographies()
     truth = planar_truth(l1, l2, Hs)
     rows = []
     for seed in range(seeds):

@@ -79,6 +79,15 @@ class Pair:
                 )
         return out
 
+    def plane_homographies(self) -> dict:
+        """{label: H (3, 3)}, x2 ~ H x1, of the reference planes (pairs with K1, K2, R, t and
+        planes n . X1 = d): H = K2 (R + t n^T / d) K1^-1."""
+        if self.K1 is None or self.K2 is None or not {"R", "t", "planes"} <= set(self.reference):
+            return {}
+        R, t = self.reference["R"], self.reference["t"]
+        Ki = np.linalg.inv(self.K1)
+        return {pl["label"]: self.K2 @ (R + np.outer(t, pl["n"]) / pl["d"]) @ Ki for pl in self.reference["planes"]}
+
     def load_label_maps(self):
         """Per-pixel plane labels (H, W) uint8 of both images (0: no plane), or ()."""
         return tuple(load_image(p).pixels for p in self.label_maps)

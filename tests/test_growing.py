@@ -2,21 +2,11 @@
 
 import numpy as np
 import pytest
-from scipy.optimize import linear_sum_assignment
 
 import explorer
+from explorer.matching.evaluate import misclassification
 from explorer.planar.epipolar_transfer import fundamental_from_plane_motion, points_from_line_match
 from explorer.planar.growing import grow_planes, information_update, mahalanobis
-
-
-def misclassification(found, truth):
-    """Share of matches whose found label differs from the truth after the best one-to-one
-    assignment of found planes to true planes (the AdelaideRMF score)."""
-    kf, kt = np.unique(found), np.unique(truth)
-    C = np.array([[np.sum((found == f) & (truth == t)) for t in kt] for f in kf])
-    r, c = linear_sum_assignment(-C)
-    mapping = {kf[i]: kt[j] for i, j in zip(r, c, strict=True)}
-    return float(np.mean(np.array([mapping.get(f, -1) for f in found]) != truth))
 
 
 @pytest.fixture(scope="module")
@@ -85,9 +75,7 @@ def test_matching_mode_finds_matches_among_unmatched_keypoints(corridor):
     )
     l1, l2 = p.load_label_maps()
     R, t = p.reference["R"], p.reference["t"]
-    Hs = {
-        pl["label"]: p.K2 @ (R + np.outer(t, pl["n"]) / pl["d"]) @ np.linalg.inv(p.K1) for pl in p.reference["planes"]
-    }
+    Hs = p.plane_homographies()
     pm = PointMatches(
         k1[g.matches[:, 0]],
         k2[g.matches[:, 1]],

@@ -27,10 +27,7 @@ def rendered():
     p = explorer.load_pair("synthetic_corridor")
     a, b = (im.pixels for im in p.load_images())
     l1, l2 = p.load_label_maps()
-    R, t = p.reference["R"], p.reference["t"]
-    Hs = {
-        pl["label"]: p.K2 @ (R + np.outer(t, pl["n"]) / pl["d"]) @ np.linalg.inv(p.K1) for pl in p.reference["planes"]
-    }
+    Hs = p.plane_homographies()
     return a, b, l1, l2, Hs
 
 

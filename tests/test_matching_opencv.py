@@ -15,10 +15,7 @@ def corridor_truth():
     p = explorer.load_pair("synthetic_corridor")
     i1, i2 = p.load_images()
     l1, l2 = p.load_label_maps()
-    R, t = p.reference["R"], p.reference["t"]
-    Hs = {
-        pl["label"]: p.K2 @ (R + np.outer(t, pl["n"]) / pl["d"]) @ np.linalg.inv(p.K1) for pl in p.reference["planes"]
-    }
+    Hs = p.plane_homographies()
     return i1.pixels, i2.pixels, planar_truth(l1, l2, Hs)
 
 

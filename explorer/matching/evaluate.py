@@ -140,3 +140,17 @@ def score_segment_matches(matches, homographies_of, *, tolerance: float = 2.0, m
     correct = ok & (dist <= tolerance) & (overlap >= min_overlap * shorter)
     n = len(matches)
     return MatchScore(float(correct.mean()) if n else 1.0, int(correct.sum()), n, None, tolerance)
+
+
+def misclassification(found: np.ndarray, truth: np.ndarray) -> float:
+    """Share of matches whose found label (0 = outlier / no plane) differs from the true
+    one after the best one-to-one assignment of found labels to true labels (the standard
+    score of multi-structure fitting on AdelaideRMF)."""
+    from scipy.optimize import linear_sum_assignment
+
+    found, truth = np.asarray(found), np.asarray(truth)
+    kf, kt = np.unique(found), np.unique(truth)
+    C = np.array([[np.sum((found == f) & (truth == t)) for t in kt] for f in kf])
+    r, c = linear_sum_assignment(-C)
+    mapping = {kf[i]: kt[j] for i, j in zip(r, c, strict=True)}
+    return float(np.mean(np.array([mapping.get(f, -1) for f in found]) != truth))

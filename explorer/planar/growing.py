@@ -37,6 +37,22 @@ MODES = ("grouping", "matching")
 
 
 @dataclass
+class _Run:
+    """The settings and the event log shared by the steps of one run."""
+
+    gate: float
+    min_support: int
+    max_planes: int
+    hypotheses: int
+    max_passes: int
+    ambiguity: float
+    record: bool
+    rng: np.random.Generator
+    control: Control
+    events: list
+
+
+@dataclass
 class Event:
     """One step: ``kind`` in {'hypothesis', 'pass', 'accept', 'reject', 'plane', 'abandon'};
     ``hypothesis`` its id; ``plane`` the plane label when one is being grown or accepted;
@@ -287,7 +303,9 @@ def _verify(a, P, X1, X2, support, lam, gate, events, hyp, plane, rounds=3):
     return a, P, sup
 
 
-def _group(x1, x2, frames, gate, min_support, max_planes, hypotheses, rng, control, events, record, max_passes):
+def _group(x1, x2, frames, run: _Run):
+    gate, min_support, max_planes, hypotheses = run.gate, run.min_support, run.max_planes, run.hypotheses
+    rng, control, events, record, max_passes = run.rng, run.control, run.events, run.record, run.max_passes
     X1, X2 = frames.n1(x1), frames.n2(x2)
     labels = np.zeros(len(x1), int)
     planes, hyp = [], 0
@@ -391,9 +409,9 @@ def _match_pass(a, P, K1n, K2n, cand1, free2, lam, gate, ambiguity, tree):
     return out[np.r_[True, out[1:, 1] != out[:-1, 1]]]
 
 
-def _match(
-    k1, k2, s1, s2, frames, gate, min_support, max_planes, hypotheses, rng, control, events, max_passes, ambiguity
-):
+def _match(k1, k2, s1, s2, frames, run: _Run):
+    gate, min_support, max_planes, hypotheses = run.gate, run.min_support, run.max_planes, run.hypotheses
+    rng, control, events, max_passes, ambiguity = run.rng, run.control, run.events, run.max_passes, run.ambiguity
     from scipy.spatial import cKDTree
 
     K1n, K2n, S1n, S2n = frames.n1(k1), frames.n2(k2), frames.n1(s1), frames.n2(s2)
@@ -547,6 +565,7 @@ def grow_planes(
         raise ValueError("K1 and K2 must be given together")
     gen = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
     control, events, gate = Control(progress, cancel, total=hypotheses * max_planes), [], _chi2_2(confidence)
+    run = _Run(gate, min_support, max_planes, hypotheses, max_passes, ambiguity, record, gen, control, events)
     prim = as_primitives(x1, x2)
     try:
         with np.errstate(all="ignore"):
@@ -554,20 +573,7 @@ def grow_planes(
                 if prim.n_points < 4:
                     raise ValueError(f"x1, x2: grouping needs at least 4 matches, got {prim.n_points}")
                 frames = _Frames(prim.x1, prim.x2, sigma)
-                labels, planes, nh = _group(
-                    prim.x1,
-                    prim.x2,
-                    frames,
-                    gate,
-                    min_support,
-                    max_planes,
-                    hypotheses,
-                    gen,
-                    control,
-                    events,
-                    record,
-                    max_passes,
-                )
+                labels, planes, nh = _group(prim.x1, prim.x2, frames, run)
                 matches, pts = None, [(prim.x1[p.members], prim.x2[p.members]) for p in planes]
             else:
                 k1, k2 = (
@@ -577,22 +583,7 @@ def grow_planes(
                 if prim.n_points < 4:
                     raise ValueError(f"x1, x2: matching needs at least 4 seed matches, got {prim.n_points}")
                 frames = _Frames(k1, k2, sigma)
-                m, planes, nh = _match(
-                    k1,
-                    k2,
-                    prim.x1,
-                    prim.x2,
-                    frames,
-                    gate,
-                    min_support,
-                    max_planes,
-                    hypotheses,
-                    gen,
-                    control,
-                    events,
-                    max_passes,
-                    ambiguity,
-                )
+                m, planes, nh = _match(k1, k2, prim.x1, prim.x2, frames, run)
                 labels, matches = m[:, 2].astype(int), m[:, :2].astype(int)
                 pts = [(k1[matches[p.members, 0]], k2[matches[p.members, 1]]) for p in planes]
     except Cancelled as exc:
