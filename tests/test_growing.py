@@ -135,3 +135,34 @@ def test_bad_input():
         grow_planes(x, x, K1=np.eye(3))
     with pytest.raises(ValueError, match="sigma"):
         grow_planes(x, x, sigma=0)
+
+
+def test_grouping_with_segment_matches(corridor):
+    """Segments whose endpoints slide along their lines join the plane they lie on."""
+    rng = np.random.default_rng(5)
+    p = corridor
+    x1 = p.x1 + rng.normal(0, 0.3, p.x1.shape)
+    x2 = p.x2 + rng.normal(0, 0.3, p.x2.shape)
+    s1, s2, truth = [], [], []
+    for lab in (1, 2, 3):
+        idx = np.flatnonzero(p.labels == lab)
+        for _ in range(8):
+            i, j = rng.choice(idx, 2, replace=False)
+            a, b = p.x2[i], p.x2[j]
+            s1.append(np.r_[p.x1[i], p.x1[j]])
+            s2.append(np.r_[a + 0.2 * (b - a), a + 0.9 * (b - a)])
+            truth.append(lab)
+    s1, s2 = np.array(s1), np.array(s2)
+    bad = np.r_[rng.uniform(0, 640, (6, 2)), rng.uniform(0, 480, (6, 2))].reshape(6, 4)
+    s1, s2, truth = np.r_[s1, bad], np.r_[s2, bad[::-1]], np.r_[truth, np.zeros(6, int)]
+    g = grow_planes(x1, x2, lines1=s1, lines2=s2, sigma=0.3, rng=0, min_support=15)
+    # map found planes to true ones through the points, then check the segments
+    mapping = {}
+    for pl in g.planes:
+        lab, cnt = np.unique(p.labels[pl.members], return_counts=True)
+        mapping[pl.label] = lab[np.argmax(cnt)]
+    found = np.array([mapping.get(k, 0) for k in g.line_labels])
+    assert np.mean(found[:24] == truth[:24]) > 0.8
+    assert np.all(found[24:] == 0)
+    assert any(e.data.get("kind") == "segment" for e in g.events if e.kind == "accept")
+    assert np.array_equal(g.replay(len(g.events))["line_labels"], g.line_labels)

@@ -77,6 +77,7 @@ class Plane:
     members: np.ndarray
     decomposition: object = None
     pruning: object = None
+    segment_members: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
 
 
 @dataclass
@@ -92,14 +93,17 @@ class PlaneGrowth:
     elapsed: float
     matches: np.ndarray | None = None
     info: dict = field(default_factory=dict)
+    line_labels: np.ndarray | None = None
 
     def __bool__(self) -> bool:
         return True
 
     def replay(self, k: int) -> dict:
         """The state after the first ``k`` events: current labels, the hypothesis being
-        grown (id, support so far, its A) and the planes accepted so far."""
-        labels = np.zeros_like(self.labels)
+        grown (id, support so far, its A) and the planes accepted so far. Indices in events
+        run over the point matches, then the segment matches (``line_labels``)."""
+        n = len(self.labels)
+        labels = np.zeros(n + (0 if self.line_labels is None else len(self.line_labels)), int)
         support, hyp, A, planes = [], None, None, []
         for ev in self.events[:k]:
             if ev.kind == "hypothesis":
@@ -116,7 +120,14 @@ class PlaneGrowth:
                 support, hyp = [], None
             elif ev.kind == "reject" and ev.data.get("stage") == "verification" and ev.data["index"] in support:
                 support.remove(ev.data["index"])
-        return {"labels": labels, "hypothesis": hyp, "support": np.array(support, int), "A": A, "planes": planes}
+        return {
+            "labels": labels[:n],
+            "line_labels": labels[n:],
+            "hypothesis": hyp,
+            "support": np.array(support, int),
+            "A": A,
+            "planes": planes,
+        }
 
 
 # --- the Kalman state of A (a33 = 1), vectorized over matches, in Hartley-normalized frames
@@ -188,6 +199,85 @@ def information_update(a, P, X1, X2, lam):
         return np.linalg.lstsq(Pn, rhs, rcond=None)[0], Pn + 1e-12 * np.eye(8)
 
 
+def _linearize_segments(a, Q1, P2):
+    """The endpoint equations f_e = l2^T A q_e (e = a, b) of segment matches whose
+    endpoints need not correspond: q_a, q_b = Q1 (K, 4) in image 1, l2 the unit-normal line
+    through the endpoints P2 (K, 4) of image 2. Returns f (K, 2), df/da (K, 2, 8) and
+    df/dx (K, 2, 8) with x = (q_a, q_b, p_a, p_b)."""
+    A = _A(a)
+    k = len(Q1)
+    pa = np.c_[P2[:, :2], np.ones(k)]
+    pb = np.c_[P2[:, 2:], np.ones(k)]
+    raw = np.cross(pa, pb)
+    rho = np.maximum(np.hypot(raw[:, 0], raw[:, 1]), 1e-300)
+    l2 = raw / rho[:, None]
+
+    def skew_cols(v):  # [v]x[:, :2] for each row: (K, 3, 2)
+        z = np.zeros(len(v))
+        return np.stack([np.stack([z, -v[:, 2]], 1), np.stack([v[:, 2], z], 1), np.stack([-v[:, 1], v[:, 0]], 1)], 1)
+
+    J_raw = np.concatenate([-skew_cols(pb), skew_cols(pa)], axis=2)  # d raw / d(pa, pb): (K, 3, 4)
+    rr = np.c_[raw[:, 0], raw[:, 1], np.zeros(k)]
+    J_norm = np.eye(3)[None] / rho[:, None, None] - raw[:, :, None] * rr[:, None, :] / (rho**3)[:, None, None]
+    J_l = J_norm @ J_raw  # (K, 3, 4)
+    f, Ja, Jx = np.zeros((k, 2)), np.zeros((k, 2, 8)), np.zeros((k, 2, 8))
+    for e in (0, 1):
+        q = np.c_[Q1[:, 2 * e : 2 * e + 2], np.ones(k)]
+        Aq = q @ A.T
+        f[:, e] = np.einsum("ki,ki->k", l2, Aq)
+        Ja[:, e] = np.c_[l2[:, 0:1] * q, l2[:, 1:2] * q, l2[:, 2:3] * q[:, :2]]
+        Jx[:, e, 2 * e : 2 * e + 2] = l2 @ A[:, :2]
+        Jx[:, e, 4:] = np.einsum("ki,kij->kj", Aq, J_l)
+    return f, Ja, Jx
+
+
+def _lin_any(a, X1, X2, kind, lam):
+    """Linearization of mixed matches (rows of X1, X2 (K, 4): points use the first two
+    columns, segments all four; ``kind`` (K,) 0 point, 1 segment). Returns f (K, 2),
+    df/da (K, 2, 8) and the measurement covariance W (K, 2, 2)."""
+    k = len(X1)
+    f, Ja, W = np.zeros((k, 2)), np.zeros((k, 2, 8)), np.zeros((k, 2, 2))
+    pt = kind == 0
+    if np.any(pt):
+        fp, Jap, Jxp = _linearize(a, X1[pt, :2], X2[pt, :2])
+        f[pt], Ja[pt], W[pt] = fp, Jap, np.einsum("kij,j,klj->kil", Jxp, lam, Jxp)
+    if np.any(~pt):
+        lam_s = np.r_[lam[0], lam[0], lam[0], lam[0], lam[2], lam[2], lam[2], lam[2]]
+        fs, Jas, Jxs = _linearize_segments(a, X1[~pt], X2[~pt])
+        f[~pt], Ja[~pt], W[~pt] = fs, Jas, np.einsum("kij,j,klj->kil", Jxs, lam_s, Jxs)
+    return f, Ja, W
+
+
+def _mahal(f, Ja, W, S):
+    Q = W + np.einsum("kij,jl,kml->kim", Ja, S, Ja)
+    det = Q[:, 0, 0] * Q[:, 1, 1] - Q[:, 0, 1] * Q[:, 1, 0]
+    inv = np.stack([np.stack([Q[:, 1, 1], -Q[:, 0, 1]], 1), np.stack([-Q[:, 1, 0], Q[:, 0, 0]], 1)], 1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        d = np.einsum("ki,kij,kj->k", f, inv, f) / det
+    return np.where(np.isfinite(d) & (det > 0), d, np.inf)
+
+
+def _update(a, P, f, Ja, W):
+    Wi = np.linalg.pinv(W)
+    y = -f + np.einsum("kij,j->ki", Ja, a)
+    Pn = P + np.einsum("kji,kjl,klm->im", Ja, Wi, Ja)
+    rhs = P @ a + np.einsum("kji,kjl,kl->i", Ja, Wi, y)
+    try:
+        return np.linalg.solve(Pn, rhs), Pn
+    except np.linalg.LinAlgError:
+        return np.linalg.lstsq(Pn, rhs, rcond=None)[0], Pn + 1e-12 * np.eye(8)
+
+
+def mahalanobis_any(a, S, X1, X2, kind, lam):
+    """Mahalanobis distances (K,) of mixed point and segment matches (see :func:`_lin_any`)."""
+    return _mahal(*_lin_any(a, X1, X2, kind, lam), S)
+
+
+def update_any(a, P, X1, X2, kind, lam):
+    """Information-form update (23)-(26) with mixed point and segment matches."""
+    return _update(a, P, *_lin_any(a, X1, X2, kind, lam))
+
+
 def _chi2_2(confidence):
     return float(-2.0 * np.log1p(-confidence))  # chi-square quantile with 2 dof
 
@@ -249,39 +339,81 @@ def _chunks(n, first=8):
         start, size = start + size, 2 * size
 
 
-def _grow(a, P, X1, X2, pool, lam, gate, max_passes, events, hyp, plane, record, centre):
-    """Grow one hypothesis over the matches ``pool`` (indices into X1, X2), nearest first:
-    each chunk of candidates is gated with the current state (eq. 28-29) and the accepted
-    ones update it (eq. 23-26) before the next, farther chunk. Passes repeat over what is
-    left until one adds nothing. Returns (a, P, support indices)."""
-    support = np.zeros(len(X1), bool)
-    for p in range(max_passes):
-        cand = _by_distance(X1, pool[~support[pool]], centre)
+@dataclass
+class _Store:
+    """Matches in the normalized frames: X1, X2 (K, 4) (points use the first two columns),
+    ``kind`` (K,) 0 point / 1 segment, ``pos`` (K, 2) where each lies in image 1 (a point,
+    or a segment's midpoint) for the nearest-first order."""
+
+    X1: np.ndarray
+    X2: np.ndarray
+    kind: np.ndarray
+    pos: np.ndarray
+    lam: np.ndarray
+    frames: object = None
+
+    def d(self, a, P, idx):
+        return mahalanobis_any(a, _cov(P), self.X1[idx], self.X2[idx], self.kind[idx], self.lam)
+
+    def update(self, a, P, idx):
+        return update_any(a, P, self.X1[idx], self.X2[idx], self.kind[idx], self.lam)
+
+
+def _pixel_H(st, a):
+    return st.frames.pixel_H(a)
+
+
+def _store(frames, x1, x2, s1=None, s2=None) -> _Store:
+    pts1, pts2 = frames.n1(x1), frames.n2(x2)
+    X1, X2 = np.c_[pts1, np.zeros((len(x1), 2))], np.c_[pts2, np.zeros((len(x1), 2))]
+    kind, pos = np.zeros(len(x1), int), pts1
+    if s1 is not None and len(s1):
+        q = np.c_[frames.n1(s1[:, :2]), frames.n1(s1[:, 2:])]
+        r = np.c_[frames.n2(s2[:, :2]), frames.n2(s2[:, 2:])]
+        X1, X2 = np.r_[X1, q], np.r_[X2, r]
+        kind = np.r_[kind, np.ones(len(s1), int)]
+        pos = np.r_[pos, 0.5 * (q[:, :2] + q[:, 2:])]
+    return _Store(X1, X2, kind, pos, frames.lam, frames)
+
+
+def _accept_event(st, i, d, hyp, plane):
+    return Event(
+        "accept", hyp, plane, {"index": int(i), "distance": float(d), "kind": "segment" if st.kind[i] else "point"}
+    )
+
+
+def _grow(a, P, st: _Store, pool, run: _Run, hyp, plane, centre):
+    """Grow one hypothesis over the matches ``pool`` (indices into the store), nearest
+    first: each chunk of candidates is gated with the current state (eq. 28-29) and the
+    accepted ones update it (eq. 23-26) before the next, farther chunk. Passes repeat over
+    what is left until one adds nothing. Returns (a, P, support indices)."""
+    support = np.zeros(len(st.X1), bool)
+    for p in range(run.max_passes):
+        cand = _by_distance(st.pos, pool[~support[pool]], centre)
         added, rej, rej_d = 0, [], []
         for sl in _chunks(len(cand)):
             c = cand[sl]
-            d = mahalanobis(a, _cov(P), X1[c], X2[c], lam)
-            ok = d < gate
-            for i, di in zip(c[ok], d[ok], strict=True):
-                events.append(Event("accept", hyp, plane, {"index": int(i), "distance": float(di)}))
-            if record:
-                near = ~ok & (d < 4 * gate)
+            d = st.d(a, P, c)
+            ok = d < run.gate
+            run.events.extend(_accept_event(st, i, di, hyp, plane) for i, di in zip(c[ok], d[ok], strict=True))
+            if run.record:
+                near = ~ok & (d < 4 * run.gate)
                 rej.append(c[near])
                 rej_d.append(d[near])
             if np.any(ok):
                 support[c[ok]] = True
                 added += int(ok.sum())
-                a, P = information_update(a, P, X1[c[ok]], X2[c[ok]], lam)
-        data = {"candidates": len(cand), "accepted": added, "gate": gate, "pass": p}
-        if record and rej:
+                a, P = st.update(a, P, c[ok])
+        data = {"candidates": len(cand), "accepted": added, "gate": run.gate, "pass": p}
+        if run.record and rej:
             data.update(rejected=np.concatenate(rej), rejected_distance=np.concatenate(rej_d))
-        events.append(Event("pass", hyp, plane, data))
+        run.events.append(Event("pass", hyp, plane, data))
         if added == 0:
             break
-    return _verify(a, P, X1, X2, support, lam, gate, events, hyp, plane)
+    return _verify(a, P, st, support, run, hyp, plane)
 
 
-def _verify(a, P, X1, X2, support, lam, gate, events, hyp, plane, rounds=3):
+def _verify(a, P, st: _Store, support, run: _Run, hyp, plane, rounds=3):
     """Re-test every accepted match against the final state (matches accepted early, while
     the gate was wide, may not fit the plane the others define) and refit A from those that
     do, until none is dropped."""
@@ -289,74 +421,66 @@ def _verify(a, P, X1, X2, support, lam, gate, events, hyp, plane, rounds=3):
     for _ in range(rounds):
         if len(sup) < 4:
             break
-        d = mahalanobis(a, _cov(P), X1[sup], X2[sup], lam)
-        bad = d >= gate
+        d = st.d(a, P, sup)
+        bad = d >= run.gate
         if not np.any(bad):
             break
-        for i, di in zip(sup[bad], d[bad], strict=True):
-            events.append(
-                Event("reject", hyp, plane, {"index": int(i), "distance": float(di), "stage": "verification"})
-            )
+        run.events.extend(
+            Event("reject", hyp, plane, {"index": int(i), "distance": float(di), "stage": "verification"})
+            for i, di in zip(sup[bad], d[bad], strict=True)
+        )
         sup = sup[~bad]
-        a, P = information_update(a, np.eye(8) * 1e-8, X1[sup], X2[sup], lam)
-        a, P = information_update(a, np.eye(8) * 1e-8, X1[sup], X2[sup], lam)  # relinearized at the refit
+        for _ in range(2):  # refit, then relinearized at the refit
+            a, P = st.update(a, np.eye(8) * 1e-8, sup)
     return a, P, sup
 
 
-def _group(x1, x2, frames, run: _Run):
-    gate, min_support, max_planes, hypotheses = run.gate, run.min_support, run.max_planes, run.hypotheses
-    rng, control, events, record, max_passes = run.rng, run.control, run.events, run.record, run.max_passes
-    X1, X2 = frames.n1(x1), frames.n2(x2)
-    labels = np.zeros(len(x1), int)
+def _try_hypothesis(st, pool, run, hyp, label):
+    """Form one hypothesis from four neighbouring point matches of the pool and grow it;
+    returns (a, P, support) or None (the events say why)."""
+    points = pool[st.kind[pool] == 0]
+    seed = _seed_indices(run.rng, st.pos[points])
+    if seed is None:
+        return None
+    seed = points[seed]
+    state = _seed_state(st.X1[seed, :2], st.X2[seed, :2], st.lam)
+    if state is None:
+        run.events.append(Event("abandon", hyp, 0, {"reason": "degenerate seed", "seed": seed}))
+        return None
+    run.events.append(Event("hypothesis", hyp, label, {"seed": seed, "A": _pixel_H(st, state[0])}))
+    try:
+        a, P, sup = _grow(*state, st, pool, run, hyp, label, st.pos[seed].mean(axis=0))
+    except np.linalg.LinAlgError:
+        run.events.append(Event("abandon", hyp, 0, {"reason": "numerically degenerate state"}))
+        return None
+    if len(sup) < run.min_support:
+        run.events.append(Event("abandon", hyp, 0, {"reason": f"only {len(sup)} matches (< {run.min_support})"}))
+        return None
+    run.events.append(Event("candidate", hyp, label, {"support": len(sup)}))
+    return a, P, sup
+
+
+def _group(st: _Store, frames, run: _Run):
+    labels = np.zeros(len(st.X1), int)
     planes, hyp = [], 0
-    while len(planes) < max_planes:
+    while len(planes) < run.max_planes:
         pool = np.flatnonzero(labels == 0)
-        if len(pool) < max(min_support, 4):
+        if len(pool) < max(run.min_support, 4) or np.count_nonzero(st.kind[pool] == 0) < 4:
             break
         best = None
-        for _ in range(hypotheses):
-            control.step(hyp)
-            seed = _seed_indices(rng, X1[pool])
+        for _ in range(run.hypotheses):
+            run.control.step(hyp)
             hyp += 1
-            if seed is None:
-                continue
-            seed = pool[seed]
-            state = _seed_state(X1[seed], X2[seed], frames.lam)
-            if state is None:
-                events.append(Event("abandon", hyp, 0, {"reason": "degenerate seed", "seed": seed}))
-                continue
-            events.append(Event("hypothesis", hyp, len(planes) + 1, {"seed": seed, "A": frames.pixel_H(state[0])}))
-            try:
-                a, P, sup = _grow(
-                    *state,
-                    X1,
-                    X2,
-                    pool,
-                    frames.lam,
-                    gate,
-                    max_passes,
-                    events,
-                    hyp,
-                    len(planes) + 1,
-                    record,
-                    X1[seed].mean(axis=0),
-                )
-            except np.linalg.LinAlgError:
-                events.append(Event("abandon", hyp, 0, {"reason": "numerically degenerate state"}))
-                continue
-            if len(sup) < min_support:
-                events.append(Event("abandon", hyp, 0, {"reason": f"only {len(sup)} matches (< {min_support})"}))
-                continue
-            events.append(Event("candidate", hyp, len(planes) + 1, {"support": len(sup)}))
-            if best is None or len(sup) > len(best[2]):
-                best = (a, P, sup, hyp)
+            out = _try_hypothesis(st, pool, run, hyp, len(planes) + 1)
+            if out is not None and (best is None or len(out[2]) > len(best[2])):
+                best = (*out, hyp)
         if best is None:
             break
         a, P, sup, h = best
         label = len(planes) + 1
         labels[sup] = label
         planes.append(Plane(label, frames.pixel_H(a), _cov(P), sup))
-        events.append(Event("plane", h, label, {"members": sup, "A": planes[-1].H}))
+        run.events.append(Event("plane", h, label, {"members": sup, "A": planes[-1].H}))
     return labels, planes, hyp
 
 
@@ -516,6 +640,8 @@ def grow_planes(
     x2=None,
     *,
     mode: str = "grouping",
+    lines1=None,
+    lines2=None,
     keypoints1=None,
     keypoints2=None,
     sigma: float = 1.0,
@@ -534,7 +660,9 @@ def grow_planes(
 ) -> PlaneGrowth:
     """Find planes by hypothesis, prediction and verification (section 9).
 
-    grouping mode : x1, x2 (N, 2) tentative pixel matches (outliers allowed).
+    grouping mode : x1, x2 (N, 2) tentative pixel matches (outliers allowed), and optionally
+        lines1, lines2 (M, 4) tentative segment matches whose endpoints need not correspond
+        (their labels are ``line_labels``; hypotheses are formed from points).
     matching mode : keypoints1 (N1, 2), keypoints2 (N2, 2) detected, unmatched pixel
         points; x1, x2 a few seed matches from which hypotheses are formed.
     sigma : pixel noise (std) of every coordinate. confidence : of the Mahalanobis gate
@@ -572,10 +700,24 @@ def grow_planes(
             if mode == "grouping":
                 if prim.n_points < 4:
                     raise ValueError(f"x1, x2: grouping needs at least 4 matches, got {prim.n_points}")
-                frames = _Frames(prim.x1, prim.x2, sigma)
-                labels, planes, nh = _group(prim.x1, prim.x2, frames, run)
+                seg = as_primitives(x1, x2, lines1, lines2) if lines1 is not None else None
+                s1 = None if seg is None else seg.s1
+                s2 = None if seg is None else seg.s2
+                if lines1 is not None and s1 is None:
+                    raise ValueError("lines1, lines2: grouping takes line matches as segments (M, 4)")
+                ends1 = prim.x1 if s1 is None else np.r_[prim.x1, s1[:, :2], s1[:, 2:]]
+                ends2 = prim.x2 if s2 is None else np.r_[prim.x2, s2[:, :2], s2[:, 2:]]
+                frames = _Frames(ends1, ends2, sigma)
+                st = _store(frames, prim.x1, prim.x2, s1, s2)
+                all_labels, planes, nh = _group(st, frames, run)
+                n = prim.n_points
+                labels, line_labels = all_labels[:n], all_labels[n:]
+                for pl in planes:
+                    pl.segment_members = pl.members[pl.members >= n] - n
+                    pl.members = pl.members[pl.members < n]
                 matches, pts = None, [(prim.x1[p.members], prim.x2[p.members]) for p in planes]
             else:
+                line_labels = None
                 k1, k2 = (
                     v.as_points(keypoints1, "keypoints1", min_count=4),
                     v.as_points(keypoints2, "keypoints2", min_count=4),
@@ -594,4 +736,13 @@ def grow_planes(
     if K1 is not None and planes:
         _decompose(planes, v.as_matrix3(K1, "K1"), v.as_matrix3(K2, "K2"), *zip(*pts))
         info["motion"] = _common_motion(planes)
-    return PlaneGrowth(mode, labels, planes, events, time.perf_counter() - t0, matches, info)
+    return PlaneGrowth(
+        mode,
+        labels,
+        planes,
+        events,
+        time.perf_counter() - t0,
+        matches,
+        info,
+        line_labels if mode == "grouping" else None,
+    )
