@@ -25,9 +25,9 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 import explorer  # noqa: E402
-from explorer.matching import match_points, planar_truth, score_matches  # noqa: E402
-from explorer.matching.evaluate import misclassification  # noqa: E402
-from explorer.matching.result import PointMatches  # noqa: E402
+from explorer.matching import detect_segments, match_points, planar_truth, score_matches  # noqa: E402
+from explorer.matching.evaluate import misclassification, score_segment_matches, segment_homographies  # noqa: E402
+from explorer.matching.result import PointMatches, SegmentMatches  # noqa: E402
 
 
 def sequential_ransac(x1, x2, seed, threshold=3.0, min_inliers=20, max_planes=8):
@@ -73,6 +73,7 @@ def matching_rows(seeds):
     im1, im2 = p.load_images()
     m = match_points(im1.pixels, im2.pixels, "sift")
     k1, k2 = m.info["keypoints1"], m.info["keypoints2"]
+    sg1, sg2 = detect_segments(im1.pixels)[0], detect_segments(im2.pixels)[0]
     l1, l2 = p.load_label_maps()
     R, t = p.reference["R"], p.reference["t"]
     Hs = p.plane_homographies()
@@ -93,8 +94,15 @@ def matching_rows(seeds):
             hypotheses=10,
             K1=p.K1,
             K2=p.K2,
+            segments1=sg1,
+            segments2=sg2,
         )
         dt = time.perf_counter() - t0
+        sm = g.info["segment_matches"]
+        seg = score_segment_matches(
+            SegmentMatches(sg1[sm[:, 0]], sg2[sm[:, 1]], np.ones(len(sm)), "grow"),
+            segment_homographies(l1, l2, p.plane_homographies()),
+        )
         pm = PointMatches(
             k1[g.matches[:, 0]],
             k2[g.matches[:, 1]],
@@ -113,7 +121,8 @@ def matching_rows(seeds):
             best = (ang, tdir)
         rows.append(
             f"| {seed} | {len(g.planes)} | {s.precision:.3f} | {s.recall:.3f} | {s.n_correct} / {s.n_matches} | "
-            f"{len(big.pruning.remaining) if big.pruning else 0} | {best[0]:.3f} | {best[1]:.2f} | {1e3 * dt:.0f} |"
+            f"{len(big.pruning.remaining) if big.pruning else 0} | {best[0]:.3f} | {best[1]:.2f} | "
+            f"{seg.precision:.3f} ({seg.n_correct} / {seg.n_matches}) | {1e3 * dt:.0f} |"
         )
     return rows, len(k1), len(k2)
 
@@ -148,11 +157,13 @@ def main(argv=None):
             "ambiguity 0.1. Precision and recall at 3 px against the render's exact truth; `candidates left`: of the "
             "largest plane after Propositions 4 and 5 (with a forward motion every point is nearer to camera 2, so "
             "Proposition 5 cannot decide and noise may pick wrongly); the motion is the one the two largest planes "
-            "share (section 6, by a second plane): its rotation error and translation-direction error in degrees.",
+            "share (section 6, by a second plane): its rotation error and translation-direction error in degrees. "
+            "Segments: LSD segments of both images (unmatched), matched plane by plane; precision at 2 px with half "
+            "overlap (model-free matching of the same segments: 0.58, docs/benchmarks/matching.md).",
             "",
             "| seed | planes | precision | recall | correct / matches | candidates left | rotation err. "
-            "| t dir. err. | ms |",
-            "|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+            "| t dir. err. | segments: precision | ms |",
+            "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
             *m_rows,
             "",
         ]

@@ -166,3 +166,46 @@ def test_grouping_with_segment_matches(corridor):
     assert np.all(found[24:] == 0)
     assert any(e.data.get("kind") == "segment" for e in g.events if e.kind == "accept")
     assert np.array_equal(g.replay(len(g.events))["line_labels"], g.line_labels)
+
+
+def test_matching_mode_with_detected_segments_and_line_point_matches(corridor):
+    """Detected, unmatched segments matched plane by plane; measured precision 0.79 (0.58
+    without a geometric model, tests/test_matching_api.py); each segment match gives two
+    point matches through the epipolar lines of the common motion."""
+    from explorer.matching import detect_segments, match_points
+    from explorer.matching.evaluate import planar_truth, score_segment_matches, segment_homographies
+    from explorer.matching.result import SegmentMatches
+
+    p = corridor
+    im1, im2 = p.load_images()
+    m = match_points(im1.pixels, im2.pixels, "sift")
+    sg1, _ = detect_segments(im1.pixels)
+    sg2, _ = detect_segments(im2.pixels)
+    seeds = np.random.default_rng(0).choice(len(m), 40, replace=False)
+    g = grow_planes(
+        m.x1[seeds],
+        m.x2[seeds],
+        mode="matching",
+        keypoints1=m.info["keypoints1"],
+        keypoints2=m.info["keypoints2"],
+        segments1=sg1,
+        segments2=sg2,
+        sigma=0.3,
+        ambiguity=0.1,
+        rng=0,
+        hypotheses=10,
+        K1=p.K1,
+        K2=p.K2,
+    )
+    sm = g.info["segment_matches"]
+    l1, l2 = p.load_label_maps()
+    Hs = p.plane_homographies()
+    s = score_segment_matches(
+        SegmentMatches(sg1[sm[:, 0]], sg2[sm[:, 1]], np.ones(len(sm)), "grow"), segment_homographies(l1, l2, Hs)
+    )
+    assert s.precision > 0.7 and s.n_correct > 100
+    assert sum(len(pl.segment_members) for pl in g.planes) == len(sm)
+    x1, x2 = g.info["line_point_matches"]
+    assert len(x1) == 2 * len(sm)
+    t2, ok = planar_truth(l1, l2, Hs)(x1)
+    assert np.median(np.linalg.norm(t2[ok] - x2[ok], axis=1)) < 3.0  # measured 1.8 px: LSD endpoints are not corners

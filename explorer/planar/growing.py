@@ -50,6 +50,7 @@ class _Run:
     rng: np.random.Generator
     control: Control
     events: list
+    states: list = field(default_factory=list)
 
 
 @dataclass
@@ -605,9 +606,103 @@ def _match(k1, k2, s1, s2, frames, run: _Run):
         rows = np.arange(offset, offset + len(i))
         found.append(np.c_[i, j, np.full(len(i), label)])
         planes.append(Plane(label, frames.pixel_H(a), _cov(P), rows))
+        run.states.append((label, h, (a, P)))
         events.append(Event("plane", h, label, {"members": rows, "keypoints1": i, "keypoints2": j, "A": planes[-1].H}))
     m = np.concatenate(found) if found else np.zeros((0, 3), int)
     return m, planes, hyp
+
+
+def _segment_pass(a, P, G1, G2, free1, free2, lam, gate, ambiguity, min_overlap=0.3):
+    """Segments of image 1 predicted by the plane (a, P) and verified among the segments of
+    image 2 (normalized frames, (M, 4)): the endpoint equations inside the gate, the carried
+    segment overlapping the candidate by ``min_overlap`` of the shorter, the nearest unique
+    (ambiguity rule as for points), one claim per segment of image 2. (i, j, d) rows."""
+    i1, i2 = np.flatnonzero(free1), np.flatnonzero(free2)
+    if len(i1) == 0 or len(i2) == 0:
+        return np.zeros((0, 3))
+    A = _A(a)
+    ends = [np.c_[G1[i1, 2 * e : 2 * e + 2], np.ones(len(i1))] @ A.T for e in (0, 1)]
+    ca, cb = (q[:, :2] / q[:, 2:3] for q in ends)  # carried endpoints (K1, 2)
+    pi, pj = np.repeat(np.arange(len(i1)), len(i2)), np.tile(np.arange(len(i2)), len(i1))
+    sa, sb = G2[i2[pj], :2], G2[i2[pj], 2:]
+    u = sb - sa
+    length = np.maximum(np.linalg.norm(u, axis=1), 1e-12)
+    u = u / length[:, None]
+    ta, tb = np.einsum("ij,ij->i", ca[pi] - sa, u), np.einsum("ij,ij->i", cb[pi] - sa, u)
+    lo, hi = np.minimum(ta, tb), np.maximum(ta, tb)
+    overlap = np.clip(np.minimum(hi, length) - np.maximum(lo, 0), 0, None)
+    ok = overlap >= min_overlap * np.maximum(np.minimum(hi - lo, length), 1e-12)
+    if not np.any(ok):
+        return np.zeros((0, 3))
+    pi, pj = pi[ok], pj[ok]
+    d = mahalanobis_any(a, _cov(P), G1[i1[pi]], G2[i2[pj]], np.ones(len(pi), int), lam)
+    order = np.lexsort((d, pi))
+    pi, pj, d = pi[order], pj[order], d[order]
+    first = np.flatnonzero(np.r_[True, pi[1:] != pi[:-1]])
+    nxt = np.minimum(first + 1, len(pi) - 1)
+    d2 = np.where((first + 1 < len(pi)) & (pi[nxt] == pi[first]), d[nxt], np.inf)
+    good = (d[first] < gate) & (d[first] < ambiguity * d2)
+    out = np.c_[i1[pi[first[good]]], i2[pj[first[good]]], d[first[good]]]
+    if len(out) == 0:
+        return out
+    out = out[np.lexsort((out[:, 2], out[:, 1]))]
+    return out[np.r_[True, out[1:, 1] != out[:-1, 1]]]
+
+
+def _match_segments(planes_state, seg1, seg2, frames, run, events):
+    """Match detected segments plane by plane (largest first), each accepted match refining
+    its plane's state. Returns (M, 3) rows (segment of image 1, segment of image 2, label)."""
+    G1 = np.c_[frames.n1(seg1[:, :2]), frames.n1(seg1[:, 2:])]
+    G2 = np.c_[frames.n2(seg2[:, :2]), frames.n2(seg2[:, 2:])]
+    free1, free2 = np.ones(len(seg1), bool), np.ones(len(seg2), bool)
+    rows = []
+    for label, hyp, (a, P) in planes_state:
+        for _ in range(run.max_passes):
+            acc = _segment_pass(a, P, G1, G2, free1, free2, frames.lam, run.gate, run.ambiguity)
+            if len(acc) == 0:
+                break
+            i, j = acc[:, 0].astype(int), acc[:, 1].astype(int)
+            events.extend(
+                Event(
+                    "accept",
+                    hyp,
+                    label,
+                    {"segment": int(ii), "match": int(jj), "distance": float(dd), "kind": "segment"},
+                )
+                for ii, jj, dd in acc
+            )
+            free1[i], free2[j] = False, False
+            rows.append(np.c_[i, j, np.full(len(i), label)])
+            a, P = update_any(a, P, G1[i], G2[j], np.ones(len(i), int), frames.lam)
+    return np.concatenate(rows).astype(int) if rows else np.zeros((0, 3), int)
+
+
+def _line_point_matches(g, seg1, seg2, K1, K2):
+    """Section 9: with the motion known, each matched segment gives two point matches, the
+    endpoints of its image-1 segment and the intersections of their epipolar lines with the
+    matched line of image 2. Returns (x1 (2M, 2), x2 (2M, 2)) or None."""
+    from explorer.planar.epipolar_transfer import fundamental_from_plane_motion, points_from_line_match
+    from explorer.planar.primitives import segment_lines
+
+    motion = g.info.get("motion")
+    if motion is None or g.info.get("segment_matches") is None or not len(g.info["segment_matches"]):
+        return None
+    c = motion["choice"].chosen[0]
+    F = fundamental_from_plane_motion(c.R, c.t_over_d, K1, K2)
+    m = g.info["segment_matches"]
+    l2 = segment_lines(seg2[m[:, 1]])
+    pairs = [points_from_line_match(F, seg1[i], line) for i, line in zip(m[:, 0], l2, strict=True)]
+    pairs = [q for q in pairs if q is not None]
+    if not pairs:
+        return None
+    return np.concatenate([q[0] for q in pairs]), np.concatenate([q[1] for q in pairs])
+
+
+def _as_segments(s, name):
+    a = np.asarray(s, float)
+    if a.ndim != 2 or a.shape[1] != 4 or not np.all(np.isfinite(a)):
+        raise ValueError(f"{name} must be a finite (M, 4) array of segments")
+    return a
 
 
 def _decompose(planes, K1, K2, pts1, pts2):
@@ -644,6 +739,8 @@ def grow_planes(
     lines2=None,
     keypoints1=None,
     keypoints2=None,
+    segments1=None,
+    segments2=None,
     sigma: float = 1.0,
     confidence: float = 0.99,
     min_support: int = 20,
@@ -664,7 +761,12 @@ def grow_planes(
         lines1, lines2 (M, 4) tentative segment matches whose endpoints need not correspond
         (their labels are ``line_labels``; hypotheses are formed from points).
     matching mode : keypoints1 (N1, 2), keypoints2 (N2, 2) detected, unmatched pixel
-        points; x1, x2 a few seed matches from which hypotheses are formed.
+        points; x1, x2 a few seed matches from which hypotheses are formed; optionally
+        segments1 (M1, 4), segments2 (M2, 4) detected, unmatched segments, matched plane by
+        plane once the planes are found (``info['segment_matches']``: rows (segment of
+        image 1, segment of image 2, plane)); with K1, K2 each segment match then gives two
+        point matches through the epipolar lines of the common motion (section 9;
+        ``info['line_point_matches']``).
     sigma : pixel noise (std) of every coordinate. confidence : of the Mahalanobis gate
         (chi-square, 2 dof). min_support : matches a hypothesis needs to become a plane.
     hypotheses : tries per plane (the best is kept). ambiguity : in matching mode, the
@@ -728,15 +830,24 @@ def grow_planes(
                 m, planes, nh = _match(k1, k2, prim.x1, prim.x2, frames, run)
                 labels, matches = m[:, 2].astype(int), m[:, :2].astype(int)
                 pts = [(k1[matches[p.members, 0]], k2[matches[p.members, 1]]) for p in planes]
+                seg_matches = None
+                if segments1 is not None:
+                    g1, g2 = _as_segments(segments1, "segments1"), _as_segments(segments2, "segments2")
+                    order = sorted(run.states, key=lambda st: -len(next(p for p in planes if p.label == st[0]).members))
+                    seg_matches = _match_segments(order, g1, g2, frames, run, events)
+                    for pl in planes:
+                        pl.segment_members = np.flatnonzero(seg_matches[:, 2] == pl.label)
     except Cancelled as exc:
         from explorer.failure import EstimationFailure
 
         return EstimationFailure("grow_planes", str(exc), time.perf_counter() - t0)
     info = {"hypotheses": nh, "gate": gate}
+    if mode == "matching":
+        info["segment_matches"] = seg_matches
     if K1 is not None and planes:
         _decompose(planes, v.as_matrix3(K1, "K1"), v.as_matrix3(K2, "K2"), *zip(*pts))
         info["motion"] = _common_motion(planes)
-    return PlaneGrowth(
+    result = PlaneGrowth(
         mode,
         labels,
         planes,
@@ -746,3 +857,6 @@ def grow_planes(
         info,
         line_labels if mode == "grouping" else None,
     )
+    if mode == "matching" and segments1 is not None and K1 is not None:
+        result.info["line_point_matches"] = _line_point_matches(result, g1, g2, K1, K2)
+    return result
