@@ -49,3 +49,15 @@ class EstimationFailure:
 
     def __str__(self) -> str:
         return f"{self.method} failed: {self.reason}"
+
+
+class EstimationSuccess:
+    """Mixin of every successful result: truthy, ``success`` True (the counterpart of
+    :class:`EstimationFailure`, so callers test ``if result:``)."""
+
+    def __bool__(self) -> bool:
+        return True
+
+    @property
+    def success(self) -> bool:
+        return True

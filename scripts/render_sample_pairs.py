@@ -53,6 +53,12 @@ def _camera_ref(cam) -> dict:
     return {"R": cam.R.tolist(), "t": cam.t.tolist()}
 
 
+def _synthetic(seed=None) -> dict:
+    """The manifest fields every rendered pair shares."""
+    out = {"synthetic": True, "generator": GENERATOR, "source": "explorer", "license": LICENSE}
+    return out if seed is None else {**out, "seed": seed}
+
+
 def _write(folder: Path, man: dict, readme: str):
     atomic_write_text(folder / "manifest.json", json.dumps(man, indent=2) + "\n")
     atomic_write_text(folder / "README.md", readme)
@@ -84,11 +90,7 @@ def corridor(out: Path, seed=1988):
             "format": "x1 y1 1 x2 y2 1 label",
             "labels": {str(k): f"exact match on plane {k} ({v})" for k, v in names.items()},
         },
-        "synthetic": True,
-        "generator": GENERATOR,
-        "seed": seed,
-        "source": "explorer",
-        "license": LICENSE,
+        **_synthetic(seed),
     }
     _write(
         folder,
@@ -150,10 +152,7 @@ def grid(out: Path, rows=7, cols=9, square=0.03):
             **_camera_ref(c3),
             "H": world.homography(1, k=2).tolist(),
         },
-        "synthetic": True,
-        "generator": GENERATOR,
-        "source": "explorer",
-        "license": LICENSE,
+        **_synthetic(),
     }
     _write(
         folder,
@@ -201,11 +200,7 @@ def points(out: Path, seed=1996):
             "format": "x1 y1 1 x2 y2 1 label",
             "labels": {"0": "exact match of a random 3D point"},
         },
-        "synthetic": True,
-        "generator": GENERATOR,
-        "seed": seed,
-        "source": "explorer",
-        "license": LICENSE,
+        **_synthetic(seed),
     }
     _write(
         folder,

@@ -32,7 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from explorer import _validate as v
-from explorer.failure import EstimationFailure
+from explorer.failure import EstimationFailure, EstimationSuccess
 from explorer.geometry.homogeneous import hartley_transform, normalize_matrix, skew
 from explorer.kalman.implicit_ekf import (
     ImplicitEKF,
@@ -402,7 +402,7 @@ class HomographyPrior:
 
 
 @dataclass(frozen=True, eq=False)
-class KalmanHomographyResult:
+class KalmanHomographyResult(EstimationSuccess):
     """A successful Kalman estimate of the collineation (truthy).
 
     Attributes
@@ -435,13 +435,6 @@ class KalmanHomographyResult:
     elapsed: float = 0.0
     method: str = METHOD
     warnings: tuple = ()
-
-    def __bool__(self) -> bool:
-        return True
-
-    @property
-    def success(self) -> bool:
-        return True
 
     @property
     def H(self) -> np.ndarray:

@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from explorer import _validate as v
-from explorer.failure import EstimationFailure
+from explorer.failure import EstimationFailure, EstimationSuccess
 from explorer.geometry.homogeneous import normalize_matrix
 from explorer.planar.primitives import Primitives, as_primitives, design, normalizing_transforms, residuals, transform
 from explorer.progress import Cancelled, Control
@@ -36,7 +36,7 @@ DEGENERATE = (
 
 
 @dataclass
-class HomographyResult:
+class HomographyResult(EstimationSuccess):
     """A successful estimate (truthy): ``H`` (3, 3) with x2 ~ H x1, unit Frobenius norm and
     the sign rule; ``inliers_points`` (N,), ``inliers_lines`` (M,) bool; ``residuals_points``
     (N,) transfer errors in image 2 and ``residuals_lines`` (M,) (see
@@ -54,9 +54,6 @@ class HomographyResult:
     warnings: tuple = ()
     cov: np.ndarray | None = None
     info: dict = field(default_factory=dict)
-
-    def __bool__(self) -> bool:
-        return True
 
     @property
     def n_inliers(self) -> int:

@@ -6,11 +6,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from explorer.failure import EstimationSuccess
 from explorer.geometry.epipolar import epipole_pixels, epipoles, rms
 
 
 @dataclass
-class FundamentalResult:
+class FundamentalResult(EstimationSuccess):
     """A successful estimate of F (truthy).
 
     Attributes
@@ -37,13 +38,6 @@ class FundamentalResult:
     solutions: tuple = ()
     options: dict = field(default_factory=dict)
     info: dict = field(default_factory=dict)
-
-    def __bool__(self) -> bool:
-        return True
-
-    @property
-    def success(self) -> bool:
-        return True
 
     @property
     def epipoles(self) -> tuple[np.ndarray, np.ndarray]:
