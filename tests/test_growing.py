@@ -209,3 +209,32 @@ def test_matching_mode_with_detected_segments_and_line_point_matches(corridor):
     assert len(x1) == 2 * len(sm)
     t2, ok = planar_truth(l1, l2, Hs)(x1)
     assert np.median(np.linalg.norm(t2[ok] - x2[ok], axis=1)) < 3.0  # measured 1.8 px: LSD endpoints are not corners
+
+
+def test_a_prior_from_physical_parameters_guides_the_first_plane(corridor):
+    """Section 9.1: a prior on the floor's A from (R, t, n, d) with the vertical-axis
+    covariance; the first plane found is then the floor."""
+    from explorer.kalman.homography import prior_from_motion, vertical_axis_covariance
+
+    p = corridor
+    floor = next(pl for pl in p.reference["planes"] if pl["label"] == 1)
+    prior = prior_from_motion(
+        p.reference["R"],
+        p.reference["t"],
+        floor["n"],
+        floor["d"],
+        vertical_axis_covariance(1e-6, 1e-2, vertical=(0, 1, 0)),
+        np.eye(3) * 1e-4,
+        np.eye(3) * 1e-4,
+        K=p.K1,
+    )
+    rng = np.random.default_rng(8)
+    x1 = p.x1 + rng.normal(0, 0.3, p.x1.shape)
+    x2 = p.x2 + rng.normal(0, 0.3, p.x2.shape)
+    runs = {
+        k: grow_planes(x1, x2, sigma=0.3, rng=0, min_support=15, prior=pr, max_planes=1, hypotheses=20)
+        for k, pr in (("without", None), ("with", prior))
+    }
+    share = {k: np.mean(p.labels[g.planes[0].members] == 1) for k, g in runs.items()}
+    # measured: without the prior the first plane found is the right wall (5 % floor); with it, 85 % floor
+    assert share["with"] > 0.75 and share["with"] > share["without"] + 0.5

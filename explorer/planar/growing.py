@@ -51,6 +51,7 @@ class _Run:
     control: Control
     events: list
     states: list = field(default_factory=list)
+    prior: tuple | None = None  # (a, P) in the normalized frames, for the first plane
 
 
 @dataclass
@@ -303,8 +304,10 @@ class _Frames:
         return normalize_matrix(np.linalg.inv(self.T2) @ _A(a) @ self.T1)
 
 
-def _seed_state(X1, X2, lam):
-    """State (a, P) from four (or more) seed matches, or None if they are degenerate."""
+def _seed_state(X1, X2, lam, prior=None):
+    """State (a, P) from four (or more) seed matches, or None if they are degenerate. With
+    ``prior`` (a0, P0) in the normalized frames (section 9.1), the seeds update the prior
+    instead of a weak one."""
     from explorer.planar.primitives import Primitives
 
     prim = Primitives(X1, X2, np.zeros((0, 3)), np.zeros((0, 3)), None, None)
@@ -312,8 +315,27 @@ def _seed_state(X1, X2, lam):
     if A is None or abs(A[2, 2]) < 1e-9 * np.abs(A).max():
         return None
     a = (A / A[2, 2]).ravel()[:8]
-    a, P = information_update(a, np.eye(8) * 1e-8, X1, X2, lam)  # a weak prior, then the seeds
-    return a, P
+    if prior is not None:  # the prior's estimate and information, then the seeds (linearized at the prior)
+        a0, P0 = prior
+        return _update(a0, P0, *_lin_any(a0, np.c_[X1, 0 * X1], np.c_[X2, 0 * X2], np.zeros(len(X1), int), lam))
+    return information_update(a, np.eye(8) * 1e-8, X1, X2, lam)  # a weak prior, then the seeds
+
+
+def prior_in_frames(prior, frames) -> tuple:
+    """A prior on A in pixels -- (a (8,), S (8, 8)) with a33 = 1, or an
+    :class:`explorer.kalman.homography.HomographyPrior` -- as (a, P) in the Hartley frames
+    of the growth (first-order: the 8 x 8 Jacobian of the change of frames)."""
+    a_pix, S_pix = (prior.a, prior.S) if hasattr(prior, "S") else prior
+    a_pix, S_pix = np.asarray(a_pix, float).reshape(8), np.asarray(S_pix, float).reshape(8, 8)
+
+    def to_frame(a):
+        An = frames.T2 @ _A(a) @ np.linalg.inv(frames.T1)
+        return (An / An[2, 2]).ravel()[:8]
+
+    a_n = to_frame(a_pix)
+    h = 1e-7 * np.maximum(np.abs(a_pix), 1e-9)
+    J = np.stack([(to_frame(a_pix + hk * e) - to_frame(a_pix - hk * e)) / (2 * hk) for hk, e in zip(h, np.eye(8))], 1)
+    return a_n, np.linalg.pinv(J @ S_pix @ J.T)
 
 
 def _seed_indices(rng, pool_pts, k=4, spread=6):
@@ -444,7 +466,7 @@ def _try_hypothesis(st, pool, run, hyp, label):
     if seed is None:
         return None
     seed = points[seed]
-    state = _seed_state(st.X1[seed, :2], st.X2[seed, :2], st.lam)
+    state = _seed_state(st.X1[seed, :2], st.X2[seed, :2], st.lam, run.prior if label == 1 else None)
     if state is None:
         run.events.append(Event("abandon", hyp, 0, {"reason": "degenerate seed", "seed": seed}))
         return None
@@ -750,6 +772,7 @@ def grow_planes(
     ambiguity: float = 0.25,
     K1=None,
     K2=None,
+    prior=None,
     rng=None,
     record: bool = False,
     progress=None,
@@ -774,6 +797,9 @@ def grow_planes(
     K1, K2 : intrinsics (3, 3); when given, each plane carries its decomposition into the
         eight candidates and their pruning, and ``info['motion']`` the motion on which the
         two largest planes agree (section 6, disambiguation by a second plane).
+        prior : a priori knowledge on the first plane's A (section 9.1), in pixels: (a (8,),
+            S (8, 8)) with a33 = 1 or a ``HomographyPrior`` of
+            :func:`explorer.kalman.homography.prior_from_motion` (grouping mode).
         record : keep the rejected candidates of every
         pass in the events (for the app's display; more memory).
     Returns :class:`PlaneGrowth`; ``labels`` are per tentative match (grouping) or per found
@@ -810,6 +836,7 @@ def grow_planes(
                 ends1 = prim.x1 if s1 is None else np.r_[prim.x1, s1[:, :2], s1[:, 2:]]
                 ends2 = prim.x2 if s2 is None else np.r_[prim.x2, s2[:, :2], s2[:, 2:]]
                 frames = _Frames(ends1, ends2, sigma)
+                run.prior = None if prior is None else prior_in_frames(prior, frames)
                 st = _store(frames, prim.x1, prim.x2, s1, s2)
                 all_labels, planes, nh = _group(st, frames, run)
                 n = prim.n_points
