@@ -164,16 +164,17 @@ def _linearize(a, X1, X2):
     return f, Ja, Jx
 
 
+def _lin_points(a, X1, X2, lam):
+    """f (K, 2), df/da (K, 2, 8) and W = df/dx Lambda df/dx^T (K, 2, 2) of eq. (17);
+    ``lam`` (4,) the variances of (x1, y1, x2, y2)."""
+    f, Ja, Jx = _linearize(a, X1, X2)
+    return f, Ja, np.einsum("kij,j,klj->kil", Jx, lam, Jx)
+
+
 def mahalanobis(a, S, X1, X2, lam):
     """Generalized Mahalanobis distances (K,) of eq. (28) for point matches under the state
     (a, S); ``lam`` (4,) the variances of (x1, y1, x2, y2)."""
-    f, Ja, Jx = _linearize(a, X1, X2)
-    Q = np.einsum("kij,j,klj->kil", Jx, lam, Jx) + np.einsum("kij,jl,kml->kim", Ja, S, Ja)
-    det = Q[:, 0, 0] * Q[:, 1, 1] - Q[:, 0, 1] * Q[:, 1, 0]
-    inv = np.stack([np.stack([Q[:, 1, 1], -Q[:, 0, 1]], 1), np.stack([-Q[:, 1, 0], Q[:, 0, 0]], 1)], 1)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        d = np.einsum("ki,kij,kj->k", f, inv, f) / det
-    return np.where(np.isfinite(d) & (det > 0), d, np.inf)
+    return _mahal(*_lin_points(a, X1, X2, lam), S)
 
 
 def _cov(P):
@@ -189,16 +190,7 @@ def information_update(a, P, X1, X2, lam):
     P' = P + sum M^T W^-1 M and a' solving P' a' = P a + sum M^T W^-1 y, with M = df/da,
     W = df/dx Lambda df/dx^T, y = -f + M a (eq. 22) -- the same estimate as updating with
     them one at a time (eq. 27). Returns (a', P')."""
-    f, Ja, Jx = _linearize(a, X1, X2)
-    W = np.einsum("kij,j,klj->kil", Jx, lam, Jx)
-    Wi = np.linalg.pinv(W)  # pseudo-inverse: a match at w = 0 carries no information
-    y = -f + np.einsum("kij,j->ki", Ja, a)
-    Pn = P + np.einsum("kji,kjl,klm->im", Ja, Wi, Ja)
-    rhs = P @ a + np.einsum("kji,kjl,kl->i", Ja, Wi, y)
-    try:
-        return np.linalg.solve(Pn, rhs), Pn
-    except np.linalg.LinAlgError:  # the matches do not determine A (e.g. all collinear)
-        return np.linalg.lstsq(Pn, rhs, rcond=None)[0], Pn + 1e-12 * np.eye(8)
+    return _update(a, P, *_lin_points(a, X1, X2, lam))
 
 
 def _linearize_segments(a, Q1, P2):
@@ -241,8 +233,7 @@ def _lin_any(a, X1, X2, kind, lam):
     f, Ja, W = np.zeros((k, 2)), np.zeros((k, 2, 8)), np.zeros((k, 2, 2))
     pt = kind == 0
     if np.any(pt):
-        fp, Jap, Jxp = _linearize(a, X1[pt, :2], X2[pt, :2])
-        f[pt], Ja[pt], W[pt] = fp, Jap, np.einsum("kij,j,klj->kil", Jxp, lam, Jxp)
+        f[pt], Ja[pt], W[pt] = _lin_points(a, X1[pt, :2], X2[pt, :2], lam)
     if np.any(~pt):
         lam_s = np.r_[lam[0], lam[0], lam[0], lam[0], lam[2], lam[2], lam[2], lam[2]]
         fs, Jas, Jxs = _linearize_segments(a, X1[~pt], X2[~pt])
@@ -251,6 +242,7 @@ def _lin_any(a, X1, X2, kind, lam):
 
 
 def _mahal(f, Ja, W, S):
+    """f^T Q^-1 f with Q = W + df/da S df/da^T (eq. 28), inf where Q is singular."""
     Q = W + np.einsum("kij,jl,kml->kim", Ja, S, Ja)
     det = Q[:, 0, 0] * Q[:, 1, 1] - Q[:, 0, 1] * Q[:, 1, 0]
     inv = np.stack([np.stack([Q[:, 1, 1], -Q[:, 0, 1]], 1), np.stack([-Q[:, 1, 0], Q[:, 0, 0]], 1)], 1)
@@ -260,6 +252,7 @@ def _mahal(f, Ja, W, S):
 
 
 def _update(a, P, f, Ja, W):
+    """The information-form update (26) and its estimate, from a linearization."""
     Wi = np.linalg.pinv(W)
     y = -f + np.einsum("kij,j->ki", Ja, a)
     Pn = P + np.einsum("kji,kjl,klm->im", Ja, Wi, Ja)
@@ -382,10 +375,6 @@ class _Store:
         return update_any(a, P, self.X1[idx], self.X2[idx], self.kind[idx], self.lam)
 
 
-def _pixel_H(st, a):
-    return st.frames.pixel_H(a)
-
-
 def _store(frames, x1, x2, s1=None, s2=None) -> _Store:
     pts1, pts2 = frames.n1(x1), frames.n2(x2)
     X1, X2 = np.c_[pts1, np.zeros((len(x1), 2))], np.c_[pts2, np.zeros((len(x1), 2))]
@@ -470,7 +459,7 @@ def _try_hypothesis(st, pool, run, hyp, label):
     if state is None:
         run.events.append(Event("abandon", hyp, 0, {"reason": "degenerate seed", "seed": seed}))
         return None
-    run.events.append(Event("hypothesis", hyp, label, {"seed": seed, "A": _pixel_H(st, state[0])}))
+    run.events.append(Event("hypothesis", hyp, label, {"seed": seed, "A": st.frames.pixel_H(state[0])}))
     try:
         a, P, sup = _grow(*state, st, pool, run, hyp, label, st.pos[seed].mean(axis=0))
     except np.linalg.LinAlgError:
