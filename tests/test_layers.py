@@ -11,6 +11,7 @@ CORE = [
     "explorer/synthetic",
     "explorer/planar",
     "explorer/kalman",
+    "explorer/reconstruction",
     "explorer/failure.py",
     "explorer/_validate.py",
     "explorer/progress.py",
