@@ -36,12 +36,14 @@ from explorer.planar import (
     grow_planes,
     prune,
 )
+from explorer.reconstruction import TRIANGULATION_METHODS, triangulate
 
 __all__ = [
     "ALL_METHODS",
     "ANCHOR_METHODS",
     "FUNDAMENTAL_METHODS",
     "HOMOGRAPHY_METHODS",
+    "TRIANGULATION_METHODS",
     "EpipolarBand",
     "EstimationFailure",
     "FailedEstimationError",
@@ -71,5 +73,6 @@ __all__ = [
     "sampson_residuals",
     "save_matches",
     "symmetric_residuals",
+    "triangulate",
 ]
 __version__ = "0.1.0"

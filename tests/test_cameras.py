@@ -7,11 +7,11 @@ import explorer
 from explorer.reconstruction.cameras import (
     cameras_from_fundamental,
     choose_motion,
-    fundamental_of,
     metric_cameras,
     metric_upgrade,
     motions_from_essential,
 )
+from explorer.reconstruction.triangulation import fundamental_from_cameras
 from explorer.synthetic import random_scene
 
 
@@ -24,7 +24,7 @@ def _aligned_max_diff(A, B):
 def test_canonical_pair_induces_F(seed):
     s = random_scene(30, rng=np.random.default_rng(seed))
     c = cameras_from_fundamental(s.F)
-    assert explorer.frobenius_difference(fundamental_of(c.P1, c.P2), s.F) < 1e-10
+    assert explorer.frobenius_difference(fundamental_from_cameras(c.P1, c.P2), s.F) < 1e-10
     assert np.allclose(c.P1, np.hstack([np.eye(3), np.zeros((3, 1))]))
 
 
@@ -60,3 +60,26 @@ def test_bad_input():
         cameras_from_fundamental(np.eye(3))
     with pytest.raises(ValueError, match="F"):
         cameras_from_fundamental(np.zeros((2, 3)))
+
+
+def test_projective_reconstruction_is_the_truth_up_to_a_4x4_homography(rng):
+    """A.1, Proposition 2: triangulating with the canonical pair of F gives the true
+    points up to one projective transformation; fit it (DLT on the 15 parameters) and
+    check the residual."""
+    from explorer.reconstruction import triangulate
+
+    s = random_scene(60, rng=rng)
+    c = cameras_from_fundamental(s.F)
+    X = triangulate(c.P1, c.P2, s.x1_true, s.x2_true, "optimal").X  # (N, 4) projective
+    Y = np.c_[s.X, np.ones(len(s.X))]  # the truth, homogeneous
+    rows = []
+    for x, y in zip(X, Y, strict=True):  # y ~ T x: y_i (T x)_j - y_j (T x)_i = 0
+        for i in range(4):
+            for j in range(i + 1, 4):
+                r = np.zeros(16)
+                r[4 * j : 4 * j + 4] += y[i] * x
+                r[4 * i : 4 * i + 4] -= y[j] * x
+                rows.append(r)
+    T = np.linalg.svd(np.array(rows))[2][-1].reshape(4, 4)
+    Z = X @ T.T
+    assert np.allclose(Z[:, :3] / Z[:, 3:], s.X, atol=1e-6 * np.abs(s.X).max())

@@ -37,14 +37,6 @@ class CameraPair:
     t: np.ndarray | None = None
 
 
-def fundamental_of(P1, P2) -> np.ndarray:
-    """F (x2^T F x1 = 0) of two cameras: [e2]x P2 P1^+ with e2 = P2 C1 (the review's eq. 6
-    in our convention), unit norm with the sign rule."""
-    C1 = np.linalg.svd(P1)[2][-1]
-    F = skew(P2 @ C1) @ P2 @ np.linalg.pinv(P1)
-    return normalize_matrix(F)
-
-
 def cameras_from_fundamental(F) -> CameraPair:
     """The canonical projective pair of F (A.2.1): P1 = [I | 0], P2 = [M | e2] with
     F = [e2]x M, e2 the unit epipole of image 2 (F^T e2 = 0) and M = -[e2]x F."""
