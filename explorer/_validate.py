@@ -41,17 +41,22 @@ def as_matches(x1, x2, *, min_count: int = 0) -> tuple[np.ndarray, np.ndarray]:
     return a, b
 
 
-def as_matrix3(m, name: str) -> np.ndarray:
-    """Return ``m`` as a finite float64 (3, 3) array, or raise ``ValueError`` naming it."""
+def as_matrix(m, name: str, shape: tuple) -> np.ndarray:
+    """Return ``m`` as a finite float64 array of ``shape``, or raise ``ValueError`` naming it."""
     try:
         arr = np.asarray(m, dtype=np.float64)
     except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name} must be a 3x3 matrix of numbers: {exc}") from None
-    if arr.shape != (3, 3):
-        raise ValueError(f"{name} must have shape (3, 3), got {arr.shape}")
+        raise ValueError(f"{name} must be a {'x'.join(map(str, shape))} matrix of numbers: {exc}") from None
+    if arr.shape != tuple(shape):
+        raise ValueError(f"{name} must have shape {tuple(shape)}, got {arr.shape}")
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"{name} contains NaN or inf")
     return arr
+
+
+def as_matrix3(m, name: str) -> np.ndarray:
+    """Return ``m`` as a finite float64 (3, 3) array, or raise ``ValueError`` naming it."""
+    return as_matrix(m, name, (3, 3))
 
 
 def positive(value, name: str, *, allow_zero: bool = False, integer: bool = False):

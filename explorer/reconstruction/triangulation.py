@@ -25,6 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from explorer import _validate as v
 from explorer._validate import as_matches, choice, positive
 from explorer.geometry.homogeneous import normalize_matrix, null_vector, skew
 
@@ -69,14 +70,7 @@ class Triangulation:
 
 
 def _as_camera(P, name: str) -> np.ndarray:
-    try:
-        arr = np.asarray(P, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name} must be a 3x4 matrix of numbers: {exc}") from None
-    if arr.shape != (3, 4):
-        raise ValueError(f"{name} must have shape (3, 4), got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} contains NaN or inf")
+    arr = v.as_matrix(P, name, (3, 4))
     s = np.linalg.svd(arr, compute_uv=False)
     if s[0] == 0 or s[2] <= 1e-12 * s[0]:
         raise ValueError(f"{name} must have rank 3")
