@@ -15,6 +15,37 @@ def corridor():
     return p
 
 
+@pytest.fixture(scope="module")
+def matched(corridor):
+    """Matching mode on the render: SIFT keypoints and LSD segments of both images,
+    unmatched, hypotheses from 40 SIFT matches (segments are matched after the planes, so
+    the point results are those of a run without them)."""
+    from explorer.matching import detect_segments, match_points
+
+    p = corridor
+    im1, im2 = p.load_images()
+    m = match_points(im1.pixels, im2.pixels, "sift")
+    sg1, _ = detect_segments(im1.pixels)
+    sg2, _ = detect_segments(im2.pixels)
+    seeds = np.random.default_rng(0).choice(len(m), 40, replace=False)
+    g = grow_planes(
+        m.x1[seeds],
+        m.x2[seeds],
+        mode="matching",
+        keypoints1=m.info["keypoints1"],
+        keypoints2=m.info["keypoints2"],
+        segments1=sg1,
+        segments2=sg2,
+        sigma=0.3,
+        ambiguity=0.1,
+        rng=0,
+        hypotheses=10,
+        K1=p.K1,
+        K2=p.K2,
+    )
+    return g, m.info["keypoints1"], m.info["keypoints2"], sg1, sg2
+
+
 def test_grouping_splits_the_rendered_corridor_into_its_planes(corridor):
     rng = np.random.default_rng(3)
     p = corridor
@@ -51,28 +82,12 @@ def test_events_replay_to_the_final_labels(corridor):
     assert any("rejected" in e.data for e in g.events if e.kind == "pass")
 
 
-def test_matching_mode_finds_matches_among_unmatched_keypoints(corridor):
-    from explorer.matching import match_points, planar_truth, score_matches
+def test_matching_mode_finds_matches_among_unmatched_keypoints(corridor, matched):
+    from explorer.matching import planar_truth, score_matches
     from explorer.matching.result import PointMatches
 
     p = corridor
-    im1, im2 = p.load_images()
-    m = match_points(im1.pixels, im2.pixels, "sift")
-    k1, k2 = m.info["keypoints1"], m.info["keypoints2"]
-    seeds = np.random.default_rng(0).choice(len(m), 40, replace=False)
-    g = grow_planes(
-        m.x1[seeds],
-        m.x2[seeds],
-        mode="matching",
-        keypoints1=k1,
-        keypoints2=k2,
-        sigma=0.3,
-        ambiguity=0.1,
-        rng=0,
-        hypotheses=10,
-        K1=p.K1,
-        K2=p.K2,
-    )
+    g, k1, k2, _, _ = matched
     l1, l2 = p.load_label_maps()
     R, t = p.reference["R"], p.reference["t"]
     Hs = p.plane_homographies()
@@ -168,35 +183,16 @@ def test_grouping_with_segment_matches(corridor):
     assert np.array_equal(g.replay(len(g.events))["line_labels"], g.line_labels)
 
 
-def test_matching_mode_with_detected_segments_and_line_point_matches(corridor):
+def test_matching_mode_with_detected_segments_and_line_point_matches(corridor, matched):
     """Detected, unmatched segments matched plane by plane; measured precision 0.79 (0.58
     without a geometric model, tests/test_matching_api.py); each segment match gives two
     point matches through the epipolar lines of the common motion."""
-    from explorer.matching import detect_segments, match_points
-    from explorer.matching.evaluate import planar_truth, score_segment_matches, segment_homographies
+    from explorer.matching import planar_truth
+    from explorer.matching.evaluate import score_segment_matches, segment_homographies
     from explorer.matching.result import SegmentMatches
 
     p = corridor
-    im1, im2 = p.load_images()
-    m = match_points(im1.pixels, im2.pixels, "sift")
-    sg1, _ = detect_segments(im1.pixels)
-    sg2, _ = detect_segments(im2.pixels)
-    seeds = np.random.default_rng(0).choice(len(m), 40, replace=False)
-    g = grow_planes(
-        m.x1[seeds],
-        m.x2[seeds],
-        mode="matching",
-        keypoints1=m.info["keypoints1"],
-        keypoints2=m.info["keypoints2"],
-        segments1=sg1,
-        segments2=sg2,
-        sigma=0.3,
-        ambiguity=0.1,
-        rng=0,
-        hypotheses=10,
-        K1=p.K1,
-        K2=p.K2,
-    )
+    g, _, _, sg1, sg2 = matched
     sm = g.info["segment_matches"]
     l1, l2 = p.load_label_maps()
     Hs = p.plane_homographies()
