@@ -42,13 +42,15 @@ def as_matches(x1, x2, *, min_count: int = 0) -> tuple[np.ndarray, np.ndarray]:
 
 
 def as_matrix(m, name: str, shape: tuple) -> np.ndarray:
-    """Return ``m`` as a finite float64 array of ``shape``, or raise ``ValueError`` naming it."""
+    """Return ``m`` as a finite float64 array of ``shape`` (``None`` in ``shape`` matches any
+    length), or raise ``ValueError`` naming it."""
+    want = "x".join("N" if s is None else str(s) for s in shape)
     try:
         arr = np.asarray(m, dtype=np.float64)
     except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name} must be a {'x'.join(map(str, shape))} matrix of numbers: {exc}") from None
-    if arr.shape != tuple(shape):
-        raise ValueError(f"{name} must have shape {tuple(shape)}, got {arr.shape}")
+        raise ValueError(f"{name} must be a {want} array of numbers: {exc}") from None
+    if arr.ndim != len(shape) or any(s is not None and a != s for a, s in zip(arr.shape, shape)):
+        raise ValueError(f"{name} must have shape ({want.replace('x', ', ')}), got {arr.shape}")
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"{name} contains NaN or inf")
     return arr

@@ -11,6 +11,7 @@ from tqdm import tqdm
 from explorer.fundamental import ALL_METHODS, estimate_fundamental
 from explorer.geometry.epipolar import rms, symmetric_residuals
 from explorer.pairs import list_pairs, load_pair
+from explorer.reconstruction import TRIANGULATION_METHODS
 
 ROBUST = {"lmeds", "ransac", "msac", "lo_ransac"}
 
@@ -144,6 +145,39 @@ def _match(pair, method, lines, out, max_size) -> int:
     return 0
 
 
+def _reconstruct(pair, args) -> int:
+    from explorer.export import export
+    from explorer.pipeline import reconstruct_pair
+
+    r = reconstruct_pair(
+        pair,
+        estimator=args.method,
+        triangulation=args.triangulation,
+        planes=not args.no_planes,
+        metric=not args.projective,
+        rng=args.seed,
+        progress=tqdm_progress("reconstruct") if sys.stderr.isatty() else None,
+    )
+    if not r:
+        print(f"no reconstruction: {r.reason}")
+        return 1
+    c, ok = r.cameras, r.valid
+    err = np.sqrt(np.mean(r.reprojection_errors[ok] ** 2)) if ok.any() else float("nan")
+    print(
+        f"pair {pair.name}: {c.kind} reconstruction of {len(ok)} inlier matches ({args.method}, {args.triangulation})"
+    )
+    print(f"valid points: {int(ok.sum())}, reprojection RMS {err:.3f} px, noise level {r.source['sigma_px']:.3f} px")
+    if c.kind == "metric":
+        angle = np.degrees(np.arccos(np.clip((np.trace(c.R) - 1) / 2, -1, 1)))
+        print(f"motion: rotation {angle:.2f} deg, t = {np.array2string(c.t, precision=4)} (|t| = 1)")
+    for q in r.planes:
+        normal = np.array2string(q.normal, precision=3)
+        print(f"plane {q.label}: {len(q.members)} points, normal {normal}, offset {q.offset:.3f}, rms {q.rms:.2g}")
+    for path in args.export or []:
+        print(f"wrote {export(r, path)}")
+    return 0
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="explorer", description="Two-view geometry explorer")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -164,6 +198,16 @@ def main(argv=None) -> int:
     mat.add_argument("--lines", action="store_true", help="also detect and match line segments")
     mat.add_argument("--out", help="save the matches (.csv, .npz or .json)")
     mat.add_argument("--max-size", type=int, default=None, help="downscale images to this longer side first")
+    rec = sub.add_parser("reconstruct", help="triangulate a pair's matches (metric with K, else projective)")
+    rec.add_argument("pair", help="a bundled pair or a pair folder with matches")
+    rec.add_argument("--method", default="lmeds", choices=ALL_METHODS, help="estimator of F")
+    rec.add_argument("--triangulation", default="optimal", choices=TRIANGULATION_METHODS)
+    rec.add_argument("--projective", action="store_true", help="ignore the intrinsics: the projective frame of F")
+    rec.add_argument("--no-planes", action="store_true", help="skip the plane growing")
+    rec.add_argument(
+        "--export", action="append", metavar="PATH", help="write the result (.ply, .json, ...); repeatable"
+    )
+    rec.add_argument("--seed", type=int, default=0)
     sub.add_parser("pairs", help="list the bundled sample pairs")
     args = parser.parse_args(argv)
     if args.command == "pairs":
@@ -173,6 +217,8 @@ def main(argv=None) -> int:
         pair = load_pair((args.pair, args.image2) if getattr(args, "image2", None) else args.pair)
         if args.command == "match":
             return _match(pair, args.method, args.lines, args.out, args.max_size)
+        if args.command == "reconstruct":
+            return _reconstruct(pair, args)
     except (ValueError, FileNotFoundError) as exc:
         parser.error(str(exc))
     if args.command == "uncertainty":

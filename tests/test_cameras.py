@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from conftest import fit_space_homography
 
 import explorer
 from explorer.reconstruction.cameras import (
@@ -71,15 +72,6 @@ def test_projective_reconstruction_is_the_truth_up_to_a_4x4_homography(rng):
     s = random_scene(60, rng=rng)
     c = cameras_from_fundamental(s.F)
     X = triangulate(c.P1, c.P2, s.x1_true, s.x2_true, "optimal").X  # (N, 4) projective
-    Y = np.c_[s.X, np.ones(len(s.X))]  # the truth, homogeneous
-    rows = []
-    for x, y in zip(X, Y, strict=True):  # y ~ T x: y_i (T x)_j - y_j (T x)_i = 0
-        for i in range(4):
-            for j in range(i + 1, 4):
-                r = np.zeros(16)
-                r[4 * j : 4 * j + 4] += y[i] * x
-                r[4 * i : 4 * i + 4] -= y[j] * x
-                rows.append(r)
-    T = np.linalg.svd(np.array(rows))[2][-1].reshape(4, 4)
+    T = fit_space_homography(X, np.c_[s.X, np.ones(len(s.X))])
     Z = X @ T.T
     assert np.allclose(Z[:, :3] / Z[:, 3:], s.X, atol=1e-6 * np.abs(s.X).max())

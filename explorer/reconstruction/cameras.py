@@ -6,6 +6,8 @@ projection matrices, x ~ P X.
 
 * :func:`cameras_from_fundamental` -- A.2.1, factorization F = [e2]x M with the epipole
   normalized, M = -[e2]x F / |e2|^2: P1 = [I | 0], P2 = [M | e2] (the canonical pair).
+* :func:`cameras_from_basis` -- A.2.2, five points of image 1 and five points on their
+  epipolar lines in image 2 as the projective basis (1,0,0,0), ..., (1,1,1,1).
 * :func:`motions_from_essential` / :func:`choose_motion` -- E = K2^T F K1, its four
   (R, t) and the cheirality choice.
 * :func:`metric_upgrade` -- the 4 x 4 that takes a projective reconstruction to the metric
@@ -26,7 +28,9 @@ from explorer.geometry.homogeneous import normalize_matrix, skew
 @dataclass
 class CameraPair:
     """P1, P2 (3, 4); ``kind`` 'projective' or 'metric'; for metric pairs K1, K2, R, t
-    (X2 = R X1 + t, |t| = 1: the scale of a two-view reconstruction is free)."""
+    (X2 = R X1 + t, |t| = 1: the scale of a two-view reconstruction is free; a pair from a
+    plane has |t| in units of the plane's distance to camera 1 instead); ``basis`` the five
+    (5, 2) + (5, 2) image points of a projective basis (A.2.2) when it was chosen so."""
 
     P1: np.ndarray
     P2: np.ndarray
@@ -35,6 +39,7 @@ class CameraPair:
     K2: np.ndarray | None = None
     R: np.ndarray | None = None
     t: np.ndarray | None = None
+    basis: tuple | None = None
 
 
 def cameras_from_fundamental(F) -> CameraPair:
@@ -115,3 +120,75 @@ def metric_upgrade(projective: CameraPair, metric: CameraPair) -> np.ndarray:
     x = np.linalg.svd(A)[2][-1]
     T = x[:16].reshape(4, 4)
     return T / np.linalg.norm(T)
+
+
+def pentagon(size, *, radius: float = 0.35, phase_deg: float = 90.0) -> np.ndarray:
+    """(5, 2) vertices of a regular pentagon inscribed in the image of ``size`` (w, h): well
+    spread and with no three points collinear (so no four basis points are coplanar by
+    construction in image 1)."""
+    w, h = size
+    a = np.deg2rad(phase_deg + 72.0 * np.arange(5))
+    return np.c_[(w - 1) / 2 + radius * w * np.cos(a), (h - 1) / 2 - radius * h * np.sin(a)]
+
+
+def _on_lines(lines, near) -> np.ndarray:
+    """The points of the lines (N, 3) nearest to the points ``near`` (N, 2)."""
+    ab = lines[:, :2]
+    k = (np.einsum("ij,ij->i", ab, near) + lines[:, 2]) / np.einsum("ij,ij->i", ab, ab)
+    return near - k[:, None] * ab
+
+
+def _basis_frame(X) -> tuple[np.ndarray, float]:
+    """The 4 x 4 M with M E_i ~ X_i for the standard basis E_1..E_4, E_5 = (1, 1, 1, 1) and
+    the five homogeneous points X (5, 4), and its conditioning (0 when four are coplanar)."""
+    Xn = X / np.linalg.norm(X, axis=1, keepdims=True)
+    A = Xn[:4].T
+    s = np.linalg.svd(A, compute_uv=False)
+    if s[-1] <= 1e-10 * s[0]:
+        return A, 0.0
+    lam = np.linalg.solve(A, Xn[4])
+    quality = float(min(s[-1] / s[0], np.abs(lam).min() / np.abs(lam).max()))
+    return A * lam, quality
+
+
+def cameras_from_basis(F, basis1=None, basis2=None, *, image_size=(1000, 1000), min_quality: float = 1e-6):
+    """Projective cameras in a basis of five points (Zhang's review, A.2.2).
+
+    Parameters
+    ----------
+    F : (3, 3) rank-2, x2^T F x1 = 0.
+    basis1 : (5, 2) pixels of image 1, well spread (default: a pentagon over ``image_size``).
+    basis2 : (5, 2) pixels of image 2; each is moved onto the epipolar line F m_i of its
+        basis1 point (nearest point), so the five pairs satisfy the epipolar constraint
+        exactly. Default: a pentagon turned by 36 degrees, i.e. no plane-induced choice.
+    image_size : (w, h) of the images, for the defaults.
+
+    The five space points get the coordinates (1,0,0,0), (0,1,0,0), (0,0,1,0), (0,0,0,1) and
+    (1,1,1,1). Each camera then has ten constraints and one free parameter, which F fixes
+    (the review, after Faugeras 1992). In closed form: triangulate the five pairs exactly
+    with the canonical pair of A.2.1 (any pair of F will do: Proposition 2), take the 4 x 4 M
+    mapping the standard basis to them, and P_k = P_k,canonical M. Raises ``ValueError`` for
+    bad input; returns an :class:`~explorer.failure.EstimationFailure` when four of the five
+    points are (nearly) coplanar or a basis point of image 1 is the epipole (its epipolar
+    line is undefined)."""
+    from explorer.failure import EstimationFailure
+    from explorer.reconstruction.triangulation import triangulate
+
+    canon = cameras_from_fundamental(F)
+    F = normalize_matrix(v.as_matrix3(F, "F"))
+    image_size = v.image_size(image_size, "image_size")
+    m1 = pentagon(image_size) if basis1 is None else v.as_points(basis1, "basis1")
+    guess = pentagon(image_size, phase_deg=126.0) if basis2 is None else v.as_points(basis2, "basis2")
+    if m1.shape != (5, 2) or guess.shape != (5, 2):
+        raise ValueError("basis1 and basis2 must have shape (5, 2)")
+    lines = np.c_[m1, np.ones(5)] @ F.T
+    ab = np.linalg.norm(lines[:, :2], axis=1)
+    if np.any(ab <= 1e-12 * np.linalg.norm(lines, axis=1).max()):
+        return EstimationFailure("basis", "a basis point of image 1 is the epipole: its epipolar line is undefined")
+    m2 = _on_lines(lines, guess)
+    X = triangulate(canon.P1, canon.P2, m1, m2, "linear_eigen").X
+    M, quality = _basis_frame(X)
+    if quality < min_quality:
+        return EstimationFailure("basis", f"four of the five basis points are coplanar (quality {quality:.1e})")
+    P1, P2 = canon.P1 @ M, canon.P2 @ M
+    return CameraPair(P1 / np.linalg.norm(P1), P2 / np.linalg.norm(P2), "projective", basis=(m1, m2))

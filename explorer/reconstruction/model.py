@@ -16,10 +16,14 @@ class Reconstruction:
     """``cameras`` (a :class:`CameraPair`, 'projective' or 'metric'); ``points`` (N, 3)
     Euclidean in camera 1's frame (projective frame for a projective pair), ``X`` (N, 4)
     homogeneous; ``colors`` (N, 3) uint8 sampled from image 1 (grey repeated, or zeros);
-    ``valid`` (N,) bool: finite and in front of both cameras; ``reprojection_errors`` (N, 2)
+    ``valid`` (N,) bool: finite, and for a metric pair in front of both cameras; ``reprojection_errors`` (N, 2)
     pixels; ``x1``, ``x2`` the matches; ``source`` (pair name, matcher, estimator ...);
-    ``to_metric`` the 4 x 4 T with X_metric ~ T^-1 X_projective when both frames exist;
-    ``F`` (x2^T F x1 = 0)."""
+    ``to_metric`` the 4 x 4 T with X_metric ~ T^-1 X_projective (the canonical frame of F) when
+    the cameras are not the canonical pair (a metric pair, or another projective basis);
+    ``F`` (x2^T F x1 = 0); ``covariances`` (N, 3, 3) of ``points`` (same frame, first-order
+    propagation of the pixel noise, see :func:`~explorer.reconstruction.uncertainty.point_covariances`)
+    or None; ``planes`` a list of :class:`PlanePatch`; ``image_sizes`` ((w1, h1), (w2, h2)) pixels
+    or None; ``image_paths`` the two image files or None (textures of frusta and planes)."""
 
     cameras: CameraPair
     X: np.ndarray
@@ -33,6 +37,28 @@ class Reconstruction:
     method: str
     source: dict = field(default_factory=dict)
     to_metric: np.ndarray | None = None
+    covariances: np.ndarray | None = None
+    planes: list = field(default_factory=list)
+    image_sizes: tuple | None = None
+    image_paths: tuple | None = None
+
+
+@dataclass
+class PlanePatch:
+    """A found plane in a reconstruction's frame: ``label`` (>= 1, the plane growing's),
+    ``normal`` (3,) unit and ``offset`` with normal . X = offset for its points X (the
+    reconstruction's frame), ``polygon`` (K, 3) the convex hull of its members projected onto
+    the plane (counter-clockwise seen from the normal's side), ``members`` (M,) indices into
+    the reconstruction's matches, ``H`` (3, 3) x2 ~ H x1 when known, ``rms`` (float) the
+    members' distance to the plane (the frame's units)."""
+
+    label: int
+    normal: np.ndarray
+    offset: float
+    polygon: np.ndarray
+    members: np.ndarray
+    H: np.ndarray | None = None
+    rms: float = 0.0
 
 
 def sample_colors(image, x) -> np.ndarray:
@@ -52,20 +78,31 @@ def sample_colors(image, x) -> np.ndarray:
     return np.clip(np.rint(c), 0, 255).astype(np.uint8)
 
 
-def reconstruct(F, x1, x2, *, K1=None, K2=None, method: str = "optimal", image1=None, source=None) -> Reconstruction:
+def reconstruct(
+    F, x1, x2, *, K1=None, K2=None, cameras=None, method: str = "optimal", image1=None, source=None
+) -> Reconstruction:
     """Triangulate matches (N, 2) under F: the metric pair when K1, K2 are given (and the
-    4 x 4 to the canonical projective frame), else the canonical projective pair (A.2.1)."""
+    4 x 4 to the canonical projective frame), else the canonical projective pair (A.2.1);
+    or the given ``cameras`` (a :class:`CameraPair` of F, e.g. from
+    :func:`~explorer.reconstruction.cameras.cameras_from_basis` or a plane)."""
     x1, x2 = v.as_matches(x1, x2, min_count=1)
     F = v.as_matrix3(F, "F")
     proj = cameras_from_fundamental(F)
     cams, T = proj, None
     if (K1 is None) != (K2 is None):
         raise ValueError("K1 and K2 must be given together")
-    if K1 is not None:
+    if cameras is not None:
+        if not isinstance(cameras, CameraPair):
+            raise ValueError(f"cameras must be a CameraPair, got {type(cameras).__name__}")
+        cams = cameras
+    elif K1 is not None:
         cams = metric_cameras(F, K1, K2, x1, x2)
+    if cams is not proj:
         T = metric_upgrade(proj, cams)
     tri = triangulate(cams.P1, cams.P2, x1, x2, method)
-    valid = ~tri.at_infinity & tri.in_front.all(axis=1)
+    valid = ~tri.at_infinity
+    if cams.kind == "metric":  # in a projective frame "in front" has no meaning (the plane at infinity is free)
+        valid &= tri.in_front.all(axis=1)
     return Reconstruction(
         cams,
         tri.X,
@@ -80,3 +117,59 @@ def reconstruct(F, x1, x2, *, K1=None, K2=None, method: str = "optimal", image1=
         dict(source or {}),
         T,
     )
+
+
+def _fit_plane(P, *, passes: int = 2):
+    """Least-squares plane of (M, 3) points, refitted on the points within 3 robust sigmas
+    (members near a crease may belong to the neighbouring plane): (centroid, rows of V^T
+    (in-plane u, w and normal n), inlier mask), or None when they are collinear."""
+    inl = np.ones(len(P), bool)
+    for _ in range(passes):
+        if inl.sum() < 3:
+            return None
+        c = P[inl].mean(axis=0)
+        _, s, Vt = np.linalg.svd(P[inl] - c)
+        if s[1] <= 1e-9 * max(s[0], 1e-300):
+            return None
+        dist = np.abs((P - c) @ Vt[2])
+        inl = dist <= max(3 * 1.4826 * np.median(dist[inl]), 1e-12 * (np.abs(P).max() + 1))
+    return c, Vt, inl
+
+
+def plane_patches(points, labels, *, valid=None, homographies=None) -> list:
+    """A :class:`PlanePatch` for each label >= 1 of ``labels`` (N,) over ``points`` (N, 3)
+    (a reconstruction's frame): the least-squares plane of its valid members (SVD of the
+    centred points), the normal oriented towards camera 1's centre at the origin (Faugeras &
+    Lustman, section 2, so ``offset`` < 0 for a plane in front of it), and the convex hull of
+    the members in the plane as its polygon. ``homographies`` maps a label to its H. Labels
+    with fewer than three valid, non-collinear members give no patch."""
+    from scipy.spatial import ConvexHull, QhullError
+
+    pts = v.as_matrix(points, "points", (None, 3))
+    labels = np.asarray(labels)
+    if labels.shape != (len(pts),):
+        raise ValueError(f"labels must have shape ({len(pts)},), got {labels.shape}")
+    ok = np.ones(len(pts), bool) if valid is None else np.asarray(valid, bool)
+    out = []
+    for label in np.unique(labels[labels >= 1]):
+        members = np.flatnonzero((labels == label) & ok)
+        if len(members) < 3:
+            continue
+        fit = _fit_plane(pts[members])
+        if fit is None:
+            continue
+        c, (u, w, n), inl = fit
+        P = pts[members][inl]
+        if n @ c > 0:
+            n = -n  # towards the origin
+        w = np.cross(n, u)  # (u, w, n) right-handed: the hull is counter-clockwise seen from n's side
+        uv = np.c_[(P - c) @ u, (P - c) @ w]
+        try:
+            hull = ConvexHull(uv).vertices
+        except QhullError:
+            continue
+        polygon = c + uv[hull, :1] * u + uv[hull, 1:] * w
+        rms = float(np.sqrt(np.mean(((P - c) @ n) ** 2)))
+        H = None if homographies is None else homographies.get(int(label))
+        out.append(PlanePatch(int(label), n, float(n @ c), polygon, members, H, rms))
+    return out

@@ -1,0 +1,64 @@
+"""First-order uncertainty of triangulated points (Zhang's review, section 5.1 applied to A.3).
+
+A point X triangulated by minimizing the image reprojection error (the nonlinear or the
+optimal method) is, to first order, the maximum-likelihood estimate under isotropic pixel
+noise sigma; its covariance is sigma^2 (J^T J)^-1 with J (4, 3) the Jacobian of the two
+projections (u1, v1, u2, v2) with respect to X (the review's eq. 32 with the cost's Hessian
+approximated by J^T J). Frame and units are those of the cameras (camera 1's metric frame for a
+metric pair, the projective frame otherwise).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from explorer import _validate as v
+
+
+def projection_jacobian(P, points) -> np.ndarray:
+    """(N, 2, 3) derivatives of the pixel projection of ``points`` (N, 3) by ``P`` (3, 4)."""
+    P = v.as_matrix(P, "P", (3, 4))
+    Xh = np.c_[points, np.ones(len(points))]
+    u = Xh @ P[:2].T  # (N, 2)
+    w = Xh @ P[2]  # (N,)
+    w = np.where(np.abs(w) < 1e-300, 1e-300, w)
+    return (P[None, :2, :3] * w[:, None, None] - u[:, :, None] * P[None, 2, :3]) / (w**2)[:, None, None]
+
+
+def point_covariances(P1, P2, points, sigma: float = 1.0, *, valid=None) -> np.ndarray:
+    """(N, 3, 3) covariances of ``points`` (N, 3) triangulated from two views ``P1``, ``P2``
+    (3, 4) with isotropic pixel noise ``sigma`` (pixels, both images): sigma^2 (J^T J)^-1.
+    Rows of points that are not ``valid`` (N,) bool, or whose J^T J is singular (a point at
+    infinity or on the baseline), are filled with ``inf`` -- never NaN."""
+    pts = v.as_matrix(points, "points", (None, 3))
+    sigma = v.positive(sigma, "sigma")
+    J = np.concatenate([projection_jacobian(P1, pts), projection_jacobian(P2, pts)], axis=1)  # (N, 4, 3)
+    JtJ = np.einsum("nki,nkj->nij", J, J)
+    out = np.full((len(pts), 3, 3), np.inf)
+    scale = np.maximum(np.abs(JtJ).max(axis=(1, 2)), 1e-300)
+    ok = np.linalg.cond(JtJ / scale[:, None, None]) < 1e12
+    if valid is not None:
+        ok &= np.asarray(valid, bool)
+    if ok.any():
+        out[ok] = sigma**2 * np.linalg.inv(JtJ[ok])
+    return out
+
+
+def ellipsoid_axes(cov, *, confidence: float = 0.95) -> tuple[np.ndarray, np.ndarray]:
+    """Semi-axes of the confidence ellipsoids of (N, 3, 3) covariances: ``(lengths (N, 3),
+    directions (N, 3, 3))`` with directions[:, :, k] the k-th axis, the chi-square quantile with
+    3 degrees of freedom setting the size (0.95 -> 2.80 sigma)."""
+    from scipy.stats import chi2
+
+    c = np.asarray(cov, float)
+    if c.ndim != 3 or c.shape[1:] != (3, 3):
+        raise ValueError(f"cov must have shape (N, 3, 3), got {c.shape}")
+    k = np.sqrt(chi2.ppf(v.probability(confidence, "confidence"), 3))
+    finite = np.isfinite(c).all(axis=(1, 2))
+    lengths = np.full((len(c), 3), np.inf)
+    dirs = np.tile(np.eye(3), (len(c), 1, 1))
+    if finite.any():
+        w, V = np.linalg.eigh(c[finite])
+        lengths[finite] = k * np.sqrt(np.clip(w, 0.0, None))
+        dirs[finite] = V
+    return lengths, dirs
