@@ -4,6 +4,7 @@ Conventions (docs/conventions.md): pixels with the origin at the top-left pixel;
 (N, 2); lines (N, 3) with a x + b y + c = 0; x2^T F x1 = 0; x2 ~ H x1; X2 = R X1 + t.
 """
 
+from explorer import export  # a callable module: explorer.export(reconstruction, path)
 from explorer.adapters.fundamental import ANCHOR_METHODS
 from explorer.failure import EstimationFailure, FailedEstimationError
 from explorer.fundamental import (
@@ -57,6 +58,7 @@ __all__ = [
     "decompose_homography",
     "decompose_pixel_homography",
     "epipolar_band",
+    "export",
     "epipolar_lines",
     "epipolar_rms",
     "epipoles",

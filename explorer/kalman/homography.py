@@ -209,6 +209,8 @@ def endpoint_measurement(
     cov_segment : (4, 4) or a pair of (2, 2) endpoint covariances.
     segment_image : 1 or 2.
 
+    Notes
+    -----
     x = (line (3), p_a (2), p_b (2)), Λ = blockdiag(cov_line, cov_segment) (7, 7).
     """
     if segment_image not in (1, 2):

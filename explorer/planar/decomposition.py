@@ -319,6 +319,8 @@ def prune(decomposition: Decomposition, x1, x2=None) -> Pruning:
         depth Z2 of each point is measured along its observed ray m2 (Z2 = m2 . X2 / |m2|^2),
         otherwise along A m1 (the same for exact data).
 
+    Notes
+    -----
     Tests, in order (the first that fails is the candidate's reason):
 
     1. Proposition 4 with point 0: Z2/Z1 = (a31 x + a32 y + a33) / d > 0 fixes the sign of d

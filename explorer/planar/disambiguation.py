@@ -72,6 +72,8 @@ def by_second_plane(pruned1, pruned2, *, translation_weight: float = 1.0, min_ma
     min_margin_deg : below this margin between the two best pairs the choice is flagged
         ``ambiguous``.
 
+    Notes
+    -----
     The score of a pair is rot + w * trans (degrees): rot is the angle of R1^T R2; trans
     the angle between t1/d1 and t2/d2, which differ only by the ratio of the planes'
     distances (both normals point towards camera 1, so the directions agree for the true
@@ -103,6 +105,8 @@ def by_third_view(pruned12, pruned13, *, min_margin_deg: float = 0.5):
         :class:`Pruning`, a :class:`Decomposition` or a list of :class:`Candidate`).
     min_margin_deg : below this margin the choice is flagged ``ambiguous``.
 
+    Notes
+    -----
     The normals n are in camera 1's frame in both pairs (t/d are in the frames of cameras 2
     and 3 and are not compared); the score is the angle between the two normals (degrees).
     """
@@ -157,6 +161,8 @@ def by_known_angle(candidates, lines1, lines2, angle_rad: float, *, min_margin_d
         undirected, so it is folded into [0, pi/2]).
     min_margin_deg : below this margin the choice is flagged ``ambiguous``.
 
+    Notes
+    -----
     For each rotation R the lines' directions are n_k x R^T n_k' (:func:`line_direction`);
     the score is |reconstructed angle - known angle| in degrees.
     """

@@ -163,6 +163,8 @@ def cameras_from_basis(F, basis1=None, basis2=None, *, image_size=(1000, 1000), 
         exactly. Default: a pentagon turned by 36 degrees, i.e. no plane-induced choice.
     image_size : (w, h) of the images, for the defaults.
 
+    Notes
+    -----
     The five space points get the coordinates (1,0,0,0), (0,1,0,0), (0,0,1,0), (0,0,0,1) and
     (1,1,1,1). Each camera then has ten constraints and one free parameter, which F fixes
     (the review, after Faugeras 1992). In closed form: triangulate the five pairs exactly

@@ -91,6 +91,8 @@ def fundamental_distance(F1, F2, image_size, n_samples: int = 50000, rng=None, *
         a given seed.
     progress, cancel : see :mod:`explorer.progress`.
 
+    Notes
+    -----
     Returns the mean of the 4 N distances d1, d1', d2, d2' (step 9). Raises ``ValueError``
     when the epipolar lines of one matrix essentially never cross the other image.
     """

@@ -1,0 +1,77 @@
+"""``.json``: the matrices of a reconstruction, its planes and its points' covariances."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from explorer.export._scene import check_reconstruction
+from explorer.io import atomic_write_text
+
+
+def _list(a):
+    return None if a is None else np.asarray(a, float).tolist()
+
+
+def _plane(p) -> dict:
+    return {
+        "label": int(p.label),
+        "normal": _list(p.normal),
+        "offset": float(p.offset),
+        "H": _list(p.H),
+        "rms": float(p.rms),
+        "polygon": _list(p.polygon),
+    }
+
+
+def _covariances(recon) -> dict | None:
+    """The full (3, 3) covariance of every valid point (camera 1's frame), not a summary."""
+    if recon.covariances is None:
+        return None
+    index = np.flatnonzero(recon.valid)
+    C = np.asarray(recon.covariances, float)[index]
+    return {
+        "frame": "the reconstruction's (camera 1's), units of points squared",
+        "indices": index.tolist(),
+        "matrices": [m.tolist() if np.isfinite(m).all() else None for m in C],
+    }
+
+
+def matrices(recon) -> dict:
+    """The reconstruction's matrices as JSON-able lists: kind, F, P1, P2; for a metric pair
+    K1, K2, R, t and E = K2^T F K1 (unit Frobenius norm; a projective pair has no E); the
+    projective-to-metric 4 x 4 when known; ``planes`` (label, normal, offset, H, rms,
+    polygon); ``covariances`` of the valid points (their indices and full (3, 3) matrices)
+    when the reconstruction has them; image sizes and paths; the source."""
+    check_reconstruction(recon)
+    c = recon.cameras
+    out = {
+        "kind": c.kind,
+        "F": recon.F.tolist(),
+        "P1": c.P1.tolist(),
+        "P2": c.P2.tolist(),
+        "convention": "x2^T F x1 = 0; X2 = R X1 + t; pixels with the origin at the centre of the top-left pixel",
+    }
+    if c.kind == "metric":
+        E = c.K2.T @ recon.F @ c.K1
+        out.update(
+            K1=c.K1.tolist(), K2=c.K2.tolist(), R=c.R.tolist(), t=c.t.tolist(), E=(E / np.linalg.norm(E)).tolist()
+        )
+    if recon.to_metric is not None:
+        out["projective_to_metric"] = recon.to_metric.tolist()
+    out["valid_points"] = int(np.count_nonzero(recon.valid))
+    out["planes"] = [_plane(p) for p in recon.planes]
+    covariances = _covariances(recon)
+    if covariances is not None:
+        out["covariances"] = covariances
+    out["image_sizes"] = None if recon.image_sizes is None else [list(s) for s in recon.image_sizes]
+    out["image_paths"] = None if recon.image_paths is None else [str(p) for p in recon.image_paths]
+    out["source"] = recon.source
+    return out
+
+
+def write(recon, path) -> Path:
+    """Write :func:`matrices` of ``recon`` to ``path`` (also for a reconstruction with no valid point)."""
+    return atomic_write_text(path, json.dumps(matrices(recon), indent=1, allow_nan=False) + "\n")
