@@ -61,3 +61,11 @@ def test_projective_reconstruction_and_bad_input(tmp_path, monkeypatch):
     with pytest.raises(OSError):
         export(r, tmp_path / "m.json")
     assert (tmp_path / "m.json").read_bytes() == good
+
+
+def test_explorer_export_is_callable_and_keeps_its_modules(recon, tmp_path):
+    import explorer.export.gltf as gltf_module
+
+    _, r = recon
+    assert explorer.export(r, tmp_path / "a.ply") == tmp_path / "a.ply"
+    assert explorer.export.gltf is gltf_module and callable(explorer.export.export)
