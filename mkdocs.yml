@@ -14,6 +14,7 @@ nav:
       - Piecewise-planar engine (Faugeras & Lustman 1988): planar.md
       - Reconstruction: reconstruction.md
       - Exports: exports.md
+      - 3D scenes (pyvista): view3d.md
       - Matching: matching.md
       - Sample pairs: data.md
   - Benchmarks:
