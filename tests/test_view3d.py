@@ -5,6 +5,7 @@ Reference images live in tests/images/view3d/; regenerate them with
 """
 
 import os
+import re
 
 os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
 
@@ -361,3 +362,12 @@ def test_planes_seen_from_camera_1_reproduce_image_1(recon):
     assert covered.mean() > 0.4
     err = np.abs(img - ref)[covered].mean()
     assert err < 20, err  # the edges of the flat-coloured rectangles differ by a pixel
+
+
+def test_html_page_is_self_contained(recon):
+    from explorer.view3d import html_page, reconstruction_plotter
+
+    page = html_page(reconstruction_plotter(recon, off_screen=True, textures=False))
+    assert page.lstrip().lower().startswith("<!doctype html") or "<html" in page[:500].lower()
+    assert not re.search(r"""(?:src|href)\\s*=\\s*["']?https?://""", page)  # nothing fetched from outside
+    assert len(page) > 100_000  # vtk.js and the scene are inside

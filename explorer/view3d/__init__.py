@@ -9,9 +9,13 @@ EGL unless the caller chose another VTK window before importing it.
 import os
 
 os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
+if "VTK_WASM_DIR_OVERRIDE" not in os.environ:  # trame-vtklocal would download its wasm at run time
+    import tempfile
+
+    os.environ["VTK_WASM_DIR_OVERRIDE"] = tempfile.mkdtemp(prefix="explorer-vtk-wasm-")
 
 from explorer.view3d.candidates import candidate_gallery  # noqa: E402
-from explorer.view3d.display import screenshot, show  # noqa: E402
+from explorer.view3d.display import html_page, screenshot, show  # noqa: E402
 from explorer.view3d.frames import side_by_side  # noqa: E402
 from explorer.view3d.meshes import (  # noqa: E402
     Frustum,
@@ -29,6 +33,7 @@ __all__ = [
     "ellipsoids",
     "frustum",
     "frustum_from_projection",
+    "html_page",
     "plane_patch_mesh",
     "point_cloud",
     "reconstruction_plotter",

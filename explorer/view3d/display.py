@@ -38,6 +38,14 @@ def _no_wasm_download() -> None:
         os.environ["VTK_WASM_DIR_OVERRIDE"] = tempfile.mkdtemp(prefix="explorer-vtk-wasm-")
 
 
+def html_page(plotter) -> str:
+    """A self-contained interactive page of ``plotter`` (vtk.js with the scene embedded: no
+    server, no network; pyvista's trame exporter, ``pip install "pyvista[jupyter]"``). The app
+    shows it in an iframe (``srcdoc``), which also works in Voila."""
+    _no_wasm_download()
+    return plotter.trame.export_html(None).getvalue()
+
+
 def show(plotter, backend: str = "static", **kwargs):
     """Display a plotter in a notebook.
 
