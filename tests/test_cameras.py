@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from conftest import fit_space_homography
+from space_homography import fit_space_homography
 
 import explorer
 from explorer.reconstruction.cameras import (

@@ -3,7 +3,7 @@ covariances, plane patches, and the one-call pipeline."""
 
 import numpy as np
 import pytest
-from conftest import fit_space_homography
+from space_homography import fit_space_homography
 
 import explorer
 from explorer.pipeline import reconstruct_pair
