@@ -1,0 +1,51 @@
+"""The JupyterLab app: ``ExplorerApp("corridor")`` in a notebook cell (see docs/app.md).
+
+Layers: :mod:`explorer.app.state` (evented state, no widgets), :mod:`explorer.app.controller`
+(actions calling the package), :mod:`explorer.app.canvas` (the two-image anywidget) and
+:mod:`explorer.app.panels` (thin ipywidgets). ``explorer.app.launch.lab()`` starts JupyterLab
+on the app's notebook.
+"""
+
+from __future__ import annotations
+
+import ipywidgets as w
+
+from explorer.app.controller import Controller
+from explorer.app.panels import CanvasPanel, EditPanel, EstimatorPanel, MatchPanel, StatusLine
+from explorer.app.state import AppState
+
+
+class ExplorerApp(w.VBox):
+    """The explorer app on a pair: a bundled pair's name, a pair folder or two image paths.
+
+    session_path : the JSON file autosaved after every edit (default
+    ``$EXPLORER_SESSION_DIR/<pair>.json``, else ``~/.explorer/sessions/<pair>.json``);
+    autosave : False to save only with the Save button; max_size : the longer side of the
+    shown images in pixels (larger ones are downscaled, coordinates with them).
+
+    Attributes: ``state`` (:class:`AppState`), ``controller`` (:class:`Controller`),
+    ``canvas`` (:class:`explorer.app.canvas.PairCanvas`) and the panels.
+    """
+
+    def __init__(self, pair="corridor", *, session_path=None, autosave: bool = True, max_size: int = 1024):
+        self.state = AppState()
+        self.controller = Controller(self.state, session_path=session_path, autosave=autosave, max_size=max_size)
+        self.controller.load_pair(pair)
+        self.canvas_panel = CanvasPanel(self.controller)
+        self.canvas = self.canvas_panel.canvas
+        self.estimator_panel = EstimatorPanel(self.controller)
+        self.match_panel = MatchPanel(self.controller)
+        self.edit_panel = EditPanel(self.controller)
+        self.status_line = StatusLine(self.state)
+        box = w.Layout(border="1px solid #ddd", padding="6px", margin="2px")
+        for p in (self.edit_panel, self.estimator_panel, self.match_panel):
+            p.layout = box
+        self.estimator_panel.layout.width = "440px"
+        panels = w.HBox(
+            [self.edit_panel, self.estimator_panel, self.match_panel], layout=w.Layout(flex_flow="row wrap")
+        )
+        super().__init__([self.canvas_panel, self.status_line, panels])
+        self.add_class("ex-app")
+
+
+__all__ = ["AppState", "Controller", "ExplorerApp"]

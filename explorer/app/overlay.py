@@ -1,0 +1,151 @@
+"""Packing of the canvas overlays into float32 bytes (and back, for tests and tools).
+
+Layouts, one row per item, little-endian float32:
+
+- lines and bg_lines: ``side, xa, ya, xb, yb, r, g, b`` (:data:`LINE_COLS`), side 1 or 2 the
+  image it is drawn in, colour in [0, 1];
+- markers: ``x1, y1, x2, y2, flag, residual`` (:data:`MARKER_COLS`) per match, flag 0 not
+  estimated, 1 inlier, 2 outlier; residual in pixels by the current estimate (-1: none);
+- segments: ``xa1, ya1, xb1, yb1, xa2, ya2, xb2, yb2, flag`` (:data:`SEGMENT_COLS`);
+- marks: ``side, x, y, kind`` (:data:`MARK_COLS`), kind 0 pending point, 1 epipole,
+  2 transferred point (x2 ~ H x1), 3 pending segment end.
+
+Coordinates are image pixels, origin at the centre of the top-left pixel.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+LINE_COLS, MARKER_COLS, SEGMENT_COLS, MARK_COLS = 8, 6, 9, 4
+UNKNOWN, INLIER, OUTLIER = 0, 1, 2
+
+
+def pack(rows, cols: int) -> bytes:
+    """(N, cols) numbers as float32 bytes."""
+    return np.ascontiguousarray(np.asarray(rows, np.float32).reshape(-1, cols)).astype("<f4").tobytes()
+
+
+def unpack(data: bytes, cols: int) -> np.ndarray:
+    """float32 bytes back to an (N, cols) float64 array."""
+    return np.frombuffer(bytes(data), dtype="<f4").reshape(-1, cols).astype(np.float64)
+
+
+def clip_lines(lines: np.ndarray, size) -> tuple[np.ndarray, np.ndarray]:
+    """Endpoints (N, 4) of lines (N, 3), a x + b y + c = 0, clipped to an image of ``size``
+    (w, h) spanning [-0.5, w - 0.5] x [-0.5, h - 0.5]; and a mask (N,) of those that cross it."""
+    lines = np.asarray(lines, np.float64).reshape(-1, 3)
+    w, h = size
+    x0, x1, y0, y1 = -0.5, w - 0.5, -0.5, h - 0.5
+    a, b, c = lines.T
+    cand = []
+    with np.errstate(divide="ignore", invalid="ignore"):
+        for x in (x0, x1):  # crossings of the vertical borders
+            cand.append(np.c_[np.full(len(a), x), -(a * x + c) / b])
+        for y in (y0, y1):  # crossings of the horizontal borders
+            cand.append(np.c_[-(b * y + c) / a, np.full(len(a), y)])
+    P = np.stack(cand, axis=1)  # (N, 4 candidates, 2)
+    eps = 1e-6 * max(w, h, 1)
+    inside = (
+        np.isfinite(P).all(axis=2)
+        & (P[..., 0] >= x0 - eps)
+        & (P[..., 0] <= x1 + eps)
+        & (P[..., 1] >= y0 - eps)
+        & (P[..., 1] <= y1 + eps)
+    )
+    t = np.where(inside, P[..., 0] * -b[:, None] + P[..., 1] * a[:, None], np.nan)  # position along the line
+    n = len(a)
+    ok = inside.sum(axis=1) >= 2
+    t_lo = np.where(ok[:, None], t, 0.0)
+    lo = np.nanargmin(np.where(np.isnan(t_lo), np.inf, t_lo), axis=1)
+    hi = np.nanargmax(np.where(np.isnan(t_lo), -np.inf, t_lo), axis=1)
+    rows = np.arange(n)
+    out = np.c_[P[rows, lo], P[rows, hi]]
+    ok &= np.hypot(out[:, 2] - out[:, 0], out[:, 3] - out[:, 1]) > 0
+    out[~ok] = 0.0
+    return out, ok
+
+
+def line_rows(side: int, lines: np.ndarray, size, rgb) -> np.ndarray:
+    """Rows (K, 8) of the lines (N, 3) that cross the image of ``size``, drawn in image ``side``."""
+    ends, ok = clip_lines(lines, size)
+    ends = ends[ok]
+    return np.c_[np.full(len(ends), side), ends, np.tile(np.asarray(rgb, float), (len(ends), 1))]
+
+
+HOVER_RGB = (1.0, 0.55, 0.0)
+SELECTED_RGB = (1.0, 1.0, 1.0)
+PENDING_RGB = (1.0, 1.0, 0.0)
+SEGMENT_RGB = (0.24, 0.76, 1.0)
+ALL_RGB = {UNKNOWN: (0.85, 0.75, 0.2), INLIER: (0.15, 0.65, 0.3), OUTLIER: (0.8, 0.2, 0.3)}
+
+
+def build_overlay(controller, *, all_lines: bool = False) -> dict:
+    """Keyword arguments of :meth:`explorer.app.canvas.PairCanvas.set_overlay` for the state
+    of ``controller``: match markers coloured by the current estimate, segments, the
+    epipolar lines of the hovered, selected and pending points (``lines``), those of every
+    match when ``all_lines`` (``bg_lines``, apart so that a hover does not resend them), the
+    epipoles, and for a homography the transferred hovered point."""
+    from explorer import epipolar_lines
+
+    st = controller.state
+    size = {1: st.image_sizes[0], 2: st.image_sizes[1]}
+    result = st.result
+    F = result.F if result and hasattr(result, "F") else None
+    H = result.H if result and hasattr(result, "H") else None
+    res, inl = controller.point_residuals()
+    flags = np.zeros(st.n_matches) if inl is None else np.where(inl, INLIER, OUTLIER)
+    markers = np.c_[st.x1, st.x2, flags, np.full(st.n_matches, -1.0) if res is None else res]
+    seg_flags = np.zeros(st.n_segments)
+    if H is not None and len(result.inliers_lines) == st.n_segments:
+        seg_flags = np.where(result.inliers_lines, INLIER, OUTLIER)
+    segs = np.c_[st.s1, st.s2, seg_flags]
+
+    rows, marks, bg = [], [], []
+
+    def epi(side, pts, rgb, out=rows):
+        if F is not None and len(pts):
+            out.append(line_rows(3 - side, epipolar_lines(F, pts, from_image=side), size[3 - side], rgb))
+
+    if all_lines and F is not None and st.n_matches:
+        for flag, rgb in ALL_RGB.items():
+            m = flags == flag
+            epi(1, st.x1[m], rgb, bg)
+            epi(2, st.x2[m], rgb, bg)
+    sel = st.selection
+    if sel is not None and sel[0] == "match" and 0 <= sel[1] < st.n_matches:
+        epi(1, st.x1[sel[1] : sel[1] + 1], SELECTED_RGB)
+        epi(2, st.x2[sel[1] : sel[1] + 1], SELECTED_RGB)
+    if st.pending is not None:
+        side, x, y = st.pending
+        marks.append((side, x, y, 0))
+        epi(side, np.array([[x, y]]), PENDING_RGB)
+    if st.pending_segment is not None:
+        side, *seg = st.pending_segment
+        rows.append(np.r_[side, seg, PENDING_RGB][None])
+    if st.hover is not None:
+        side, x, y = st.hover
+        epi(side, np.array([[x, y]]), HOVER_RGB)
+        if H is not None:
+            T = H if side == 1 else np.linalg.inv(H)
+            h = T @ np.array([x, y, 1.0])  # x2 ~ H x1
+            q = h[:2] / h[2] if abs(h[2]) > 1e-12 else np.full(2, np.inf)
+            if np.all(np.isfinite(q)):
+                marks.append((3 - side, q[0], q[1], 2))
+    eps = controller.epipoles()
+    if eps is not None:
+        for side, e in ((1, eps[0]), (2, eps[1])):
+            if np.all(np.isfinite(e)) and np.all(np.abs(e) < 1e6):
+                marks.append((side, e[0], e[1], 1))
+    lines = np.vstack(rows) if rows else np.zeros((0, LINE_COLS))
+    bg_lines = np.vstack(bg) if bg else np.zeros((0, LINE_COLS))
+    selected, kind = (-1, "") if sel is None else (sel[1], sel[0])
+    return {
+        "markers": pack(markers, MARKER_COLS),
+        "segs": pack(segs, SEGMENT_COLS),
+        "lines": pack(lines, LINE_COLS),
+        "bg_lines": pack(bg_lines, LINE_COLS),
+        "marks": pack(np.asarray(marks, float).reshape(-1, MARK_COLS), MARK_COLS),
+        "selected": selected,
+        "selected_kind": kind,
+    }

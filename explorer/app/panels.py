@@ -1,0 +1,312 @@
+"""The app's panels: ipywidgets that show the state and forward the user's actions to the
+controller. No logic lives here beyond formatting; every widget has a stable CSS class
+(``ex-...``) for tests and styling."""
+
+from __future__ import annotations
+
+import html
+import tempfile
+from pathlib import Path
+
+import ipywidgets as w
+import numpy as np
+
+import explorer
+from explorer.app import overlay
+from explorer.app.canvas import PairCanvas
+from explorer.app.controller import methods
+
+
+def _cls(widget, *names):
+    for n in names:
+        widget.add_class(n)
+    return widget
+
+
+def _button(text, cls, callback, tooltip=""):
+    b = _cls(w.Button(description=text, tooltip=tooltip, layout=w.Layout(width="auto")), cls)
+    b.on_click(lambda _b: callback())
+    return b
+
+
+def _fmt(v: float) -> str:
+    return f"{v:.2f}" if np.isfinite(v) else ("+inf" if v > 0 else "-inf")
+
+
+def histogram_svg(residuals, inliers, *, bins: int = 24, width: int = 260, height: int = 70) -> str:
+    """An inline SVG histogram of residuals (px), inliers green, outliers red, stacked."""
+    r = np.asarray(residuals, float)
+    if r.size == 0:
+        return ""
+    top = float(np.quantile(r, 0.98)) or 1.0
+    edges = np.linspace(0, top, bins + 1)
+    rc = np.clip(r, 0, top)
+    hi, _ = np.histogram(rc[inliers], edges)
+    ho, _ = np.histogram(rc[~inliers], edges)
+    peak = max(1, int((hi + ho).max()))
+    bw = width / bins
+    bars = []
+    for k in range(bins):
+        h1, h2 = hi[k] / peak * (height - 14), ho[k] / peak * (height - 14)
+        x = k * bw
+        bars.append(
+            f'<rect x="{x:.1f}" y="{height - 12 - h1:.1f}" width="{bw - 1:.1f}" height="{h1:.1f}" fill="#23a050"/>'
+        )
+        bars.append(
+            f'<rect x="{x:.1f}" y="{height - 12 - h1 - h2:.1f}" width="{bw - 1:.1f}" height="{h2:.1f}" fill="#d03050"/>'
+        )
+    return (
+        f'<svg class="ex-histogram" width="{width}" height="{height}" style="background:#f6f6f6">'
+        + "".join(bars)
+        + f'<text x="0" y="{height - 1}" font-size="10">0</text>'
+        + f'<text x="{width - 60}" y="{height - 1}" font-size="10">{top:.2f} px</text></svg>'
+    )
+
+
+def result_html(result, residuals=None, inliers=None) -> str:
+    """The estimator's result as HTML: F or H, epipoles, RMS, inliers, iterations, time,
+    warnings, a residual histogram; or the reason of a failure."""
+    if result is None:
+        return '<div class="ex-result-body" data-success="none">not estimated yet</div>'
+    e = html.escape
+    warn = "".join(f'<div class="ex-warning">&#9888; {e(x)}</div>' for x in result.warnings)
+    if not result:
+        return (
+            f'<div class="ex-result-body" data-success="0" data-method="{e(result.method)}">'
+            f'<b>{e(result.method)}</b> failed: <span class="ex-reason">{e(result.reason)}</span>{warn}</div>'
+        )
+    M, name = (result.F, "F") if hasattr(result, "F") else (result.H, "H")
+    rows = "".join("<tr>" + "".join(f"<td>{v: .4e}</td>" for v in row) + "</tr>" for row in M)
+    parts = [
+        f'<div class="ex-result-body" data-success="1" data-method="{e(result.method)}" data-rms="{result.rms:.6f}"'
+        f' data-inliers="{result.n_inliers}">',
+        f"<b>{e(result.method)}</b>: {name} =",
+        f'<table class="ex-matrix" style="font-family:monospace">{rows}</table>',
+    ]
+    if name == "F":
+        e1, e2 = result.epipole_pixels
+        parts.append(f"epipoles: e1 = ({_fmt(e1[0])}, {_fmt(e1[1])}), e2 = ({_fmt(e2[0])}, {_fmt(e2[1])})<br>")
+    n = len(residuals) if residuals is not None else 0
+    parts.append(
+        f"RMS <b>{result.rms:.3f} px</b>, inliers <b>{result.n_inliers}</b>{f' / {n}' if n else ''}, "
+        f"{result.iterations} iterations, {result.elapsed * 1e3:.1f} ms{warn}"
+    )
+    if residuals is not None and len(residuals):
+        parts.append(histogram_svg(residuals, inliers))
+    parts.append("</div>")
+    return "".join(parts)
+
+
+class CanvasPanel(w.VBox):
+    """The canvas, its options, and the wiring of its events to the controller."""
+
+    def __init__(self, controller):
+        self.controller = controller
+        self.canvas = PairCanvas()
+        self.all_lines = _cls(w.Checkbox(description="epipolar lines of every match", indent=False), "ex-all-lines")
+        self.all_lines.observe(lambda _c: self.refresh(), "value")
+        help_text = w.HTML(
+            '<span class="ex-help" style="color:#666;font-size:12px">click: a point, then its match in the other '
+            "image &middot; drag: a segment, then its match &middot; drag a marker: move it &middot; "
+            "wheel: zoom &middot; shift-drag / middle button: pan &middot; double-click: fit &middot; "
+            "Delete, Ctrl-Z, Ctrl-Shift-Z, Esc</span>"
+        )
+        super().__init__([self.canvas, w.HBox([self.all_lines, help_text])])
+        _cls(self, "ex-canvas-panel")
+        self._refreshes = 0
+        self.canvas.on_event(self._event)
+        controller.on_update(self.refresh)
+        controller.state.observe(self._images, ["image1", "image2"])
+        self._images()
+
+    def _images(self, _change=None):
+        st = self.controller.state
+        if st.image1 is not None and st.image2 is not None:
+            self.canvas.set_images(st.image1, st.image2)
+            self.refresh()
+
+    def refresh(self):
+        self._refreshes += 1
+        self.canvas.set_overlay(**overlay.build_overlay(self.controller, all_lines=self.all_lines.value))
+
+    def _event(self, ev: dict):
+        with self.controller.deferring():
+            self._dispatch(ev)
+
+    def _dispatch(self, ev: dict):
+        c, t = self.controller, ev.get("type")
+        seen = self._refreshes
+        if t == "click":
+            c.click(ev["side"], ev["x"], ev["y"])
+        elif t == "segment":
+            c.draw_segment(ev["side"], ev["xa"], ev["ya"], ev["xb"], ev["yb"])
+        elif t == "select":
+            c.select(None if int(ev["index"]) < 0 else ev["kind"], ev["index"])
+        elif t == "move":
+            c.move_point(int(ev["index"]), ev["side"], ev["x"], ev["y"])
+        elif t == "hover":
+            c.hover(ev["side"], ev["x"], ev["y"])
+        elif t == "leave":
+            c.hover(None)
+        elif t == "key":
+            action = {"delete": c.delete_selected, "undo": c.undo, "redo": c.redo, "escape": c.cancel}.get(ev["key"])
+            if action is not None:
+                action()
+        if self._refreshes == seen:
+            self.refresh()  # an event that changed nothing is acknowledged too
+
+
+class EstimatorPanel(w.VBox):
+    """Model (F or H), method, options; the result, updated on every change."""
+
+    def __init__(self, controller):
+        self.controller = controller
+        st = controller.state
+        self.model = _cls(
+            w.ToggleButtons(options=[("F", "fundamental"), ("H", "homography")], value=st.model), "ex-model"
+        )
+        self.model.style.button_width = "50px"
+        self.method = _cls(w.Dropdown(options=methods(st.model), value=st.method, description="method"), "ex-method")
+        self.options = _cls(
+            w.Text(placeholder="options, e.g. threshold=1.0, max_iter=500", continuous_update=False), "ex-options"
+        )
+        self.result = _cls(w.HTML(result_html(None)), "ex-result")
+        go = _button("Estimate", "ex-estimate", controller.estimate)
+        super().__init__([w.HTML("<b>Estimator</b>"), self.model, self.method, w.HBox([self.options, go]), self.result])
+        _cls(self, "ex-estimator-panel")
+        self._syncing = False
+        self.model.observe(self._model_changed, "value")
+        self.method.observe(self._method_changed, "value")
+        self.options.observe(self._options_changed, "value")
+        st.observe(self._show_settings, ["model", "method", "options"])
+        st.observe(self._show_result, "result")
+        self._show_result()
+
+    def _model_changed(self, change):
+        if not self._syncing:
+            self.controller.set_method("lmeds", change.new)
+
+    def _method_changed(self, change):
+        if not self._syncing and change.new is not None:
+            self.controller.set_method(change.new, self.model.value)
+
+    def _options_changed(self, change):
+        if not self._syncing:
+            self.controller.set_options_text(change.new)
+
+    def _show_settings(self, _change=None):
+        st = self.controller.state
+        self._syncing = True
+        try:
+            self.model.value = st.model
+            self.method.options = methods(st.model)
+            self.method.value = st.method
+            self.options.value = ", ".join(f"{k}={v!r}" for k, v in st.options.items())
+        finally:
+            self._syncing = False
+
+    def _show_result(self, _change=None):
+        res, inl = self.controller.point_residuals()
+        self.result.value = result_html(self.controller.state.result, res, inl)
+
+
+class MatchPanel(w.VBox):
+    """Automatic matching of points (any available matcher) and of line segments."""
+
+    def __init__(self, controller):
+        from explorer.matching import available_matchers
+
+        self.controller = controller
+        avail = available_matchers()
+        opts = [(m if ok else f"{m} (no weights)", m) for m, (ok, _msg) in avail.items()]
+        self.matcher = _cls(w.Dropdown(options=opts, value="sift", description="matcher"), "ex-matcher")
+        self.options = _cls(w.Text(placeholder="matcher options, e.g. ratio=0.8"), "ex-matcher-options")
+        self.replace = _cls(w.Checkbox(value=True, description="replace the matches", indent=False), "ex-replace")
+        points = _button("Match points", "ex-match-points", self._points)
+        segments = _button("Match segments", "ex-match-segments", self._segments)
+        super().__init__(
+            [w.HTML("<b>Auto-match</b>"), self.matcher, self.options, self.replace, w.HBox([points, segments])]
+        )
+        _cls(self, "ex-match-panel")
+
+    def _points(self):
+        self.controller.auto_match_text(self.matcher.value, self.options.value, replace=self.replace.value)
+
+    def _segments(self):
+        self.controller.auto_match_segments_text(self.options.value, replace=self.replace.value)
+
+
+class EditPanel(w.VBox):
+    """Undo, redo, delete, clear; the counts; session save and open."""
+
+    def __init__(self, controller):
+        self.controller = controller
+        st = controller.state
+        self.undo = _button("Undo", "ex-undo", controller.undo, "Ctrl-Z")
+        self.redo = _button("Redo", "ex-redo", controller.redo, "Ctrl-Shift-Z")
+        delete = _button("Delete selected", "ex-delete", controller.delete_selected, "Delete")
+        clear = _button("Clear matches", "ex-clear", controller.clear_matches)
+        self.counts = _cls(w.HTML(), "ex-counts")
+        self.path = _cls(w.Text(description="session", layout=w.Layout(width="420px")), "ex-session-path")
+        save = _button("Save", "ex-save", lambda: controller.save_session_as(self.path.value))
+        open_ = _button("Open", "ex-open", lambda: controller.open_session_from(self.path.value))
+        self.pairs = _cls(w.Dropdown(options=explorer.list_pairs(), description="pair"), "ex-pair")
+        load = _button("Load pair", "ex-load", lambda: controller.load_pair(self.pairs.value))
+        self.upload = _cls(w.FileUpload(accept="image/*", multiple=True, description="Two images"), "ex-upload")
+        self.upload.observe(self._uploaded, "value")
+        super().__init__(
+            [
+                w.HTML("<b>Edit</b>"),
+                w.HBox([self.undo, self.redo, delete, clear]),
+                self.counts,
+                w.HTML("<b>Pair and session</b>"),
+                w.HBox([self.pairs, load]),
+                self.upload,
+                self.path,
+                w.HBox([save, open_]),
+            ]
+        )
+        _cls(self, "ex-edit-panel")
+        st.observe(self._show, ["revision", "can_undo", "can_redo", "pair_name"])
+        self._show()
+
+    def _show(self, _change=None):
+        st, c = self.controller.state, self.controller
+        self.undo.disabled, self.redo.disabled = not st.can_undo, not st.can_redo
+        self.counts.value = (
+            f'<span class="ex-count" data-matches="{st.n_matches}" data-segments="{st.n_segments}">'
+            f"{st.n_matches} matches, {st.n_segments} segments</span>"
+        )
+        if c.session_path is not None and not self.path.value:
+            self.path.value = str(c.session_path)
+        if st.pair_name in self.pairs.options:
+            self.pairs.value = st.pair_name
+
+    def _uploaded(self, change):
+        files = list(change.new)
+        if len(files) != 2:
+            self.controller.state.status = f"upload two images at once (got {len(files)})"
+            return
+        folder = Path(tempfile.mkdtemp(prefix="explorer-upload-"))
+        paths = []
+        for f in files:
+            p = folder / Path(f["name"]).name
+            p.write_bytes(bytes(f["content"]))
+            paths.append(p)
+        self.controller.load_pair(tuple(paths))
+
+
+class StatusLine(w.HTML):
+    """The status sentence (``.ex-status``)."""
+
+    def __init__(self, state):
+        super().__init__()
+        _cls(self, "ex-status")
+        self._state = state
+        state.observe(self._show, "status")
+        self._show()
+
+    def _show(self, _change=None):
+        self.value = (
+            f'<div class="ex-status-text" style="font-family:monospace">{html.escape(self._state.status)}</div>'
+        )

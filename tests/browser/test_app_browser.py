@@ -1,0 +1,233 @@
+"""The app in a real browser, driven as a person would: JupyterLab + headless Chromium.
+
+The tests run in file order on one page (see conftest.py): each checks what reached the
+notebook's kernel through a second kernel client, and saves a screenshot.
+"""
+
+from __future__ import annotations
+
+import statistics
+
+import numpy as np
+from jupyter_harness import open_notebook, run_all
+
+ROOT_JS = "window.jupyterapp.shell.currentWidget.node.querySelector('.ex-root')"
+
+
+def js(page, body: str, arg=None):
+    return page.evaluate(f"(arg) => {{ const root = {ROOT_JS}; {body} }}", arg)
+
+
+def box(page, side: int) -> dict:
+    sel = ".ex-left" if side == 1 else ".ex-right"
+    return js(
+        page,
+        f"""const c = root.querySelector('{sel}'); const r = c.getBoundingClientRect();
+        return {{left: r.left, top: r.top, cl: c.clientLeft, ct: c.clientTop, cw: c.clientWidth, ch: c.clientHeight,
+                 w: c.width, h: c.height}};""",
+    )
+
+
+def client_xy(b: dict, x: float, y: float) -> tuple[float, float]:
+    """Client position of image pixel (x, y) at zoom 1 (origin: centre of the top-left pixel)."""
+    return b["left"] + b["cl"] + (x + 0.5) * b["cw"] / b["w"], b["top"] + b["ct"] + (y + 0.5) * b["ch"] / b["h"]
+
+
+def wait_ack(page) -> None:
+    """Wait until Python has answered the last event the canvas sent."""
+    last = js(page, "return root.explorerStats.nextId - 1;")
+    page.wait_for_function(f"() => Number({ROOT_JS}.dataset.ack) >= {last}")
+
+
+def click_image(page, side: int, x: float, y: float) -> None:
+    page.mouse.click(*client_xy(box(page, side), x, y))
+    wait_ack(page)
+
+
+def drag_image(page, side: int, a, b) -> None:
+    bx = box(page, side)
+    page.mouse.move(*client_xy(bx, *a))
+    page.mouse.down()
+    page.mouse.move(*client_xy(bx, *b), steps=8)
+    page.mouse.up()
+    wait_ack(page)
+
+
+def empty_spots(points: np.ndarray, size, k: int, *, margin=25, clearance=22.0, region=None) -> list:
+    """k pixels of the image far from every point (and from each other)."""
+    w, h = size
+    x0, y0, x1, y1 = region or (margin, margin, w - margin, h - margin)
+    grid = np.stack(np.meshgrid(np.arange(x0, x1, 9.0), np.arange(y0, y1, 9.0)), -1).reshape(-1, 2)
+    taken = np.asarray(points, float).reshape(-1, 2)
+    out = []
+    for g in grid[np.random.default_rng(1).permutation(len(grid))]:
+        if len(taken) == 0 or np.min(np.hypot(*(taken - g).T)) > clearance:
+            out.append(tuple(g))
+            taken = np.vstack([taken, g])
+            if len(out) == k:
+                return out
+    raise AssertionError("no empty spot to click")
+
+
+def count_is(page, n: int) -> None:
+    page.wait_for_selector(f".ex-count[data-matches='{n}']", state="attached")
+
+
+def tolerance(page, side: int) -> float:
+    b = box(page, side)
+    return 0.75 * b["w"] / b["cw"] + 0.02  # one CSS pixel, in image pixels
+
+
+def test_click_a_point_in_each_image_adds_a_match(app_page, shots):
+    page, k = app_page
+    n = k.py("app.state.n_matches")
+    size = k.py("app.state.image_sizes[0]")
+    pts = np.r_[np.array(k.py("app.state.x1.tolist()")), np.array(k.py("app.state.x2.tolist()"))]
+    p, q = empty_spots(pts, size, 2)
+    click_image(page, 1, *p)
+    pending = k.py("app.state.pending")
+    assert (
+        pending[0] == 1 and abs(pending[1] - p[0]) < tolerance(page, 1) and abs(pending[2] - p[1]) < tolerance(page, 1)
+    )
+    shots(page, "pending_point")
+    click_image(page, 2, *q)
+    count_is(page, n + 1)
+    assert k.py("app.state.n_matches") == n + 1 and k.py("app.state.pending") is None
+    np.testing.assert_allclose(k.py("app.state.x1[-1].tolist()"), p, atol=tolerance(page, 1))
+    np.testing.assert_allclose(k.py("app.state.x2[-1].tolist()"), q, atol=tolerance(page, 2))
+    shots(page, "match_added")
+    # hovering a marker shows its residual and inlier flag under the image
+    x1 = np.array(k.py("app.state.x1.tolist()"))
+    d = np.hypot(*(x1[:, None] - x1[None]).transpose(2, 0, 1)) + np.diag(np.full(len(x1), np.inf))
+    i = int(d.min(axis=1).argmax())  # the most isolated marker
+    res = k.py(f"float(app.controller.point_residuals()[0][{i}])")
+    page.mouse.move(*client_xy(box(page, 1), *x1[i]))
+    page.wait_for_function(f"() => {ROOT_JS}.querySelector('.ex-coords').textContent.includes('match {i}:')")
+    assert f"residual {res:.2f} px" in page.locator(".ex-root .ex-coords").first.inner_text()
+    wait_ack(page)
+
+
+def test_drag_a_segment_in_each_image_then_move_a_point_and_undo(app_page, shots):
+    page, k = app_page
+    size = k.py("app.state.image_sizes[0]")
+    pts = np.r_[np.array(k.py("app.state.x1.tolist()")), np.array(k.py("app.state.x2.tolist()"))]
+    a, b, c, d = empty_spots(pts, size, 4, clearance=30)
+    drag_image(page, 1, a, b)
+    assert k.py("app.state.pending_segment")[0] == 1
+    drag_image(page, 2, c, d)
+    assert k.py("app.state.n_segments") == 1
+    tol = max(tolerance(page, 1), tolerance(page, 2))
+    np.testing.assert_allclose(k.py("app.state.s1[0].tolist()"), [*a, *b], atol=tol)
+    np.testing.assert_allclose(k.py("app.state.s2[0].tolist()"), [*c, *d], atol=tol)
+    page.wait_for_selector(".ex-count[data-segments='1']", state="attached")
+    shots(page, "segment_added")
+    # drag the last match's marker in image 2 to a new place, then undo with the button
+    n = k.py("app.state.n_matches")
+    old = k.py("app.state.x2[-1].tolist()")
+    new = empty_spots(np.r_[pts, [a, b, c, d]], size, 1, clearance=30)[0]
+    drag_image(page, 2, old, new)
+    np.testing.assert_allclose(k.py("app.state.x2[-1].tolist()"), new, atol=tolerance(page, 2))
+    assert k.py("app.state.n_matches") == n
+    shots(page, "point_moved")
+    page.click("button.ex-undo")
+    page.wait_for_function(f"() => Number({ROOT_JS}.dataset.overlaySeq) > 0")
+    page.wait_for_timeout(300)
+    np.testing.assert_allclose(k.py("app.state.x2[-1].tolist()"), old, atol=1e-9)
+
+
+def test_switching_the_estimator_changes_the_displayed_result(app_page, shots):
+    page, k = app_page
+    body = page.locator(".ex-result-body")
+    before = (body.get_attribute("data-method"), body.get_attribute("data-rms"))
+    assert before[0] == "lmeds"
+    for method in ("normalized", "m_estimator", "opencv_8point"):
+        page.select_option(".ex-method select", method)
+        page.wait_for_selector(f".ex-result-body[data-method='{method}']", state="attached")
+        assert k.py("app.state.result.method") == method
+    after = page.locator(".ex-result-body").get_attribute("data-rms")
+    assert after != before[1]
+    assert page.locator(".ex-result svg.ex-histogram").count() == 1
+    page.locator(".ex-estimator-panel").scroll_into_view_if_needed()
+    shots(page, "estimator_switched")
+    # too few matches: the reason is shown, not a traceback
+    k.run("app.controller.set_matches(app.state.x1[:5], app.state.x2[:5])")
+    page.wait_for_selector(".ex-result-body[data-success='0']", state="attached")
+    assert "at least 8" in page.locator(".ex-status").inner_text()
+    shots(page, "too_few_matches")
+    k.run("app.controller.undo()")
+    page.wait_for_selector(".ex-result-body[data-success='1']", state="attached")
+
+
+def test_timings_with_1000_matches(app_page, shots):
+    """Measured, not asserted: click -> Python -> redrawn overlay, and the JS redraw time."""
+    page, k = app_page
+    k.run(
+        "import numpy as _np\n"
+        "from explorer.synthetic import random_scene as _scene\n"
+        "_s = _scene(1000, rng=_np.random.default_rng(0), image_size=(512, 340), noise=0.5, outlier_fraction=0.1)\n"
+        "_x1, _x2 = _s.x1, _s.x2\n"
+        "app.controller.set_method('normalized')\n"
+        "app.controller.set_matches(_x1, _x2)"
+    )
+    count_is(page, 1000)
+    page.check(".ex-all-lines input")
+    page.wait_for_function(f"() => Number({ROOT_JS}.dataset.nLines) >= 1900")
+    n_lines = int(js(page, "return Number(root.dataset.nLines);"))
+    js(page, "root.explorerStats.roundtrip.length = 0; return 0;")
+    spots = empty_spots(np.zeros((0, 2)), (512, 512), 20, region=(20, 380, 490, 500), clearance=15)
+    for i, s in enumerate(spots):
+        click_image(page, 1 + i % 2, *s)
+    page.wait_for_timeout(400)  # let the last estimate and autosave pass
+    shots(page, "1000_matches_all_lines")
+    clicks = [r["ms"] for r in js(page, "return root.explorerStats.roundtrip;") if r["type"] == "click"]
+    js(page, "root.explorerStats.roundtrip.length = 0; return 0;")
+    b = box(page, 2)
+    for i in range(20):  # hover alone: the epipolar line of the pointer's point, drawn in the other image
+        page.mouse.move(*client_xy(b, 30 + 22 * i, 100 + 9 * i))
+        page.wait_for_timeout(60)
+        wait_ack(page)
+    hovers = [r["ms"] for r in js(page, "return root.explorerStats.roundtrip;") if r["type"] == "hover"]
+    draws = js(page, "const t = []; for (let i = 0; i < 40; i++) t.push(root.explorerRedraw()); return t;")
+    draws2 = js(page, "const t = []; for (let i = 0; i < 40; i++) t.push(root.explorerRedraw(2)); return t;")
+    n2 = k.py("int((__import__('explorer.app.overlay').app.overlay.unpack(app.canvas.bg_lines, 8)[:, 0] == 2).sum())")
+    py_n = k.py("app.state.n_matches")
+    assert py_n == 1010 and len(clicks) >= 15
+    print(
+        f"\n[timing] {py_n} matches, {n_lines} epipolar lines on screen: click -> Python -> redrawn overlay "
+        f"median {statistics.median(clicks):.1f} ms, max {max(clicks):.1f} ms ({len(clicks)} clicks); "
+        + (f"hover -> its epipolar line drawn median {statistics.median(hovers):.1f} ms; " if hovers else "")
+        + f"JS redraw of both images ({n_lines} lines + {2 * py_n} markers) median {statistics.median(draws):.2f} ms, "
+        f"max {max(draws):.2f} ms; of image 2 alone ({n2} epipolar lines + {py_n} markers) median "
+        f"{statistics.median(draws2):.2f} ms, max {max(draws2):.2f} ms"
+    )
+    page.uncheck(".ex-all-lines input")
+
+
+def test_session_save_reload_and_open(app_page, lab, shots, tmp_path_factory):
+    page, k = app_page
+    path = tmp_path_factory.mktemp("session") / "mine.json"
+    k.run("app.controller.load_pair('corridor')")
+    click_spots = empty_spots(
+        np.r_[np.array(k.py("app.state.x1.tolist()")), np.array(k.py("app.state.x2.tolist()"))], (512, 512), 2
+    )
+    click_image(page, 1, *click_spots[0])
+    click_image(page, 2, *click_spots[1])
+    n = k.py("app.state.n_matches")
+    last = k.py("app.state.x1[-1].tolist()")
+    page.fill(".ex-session-path input", str(path))
+    page.click("button.ex-save")
+    page.wait_for_selector(".ex-status:has-text('session saved')", state="attached")
+    assert path.is_file()
+    shots(page, "session_saved")
+    lab.api(f"/api/kernels/{lab.kernel_id()}/restart", method="POST")  # a new Python: nothing in memory
+    page.reload()
+    open_notebook(page, lab)
+    run_all(page)
+    assert k.py("app.state.n_matches") == n - 1  # a fresh app: the pair's own matches
+    shots(page, "reloaded")
+    page.fill(".ex-session-path input", str(path))
+    page.click("button.ex-open")
+    count_is(page, n)
+    assert k.py("app.state.n_matches") == n
+    np.testing.assert_allclose(k.py("app.state.x1[-1].tolist()"), last, atol=1e-9)
+    shots(page, "session_opened")
