@@ -209,10 +209,17 @@ def main(argv=None) -> int:
     )
     rec.add_argument("--seed", type=int, default=0)
     sub.add_parser("pairs", help="list the bundled sample pairs")
+    lab = sub.add_parser("lab", help="start JupyterLab (127.0.0.1, token on) with the app on the corridor pair")
+    lab.add_argument("--port", type=int, default=None, help="default: a free port")
+    lab.add_argument("--no-browser", action="store_true", help="print the URL, open no browser")
     args = parser.parse_args(argv)
     if args.command == "pairs":
         print("\n".join(list_pairs()))
         return 0
+    if args.command == "lab":
+        from explorer.app.launch import lab as start_lab
+
+        return int(start_lab(args.port, open_browser=not args.no_browser) or 0)
     try:
         pair = load_pair((args.pair, args.image2) if getattr(args, "image2", None) else args.pair)
         if args.command == "match":
