@@ -11,6 +11,8 @@ from __future__ import annotations
 import ipywidgets as w
 
 from explorer.app.controller import Controller
+from explorer.app.job_bar import JobBar
+from explorer.app.jobs import JobRunner
 from explorer.app.panels import CanvasPanel, EditPanel, EstimatorPanel, MatchPanel, StatusLine
 from explorer.app.state import AppState
 
@@ -24,7 +26,9 @@ class ExplorerApp(w.VBox):
     shown images in pixels (larger ones are downscaled, coordinates with them).
 
     Attributes: ``state`` (:class:`AppState`), ``controller`` (:class:`Controller`),
-    ``canvas`` (:class:`explorer.app.canvas.PairCanvas`) and the panels.
+    ``canvas`` (:class:`explorer.app.canvas.PairCanvas`), ``jobs`` (the
+    :class:`~explorer.app.jobs.JobRunner` of long work, shown by ``job_bar``), the panels and
+    ``views`` (a Tab of the planes, 3D, comparison and export views).
     """
 
     def __init__(self, pair="corridor", *, session_path=None, autosave: bool = True, max_size: int = 1024):
@@ -37,6 +41,8 @@ class ExplorerApp(w.VBox):
         self.match_panel = MatchPanel(self.controller)
         self.edit_panel = EditPanel(self.controller)
         self.status_line = StatusLine(self.state)
+        self.jobs = JobRunner()  # long work (plane growing, reconstruction, comparisons): progress + cancel
+        self.job_bar = JobBar(self.jobs)
         box = w.Layout(border="1px solid #ddd", padding="6px", margin="2px")
         for p in (self.edit_panel, self.estimator_panel, self.match_panel):
             p.layout = box
@@ -44,7 +50,13 @@ class ExplorerApp(w.VBox):
         panels = w.HBox(
             [self.edit_panel, self.estimator_panel, self.match_panel], layout=w.Layout(flex_flow="row wrap")
         )
-        super().__init__([self.canvas_panel, self.status_line, panels])
+        # the views of the later steps, one tab each: (title, panel) pairs
+        views = []
+        self.views = w.Tab(children=[p for _, p in views])
+        for i, (title, _) in enumerate(views):
+            self.views.set_title(i, title)
+        self.views.add_class("ex-views")
+        super().__init__([self.canvas_panel, self.status_line, panels, self.job_bar, self.views])
         self.add_class("ex-app")
 
 
