@@ -234,3 +234,24 @@ def test_a_prior_from_physical_parameters_guides_the_first_plane(corridor):
     share = {k: np.mean(p.labels[g.planes[0].members] == 1) for k, g in runs.items()}
     # measured: without the prior the first plane found is the right wall (5 % floor); with it, 85 % floor
     assert share["with"] > 0.75 and share["with"] > share["without"] + 0.5
+
+
+def test_plane_homography_covariance_in_pixels_matches_sampling():
+    """Plane.H_cov propagates the Kalman state's covariance to the unit-norm pixel H: compare
+    with the empirical covariance of pixel_H over samples of the state."""
+    from explorer.planar.growing import _Frames
+
+    rng = np.random.default_rng(5)
+    pts1 = rng.uniform(0, 640, (50, 2))
+    pts2 = pts1 * 0.9 + 30 + rng.normal(0, 1, (50, 2))
+    frames = _Frames(pts1, pts2, 1.0)
+    a = np.array([0.95, 0.02, 0.01, -0.01, 0.9, 0.03, 0.001, -0.002])
+    L = rng.normal(0, 1e-3, (8, 8))
+    S = L @ L.T
+    C = frames.pixel_H_cov(a, S)
+    samples = np.array([frames.pixel_H(s).ravel() for s in rng.multivariate_normal(a, S, 20000)])
+    E = np.cov(samples.T)
+    assert np.abs(E - C).max() < 0.05 * np.abs(C).max()
+    h = frames.pixel_H(a).ravel()
+    assert np.linalg.norm(C @ h) < 1e-9 * np.linalg.norm(C)  # unit norm: no variance along H itself
+    assert frames.plane(1, a, np.linalg.inv(S), np.arange(3)).H_cov.shape == (9, 9)

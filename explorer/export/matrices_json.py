@@ -21,6 +21,7 @@ def _plane(p) -> dict:
         "normal": _list(p.normal),
         "offset": float(p.offset),
         "H": _list(p.H),
+        "H_cov": _list(getattr(p, "H_cov", None)),
         "rms": float(p.rms),
         "polygon": _list(p.polygon),
     }
@@ -42,8 +43,8 @@ def _covariances(recon) -> dict | None:
 def matrices(recon) -> dict:
     """The reconstruction's matrices as JSON-able lists: kind, F, P1, P2; for a metric pair
     K1, K2, R, t and E = K2^T F K1 (unit Frobenius norm; a projective pair has no E); the
-    projective-to-metric 4 x 4 when known; ``planes`` (label, normal, offset, H, rms,
-    polygon); ``covariances`` of the valid points (their indices and full (3, 3) matrices)
+    projective-to-metric 4 x 4 when known; ``F_cov`` (9 x 9, F.ravel() row-major) when known;
+    ``planes`` (label, normal, offset, H and its 9 x 9 ``H_cov``, rms, polygon); ``covariances`` of the valid points (their indices and full (3, 3) matrices)
     when the reconstruction has them; image sizes and paths; the source."""
     check_reconstruction(recon)
     c = recon.cameras
@@ -61,6 +62,8 @@ def matrices(recon) -> dict:
         )
     if recon.to_metric is not None:
         out["projective_to_metric"] = recon.to_metric.tolist()
+    if getattr(recon, "F_cov", None) is not None:
+        out["F_cov"] = _list(recon.F_cov)
     out["valid_points"] = int(np.count_nonzero(recon.valid))
     out["planes"] = [_plane(p) for p in recon.planes]
     covariances = _covariances(recon)

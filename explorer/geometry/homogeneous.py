@@ -65,3 +65,13 @@ def enforce_rank2(F: np.ndarray) -> np.ndarray:
 def null_vector(M: np.ndarray) -> np.ndarray:
     """Unit right null vector (least right singular vector) of a matrix or a stack."""
     return np.linalg.svd(M)[2][..., -1, :]
+
+
+def unit_norm_jacobian(M) -> np.ndarray:
+    """(9, 9) derivative of :func:`normalize_matrix` (M / ||M|| with the sign rule) with
+    respect to M.ravel() (row-major) at the (3, 3) matrix ``M``: first-order propagation of a
+    covariance of M to one of its normalized form."""
+    f = np.asarray(M, dtype=np.float64).ravel()
+    n = np.linalg.norm(f)
+    sign = np.sign(normalize_matrix(np.asarray(M, dtype=np.float64)).ravel() @ f)
+    return sign * (np.eye(9) - np.outer(f, f) / (n * n)) / n

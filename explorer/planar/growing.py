@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from explorer import _validate as v
-from explorer.geometry.homogeneous import normalize_matrix
+from explorer.geometry.homogeneous import normalize_matrix, unit_norm_jacobian
 from explorer.planar.homography import linear_homography
 from explorer.planar.primitives import as_primitives
 from explorer.progress import Cancelled, Control
@@ -69,7 +69,8 @@ class Event:
 @dataclass
 class Plane:
     """A found plane: ``label`` (>= 1), ``H`` (3, 3) x2 ~ H x1 (unit norm), ``cov`` (8, 8)
-    covariance of its Kalman state (a33 = 1), ``members`` (indices of matches, or of
+    covariance of its Kalman state (a33 = 1, in the Hartley-normalized frames of the matches),
+    ``H_cov`` (9, 9) the covariance of H.ravel() in pixels (first order, rank 8), ``members`` (indices of matches, or of
     keypoint pairs in matching mode), ``decomposition`` and ``pruning`` when K1, K2 were
     given (the eight candidates and their verdicts)."""
 
@@ -80,6 +81,7 @@ class Plane:
     decomposition: object = None
     pruning: object = None
     segment_members: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
+    H_cov: np.ndarray | None = None
 
 
 @dataclass
@@ -296,6 +298,18 @@ class _Frames:
     def pixel_H(self, a):
         return normalize_matrix(np.linalg.inv(self.T2) @ _A(a) @ self.T1)
 
+    def pixel_H_cov(self, a, S):
+        """(9, 9) covariance of :meth:`pixel_H` (row-major, unit norm, sign rule) from the
+        state's (8, 8) covariance S, to first order: vec(T2^-1 A T1) = (T2^-1 kron T1^T) vec(A)."""
+        T2i = np.linalg.inv(self.T2)
+        J = (unit_norm_jacobian(T2i @ _A(a) @ self.T1) @ np.kron(T2i, self.T1.T))[:, :8]
+        return J @ S @ J.T
+
+    def plane(self, label, a, P, members) -> Plane:
+        """The :class:`Plane` of state (a, P) with its pixel homography and covariances."""
+        S = _cov(P)
+        return Plane(label, self.pixel_H(a), S, members, H_cov=self.pixel_H_cov(a, S))
+
 
 def _seed_state(X1, X2, lam, prior=None):
     """State (a, P) from four (or more) seed matches, or None if they are degenerate. With
@@ -491,7 +505,7 @@ def _group(st: _Store, frames, run: _Run):
         a, P, sup, h = best
         label = len(planes) + 1
         labels[sup] = label
-        planes.append(Plane(label, frames.pixel_H(a), _cov(P), sup))
+        planes.append(frames.plane(label, a, P, sup))
         run.events.append(Event("plane", h, label, {"members": sup, "A": planes[-1].H}))
     return labels, planes, hyp
 
@@ -616,7 +630,7 @@ def _match(k1, k2, s1, s2, frames, run: _Run):
         offset = sum(len(f) for f in found)
         rows = np.arange(offset, offset + len(i))
         found.append(np.c_[i, j, np.full(len(i), label)])
-        planes.append(Plane(label, frames.pixel_H(a), _cov(P), rows))
+        planes.append(frames.plane(label, a, P, rows))
         run.states.append((label, h, (a, P)))
         events.append(Event("plane", h, label, {"members": rows, "keypoints1": i, "keypoints2": j, "A": planes[-1].H}))
     m = np.concatenate(found) if found else np.zeros((0, 3), int)

@@ -23,7 +23,8 @@ class Reconstruction:
     ``F`` (x2^T F x1 = 0); ``covariances`` (N, 3, 3) of ``points`` (same frame, first-order
     propagation of the pixel noise, see :func:`~explorer.reconstruction.uncertainty.point_covariances`)
     or None; ``planes`` a list of :class:`PlanePatch`; ``image_sizes`` ((w1, h1), (w2, h2)) pixels
-    or None; ``image_paths`` the two image files or None (textures of frusta and planes)."""
+    or None; ``image_paths`` the two image files or None (textures of frusta and planes);
+    ``F_cov`` (9, 9) the covariance of F.ravel() (unit norm, pixels) when known."""
 
     cameras: CameraPair
     X: np.ndarray
@@ -41,6 +42,7 @@ class Reconstruction:
     planes: list = field(default_factory=list)
     image_sizes: tuple | None = None
     image_paths: tuple | None = None
+    F_cov: np.ndarray | None = None
 
 
 @dataclass
@@ -50,7 +52,8 @@ class PlanePatch:
     reconstruction's frame), ``polygon`` (K, 3) the convex hull of its members projected onto
     the plane (counter-clockwise seen from the normal's side), ``members`` (M,) indices into
     the reconstruction's matches, ``H`` (3, 3) x2 ~ H x1 when known, ``rms`` (float) the
-    members' distance to the plane (the frame's units)."""
+    members' distance to the plane (the frame's units), ``H_cov`` (9, 9) the covariance of
+    H.ravel() (unit norm, pixels) when known."""
 
     label: int
     normal: np.ndarray
@@ -59,6 +62,7 @@ class PlanePatch:
     members: np.ndarray
     H: np.ndarray | None = None
     rms: float = 0.0
+    H_cov: np.ndarray | None = None
 
 
 def sample_colors(image, x) -> np.ndarray:
@@ -136,12 +140,13 @@ def _fit_plane(P, *, passes: int = 2):
     return c, Vt, inl
 
 
-def plane_patches(points, labels, *, valid=None, homographies=None) -> list:
+def plane_patches(points, labels, *, valid=None, homographies=None, covariances=None) -> list:
     """A :class:`PlanePatch` for each label >= 1 of ``labels`` (N,) over ``points`` (N, 3)
     (a reconstruction's frame): the least-squares plane of its valid members (SVD of the
     centred points), the normal oriented towards camera 1's centre at the origin (Faugeras &
     Lustman, section 2, so ``offset`` < 0 for a plane in front of it), and the convex hull of
-    the members in the plane as its polygon. ``homographies`` maps a label to its H. Labels
+    the members in the plane as its polygon. ``homographies`` maps a label to its H and
+    ``covariances`` to the (9, 9) covariance of that H. Labels
     with fewer than three valid, non-collinear members give no patch."""
     from scipy.spatial import ConvexHull, QhullError
 
@@ -171,5 +176,6 @@ def plane_patches(points, labels, *, valid=None, homographies=None) -> list:
         polygon = c + uv[hull, :1] * u + uv[hull, 1:] * w
         rms = float(np.sqrt(np.mean(((P - c) @ n) ** 2)))
         H = None if homographies is None else homographies.get(int(label))
-        out.append(PlanePatch(int(label), n, float(n @ c), polygon, members, H, rms))
+        H_cov = None if covariances is None else covariances.get(int(label))
+        out.append(PlanePatch(int(label), n, float(n @ c), polygon, members, H, rms, H_cov))
     return out

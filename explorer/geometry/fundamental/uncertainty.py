@@ -23,7 +23,7 @@ from explorer.geometry.epipolar_correction import correct_matches
 from explorer.geometry.fundamental.criteria import gradient_criterion
 from explorer.geometry.fundamental.design import Normalization
 from explorer.geometry.fundamental.parameterization import Map, choose_map, from_params, to_params
-from explorer.geometry.homogeneous import normalize_matrix, to_homogeneous
+from explorer.geometry.homogeneous import normalize_matrix, to_homogeneous, unit_norm_jacobian
 from explorer.progress import Control
 
 
@@ -49,14 +49,6 @@ class FundamentalCovariance:
     def epipole_covariance(self, image: int = 1) -> np.ndarray:
         """(2, 2) covariance of the pixel epipole of image 1 or 2 (first order)."""
         return _epipole_cov(self.F, self.cov_F, image)
-
-
-def _unit_jacobian(F):
-    """d(F / ||F|| * sign) / dF for the sign rule: (9, 9)."""
-    f = F.ravel()
-    n = np.linalg.norm(f)
-    sign = np.sign(normalize_matrix(F).ravel() @ f)
-    return sign * (np.eye(9) - np.outer(f, f) / (n * n)) / n
 
 
 def _setup(F, x1, x2):
@@ -88,7 +80,7 @@ def covariance_analytic(F, x1, x2) -> FundamentalCovariance:
     n = len(x1)
     S = float(r @ r)
     cov_p = S / (n - 7) * np.linalg.pinv(J.T @ J)
-    Ju = _unit_jacobian(Fp) @ dF
+    Ju = unit_norm_jacobian(Fp) @ dF
     return FundamentalCovariance(
         normalize_matrix(Fp), Ju @ cov_p @ Ju.T, cov_p, p, m, float(np.sqrt(S / (n - 7))), "analytic"
     )
