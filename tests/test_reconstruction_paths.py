@@ -174,3 +174,29 @@ def test_pipeline_projective_pair_and_cancel():
     assert r.cameras.kind == "projective" and r.valid.all() and r.to_metric is None
     f = reconstruct_pair("corridor", planes=False, cancel=lambda: True)
     assert not f and "cancelled" in f.reason
+
+
+def test_motion_covariance_matches_sampling_of_F(rng):
+    """R and t inherit F's uncertainty: the propagated (6, 6) covariance against the spread of
+    the motions of F drawn from N(F, F_cov)."""
+    from explorer.reconstruction.cameras import metric_cameras
+    from explorer.reconstruction.uncertainty import motion_covariance
+
+    s = random_scene(150, rng=rng, noise=0.5)
+    F = explorer.estimate_fundamental(s.x1, s.x2, "nonlinear").F
+    cov = explorer.covariance_analytic(F, s.x1, s.x2).cov_F
+    cams = metric_cameras(F, s.K1, s.K2, s.x1, s.x2)
+    C = motion_covariance(F, cov, s.K1, s.K2, cams.R, cams.t)
+    w, V = np.linalg.eigh(cov)
+    draws = rng.normal(size=(3000, 9)) * np.sqrt(np.clip(w, 0, None)) @ V.T
+    from explorer.reconstruction.uncertainty import _nearest_motion, _rotation_vector
+
+    samples = []
+    for d in draws:
+        E = s.K2.T @ (F + d.reshape(3, 3)) @ s.K1
+        U, _, Vt = np.linalg.svd(E)
+        R, t = _nearest_motion(U @ np.diag([1.0, 1.0, 0.0]) @ Vt, cams.R, cams.t)
+        samples.append(np.r_[_rotation_vector(cams.R.T @ R), t])
+    emp = np.cov(np.array(samples).T)
+    assert np.allclose(np.diag(emp), np.diag(C), rtol=0.2, atol=1e-3 * np.diag(C).max())
+    assert np.linalg.norm(C[3:, 3:] @ cams.t) < 1e-4 * np.linalg.norm(C[3:, 3:])  # |t| = 1: none along t

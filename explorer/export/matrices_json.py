@@ -65,6 +65,9 @@ def matrices(recon) -> dict:
         out["projective_to_metric"] = recon.to_metric.tolist()
     if getattr(recon, "F_cov", None) is not None:
         out["F_cov"] = _list(recon.F_cov)
+    if getattr(recon, "motion_cov", None) is not None:
+        out["motion_cov"] = _list(recon.motion_cov)
+        out["motion_cov_order"] = "rotation vector (rad) of R^T R_est, then t (unit norm)"
     out["valid_points"] = int(np.count_nonzero(recon.valid))
     out["planes"] = [_plane(p) for p in recon.planes]
     covariances = _covariances(recon)

@@ -24,7 +24,9 @@ class Reconstruction:
     propagation of the pixel noise, see :func:`~explorer.reconstruction.uncertainty.point_covariances`)
     or None; ``planes`` a list of :class:`PlanePatch`; ``image_sizes`` ((w1, h1), (w2, h2)) pixels
     or None; ``image_paths`` the two image files or None (textures of frusta and planes);
-    ``F_cov`` (9, 9) the covariance of F.ravel() (unit norm, pixels) when known."""
+    ``F_cov`` (9, 9) the covariance of F.ravel() (unit norm, pixels) when known; ``motion_cov``
+    (6, 6) that of the motion (rotation vector of R^T R_est, then the unit t), see
+    :func:`~explorer.reconstruction.uncertainty.motion_covariance`."""
 
     cameras: CameraPair
     X: np.ndarray
@@ -43,6 +45,7 @@ class Reconstruction:
     image_sizes: tuple | None = None
     image_paths: tuple | None = None
     F_cov: np.ndarray | None = None
+    motion_cov: np.ndarray | None = None
 
 
 @dataclass

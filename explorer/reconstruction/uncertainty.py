@@ -62,3 +62,46 @@ def ellipsoid_axes(cov, *, confidence: float = 0.95) -> tuple[np.ndarray, np.nda
         lengths[finite] = k * np.sqrt(np.clip(w, 0.0, None))
         dirs[finite] = V
     return lengths, dirs
+
+
+def _rotation_vector(R) -> np.ndarray:
+    """The axis-angle vector (3,) of a rotation (3, 3) (angle in radians, < pi)."""
+    w = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]]) / 2
+    s, c = np.linalg.norm(w), (np.trace(R) - 1) / 2
+    angle = np.arctan2(s, c)
+    return w * (angle / s) if s > 1e-12 else w
+
+
+def _nearest_motion(E, R0, t0):
+    from explorer.reconstruction.cameras import motions_from_essential
+
+    motions = motions_from_essential(E)
+    R, t = min(motions, key=lambda m: np.linalg.norm(m[0] - R0) + np.linalg.norm(m[1] - t0))
+    return R, t
+
+
+def motion_covariance(F, F_cov, K1, K2, R, t, *, step: float = 1e-6) -> np.ndarray:
+    """(6, 6) first-order covariance of the motion (rotation vector of R0^T R, radians, then
+    the unit translation t) that F (3, 3, x2^T F x1 = 0, unit norm) with covariance ``F_cov``
+    (9, 9, F.ravel()) gives through E = K2^T F K1 and its decomposition, at the chosen motion
+    ``R`` (3, 3), ``t`` (3,) (e.g. a metric CameraPair's). The Jacobian is taken by central
+    differences of the decomposition (each perturbed E follows the branch nearest to (R, t));
+    the translation block has rank 2 (|t| = 1)."""
+    F = v.as_matrix3(F, "F")
+    C = v.as_matrix(F_cov, "F_cov", (9, 9))
+    K1, K2, R0 = v.as_matrix3(K1, "K1"), v.as_matrix3(K2, "K2"), v.as_matrix3(R, "R")
+    t0 = v.as_matrix(t, "t", (3,))
+    h = v.positive(step, "step") * np.linalg.norm(F)
+
+    def motion(Fk):
+        E = K2.T @ Fk @ K1
+        U, _, Vt = np.linalg.svd(E)
+        Rk, tk = _nearest_motion(U @ np.diag([1.0, 1.0, 0.0]) @ Vt, R0, t0)
+        return np.r_[_rotation_vector(R0.T @ Rk), tk]
+
+    J = np.empty((6, 9))
+    for k in range(9):
+        d = np.zeros(9)
+        d[k] = h
+        J[:, k] = (motion(F + d.reshape(3, 3)) - motion(F - d.reshape(3, 3))) / (2 * h)
+    return J @ C @ J.T
