@@ -242,6 +242,11 @@ def test_by_second_plane_finds_the_common_motion():
     a, b = ch.chosen
     assert _error(a, R, t, n1, d1) < 1e-10 and _error(b, R, t, n2, d2) < 1e-10
     assert ch.scores[0].total < 1e-6 and ch.margin > 1.0 and "second plane" in ch.reason
+    assert ch.consistent
+    # a "second plane" seen under another motion (a wrong plane): no pair agrees, and it says so
+    other = _two_after_prop4(rotation([1.0, 0.0, 0.3], 0.9), np.array([-0.5, 0.4, 0.1]), n2, d2, rng)
+    bad = by_second_plane(c1, other)
+    assert not bad.consistent and bad.scores[0].total > 10 and "not to be trusted" in bad.reason
 
 
 def test_by_third_view_finds_the_common_normal():

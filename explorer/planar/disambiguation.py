@@ -44,7 +44,10 @@ class Choice:
     Attributes: ``method``; ``chosen`` (tuple of :class:`Candidate`, one per input set);
     ``scores`` (every alternative, best first); ``margin`` (second-best minus best total,
     degrees; inf with a single alternative); ``ambiguous`` (margin below the caller's
-    ``min_margin_deg``: the criterion cannot tell); ``reason`` (a sentence for the user).
+    ``min_margin_deg``: the criterion cannot tell); ``reason`` (a sentence for the user);
+    ``consistent`` (False when even the best alternative disagrees by more than the caller's
+    ``max_disagreement_deg``: the inputs do not look like one rigid motion / one plane, and
+    the choice should not be trusted).
     """
 
     method: str
@@ -53,6 +56,7 @@ class Choice:
     margin: float
     ambiguous: bool
     reason: str
+    consistent: bool = True
 
     @property
     def candidate(self) -> Candidate:
@@ -187,7 +191,10 @@ def by_known_angle(candidates, lines1, lines2, angle_rad: float, *, min_margin_d
     return _choose("known angle", scores, (cands,), min_margin_deg, f"the lines are reconstructed at {known:.3g} deg")
 
 
-def _choose(method, scores, sets, min_margin_deg, what):
+MAX_DISAGREEMENT_DEG = 10.0  # the best alternative of a trustworthy choice agrees better than this
+
+
+def _choose(method, scores, sets, min_margin_deg, what, max_disagreement_deg=MAX_DISAGREEMENT_DEG):
     scores = sorted(scores, key=lambda s: s.total)
     best = scores[0]
     margin = scores[1].total - best.total if len(scores) > 1 else float("inf")
@@ -198,7 +205,13 @@ def _choose(method, scores, sets, min_margin_deg, what):
     reason = f"{method}: {names} chosen, {what} within {best.total:.3g} deg"
     if len(scores) > 1:
         reason += f"; next best {scores[1].total:.3g} deg" + (" (too close to tell: ambiguous)" if ambiguous else "")
-    return Choice(method, chosen, scores, margin, ambiguous, reason)
+    consistent = best.total <= max_disagreement_deg
+    if not consistent:
+        reason += (
+            f"; but even the best disagrees by more than {max_disagreement_deg:g} deg: the inputs do not look like"
+            " one rigid motion (a wrong plane?), so the choice is not to be trusted"
+        )
+    return Choice(method, chosen, scores, margin, ambiguous, reason, consistent)
 
 
 def _direction_angle_deg(a, b) -> float:

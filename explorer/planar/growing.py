@@ -752,7 +752,7 @@ def _common_motion(planes):
         return None
     a, b = with_pruning[:2]
     choice = by_second_plane(a.pruning.after_proposition4, b.pruning.after_proposition4)
-    return {"planes": (a.label, b.label), "choice": choice} if choice else None
+    return {"planes": (a.label, b.label), "choice": choice} if choice and choice.consistent else None
 
 
 def grow_planes(

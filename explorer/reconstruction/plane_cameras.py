@@ -68,7 +68,7 @@ def cameras_from_plane(H, K1, K2, x1, x2, *, second=None) -> PlaneMotion | Estim
             )
         H2, x1b, x2b = second
         choice = by_second_plane(pr, _pruned(v.as_matrix3(H2, "second H"), K1, K2, x1b, x2b))
-        if not choice or choice.ambiguous:
+        if not choice or choice.ambiguous or not choice.consistent:
             return EstimationFailure("plane", f"the second plane does not settle it: {choice.reason}")
     c = choice.candidate if choice is not None else pr.remaining[0]
     if c.n is None or np.linalg.norm(c.t) < 1e-12:
