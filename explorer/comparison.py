@@ -15,6 +15,7 @@ import numpy as np
 from explorer.fundamental import estimate_fundamental
 from explorer.geometry.epipolar import epipole_pixels, epipoles, rms, symmetric_residuals
 from explorer.geometry.fundamental.compare import frobenius_difference, fundamental_distance
+from explorer.progress import Cancelled, Control
 
 
 @dataclass
@@ -73,32 +74,42 @@ def compare_methods(
     rng=0,
     options=None,
     progress=None,
+    cancel=None,
 ) -> Comparison:
     """Run ``methods`` (names of ``explorer.ALL_METHODS``) on (N, 2) matches x1, x2.
 
     ``reference``: an optional ground-truth F (its row comes first, named
     ``reference_name``). ``options``: {method: {option: value}}. ``n_samples``: Laveau's
-    N. ``progress(done, total)`` is called after each method and each distance.
+    N. ``progress(done, total)`` is called after each method and each distance (the total
+    counts both); ``cancel`` (see :mod:`explorer.progress`) stops between them and inside a
+    distance, raising :class:`~explorer.progress.Cancelled`. A distance that cannot be
+    measured (epipolar lines that never cross the other image) is -1.
     """
     options = options or {}
+    control = Control(progress, cancel, total=len(methods))
     rows = []
     if reference is not None:
         rows.append(_row(reference_name, np.asarray(reference, float), reference, x1, x2, 0.0, len(x1)))
-    total = len(methods)
     for k, m in enumerate(methods):
+        if control.cancelled():
+            raise Cancelled(f"cancelled after {k} of {len(methods)} methods")
         res = estimate_fundamental(x1, x2, m, rng=rng, **options.get(m, {}))
         if res:
             rows.append(_row(m, res.F, reference, x1, x2, res.elapsed, res.n_inliers))
         else:
             rows.append(MethodRow(m, None, None, None, None, None, res.elapsed, 0, res.reason))
-        if progress:
-            progress(k + 1, total)
+        control.step(k + 1)
     ok = [r for r in rows if r.F is not None]
     names = [r.name for r in ok]
     D = np.zeros((len(ok), len(ok)))
-    for i in range(len(ok)):
-        for j in range(i + 1, len(ok)):
-            D[i, j] = D[j, i] = fundamental_distance(ok[i].F, ok[j].F, image_size, n_samples, rng=rng)
+    pairs = [(i, j) for i in range(len(ok)) for j in range(i + 1, len(ok))]
+    control.total = len(methods) + len(pairs)
+    for k, (i, j) in enumerate(pairs):
+        try:
+            D[i, j] = D[j, i] = fundamental_distance(ok[i].F, ok[j].F, image_size, n_samples, rng=rng, cancel=cancel)
+        except ValueError:
+            D[i, j] = D[j, i] = -1.0
+        control.step(len(methods) + k + 1)
     return Comparison(rows, names, D, reference_name if reference is not None else None)
 
 

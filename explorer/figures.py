@@ -12,6 +12,9 @@ from __future__ import annotations
 import numpy as np
 
 from explorer.planar.decomposition import rotation_angle_deg
+from explorer.planar.growth_view import current_homography, gate_ellipses
+from explorer.planar.growth_view import growth_context as _context
+from explorer.planar.growth_view import transfer as _transfer
 
 NO_PLANE_COLOUR = (0.6, 0.6, 0.6, 1.0)
 REJECTED_COLOUR = "red"
@@ -135,48 +138,6 @@ def pair_figure(image1, image2, x1=None, x2=None, labels=None, lines=None, *, ti
 # --------------------------------------------------------------------------- plane growing
 
 
-def _context(growth, k):
-    """The hypothesis event and the latest pass with rejected candidates of the hypothesis
-    alive after the first k events (None, None when none is)."""
-    hyp_event, last_pass = None, None
-    for ev in growth.events[:k]:
-        if ev.kind == "hypothesis":
-            hyp_event, last_pass = ev, None
-        elif ev.kind in ("plane", "abandon"):
-            hyp_event, last_pass = None, None
-        elif ev.kind == "pass" and "rejected" in ev.data and hyp_event is not None:
-            last_pass = ev
-    return hyp_event, last_pass
-
-
-def _transfer(H, x):
-    """H x (K, 2) for pixels x (K, 2) and the Jacobians (K, 2, 2) of the map."""
-    q = np.c_[x, np.ones(len(x))] @ np.asarray(H, float).T
-    p = q[:, :2] / q[:, 2:3]
-    J = (np.asarray(H, float)[None, :2, :2] - p[:, :, None] * np.asarray(H, float)[None, 2:3, :2]) / q[:, 2, None, None]
-    return p, J
-
-
-def gate_ellipses(H, x1, sigma: float, gate: float):
-    """Gates of the predictions H x1 in image 2 from pixel noise alone.
-
-    With noise ``sigma`` (pixels, every coordinate of both images), x2 - H x1 has covariance
-    sigma^2 (I + J J^T) to first order (J the Jacobian of x1 -> H x1): the gate
-    r^T C^-1 r < ``gate`` (the chi-square threshold of eq. 29) is an ellipse. The filter's
-    gate adds the state's covariance (eq. 28), so these are its smallest size.
-
-    Returns
-    -------
-    (centres (K, 2), widths (K,), heights (K,), angles (K,) degrees): full axis lengths in
-    pixels, for matplotlib's EllipseCollection.
-    """
-    p, J = _transfer(H, _points(x1, "x1"))
-    C = sigma**2 * (np.eye(2)[None] + J @ np.swapaxes(J, 1, 2))
-    lam, vec = np.linalg.eigh(C)
-    width, height = 2 * np.sqrt(gate * lam[:, 1]), 2 * np.sqrt(gate * lam[:, 0])
-    return p, width, height, np.degrees(np.arctan2(vec[:, 1, 1], vec[:, 0, 1]))
-
-
 def _draw_gates(ax, H, x1, sigma, gate):
     from matplotlib.collections import EllipseCollection
 
@@ -258,21 +219,6 @@ def growth_step_figure(growth, k: int, image1, image2, x1, x2, *, sigma=None, fi
     fig.suptitle(title, fontsize=9)
     fig.tight_layout()
     return fig
-
-
-def current_homography(state, x1, x2) -> np.ndarray:
-    """The hypothesis' H (3, 3), x2 ~ H x1 in pixels, for a state of ``PlaneGrowth.replay``:
-    the least-squares (normalized DLT) fit to its current point support when it has at least
-    4 matches -- the estimate the Kalman filter converges to on the same matches (eq. 27) --
-    otherwise the A recorded in the events (the seed's)."""
-    support = state["support"][state["support"] < len(x1)]
-    if len(support) >= 4:
-        from explorer.planar.homography import estimate_homography
-
-        fit = estimate_homography(x1[support], x2[support], method="dlt")
-        if fit:
-            return fit.H
-    return np.asarray(state["A"], float)
 
 
 def _draw_hypothesis(axes, state, hyp_event, last_pass, x1, x2, sigma, gate):

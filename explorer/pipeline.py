@@ -13,17 +13,29 @@ import numpy as np
 
 from explorer.failure import EstimationFailure
 from explorer.fundamental import estimate_fundamental
+from explorer.geometry.fundamental.uncertainty import covariance_analytic
 from explorer.pairs import Pair, load_pair
 from explorer.planar.growing import grow_planes
 from explorer.progress import Cancelled, Control
 from explorer.reconstruction.model import plane_patches, reconstruct
-from explorer.reconstruction.uncertainty import point_covariances
+from explorer.reconstruction.uncertainty import motion_covariance, point_covariances
 
 
 def noise_level(result) -> float:
     """A robust pixel noise level from an estimate's inlier residuals (1.4826 MAD, >= 0.05 px)."""
     r = np.asarray(result.residuals)[np.asarray(result.inliers, bool)]
     return float(max(1.4826 * np.median(np.abs(r)) if len(r) else 1.0, 0.05))
+
+
+def _motion_uncertainty(recon) -> None:
+    """F's covariance (eq. 39-40 on the triangulated inliers) and, for a metric pair, the
+    motion's (R, t); left None when F's cannot be computed (fewer than 8 matches)."""
+    if len(recon.x1) < 9:
+        return
+    recon.F_cov = covariance_analytic(recon.F, recon.x1, recon.x2).cov_F
+    c = recon.cameras
+    if c.kind == "metric" and c.K1 is not None:
+        recon.motion_cov = motion_covariance(recon.F, recon.F_cov, c.K1, c.K2, c.R, c.t)
 
 
 def reconstruct_pair(
@@ -46,47 +58,101 @@ def reconstruct_pair(
     ``progress(done, total)`` is told of the four stages; ``cancel`` stops between them
     (the result is then a failure saying so)."""
     pair = pair if isinstance(pair, Pair) else load_pair(pair)
-    control = Control(progress, cancel, total=4)
-    try:
-        return _reconstruct(pair, estimator, triangulation, planes, metric, rng, control)
-    except Cancelled as exc:
-        return EstimationFailure("reconstruct", str(exc))
-
-
-def _reconstruct(pair, estimator, triangulation, planes, metric, rng, control):
-    x1, x2 = pair.x1, pair.x2
-    est = estimate_fundamental(x1, x2, estimator, rng=rng)
-    if not est:
-        return est
-    control.step(1)
-    keep = np.asarray(est.inliers, bool)
-    if keep.sum() < 2:
-        return EstimationFailure(estimator, f"only {int(keep.sum())} inliers: nothing to triangulate")
     use_k = metric and pair.K1 is not None and pair.K2 is not None
     images = pair.load_images() if all(p.exists() for p in pair.images) else None
-    recon = reconstruct(
-        est.F,
-        x1[keep],
-        x2[keep],
+    return reconstruct_matches(
+        pair.x1,
+        pair.x2,
+        estimator,
         K1=pair.K1 if use_k else None,
         K2=pair.K2 if use_k else None,
-        method=triangulation,
         image1=images[0].pixels if images else None,
-        source={"pair": pair.name, "estimator": estimator, "triangulation": triangulation, "matches": int(len(x1))},
+        image_sizes=pair.image_sizes,
+        image_paths=tuple(str(p) for p in pair.images) if images else None,
+        triangulation=triangulation,
+        planes=planes,
+        rng=rng,
+        source={"pair": pair.name},
+        progress=progress,
+        cancel=cancel,
     )
-    control.step(2)
-    sigma = noise_level(est)
-    recon.covariances = point_covariances(recon.cameras.P1, recon.cameras.P2, recon.points, sigma, valid=recon.valid)
-    recon.source["sigma_px"] = sigma
-    recon.image_sizes = tuple(tuple(int(s) for s in size) for size in pair.image_sizes)
-    recon.image_paths = tuple(str(p) for p in pair.images) if images else None
-    control.step(3)
-    if planes:
-        g = grow_planes(recon.x1, recon.x2, sigma=max(sigma, 0.3), K1=recon.cameras.K1, K2=recon.cameras.K2, rng=rng)
-        if g:
-            recon.planes = plane_patches(
-                recon.points, g.labels, valid=recon.valid, homographies={p.label: p.H for p in g.planes}
+
+
+def reconstruct_matches(
+    x1,
+    x2,
+    estimate="lmeds",
+    *,
+    K1=None,
+    K2=None,
+    image1=None,
+    image_sizes=None,
+    image_paths=None,
+    triangulation: str = "optimal",
+    planes=True,
+    rng=0,
+    source=None,
+    progress=None,
+    cancel=None,
+):
+    """:func:`reconstruct_pair` on matches x1, x2 (N, 2) pixels instead of a pair.
+
+    ``estimate``: a method name (F is estimated here) or an estimate of F on these matches
+    (a ``FundamentalResult``; its inliers are triangulated). K1, K2: metric when both are
+    given (in the matches' pixel frame), else projective. ``image1``: the pixels colouring the
+    points; ``image_sizes``, ``image_paths``: stored on the result (frusta, textures).
+    ``planes``: True (grow them on the inliers), False, or a ``PlaneGrowth`` of these N
+    matches (its labels are used). Returns the ``Reconstruction`` or an ``EstimationFailure``
+    (also when cancelled)."""
+    control = Control(progress, cancel, total=4)
+    try:
+        x1, x2 = np.asarray(x1, float), np.asarray(x2, float)
+        est = estimate_fundamental(x1, x2, estimate, rng=rng) if isinstance(estimate, str) else estimate
+        if not est:
+            return est
+        control.step(1)
+        keep = np.asarray(est.inliers, bool)
+        if len(keep) != len(x1):
+            raise ValueError(f"estimate: its {len(keep)} inlier flags do not fit the {len(x1)} matches")
+        if keep.sum() < 2:
+            return EstimationFailure(est.method, f"only {int(keep.sum())} inliers: nothing to triangulate")
+        info = {"estimator": est.method, "triangulation": triangulation, "matches": int(len(x1))}
+        recon = reconstruct(
+            est.F,
+            x1[keep],
+            x2[keep],
+            K1=K1,
+            K2=K2,
+            method=triangulation,
+            image1=image1,
+            source={**(source or {}), **info},
+        )
+        control.step(2)
+        sigma = noise_level(est)
+        recon.covariances = point_covariances(
+            recon.cameras.P1, recon.cameras.P2, recon.points, sigma, valid=recon.valid
+        )
+        recon.source["sigma_px"] = sigma
+        _motion_uncertainty(recon)
+        recon.image_sizes = None if image_sizes is None else tuple(tuple(int(s) for s in size) for size in image_sizes)
+        recon.image_paths = None if image_paths is None else tuple(str(p) for p in image_paths)
+        control.step(3)
+        g = planes
+        if planes is True:
+            g = grow_planes(
+                recon.x1, recon.x2, sigma=max(sigma, 0.3), K1=recon.cameras.K1, K2=recon.cameras.K2, rng=rng
             )
-            recon.source["plane_labels"] = g.labels.tolist()
-    control.step(4)
-    return recon
+        if g is not False and g is not None and g:
+            labels = np.asarray(g.labels)[keep] if planes is not True else np.asarray(g.labels)
+            recon.planes = plane_patches(
+                recon.points,
+                labels,
+                valid=recon.valid,
+                homographies={p.label: p.H for p in g.planes},
+                covariances={p.label: p.H_cov for p in g.planes if p.H_cov is not None},
+            )
+            recon.source["plane_labels"] = labels.tolist()
+        control.step(4)
+        return recon
+    except Cancelled as exc:
+        return EstimationFailure("reconstruct", str(exc))

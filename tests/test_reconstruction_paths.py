@@ -167,6 +167,8 @@ def test_pipeline_metric_with_planes_and_progress():
     assert r.valid.all() and np.isfinite(r.covariances).all() and len(r.planes) >= 3
     assert r.image_sizes == tuple(tuple(s) for s in p.image_sizes) and len(r.image_paths) == 2
     assert r.colors.any()  # sampled from the rendered image
+    assert r.F_cov.shape == (9, 9) and r.motion_cov.shape == (6, 6) and np.isfinite(r.motion_cov).all()
+    assert all(q.H_cov.shape == (9, 9) for q in r.planes)
 
 
 def test_pipeline_projective_pair_and_cancel():

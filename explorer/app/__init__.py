@@ -14,6 +14,7 @@ from explorer.app.controller import Controller
 from explorer.app.job_bar import JobBar
 from explorer.app.jobs import JobRunner
 from explorer.app.panels import CanvasPanel, EditPanel, EstimatorPanel, MatchPanel, StatusLine
+from explorer.app.planes_panel import PlanesPanel
 from explorer.app.state import AppState
 
 
@@ -52,12 +53,28 @@ class ExplorerApp(w.VBox):
         )
         # the views of the later steps, one tab each: (title, panel) pairs
         views = []
+        views.append(("Planes", PlanesPanel(self)))  # plane growing replayed, epipolar bands
+        views += self._geometry_views()  # 3D, Compare, Export (explorer.app.scene3d, compare)
         self.views = w.Tab(children=[p for _, p in views])
         for i, (title, _) in enumerate(views):
             self.views.set_title(i, title)
         self.views.add_class("ex-views")
         super().__init__([self.canvas_panel, self.status_line, panels, self.job_bar, self.views])
         self.add_class("ex-app")
+
+    def _geometry_views(self) -> list:
+        """The 3D, comparison and export views: ``scene3d`` and ``comparison`` (controllers)."""
+        from explorer.app.compare import MethodComparison
+        from explorer.app.compare_panel import ComparePanel
+        from explorer.app.export_panel import ExportPanel
+        from explorer.app.scene3d import Scene3D, planes_growth
+        from explorer.app.view3d_panel import View3DPanel
+
+        self.scene3d = Scene3D(self.controller, self.jobs, growth=lambda: planes_growth(self))
+        self.comparison = MethodComparison(self.controller, self.jobs)
+        self.view3d_panel, self.export_panel = View3DPanel(self.scene3d), ExportPanel(self.scene3d)
+        self.compare_panel = ComparePanel(self.comparison)
+        return [("3D", self.view3d_panel), ("Compare", self.compare_panel), ("Export", self.export_panel)]
 
 
 __all__ = ["AppState", "Controller", "ExplorerApp"]

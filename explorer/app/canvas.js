@@ -8,11 +8,13 @@
 //
 // Python -> JS: left_png / right_png (PNG bytes), sizes [w1, h1, w2, h2], and overlays as
 // packed little-endian float32 (see explorer/app/overlay.py): markers (x1 y1 x2 y2 flag residual),
-// segs (9 floats), lines and bg_lines (side xa ya xb yb r g b), marks (side x y kind); sent
+// segs (9 floats), lines and bg_lines (side xa ya xb yb r g b), marks (side x y kind), shapes
+// and band_lines (side xa ya xb yb r g b style: polylines as segments), dots (side x y shape
+// r g b), caption (text over image 1), fade_markers (faint match crosses); sent
 // together inside hold_sync() with overlay_seq bumped, and ack = id of the last JS event
 // Python handled. JS -> Python: model.send({type, ...}) events with an increasing id.
 
-const MARKER_COLS = 6, SEGMENT_COLS = 9, LINE_COLS = 8, MARK_COLS = 4;
+const MARKER_COLS = 6, SEGMENT_COLS = 9, LINE_COLS = 8, MARK_COLS = 4, SHAPE_COLS = 9, DOT_COLS = 7;
 const FLAG_COLOURS = ["#ffd21f", "#23d160", "#ff3860"]; // not estimated, inlier, outlier
 const PICK_CSS_PX = 7, CLICK_CSS_PX = 4, HOVER_MS = 30;
 
@@ -39,6 +41,103 @@ function strokeLines(ctx, L, side) {
     ctx.lineTo(L[i + 3], L[i + 4]);
   }
   if (colour) ctx.stroke();
+}
+
+const rgb = (r, g, b) => `rgb(${(r * 255) | 0},${(g * 255) | 0},${(b * 255) | 0})`;
+
+// shapes (side xa ya xb yb r g b style), one path per run of equal colour and style;
+// style 0 solid, 1 thin dashed, 2 thick
+function strokeShapes(ctx, L, side, px) {
+  if (!L || !L.length) return;
+  let key = "";
+  const flush = () => {
+    if (key) ctx.stroke();
+  };
+  for (let i = 0; i < L.length; i += SHAPE_COLS) {
+    if (L[i] !== side) continue;
+    const style = L[i + 8];
+    const k = `${L[i + 5]},${L[i + 6]},${L[i + 7]},${style}`;
+    if (k !== key) {
+      flush();
+      ctx.beginPath();
+      ctx.strokeStyle = rgb(L[i + 5], L[i + 6], L[i + 7]);
+      ctx.lineWidth = (style === 2 ? 2.6 : style === 1 ? 1.2 : 1.5) * px;
+      ctx.setLineDash(style === 1 ? [5 * px, 4 * px] : []);
+      key = k;
+    }
+    ctx.moveTo(L[i + 1], L[i + 2]);
+    ctx.lineTo(L[i + 3], L[i + 4]);
+  }
+  flush();
+  ctx.setLineDash([]);
+}
+
+// dots (side x y shape r g b): 0 disc, 1 ring, 2 star, 3 x cross, 4 square, 5 diamond;
+// one path per run of equal shape and colour, a dark outline so they read on any image
+function drawDots(ctx, D, side, px) {
+  if (!D || !D.length) return;
+  let key = "", shape = 0;
+  const flush = () => {
+    if (!key) return;
+    if (shape === 0 || shape === 2 || shape === 5) {
+      ctx.fill();
+      ctx.lineWidth = 0.8 * px;
+      ctx.strokeStyle = "rgba(0,0,0,0.85)";
+      ctx.stroke();
+    } else {
+      ctx.lineWidth = 3.4 * px;
+      const colour = ctx.strokeStyle;
+      ctx.strokeStyle = "rgba(0,0,0,0.7)";
+      ctx.stroke();
+      ctx.lineWidth = 1.7 * px;
+      ctx.strokeStyle = colour;
+      ctx.stroke();
+    }
+  };
+  for (let i = 0; i < D.length; i += DOT_COLS) {
+    if (D[i] !== side) continue;
+    const k = `${D[i + 3]},${D[i + 4]},${D[i + 5]},${D[i + 6]}`;
+    if (k !== key) {
+      flush();
+      ctx.beginPath();
+      ctx.fillStyle = ctx.strokeStyle = rgb(D[i + 4], D[i + 5], D[i + 6]);
+      shape = D[i + 3];
+      key = k;
+    }
+    const x = D[i + 1], y = D[i + 2];
+    if (shape === 0) {
+      const r = 3.2 * px;
+      ctx.moveTo(x + r, y);
+      ctx.arc(x, y, r, 0, 2 * Math.PI);
+    } else if (shape === 1) {
+      const r = 5.5 * px;
+      ctx.moveTo(x + r, y);
+      ctx.arc(x, y, r, 0, 2 * Math.PI);
+    } else if (shape === 2) {
+      for (let j = 0; j < 10; j++) {
+        const r = (j % 2 ? 3.5 : 9) * px, a = -Math.PI / 2 + (j * Math.PI) / 5;
+        if (j === 0) ctx.moveTo(x + r * Math.cos(a), y + r * Math.sin(a));
+        else ctx.lineTo(x + r * Math.cos(a), y + r * Math.sin(a));
+      }
+      ctx.closePath();
+    } else if (shape === 3) {
+      const q = 4.5 * px;
+      ctx.moveTo(x - q, y - q);
+      ctx.lineTo(x + q, y + q);
+      ctx.moveTo(x - q, y + q);
+      ctx.lineTo(x + q, y - q);
+    } else if (shape === 4) {
+      ctx.rect(x - 2.5 * px, y - 2.5 * px, 5 * px, 5 * px);
+    } else {
+      const q = 7 * px;
+      ctx.moveTo(x, y - q);
+      ctx.lineTo(x + q, y);
+      ctx.lineTo(x, y + q);
+      ctx.lineTo(x - q, y);
+      ctx.closePath();
+    }
+  }
+  flush();
 }
 
 function render({ model, el }) {
@@ -76,12 +175,21 @@ function render({ model, el }) {
       lines: floats(model.get("lines")),
       bgLines: floats(model.get("bg_lines")),
       marks: floats(model.get("marks")),
+      shapes: floats(model.get("shapes")),
+      bandLines: floats(model.get("band_lines")),
+      dots: floats(model.get("dots")),
+      caption: model.get("caption") || "",
+      fade: !!model.get("fade_markers"),
       selected: model.get("selected"),
       selectedKind: model.get("selected_kind"),
     };
     root.dataset.nMatches = String(data.markers.length / MARKER_COLS);
     root.dataset.nSegments = String(data.segs.length / SEGMENT_COLS);
     root.dataset.nLines = String((data.lines.length + data.bgLines.length) / LINE_COLS);
+    root.dataset.nShapes = String(data.shapes.length / SHAPE_COLS);
+    root.dataset.nBandLines = String(data.bandLines.length / SHAPE_COLS);
+    root.dataset.nDots = String(data.dots.length / DOT_COLS);
+    root.dataset.caption = data.caption;
   }
 
   // backing pixels per CSS pixel of a view
@@ -110,6 +218,7 @@ function render({ model, el }) {
     strokeLines(ctx, data.bgLines, side);
     ctx.lineWidth = 1.8 * px;
     strokeLines(ctx, data.lines, side);
+    strokeShapes(ctx, data.bandLines, side, px); // the uncertainty bands of those lines
     // segments
     const S = data.segs || new Float32Array(0);
     const o = side === 1 ? 0 : 4;
@@ -129,6 +238,7 @@ function render({ model, el }) {
     const mo = side === 1 ? 0 : 2;
     const r = 4 * px;
     ctx.lineWidth = 1.5 * px;
+    ctx.globalAlpha = data.fade ? 0.35 : 1;
     for (let f = 0; f < 3; f++) {
       ctx.beginPath();
       ctx.strokeStyle = FLAG_COLOURS[f];
@@ -142,6 +252,10 @@ function render({ model, el }) {
       }
       ctx.stroke();
     }
+    ctx.globalAlpha = 1;
+    // the planes view: gates and prediction links, then plane members, seeds, candidates
+    strokeShapes(ctx, data.shapes, side, px);
+    drawDots(ctx, data.dots, side, px);
     const sel = data.selected;
     if (sel >= 0 && data.selectedKind === "match" && sel * MARKER_COLS < M.length) {
       const i = sel * MARKER_COLS;
@@ -200,6 +314,17 @@ function render({ model, el }) {
       ctx.lineTo(drag.x1, drag.y1);
       ctx.stroke();
       ctx.setLineDash([]);
+    }
+    if (side === 1 && data.caption) {
+      // the caption (what the planes view shows), fixed on screen whatever the zoom
+      ctx.setTransform(1, 0, 0, 1, 0, 0);
+      const k = density(v), fs = Math.round(12 * k);
+      ctx.font = `${fs}px sans-serif`;
+      const tw = Math.min(v.c.width - 8 * k, ctx.measureText(data.caption).width + 10 * k);
+      ctx.fillStyle = "rgba(0,0,0,0.7)";
+      ctx.fillRect(4 * k, 4 * k, tw, fs + 8 * k);
+      ctx.fillStyle = "#ffffff";
+      ctx.fillText(data.caption, 9 * k, 4 * k + fs + 1 * k, tw - 10 * k);
     }
   }
 

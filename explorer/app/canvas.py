@@ -51,6 +51,11 @@ class PairCanvas(anywidget.AnyWidget):
     lines = traitlets.Bytes(b"").tag(sync=True)
     bg_lines = traitlets.Bytes(b"").tag(sync=True)
     marks = traitlets.Bytes(b"").tag(sync=True)
+    shapes = traitlets.Bytes(b"").tag(sync=True)
+    band_lines = traitlets.Bytes(b"").tag(sync=True)
+    dots = traitlets.Bytes(b"").tag(sync=True)
+    caption = traitlets.Unicode("").tag(sync=True)
+    fade_markers = traitlets.Bool(False).tag(sync=True)
     selected = traitlets.Int(-1).tag(sync=True)
     selected_kind = traitlets.Unicode("").tag(sync=True)
     overlay_seq = traitlets.Int(0).tag(sync=True)
@@ -71,12 +76,27 @@ class PairCanvas(anywidget.AnyWidget):
             self.right_png = png_bytes(image2)
 
     def set_overlay(
-        self, *, markers=b"", segs=b"", lines=b"", bg_lines=b"", marks=b"", selected=-1, selected_kind=""
+        self,
+        *,
+        markers=b"",
+        segs=b"",
+        lines=b"",
+        bg_lines=b"",
+        marks=b"",
+        shapes=b"",
+        band_lines=b"",
+        dots=b"",
+        caption="",
+        fade_markers=False,
+        selected=-1,
+        selected_kind="",
     ) -> None:
         """Replace every overlay at once (packed bytes of :mod:`explorer.app.overlay`); only
         those that changed are sent."""
         with self.hold_sync():
             self.markers, self.segs, self.lines, self.bg_lines, self.marks = markers, segs, lines, bg_lines, marks
+            self.shapes, self.band_lines, self.dots = shapes, band_lines, dots
+            self.caption, self.fade_markers = str(caption), bool(fade_markers)
             self.selected, self.selected_kind = int(selected), str(selected_kind)
             self.ack = self.last_event_id
             self.overlay_seq += 1

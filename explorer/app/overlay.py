@@ -8,7 +8,20 @@ Layouts, one row per item, little-endian float32:
   estimated, 1 inlier, 2 outlier; residual in pixels by the current estimate (-1: none);
 - segments: ``xa1, ya1, xb1, yb1, xa2, ya2, xb2, yb2, flag`` (:data:`SEGMENT_COLS`);
 - marks: ``side, x, y, kind`` (:data:`MARK_COLS`), kind 0 pending point, 1 epipole,
-  2 transferred point (x2 ~ H x1), 3 pending segment end.
+  2 transferred point (x2 ~ H x1), 3 pending segment end;
+- shapes and band_lines: ``side, xa, ya, xb, yb, r, g, b, style`` (:data:`SHAPE_COLS`), line
+  segments of polylines (gates, epipolar bands, prediction links), style :data:`SOLID`,
+  :data:`DASHED` (thin, dashed) or :data:`THICK`;
+- dots: ``side, x, y, shape, r, g, b`` (:data:`DOT_COLS`), markers with a shape
+  (:data:`DISC`, :data:`RING`, :data:`STAR`, :data:`XCROSS`, :data:`SQUARE`,
+  :data:`DIAMOND`) and a colour: plane members, seeds, support, rejected candidates,
+  predictions.
+
+Layers beyond the matches (the planes view, the epipolar bands) are callables in
+``controller.overlay_layers``: ``layer(controller) -> dict`` of rows per overlay name
+(``lines``, ``shapes``, ``band_lines``, ``dots``) plus ``caption`` (a text drawn over
+image 1) and ``fade_markers`` (draw the match crosses faintly); :func:`build_overlay`
+concatenates and packs them.
 
 Coordinates are image pixels, origin at the centre of the top-left pixel.
 """
@@ -17,8 +30,25 @@ from __future__ import annotations
 
 import numpy as np
 
-LINE_COLS, MARKER_COLS, SEGMENT_COLS, MARK_COLS = 8, 6, 9, 4
+LINE_COLS, MARKER_COLS, SEGMENT_COLS, MARK_COLS, SHAPE_COLS, DOT_COLS = 8, 6, 9, 4, 9, 7
 UNKNOWN, INLIER, OUTLIER = 0, 1, 2
+SOLID, DASHED, THICK = 0, 1, 2
+DISC, RING, STAR, XCROSS, SQUARE, DIAMOND = 0, 1, 2, 3, 4, 5
+# matplotlib's tab10 (the figures' plane colours): plane k has PLANE_RGB[(k - 1) % 10]
+PLANE_RGB = np.array(
+    [
+        (0.122, 0.467, 0.706),
+        (1.0, 0.498, 0.055),
+        (0.173, 0.627, 0.173),
+        (0.839, 0.153, 0.157),
+        (0.58, 0.404, 0.741),
+        (0.549, 0.337, 0.294),
+        (0.89, 0.467, 0.761),
+        (0.498, 0.498, 0.498),
+        (0.737, 0.741, 0.133),
+        (0.09, 0.745, 0.812),
+    ]
+)
 
 
 def pack(rows, cols: int) -> bytes:
@@ -71,6 +101,49 @@ def line_rows(side: int, lines: np.ndarray, size, rgb) -> np.ndarray:
     ends, ok = clip_lines(lines, size)
     ends = ends[ok]
     return np.c_[np.full(len(ends), side), ends, np.tile(np.asarray(rgb, float), (len(ends), 1))]
+
+
+def plane_rgb(labels) -> np.ndarray:
+    """Colours (N, 3) of plane labels (N,) (>= 1), the figures' tab10 cycle."""
+    return PLANE_RGB[(np.asarray(labels, int).reshape(-1) - 1) % len(PLANE_RGB)]
+
+
+def polyline_rows(side: int, polylines, rgb, style: int = SOLID) -> np.ndarray:
+    """Rows (K, 9) of :data:`SHAPE_COLS` for polylines drawn in image ``side``: an (n, 2)
+    array, a list of them, or a (P, n, 2) stack; consecutive points become segments (a
+    segment with a NaN end is dropped, so NaN splits a polyline)."""
+    polys = [polylines] if isinstance(polylines, np.ndarray) and polylines.ndim == 2 else list(polylines)
+    segs = [np.c_[p[:-1], p[1:]] for p in (np.asarray(q, float).reshape(-1, 2) for q in polys) if len(p) > 1]
+    if not segs:
+        return np.zeros((0, SHAPE_COLS))
+    ends = np.vstack(segs)
+    ends = ends[np.all(np.isfinite(ends), axis=1)]
+    k = len(ends)
+    return np.c_[np.full(k, side), ends, np.tile(np.asarray(rgb, float), (k, 1)), np.full(k, style)]
+
+
+def dot_rows(side: int, points, shape: int, rgb) -> np.ndarray:
+    """Rows (K, 7) of :data:`DOT_COLS`: points (K, 2) of image ``side`` with one shape and
+    one colour (3,) or a colour per point (K, 3)."""
+    pts = np.asarray(points, float).reshape(-1, 2)
+    rgb = np.broadcast_to(np.asarray(rgb, float), (len(pts), 3))
+    return np.c_[np.full(len(pts), side), pts, np.full(len(pts), shape), rgb]
+
+
+def _layers(controller) -> dict:
+    """The rows of every extra layer of ``controller.overlay_layers``, concatenated."""
+    out = {"lines": [], "shapes": [], "band_lines": [], "dots": [], "caption": [], "fade_markers": False}
+    for layer in getattr(controller, "overlay_layers", ()):
+        got = layer(controller) or {}
+        for key, val in got.items():
+            if key == "fade_markers":
+                out[key] = out[key] or bool(val)
+            elif key == "caption":
+                if val:
+                    out[key].append(str(val))
+            elif len(val):
+                out[key].append(np.asarray(val, float))
+    return out
 
 
 HOVER_RGB = (1.0, 0.55, 0.0)
@@ -137,10 +210,22 @@ def build_overlay(controller, *, all_lines: bool = False) -> dict:
         for side, e in ((1, eps[0]), (2, eps[1])):
             if np.all(np.isfinite(e)) and np.all(np.abs(e) < 1e6):
                 marks.append((side, e[0], e[1], 1))
+    extra = _layers(controller)
+    rows += [r.reshape(-1, LINE_COLS) for r in extra["lines"]]
     lines = np.vstack(rows) if rows else np.zeros((0, LINE_COLS))
     bg_lines = np.vstack(bg) if bg else np.zeros((0, LINE_COLS))
     selected, kind = (-1, "") if sel is None else (sel[1], sel[0])
+
+    def stack(key, cols):
+        got = [r.reshape(-1, cols) for r in extra[key]]
+        return pack(np.vstack(got) if got else np.zeros((0, cols)), cols)
+
     return {
+        "shapes": stack("shapes", SHAPE_COLS),
+        "band_lines": stack("band_lines", SHAPE_COLS),
+        "dots": stack("dots", DOT_COLS),
+        "caption": " | ".join(extra["caption"]),
+        "fade_markers": extra["fade_markers"],
         "markers": pack(markers, MARKER_COLS),
         "segs": pack(segs, SEGMENT_COLS),
         "lines": pack(lines, LINE_COLS),

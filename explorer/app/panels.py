@@ -111,7 +111,8 @@ class CanvasPanel(w.VBox):
             "wheel: zoom &middot; shift-drag / middle button: pan &middot; double-click: fit &middot; "
             "Delete, Ctrl-Z, Ctrl-Shift-Z, Esc</span>"
         )
-        super().__init__([self.canvas, w.HBox([self.all_lines, help_text])])
+        self.options_row = w.HBox([self.all_lines, help_text])  # other views add their options here
+        super().__init__([self.canvas, self.options_row])
         _cls(self, "ex-canvas-panel")
         self._refreshes = 0
         self.canvas.on_event(self._event)

@@ -1,0 +1,61 @@
+"""The export view of the app: a folder and one button per format of
+:data:`explorer.export.FORMATS`, writing the last reconstruction of the 3D view
+(:meth:`explorer.app.scene3d.Scene3D.export`). CSS classes: ``ex-export-panel``,
+``ex-export-folder``, ``ex-export-<format>`` (each button), ``ex-export-status``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import ipywidgets as w
+
+from explorer.app.panels import _button, _cls
+from explorer.export import FORMATS
+
+DESCRIPTIONS = {
+    "ply": "binary point cloud with colours",
+    "json": "K, R, t, F, E, cameras, planes, covariances",
+    "glb": "glTF 2.0, binary",
+    "gltf": "glTF 2.0, buffer embedded",
+    "obj": "planes, frusta and points",
+    "vtp": "VTK PolyData (XML) with covariances",
+    "vtk": "legacy VTK",
+    "html": "a standalone WebGL page",
+    "colmap": "a COLMAP text model (metric only)",
+}
+
+
+def default_folder() -> Path:
+    """``exports/`` in the working directory (the notebook's folder in JupyterLab)."""
+    return Path.cwd() / "exports"
+
+
+class ExportPanel(w.VBox):
+    """Export buttons of a :class:`~explorer.app.scene3d.Scene3D`."""
+
+    def __init__(self, scene):
+        self.scene = scene
+        self.folder = _cls(
+            w.Text(value=str(default_folder()), description="folder", layout=w.Layout(width="520px")),
+            "ex-export-folder",
+        )
+        self.buttons = {
+            fmt: _button(fmt, f"ex-export-{fmt}", lambda f=fmt: scene.export(f, self.folder.value), DESCRIPTIONS[fmt])
+            for fmt in FORMATS
+        }
+        self.status = _cls(w.HTML(), "ex-export-status")
+        super().__init__(
+            [
+                w.HTML("<b>Export the last reconstruction</b> (press Reconstruct in the 3D view first)"),
+                self.folder,
+                w.HBox(list(self.buttons.values()), layout=w.Layout(flex_flow="row wrap")),
+                self.status,
+            ]
+        )
+        _cls(self, "ex-export-panel")
+        scene.observe(self._show, "export_status")
+        self._show()
+
+    def _show(self, _change=None):
+        self.status.value = f'<div class="ex-export-status-text">{self.scene.export_status}</div>'

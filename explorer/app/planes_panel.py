@@ -1,0 +1,202 @@
+"""The planes view (thin ipywidgets over :mod:`explorer.app.planes`): Grow planes, the
+playback of the Kalman hypothesize-and-verify, the list of found planes, the prior; and
+the epipolar-band checkbox, placed beside the canvas's own options."""
+
+from __future__ import annotations
+
+import html
+
+import ipywidgets as w
+
+from explorer.app.panels import _button, _cls
+from explorer.app.planes import STEP_KINDS, Bands, PlanesController
+
+SPEEDS = [("1 step/s", 1.0), ("5 steps/s", 5.0), ("20 steps/s", 20.0), ("100 steps/s", 100.0), ("500 steps/s", 500.0)]
+SPEEDS += [("2000 steps/s", 2000.0)]
+
+
+def _swatch(rgb) -> str:
+    if rgb is None:
+        return ""
+    r, g, b = (int(255 * c) for c in rgb)
+    return f'<span style="display:inline-block;width:12px;height:12px;background:rgb({r},{g},{b})"></span>'
+
+
+def planes_html(rows) -> str:
+    """The found planes as an HTML table (``.ex-planes-table``, one ``tr[data-label]`` each)."""
+    if not rows:
+        return '<div class="ex-planes-table" data-planes="0">no planes yet</div>'
+    e = html.escape
+    body = "".join(
+        f'<tr data-label="{r["label"]}"><td>{_swatch(r["rgb"])} {r["label"] or ""}</td>'
+        f"<td>{r['size'] or ''}</td><td>{e(r['verdict'])}</td></tr>"
+        for r in rows
+    )
+    n = sum(1 for r in rows if r["label"])
+    return (
+        f'<table class="ex-planes-table" data-planes="{n}" style="font-size:12px">'
+        f"<tr><th>plane</th><th>matches</th><th>pruning (section 5) / motion (section 6)</th></tr>{body}</table>"
+    )
+
+
+class PlanesPanel(w.VBox):
+    """The planes tab of an :class:`explorer.app.ExplorerApp` (``app``: its controller, jobs
+    and canvas panel). Attributes ``planes`` (:class:`PlanesController`) and ``bands``
+    (:class:`Bands`)."""
+
+    def __init__(self, app):
+        c = app.controller
+        self.app = app
+        self.planes = pl = PlanesController(c, app.jobs, on_change=app.canvas_panel.refresh)
+        self.bands = Bands(c)
+        # growing
+        self.sigma = _cls(
+            w.BoundedFloatText(value=pl.sigma, min=0.01, max=50, step=0.1, description="sigma (px)"), "ex-grow-sigma"
+        )
+        self.min_support = _cls(
+            w.BoundedIntText(value=pl.min_support, min=4, max=100000, description="min support"), "ex-grow-min-support"
+        )
+        self.hypotheses = _cls(
+            w.BoundedIntText(value=pl.hypotheses, min=1, max=10000, description="hypotheses"), "ex-grow-hypotheses"
+        )
+        for box in (self.sigma, self.min_support, self.hypotheses):
+            box.layout.width = "190px"
+        grow = _button("Grow planes", "ex-grow", self._grow, "explorer.grow_planes on the current matches")
+        self.use_prior = _cls(w.Checkbox(description="vertical rotation axis prior", indent=False), "ex-prior")
+        self.prior_eps = _cls(w.FloatText(value=pl.prior_eps, description="eps (rad²)"), "ex-prior-eps")
+        self.prior_angle = _cls(w.FloatText(value=pl.prior_angle_var, description="angle var"), "ex-prior-angle")
+        for box in (self.prior_eps, self.prior_angle):
+            box.layout.width = "190px"
+        self.prior_note = _cls(w.HTML(), "ex-prior-note")
+        # playback
+        self.play = _cls(w.ToggleButton(description="Play", icon="play", layout=w.Layout(width="90px")), "ex-play")
+        self.play.observe(self._play, "value")
+        start = _button("|<", "ex-start", pl.to_start, "the start")
+        back = _button("< Back", "ex-back", pl.back, "one step back")
+        step = _button("Step >", "ex-step", pl.step, "one step forward")
+        end = _button(">|", "ex-end", pl.to_end, "the end")
+        self.step_by = _cls(w.Dropdown(options=STEP_KINDS, value=pl.step_by, description="step by"), "ex-step-by")
+        self.speed = _cls(w.Dropdown(options=SPEEDS, value=pl.speed, description="speed"), "ex-speed")
+        for box in (self.step_by, self.speed):
+            box.layout.width = "200px"
+        self.show = _cls(w.Checkbox(value=pl.show, description="show on the images", indent=False), "ex-show-planes")
+        self.slider = _cls(
+            w.IntSlider(
+                value=0, min=0, max=0, description="event", layout=w.Layout(width="95%"), continuous_update=True
+            ),
+            "ex-event-slider",
+        )
+        self.event = _cls(w.HTML(), "ex-event")
+        self.table = _cls(w.HTML(planes_html([])), "ex-planes-list")
+        self.message = _cls(w.HTML(), "ex-planes-status")
+        legend = w.HTML(
+            '<span style="color:#666;font-size:12px">discs: finished planes, each in its colour &middot; '
+            "star: the hypothesis' seed &middot; rings: its support &middot; red x: candidates its last pass "
+            "rejected &middot; white diamond: the match of this event &middot; image 2: cyan squares, the "
+            "predictions H x1, joined to the observed match, in their Mahalanobis gates (orange, pixel noise)</span>"
+        )
+        # bands: beside the canvas's own options
+        self.band_box = _cls(
+            w.Checkbox(value=self.bands.enabled, description="95 % uncertainty band", indent=False), "ex-bands"
+        )
+        self.band_box.observe(self._bands, "value")
+        row = getattr(app.canvas_panel, "options_row", None)
+        if row is not None:
+            row.children = (self.band_box, *row.children)
+        super().__init__(
+            [
+                w.HBox([grow, self.sigma, self.min_support, self.hypotheses], layout=w.Layout(flex_flow="row wrap")),
+                w.HBox([self.use_prior, self.prior_eps, self.prior_angle], layout=w.Layout(flex_flow="row wrap")),
+                self.prior_note,
+                w.HBox(
+                    [start, back, self.play, step, end, self.step_by, self.speed, self.show],
+                    layout=w.Layout(flex_flow="row wrap"),
+                ),
+                self.slider,
+                self.event,
+                legend,
+                self.message,
+                self.table,
+            ]
+        )
+        self.add_class("ex-planes-panel")
+        self._syncing = False
+        for widget, name in (
+            (self.sigma, "sigma"),
+            (self.min_support, "min_support"),
+            (self.hypotheses, "hypotheses"),
+            (self.use_prior, "use_prior"),
+            (self.prior_eps, "prior_eps"),
+            (self.prior_angle, "prior_angle_var"),
+            (self.step_by, "step_by"),
+            (self.speed, "speed"),
+            (self.show, "show"),
+        ):
+            widget.observe(lambda ch, name=name: setattr(pl, name, ch.new), "value")
+        self.slider.observe(self._slider, "value")
+        pl.observe(self._show_step, ["k", "n_events", "growth"])
+        pl.observe(self._show_status, "status")
+        pl.observe(self._show_playing, "playing")
+        pl.observe(self._show_table, "growth")
+        pl.observe(self._share, "growth")
+        c.state.observe(self._show_prior, ["K1", "K2", "pair_name"])
+        self._show_prior()
+        self._show_step()
+
+    def _share(self, change):
+        self.app.growth = change.new  # the 3D view reads the app's last growth
+
+    def _grow(self):
+        self.planes.grow()
+
+    def _play(self, change):
+        if self._syncing:
+            return
+        if change.new:
+            if not self.planes.play():
+                self._show_playing()
+        else:
+            self.planes.pause()
+
+    def _bands(self, change):
+        self.bands.enabled = bool(change.new)
+        self.app.canvas_panel.refresh()
+
+    def _slider(self, change):
+        if not self._syncing:
+            self.planes.seek(change.new)
+
+    def _show_step(self, _change=None):
+        pl = self.planes
+        self._syncing = True
+        try:
+            self.slider.max = max(pl.n_events, 0)
+            self.slider.value = pl.k
+        finally:
+            self._syncing = False
+        self.event.value = (
+            f'<div class="ex-event-text" data-k="{pl.k}" data-n="{pl.n_events}">{html.escape(pl.describe())}</div>'
+        )
+
+    def _show_status(self, _change=None):
+        self.message.value = f'<span class="ex-planes-message">{html.escape(self.planes.status)}</span>'
+
+    def _show_playing(self, _change=None):
+        self._syncing = True
+        try:
+            self.play.value = self.planes.playing
+            self.play.description = "Pause" if self.planes.playing else "Play"
+            self.play.icon = "pause" if self.planes.playing else "play"
+        finally:
+            self._syncing = False
+
+    def _show_table(self, _change=None):
+        self.table.value = planes_html(self.planes.planes_table())
+
+    def _show_prior(self, _change=None):
+        ok = self.planes.has_intrinsics
+        self.use_prior.disabled = not ok
+        if not ok:
+            self.use_prior.value = False
+        note = html.escape(self.planes.prior_note())
+        self.prior_note.value = f'<span style="color:#666;font-size:12px" data-available="{int(ok)}">{note}</span>'
