@@ -362,3 +362,52 @@ def test_canvas_events_defer_the_estimate_and_autosave_in_a_kernel_loop(tmp_path
     t.join(30)
     if errors:
         raise errors[0]
+
+
+def test_robust_estimates_run_as_cancellable_jobs_in_a_kernel(tmp_path, monkeypatch):
+    """In a kernel LMedS runs in the job runner (progress, Cancel, the UI live); an edit while it
+    runs cancels it and the estimate starts again on the new matches."""
+    import asyncio
+    import threading
+
+    from explorer.app import controller as controller_module
+    from explorer.app.jobs import JobRunner
+
+    monkeypatch.setattr(controller_module, "_kernel_loop", asyncio.get_running_loop)  # as in a kernel
+    c = Controller(session_path=tmp_path / "j.json", autosave=False)
+    c.load_pair("corridor")
+    c.jobs = JobRunner()
+    seen = []
+    c.jobs.observe(lambda ch: seen.append(ch["new"]), "running")
+
+    async def settle():
+        for _ in range(400):
+            await asyncio.sleep(0.01)
+            if not c.jobs.running:
+                await asyncio.sleep(0.01)
+                return
+
+    async def scenario():
+        c.set_method("lmeds", options={"n_samples": 3000})
+        assert c.jobs.running and c.jobs.name == "estimate"  # not done in the call: the kernel is free
+        c.click(1, 10, 400)  # an edit while it runs
+        c.click(2, 500, 20)
+        await settle()
+        await settle()
+        r = c.state.result
+        assert r and r.method == "lmeds" and r.residuals.shape == (c.state.n_matches,) == (107,)
+        assert seen.count(True) >= 2  # the first run was cancelled and a second one ran
+
+    errors = []
+
+    def run():
+        try:
+            asyncio.run(scenario())
+        except BaseException as exc:  # noqa: BLE001 (re-raised below)
+            errors.append(exc)
+
+    t = threading.Thread(target=run)
+    t.start()
+    t.join(60)
+    if errors:
+        raise errors[0]

@@ -42,7 +42,8 @@ class ExplorerApp(w.VBox):
         self.match_panel = MatchPanel(self.controller)
         self.edit_panel = EditPanel(self.controller)
         self.status_line = StatusLine(self.state)
-        self.jobs = JobRunner()  # long work (plane growing, reconstruction, comparisons): progress + cancel
+        self.jobs = JobRunner()  # long work (estimates, plane growing, reconstruction, comparisons): progress + cancel
+        self.controller.jobs = self.jobs
         self.job_bar = JobBar(self.jobs)
         box = w.Layout(border="1px solid #ddd", padding="6px", margin="2px")
         for p in (self.edit_panel, self.estimator_panel, self.match_panel):

@@ -29,6 +29,7 @@ SESSION_VERSION = 1
 DEFAULT_MAX_SIZE = 1024
 AUTOSAVE_DELAY = 0.25  # s after the last edit (in a kernel; at once elsewhere)
 ESTIMATE_DELAY = 0.005  # s: lets the redraw of an edit leave the kernel before the estimate
+BACKGROUND_METHODS = frozenset({"lmeds", "ransac", "msac", "lo_ransac", "reprojection", "m_estimator"})
 _FIT_KEYS = ("x1", "x2", "s1", "s2", "model", "method", "options")
 _KINDS = {"match": ("x1", "x2", 2, "pending"), "segment": ("s1", "s2", 4, "pending_segment")}
 
@@ -138,6 +139,8 @@ class Controller:
         self._scheduled: dict = {}
         self._disk: tuple | None = None  # (path, mtime_ns, size) of the last session file written
         self.defer = False  # see deferring()
+        self.jobs = None  # a JobRunner: robust estimates run as jobs there (see _background_estimate)
+        self._rerun = False
         self.state.observe(self._on_revision, "revision")
 
     # ----------------------------------------------------------------- events
@@ -159,6 +162,8 @@ class Controller:
             self._later("autosave", self._autosave, AUTOSAVE_DELAY)
 
     def _estimate_and_notify(self) -> None:
+        if self._background_estimate():
+            return
         before = self.state.result
         if self.estimate(force=False) is not before:
             self._notify()
@@ -427,31 +432,45 @@ class Controller:
         """Estimate F or H from the current matches with the chosen method (``rng=0``); the
         result (or an EstimationFailure carrying a caller's-mistake message) goes to
         ``state.result`` and a sentence to ``state.status``."""
+        key = self._current_key()
+        if not force and self._same_key(key):
+            return self.state.result
+        self._fit_key = key
+        return self._apply(self._fit())
+
+    def _current_key(self) -> tuple:
         st = self.state
         keys = _FIT_KEYS if st.model == "homography" else tuple(k for k in _FIT_KEYS if k not in ("s1", "s2"))
         # arrays by identity (they are read-only: a change is a new array; holding them here
         # keeps their ids from being reused), settings by value
-        key = tuple(getattr(st, k) if k in ("x1", "x2", "s1", "s2") else repr(getattr(st, k)) for k in keys)
+        return tuple(getattr(st, k) if k in ("x1", "x2", "s1", "s2") else repr(getattr(st, k)) for k in keys)
+
+    def _same_key(self, key) -> bool:
         old = self._fit_key
-        if (
-            not force
-            and old is not None
+        return (
+            old is not None
             and len(old) == len(key)
             and all(a is b if isinstance(b, np.ndarray) else a == b for a, b in zip(old, key))
-        ):
-            return st.result
-        self._fit_key = key
+        )
+
+    def _fit(self, progress=None, cancel=None):
+        """The estimate of the current matches and settings (the package's call), or the
+        failure a caller's mistake (too few matches, a bad option) gives."""
+        st = self.state
         try:
             if st.model == "homography":
                 kw = {}
                 if st.n_segments:
                     kw = {"lines1": st.s1, "lines2": st.s2}
                 x1, x2 = (st.x1, st.x2) if st.n_matches else (None, None)
-                result = explorer.estimate_homography(x1, x2, method=st.method, rng=0, **kw, **st.options)
-            else:
-                result = explorer.estimate_fundamental(st.x1, st.x2, st.method, rng=0, **st.options)
+                return explorer.estimate_homography(x1, x2, method=st.method, rng=0, **kw, **st.options)
+            extra = {} if progress is None else {"progress": progress, "cancel": cancel}
+            return explorer.estimate_fundamental(st.x1, st.x2, st.method, rng=0, **st.options, **extra)
         except (ValueError, TypeError) as exc:
-            result = EstimationFailure(st.method, str(exc))
+            return EstimationFailure(st.method, str(exc))
+
+    def _apply(self, result):
+        st = self.state
         st.result = result
         if result:
             note = f"{st.method}: {result.n_inliers} inliers, RMS {result.rms:.3f} px, {result.elapsed * 1e3:.1f} ms"
@@ -461,6 +480,35 @@ class Controller:
         st.status = f"{self._said} | {note}" if self._said else note
         self._said = ""
         return result
+
+    def _background_estimate(self) -> bool:
+        """In a kernel, a robust estimate of F (LMedS, RANSAC, ... with many samples can take
+        seconds) runs as a job of ``self.jobs``: progress bar, Cancel, the UI stays live. A
+        newer edit cancels the running estimate and starts again when it has stopped. Returns
+        False when the estimate should run here and now instead."""
+        st, jobs = self.state, self.jobs
+        if jobs is None or st.model != "fundamental" or st.method not in BACKGROUND_METHODS or _kernel_loop() is None:
+            return False
+        if jobs.running:
+            if jobs.name != "estimate":
+                return False  # another long job holds the worker: estimate here
+            self._rerun = True
+            jobs.cancel()
+            return True
+        key = self._current_key()
+        if self._same_key(key):
+            return True
+        self._fit_key, self._rerun = key, False
+
+        def done(result):
+            if self._rerun:  # the matches changed while it ran: start again on the new ones
+                self._fit_key = None
+                self._estimate_and_notify()
+            elif self._same_key(self._current_key()):
+                self._apply(result)
+                self._notify()
+
+        return jobs.start("estimate", lambda progress, cancel: self._fit(progress, cancel), done)
 
     def point_residuals(self):
         """(residuals (N,) px, inlier flags (N,) bool) of the matches by the current result,
