@@ -126,6 +126,34 @@ def test_gallery_of_the_current_homography(synthetic):
         c.set_method("lmeds", "fundamental")
 
 
+def test_gallery_chooses_by_a_known_angle_without_a_second_plane(tmp_path_factory):
+    """Section 6, known angle: two segments on the floor at 90 degrees in space choose the
+    candidate whose rotation is the true one (no second plane in the app)."""
+    import explorer
+
+    app = make_app("synthetic_corridor", tmp_path_factory)
+    pair = explorer.load_pair("synthetic_corridor")
+    R, t = pair.reference["R"], pair.reference["t"]
+    P1, P2 = pair.K1 @ np.eye(3, 4), pair.K2 @ np.c_[R, t]
+    floor = pair.labels == 1
+    c, s = app.controller, app.scene3d
+    c.set_matches(pair.x1[floor], pair.x2[floor])
+    ends = np.array([[-0.8, 1.2, 4.0, 1], [0.8, 1.2, 4.0, 1], [-0.5, 1.2, 3.0, 1], [-0.5, 1.2, 6.0, 1]])  # y = 1.2
+    proj = {k: (h := ends @ P.T)[:, :2] / h[:, 2:] for k, P in ((1, P1), (2, P2))}
+    for i in (0, 2):  # a segment across the floor, one along it: 90 degrees apart
+        c.add_segment(np.r_[proj[1][i], proj[1][i + 1]], np.r_[proj[2][i], proj[2][i + 1]])
+    c.set_method("dlt", "homography")
+    s.known_angle_deg = 90.0
+    assert s.gallery(("H", 0)), s.gallery_status
+    assert "Known angle (90 deg)" in s.gallery_status and "Second plane (" not in s.gallery_status
+    chosen = [v for v in s.verdicts if v["verdict"] == "chosen"]
+    true = explorer.decompose_pixel_homography(app.state.result.H, pair.K1, pair.K2)
+    truth = min(true.candidates, key=lambda k: np.abs(k.R - R).max())
+    assert np.abs(truth.R - R).max() < 1e-6 and [v["index"] for v in chosen] == [truth.index]
+    s.known_angle_deg = None
+    assert s.gallery(("H", 0)) and not any(v["verdict"] == "chosen" for v in s.verdicts)
+
+
 def read_back(fmt, path):
     """The file (or folder) of ``fmt`` opened by that format's reader; returns a point count."""
     import pyvista as pv

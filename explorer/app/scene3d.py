@@ -106,6 +106,7 @@ class Scene3D(traitlets.HasTraits):
     gallery_png = traitlets.Bytes(b"")
     verdicts = traitlets.List()
     gallery_status = traitlets.Unicode("")
+    known_angle_deg = traitlets.Float(None, allow_none=True)  # the space angle of the first two segment matches
     export_status = traitlets.Unicode("")
 
     def __init__(self, controller, jobs, *, growth=None, **kwargs):
@@ -313,8 +314,8 @@ class Scene3D(traitlets.HasTraits):
         ``gallery_status``) when it cannot be drawn."""
         from explorer import view3d
         from explorer.planar.disambiguation import by_second_plane
-        from explorer.reconstruction.plane_cameras import _pruned
-        from explorer.view3d.candidates import _entries, _is_chosen
+        from explorer.reconstruction.plane_cameras import prune_pixel_homography
+        from explorer.view3d.candidates import is_chosen, verdict_entries
 
         st = self.state
         if not self.has_k:
@@ -329,13 +330,15 @@ class Scene3D(traitlets.HasTraits):
         key = tuple(key) if key is not None else choices[0]
         try:
             H, a, b = self._plane_points(key)
-            pruning = _pruned(H, st.K1, st.K2, a, b)
+            pruning = prune_pixel_homography(H, st.K1, st.K2, a, b)
             choice, note = None, ""
             others = [k for k in choices if k != key and k[0] == "growth"]
             if others:
                 H2, a2, b2 = self._plane_points(others[0])
-                choice = by_second_plane(pruning, _pruned(H2, st.K1, st.K2, a2, b2))
+                choice = by_second_plane(pruning, prune_pixel_homography(H2, st.K1, st.K2, a2, b2))
                 note = f" Second plane (plane {others[0][1]}): {choice.reason}"
+            if (choice is None or not choice.consistent) and self.known_angle_deg is not None:
+                choice, note = self._by_known_angle(pruning)
             p = view3d.candidate_gallery(
                 pruning, chosen=choice, K=st.K1, image_size=st.image_sizes[0], off_screen=True, window_size=(1200, 600)
             )
@@ -351,13 +354,27 @@ class Scene3D(traitlets.HasTraits):
             {
                 "index": int(c.index),
                 "label": c.label(),
-                "verdict": "chosen" if _is_chosen(c, choice) else status,
+                "verdict": "chosen" if is_chosen(c, choice) else status,
                 "reason": reason,
             }
-            for c, status, reason in _entries(pruning)[0]
+            for c, status, reason in verdict_entries(pruning)[0]
         ]
         self.gallery_status = f"{len(self.verdicts)} candidates: {pruning.reason}.{note}"
         return True
+
+    def _by_known_angle(self, pruning):
+        """Section 6's third way: the first two segment matches lie on the plane at the known
+        angle ``known_angle_deg`` in space; the candidate whose R reconstructs them at it wins."""
+        from explorer.matching.result import segments_to_lines
+        from explorer.planar.disambiguation import by_known_angle
+
+        st = self.state
+        if st.n_segments < 2:
+            return None, " Known angle: draw two segment matches on the plane first."
+        lines1 = segments_to_lines(st.s1[:2]) @ st.K1  # a pixel line l becomes K^T l (rows: l^T K)
+        lines2 = segments_to_lines(st.s2[:2]) @ st.K2
+        choice = by_known_angle(pruning, lines1, lines2, np.radians(self.known_angle_deg))
+        return (choice if choice else None), f" Known angle ({self.known_angle_deg:g} deg): {choice.reason}"
 
     # ---------------------------------------------------------------- export
     def export(self, fmt: str, folder) -> Path | None:

@@ -56,6 +56,15 @@ class View3DPanel(w.VBox):
         self.image = _cls(w.Image(format="png", layout=w.Layout(max_width="100%")), "ex-3d-image")
         self.plane = _cls(w.Dropdown(description="plane", options=[]), "ex-plane")
         show = _button("Show candidates", "ex-gallery-show", self._gallery)
+        self.angle = _cls(
+            w.Text(
+                placeholder="e.g. 90",
+                description="known angle",
+                tooltip="the angle in space (degrees) of the first two segment matches, on the plane (section 6)",
+            ),
+            "ex-known-angle",
+        )
+        self.angle.observe(self._angle_changed, "value")
         self.gallery_status = _cls(w.HTML(), "ex-gallery-status")
         self.gallery_image = _cls(w.Image(format="png", layout=w.Layout(max_width="100%")), "ex-gallery-image")
         self.verdicts = _cls(w.HTML(), "ex-gallery-verdicts")
@@ -67,7 +76,7 @@ class View3DPanel(w.VBox):
                 self.view,
                 self.image,
                 w.HTML("<b>The eight (R, t/d, n) candidates of a plane</b> (Faugeras &amp; Lustman, section 4)"),
-                w.HBox([self.plane, show]),
+                w.HBox([self.plane, show, self.angle]),
                 self.gallery_status,
                 self.gallery_image,
                 self.verdicts,
@@ -82,6 +91,13 @@ class View3DPanel(w.VBox):
         self._show_status()
         self._show_view()
         self._choices()
+
+    def _angle_changed(self, change):
+        text = change["new"].strip()
+        try:
+            self.scene.known_angle_deg = float(text) if text else None
+        except ValueError:
+            self.scene.gallery_status = f"known angle: not a number of degrees: {text!r}"
 
     def _show_status(self, _change=None):
         self.status.value = f'<div class="ex-3d-status-text">{html.escape(self.scene.status)}</div>'

@@ -43,7 +43,9 @@ def _normalized(K, x):
     return n[:, :2] / n[:, 2:]
 
 
-def _pruned(H, K1, K2, x1, x2):
+def prune_pixel_homography(H, K1, K2, x1, x2) -> Pruning:
+    """The pruned decomposition (Propositions 4 and 5) of a pixel homography ``H`` (3, 3) with
+    intrinsics ``K1``, ``K2`` and the plane's matches ``x1``, ``x2`` (N >= 1, 2) pixels."""
     x1, x2 = v.as_matches(x1, x2, min_count=1)
     dec = decompose_pixel_homography(H, K1, K2)
     return prune(dec, _normalized(K1, x1), _normalized(K2, x2))
@@ -57,7 +59,7 @@ def cameras_from_plane(H, K1, K2, x1, x2, *, second=None) -> PlaneMotion | Estim
     :class:`~explorer.failure.EstimationFailure` saying why no single motion follows (a pure
     rotation, two candidates and no second plane, an ambiguous second plane)."""
     K1, K2 = v.as_matrix3(K1, "K1"), v.as_matrix3(K2, "K2")
-    pr = _pruned(v.as_matrix3(H, "H"), K1, K2, x1, x2)
+    pr = prune_pixel_homography(v.as_matrix3(H, "H"), K1, K2, x1, x2)
     choice = None
     if not pr.remaining:
         return EstimationFailure("plane", f"no candidate survives the visibility tests: {pr.reason}")
@@ -67,7 +69,7 @@ def cameras_from_plane(H, K1, K2, x1, x2, *, second=None) -> PlaneMotion | Estim
                 "plane", f"{len(pr.remaining)} candidates remain ({pr.reason}); give a second plane (section 6)"
             )
         H2, x1b, x2b = second
-        choice = by_second_plane(pr, _pruned(v.as_matrix3(H2, "second H"), K1, K2, x1b, x2b))
+        choice = by_second_plane(pr, prune_pixel_homography(v.as_matrix3(H2, "second H"), K1, K2, x1b, x2b))
         if not choice or choice.ambiguous or not choice.consistent:
             return EstimationFailure("plane", f"the second plane does not settle it: {choice.reason}")
     c = choice.candidate if choice is not None else pr.remaining[0]

@@ -36,7 +36,7 @@ def gallery_layout(n: int) -> tuple[int, int]:
     return 2, math.ceil(n / 2)
 
 
-def _entries(pruning) -> tuple[list, object]:
+def verdict_entries(pruning) -> tuple[list, object]:
     """[(candidate, status, reason)] and the decomposition of a Pruning, a Decomposition or a
     list of candidates."""
     if hasattr(pruning, "verdicts"):
@@ -47,7 +47,8 @@ def _entries(pruning) -> tuple[list, object]:
     return [(c, "not pruned", "not pruned") for c in cands], pruning if hasattr(pruning, "candidates") else None
 
 
-def _is_chosen(candidate, chosen) -> bool:
+def is_chosen(candidate, chosen) -> bool:
+    """Whether ``candidate`` is ``chosen`` (a Candidate, its index, or a section-6 Choice)."""
     if chosen is None:
         return False
     if isinstance(chosen, int | np.integer):
@@ -160,7 +161,7 @@ def candidate_gallery(
     subplot k holds candidate k's actors "camera1", "camera2", "plane", "normal", "perpendicular"
     and the text "label<index>". All views are linked and show the same region.
     """
-    entries, decomposition = _entries(pruning)
+    entries, decomposition = verdict_entries(pruning)
     if not entries:
         raise ValueError("pruning has no candidate to show")
     K = GENERIC_K if K is None else np.asarray(K, float)
@@ -171,7 +172,7 @@ def candidate_gallery(
     font, width = text_layout(window_size[0] / cols)
     parts_list = [candidate_meshes(c, K, size, plane_size=plane_size) for c, _, _ in entries]
     for i, ((c, status, reason), parts) in enumerate(zip(entries, parts_list)):
-        status = "chosen" if _is_chosen(c, chosen) else status
+        status = "chosen" if is_chosen(c, chosen) else status
         p.subplot(i // cols, i % cols)
         p.set_background(BACKGROUND)
         _draw_candidate(p, parts, verdict_text(c, status, reason, width), STATUS_COLORS[status], c.index, font)
