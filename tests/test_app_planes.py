@@ -1,10 +1,11 @@
 """The planes view and the epipolar bands without a browser: plane growing through the
 JobRunner, its replay (step, back, slider, jumps, play), the overlay bytes it draws, cancel,
-priors, and the uncertainty band of a point's epipolar line."""
+priors, and the uncertainty band of a point's epipolar line (analytic or Monte Carlo)."""
 
 from __future__ import annotations
 
 import asyncio
+import threading
 
 import numpy as np
 import pytest
@@ -15,6 +16,7 @@ from explorer.app.controller import Controller
 from explorer.app.jobs import JobRunner
 from explorer.app.planes import MAX_GATES, Bands, PlanesController
 from explorer.planar.growth_view import current_homography, growth_context, transfer
+from explorer.synthetic import random_scene
 
 
 def _planes(pair, **traits):
@@ -240,6 +242,15 @@ def test_the_panel_is_wired_to_the_planes_controller(tmp_path, monkeypatch):
     assert not panel.play.value and "use Step" in panel.planes.status
     panel.band_box.value = False
     assert not panel.bands.enabled
+    row = app.canvas_panel.options_row.children
+    assert panel.band_source in row and panel.band_trials in row and panel.band_trials.value == 100
+    panel.band_trials.value = 4
+    panel.band_source.value = "monte_carlo"  # a job of the app's runner (its progress bar and Cancel)
+    assert panel.bands.n_trials == 4 and panel.bands.source == "monte_carlo"
+    app.jobs.wait(60)
+    assert panel.bands.covariance().method == "monte_carlo" and "Monte Carlo covariance of F (4 trials of lmeds)" in (
+        panel.band_status.value
+    )
 
 
 @pytest.fixture
@@ -303,3 +314,75 @@ def test_bands_follow_the_hover_and_the_checkbox(noisy_points):
     c.hover(1, 100.0, 120.0)
     ov.build_overlay(c)
     assert bands.drawn == 0 and bands.covariance() is None and bands.status == "no band: estimate F first"
+
+
+@pytest.fixture
+def noisy_scene():
+    """A random scene (0.5 px noise) on the synthetic_points pair's 640 x 480 images, F by the normalized method."""
+    scene = random_scene(60, rng=np.random.default_rng(3), noise=0.5)
+    c = Controller(autosave=False)
+    assert c.load_pair("synthetic_points") and c.state.image_sizes[0] == scene.image_size
+    c.set_method("normalized")
+    c.set_matches(scene.x1, scene.x2)
+    assert c.state.result, c.state.status
+    return c, scene
+
+
+def _band_width(bands, x1) -> float:
+    """Median distance (px) of a band's boundaries to the estimated epipolar line of x1 in image 2."""
+    line = bands.controller.epipolar_line(1, *x1)
+    line = line / np.hypot(*line[:2])
+    q = np.vstack(bands.polylines(1, *x1))
+    q = q[np.all(np.isfinite(q), axis=1)]
+    return float(np.median(np.abs(np.c_[q, np.ones(len(q))] @ line)))
+
+
+def test_monte_carlo_bands_run_as_a_job_and_hold_the_noise_free_matches(noisy_scene):
+    c, scene = noisy_scene
+    bands = Bands(c, JobRunner(), n_trials=60)
+    analytic = bands.covariance()
+    assert analytic.method == "analytic" and "analytic covariance" in bands.status
+    widths_a = [_band_width(bands, p) for p in scene.x1_true[:10]]
+    bands.source = "monte_carlo"  # starts the job; the analytic bands meanwhile
+    assert bands.jobs.running or bands.monte_carlo() is not None
+    bands.jobs.wait(60)
+    assert bands.jobs.message.startswith("Monte Carlo covariance: done")
+    mc = bands.covariance()
+    assert mc.method == "monte_carlo" and mc.n_trials == 60 and bands.covariance() is mc  # kept per result
+    assert bands.status == "bands from the Monte Carlo covariance of F (60 trials of normalized)"
+    assert not bands.compute_monte_carlo()  # nothing to do: computed for this result
+    widths_m = [_band_width(bands, p) for p in scene.x1_true[:10]]
+    assert not np.allclose(widths_m, widths_a, rtol=0.02)  # another band ...
+    np.testing.assert_allclose(np.median(widths_m), np.median(widths_a), rtol=0.5)  # ... of the same size
+    for source in ("analytic", "monte_carlo"):
+        bands.source = source
+        inside = [bool(bands.band(1, *a).contains(b[None])[0]) for a, b in zip(scene.x1_true, scene.x2_true)]
+        assert np.mean(inside) >= 0.8, source  # both 95 % bands hold the noise-free matches
+    assert bands.covariance() is mc
+    c.delete_match(0)  # a new result: the Monte Carlo covariance runs again for it
+    bands.jobs.wait(60)
+    assert bands.covariance() is not mc and bands.covariance().method == "monte_carlo"
+
+
+def test_cancelled_monte_carlo_leaves_the_analytic_bands_with_a_clear_status(noisy_scene):
+    c, _ = noisy_scene
+    bands = Bands(c, JobRunner())
+    gate = threading.Event()
+
+    def slow_progress(done, total, _orig=bands.jobs._progress):  # hold the job until cancelled
+        _orig(done, total)
+        gate.wait(5)
+
+    bands.jobs._progress = slow_progress
+    bands.source = "monte_carlo"
+    assert bands.jobs.running and "Monte Carlo covariance running (100 trials" in bands.status
+    bands.jobs.cancel()
+    gate.set()
+    bands.jobs.wait(60)
+    assert bands.monte_carlo() is None and bands.covariance().method == "analytic"
+    assert bands.status.startswith("Monte Carlo covariance stopped (")
+    assert bands.status.endswith("the analytic one is used: bands from the analytic covariance of F on 60 inliers")
+    assert "cancel" in bands.jobs.message and not bands.jobs.running
+    c.hover(1, 100.0, 120.0)
+    ov.build_overlay(c)
+    assert bands.drawn == 1  # still a band, the analytic one

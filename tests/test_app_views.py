@@ -306,3 +306,9 @@ def test_loading_another_pair_forgets_the_reconstruction(tmp_path_factory):
     assert app.scene3d.recon is None and app.view3d_panel.view.value == ""
     app.export_panel.buttons["ply"].click()
     assert "nothing to export yet" in app.scene3d.export_status
+
+
+def test_no_empty_image_is_shown_before_anything_is_drawn(tmp_path_factory):
+    app = make_app("corridor", tmp_path_factory)
+    panel = app.view3d_panel
+    assert panel.gallery_image.layout.display == "none" and panel.image.layout.display == "none"

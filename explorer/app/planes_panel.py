@@ -1,6 +1,7 @@
 """The planes view (thin ipywidgets over :mod:`explorer.app.planes`): Grow planes, the
 playback of the Kalman hypothesize-and-verify, the list of found planes, the prior; and
-the epipolar-band checkbox, placed beside the canvas's own options."""
+the epipolar-band checkbox and its covariance (analytic or Monte Carlo, with its trials),
+placed beside the canvas's own options."""
 
 from __future__ import annotations
 
@@ -13,6 +14,7 @@ from explorer.app.planes import STEP_KINDS, Bands, PlanesController
 
 SPEEDS = [("1 step/s", 1.0), ("5 steps/s", 5.0), ("20 steps/s", 20.0), ("100 steps/s", 100.0), ("500 steps/s", 500.0)]
 SPEEDS += [("2000 steps/s", 2000.0)]
+BAND_SOURCES = [("analytic", "analytic"), ("Monte Carlo", "monte_carlo")]
 
 
 def _swatch(rgb) -> str:
@@ -48,7 +50,7 @@ class PlanesPanel(w.VBox):
         c = app.controller
         self.app = app
         self.planes = pl = PlanesController(c, app.jobs, on_change=app.canvas_panel.refresh)
-        self.bands = Bands(c)
+        self.bands = Bands(c, app.jobs, on_change=app.canvas_panel.refresh)
         # growing
         self.sigma = _cls(
             w.BoundedFloatText(value=pl.sigma, min=0.01, max=50, step=0.1, description="sigma (px)"), "ex-grow-sigma"
@@ -100,9 +102,25 @@ class PlanesPanel(w.VBox):
             w.Checkbox(value=self.bands.enabled, description="95 % uncertainty band", indent=False), "ex-bands"
         )
         self.band_box.observe(self._bands, "value")
+        self.band_source = _cls(
+            w.Dropdown(options=BAND_SOURCES, value=self.bands.source, description="covariance"), "ex-band-covariance"
+        )
+        self.band_trials = _cls(
+            w.BoundedIntText(value=self.bands.n_trials, min=2, max=100000, description="trials"), "ex-band-trials"
+        )
+        for box, width in ((self.band_source, "190px"), (self.band_trials, "120px")):
+            box.layout.width, box.style.description_width = width, "initial"
+        self.band_source.observe(lambda ch: setattr(self.bands, "source", ch.new), "value")
+        self.band_trials.observe(lambda ch: setattr(self.bands, "n_trials", int(ch.new)), "value")
+        compute = _button(
+            "Compute", "ex-band-compute", self.bands.compute_monte_carlo, "the Monte Carlo covariance of this F (a job)"
+        )
+        self.band_status = _cls(w.HTML(), "ex-bands-status")
+        self.bands.observe(self._show_band_status, "status")
         row = getattr(app.canvas_panel, "options_row", None)
         if row is not None:
-            row.children = (self.band_box, *row.children)
+            row.children = (self.band_box, self.band_source, self.band_trials, compute, self.band_status, *row.children)
+            row.layout.flex_flow = "row wrap"
         super().__init__(
             [
                 w.HBox([grow, self.sigma, self.min_support, self.hypotheses], layout=w.Layout(flex_flow="row wrap")),
@@ -157,6 +175,9 @@ class PlanesPanel(w.VBox):
                 self._show_playing()
         else:
             self.planes.pause()
+
+    def _show_band_status(self, _change=None):
+        self.band_status.value = f'<span style="color:#666;font-size:12px">{html.escape(self.bands.status)}</span>'
 
     def _bands(self, change):
         self.bands.enabled = bool(change.new)

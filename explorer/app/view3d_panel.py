@@ -90,6 +90,7 @@ class View3DPanel(w.VBox):
         scene.state.observe(self._choices, ["result", "model"])
         self._show_status()
         self._show_view()
+        self._show_gallery()  # hides the empty image (a broken-image icon otherwise)
         self._choices()
 
     def _angle_changed(self, change):
