@@ -8,7 +8,8 @@ import traitlets
 
 import explorer
 from explorer.app import overlay
-from explorer.app.controller import Controller, backup_path, parse_options
+from explorer.app.controller import Controller, parse_options
+from explorer.app.session import backup_path
 from explorer.app.state import AppState
 
 

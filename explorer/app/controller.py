@@ -11,21 +11,23 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import datetime as _dt
-import json
-import os
 import re
-import shutil
 from pathlib import Path
 
 import numpy as np
 
 import explorer
+from explorer.app.session import (
+    SESSION_FORMAT,
+    SESSION_VERSION,
+    SessionError,
+    default_session_path,
+    read_session,
+    write_session,
+)
 from explorer.app.state import AppState
 from explorer.failure import EstimationFailure
-from explorer.io import atomic_write_text
 
-SESSION_FORMAT = "explorer-session"
-SESSION_VERSION = 1
 DEFAULT_MAX_SIZE = 1024
 AUTOSAVE_DELAY = 0.25  # s after the last edit (in a kernel; at once elsewhere)
 ESTIMATE_DELAY = 0.005  # s: lets the redraw of an edit leave the kernel before the estimate
@@ -51,17 +53,6 @@ def _kernel_loop():
         return asyncio.get_running_loop()
     except RuntimeError:
         return None
-
-
-def session_dir() -> Path:
-    """Where sessions are autosaved: ``$EXPLORER_SESSION_DIR`` or ``~/.explorer/sessions``."""
-    return Path(os.environ.get("EXPLORER_SESSION_DIR") or Path.home() / ".explorer" / "sessions").expanduser()
-
-
-def default_session_path(pair_name: str) -> Path:
-    """The autosave file of a pair: ``session_dir() / <pair name>.json``."""
-    safe = re.sub(r"[^A-Za-z0-9_.-]+", "_", pair_name).strip("._") or "session"
-    return session_dir() / f"{safe}.json"
 
 
 def methods(model: str) -> tuple:
@@ -107,10 +98,6 @@ def result_summary(result) -> dict | None:
     else:
         out["H"] = result.H.tolist()
     return out
-
-
-class SessionError(ValueError):
-    """A session file that cannot be read (corrupt, not a session, or of another pair)."""
 
 
 class Controller:
@@ -638,20 +625,8 @@ class Controller:
         path = Path(path) if path is not None else self.session_path
         if path is None:
             return None
-        text = json.dumps(self.session_dict(), separators=(",", ":"))
         try:
-            if path.is_file():
-                st = path.stat()
-                ours = self._disk == (path, st.st_mtime_ns, st.st_size)
-                try:
-                    if not ours:  # a file we did not write last: copy it only if it is a good session
-                        _parse_session(path.read_text(encoding="utf-8"), path)
-                    shutil.copy2(path, backup_path(path))
-                except SessionError:
-                    pass  # never let a corrupt file replace the last good copy
-            atomic_write_text(path, text)
-            st = path.stat()
-            self._disk = (path, st.st_mtime_ns, st.st_size)
+            self._disk = write_session(path, self.session_dict(), self._disk)
         except OSError as exc:
             self._fail(OSError(f"cannot save the session to {path}: {exc}"))
             return None
@@ -668,19 +643,9 @@ class Controller:
         path = Path(path) if path is not None else self.session_path
         st = self.state
         try:
-            try:
-                text = path.read_text(encoding="utf-8")
-            except (OSError, UnicodeDecodeError) as exc:
-                raise SessionError(f"cannot read session {path}: {exc}") from None
-            data = _parse_session(text, path)
+            data = read_session(path)
         except SessionError as exc:
-            msg = str(exc)
-            bak = backup_path(path)
-            if bak.is_file():
-                msg += f"; nothing was loaded; the last good copy is kept at {bak}"
-            else:
-                msg += "; nothing was loaded"
-            self.state.status = msg
+            self.state.status = str(exc)
             return False
         name = data["pair"].get("name")
         if name and st.pair_name and name != st.pair_name:
@@ -728,30 +693,3 @@ def parse_options(text: str) -> dict:
         except (ValueError, SyntaxError):
             out[key] = value
     return out
-
-
-def backup_path(path) -> Path:
-    """The last good copy of a session file: ``<path>.bak``."""
-    path = Path(path)
-    return path.with_name(path.name + ".bak")
-
-
-def _parse_session(text: str, path) -> dict:
-    try:
-        data = json.loads(text)
-    except ValueError as exc:
-        raise SessionError(f"session file {path} is corrupt (not JSON: {exc})") from None
-    if not isinstance(data, dict) or data.get("format") != SESSION_FORMAT:
-        raise SessionError(f"{path} is not an explorer session file")
-    try:
-        for key, cols in (("matches", ("x1", "x2")), ("segments", ("s1", "s2"))):
-            a, b = (np.asarray(data[key][c], float) for c in cols)
-            width = 2 if key == "matches" else 4
-            a, b = a.reshape(-1, width), b.reshape(-1, width)
-            if len(a) != len(b) or not (np.isfinite(a).all() and np.isfinite(b).all()):
-                raise ValueError(f"{key}: two lists of the same length of finite numbers expected")
-        if not isinstance(data["settings"], dict) or not isinstance(data["pair"], dict):
-            raise ValueError("settings and pair must be objects")
-    except (KeyError, TypeError, ValueError) as exc:
-        raise SessionError(f"session file {path} is corrupt ({exc})") from None
-    return data
