@@ -327,9 +327,9 @@ def test_canvas_events_defer_the_estimate_and_autosave_in_a_kernel_loop(tmp_path
     import asyncio
     import threading
 
-    from explorer.app import controller as controller_module
+    from explorer.app import jobs as jobs_module
 
-    monkeypatch.setattr(controller_module, "_kernel_loop", asyncio.get_running_loop)  # as in a kernel
+    monkeypatch.setattr(jobs_module, "kernel_loop", asyncio.get_running_loop)  # as in a kernel
     c = Controller(session_path=tmp_path / "k.json")
     c.load_pair("corridor")
     c.set_method("normalized")
@@ -371,10 +371,10 @@ def test_robust_estimates_run_as_cancellable_jobs_in_a_kernel(tmp_path, monkeypa
     import asyncio
     import threading
 
-    from explorer.app import controller as controller_module
+    from explorer.app import jobs as jobs_module
     from explorer.app.jobs import JobRunner
 
-    monkeypatch.setattr(controller_module, "_kernel_loop", asyncio.get_running_loop)  # as in a kernel
+    monkeypatch.setattr(jobs_module, "kernel_loop", asyncio.get_running_loop)  # as in a kernel
     c = Controller(session_path=tmp_path / "j.json", autosave=False)
     c.load_pair("corridor")
     c.jobs = JobRunner()

@@ -13,7 +13,7 @@ import html
 import ipywidgets as w
 
 from explorer.app.compare import comparable_methods
-from explorer.app.panels import _button, _cls
+from explorer.app.panels import button, with_class
 
 TABLE_STYLE = "border-collapse:collapse;font-size:12px;font-family:monospace"
 
@@ -47,7 +47,7 @@ class ComparePanel(w.VBox):
 
     def __init__(self, comparison):
         self.comparison = comparison
-        self.methods = _cls(
+        self.methods = with_class(
             w.SelectMultiple(
                 options=comparable_methods(),
                 value=tuple(comparison.methods),
@@ -57,16 +57,16 @@ class ComparePanel(w.VBox):
             ),
             "ex-compare-methods",
         )
-        self.samples = _cls(
+        self.samples = with_class(
             w.BoundedIntText(value=comparison.n_samples, min=1, max=10_000_000, description="Laveau N"),
             "ex-compare-samples",
         )
         w.link((self.samples, "value"), (comparison, "n_samples"))
-        run = _button("Compare", "ex-compare-run", self._run, "run the chosen methods on the current matches")
+        run = button("Compare", "ex-compare-run", self._run, "run the chosen methods on the current matches")
         run.layout.width, run.button_style = "130px", "primary"
-        self.status = _cls(w.HTML(), "ex-compare-status")
-        self.table1 = _cls(w.HTML(), "ex-table1-box")
-        self.table2 = _cls(w.HTML(), "ex-table2-box")
+        self.status = with_class(w.HTML(), "ex-compare-status")
+        self.table1 = with_class(w.HTML(), "ex-table1-box")
+        self.table2 = with_class(w.HTML(), "ex-table2-box")
         super().__init__(
             [
                 w.HBox([self.methods, w.VBox([self.samples, run])]),
@@ -77,7 +77,7 @@ class ComparePanel(w.VBox):
                 self.table2,
             ]
         )
-        _cls(self, "ex-compare-panel")
+        with_class(self, "ex-compare-panel")
         comparison.observe(self._show, ["status", "table1", "table2"])
         self._show()
 

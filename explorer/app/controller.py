@@ -8,7 +8,6 @@ unreadable file) never raises out of an action: the message goes to ``state.stat
 
 from __future__ import annotations
 
-import asyncio
 import contextlib
 import datetime as _dt
 import re
@@ -17,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 import explorer
+from explorer.app import jobs as jobs_module
 from explorer.app.session import (
     SESSION_FORMAT,
     SESSION_VERSION,
@@ -38,21 +38,6 @@ _KINDS = {"match": ("x1", "x2", 2, "pending"), "segment": ("s1", "s2", 4, "pendi
 
 def _fmt_row(values) -> str:
     return "(" + ", ".join(f"{float(v):.1f}" for v in values) + ")"
-
-
-def _kernel_loop():
-    """The running event loop of an IPython kernel, or None (scripts, tests, other loops)."""
-    try:
-        from IPython import get_ipython
-    except ImportError:
-        return None
-    ip = get_ipython()
-    if ip is None or getattr(ip, "kernel", None) is None:
-        return None
-    try:
-        return asyncio.get_running_loop()
-    except RuntimeError:
-        return None
 
 
 def methods(model: str) -> tuple:
@@ -158,7 +143,7 @@ class Controller:
     def _later(self, key: str, fn, delay: float) -> None:
         """Run ``fn`` after ``delay`` s on the kernel's event loop, once per key, inside
         :meth:`deferring`; at once otherwise, or outside a kernel."""
-        loop = _kernel_loop() if self.defer else None
+        loop = jobs_module.kernel_loop() if self.defer else None
         if loop is None:
             fn()
             return
@@ -474,7 +459,12 @@ class Controller:
         newer edit cancels the running estimate and starts again when it has stopped. Returns
         False when the estimate should run here and now instead."""
         st, jobs = self.state, self.jobs
-        if jobs is None or st.model != "fundamental" or st.method not in BACKGROUND_METHODS or _kernel_loop() is None:
+        if (
+            jobs is None
+            or st.model != "fundamental"
+            or st.method not in BACKGROUND_METHODS
+            or jobs_module.kernel_loop() is None
+        ):
             return False
         if jobs.running:
             if jobs.name != "estimate":

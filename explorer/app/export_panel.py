@@ -10,7 +10,7 @@ from pathlib import Path
 
 import ipywidgets as w
 
-from explorer.app.panels import _button, _cls
+from explorer.app.panels import button, with_class
 from explorer.export import FORMATS
 
 DESCRIPTIONS = {
@@ -36,15 +36,15 @@ class ExportPanel(w.VBox):
 
     def __init__(self, scene):
         self.scene = scene
-        self.folder = _cls(
+        self.folder = with_class(
             w.Text(value=str(default_folder()), description="folder", layout=w.Layout(width="520px")),
             "ex-export-folder",
         )
         self.buttons = {
-            fmt: _button(fmt, f"ex-export-{fmt}", lambda f=fmt: scene.export(f, self.folder.value), DESCRIPTIONS[fmt])
+            fmt: button(fmt, f"ex-export-{fmt}", lambda f=fmt: scene.export(f, self.folder.value), DESCRIPTIONS[fmt])
             for fmt in FORMATS
         }
-        self.status = _cls(w.HTML(), "ex-export-status")
+        self.status = with_class(w.HTML(), "ex-export-status")
         super().__init__(
             [
                 w.HTML("<b>Export the last reconstruction</b> (press Reconstruct in the 3D view first)"),
@@ -53,7 +53,7 @@ class ExportPanel(w.VBox):
                 self.status,
             ]
         )
-        _cls(self, "ex-export-panel")
+        with_class(self, "ex-export-panel")
         scene.observe(self._show, "export_status")
         self._show()
 

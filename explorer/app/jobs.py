@@ -12,6 +12,7 @@ Cancel button (:class:`explorer.app.job_bar.JobBar`).
 
 from __future__ import annotations
 
+import asyncio
 import threading
 import time
 import traceback
@@ -22,6 +23,21 @@ from explorer.failure import EstimationFailure
 from explorer.progress import Cancelled
 
 PROGRESS_INTERVAL = 0.05  # s between two progress updates sent to the view
+
+
+def kernel_loop():
+    """The running event loop of an IPython kernel, or None (scripts, tests, other loops)."""
+    try:
+        from IPython import get_ipython
+    except ImportError:
+        return None
+    ip = get_ipython()
+    if ip is None or getattr(ip, "kernel", None) is None:
+        return None
+    try:
+        return asyncio.get_running_loop()
+    except RuntimeError:
+        return None
 
 
 class JobRunner(traitlets.HasTraits):
@@ -47,9 +63,7 @@ class JobRunner(traitlets.HasTraits):
         if self.running:
             self.message = f"{self.name} is still running: cancel it first"
             return False
-        from explorer.app.controller import _kernel_loop
-
-        loop = _kernel_loop()
+        loop = kernel_loop()
         self._cancel = threading.Event()
         self.name, self.done, self.total, self.running, self.message = name, 0, 0, True, f"{name} ..."
 

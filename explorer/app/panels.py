@@ -17,14 +17,16 @@ from explorer.app.canvas import PairCanvas
 from explorer.app.controller import methods
 
 
-def _cls(widget, *names):
+def with_class(widget, *names):
+    """``widget`` with the CSS classes ``names`` added (the browser tests find widgets by them)."""
     for n in names:
         widget.add_class(n)
     return widget
 
 
-def _button(text, cls, callback, tooltip=""):
-    b = _cls(w.Button(description=text, tooltip=tooltip, layout=w.Layout(width="auto")), cls)
+def button(text, cls, callback, tooltip=""):
+    """A button of CSS class ``cls`` that calls ``callback()`` when clicked."""
+    b = with_class(w.Button(description=text, tooltip=tooltip, layout=w.Layout(width="auto")), cls)
     b.on_click(lambda _b: callback())
     return b
 
@@ -103,7 +105,9 @@ class CanvasPanel(w.VBox):
     def __init__(self, controller):
         self.controller = controller
         self.canvas = PairCanvas()
-        self.all_lines = _cls(w.Checkbox(description="epipolar lines of every match", indent=False), "ex-all-lines")
+        self.all_lines = with_class(
+            w.Checkbox(description="epipolar lines of every match", indent=False), "ex-all-lines"
+        )
         self.all_lines.observe(lambda _c: self.refresh(), "value")
         help_text = w.HTML(
             '<span class="ex-help" style="color:#666;font-size:12px">click: a point, then its match in the other '
@@ -113,7 +117,7 @@ class CanvasPanel(w.VBox):
         )
         self.options_row = w.HBox([self.all_lines, help_text])  # other views add their options here
         super().__init__([self.canvas, self.options_row])
-        _cls(self, "ex-canvas-panel")
+        with_class(self, "ex-canvas-panel")
         self._refreshes = 0
         self.canvas.on_event(self._event)
         controller.on_update(self.refresh)
@@ -163,18 +167,20 @@ class EstimatorPanel(w.VBox):
     def __init__(self, controller):
         self.controller = controller
         st = controller.state
-        self.model = _cls(
+        self.model = with_class(
             w.ToggleButtons(options=[("F", "fundamental"), ("H", "homography")], value=st.model), "ex-model"
         )
         self.model.style.button_width = "50px"
-        self.method = _cls(w.Dropdown(options=methods(st.model), value=st.method, description="method"), "ex-method")
-        self.options = _cls(
+        self.method = with_class(
+            w.Dropdown(options=methods(st.model), value=st.method, description="method"), "ex-method"
+        )
+        self.options = with_class(
             w.Text(placeholder="options, e.g. threshold=1.0, max_iter=500", continuous_update=False), "ex-options"
         )
-        self.result = _cls(w.HTML(result_html(None)), "ex-result")
-        go = _button("Estimate", "ex-estimate", controller.estimate)
+        self.result = with_class(w.HTML(result_html(None)), "ex-result")
+        go = button("Estimate", "ex-estimate", controller.estimate)
         super().__init__([w.HTML("<b>Estimator</b>"), self.model, self.method, w.HBox([self.options, go]), self.result])
-        _cls(self, "ex-estimator-panel")
+        with_class(self, "ex-estimator-panel")
         self._syncing = False
         self.model.observe(self._model_changed, "value")
         self.method.observe(self._method_changed, "value")
@@ -220,15 +226,15 @@ class MatchPanel(w.VBox):
         self.controller = controller
         avail = available_matchers()
         opts = [(m if ok else f"{m} (no weights)", m) for m, (ok, _msg) in avail.items()]
-        self.matcher = _cls(w.Dropdown(options=opts, value="sift", description="matcher"), "ex-matcher")
-        self.options = _cls(w.Text(placeholder="matcher options, e.g. ratio=0.8"), "ex-matcher-options")
-        self.replace = _cls(w.Checkbox(value=True, description="replace the matches", indent=False), "ex-replace")
-        points = _button("Match points", "ex-match-points", self._points)
-        segments = _button("Match segments", "ex-match-segments", self._segments)
+        self.matcher = with_class(w.Dropdown(options=opts, value="sift", description="matcher"), "ex-matcher")
+        self.options = with_class(w.Text(placeholder="matcher options, e.g. ratio=0.8"), "ex-matcher-options")
+        self.replace = with_class(w.Checkbox(value=True, description="replace the matches", indent=False), "ex-replace")
+        points = button("Match points", "ex-match-points", self._points)
+        segments = button("Match segments", "ex-match-segments", self._segments)
         super().__init__(
             [w.HTML("<b>Auto-match</b>"), self.matcher, self.options, self.replace, w.HBox([points, segments])]
         )
-        _cls(self, "ex-match-panel")
+        with_class(self, "ex-match-panel")
 
     def _points(self):
         self.controller.auto_match_text(self.matcher.value, self.options.value, replace=self.replace.value)
@@ -243,17 +249,17 @@ class EditPanel(w.VBox):
     def __init__(self, controller):
         self.controller = controller
         st = controller.state
-        self.undo = _button("Undo", "ex-undo", controller.undo, "Ctrl-Z")
-        self.redo = _button("Redo", "ex-redo", controller.redo, "Ctrl-Shift-Z")
-        delete = _button("Delete selected", "ex-delete", controller.delete_selected, "Delete")
-        clear = _button("Clear matches", "ex-clear", controller.clear_matches)
-        self.counts = _cls(w.HTML(), "ex-counts")
-        self.path = _cls(w.Text(description="session", layout=w.Layout(width="420px")), "ex-session-path")
-        save = _button("Save", "ex-save", lambda: controller.save_session_as(self.path.value))
-        open_ = _button("Open", "ex-open", lambda: controller.open_session_from(self.path.value))
-        self.pairs = _cls(w.Dropdown(options=explorer.list_pairs(), description="pair"), "ex-pair")
-        load = _button("Load pair", "ex-load", lambda: controller.load_pair(self.pairs.value))
-        self.upload = _cls(w.FileUpload(accept="image/*", multiple=True, description="Two images"), "ex-upload")
+        self.undo = button("Undo", "ex-undo", controller.undo, "Ctrl-Z")
+        self.redo = button("Redo", "ex-redo", controller.redo, "Ctrl-Shift-Z")
+        delete = button("Delete selected", "ex-delete", controller.delete_selected, "Delete")
+        clear = button("Clear matches", "ex-clear", controller.clear_matches)
+        self.counts = with_class(w.HTML(), "ex-counts")
+        self.path = with_class(w.Text(description="session", layout=w.Layout(width="420px")), "ex-session-path")
+        save = button("Save", "ex-save", lambda: controller.save_session_as(self.path.value))
+        open_ = button("Open", "ex-open", lambda: controller.open_session_from(self.path.value))
+        self.pairs = with_class(w.Dropdown(options=explorer.list_pairs(), description="pair"), "ex-pair")
+        load = button("Load pair", "ex-load", lambda: controller.load_pair(self.pairs.value))
+        self.upload = with_class(w.FileUpload(accept="image/*", multiple=True, description="Two images"), "ex-upload")
         self.upload.observe(self._uploaded, "value")
         super().__init__(
             [
@@ -267,7 +273,7 @@ class EditPanel(w.VBox):
                 w.HBox([save, open_]),
             ]
         )
-        _cls(self, "ex-edit-panel")
+        with_class(self, "ex-edit-panel")
         st.observe(self._show, ["revision", "can_undo", "can_redo", "pair_name"])
         self._show()
 
@@ -302,7 +308,7 @@ class StatusLine(w.HTML):
 
     def __init__(self, state):
         super().__init__()
-        _cls(self, "ex-status")
+        with_class(self, "ex-status")
         self._state = state
         state.observe(self._show, "status")
         self._show()

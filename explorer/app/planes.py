@@ -238,13 +238,13 @@ class PlanesController(traitlets.HasTraits):
         until the end or :meth:`pause`; False (and a status) without a growth or a loop."""
         import asyncio
 
-        from explorer.app.controller import _kernel_loop
+        from explorer.app.jobs import kernel_loop
 
         if self.growth is None:
             self.status = "nothing to play: Grow planes first"
             return False
         if loop is None:
-            loop = _kernel_loop()
+            loop = kernel_loop()
             if loop is None:
                 try:
                     loop = asyncio.get_running_loop()

@@ -9,7 +9,7 @@ import html
 
 import ipywidgets as w
 
-from explorer.app.panels import _button, _cls
+from explorer.app.panels import button, with_class
 from explorer.app.planes import STEP_KINDS, Bands, PlanesController
 
 SPEEDS = [("1 step/s", 1.0), ("5 steps/s", 5.0), ("20 steps/s", 20.0), ("100 steps/s", 100.0), ("500 steps/s", 500.0)]
@@ -52,45 +52,49 @@ class PlanesPanel(w.VBox):
         self.planes = pl = PlanesController(c, app.jobs, on_change=app.canvas_panel.refresh)
         self.bands = Bands(c, app.jobs, on_change=app.canvas_panel.refresh)
         # growing
-        self.sigma = _cls(
+        self.sigma = with_class(
             w.BoundedFloatText(value=pl.sigma, min=0.01, max=50, step=0.1, description="sigma (px)"), "ex-grow-sigma"
         )
-        self.min_support = _cls(
+        self.min_support = with_class(
             w.BoundedIntText(value=pl.min_support, min=4, max=100000, description="min support"), "ex-grow-min-support"
         )
-        self.hypotheses = _cls(
+        self.hypotheses = with_class(
             w.BoundedIntText(value=pl.hypotheses, min=1, max=10000, description="hypotheses"), "ex-grow-hypotheses"
         )
         for box in (self.sigma, self.min_support, self.hypotheses):
             box.layout.width = "190px"
-        grow = _button("Grow planes", "ex-grow", self._grow, "explorer.grow_planes on the current matches")
-        self.use_prior = _cls(w.Checkbox(description="vertical rotation axis prior", indent=False), "ex-prior")
-        self.prior_eps = _cls(w.FloatText(value=pl.prior_eps, description="eps (rad²)"), "ex-prior-eps")
-        self.prior_angle = _cls(w.FloatText(value=pl.prior_angle_var, description="angle var"), "ex-prior-angle")
+        grow = button("Grow planes", "ex-grow", self._grow, "explorer.grow_planes on the current matches")
+        self.use_prior = with_class(w.Checkbox(description="vertical rotation axis prior", indent=False), "ex-prior")
+        self.prior_eps = with_class(w.FloatText(value=pl.prior_eps, description="eps (rad²)"), "ex-prior-eps")
+        self.prior_angle = with_class(w.FloatText(value=pl.prior_angle_var, description="angle var"), "ex-prior-angle")
         for box in (self.prior_eps, self.prior_angle):
             box.layout.width = "190px"
-        self.prior_note = _cls(w.HTML(), "ex-prior-note")
+        self.prior_note = with_class(w.HTML(), "ex-prior-note")
         # playback
-        self.play = _cls(w.ToggleButton(description="Play", icon="play", layout=w.Layout(width="90px")), "ex-play")
+        self.play = with_class(
+            w.ToggleButton(description="Play", icon="play", layout=w.Layout(width="90px")), "ex-play"
+        )
         self.play.observe(self._play, "value")
-        start = _button("|<", "ex-start", pl.to_start, "the start")
-        back = _button("< Back", "ex-back", pl.back, "one step back")
-        step = _button("Step >", "ex-step", pl.step, "one step forward")
-        end = _button(">|", "ex-end", pl.to_end, "the end")
-        self.step_by = _cls(w.Dropdown(options=STEP_KINDS, value=pl.step_by, description="step by"), "ex-step-by")
-        self.speed = _cls(w.Dropdown(options=SPEEDS, value=pl.speed, description="speed"), "ex-speed")
+        start = button("|<", "ex-start", pl.to_start, "the start")
+        back = button("< Back", "ex-back", pl.back, "one step back")
+        step = button("Step >", "ex-step", pl.step, "one step forward")
+        end = button(">|", "ex-end", pl.to_end, "the end")
+        self.step_by = with_class(w.Dropdown(options=STEP_KINDS, value=pl.step_by, description="step by"), "ex-step-by")
+        self.speed = with_class(w.Dropdown(options=SPEEDS, value=pl.speed, description="speed"), "ex-speed")
         for box in (self.step_by, self.speed):
             box.layout.width = "200px"
-        self.show = _cls(w.Checkbox(value=pl.show, description="show on the images", indent=False), "ex-show-planes")
-        self.slider = _cls(
+        self.show = with_class(
+            w.Checkbox(value=pl.show, description="show on the images", indent=False), "ex-show-planes"
+        )
+        self.slider = with_class(
             w.IntSlider(
                 value=0, min=0, max=0, description="event", layout=w.Layout(width="95%"), continuous_update=True
             ),
             "ex-event-slider",
         )
-        self.event = _cls(w.HTML(), "ex-event")
-        self.table = _cls(w.HTML(planes_html([])), "ex-planes-list")
-        self.message = _cls(w.HTML(), "ex-planes-status")
+        self.event = with_class(w.HTML(), "ex-event")
+        self.table = with_class(w.HTML(planes_html([])), "ex-planes-list")
+        self.message = with_class(w.HTML(), "ex-planes-status")
         legend = w.HTML(
             '<span style="color:#666;font-size:12px">discs: finished planes, each in its colour &middot; '
             "star: the hypothesis' seed &middot; rings: its support &middot; red x: candidates its last pass "
@@ -98,24 +102,24 @@ class PlanesPanel(w.VBox):
             "predictions H x1, joined to the observed match, in their Mahalanobis gates (orange, pixel noise)</span>"
         )
         # bands: beside the canvas's own options
-        self.band_box = _cls(
+        self.band_box = with_class(
             w.Checkbox(value=self.bands.enabled, description="95 % uncertainty band", indent=False), "ex-bands"
         )
         self.band_box.observe(self._bands, "value")
-        self.band_source = _cls(
+        self.band_source = with_class(
             w.Dropdown(options=BAND_SOURCES, value=self.bands.source, description="covariance"), "ex-band-covariance"
         )
-        self.band_trials = _cls(
+        self.band_trials = with_class(
             w.BoundedIntText(value=self.bands.n_trials, min=2, max=100000, description="trials"), "ex-band-trials"
         )
         for box, width in ((self.band_source, "190px"), (self.band_trials, "120px")):
             box.layout.width, box.style.description_width = width, "initial"
         self.band_source.observe(lambda ch: setattr(self.bands, "source", ch.new), "value")
         self.band_trials.observe(lambda ch: setattr(self.bands, "n_trials", int(ch.new)), "value")
-        compute = _button(
+        compute = button(
             "Compute", "ex-band-compute", self.bands.compute_monte_carlo, "the Monte Carlo covariance of this F (a job)"
         )
-        self.band_status = _cls(w.HTML(), "ex-bands-status")
+        self.band_status = with_class(w.HTML(), "ex-bands-status")
         self.bands.observe(self._show_band_status, "status")
         row = getattr(app.canvas_panel, "options_row", None)
         if row is not None:

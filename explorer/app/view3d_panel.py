@@ -15,7 +15,7 @@ import html
 
 import ipywidgets as w
 
-from explorer.app.panels import _button, _cls
+from explorer.app.panels import button, with_class
 from explorer.app.scene3d import DISPLAYS, MODES, SIDE_WINDOW, WINDOW, iframe_html
 
 VERDICT_COLOURS = {"chosen": "#b8860b", "kept": "#23a050", "rejected": "#888"}
@@ -38,25 +38,27 @@ class View3DPanel(w.VBox):
 
     def __init__(self, scene):
         self.scene = scene
-        go = _button("Reconstruct", "ex-reconstruct", scene.reconstruct, "triangulate the inliers of the current F")
+        go = button("Reconstruct", "ex-reconstruct", scene.reconstruct, "triangulate the inliers of the current F")
         go.layout.width, go.button_style = "130px", "primary"
-        self.mode = _cls(w.ToggleButtons(options=MODES, value=scene.mode), "ex-3d-mode")
-        self.display = _cls(w.ToggleButtons(options=DISPLAYS, value=scene.display), "ex-3d-display")
-        self.ellipsoids = _cls(
+        self.mode = with_class(w.ToggleButtons(options=MODES, value=scene.mode), "ex-3d-mode")
+        self.display = with_class(w.ToggleButtons(options=DISPLAYS, value=scene.display), "ex-3d-display")
+        self.ellipsoids = with_class(
             w.Checkbox(value=scene.ellipsoids, description="ellipsoids", indent=False), "ex-3d-ellipsoids"
         )
-        self.textures = _cls(w.Checkbox(value=scene.textures, description="textures", indent=False), "ex-3d-textures")
+        self.textures = with_class(
+            w.Checkbox(value=scene.textures, description="textures", indent=False), "ex-3d-textures"
+        )
         for widget, name in ((self.mode, "mode"), (self.display, "display")):
             widget.style.button_width = "105px"
             w.link((widget, "value"), (scene, name))
         for widget, name in ((self.ellipsoids, "ellipsoids"), (self.textures, "textures")):
             w.link((widget, "value"), (scene, name))
-        self.status = _cls(w.HTML(), "ex-3d-status")
-        self.view = _cls(w.HTML(), "ex-3d-view")
-        self.image = _cls(w.Image(format="png", layout=w.Layout(max_width="100%")), "ex-3d-image")
-        self.plane = _cls(w.Dropdown(description="plane", options=[]), "ex-plane")
-        show = _button("Show candidates", "ex-gallery-show", self._gallery)
-        self.angle = _cls(
+        self.status = with_class(w.HTML(), "ex-3d-status")
+        self.view = with_class(w.HTML(), "ex-3d-view")
+        self.image = with_class(w.Image(format="png", layout=w.Layout(max_width="100%")), "ex-3d-image")
+        self.plane = with_class(w.Dropdown(description="plane", options=[]), "ex-plane")
+        show = button("Show candidates", "ex-gallery-show", self._gallery)
+        self.angle = with_class(
             w.Text(
                 placeholder="e.g. 90",
                 description="known angle",
@@ -65,9 +67,9 @@ class View3DPanel(w.VBox):
             "ex-known-angle",
         )
         self.angle.observe(self._angle_changed, "value")
-        self.gallery_status = _cls(w.HTML(), "ex-gallery-status")
-        self.gallery_image = _cls(w.Image(format="png", layout=w.Layout(max_width="100%")), "ex-gallery-image")
-        self.verdicts = _cls(w.HTML(), "ex-gallery-verdicts")
+        self.gallery_status = with_class(w.HTML(), "ex-gallery-status")
+        self.gallery_image = with_class(w.Image(format="png", layout=w.Layout(max_width="100%")), "ex-gallery-image")
+        self.verdicts = with_class(w.HTML(), "ex-gallery-verdicts")
         super().__init__(
             [
                 w.HBox([go, self.mode, self.display], layout=w.Layout(flex_flow="row wrap")),
@@ -82,7 +84,7 @@ class View3DPanel(w.VBox):
                 self.verdicts,
             ]
         )
-        _cls(self, "ex-3d-panel")
+        with_class(self, "ex-3d-panel")
         scene.observe(self._show_status, "status")
         scene.observe(self._show_view, ["html", "png"])
         scene.observe(self._show_gallery, ["gallery_png", "verdicts", "gallery_status"])
