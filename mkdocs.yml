@@ -26,6 +26,7 @@ nav:
       - Planes: benchmarks/planes.md
       - Fig. 5 of Faugeras & Lustman: benchmarks/fig5_stability.md
       - Triangulation: benchmarks/reconstruction.md
+      - The app's latencies: benchmarks/app.md
   - API:
       - explorer: api/explorer.md
       - explorer.geometry: api/geometry.md

@@ -202,3 +202,15 @@ def run_all(page) -> None:
         }""",
         timeout=60_000,
     )
+
+
+def report_timing(line: str) -> None:
+    """Print a measured timing (never asserted) and, when ``EXPLORER_TIMINGS`` names a file,
+    append it there (benchmarks/app_latency.py collects them into docs/benchmarks/app.md)."""
+    import os
+
+    print(f"\n[timing] {line}", flush=True)
+    out = os.environ.get("EXPLORER_TIMINGS")
+    if out:
+        with open(out, "a", encoding="utf-8") as f:
+            f.write(line + "\n")

@@ -9,7 +9,7 @@ from __future__ import annotations
 import statistics
 
 import numpy as np
-from jupyter_harness import open_notebook, run_all
+from jupyter_harness import open_notebook, report_timing, run_all
 
 ROOT_JS = "window.jupyterapp.shell.currentWidget.node.querySelector('.ex-root')"
 
@@ -192,8 +192,8 @@ def test_timings_with_1000_matches(app_page, shots):
     n2 = k.py("int((__import__('explorer.app.overlay').app.overlay.unpack(app.canvas.bg_lines, 8)[:, 0] == 2).sum())")
     py_n = k.py("app.state.n_matches")
     assert py_n == 1010 and len(clicks) >= 15
-    print(
-        f"\n[timing] {py_n} matches, {n_lines} epipolar lines on screen: click -> Python -> redrawn overlay "
+    report_timing(
+        f"{py_n} matches, {n_lines} epipolar lines on screen: click -> Python -> redrawn overlay "
         f"median {statistics.median(clicks):.1f} ms, max {max(clicks):.1f} ms ({len(clicks)} clicks); "
         + (f"hover -> its epipolar line drawn median {statistics.median(hovers):.1f} ms; " if hovers else "")
         + f"JS redraw of both images ({n_lines} lines + {2 * py_n} markers) median {statistics.median(draws):.2f} ms, "

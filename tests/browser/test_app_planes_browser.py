@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import statistics
 
+from jupyter_harness import report_timing
 from test_app_browser import ROOT_JS, box, client_xy, js, wait_ack
 
 PANEL = "next(p for p in app.views.children if type(p).__name__ == 'PlanesPanel')"
@@ -146,12 +147,11 @@ app.canvas.set_overlay(**_o)
     n_dots, n_shapes = js(page, "return [Number(root.dataset.nDots), Number(root.dataset.nShapes)];")
     both = js(page, "const t = []; for (let i = 0; i < 40; i++) t.push(root.explorerRedraw()); return t;")
     right = js(page, "const t = []; for (let i = 0; i < 40; i++) t.push(root.explorerRedraw(2)); return t;")
-    print(
-        f"\n[timing] planes overlay: 1000 matches coloured by plane ({n_dots} dots: discs, rings, crosses, stars, "
+    report_timing(
+        f"planes overlay: 1000 matches coloured by plane ({n_dots} dots: discs, rings, crosses, stars, "
         f"squares) + a hypothesis + 50 gates ({n_shapes} segments): JS redraw of both images median "
         f"{statistics.median(both):.2f} ms, max {max(both):.2f} ms; of image 2 alone median "
-        f"{statistics.median(right):.2f} ms, max {max(right):.2f} ms",
-        flush=True,
+        f"{statistics.median(right):.2f} ms, max {max(right):.2f} ms"
     )
     shot(shots, page, "planes_draw_time_overlay")
     k.run("app.canvas_panel.refresh()")
