@@ -117,3 +117,46 @@ def test_public_helpers_reject_or_answer(a, b):
         for arr in out if isinstance(out, tuple) else (out,):
             if isinstance(arr, np.ndarray):
                 assert not np.any(np.isnan(arr))
+
+
+@st.composite
+def rank2_F(draw):
+    """A random rank-2 F (any scale): the product of two random 3 x 3 with one singular value dropped."""
+    A = draw(arrays(np.float64, (3, 3), elements=st.floats(-10, 10, allow_nan=False)))
+    U, s, Vt = np.linalg.svd(A + np.eye(3) * draw(st.floats(0.1, 5)))
+    return U @ np.diag([s[0], max(s[1], 1e-3 * s[0]), 0.0]) @ Vt
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(F=rank2_F(), size=st.tuples(st.integers(2, 4000), st.integers(2, 4000)))
+def test_basis_cameras_are_finite_or_a_failure(F, size):
+    from explorer.reconstruction.cameras import cameras_from_basis
+
+    c = cameras_from_basis(F, image_size=size)
+    if c:
+        assert np.isfinite(c.P1).all() and np.isfinite(c.P2).all()
+        assert np.isfinite(c.basis[0]).all() and np.isfinite(c.basis[1]).all()
+    else:
+        assert c.reason
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    pts=arrays(np.float64, (12, 3), elements=st.floats(-1e3, 1e3, allow_nan=False)),
+    sigma=st.floats(1e-3, 10),
+    data=st.data(),
+)
+def test_point_covariances_and_plane_patches_never_nan(pts, sigma, data):
+    from explorer.reconstruction.model import plane_patches
+    from explorer.reconstruction.uncertainty import ellipsoid_axes, point_covariances
+
+    K = np.array([[500.0, 0, 320], [0, 500, 240], [0, 0, 1]])
+    P1, P2 = K @ np.eye(3, 4), K @ np.c_[np.eye(3), [1.0, 0, 0]]
+    C = point_covariances(P1, P2, pts, sigma)
+    assert not np.isnan(C).any()
+    lengths, dirs = ellipsoid_axes(C)
+    assert not np.isnan(lengths).any() and not np.isnan(dirs).any()
+    labels = np.asarray(data.draw(st.lists(st.integers(0, 3), min_size=12, max_size=12)))
+    for q in plane_patches(pts, labels):
+        assert np.isfinite(q.normal).all() and np.isfinite(q.polygon).all() and np.isfinite(q.offset)
+        assert abs(np.linalg.norm(q.normal) - 1) < 1e-9

@@ -16,31 +16,46 @@ from explorer import _validate as v
 
 
 def projection_jacobian(P, points) -> np.ndarray:
-    """(N, 2, 3) derivatives of the pixel projection of ``points`` (N, 3) by ``P`` (3, 4)."""
+    """(N, 2, 3) derivatives of the pixel projection of ``points`` (N, 3) by ``P`` (3, 4); rows
+    of points on the camera's focal plane (depth 0: no projection), or where the numbers
+    overflow, are filled with ``inf``."""
     P = v.as_matrix(P, "P", (3, 4))
     Xh = np.c_[points, np.ones(len(points))]
-    u = Xh @ P[:2].T  # (N, 2)
-    w = Xh @ P[2]  # (N,)
-    w = np.where(np.abs(w) < 1e-300, 1e-300, w)
-    return (P[None, :2, :3] * w[:, None, None] - u[:, :, None] * P[None, 2, :3]) / (w**2)[:, None, None]
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        u = Xh @ P[:2].T  # (N, 2)
+        w = Xh @ P[2]  # (N,)
+        flat = np.abs(w) <= 1e-12 * (np.abs(Xh) @ np.abs(P[2]))
+        w = np.where(flat, 1.0, w)
+        J = (P[None, :2, :3] * w[:, None, None] - u[:, :, None] * P[None, 2, :3]) / (w**2)[:, None, None]
+    bad = flat | ~np.isfinite(J).all(axis=(1, 2))
+    J[bad] = np.inf
+    return J
 
 
 def point_covariances(P1, P2, points, sigma: float = 1.0, *, valid=None) -> np.ndarray:
     """(N, 3, 3) covariances of ``points`` (N, 3) triangulated from two views ``P1``, ``P2``
     (3, 4) with isotropic pixel noise ``sigma`` (pixels, both images): sigma^2 (J^T J)^-1.
     Rows of points that are not ``valid`` (N,) bool, or whose J^T J is singular (a point at
-    infinity or on the baseline), are filled with ``inf`` -- never NaN."""
+    infinity, on the baseline or on a focal plane), are filled with ``inf`` -- never NaN."""
     pts = v.as_matrix(points, "points", (None, 3))
     sigma = v.positive(sigma, "sigma")
     J = np.concatenate([projection_jacobian(P1, pts), projection_jacobian(P2, pts)], axis=1)  # (N, 4, 3)
-    JtJ = np.einsum("nki,nkj->nij", J, J)
-    out = np.full((len(pts), 3, 3), np.inf)
-    scale = np.maximum(np.abs(JtJ).max(axis=(1, 2)), 1e-300)
-    ok = np.linalg.cond(JtJ / scale[:, None, None]) < 1e12
+    ok = np.isfinite(J).all(axis=(1, 2))
     if valid is not None:
         ok &= np.asarray(valid, bool)
-    if ok.any():
-        out[ok] = sigma**2 * np.linalg.inv(JtJ[ok])
+    out = np.full((len(pts), 3, 3), np.inf)
+    if not ok.any():
+        return out
+    with np.errstate(over="ignore", invalid="ignore"):
+        JtJ = np.einsum("nki,nkj->nij", J[ok], J[ok])
+        scale = np.abs(JtJ).max(axis=(1, 2))
+        good = np.isfinite(JtJ).all(axis=(1, 2)) & (scale > 0)
+        good[good] = np.linalg.cond(JtJ[good] / scale[good, None, None]) < 1e12
+        cov = np.full((len(JtJ), 3, 3), np.inf)
+        if good.any():
+            cov[good] = sigma**2 * np.linalg.inv(JtJ[good])
+    cov[~np.isfinite(cov).all(axis=(1, 2))] = np.inf
+    out[ok] = cov
     return out
 
 
