@@ -386,3 +386,27 @@ def test_cancelled_monte_carlo_leaves_the_analytic_bands_with_a_clear_status(noi
     c.hover(1, 100.0, 120.0)
     ov.build_overlay(c)
     assert bands.drawn == 1  # still a band, the analytic one
+
+
+def test_segment_matches_are_grouped_with_the_planes_and_drawn_in_their_colours():
+    """Segments drawn in the app go to the growth (section 7): a segment whose endpoints are
+    matches of one plane is labelled with that plane, and drawn thick in its colour."""
+    pair = explorer.load_pair("synthetic_corridor")
+    c, pl, _ = _planes("synthetic_corridor", sigma=0.3, min_support=15, hypotheses=10)
+    wall = np.flatnonzero(pair.labels == 3)[:6]  # the right wall: three segments between its matches
+    for a, b in wall.reshape(-1, 2):
+        c.add_segment(np.r_[pair.x1[a], pair.x1[b]], np.r_[pair.x2[a], pair.x2[b]])
+    assert pl.grow(), pl.status
+    pl.jobs.wait(120)
+    g = pl.growth
+    assert g.line_labels is not None and len(g.line_labels) == 3
+    wall_plane = np.bincount(g.labels[wall]).argmax()
+    assert wall_plane > 0 and np.all(g.line_labels == wall_plane), (g.line_labels, wall_plane)
+    assert "3 of 3 segment matches" in pl.status
+    pl.seek(pl.n_events)
+    shapes = pl.layer()["shapes"]
+    thick = shapes[shapes[:, -1] == ov.THICK]
+    assert len(thick) == 6  # 3 segments in each image
+    assert np.allclose(thick[:, 5:8], ov.plane_rgb([wall_plane])[0])
+    c.add_segment(np.r_[pair.x1[0], pair.x1[1]], np.r_[pair.x2[0], pair.x2[1]])
+    assert pl.stale  # the segments changed: the growth's indices no longer apply

@@ -85,6 +85,7 @@ class PlanesController(traitlets.HasTraits):
         self.controller, self.jobs = controller, jobs
         self.on_change = on_change
         self._inputs = None  # (x1, x2, sigma) the growth ran on
+        self._segments = None  # (s1, s2) the growth grouped too, or None
         self._cache: tuple | None = None
         self._timer = None
         self._loop = None
@@ -152,11 +153,15 @@ class PlanesController(traitlets.HasTraits):
         kw = {"sigma": sigma, "min_support": int(self.min_support), "hypotheses": int(self.hypotheses)}
         if self.has_intrinsics:
             kw.update(K1=st.K1, K2=st.K2)
+        segments = (st.s1, st.s2) if st.n_segments else None
+        if segments is not None:  # grouped too: each segment match is tested against each plane (section 7)
+            kw.update(lines1=st.s1, lines2=st.s2)
 
         def work(progress, cancel):
             return explorer.grow_planes(x1, x2, prior=prior, rng=0, record=True, progress=progress, cancel=cancel, **kw)
 
         def done(result):
+            self._segments = segments
             self._finished(result, (x1, x2, sigma), prior is not None)
 
         if not self.jobs.start("grow planes", work, done):
@@ -176,6 +181,9 @@ class PlanesController(traitlets.HasTraits):
         self.growth = result
         sizes = ", ".join(str(len(p.members)) for p in result.planes) or "none"
         prior = " with the vertical axis prior" if with_prior else ""
+        lines = result.line_labels
+        if lines is not None and len(lines):
+            prior += f", {int((np.asarray(lines) > 0).sum())} of {len(lines)} segment matches on them"
         self.status = (
             f"{len(result.planes)} plane{'' if len(result.planes) == 1 else 's'} ({sizes} matches){prior} in "
             f"{result.elapsed:.2f} s, "
@@ -184,10 +192,13 @@ class PlanesController(traitlets.HasTraits):
 
     @property
     def stale(self) -> bool:
-        """True when the matches changed since the growth ran (its indices no longer apply)."""
+        """True when the matches (or the segments it grouped) changed since the growth ran (its
+        indices no longer apply)."""
         if self._inputs is None:
             return False
         st = self.controller.state
+        if self._segments is not None and not (_same(st.s1, self._segments[0]) and _same(st.s2, self._segments[1])):
+            return True
         return not (_same(st.x1, self._inputs[0]) and _same(st.x2, self._inputs[1]))
 
     # ----------------------------------------------------------------- replay
@@ -344,6 +355,18 @@ class PlanesController(traitlets.HasTraits):
             rows.append({"label": 0, "rgb": None, "size": 0, "verdict": "no common motion of the two largest planes"})
         return rows
 
+    def _segment_shapes(self, line_labels) -> list:
+        """Thick polylines of the segment matches that the step has put on planes, in their colours."""
+        segments = self._segments
+        if segments is None or line_labels is None or not len(line_labels):
+            return []
+        out = []
+        for label in np.unique(line_labels[line_labels > 0]):
+            rgb = ov.plane_rgb([label])[0]
+            for side, s in ((1, segments[0]), (2, segments[1])):
+                out.append(ov.polyline_rows(side, s[line_labels == label].reshape(-1, 2, 2), rgb, ov.THICK))
+        return out
+
     def layer(self, _controller=None) -> dict:
         """The overlay rows of the current step (:func:`explorer.app.overlay.build_overlay`)."""
         g = self.growth
@@ -366,7 +389,7 @@ class PlanesController(traitlets.HasTraits):
         on = on[np.argsort(lab[on], kind="stable")]  # one run per colour
         colours = ov.plane_rgb(lab[on])
         dots = [ov.dot_rows(1, x1[on], ov.DISC, colours), ov.dot_rows(2, x2[on], ov.DISC, colours)]
-        shapes = []
+        shapes = self._segment_shapes(state["line_labels"])
         hyp, last_pass = growth_context(g, k)
         if hyp is not None:
             rgb = ov.plane_rgb([len(state["planes"]) + 1])[0]
