@@ -15,7 +15,7 @@ from explorer.app import overlay as ov
 from explorer.app.controller import Controller
 from explorer.app.jobs import JobRunner
 from explorer.app.planes import MAX_GATES, Bands, PlanesController
-from explorer.planar.growth_view import current_homography, growth_context, transfer
+from explorer.planar.growth_view import growth_context, transfer
 from explorer.synthetic import random_scene
 
 
@@ -133,7 +133,7 @@ def test_overlay_bytes_show_planes_seed_support_and_gates(corridor):
     assert len(crosses) == len(last.data["rejected"])
     squares = dots[dots[:, 3] == ov.SQUARE]
     assert 0 < len(squares) <= MAX_GATES and np.all(squares[:, 0] == 2)
-    H = current_homography(state, x1, x2)
+    H = last.data["H_start"]  # the Kalman state at the start of the pass: the filter's own prediction
     p, _ = transfer(H, x1[seed])
     np.testing.assert_allclose(squares[: len(seed), 1:3], p, atol=1e-3)  # the seed's predictions first
     gates = shapes[shapes[:, 8] == ov.SOLID]

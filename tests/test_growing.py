@@ -255,3 +255,34 @@ def test_plane_homography_covariance_in_pixels_matches_sampling():
     h = frames.pixel_H(a).ravel()
     assert np.linalg.norm(C @ h) < 1e-9 * np.linalg.norm(C)  # unit norm: no variance along H itself
     assert frames.plane(1, a, np.linalg.inv(S), np.arange(3)).H_cov.shape == (9, 9)
+
+
+def test_recorded_pass_states_give_the_filters_own_gates_in_pixels():
+    """grow_planes(record=True) keeps the Kalman state at the start of each pass in pixels
+    (H_start, H_cov_start); eq. 28 evaluated with it in pixels (growth_view.mahalanobis_pixels)
+    reproduces the distance the filter recorded for the first candidate it accepted in the pass
+    whenever that one was gated by the starting state (the pass's first chunk)."""
+    from explorer.planar.growth_view import gate_polygons, mahalanobis_pixels
+
+    p = explorer.load_pair("unihouse")
+    g = explorer.grow_planes(p.x1, p.x2, sigma=1.0, rng=0, record=True)
+    rel, start = [], 0
+    for k, e in enumerate(g.events):
+        if e.kind == "hypothesis":
+            start = k + 1
+        if e.kind != "pass":
+            continue
+        acc = [a for a in g.events[start:k] if a.kind == "accept" and a.data["index"] < len(p.x1)]
+        start = k + 1
+        assert e.data["H_start"].shape == (3, 3) and e.data["H_cov_start"].shape == (9, 9)
+        if acc:
+            i, d = acc[0].data["index"], acc[0].data["distance"]
+            ours = mahalanobis_pixels(e.data["H_start"], p.x1[[i]], p.x2[[i]], 1.0, e.data["H_cov_start"])[0]
+            rel.append(abs(ours - d) / max(d, 1e-12))
+    rel = np.array(rel)
+    assert len(rel) > 50 and np.median(rel) < 1e-5 and (rel < 1e-5).mean() > 0.4
+    e = next(e for e in g.events if e.kind == "pass")
+    wide = gate_polygons(e.data["H_start"], p.x1[:5], 1.0, 9.21, H_cov=e.data["H_cov_start"])
+    narrow = gate_polygons(e.data["H_start"], p.x1[:5], 1.0, 9.21)
+    spread = lambda q: np.ptp(q, axis=1).max(axis=1)  # noqa: E731
+    assert np.all(spread(wide) >= spread(narrow) - 1e-9)  # the state's uncertainty only widens the gate

@@ -414,12 +414,14 @@ class PlanesController(traitlets.HasTraits):
                 for side, x in ((1, x1), (2, x2)):
                     dots.append(ov.dot_rows(side, x[current], ov.DIAMOND, CURRENT_RGB))
             shown = np.r_[current, seed, rejected].astype(int)[:MAX_GATES]
-            H = current_homography(state, x1, x2)
+            H, H_cov = current_homography(state, x1, x2), None
+            if last_pass is not None and "H_start" in last_pass.data:  # the filter's own state and gates
+                H, H_cov = last_pass.data["H_start"], last_pass.data["H_cov_start"]
             if len(shown) and np.all(np.isfinite(H)):
                 p, _ = transfer(H, x1[shown])
                 ok = np.all(np.isfinite(p), axis=1) & (np.abs(p) < 1e5).all(axis=1)
                 shown, p = shown[ok], p[ok]
-                gates = gate_polygons(H, x1[shown], sigma, float(g.info["gate"]))
+                gates = gate_polygons(H, x1[shown], sigma, float(g.info["gate"]), H_cov=H_cov)
                 shapes.append(ov.polyline_rows(2, gates, GATE_RGB))
                 shapes.append(ov.polyline_rows(2, list(np.stack([p, x2[shown]], 1)), PREDICTED_RGB, ov.DASHED))
                 dots.append(ov.dot_rows(2, p, ov.SQUARE, PREDICTED_RGB))

@@ -99,7 +99,8 @@ class PlanesPanel(w.VBox):
             '<span style="color:#666;font-size:12px">discs: finished planes, each in its colour &middot; '
             "star: the hypothesis' seed &middot; rings: its support &middot; red x: candidates its last pass "
             "rejected &middot; white diamond: the match of this event &middot; image 2: cyan squares, the "
-            "predictions H x1, joined to the observed match, in their Mahalanobis gates (orange, pixel noise)</span>"
+            "predictions H x1, joined to the observed match, in the filter's Mahalanobis gates at the start of "
+            "the pass (orange: eq. 28, the state's and the pixel noise)</span>"
         )
         # bands: beside the canvas's own options
         self.band_box = with_class(

@@ -408,6 +408,15 @@ def _accept_event(st, i, d, hyp, plane):
     )
 
 
+def _pixel_state(st: _Store, a, P) -> dict:
+    """The state that gates a pass's first chunk, in pixels: ``H_start`` (3, 3, unit norm) and
+    ``H_cov_start`` (9, 9), so that a view can draw the filter's own gates (eq. 28)."""
+    if st.frames is None:
+        return {}
+    S = _cov(P)
+    return {"H_start": st.frames.pixel_H(a), "H_cov_start": st.frames.pixel_H_cov(a, S)}
+
+
 def _grow(a, P, st: _Store, pool, run: _Run, hyp, plane, centre):
     """Grow one hypothesis over the matches ``pool`` (indices into the store), nearest
     first: each chunk of candidates is gated with the current state (eq. 28-29) and the
@@ -417,6 +426,7 @@ def _grow(a, P, st: _Store, pool, run: _Run, hyp, plane, centre):
     for p in range(run.max_passes):
         cand = _by_distance(st.pos, pool[~support[pool]], centre)
         added, rej, rej_d = 0, [], []
+        start = _pixel_state(st, a, P) if run.record else {}
         for sl in _chunks(len(cand)):
             c = cand[sl]
             d = st.d(a, P, c)
@@ -430,7 +440,7 @@ def _grow(a, P, st: _Store, pool, run: _Run, hyp, plane, centre):
                 support[c[ok]] = True
                 added += int(ok.sum())
                 a, P = st.update(a, P, c[ok])
-        data = {"candidates": len(cand), "accepted": added, "gate": run.gate, "pass": p}
+        data = {"candidates": len(cand), "accepted": added, "gate": run.gate, "pass": p, **start}
         if run.record and rej:
             data.update(rejected=np.concatenate(rej), rejected_distance=np.concatenate(rej_d))
         run.events.append(Event("pass", hyp, plane, data))

@@ -34,40 +34,62 @@ def transfer(H, x):
     return p, J
 
 
-def _gate_covariances(H, x1, sigma):
-    p, J = transfer(H, np.asarray(x1, float).reshape(-1, 2))
-    return p, sigma**2 * (np.eye(2)[None] + J @ np.swapaxes(J, 1, 2))
+def _gate_covariances(H, x1, sigma, H_cov=None):
+    """Predictions H x1 (K, 2) and the covariance (K, 2, 2) of x2 - H x1: pixel noise in both
+    images, sigma^2 (I + J J^T), plus, with ``H_cov`` (9, 9) of H.ravel(), the state's own
+    uncertainty G H_cov G^T with G (2, 9) the derivative of H x1 in H (eq. 28 in pixels)."""
+    x1 = np.asarray(x1, float).reshape(-1, 2)
+    p, J = transfer(H, x1)
+    C = sigma**2 * (np.eye(2)[None] + J @ np.swapaxes(J, 1, 2))
+    if H_cov is not None and len(x1):
+        xh = np.c_[x1, np.ones(len(x1))]
+        w = xh @ np.asarray(H, float)[2]
+        G = np.zeros((len(x1), 2, 9))
+        G[:, 0, 0:3] = xh / w[:, None]
+        G[:, 1, 3:6] = xh / w[:, None]
+        G[:, :, 6:9] = -p[:, :, None] * (xh / w[:, None])[:, None, :]
+        C = C + G @ np.asarray(H_cov, float) @ np.swapaxes(G, 1, 2)
+    return p, C
 
 
-def gate_ellipses(H, x1, sigma: float, gate: float):
-    """Gates of the predictions H x1 in image 2 from pixel noise alone.
+def gate_ellipses(H, x1, sigma: float, gate: float, H_cov=None):
+    """Gates of the predictions H x1 in image 2: from pixel noise alone, or with ``H_cov``
+    (9, 9) the filter's own (the state's uncertainty added).
 
     With noise ``sigma`` (pixels, every coordinate of both images), x2 - H x1 has covariance
     sigma^2 (I + J J^T) to first order (J the Jacobian of x1 -> H x1): the gate
     r^T C^-1 r < ``gate`` (the chi-square threshold of eq. 29) is an ellipse. The filter's
-    gate adds the state's covariance (eq. 28), so these are its smallest size.
+    gate adds the state's covariance (eq. 28): without ``H_cov`` these are its smallest size.
 
     Returns
     -------
     (centres (K, 2), widths (K,), heights (K,), angles (K,) degrees): full axis lengths in
     pixels, for matplotlib's EllipseCollection.
     """
-    p, C = _gate_covariances(H, x1, sigma)
+    p, C = _gate_covariances(H, x1, sigma, H_cov)
     lam, vec = np.linalg.eigh(C)
     width, height = 2 * np.sqrt(gate * lam[:, 1]), 2 * np.sqrt(gate * lam[:, 0])
     return p, width, height, np.degrees(np.arctan2(vec[:, 1, 1], vec[:, 0, 1]))
 
 
-def gate_polygons(H, x1, sigma: float, gate: float, n: int = 32) -> np.ndarray:
+def gate_polygons(H, x1, sigma: float, gate: float, n: int = 32, H_cov=None) -> np.ndarray:
     """The gates of :func:`gate_ellipses` as closed polygons (K, n + 1, 2) in pixels of
     image 2: the points r with r^T C^-1 r = ``gate`` around each prediction H x1."""
-    p, C = _gate_covariances(H, x1, sigma)
+    p, C = _gate_covariances(H, x1, sigma, H_cov)
     if len(p) == 0:
         return np.zeros((0, n + 1, 2))
     L = np.linalg.cholesky(C)  # C = L L^T: r = sqrt(gate) L u, |u| = 1
     t = np.linspace(0.0, 2 * np.pi, n + 1)
     u = np.stack([np.cos(t), np.sin(t)], 1)  # (n + 1, 2)
     return p[:, None, :] + np.sqrt(gate) * np.einsum("kij,tj->kti", L, u)
+
+
+def mahalanobis_pixels(H, x1, x2, sigma: float, H_cov=None) -> np.ndarray:
+    """(K,) squared Mahalanobis distances of the observed x2 (K, 2) from the predictions
+    H x1 with the gate covariance of :func:`gate_ellipses` (eq. 28 in pixels)."""
+    p, C = _gate_covariances(H, x1, sigma, H_cov)
+    r = np.asarray(x2, float).reshape(-1, 2) - p
+    return np.einsum("ki,kij,kj->k", r, np.linalg.inv(C), r)
 
 
 def current_homography(state, x1, x2) -> np.ndarray:
