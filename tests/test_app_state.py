@@ -323,9 +323,29 @@ def test_lab_command_is_loopback_with_a_token(tmp_path):
         launch.lab(notebook=tmp_path / "none.ipynb")
 
 
-def test_canvas_events_defer_the_estimate_and_autosave_in_a_kernel_loop(tmp_path, monkeypatch):
+def _run_in_a_loop_of_its_own(scenario, *, timeout: float) -> None:
+    """Run the coroutine function ``scenario`` with asyncio in a thread of its own (another
+    loop, Playwright's, may be running in this one) and re-raise what it raised."""
     import asyncio
     import threading
+
+    errors = []
+
+    def run():
+        try:
+            asyncio.run(scenario())
+        except BaseException as exc:  # noqa: BLE001 (re-raised below)
+            errors.append(exc)
+
+    t = threading.Thread(target=run)
+    t.start()
+    t.join(timeout)
+    if errors:
+        raise errors[0]
+
+
+def test_canvas_events_defer_the_estimate_and_autosave_in_a_kernel_loop(tmp_path, monkeypatch):
+    import asyncio
 
     from explorer.app import jobs as jobs_module
 
@@ -350,26 +370,13 @@ def test_canvas_events_defer_the_estimate_and_autosave_in_a_kernel_loop(tmp_path
         c.click(2, 6, 6)
         assert c.state.result.residuals.shape == (108,)
 
-    errors = []
-
-    def run():  # a thread of its own: another loop (Playwright's) may be running in this one
-        try:
-            asyncio.run(scenario())
-        except BaseException as exc:  # noqa: BLE001 (re-raised below)
-            errors.append(exc)
-
-    t = threading.Thread(target=run)
-    t.start()
-    t.join(30)
-    if errors:
-        raise errors[0]
+    _run_in_a_loop_of_its_own(scenario, timeout=30)
 
 
 def test_robust_estimates_run_as_cancellable_jobs_in_a_kernel(tmp_path, monkeypatch):
     """In a kernel LMedS runs in the job runner (progress, Cancel, the UI live); an edit while it
     runs cancels it and the estimate starts again on the new matches."""
     import asyncio
-    import threading
 
     from explorer.app import jobs as jobs_module
     from explorer.app.jobs import JobRunner
@@ -399,16 +406,4 @@ def test_robust_estimates_run_as_cancellable_jobs_in_a_kernel(tmp_path, monkeypa
         assert r and r.method == "lmeds" and r.residuals.shape == (c.state.n_matches,) == (107,)
         assert seen.count(True) >= 2  # the first run was cancelled and a second one ran
 
-    errors = []
-
-    def run():
-        try:
-            asyncio.run(scenario())
-        except BaseException as exc:  # noqa: BLE001 (re-raised below)
-            errors.append(exc)
-
-    t = threading.Thread(target=run)
-    t.start()
-    t.join(60)
-    if errors:
-        raise errors[0]
+    _run_in_a_loop_of_its_own(scenario, timeout=60)
