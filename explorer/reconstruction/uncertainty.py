@@ -80,11 +80,10 @@ def ellipsoid_axes(cov, *, confidence: float = 0.95) -> tuple[np.ndarray, np.nda
 
 
 def _rotation_vector(R) -> np.ndarray:
-    """The axis-angle vector (3,) of a rotation (3, 3) (angle in radians, < pi)."""
-    w = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]]) / 2
-    s, c = np.linalg.norm(w), (np.trace(R) - 1) / 2
-    angle = np.arctan2(s, c)
-    return w * (angle / s) if s > 1e-12 else w
+    """The axis-angle vector (3,) of a rotation (3, 3) (angle in radians, scipy's log map)."""
+    from scipy.spatial.transform import Rotation
+
+    return Rotation.from_matrix(R).as_rotvec()
 
 
 def _nearest_motion(E, R0, t0):
