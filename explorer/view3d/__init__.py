@@ -9,10 +9,10 @@ EGL unless the caller chose another VTK window before importing it.
 import os
 
 os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
-if "VTK_WASM_DIR_OVERRIDE" not in os.environ:  # trame-vtklocal would download its wasm at run time
-    import tempfile
 
-    os.environ["VTK_WASM_DIR_OVERRIDE"] = tempfile.mkdtemp(prefix="explorer-vtk-wasm-")
+from explorer.view3d.display import _no_wasm_download  # noqa: E402
+
+_no_wasm_download()  # before anything imports trame-vtklocal, which would download its wasm at run time
 
 from explorer.view3d.candidates import candidate_gallery  # noqa: E402
 from explorer.view3d.display import html_page, screenshot, show  # noqa: E402
