@@ -10,6 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from explorer.reconstruction.cameras import image_corners
 from explorer.reconstruction.model import Reconstruction
 
 #: Segments of a frustum over its 5 vertices (centre, then the 4 image corners).
@@ -75,12 +76,6 @@ def image_size(K, size) -> tuple:
     if size is not None:
         return int(size[0]), int(size[1])
     return int(round(2 * K[0, 2] + 1)), int(round(2 * K[1, 2] + 1))
-
-
-def image_corners(size) -> np.ndarray:
-    """(4, 2) the outer corners of a (w, h) image in pixels (origin at the top-left pixel's centre)."""
-    w, h = size
-    return np.array([[-0.5, -0.5], [w - 0.5, -0.5], [w - 0.5, h - 0.5], [-0.5, h - 0.5]])
 
 
 def frustum(K, size, depth: float) -> np.ndarray:

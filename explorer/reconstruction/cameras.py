@@ -122,6 +122,14 @@ def metric_upgrade(projective: CameraPair, metric: CameraPair) -> np.ndarray:
     return T / np.linalg.norm(T)
 
 
+def image_corners(image_size) -> np.ndarray:
+    """(4, 2) pixel corners of an image (w, h): top-left (-0.5, -0.5), top-right, bottom-right,
+    bottom-left (w - 0.5, h - 0.5) with the pixel-centre origin of docs/conventions.md (the
+    frusta of the 3D scenes and of the exports)."""
+    w, h = (float(s) for s in image_size)
+    return np.array([[-0.5, -0.5], [w - 0.5, -0.5], [w - 0.5, h - 0.5], [-0.5, h - 0.5]])
+
+
 def pentagon(size, *, radius: float = 0.35, phase_deg: float = 90.0) -> np.ndarray:
     """(5, 2) vertices of a regular pentagon inscribed in the image of ``size`` (w, h): well
     spread and with no three points collinear (so no four basis points are coplanar by

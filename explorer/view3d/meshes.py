@@ -13,6 +13,7 @@ from typing import NamedTuple
 import numpy as np
 import pyvista as pv
 
+from explorer.reconstruction.cameras import image_corners
 from explorer.reconstruction.uncertainty import ellipsoid_axes
 
 
@@ -77,13 +78,6 @@ def has_finite_centre(P, rtol: float = 1e-9) -> bool:
     M = -[e2]x F of rank 2: its centre is on the plane at infinity."""
     s = np.linalg.svd(np.asarray(P, float)[:, :3], compute_uv=False)
     return bool(s[2] > rtol * s[0])
-
-
-def image_corners(image_size) -> np.ndarray:
-    """(4, 2) pixel corners of an image (w, h): top-left (-0.5, -0.5), top-right, bottom-right,
-    bottom-left (w - 0.5, h - 0.5) with the pixel-centre origin of docs/conventions.md."""
-    w, h = (float(s) for s in image_size)
-    return np.array([[-0.5, -0.5], [w - 0.5, -0.5], [w - 0.5, h - 0.5], [-0.5, h - 0.5]])
 
 
 def texture_coordinates(x, image_size) -> np.ndarray:
