@@ -111,7 +111,11 @@ def test_hover_draws_the_uncertainty_band(app_page, shots):
     page.locator(".ex-bands input").first.check()
     page.mouse.move(*client_xy(box(page, 1), w * 0.6, h * 0.5))
     page.wait_for_function(f"() => Number({ROOT_JS}.dataset.nBandLines) > 0")
-    wait_ack(page)  # the overlay with the band came from the kernel: its count is settled there too
+    # hover and leave reports are throttled (30 ms, the last one wins): the band above may come from
+    # re-checking the box, before the leave of that click and this hover reached Python. Let the
+    # queued report go, then wait for its answer.
+    page.wait_for_timeout(150)
+    wait_ack(page)
     assert k.py("panel.bands.enabled") and k.py("panel.bands.drawn") >= 1
 
 
