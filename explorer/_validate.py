@@ -10,21 +10,51 @@ import numbers
 
 import numpy as np
 
+#: Most subsamples a robust estimator (LMedS, RANSAC, MSAC, LO-RANSAC; of F or H) may draw.
+MAX_SAMPLES = 100_000
+#: Most iterations an iterative method (Levenberg-Marquardt, reweighting, IRLS) may run.
+MAX_ITERATIONS = 10_000
+#: Largest |coordinate| of a pixel point: beyond any image (a gigapixel panorama is ~1e5 px
+#: wide), so larger values are a caller's mistake (e.g. points divided by w ~ 0); within it,
+#: every product the estimators form stays far from overflow.
+MAX_COORDINATE = 1e8
+
+
+def real_array(x, name: str, what: str) -> np.ndarray:
+    """``x`` as a float64 array (any shape), or ``ValueError`` naming ``name``: complex values
+    (never silently truncated to their real part), text, objects or numbers beyond float64.
+    ``what`` describes the expected array in the message (e.g. "an (N, 2) array")."""
+    try:
+        raw = np.asarray(x)
+        complex_values = raw.dtype.kind == "c" or (
+            raw.dtype.kind == "O" and any(isinstance(e, (complex, np.complexfloating)) for e in raw.flat)
+        )
+        arr = None if complex_values else raw.astype(np.float64, copy=False)
+    except (TypeError, ValueError, OverflowError) as exc:
+        raise ValueError(f"{name} must be {what} of numbers: {exc}") from None
+    if arr is None:
+        raise ValueError(f"{name} must be {what} of real numbers, got complex values")
+    return arr
+
+
+def _pixel_range(arr: np.ndarray, name: str) -> None:
+    big = float(np.abs(arr).max(initial=0.0))
+    if big > MAX_COORDINATE:
+        raise ValueError(f"{name} has a coordinate of {big:.3g} px, beyond the {MAX_COORDINATE:.0e} px of any image")
+
 
 def as_points(x, name: str, *, min_count: int = 0) -> np.ndarray:
     """Return ``x`` as a finite float64 array of shape (N, 2) pixel points.
 
     Raises ``ValueError`` naming ``name`` when the shape is not (N, 2), when values are
-    NaN/inf or not numeric, or when N < ``min_count``.
+    complex, NaN/inf, beyond :data:`MAX_COORDINATE` or not numeric, or when N < ``min_count``.
     """
-    try:
-        arr = np.asarray(x, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name} must be an (N, 2) array of numbers: {exc}") from None
+    arr = real_array(x, name, "an (N, 2) array")
     if arr.ndim != 2 or arr.shape[1] != 2:
         raise ValueError(f"{name} must have shape (N, 2), got {arr.shape}")
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"{name} contains NaN or inf")
+    _pixel_range(arr, name)
     if arr.shape[0] < min_count:
         raise ValueError(f"{name} needs at least {min_count} points, got {arr.shape[0]}")
     return arr
@@ -45,14 +75,25 @@ def as_matrix(m, name: str, shape: tuple) -> np.ndarray:
     """Return ``m`` as a finite float64 array of ``shape`` (``None`` in ``shape`` matches any
     length), or raise ``ValueError`` naming it."""
     want = "x".join("N" if s is None else str(s) for s in shape)
-    try:
-        arr = np.asarray(m, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name} must be a {want} array of numbers: {exc}") from None
+    arr = real_array(m, name, f"a {want} array")
     if arr.ndim != len(shape) or any(s is not None and a != s for a, s in zip(arr.shape, shape)):
         raise ValueError(f"{name} must have shape ({want.replace('x', ', ')}), got {arr.shape}")
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"{name} contains NaN or inf")
+    return arr
+
+
+def as_lines(lines, name: str) -> np.ndarray:
+    """``lines`` as finite float64 (M, 3) homogeneous lines (a, b, c) or (M, 4) segments
+    (x_a, y_a, x_b, y_b) in pixels (within :data:`MAX_COORDINATE`), or ``ValueError``
+    naming ``name``."""
+    arr = real_array(lines, name, "an (M, 3) or (M, 4) array")
+    if arr.ndim != 2 or arr.shape[1] not in (3, 4):
+        raise ValueError(f"{name} must be (M, 3) homogeneous lines or (M, 4) segments, got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} contains NaN or inf")
+    if arr.shape[1] == 4:
+        _pixel_range(arr, name)
     return arr
 
 
@@ -70,6 +111,15 @@ def positive(value, name: str, *, allow_zero: bool = False, integer: bool = Fals
         bound = ">= 0" if allow_zero else "> 0"
         raise ValueError(f"{name} must be {bound}, got {value!r}")
     return value
+
+
+def count(value, name: str, *, cap: int, what: str = "") -> int:
+    """Check that ``value`` is a whole number in [1, cap] (work bounded by ``cap``); ``what``
+    says what is counted in the message."""
+    positive(value, name, integer=True)
+    if value > cap:
+        raise ValueError(f"{name} must be at most {cap:,}{' ' + what if what else ''}, got {value:,}")
+    return int(value)
 
 
 def probability(value, name: str):
@@ -95,3 +145,14 @@ def image_size(size, name: str = "image_size") -> tuple[float, float]:
     if not (np.isfinite(w) and np.isfinite(h) and w > 0 and h > 0):
         raise ValueError(f"{name} must be positive and finite, got {size!r}")
     return w, h
+
+
+def as_rng(rng) -> np.random.Generator:
+    """None, an int seed or a Generator; ``ValueError`` naming ``rng`` otherwise."""
+    if rng is None or (isinstance(rng, (int, np.integer)) and not isinstance(rng, bool)):
+        if rng is not None and rng < 0:
+            raise ValueError(f"rng must be a non-negative int seed, got {rng}")
+        return np.random.default_rng(rng)
+    if isinstance(rng, np.random.Generator):
+        return rng
+    raise ValueError(f"rng must be None, an int seed or a numpy Generator, got {type(rng).__name__}")

@@ -1,19 +1,21 @@
-"""OpenCV's cv2.findFundamentalMat and kornia's RANSAC behind our result type.
+"""OpenCV's cv2.findFundamentalMat and kornia's RANSAC behind our result contract.
 
-Both libraries use our convention x2^T F x1 = 0 with (points1, points2) in pixels.
+Both libraries use our convention x2^T F x1 = 0 with (points1, points2) in pixels. Every
+anchor runs through :func:`explorer.geometry.fundamental.contract.run_estimator`, like the
+review's methods: the same validation of points and options, the same checks of coincident,
+collinear and planar data, and the same post-check of the library's answer (a non-finite F,
+F = 0 or a rank-3 F is a failure with the reason, never a success).
 """
 
 from __future__ import annotations
 
-import time
+from functools import partial
 
 import numpy as np
 
 from explorer import _validate as v
-from explorer.failure import EstimationFailure
-from explorer.geometry.epipolar import symmetric_residuals
-from explorer.geometry.fundamental.result import FundamentalResult
-from explorer.geometry.homogeneous import normalize_matrix
+from explorer.geometry.fundamental import options as o
+from explorer.geometry.fundamental.contract import MethodSpec, run_estimator
 
 _CV2_FLAGS = {
     "opencv_8point": "FM_8POINT",
@@ -21,66 +23,88 @@ _CV2_FLAGS = {
     "opencv_ransac": "FM_RANSAC",
     "opencv_magsac": "USAC_MAGSAC",
 }
-ANCHOR_METHODS = (*_CV2_FLAGS, "kornia_ransac")
+#: kornia draws its subsamples in batches of this many: its ``max_iter`` counts batches.
+KORNIA_BATCH = 2048
 
 
-def _result(name, F, inliers, x1, x2, t0, options, iterations=0):
-    if F is None or np.shape(F) != (3, 3) or not np.all(np.isfinite(F)):
-        return EstimationFailure(name, "the library returned no fundamental matrix", time.perf_counter() - t0)
-    F = normalize_matrix(F)
-    res = symmetric_residuals(F, x1, x2)
-    return FundamentalResult(F, inliers, res, name, iterations, time.perf_counter() - t0, (), (F,), dict(options))
+def _kornia_batches(x, name):
+    return v.count(x, name, cap=v.MAX_SAMPLES // KORNIA_BATCH, what=f"batches of {KORNIA_BATCH} subsamples")
 
 
-def _opencv(name, x1, x2, *, threshold=1.0, confidence=0.99, max_iter=10000, seed=None):
+def _seed(rng: np.random.Generator) -> int:
+    return int(rng.integers(2**31))
+
+
+def _library_failure(library: str, exc: Exception) -> str:
+    return f"{library} gave no fundamental matrix ({type(exc).__name__}: {exc})"
+
+
+def _opencv(name, x1, x2, rng, control, *, threshold=1.0, confidence=0.99, max_iter=10000):
     import cv2
 
     flag = getattr(cv2, _CV2_FLAGS[name])
-    t0 = time.perf_counter()
-    if seed is not None:
-        cv2.setRNGSeed(int(seed))
-    if name == "opencv_8point":
-        F, mask = cv2.findFundamentalMat(x1, x2, flag)
-    else:
-        F, mask = cv2.findFundamentalMat(x1, x2, flag, threshold, confidence, max_iter)
-    if F is not None and F.shape != (3, 3):  # several solutions stacked: keep the first
-        F = F[:3]
+    cv2.setRNGSeed(_seed(rng))
+    try:
+        if name == "opencv_8point":
+            F, mask = cv2.findFundamentalMat(x1, x2, flag)
+        else:
+            F, mask = cv2.findFundamentalMat(x1, x2, flag, threshold, confidence, max_iter)
+    except cv2.error as exc:  # the library's own error on degenerate data
+        return _library_failure("OpenCV", exc)
+    if F is None:
+        return "OpenCV gave no fundamental matrix"
     inliers = np.ones(len(x1), bool) if mask is None else mask.ravel().astype(bool)
-    opts = {"threshold": threshold, "confidence": confidence, "max_iter": max_iter}
-    return _result(name, F, inliers, x1, x2, t0, opts)
+    return {"F": F[:3] if F.shape != (3, 3) else F, "inliers": inliers}  # several stacked: the first
 
 
-def _kornia_ransac(x1, x2, *, threshold=1.0, confidence=0.99, max_iter=10, seed=None):
+def _kornia_ransac(x1, x2, rng, control, *, threshold=1.0, confidence=0.99, max_iter=10):
     import torch
     from kornia.geometry.ransac import RANSAC
 
-    t0 = time.perf_counter()
-    est = RANSAC("fundamental", inl_th=threshold, max_iter=max_iter, confidence=confidence, seed=seed)
-    with torch.no_grad():
-        F, inl = est(torch.from_numpy(x1), torch.from_numpy(x2))
-    opts = {"threshold": threshold, "confidence": confidence, "max_iter": max_iter}
-    return _result("kornia_ransac", F.double().numpy(), inl.numpy().astype(bool), x1, x2, t0, opts)
+    est = RANSAC("fundamental", inl_th=threshold, max_iter=max_iter, confidence=confidence, seed=_seed(rng))
+    try:
+        with torch.no_grad():
+            F, inl = est(torch.from_numpy(x1), torch.from_numpy(x2))
+    except (RuntimeError, ValueError, IndexError) as exc:  # torch's errors on degenerate data
+        return _library_failure("kornia", exc)
+    return {"F": F.double().numpy(), "inliers": inl.numpy().astype(bool)}
+
+
+def _reported(run):
+    """``run`` as one step of progress; a cancel set before it starts is honoured."""
+
+    def step(x1, x2, rng, control, **options):
+        control.total = 1
+        control.step(0)
+        out = run(x1, x2, rng, control, **options)
+        control.step(1)
+        return out
+
+    return step
+
+
+#: anchor -> MethodSpec(minimum matches, {option: validator}, run)
+ANCHOR_SPECS = {
+    "opencv_8point": MethodSpec(8, {}, _reported(partial(_opencv, "opencv_8point"))),
+    **{name: MethodSpec(8, o.SAMPLING_OPTIONS, _reported(partial(_opencv, name))) for name in list(_CV2_FLAGS)[1:]},
+    "kornia_ransac": MethodSpec(8, {**o.SAMPLING_OPTIONS, "max_iter": _kornia_batches}, _reported(_kornia_ransac)),
+}
+ANCHOR_METHODS = tuple(ANCHOR_SPECS)
 
 
 def estimate_fundamental_anchor(x1, x2, method: str, *, rng=None, **options):
     """Run an anchor library on (N, 2) pixel matches x1, x2; ``method`` in ANCHOR_METHODS.
 
-    Options: ``threshold`` (pixels, the library's own residual: OpenCV's epipolar
-    distance, kornia's Sampson error), ``confidence``, ``max_iter``. ``rng`` (an int)
-    seeds OpenCV's global RNG or kornia's sampler.
+    Options of the robust anchors: ``threshold`` (pixels, > 0, the library's own residual:
+    OpenCV's epipolar distance, kornia's Sampson error), ``confidence`` (in (0, 1)),
+    ``max_iter`` (OpenCV: subsamples, at most ``MAX_SAMPLES``; kornia: batches of 2048
+    subsamples, at most ``MAX_SAMPLES // 2048``); ``opencv_8point`` takes none. Every anchor
+    also takes ``degeneracy_check``, ``progress`` and ``cancel`` as the review's methods do.
+    ``rng`` (None, an int or a Generator) seeds OpenCV's global RNG or kornia's sampler.
+
+    Returns a :class:`~explorer.FundamentalResult` or a falsy
+    :class:`~explorer.EstimationFailure`, under the contract of
+    :mod:`explorer.geometry.fundamental.contract`.
     """
     v.choice(method, "method", ANCHOR_METHODS)
-    x1, x2 = v.as_matches(x1, x2, min_count=8)
-    allowed = {"threshold", "confidence", "max_iter"}
-    for k in options:
-        if k not in allowed:
-            raise ValueError(f"unknown option {k!r} for {method!r}; allowed: {sorted(allowed)}")
-    seed = None if rng is None else int(rng) if isinstance(rng, (int, np.integer)) else int(rng.integers(2**31))
-    try:
-        if method == "kornia_ransac":
-            return _kornia_ransac(x1, x2, seed=seed, **options)
-        return _opencv(method, x1, x2, seed=seed, **options)
-    except Exception as exc:  # the library's own error on degenerate data becomes a failure
-        if isinstance(exc, ValueError) and "must" in str(exc):
-            raise
-        return EstimationFailure(method, f"{type(exc).__name__}: {exc}")
+    return run_estimator(method, ANCHOR_SPECS[method], x1, x2, rng, options)

@@ -34,6 +34,11 @@ DEGENERATE = (
     "or two points with two lines, which give only 7 independent equations)"
 )
 
+A33_SINGULAR = (
+    DEGENERATE + "; or the coordinates are too large for the a33 = 1 least squares, solved in pixels "
+    "unnormalized (the normalized dlt is not)"
+)
+
 
 @dataclass
 class HomographyResult(EstimationSuccess):
@@ -80,14 +85,29 @@ def _solve(rows: np.ndarray, a33: bool):
     return Vt[-1].reshape(3, 3)
 
 
+def invertible(M) -> bool:
+    """M (3, 3) finite and of rank 3 to working precision (s3 > 1e-10 s1). Judge a pixel H in
+    the normalized frames of its matches (:func:`normalized_frame`): in pixels its singular
+    values spread with the image size (1 : 1e-10 for a shift of 1e5 px) whatever the data."""
+    if not np.all(np.isfinite(M)) or not np.any(M):
+        return False
+    s = np.linalg.svd(M / np.abs(M).max(), compute_uv=False)
+    return bool(s[2] > 1e-10 * s[0])
+
+
+def normalized_frame(H, prim: Primitives) -> np.ndarray:
+    """T2 H T1^-1 (3, 3): the pixel H in the Hartley frames of the primitives."""
+    T1, T2 = normalizing_transforms(prim)
+    return T2 @ H @ np.linalg.inv(T1)
+
+
 def linear_homography(prim: Primitives, *, a33: bool = False, normalize: bool = True):
     """A from all the primitives by linear least squares (in pixels), or None."""
     T1, T2 = normalizing_transforms(prim) if normalize else (np.eye(3), np.eye(3))
     An = _solve(design(transform(prim, T1, T2)), a33)
-    if An is None:
+    if An is None or not invertible(An if normalize else normalized_frame(An, prim)):
         return None
-    A = np.linalg.inv(T2) @ An @ T1
-    return A if np.all(np.isfinite(A)) and abs(np.linalg.det(A / np.abs(A).max())) > 1e-12 else None
+    return np.linalg.inv(T2) @ An @ T1
 
 
 class HomographyKernel:
@@ -214,6 +234,8 @@ def estimate_homography(
     lines1, lines2 : (M, 3) matched homogeneous lines (a x + b y + c = 0), or (M, 4)
         matched segments (x_a, y_a, x_b, y_b) whose endpoints need not correspond (optional).
     method : one of ``HOMOGRAPHY_METHODS``. threshold : inlier threshold in pixels (ransac).
+    max_iter : most subsamples of ``ransac``; n_samples : subsamples of ``lmeds`` (None:
+    enough for 40 % outliers at ``confidence``); both whole numbers in [1, MAX_SAMPLES].
     sigma : pixel noise for the Kalman filter; gate_confidence : its Mahalanobis gate
     (None: accept every match). rng : seed or Generator for the robust methods.
 
@@ -222,28 +244,34 @@ def estimate_homography(
     """
     t0 = time.perf_counter()
     v.choice(method, "method", HOMOGRAPHY_METHODS)
-    prim = as_primitives(x1, x2, lines1, lines2)
+    lines = [None if m is None else v.as_lines(m, name) for m, name in ((lines1, "lines1"), (lines2, "lines2"))]
+    prim = as_primitives(x1, x2, *lines)
     if len(prim) < 4:
         raise ValueError(f"x1/x2, lines1/lines2: need at least 4 primitives (points + lines), got {len(prim)}")
     v.positive(threshold, "threshold")
     v.probability(confidence, "confidence")
     v.positive(sigma, "sigma")
-    gen = np.random.default_rng(rng) if not isinstance(rng, np.random.Generator) else rng
+    v.count(max_iter, "max_iter", cap=v.MAX_SAMPLES, what="subsamples")
+    if n_samples is not None:
+        v.count(n_samples, "n_samples", cap=v.MAX_SAMPLES, what="subsamples")
+    gen = v.as_rng(rng)
     control = Control(progress, cancel)
     try:
         with np.errstate(all="ignore"):
             out = _run(prim, method, gen, control, threshold, confidence, max_iter, n_samples, sigma, gate_confidence)
+            if isinstance(out, str):
+                return EstimationFailure(method, out, time.perf_counter() - t0)
+            return _finish(prim, method, out, t0)
     except Cancelled as exc:
         return EstimationFailure(method, str(exc), time.perf_counter() - t0)
-    if isinstance(out, str):
-        return EstimationFailure(method, out, time.perf_counter() - t0)
-    return _finish(prim, method, out, t0)
+    except np.linalg.LinAlgError as exc:
+        return EstimationFailure(method, f"the linear algebra failed on these data ({exc})", time.perf_counter() - t0)
 
 
 def _run(prim, method, gen, control, threshold, confidence, max_iter, n_samples, sigma, gate_confidence):
     if method in ("a33", "dlt"):
         H = linear_homography(prim, a33=method == "a33", normalize=method == "dlt")
-        return DEGENERATE if H is None else {"H": H}
+        return (DEGENERATE if method == "dlt" else A33_SINGULAR) if H is None else {"H": H}
     if method == "kalman":
         return _kalman(prim, sigma, gate_confidence)
     return _robust(prim, method, gen, control, threshold, confidence, max_iter, n_samples)
@@ -251,7 +279,7 @@ def _run(prim, method, gen, control, threshold, confidence, max_iter, n_samples,
 
 def _finish(prim, method, out, t0):
     H = out["H"]
-    if not np.all(np.isfinite(H)) or np.linalg.matrix_rank(H / np.abs(H).max(), tol=1e-10) < 3:
+    if not np.all(np.isfinite(H)) or not invertible(normalized_frame(H, prim)):
         return EstimationFailure(method, "the estimate is singular: " + DEGENERATE, time.perf_counter() - t0)
     s = np.sign(normalize_matrix(H).ravel() @ H.ravel())
     Hn = normalize_matrix(H)

@@ -6,6 +6,8 @@ import math
 
 import numpy as np
 
+from explorer._validate import MAX_SAMPLES
+
 
 def trials_needed(outlier_fraction: float, confidence: float, sample_size: int) -> int:
     """m = log(1 - P) / log(1 - (1 - eps)^p) (review eq. 30), rounded up; >= 1.
@@ -18,6 +20,19 @@ def trials_needed(outlier_fraction: float, confidence: float, sample_size: int) 
     if good <= 0.0:
         return 2**31 - 1
     return max(1, math.ceil(math.log(1.0 - confidence) / math.log1p(-good)))
+
+
+def bounded_trials(outlier_fraction: float, confidence: float, sample_size: int) -> int:
+    """:func:`trials_needed`, or ``ValueError`` naming ``outlier_fraction`` when it asks for
+    more than :data:`explorer._validate.MAX_SAMPLES` subsamples (LMedS would run for hours:
+    46 million for 90 % outliers and 7-point samples)."""
+    m = trials_needed(outlier_fraction, confidence, sample_size)
+    if m > MAX_SAMPLES:
+        raise ValueError(
+            f"outlier_fraction={outlier_fraction:g} with confidence={confidence:g} needs {m:,} subsamples of "
+            f"{sample_size}, more than the cap of {MAX_SAMPLES:,}: lower them or give n_samples"
+        )
+    return m
 
 
 def weighted_subsets(rng: np.random.Generator, weights: np.ndarray, k: int, size: int) -> np.ndarray:

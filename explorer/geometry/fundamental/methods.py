@@ -24,7 +24,7 @@ from explorer.geometry.homogeneous import enforce_rank2, to_homogeneous
 from explorer.robust.lmeds import lmeds as lmeds_loop
 from explorer.robust.losses import HARD_REJECTION, LOSSES, robust_sigma
 from explorer.robust.ransac import ransac as ransac_loop
-from explorer.robust.sampling import BucketSampler, trials_needed
+from explorer.robust.sampling import BucketSampler, bounded_trials
 
 CRITERIA = {"epipolar": epipolar_criterion, "gradient": gradient_criterion, "reprojection": reprojection_criterion}
 
@@ -200,7 +200,7 @@ def lmeds(
     refine=True,
 ):
     """Section 3.7.2: least median of squares with 7-point subsamples and bucketing."""
-    m = trials_needed(outlier_fraction, confidence, 7) if n_samples is None else n_samples
+    m = bounded_trials(outlier_fraction, confidence, 7) if n_samples is None else n_samples
     sampler, warnings = _sampler(x1, bucketing, buckets)
     kernel = FundamentalKernel(x1, x2, "symmetric")
     out = lmeds_loop(kernel, sampler, n_samples=m, rng=rng, control=control)

@@ -19,7 +19,9 @@ def seven_point_batch(U: np.ndarray, *, rank_tol: float = 1e-10):
     Returns (F, valid): F (B, 3, 3, 3) unit-norm solutions, valid (B, 3). A system whose
     rank is below 7 (repeated or degenerate samples) has no valid solution.
     """
-    _, s, Vt = np.linalg.svd(U, full_matrices=True)
+    # full_matrices only for 7 (or 8) rows, whose null space needs the full 9 x 9 V: with
+    # many rows it would build an N x N U (298 GiB for 200,000 matches)
+    _, s, Vt = np.linalg.svd(U, full_matrices=U.shape[-2] < 9)
     F1 = Vt[:, -1].reshape(-1, 3, 3)
     F2 = Vt[:, -2].reshape(-1, 3, 3)
     Fs, valid = rank2_members(F1, F2)

@@ -1,0 +1,165 @@
+"""The result contract every estimator of F obeys, the review's methods and the anchors alike.
+
+:func:`run_estimator` is the one path from a call to a result:
+
+1. the call is validated (method, points, options, ``rng``): a caller's mistake raises
+   ``ValueError`` naming the parameter;
+2. points that cannot determine F (all coincident, collinear) give a failure;
+3. the method runs (a dict with ``F``, or a str: the reason it could not);
+4. :func:`check_fundamental` post-checks its answer: a non-finite F, F = 0, a rank below 2,
+   or a rank of 3 the caller did not ask for (``rank2=False``) are failures with the reason;
+   a homography that explains the inliers (a plane, a pure rotation: review 5.2) is a failure
+   at 95 % of them and a warning at 60 % (:mod:`~explorer.geometry.fundamental.configuration`).
+
+A success is a :class:`FundamentalResult` with F of unit Frobenius norm and the sign rule.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from explorer import _validate as v
+from explorer.failure import EstimationFailure
+from explorer.geometry.epipolar import symmetric_residuals
+from explorer.geometry.fundamental.configuration import configuration_problem, planar_degeneracy
+from explorer.geometry.fundamental.design import Normalization
+from explorer.geometry.fundamental.options import boolean
+from explorer.geometry.fundamental.result import FundamentalResult
+from explorer.geometry.homogeneous import enforce_rank2, normalize_matrix
+from explorer.progress import Cancelled, Control
+
+#: Singular values s2 / s1 at or below this: F has rank below 2.
+RANK2_TOL = 1e-12
+#: s3 / s1 above this: F has rank 3. At or below, s3 is the rounding of a rank-2 solver and
+#: is zeroed (the closest rank-2 matrix, a change of at most this relative size).
+RANK3_TOL = 1e-6
+#: Options every method takes, besides its own.
+COMMON_OPTIONS = ("degeneracy_check", "progress", "cancel")
+
+
+@dataclass(frozen=True)
+class MethodSpec:
+    """An estimator: the fewest matches it needs, its options ({name: validator(value,
+    name)}) and ``run(x1, x2, rng, control, **options) -> dict | str`` (see
+    :mod:`~explorer.geometry.fundamental.methods`)."""
+
+    min_count: int
+    options: dict
+    run: Callable
+
+
+def check_options(method: str, allowed: dict, options: dict) -> dict:
+    """The validated method options (the common ones left out); ``ValueError`` naming an
+    unknown or bad one."""
+    out = {}
+    for name, value in options.items():
+        if name in COMMON_OPTIONS:
+            continue
+        if name not in allowed:
+            raise ValueError(f"unknown option {name!r} for method {method!r}; allowed: {sorted(allowed)}")
+        out[name] = allowed[name](value, name)
+    return out
+
+
+def run_estimator(method: str, spec: MethodSpec, x1, x2, rng, options: dict):
+    """Validate, pre-check, run ``spec`` and post-check: a :class:`FundamentalResult` or a
+    falsy :class:`EstimationFailure` (the module docstring gives the steps)."""
+    t0 = time.perf_counter()
+    x1, x2 = v.as_matches(x1, x2, min_count=spec.min_count)
+    opts = check_options(method, spec.options, options)
+    check = boolean(options.get("degeneracy_check", True), "degeneracy_check")
+    control = Control(options.get("progress"), options.get("cancel"))
+    gen = v.as_rng(rng)
+
+    def fail(reason, warnings=()):
+        return EstimationFailure(method, reason, time.perf_counter() - t0, tuple(warnings))
+
+    problem = configuration_problem(x1, x2)
+    if problem:
+        return fail(problem)
+    try:
+        with np.errstate(all="ignore"):  # the answer is checked for finiteness below
+            out = spec.run(x1, x2, gen, control, **opts)
+            if isinstance(out, str):
+                return fail(out)
+            return check_fundamental(method, out, x1, x2, gen, check, opts, t0)
+    except Cancelled as exc:
+        return fail(str(exc))
+    except np.linalg.LinAlgError as exc:
+        return fail(f"the linear algebra failed on these data ({exc})")
+
+
+def _singular_values(F) -> np.ndarray:
+    big = np.abs(F).max()
+    return np.linalg.svd(F / big, compute_uv=False) if big > 0 else np.zeros(3)
+
+
+def rank_problem(F, *, allow_rank3: bool) -> str | None:
+    """Why F (3, 3) cannot be a fundamental matrix (non-finite, zero, rank < 2, or rank 3
+    unless ``allow_rank3``), or None. Judge F in a well-conditioned frame (the Hartley frame
+    of the matches), where the singular values mean the same at any image size."""
+    F = np.asarray(F, dtype=np.float64)
+    if F.shape != (3, 3) or not np.all(np.isfinite(F)):
+        return "the estimate is not finite: the matches do not determine F"
+    s = _singular_values(F)
+    if not s[0] > 0 or s[1] <= RANK2_TOL * s[0]:
+        return "the estimate has rank below 2 (F = 0 or rank 1): the matches do not determine F"
+    if s[2] > RANK3_TOL * s[0] and not allow_rank3:
+        return f"the estimate has rank 3 (s3 / s1 = {s[2] / s[0]:.2g}), not a fundamental matrix"
+    return None
+
+
+def as_fundamental(F, norm: Normalization, *, allow_rank3: bool = False):
+    """(pixel F of unit norm with the sign rule, a warning or None) for a method's pixel F,
+    judged in the Hartley frame ``norm`` of the matches; or (None, the reason F is not a
+    fundamental matrix). Rank 2 is made exact there unless ``allow_rank3``."""
+    F = np.asarray(F, dtype=np.float64)
+    Fn = norm.normalize(F) if F.shape == (3, 3) and np.all(np.isfinite(F)) else F
+    problem = rank_problem(Fn, allow_rank3=allow_rank3)
+    if problem:
+        return None, problem
+    if not allow_rank3:
+        return normalize_matrix(norm.denormalize(enforce_rank2(Fn / np.abs(Fn).max()))), None
+    s = _singular_values(Fn)
+    return normalize_matrix(F), ("F is not of rank 2 (rank2=False)" if s[2] > 1e-9 * s[0] else None)
+
+
+def check_fundamental(method, out, x1, x2, gen, check, opts, t0):
+    """The post-check of every method's answer ``out`` (a dict with ``F`` and optionally
+    ``inliers``, ``iterations``, ``solutions``, ``warnings``, ``info``): a result or a failure."""
+    warnings = list(out.get("warnings", ()))
+
+    def fail(reason):
+        return EstimationFailure(method, reason, time.perf_counter() - t0, tuple(warnings))
+
+    allow_rank3 = opts.get("rank2") is False
+    norm = Normalization(x1, x2)
+    F, problem = as_fundamental(out.get("F"), norm, allow_rank3=allow_rank3)
+    if F is None:
+        return fail(problem)
+    if problem:
+        warnings.append(problem)
+    inliers = np.asarray(out.get("inliers", np.ones(len(x1), bool)), bool).reshape(len(x1))
+    if check:
+        reason, warning, _ = planar_degeneracy(x1, x2, inliers, gen)
+        if reason:
+            return fail(reason)
+        if warning:
+            warnings.append(warning)
+    sols = [as_fundamental(G, norm, allow_rank3=allow_rank3)[0] for G in out.get("solutions", (F,))]
+    return FundamentalResult(
+        F=F,
+        inliers=inliers,
+        residuals=symmetric_residuals(F, x1, x2),
+        method=method,
+        iterations=int(out.get("iterations", 1)),
+        elapsed=time.perf_counter() - t0,
+        warnings=tuple(warnings),
+        solutions=tuple(G for G in sols if G is not None) or (F,),
+        options=opts,
+        info=dict(out.get("info", {})),
+    )

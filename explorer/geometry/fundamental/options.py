@@ -1,0 +1,72 @@
+"""Validators of the estimators' options, shared by the review's methods and the anchors.
+
+Each validator takes ``(value, name)`` and returns the checked value or raises
+``ValueError`` naming the option. Counts of work are bounded: subsamples by
+:data:`explorer._validate.MAX_SAMPLES`, iterations by :data:`explorer._validate.MAX_ITERATIONS`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from explorer import _validate as v
+from explorer.robust.losses import LOSSES
+
+NON_ROBUST_INITS = ("linear", "eigen", "normalized", "analytic_rank2", "iterative_linear", "nonlinear", "gradient")
+
+
+def boolean(x, name):
+    if not isinstance(x, (bool, np.bool_)):
+        raise ValueError(f"{name} must be True or False, got {x!r}")
+    return bool(x)
+
+
+def positive_real(x, name):
+    return float(v.positive(x, name))
+
+
+def probability(x, name):
+    return v.probability(x, name)
+
+
+def iterations(x, name):
+    """A whole number of iterations in [1, MAX_ITERATIONS]."""
+    return v.count(x, name, cap=v.MAX_ITERATIONS, what="iterations")
+
+
+def samples(x, name):
+    """A whole number of subsamples in [1, MAX_SAMPLES]."""
+    return v.count(x, name, cap=v.MAX_SAMPLES, what="subsamples")
+
+
+def optional_samples(x, name):
+    return None if x is None else samples(x, name)
+
+
+def init(x, name):
+    return v.choice(x, name, NON_ROBUST_INITS)
+
+
+def loss(x, name):
+    return v.choice(x, name, tuple(LOSSES))
+
+
+def optional_positive(x, name):
+    return None if x is None else positive_real(x, name)
+
+
+def buckets(x, name):
+    b = v.positive(x, name, integer=True)
+    if b > 64:
+        raise ValueError(f"{name} must be between 1 and 64, got {b}")
+    return b
+
+
+def outlier_fraction(x, name):
+    if isinstance(x, bool) or not isinstance(x, (int, float)) or not 0 <= x < 1:
+        raise ValueError(f"{name} must be in [0, 1), got {x!r}")
+    return float(x)
+
+
+#: threshold (pixels), confidence, max_iter (subsamples): every RANSAC-like method, ours and anchors.
+SAMPLING_OPTIONS = {"threshold": positive_real, "confidence": probability, "max_iter": samples}
