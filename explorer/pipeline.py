@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from explorer import _validate as v
 from explorer.failure import EstimationFailure
 from explorer.fundamental import estimate_fundamental
 from explorer.geometry.fundamental.uncertainty import covariance_analytic
@@ -106,7 +107,7 @@ def reconstruct_matches(
     (also when cancelled)."""
     control = Control(progress, cancel, total=4)
     try:
-        x1, x2 = np.asarray(x1, float), np.asarray(x2, float)
+        x1, x2 = v.as_matches(x1, x2)
         est = estimate_fundamental(x1, x2, estimate, rng=rng) if isinstance(estimate, str) else estimate
         if not est:
             return est

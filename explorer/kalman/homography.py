@@ -68,7 +68,7 @@ def _ratio_jacobian(B: np.ndarray) -> np.ndarray:
     b = B.ravel()
     J = np.zeros((8, 9))
     J[:, :8] = np.eye(8) / b[8]
-    J[:, 8] = -b[:8] / b[8] ** 2
+    J[:, 8] = -(b[:8] / b[8]) / b[8]  # not b / b33^2: b33^2 underflows where b / b33 does not
     return J
 
 
@@ -750,8 +750,11 @@ def prior_from_motion(
     B = L @ A @ Li
     if abs(B[2, 2]) <= 1e-12 * np.abs(B).max():
         raise ValueError("the motion gives a33 = 0: the a33 = 1 parameterization cannot represent A")
-    J = _ratio_jacobian(B) @ np.kron(L, Li.T) @ J9
-    S = J @ C @ J.T
+    with np.errstate(over="ignore", invalid="ignore"):
+        J = _ratio_jacobian(B) @ np.kron(L, Li.T) @ J9
+        S = J @ C @ J.T
+    if not np.all(np.isfinite(S)):
+        raise ValueError("d R + t n^T is too small for its covariance: the prior on A / a33 overflows")
     return HomographyPrior((B / B[2, 2]).ravel()[:8], 0.5 * (S + S.T), B / B[2, 2])
 
 

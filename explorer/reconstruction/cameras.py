@@ -91,16 +91,38 @@ def choose_motion(E, x1n, x2n):
     return R, t, counts
 
 
+#: Condition number above which intrinsics count as singular (no camera is that ill-conditioned).
+MAX_K_CONDITION = 1e12
+
+
+def as_intrinsics(K, name: str) -> np.ndarray:
+    """``K`` as (3, 3) intrinsics: finite, upper triangular and invertible (condition number
+    below ``MAX_K_CONDITION``, third diagonal entry nonzero); else ``ValueError`` naming it."""
+    K = v.as_matrix3(K, name)
+    if np.any(K[np.tril_indices(3, -1)] != 0):
+        raise ValueError(f"{name} must be upper triangular (intrinsics), got {K.tolist()}")
+    if K[2, 2] == 0 or not np.linalg.cond(K) < MAX_K_CONDITION:
+        raise ValueError(f"{name} is singular or nearly so: no camera has these intrinsics, got {K.tolist()}")
+    return K
+
+
+def normalized_coordinates(K, x) -> np.ndarray:
+    """(N, 2) normalized camera coordinates K^-1 x of pixels ``x`` (N, 2); K from
+    :func:`as_intrinsics` (upper triangular, so K^-1 x keeps a third coordinate of 1 / k33)."""
+    n = np.c_[x, np.ones(len(x))] @ np.linalg.inv(K).T
+    return n[:, :2] / n[:, 2:]
+
+
 def metric_cameras(F, K1, K2, x1, x2) -> CameraPair:
-    """The metric pair from F and the intrinsics: E = K2^T F K1 projected onto the
-    essential manifold, its four motions, the cheirality choice on the matches (N, 2)."""
-    K1, K2 = v.as_matrix3(K1, "K1"), v.as_matrix3(K2, "K2")
+    """The metric pair from F and the intrinsics K1, K2 (3, 3): E = K2^T F K1 projected onto
+    the essential manifold, its four motions, the cheirality choice on the matches x1, x2
+    (N >= 1, 2) pixels. Singular intrinsics raise ``ValueError`` naming K1 or K2."""
+    K1, K2 = as_intrinsics(K1, "K1"), as_intrinsics(K2, "K2")
+    x1, x2 = v.as_matches(x1, x2, min_count=1)
     E = K2.T @ v.as_matrix3(F, "F") @ K1
     U, _, Vt = np.linalg.svd(E)
     E = U @ np.diag([1.0, 1.0, 0.0]) @ Vt
-    n1 = np.c_[x1, np.ones(len(x1))] @ np.linalg.inv(K1).T
-    n2 = np.c_[x2, np.ones(len(x2))] @ np.linalg.inv(K2).T
-    R, t, _ = choose_motion(E, n1[:, :2] / n1[:, 2:], n2[:, :2] / n2[:, 2:])
+    R, t, _ = choose_motion(E, normalized_coordinates(K1, x1), normalized_coordinates(K2, x2))
     P1 = K1 @ np.hstack([np.eye(3), np.zeros((3, 1))])
     P2 = K2 @ np.hstack([R, t[:, None]])
     return CameraPair(P1, P2, "metric", K1, K2, R, t)

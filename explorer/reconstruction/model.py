@@ -16,7 +16,8 @@ class Reconstruction:
     """``cameras`` (a :class:`CameraPair`, 'projective' or 'metric'); ``points`` (N, 3)
     Euclidean in camera 1's frame (projective frame for a projective pair), ``X`` (N, 4)
     homogeneous; ``colors`` (N, 3) uint8 sampled from image 1 (grey repeated, or zeros);
-    ``valid`` (N,) bool: finite, and for a metric pair in front of both cameras; ``reprojection_errors`` (N, 2)
+    ``valid`` (N,) bool: finite, projecting to finite pixels in both images, and for a metric pair
+    in front of both cameras; ``reprojection_errors`` (N, 2)
     pixels; ``x1``, ``x2`` the matches; ``source`` (pair name, matcher, estimator ...);
     ``to_metric`` the 4 x 4 T with X_metric ~ T^-1 X_projective (the canonical frame of F) when
     the cameras are not the canonical pair (a metric pair, or another projective basis);
@@ -91,7 +92,8 @@ def reconstruct(
     """Triangulate matches (N, 2) under F: the metric pair when K1, K2 are given (and the
     4 x 4 to the canonical projective frame), else the canonical projective pair (A.2.1);
     or the given ``cameras`` (a :class:`CameraPair` of F, e.g. from
-    :func:`~explorer.reconstruction.cameras.cameras_from_basis` or a plane)."""
+    :func:`~explorer.reconstruction.cameras.cameras_from_basis` or a plane). Singular
+    intrinsics raise ``ValueError`` naming K1 or K2."""
     x1, x2 = v.as_matches(x1, x2, min_count=1)
     F = v.as_matrix3(F, "F")
     proj = cameras_from_fundamental(F)
@@ -107,7 +109,7 @@ def reconstruct(
     if cams is not proj:
         T = metric_upgrade(proj, cams)
     tri = triangulate(cams.P1, cams.P2, x1, x2, method)
-    valid = ~tri.at_infinity
+    valid = ~tri.at_infinity & np.all(np.isfinite(tri.reprojection_errors), axis=1)  # not on a focal plane
     if cams.kind == "metric":  # in a projective frame "in front" has no meaning (the plane at infinity is free)
         valid &= tri.in_front.all(axis=1)
     return Reconstruction(
