@@ -1,8 +1,18 @@
-"""The command line: ``explorer estimate PAIR --method lmeds`` and friends."""
+"""The command line: ``explorer estimate PAIR --method lmeds`` and friends.
+
+Estimates use a pair's tentative matches (:meth:`explorer.pairs.Pair.tentative`: outliers
+included, hand-annotated ground truth kept out) and are scored on
+:meth:`explorer.pairs.Pair.score_matches`. Every failure is one line on stderr,
+``explorer: error: ...``: exit status 2 for a usage mistake, 1 when the command could not
+do its work (a bad pair, too few matches, an estimate that fails, a file that cannot be
+written), 130 on Ctrl-C; never a traceback (``EXPLORER_TRACEBACK=1`` shows one for an
+internal error).
+"""
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 
 import numpy as np
@@ -10,10 +20,13 @@ from tqdm import tqdm
 
 from explorer.fundamental import ALL_METHODS, estimate_fundamental
 from explorer.geometry.epipolar import rms, symmetric_residuals
+from explorer.manifest import MAX_IMAGE_SIDE
 from explorer.pairs import list_pairs, load_pair
 from explorer.reconstruction import TRIANGULATION_METHODS
 
 ROBUST = {"lmeds", "ransac", "msac", "lo_ransac"}
+#: Most Monte Carlo trials ``explorer uncertainty`` runs.
+MAX_TRIALS = 100_000
 
 
 def tqdm_progress(desc: str):
@@ -32,35 +45,70 @@ def tqdm_progress(desc: str):
     return update
 
 
+def _progress(desc: str):
+    return tqdm_progress(desc) if sys.stderr.isatty() else None
+
+
+def fail(message) -> int:
+    """Print ``explorer: error: message`` as one line on stderr; returns 1 (exit status)."""
+    print(f"explorer: error: {' '.join(str(message).split())}", file=sys.stderr)
+    return 1
+
+
+def _written(path, write):
+    """``write()`` (which writes ``path``), its OSError said as "cannot write PATH: why"."""
+    try:
+        return write()
+    except OSError as exc:
+        raise OSError(f"cannot write {path}: {exc.strerror or exc}") from None
+
+
 def _estimate(pair, method, seed, progress=True):
-    x1, x2 = pair.matches(0) if 1 in pair.label_meaning else pair.matches()
-    opts = {"progress": tqdm_progress(method)} if progress and method in ROBUST and sys.stderr.isatty() else {}
-    return estimate_fundamental(x1, x2, method, rng=seed, **opts), x1, x2
+    """The estimate of F by ``method`` on the pair's tentative matches, and those matches."""
+    x1, x2 = pair.tentative()
+    bar = _progress(method) if progress and method in ROBUST else None
+    try:
+        res = estimate_fundamental(x1, x2, method, rng=seed, **({"progress": bar} if bar else {}))
+    except ValueError as exc:
+        raise ValueError(f"pair {pair.name} ({len(x1)} tentative matches), {method}: {exc}") from None
+    return res, x1, x2
 
 
 def _score(pair, F):
-    """RMS epipolar distance on the hand-annotated (label 1) matches, or None."""
-    if 1 not in pair.label_meaning:
+    """(what, RMS epipolar distance of F) on the pair's scoring matches, or None."""
+    rows = pair.score_matches()
+    if rows is None:
         return None
-    g1, g2 = pair.matches(1)
-    return rms(symmetric_residuals(F, g1, g2)) if len(g1) else None
+    g1, g2, what = rows
+    return what, rms(symmetric_residuals(F, g1, g2))
+
+
+def _label_check(pair, res) -> str | None:
+    """How many of the labelled outliers the estimate took as inliers, when labels say."""
+    known = pair.inlier_mask()
+    if known is None or known.all():
+        return None
+    wrong = int(np.sum(res.inliers & ~known))
+    return f"labelled outliers taken as inliers: {wrong} of {int(np.sum(~known))}"
 
 
 def _report(pair, method, seed) -> int:
     res, x1, x2 = _estimate(pair, method, seed)
-    print(f"pair {pair.name}: {len(x1)} matches, method {method}")
+    print(f"pair {pair.name}: {len(x1)} tentative matches, method {method}")
     if not res:
-        print(f"failed: {res.reason}")
-        return 1
+        return fail(f"{method} failed on pair {pair.name}: {res.reason}")
     np.set_printoptions(precision=6, suppress=False)
     print("F (x2^T F x1 = 0, unit Frobenius norm) =")
     print(res.F)
     e1, e2 = res.epipole_pixels
     print(f"epipoles: e1 = ({e1[0]:.2f}, {e1[1]:.2f}) px, e2 = ({e2[0]:.2f}, {e2[1]:.2f}) px")
     print(f"inliers: {res.n_inliers} of {len(x1)}; RMS epipolar distance on them {res.rms:.3f} px")
+    check = _label_check(pair, res)
+    if check:
+        print(check)
     gt = _score(pair, res.F)
     if gt is not None:
-        print(f"RMS epipolar distance on the hand-annotated matches: {gt:.3f} px")
+        print(f"RMS epipolar distance on {gt[0]}: {gt[1]:.3f} px")
     print(f"iterations: {res.iterations}; time {res.elapsed * 1e3:.1f} ms")
     for w in res.warnings:
         print(f"warning: {w}")
@@ -68,17 +116,25 @@ def _report(pair, method, seed) -> int:
 
 
 def _compare(pair, seed) -> int:
-    print(f"pair {pair.name}: every method, RMS epipolar distance in pixels")
-    print(f"{'method':16s} {'inliers':>8s} {'RMS in':>8s} {'RMS hand':>9s} {'ms':>8s}")
+    rows = pair.score_matches()
+    scored = f"scored on {rows[2]}" if rows else "no ground truth to score on"
+    print(f"pair {pair.name}: every method on {len(pair.tentative()[0])} tentative matches, {scored}")
+    print(f"{'method':16s} {'inliers':>8s} {'RMS in':>8s} {'RMS gt':>9s} {'ms':>8s}")
+    done = 0
     for method in ALL_METHODS:
-        res, x1, x2 = _estimate(pair, method, seed, progress=False)
+        try:
+            res = _estimate(pair, method, seed, progress=False)[0]
+        except ValueError as exc:
+            print(f"{method:16s} refused: {exc}")
+            continue
         if not res:
             print(f"{method:16s} failed: {res.reason}")
             continue
+        done += 1
         gt = _score(pair, res.F)
-        gts = f"{gt:9.3f}" if gt is not None else f"{'-':>9s}"
+        gts = f"{gt[1]:9.3f}" if gt is not None else f"{'-':>9s}"
         print(f"{method:16s} {res.n_inliers:8d} {res.rms:8.3f} {gts} {res.elapsed * 1e3:8.1f}")
-    return 0
+    return 0 if done else fail(f"no method could estimate F on pair {pair.name}")
 
 
 def _uncertainty(pair, method, trials, seed) -> int:
@@ -86,9 +142,10 @@ def _uncertainty(pair, method, trials, seed) -> int:
 
     res, x1, x2 = _estimate(pair, method, seed, progress=False)
     if not res:
-        print(f"failed: {res.reason}")
-        return 1
+        return fail(f"{method} failed on pair {pair.name}: {res.reason}")
     x1, x2 = x1[res.inliers], x2[res.inliers]
+    if len(x1) < 9:
+        return fail(f"{method} kept {len(x1)} inliers on pair {pair.name}: a covariance of F needs at least 9")
     ca = covariance_analytic(res.F, x1, x2)
     cm = covariance_monte_carlo(
         res.F,
@@ -97,11 +154,10 @@ def _uncertainty(pair, method, trials, seed) -> int:
         lambda a, b: estimate_fundamental(a, b, method, rng=seed, degeneracy_check=False).F,
         n_trials=trials,
         rng=seed,
-        progress=tqdm_progress("Monte Carlo") if sys.stderr.isatty() else None,
+        progress=_progress("Monte Carlo"),
     )
     if not cm:
-        print(f"Monte Carlo failed: {cm.reason}")
-        return 1
+        return fail(f"Monte Carlo failed on pair {pair.name}: {cm.reason}")
     print(f"pair {pair.name}, method {method}, {len(x1)} inliers, noise sigma {ca.sigma:.3f} px")
     for image in (1, 2):
         e = res.epipole_pixels[image - 1]
@@ -137,10 +193,10 @@ def _match(pair, method, lines, out, max_size) -> int:
         print(f"LMedS F: {res.n_inliers} inliers, RMS {res.rms:.3f} px")
         gt = _score(pair.scaled((im1.scale, im2.scale)), res.F)
         if gt is not None:
-            print(f"RMS epipolar distance on the hand-annotated matches: {gt:.3f} px")
+            print(f"RMS epipolar distance on {gt[0]}: {gt[1]:.3f} px")
     if out:
         meta = {"pair": pair.name, "matcher": method, "scales": [list(im1.scale), list(im2.scale)]}
-        path = save_matches(out, x1=pm.x1, x2=pm.x2, scores=pm.scores, meta=meta, **seg)
+        path = _written(out, lambda: save_matches(out, x1=pm.x1, x2=pm.x2, scores=pm.scores, meta=meta, **seg))
         print(f"saved to {path}")
     return 0
 
@@ -150,23 +206,22 @@ def _reconstruct(pair, args) -> int:
     from explorer.pipeline import reconstruct_pair
 
     r = reconstruct_pair(
-        pair,
+        pair.select(pair.tentative_mask()),
         estimator=args.method,
         triangulation=args.triangulation,
         planes=not args.no_planes,
         metric=not args.projective,
         rng=args.seed,
-        progress=tqdm_progress("reconstruct") if sys.stderr.isatty() else None,
+        progress=_progress("reconstruct"),
     )
     if not r:
-        print(f"no reconstruction: {r.reason}")
-        return 1
+        return fail(f"no reconstruction of pair {pair.name}: {r.reason}")
     c, ok = r.cameras, r.valid
-    err = np.sqrt(np.mean(r.reprojection_errors[ok] ** 2)) if ok.any() else float("nan")
     print(
         f"pair {pair.name}: {c.kind} reconstruction of {len(ok)} inlier matches ({args.method}, {args.triangulation})"
     )
-    print(f"valid points: {int(ok.sum())}, reprojection RMS {err:.3f} px, noise level {r.source['sigma_px']:.3f} px")
+    err = f"{np.sqrt(np.mean(r.reprojection_errors[ok] ** 2)):.3f} px" if ok.any() else "-"
+    print(f"valid points: {int(ok.sum())}, reprojection RMS {err}, noise level {r.source['sigma_px']:.3f} px")
     if c.kind == "metric":
         angle = np.degrees(np.arccos(np.clip((np.trace(c.R) - 1) / 2, -1, 1)))
         print(f"motion: rotation {angle:.2f} deg, t = {np.array2string(c.t, precision=4)} (|t| = 1)")
@@ -174,30 +229,58 @@ def _reconstruct(pair, args) -> int:
         normal = np.array2string(q.normal, precision=3)
         print(f"plane {q.label}: {len(q.members)} points, normal {normal}, offset {q.offset:.3f}, rms {q.rms:.2g}")
     for path in args.export or []:
-        print(f"wrote {export(r, path)}")
+        print(f"wrote {_written(path, lambda p=path: export(r, p))}")
     return 0
 
 
-def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="explorer", description="Two-view geometry explorer")
-    sub = parser.add_subparsers(dest="command", required=True)
-    est = sub.add_parser("estimate", help="estimate F on a pair's matches")
+class _Parser(argparse.ArgumentParser):
+    """argparse whose usage errors are one line, ``explorer: error: ...``, exit status 2."""
+
+    def error(self, message):
+        self.exit(2, f"explorer: error: {' '.join(message.split())} (see {self.prog} --help)\n")
+
+
+def _integer(lo: int, hi: int):
+    """An argparse type: an integer from ``lo`` to ``hi``."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text[:40]!r} is not an integer") from None
+        if not lo <= value <= hi:
+            raise argparse.ArgumentTypeError(f"must be an integer from {lo} to {hi}, got {value}")
+        return value
+
+    return parse
+
+
+SEED = _integer(0, 2**63 - 1)
+
+
+def parser() -> argparse.ArgumentParser:
+    """The argument parser of ``explorer``."""
+    top = _Parser(prog="explorer", description="Two-view geometry explorer")
+    sub = top.add_subparsers(dest="command", required=True)
+    est = sub.add_parser("estimate", help="estimate F on a pair's tentative matches")
     est.add_argument("pair", help=f"a bundled pair ({', '.join(list_pairs())}) or a pair folder")
     est.add_argument("--method", default="lmeds", choices=ALL_METHODS)
-    est.add_argument("--seed", type=int, default=0, help="seed of the robust methods' sampling")
+    est.add_argument("--seed", type=SEED, default=0, help="seed of the robust methods' sampling")
     est.add_argument("--all", action="store_true", help="run every method and print a table")
     unc = sub.add_parser("uncertainty", help="covariance of F: analytic (eq. 39-40) and Monte Carlo (eq. 32)")
     unc.add_argument("pair")
     unc.add_argument("--method", default="nonlinear", choices=ALL_METHODS)
-    unc.add_argument("--trials", type=int, default=100)
-    unc.add_argument("--seed", type=int, default=0)
+    unc.add_argument("--trials", type=_integer(2, MAX_TRIALS), default=100)
+    unc.add_argument("--seed", type=SEED, default=0)
     mat = sub.add_parser("match", help="match points (and segments) between a pair's images")
     mat.add_argument("pair", help="a bundled pair, a pair folder, or two image files")
     mat.add_argument("image2", nargs="?", help="with two image files: the second")
     mat.add_argument("--method", default="sift", help="point matcher (sift, orb, akaze, kornia_sift, harris_zncc, ...)")
     mat.add_argument("--lines", action="store_true", help="also detect and match line segments")
     mat.add_argument("--out", help="save the matches (.csv, .npz or .json)")
-    mat.add_argument("--max-size", type=int, default=None, help="downscale images to this longer side first")
+    mat.add_argument(
+        "--max-size", type=_integer(1, MAX_IMAGE_SIDE), default=None, help="downscale images to this longer side first"
+    )
     rec = sub.add_parser("reconstruct", help="triangulate a pair's matches (metric with K, else projective)")
     rec.add_argument("pair", help="a bundled pair or a pair folder with matches")
     rec.add_argument("--method", default="lmeds", choices=ALL_METHODS, help="estimator of F")
@@ -207,12 +290,15 @@ def main(argv=None) -> int:
     rec.add_argument(
         "--export", action="append", metavar="PATH", help="write the result (.ply, .json, ...); repeatable"
     )
-    rec.add_argument("--seed", type=int, default=0)
+    rec.add_argument("--seed", type=SEED, default=0)
     sub.add_parser("pairs", help="list the bundled sample pairs")
     lab = sub.add_parser("lab", help="start JupyterLab (127.0.0.1, token on) with the app on the corridor pair")
-    lab.add_argument("--port", type=int, default=None, help="default: a free port")
+    lab.add_argument("--port", type=_integer(1, 65535), default=None, help="default: a free port")
     lab.add_argument("--no-browser", action="store_true", help="print the URL, open no browser")
-    args = parser.parse_args(argv)
+    return top
+
+
+def _run(args) -> int:
     if args.command == "pairs":
         print("\n".join(list_pairs()))
         return 0
@@ -220,17 +306,31 @@ def main(argv=None) -> int:
         from explorer.app.launch import lab as start_lab
 
         return int(start_lab(args.port, open_browser=not args.no_browser) or 0)
-    try:
-        pair = load_pair((args.pair, args.image2) if getattr(args, "image2", None) else args.pair)
-        if args.command == "match":
-            return _match(pair, args.method, args.lines, args.out, args.max_size)
-        if args.command == "reconstruct":
-            return _reconstruct(pair, args)
-    except (ValueError, FileNotFoundError) as exc:
-        parser.error(str(exc))
+    pair = load_pair((args.pair, args.image2) if getattr(args, "image2", None) else args.pair)
+    if args.command == "match":
+        return _match(pair, args.method, args.lines, args.out, args.max_size)
+    if args.command == "reconstruct":
+        return _reconstruct(pair, args)
     if args.command == "uncertainty":
         return _uncertainty(pair, args.method, args.trials, args.seed)
     return _compare(pair, args.seed) if args.all else _report(pair, args.method, args.seed)
+
+
+def main(argv=None) -> int:
+    """Run ``explorer`` with ``argv`` (default ``sys.argv[1:]``); returns the exit status
+    (argparse's usage errors exit with 2 through SystemExit)."""
+    args = parser().parse_args(argv)
+    try:
+        return _run(args)
+    except KeyboardInterrupt:
+        print("explorer: interrupted", file=sys.stderr)
+        return 130
+    except (ValueError, OSError) as exc:
+        return fail(exc)
+    except Exception as exc:
+        if os.environ.get("EXPLORER_TRACEBACK"):
+            raise
+        return fail(f"internal error, {type(exc).__name__}: {exc} (EXPLORER_TRACEBACK=1 shows where)")
 
 
 if __name__ == "__main__":

@@ -9,12 +9,20 @@ docs/conventions.md, a point x of the file is x' = (x + 0.5) * scale - 0.5 in th
 
 from __future__ import annotations
 
+import struct
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 DEFAULT_MAX_PIXELS = 50_000_000
+
+
+def _pil_errors() -> tuple:
+    from PIL import UnidentifiedImageError
+
+    return (UnidentifiedImageError, OSError, SyntaxError, EOFError, struct.error, ValueError, IndexError)
 
 
 @dataclass
@@ -72,15 +80,24 @@ def resize_to(a: np.ndarray, size) -> np.ndarray:
     return cv2.resize(a, (int(size[0]), int(size[1])), interpolation=cv2.INTER_AREA)
 
 
+def _refuse_size(p: Path, w: int, h: int) -> ValueError:
+    return ValueError(
+        f"path: {p.name} is {w} x {h} = {w * h / 1e6:.0f} Mpixel, more than max_pixels; "
+        "pass max_size= to downscale it (coordinates are scaled with it)"
+    )
+
+
 def load_image(path, *, max_size: int | None = None, max_pixels: int = DEFAULT_MAX_PIXELS) -> LoadedImage:
     """Read an image file.
 
     path : the file. max_size : if given, downscale so that the longer side is at most
     this many pixels (never upscale). max_pixels : refuse (ValueError) an image with more
-    pixels when no ``max_size`` is given, rather than fill the memory of a notebook.
-    Raises ``ValueError`` naming the file when it is missing or unreadable.
+    pixels when no ``max_size`` is given, rather than fill the memory of a notebook. An
+    image beyond Pillow's decompression-bomb limit (``2 * PIL.Image.MAX_IMAGE_PIXELS``, about
+    179 Mpixel) is always refused, before it is decoded.
+    Raises ``ValueError`` naming the file when it is missing, unreadable or too large.
     """
-    from PIL import Image, ImageOps, UnidentifiedImageError
+    from PIL import Image
 
     p = Path(path)
     if not p.is_file():
@@ -90,18 +107,19 @@ def load_image(path, *, max_size: int | None = None, max_pixels: int = DEFAULT_M
 
         v.positive(max_size, "max_size", integer=True)
     try:
-        with Image.open(p) as im:
-            orientation = int(im.getexif().get(274, 1) or 1)
-            im = ImageOps.exif_transpose(im)
-            w, h = im.size
-            if max_size is None and w * h > max_pixels:
-                raise ValueError(
-                    f"path: {p.name} is {w} x {h} = {w * h / 1e6:.0f} Mpixel, more than max_pixels; "
-                    "pass max_size= to downscale it (coordinates are scaled with it)"
-                )
-            a = _to_array(im)
-    except (UnidentifiedImageError, OSError, SyntaxError) as exc:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", Image.DecompressionBombWarning)  # max_pixels decides below
+            decoded = _decode(p, None if max_size is not None else max_pixels)
+    except Image.DecompressionBombError as exc:
+        raise ValueError(
+            f"path: {p.name} is too large to decode, refused as a possible decompression bomb "
+            f"(limit {2 * Image.MAX_IMAGE_PIXELS} pixels): {exc}"
+        ) from None
+    except _pil_errors() as exc:
         raise ValueError(f"path: cannot read image {p}: {exc}") from None
+    a, (w, h), orientation = decoded
+    if a is None:
+        raise _refuse_size(p, w, h)
     scale = (1.0, 1.0)
     if max_size is not None and max(w, h) > max_size:
         f = max_size / max(w, h)
@@ -109,3 +127,17 @@ def load_image(path, *, max_size: int | None = None, max_pixels: int = DEFAULT_M
         a = resize_to(a, size)
         scale = (size[0] / w, size[1] / h)
     return LoadedImage(a, p, (w, h), scale, orientation)
+
+
+def _decode(p: Path, max_pixels: int | None):
+    """(pixels, (w, h) after the EXIF rotation, EXIF orientation); pixels None (not
+    decoded) when the image has more than ``max_pixels``."""
+    from PIL import Image, ImageOps
+
+    with Image.open(p) as im:
+        w, h = im.size
+        if max_pixels is not None and w * h > max_pixels:
+            return None, (w, h), 1
+        orientation = int(im.getexif().get(274, 1) or 1)
+        im = ImageOps.exif_transpose(im)
+        return _to_array(im), im.size, orientation

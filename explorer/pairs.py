@@ -1,18 +1,16 @@
 """Image pairs: the bundled sample pairs of sample_pairs/, a user's pair folder, or any two
 image files.
 
-A pair folder holds ``manifest.json`` beside its files:
+A pair folder holds ``manifest.json`` beside its files; its schema (images and their sizes,
+intrinsics, reference ground truth, matches with the meaning and role of each label,
+validation, label maps) is checked by :mod:`explorer.manifest`, and every path in it must
+lie inside the folder.
 
-- ``images``: the two image files; ``image_sizes``: [[w1, h1], [w2, h2]] (or ``image_size``
-  for both);
-- ``intrinsics``: {"K1": 3x3, "K2": 3x3} when the cameras are calibrated;
-- ``reference``: ground truth when known: "F" (x2^T F x1 = 0), "H" (x2 ~ H x1), "R", "t"
-  (X2 = R X1 + t), "planes" ([{"label": k, "n": [3], "d": d}] with n . X1 = d in camera 1);
-- ``matches``: {"file", "format", "labels": {label: meaning}}; formats
-  "x1 y1 1 x2 y2 1 label" and "x1 y1 x2 y2";
-- ``validation``: {"file", "format"}: hand-annotated correspondences kept apart;
-- ``label_maps``: per-pixel plane labels of each image (synthetic pairs);
-- ``source``, ``citation``, ``license``, and for rendered pairs ``generator``.
+Labels mean one thing per pair, by their role (:data:`explorer.manifest.ROLES`):
+:meth:`Pair.tentative` are the matches an estimator sees (everything but hand-annotated
+ground truth: outliers included, as in a user's tentative matches),
+:meth:`Pair.ground_truth_matches` those scored on, :meth:`Pair.inlier_mask` which tentative
+matches are known to be right or wrong.
 
 Matches are (N, 2) pixel arrays with the origin at the centre of the top-left pixel, row i
 of ``x1`` matching row i of ``x2``.
@@ -20,24 +18,39 @@ of ``x1`` matching row i of ``x2``.
 
 from __future__ import annotations
 
-import json
-from dataclasses import dataclass, field
+import io
+import re
+import warnings
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 
 from explorer.images import load_image, scale_matrix, scale_points
+from explorer.manifest import FORMATS, MAX_DATA_BYTES, MAX_LABEL, read_limited, read_manifest
 
 SAMPLE_DIR = Path(__file__).resolve().parent.parent / "sample_pairs"
-FORMATS = {"x1 y1 1 x2 y2 1 label": 7, "x1 y1 x2 y2": 4, "x1 y1 w1 x2 y2 w2": 6}
+__all__ = ["FORMATS", "Pair", "SAMPLE_DIR", "list_pairs", "load_pair", "read_matches", "safe_name"]
+_UNSAFE = re.compile(r"[^A-Za-z0-9_.-]+")
+
+
+def safe_name(name, default: str = "pair") -> str:
+    """``name`` made safe as one file name: runs of characters other than ASCII letters,
+    digits, ``_``, ``.`` and ``-`` become ``_``; no leading dots or underscores, at most 100
+    characters; ``default`` when nothing is left. ``"../../outside/owned"`` gives
+    ``"outside_owned"``."""
+    out = _UNSAFE.sub("_", str(name)).lstrip("._")[:100].rstrip("._")
+    return out or default
 
 
 @dataclass
 class Pair:
     """A two-view pair. ``images``: two paths; ``image_sizes``: ((w1, h1), (w2, h2));
-    ``x1``, ``x2`` (N, 2) and ``labels`` (N,) int; ``K1``, ``K2`` (3, 3) or None;
-    ``reference``: dict of ground-truth arrays (see the module docstring);
-    ``validation``: (x1, x2) hand-annotated correspondences or None."""
+    ``x1``, ``x2`` (N, 2) and ``labels`` (N,) int; ``label_meaning`` {label: meaning};
+    ``label_roles`` {label: role of :data:`explorer.manifest.ROLES`} (a label without one is
+    "tentative"); ``K1``, ``K2`` (3, 3) or None; ``reference``: dict of ground-truth arrays
+    (see :mod:`explorer.manifest`); ``validation``: (x1, x2) hand-annotated correspondences
+    or None."""
 
     name: str
     folder: Path | None
@@ -53,6 +66,7 @@ class Pair:
     validation: tuple | None = None
     label_maps: tuple = ()
     manifest: dict = field(default_factory=dict)
+    label_roles: dict = field(default_factory=dict)
 
     @property
     def image_size(self) -> tuple:
@@ -66,10 +80,61 @@ class Pair:
         m = self.labels == label
         return self.x1[m], self.x2[m]
 
+    def roles(self) -> np.ndarray:
+        """(N,) the role of each match's label (str; "tentative" for a label without one)."""
+        return np.array([self.label_roles.get(int(k), "tentative") for k in self.labels], dtype=object)
+
+    def tentative_mask(self) -> np.ndarray:
+        """(N,) bool: the matches an estimator sees, all but the hand-annotated ground truth."""
+        return self.roles() != "ground_truth"
+
+    def tentative(self) -> tuple[np.ndarray, np.ndarray]:
+        """(x1, x2) (n, 2): the matches to estimate from, outliers included."""
+        m = self.tentative_mask()
+        return self.x1[m], self.x2[m]
+
+    def ground_truth_matches(self) -> tuple[np.ndarray, np.ndarray]:
+        """(x1, x2) (g, 2) to score on: the matches of "ground_truth" labels, else the
+        validation correspondences, else two (0, 2) arrays."""
+        m = self.roles() == "ground_truth"
+        if m.any() or self.validation is None:
+            return self.x1[m], self.x2[m]
+        return self.validation
+
+    def inlier_mask(self) -> np.ndarray | None:
+        """(n,) bool over :meth:`tentative`: True for a match known right ("inlier", "plane"),
+        False for an "outlier"; None when some tentative match's correctness is unknown."""
+        r = self.roles()[self.tentative_mask()]
+        if np.any(r == "tentative"):
+            return None
+        return r != "outlier"
+
+    def score_matches(self) -> tuple | None:
+        """(x1, x2, what) to score an estimate on: :meth:`ground_truth_matches` when there
+        are any, else the tentative matches labelled right (when every match's correctness
+        is known); None when the pair has neither. ``what`` describes them ("the 13
+        hand-annotated matches")."""
+        g1, g2 = self.ground_truth_matches()
+        if len(g1):
+            return g1, g2, f"the {len(g1)} hand-annotated matches"
+        known = self.inlier_mask()
+        if known is None or not known.any():
+            return None
+        x1, x2 = self.tentative()
+        return x1[known], x2[known], f"the {int(known.sum())} labelled inliers"
+
+    def select(self, mask) -> Pair:
+        """This pair with only the matches where ``mask`` (N,) bool is True."""
+        m = np.asarray(mask, bool)
+        if m.shape != self.labels.shape:
+            raise ValueError(f"mask must have shape {self.labels.shape}, got {m.shape}")
+        return replace(self, x1=self.x1[m], x2=self.x2[m], labels=self.labels[m])
+
     def load_images(self, *, max_size: int | None = None):
         """The two images as :class:`explorer.images.LoadedImage` (downscaled when asked;
         then use :meth:`scaled` for coordinates and intrinsics that match them). Raises
-        ``ValueError`` when a file's size is not the one the pair's matches refer to."""
+        ``ValueError`` when a file is unreadable or too large, or its size is not the one the
+        pair's matches refer to."""
         out = tuple(load_image(p, max_size=max_size) for p in self.images)
         for k, (im, size) in enumerate(zip(out, self.image_sizes, strict=True)):
             if tuple(im.original_size) != tuple(size):
@@ -106,21 +171,15 @@ class Pair:
             ref["F"] = np.linalg.inv(S2).T @ ref["F"] @ np.linalg.inv(S1)
         if "H" in ref:
             ref["H"] = S2 @ ref["H"] @ np.linalg.inv(S1)
-        return Pair(
-            self.name,
-            self.folder,
-            self.images,
-            sizes,
-            scale_points(self.x1, s1),
-            scale_points(self.x2, s2),
-            self.labels,
-            self.label_meaning,
-            None if self.K1 is None else S1 @ self.K1,
-            None if self.K2 is None else S2 @ self.K2,
-            ref,
-            val,
-            self.label_maps,
-            self.manifest,
+        return replace(
+            self,
+            image_sizes=sizes,
+            x1=scale_points(self.x1, s1),
+            x2=scale_points(self.x2, s2),
+            K1=None if self.K1 is None else S1 @ self.K1,
+            K2=None if self.K2 is None else S2 @ self.K2,
+            reference=ref,
+            validation=val,
         )
 
 
@@ -131,84 +190,75 @@ def list_pairs() -> list[str]:
     return sorted(p.name for p in SAMPLE_DIR.iterdir() if (p / "manifest.json").is_file())
 
 
+def _table(path, fmt: str) -> np.ndarray:
+    """The numbers of a matches file, (N, columns of ``fmt``); errors never quote the file."""
+    data = read_limited(path, MAX_DATA_BYTES, "matches")
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)  # an empty file: no matches
+            table = np.loadtxt(io.StringIO(data.decode("utf-8")), ndmin=2, comments="#")
+    except ValueError as exc:  # UnicodeDecodeError too
+        at = re.search(r"at row \d+(, column \d+)?", str(exc))
+        where = f" ({at.group(0)} of the data)" if at else ""
+        raise ValueError(f"{path}: cannot read matches: not a table of numbers in the format {fmt!r}{where}") from None
+    if table.size == 0:
+        return np.zeros((0, FORMATS[fmt]))
+    if table.shape[1] != FORMATS[fmt]:
+        raise ValueError(f"{path}: expected {FORMATS[fmt]} columns ({fmt}), got {table.shape[1]}")
+    if not np.all(np.isfinite(table)):
+        raise ValueError(f"{path}: matches contain NaN or inf")
+    return table
+
+
 def read_matches(path, fmt: str):
-    """(x1, x2, labels) from a text file of one of :data:`FORMATS`; ValueError if malformed."""
+    """(x1, x2, labels) from a text file of one of :data:`FORMATS` (at most
+    :data:`explorer.manifest.MAX_DATA_BYTES`); ValueError naming the file if malformed
+    (the message never quotes the file's content)."""
     if fmt not in FORMATS:
         raise ValueError(f"{path}: unknown matches format {fmt!r}; known: {sorted(FORMATS)}")
-    try:
-        data = np.loadtxt(path, ndmin=2, comments="#")
-    except (OSError, ValueError) as exc:
-        raise ValueError(f"{path}: cannot read matches: {exc}") from None
-    if data.shape[1] != FORMATS[fmt]:
-        raise ValueError(f"{path}: expected {FORMATS[fmt]} columns ({fmt}), got {data.shape[1]}")
-    if not np.all(np.isfinite(data)):
-        raise ValueError(f"{path}: matches contain NaN or inf")
+    data = _table(path, fmt)
+    labels = np.zeros(len(data), int)
     if fmt == "x1 y1 1 x2 y2 1 label":
-        return data[:, 0:2], data[:, 3:5], data[:, 6].astype(int)
+        lab = data[:, 6]
+        if np.any((lab != np.round(lab)) | (lab < 0) | (lab > MAX_LABEL)):
+            raise ValueError(f"{path}: labels must be integers from 0 to {MAX_LABEL}")
+        return data[:, 0:2], data[:, 3:5], lab.astype(int)
     if fmt == "x1 y1 w1 x2 y2 w2":
-        return data[:, 0:2] / data[:, 2:3], data[:, 3:5] / data[:, 5:6], np.zeros(len(data), int)
-    return data[:, 0:2], data[:, 2:4], np.zeros(len(data), int)
-
-
-def _array(value, shape, what):
-    a = np.asarray(value, float)
-    if a.shape != shape or not np.all(np.isfinite(a)):
-        raise ValueError(f"{what} must be a finite array of shape {shape}")
-    return a
-
-
-def _reference(man, where):
-    ref = {}
-    for key, shape in (("F", (3, 3)), ("H", (3, 3)), ("R", (3, 3)), ("t", (3,))):
-        if key in man.get("reference", {}):
-            ref[key] = _array(man["reference"][key], shape, f"{where}: reference.{key}")
-    if "planes" in man.get("reference", {}):
-        ref["planes"] = [
-            {"label": int(p["label"]), "n": _array(p["n"], (3,), f"{where}: plane normal"), "d": float(p["d"])}
-            for p in man["reference"]["planes"]
-        ]
-    return ref
+        w = data[:, [2, 5]]
+        if np.any(np.abs(w) < 1e-12):
+            raise ValueError(f"{path}: a homogeneous coordinate w is zero (a point at infinity)")
+        x1, x2 = data[:, 0:2] / w[:, :1], data[:, 3:5] / w[:, 1:]
+        if not (np.all(np.isfinite(x1)) and np.all(np.isfinite(x2))):
+            raise ValueError(f"{path}: points beyond float64 after dividing by w")
+        return x1, x2, labels
+    return data[:, 0:2], data[:, 2:4], labels
 
 
 def _from_folder(folder: Path) -> Pair:
-    where = folder / "manifest.json"
-    try:
-        man = json.loads(where.read_text())
-        images = tuple(folder / p for p in man["images"])
-        sizes = man.get("image_sizes") or [man["image_size"]] * 2
-        sizes = tuple(tuple(int(v) for v in s) for s in sizes)
-    except (KeyError, TypeError, ValueError) as exc:
-        raise ValueError(f"{where}: malformed manifest ({exc})") from None
-    if len(images) != 2 or len(sizes) != 2:
-        raise ValueError(f"{where}: a pair needs exactly two images and two sizes")
-    if "matches" in man:
-        x1, x2, labels = read_matches(folder / man["matches"]["file"], man["matches"]["format"])
-    else:
-        x1, x2, labels = np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0, int)
-    meaning = {int(k): v for k, v in man.get("matches", {}).get("labels", {}).items()}
-    K = man.get("intrinsics", {})
-    K1 = _array(K["K1"], (3, 3), f"{where}: K1") if "K1" in K else None
-    K2 = _array(K["K2"], (3, 3), f"{where}: K2") if "K2" in K else None
+    man = read_manifest(folder)
+    x1, x2, labels = np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0, int)
+    if man.matches is not None:
+        x1, x2, labels = read_matches(man.matches.path, man.matches.format)
     val = None
-    if "validation" in man:
-        v1, v2, _ = read_matches(folder / man["validation"]["file"], man["validation"]["format"])
+    if man.validation is not None:
+        v1, v2, _ = read_matches(man.validation.path, man.validation.format)
         val = (v1, v2)
-    maps = tuple(folder / p for p in man.get("label_maps", ()))
     return Pair(
-        man.get("name", folder.name),
+        man.name if man.name is not None else folder.name,
         folder,
-        images,
-        sizes,
+        man.images,
+        man.image_sizes,
         x1,
         x2,
         labels,
-        meaning,
-        K1,
-        K2,
-        _reference(man, where),
+        {k: meaning for k, (meaning, _) in man.labels.items()},
+        man.K1,
+        man.K2,
+        man.reference,
         val,
-        maps,
-        man,
+        man.label_maps,
+        man.raw,
+        {k: role for k, (_, role) in man.labels.items()},
     )
 
 
@@ -228,15 +278,18 @@ def _from_images(paths) -> Pair:
 def load_pair(name_or_folder_or_two_paths) -> Pair:
     """Load a bundled pair by name (see :func:`list_pairs`), a pair folder with a
     manifest.json, or a (path1, path2) tuple of two image files (a pair with no matches).
-    Raises ``ValueError`` naming what is missing or malformed."""
+    Raises ``ValueError`` naming what is missing or malformed (the file and the key); the
+    manifest's schema is checked by :func:`explorer.manifest.check_manifest`."""
     arg = name_or_folder_or_two_paths
     if isinstance(arg, (list, tuple)):
         if len(arg) != 2:
             raise ValueError(f"name_or_folder_or_two_paths: give two image paths, got {len(arg)}")
         return _from_images(arg)
+    if not isinstance(arg, (str, Path)):
+        raise ValueError(f"name_or_folder_or_two_paths: a name, a folder or two paths, got {type(arg).__name__}")
     folder = Path(arg)
-    if not (folder / "manifest.json").is_file():
+    if not (folder / "manifest.json").is_file() and str(arg) in list_pairs():
         folder = SAMPLE_DIR / str(arg)
     if not (folder / "manifest.json").is_file():
-        raise ValueError(f"name_or_folder_or_two_paths: no pair {arg!r} (bundled pairs: {list_pairs()})")
+        raise ValueError(f"name_or_folder_or_two_paths: no pair {str(arg)[:200]!r} (bundled pairs: {list_pairs()})")
     return _from_folder(folder)

@@ -23,6 +23,7 @@ sys.path.insert(0, str(ROOT))
 
 from explorer.images import load_image, resize_to, scale_matrix, scale_points  # noqa: E402
 from explorer.io import atomic_write_bytes, atomic_write_text  # noqa: E402
+from explorer.manifest import label_entry as _label  # noqa: E402
 
 KUSVOD = (
     'K. Lebeda, J. Matas, O. Chum, "Fixing the Locally Optimized RANSAC", BMVC 2012 '
@@ -67,7 +68,10 @@ def _readme(name, what, files, source, citation):
 
 def plane_pair(ds, out, name, stem, size, what):
     _copy(ds / name, out / name, [f"{stem}A.png", f"{stem}B.png", f"{stem}_pts.txt"])
-    labels = {"0": PLANE_LABELS["0"], **{str(k): f"plane {k}" for k in range(1, 10)}}
+    labels = {
+        "0": _label(PLANE_LABELS["0"], "outlier"),
+        **{str(k): _label(f"plane {k}", "plane") for k in range(1, 10)},
+    }
     n_planes = int(np.loadtxt(out / name / f"{stem}_pts.txt")[:, 6].max())
     labels = {k: v for k, v in labels.items() if int(k) <= n_planes}
     man = {
@@ -116,8 +120,10 @@ def corridor(ds, out):
             "file": "corr_pts.txt",
             "format": "x1 y1 1 x2 y2 1 label",
             "labels": {
-                "0": "tentative match from a feature matcher (may be wrong): estimate from these",
-                "1": "correspondence annotated by hand on zoomed images (ground truth): score on these",
+                "0": _label("tentative match from a feature matcher (may be wrong): estimate from these", "tentative"),
+                "1": _label(
+                    "correspondence annotated by hand on zoomed images (ground truth): score on these", "ground_truth"
+                ),
             },
         },
         "source": "Oxford VGG multi-view data, via the kusvod2 set of CMP Prague",
@@ -159,8 +165,8 @@ def whiteboard(ds, out):
             "file": "WhiteBoard_pts.txt",
             "format": "x1 y1 1 x2 y2 1 label",
             "labels": {
-                "0": "tentative match from a feature matcher (may be wrong)",
-                "1": "correspondence annotated by hand",
+                "0": _label("tentative match from a feature matcher (may be wrong)", "tentative"),
+                "1": _label("correspondence annotated by hand", "ground_truth"),
             },
         },
         "validation": {"file": "WhiteBoard_validation.txt", "format": "x1 y1 w1 x2 y2 w2"},
@@ -221,7 +227,7 @@ def fountain(ds, out, width=1024):
         "matches": {
             "file": "fountain_pts.txt",
             "format": "x1 y1 x2 y2",
-            "labels": {"0": "tentative match (outliers included)"},
+            "labels": {"0": _label("tentative match (outliers included)", "tentative")},
         },
         "source": "Strecha et al. 2008, via the MAGSAC repository",
         "citation": STRECHA,

@@ -24,6 +24,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from explorer.io import atomic_write_bytes, atomic_write_text  # noqa: E402
+from explorer.manifest import label_entry as _label  # noqa: E402
 from explorer.synthetic import random_scene  # noqa: E402
 from explorer.synthetic.planar import corridor_world, grid_corners, grid_world  # noqa: E402
 
@@ -88,7 +89,7 @@ def corridor(out: Path, seed=1988):
         "matches": {
             "file": "corridor_matches.txt",
             "format": "x1 y1 1 x2 y2 1 label",
-            "labels": {str(k): f"exact match on plane {k} ({v})" for k, v in names.items()},
+            "labels": {str(k): _label(f"exact match on plane {k} ({v})", "plane") for k, v in names.items()},
         },
         **_synthetic(seed),
     }
@@ -137,7 +138,7 @@ def grid(out: Path, rows=7, cols=9, square=0.03):
         "matches": {
             "file": "grid_matches.txt",
             "format": "x1 y1 1 x2 y2 1 label",
-            "labels": {"1": "exact grid corner, views 1 and 2"},
+            "labels": {"1": _label("exact grid corner, views 1 and 2", "plane")},
         },
         "grid": {
             "rows": rows,
@@ -198,7 +199,7 @@ def points(out: Path, seed=1996):
         "matches": {
             "file": "points_matches.txt",
             "format": "x1 y1 1 x2 y2 1 label",
-            "labels": {"0": "exact match of a random 3D point"},
+            "labels": {"0": _label("exact match of a random 3D point", "inlier")},
         },
         **_synthetic(seed),
     }

@@ -1,4 +1,10 @@
-"""``lab()``: start JupyterLab on 127.0.0.1 (token on) with the app's notebook open."""
+"""``lab()``: start JupyterLab on 127.0.0.1 (token on) with the app's notebook open.
+
+The token never appears on the server's command line (``/proc/<pid>/cmdline`` is readable by
+every user of the machine): it is passed in the server's environment as ``JUPYTER_TOKEN``,
+which jupyter_server's ``IdentityProvider`` reads, and the environment of a process is
+readable only by its owner.
+"""
 
 from __future__ import annotations
 
@@ -20,8 +26,9 @@ def free_port() -> int:
         return int(s.getsockname()[1])
 
 
-def lab_command(port: int, token: str, notebook: Path, *, open_browser: bool = True) -> list[str]:
-    """The ``jupyter lab`` command line that serves ``notebook``'s folder and opens it."""
+def lab_command(port: int, notebook: Path, *, open_browser: bool = True) -> list[str]:
+    """The ``jupyter lab`` command line that serves ``notebook``'s folder and opens it; it
+    holds no token (run it with :func:`lab_environment`)."""
     notebook = Path(notebook).resolve()
     cmd = [
         sys.executable,
@@ -30,7 +37,6 @@ def lab_command(port: int, token: str, notebook: Path, *, open_browser: bool = T
         "--ServerApp.ip=127.0.0.1",
         f"--ServerApp.port={port}",
         "--ServerApp.port_retries=0",
-        f"--IdentityProvider.token={token}",
         f"--ServerApp.root_dir={notebook.parent}",
         f"--LabApp.default_url=/lab/tree/{notebook.name}",
     ]
@@ -39,6 +45,15 @@ def lab_command(port: int, token: str, notebook: Path, *, open_browser: bool = T
     if hasattr(os, "geteuid") and os.geteuid() == 0:
         cmd.append("--allow-root")  # as root, jupyter lab exits at once without it
     return cmd
+
+
+def lab_environment(token: str, base: dict | None = None) -> dict:
+    """The environment of the server: ``base`` (default ``os.environ``) with
+    ``JUPYTER_TOKEN=token`` (and no ``JUPYTER_TOKEN_FILE``, which would compete with it)."""
+    env = dict(os.environ if base is None else base)
+    env.pop("JUPYTER_TOKEN_FILE", None)
+    env["JUPYTER_TOKEN"] = token
+    return env
 
 
 def lab(port: int | None = None, notebook=None, open_browser: bool = True, *, wait: bool = True):
@@ -52,7 +67,7 @@ def lab(port: int | None = None, notebook=None, open_browser: bool = True, *, wa
     port = free_port() if port is None else int(port)
     token = secrets.token_hex(24)
     url = f"http://127.0.0.1:{port}/lab/tree/{notebook.name}?token={token}"
-    proc = subprocess.Popen(lab_command(port, token, notebook, open_browser=open_browser))
+    proc = subprocess.Popen(lab_command(port, notebook, open_browser=open_browser), env=lab_environment(token))
     print(f"explorer lab: {url}", flush=True)
     if not wait:
         return proc, url
