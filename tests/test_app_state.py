@@ -9,14 +9,19 @@ import traitlets
 import explorer
 from explorer.app import overlay
 from explorer.app.controller import Controller, parse_options
-from explorer.app.session import backup_path
 from explorer.app.state import AppState
 
 
-@pytest.fixture
-def ctl(tmp_path, monkeypatch):
+@pytest.fixture(autouse=True)
+def sessions(tmp_path, monkeypatch):
+    """Every controller of these tests autosaves into a temporary store."""
     monkeypatch.setenv("EXPLORER_SESSION_DIR", str(tmp_path / "sessions"))
-    c = Controller(session_path=tmp_path / "s.json")
+    return tmp_path / "sessions"
+
+
+@pytest.fixture
+def ctl():
+    c = Controller()
     assert c.load_pair("corridor")
     return c
 
@@ -155,7 +160,9 @@ def test_failures_and_mistakes_are_status_not_tracebacks(ctl):
     for k in range(7):
         ctl.add_match((k, 2 * k), (k, 2 * k))  # collinear: a failure of the data
     assert not st.result and st.result.reason
-    ctl.load_pair("corridor")
+    ctl.load_pair("corridor")  # restores the autosave of these 7 matches
+    assert st.n_matches == 7
+    ctl.start_empty(with_pair_matches=True)
     ctl.set_method("lmeds")
     ctl.set_options_text("bogus=1")  # the estimator refuses an unknown option: its message, not a traceback
     assert not st.result and "bogus" in st.status
@@ -176,7 +183,7 @@ def test_parse_options():
         parse_options("1=2")
 
 
-def test_session_round_trip(ctl, tmp_path):
+def test_session_round_trip(ctl, tmp_path, monkeypatch):
     st = ctl.state
     ctl.click(1, 10, 20)
     ctl.click(2, 12, 22)
@@ -187,7 +194,8 @@ def test_session_round_trip(ctl, tmp_path):
     data = json.loads(path.read_text())
     assert data["format"] == "explorer-session" and data["settings"]["method"] == "normalized"
     assert data["result"]["success"] and len(data["result"]["F"]) == 3 and data["pair"]["name"] == "corridor"
-    other = Controller(session_path=tmp_path / "other.json")
+    monkeypatch.setenv("EXPLORER_SESSION_DIR", str(tmp_path / "elsewhere"))  # another machine's store
+    other = Controller()
     other.load_pair("corridor")
     assert other.state.n_matches == st.n_matches - 1
     assert other.open_session_from(str(path))
@@ -198,56 +206,54 @@ def test_session_round_trip(ctl, tmp_path):
     assert other.state.n_matches == st.n_matches - 1
 
 
-def test_autosave_after_every_edit(ctl, tmp_path):
-    path = tmp_path / "s.json"
+def test_autosave_after_every_edit(ctl, sessions):
+    path = sessions / "corridor" / "current.json"
+    assert ctl.autosave_path() == path and not path.exists()  # loading writes nothing
     ctl.click(1, 10, 20)
     ctl.click(2, 12, 22)
     data = json.loads(path.read_text())
     assert len(data["matches"]["x1"]) == ctl.state.n_matches and data["matches"]["x2"][-1] == [12.0, 22.0]
     ctl.undo()
     assert len(json.loads(path.read_text())["matches"]["x1"]) == ctl.state.n_matches
-    assert backup_path(path).is_file()
-    assert not list(tmp_path.glob(".s.json.*.tmp"))  # atomic writes leave no temporary file
+    assert not list(sessions.rglob(".*.tmp"))  # atomic writes leave no temporary file
 
 
-def test_corrupt_session_keeps_the_last_good_copy(ctl, tmp_path):
-    path = tmp_path / "s.json"
+def test_a_corrupt_session_file_changes_nothing(ctl, tmp_path):
     ctl.click(1, 10, 20)
-    ctl.click(2, 12, 22)  # two autosaves: s.json and its last good copy s.json.bak
-    good = backup_path(path).read_text()
+    ctl.click(2, 12, 22)
+    autosave = ctl.autosave_path().read_bytes()
     n = ctl.state.n_matches
+    path = tmp_path / "s.json"
     path.write_text('{"format": "explorer-session", "matches": {"x1": [[1, 2]')  # truncated
     assert not ctl.open_session(path)
-    assert "corrupt" in ctl.state.status and str(backup_path(path)) in ctl.state.status
-    assert ctl.state.n_matches == n  # nothing changed
-    ctl.click(1, 1, 1)  # an autosave over the corrupt file must not replace the good copy
-    assert backup_path(path).read_text() == good
-    assert json.loads(path.read_text())["format"] == "explorer-session"
-    other = Controller(session_path=tmp_path / "o.json")
-    other.load_pair("corridor")
-    # the good copy is the session before the last save: the pending click, before the match
-    assert other.open_session(backup_path(path)) and other.state.n_matches == n - 1
-    path.write_text(json.dumps({"format": "explorer-session", "pair": {}, "matches": {"x1": [[1, 2]], "x2": []}}))
-    assert not ctl.open_session(path) and "corrupt" in ctl.state.status
+    assert "corrupt" in ctl.state.status and "nothing was loaded" in ctl.state.status
+    assert ctl.state.n_matches == n and ctl.autosave_path().read_bytes() == autosave
+    ctl.click(1, 1, 1)  # the autosave goes on, the corrupt file is left as it is
+    assert path.read_text().endswith("[[1, 2]")
+    good = ctl.session_dict()
+    good["matches"]["x2"] = []
+    path.write_text(json.dumps(good))
+    assert not ctl.open_session(path) and "matches.x2" in ctl.state.status
     path.write_text("[1, 2]")
     assert not ctl.open_session(path) and "not an explorer session" in ctl.state.status
     assert not ctl.open_session(tmp_path / "missing.json") and "cannot read" in ctl.state.status
 
 
-def test_session_of_a_downscaled_pair_is_in_file_pixels(tmp_path):
-    c = Controller(session_path=tmp_path / "d.json", max_size=256)
+def test_session_of_a_downscaled_pair_is_in_file_pixels(tmp_path, sessions, monkeypatch):
+    c = Controller(max_size=256)
     c.load_pair("corridor")
     assert c.state.image_sizes == ((256, 256), (256, 256)) and c.state.scales[0] == (0.5, 0.5)
     pair = explorer.load_pair("corridor")
     np.testing.assert_allclose(c.state.x1, (pair.x1 + 0.5) * 0.5 - 0.5)
     c.click(1, 9.5, 19.5)
     c.click(2, 0, 0)
-    data = json.loads((tmp_path / "d.json").read_text())
+    data = json.loads(c.autosave_path().read_text())
     np.testing.assert_allclose(data["matches"]["x1"][:-1], pair.x1)
     np.testing.assert_allclose(data["matches"]["x1"][-1], [19.5, 39.5])
-    full = Controller(session_path=tmp_path / "f.json")
+    monkeypatch.setenv("EXPLORER_SESSION_DIR", str(tmp_path / "elsewhere"))
+    full = Controller()
     full.load_pair("corridor")
-    assert full.open_session(tmp_path / "d.json")
+    assert full.open_session(c.autosave_path())
     np.testing.assert_allclose(full.state.x1[-1], [19.5, 39.5])
 
 
@@ -287,8 +293,7 @@ def test_overlay_bytes_decode_to_the_expected_lines(ctl):
     assert [2, 50, 60, 0] in marks.tolist()
 
 
-def test_the_widget_tree_and_its_events(tmp_path, monkeypatch):
-    monkeypatch.setenv("EXPLORER_SESSION_DIR", str(tmp_path))
+def test_the_widget_tree_and_its_events(sessions):
     from explorer.app import ExplorerApp
 
     app = ExplorerApp("corridor")
@@ -309,7 +314,7 @@ def test_the_widget_tree_and_its_events(tmp_path, monkeypatch):
     assert app.state.model == "homography" and app.estimator_panel.method.options == explorer.HOMOGRAPHY_METHODS
     assert f'data-matches="{n + 1}"' in app.edit_panel.counts.value
     assert app.state.status in app.status_line.value or "&" in app.status_line.value
-    assert (tmp_path / "corridor.json").is_file()  # autosaved by default in $EXPLORER_SESSION_DIR
+    assert (sessions / "corridor" / "current.json").is_file()  # autosaved by default in $EXPLORER_SESSION_DIR
 
 
 def test_lab_command_is_loopback_with_a_token(tmp_path):
@@ -350,11 +355,11 @@ def test_canvas_events_defer_the_estimate_and_autosave_in_a_kernel_loop(tmp_path
     from explorer.app import jobs as jobs_module
 
     monkeypatch.setattr(jobs_module, "kernel_loop", asyncio.get_running_loop)  # as in a kernel
-    c = Controller(session_path=tmp_path / "k.json")
+    c = Controller()
     c.load_pair("corridor")
     c.set_method("normalized")
     r0 = c.state.result
-    mtime = (tmp_path / "k.json").stat().st_mtime_ns
+    mtime = c.autosave_path().stat().st_mtime_ns
 
     async def scenario():
         with c.deferring():  # as the canvas's event handlers do
@@ -365,7 +370,7 @@ def test_canvas_events_defer_the_estimate_and_autosave_in_a_kernel_loop(tmp_path
         assert c.state.result is not r0 and c.state.result.residuals.shape == (107,)
         assert "match 106 added" in c.state.status and "normalized" in c.state.status
         await asyncio.sleep(0.4)
-        assert (tmp_path / "k.json").stat().st_mtime_ns != mtime  # autosaved a moment later
+        assert c.autosave_path().stat().st_mtime_ns != mtime  # autosaved a moment later
         c.click(1, 5, 5)  # outside deferring(): all at once, as a script expects
         c.click(2, 6, 6)
         assert c.state.result.residuals.shape == (108,)
@@ -382,7 +387,7 @@ def test_robust_estimates_run_as_cancellable_jobs_in_a_kernel(tmp_path, monkeypa
     from explorer.app.jobs import JobRunner
 
     monkeypatch.setattr(jobs_module, "kernel_loop", asyncio.get_running_loop)  # as in a kernel
-    c = Controller(session_path=tmp_path / "j.json", autosave=False)
+    c = Controller(autosave=False)
     c.load_pair("corridor")
     c.jobs = JobRunner()
     seen = []

@@ -9,22 +9,16 @@ unreadable file) never raises out of an action: the message goes to ``state.stat
 from __future__ import annotations
 
 import contextlib
-import datetime as _dt
-import re
 from pathlib import Path
 
 import numpy as np
 
 import explorer
 from explorer.app import jobs as jobs_module
-from explorer.app.session import (
-    SESSION_FORMAT,
-    SESSION_VERSION,
-    SessionError,
-    default_session_path,
-    read_session,
-    write_session,
-)
+from explorer.app.options_text import parse_options
+from explorer.app.session import session_dir
+from explorer.app.session_actions import SessionActions, result_summary
+from explorer.app.session_store import SessionStore
 from explorer.app.state import AppState
 from explorer.failure import EstimationFailure
 
@@ -47,50 +41,15 @@ def methods(model: str) -> tuple:
     return tuple(explorer.FUNDAMENTAL_METHODS) + tuple(explorer.ANCHOR_METHODS)
 
 
-def _to_uint8(a: np.ndarray) -> np.ndarray:
-    if a.dtype == np.uint8:
-        return a
-    return (a.astype(np.float64) / max(1.0, float(a.max())) * 255).round().astype(np.uint8)
-
-
-def _file_pixels(x: np.ndarray, scale) -> np.ndarray:
-    """Shown-image pixels back to pixels of the file (inverse of explorer.images.scale_points)."""
-    s = np.tile(np.asarray(scale, float), x.shape[1] // 2)
-    return (x + 0.5) / s - 0.5
-
-
-def _shown_pixels(x: np.ndarray, scale) -> np.ndarray:
-    s = np.tile(np.asarray(scale, float), x.shape[1] // 2)
-    return (x + 0.5) * s - 0.5
-
-
-def result_summary(result) -> dict | None:
-    """A JSON-able summary of an estimate (F or H) or a failure."""
-    if result is None:
-        return None
-    out = {"method": result.method, "success": bool(result), "elapsed": float(result.elapsed)}
-    out["warnings"] = list(result.warnings)
-    if not result:
-        out["reason"] = result.reason
-        return out
-    out["rms"] = float(result.rms)
-    out["n_inliers"] = int(result.n_inliers)
-    out["iterations"] = int(result.iterations)
-    if hasattr(result, "F"):
-        e1, e2 = result.epipole_pixels
-        out["F"] = result.F.tolist()
-        out["epipoles"] = [[float(v) if np.isfinite(v) else str(v) for v in e] for e in (e1, e2)]
-    else:
-        out["H"] = result.H.tolist()
-    return out
-
-
-class Controller:
-    """The actions of the app on a state.
+class Controller(SessionActions):
+    """The actions of the app on a state (the loading and session ones are
+    :class:`explorer.app.session_actions.SessionActions`).
 
     state : the :class:`AppState` to drive (a new one when None).
-    session_path : the JSON file autosaved after every edit (None: :func:`default_session_path`
-        of the loaded pair). autosave : False to write only on :meth:`save_session`.
+    session_path : the file Save as and Open use when given no path (never an autosave
+        target: every edit is autosaved to the loaded pair's folder of the session store,
+        ``$EXPLORER_SESSION_DIR`` or ``~/.explorer/sessions``). autosave : False to neither
+        read nor write the store (no restore on load; Save as and Open only).
     max_size : longer side of the shown images (larger images are downscaled, with their
         coordinates and intrinsics). auto_estimate : re-estimate after every edit.
     """
@@ -98,7 +57,8 @@ class Controller:
     def __init__(self, state: AppState | None = None, *, session_path=None, autosave=True, max_size=DEFAULT_MAX_SIZE):
         self.state = state if state is not None else AppState()
         self.session_path = None if session_path is None else Path(session_path)
-        self._explicit_session = session_path is not None
+        self.store = SessionStore(session_dir())
+        self.source = None  # the loaded pair's PairSource: its identity is where it autosaves
         self.autosave = autosave
         self.max_size = max_size
         self.auto_estimate = True
@@ -108,8 +68,8 @@ class Controller:
         self._fit_key = None
         self._estimate_note = self._said = ""
         self._listeners: list = []
+        self._version_listeners: list = []
         self._scheduled: dict = {}
-        self._disk: tuple | None = None  # (path, mtime_ns, size) of the last session file written
         self.defer = False  # see deferring()
         self.jobs = None  # a JobRunner: robust estimates run as jobs there (see _background_estimate)
         self._rerun = False
@@ -188,47 +148,6 @@ class Controller:
         note, self._estimate_note = self._estimate_note, ""
         self._said = "" if note else msg
         self.state.status = f"{msg} | {note}" if note else msg
-
-    # ---------------------------------------------------------------- loading
-    def load_pair(self, name_or_paths="corridor", *, with_matches: bool = True) -> bool:
-        """Load a bundled pair by name, a pair folder, or two image files (path1, path2);
-        its matches too unless ``with_matches=False``. False (and a status) on failure."""
-        try:
-            pair = explorer.load_pair(name_or_paths)
-            ims = pair.load_images(max_size=self.max_size)
-        except (ValueError, OSError) as exc:
-            self._fail(exc)
-            return False
-        scales = (tuple(ims[0].scale), tuple(ims[1].scale))
-        shown = pair.scaled(scales) if scales != ((1.0, 1.0), (1.0, 1.0)) else pair
-        self.pair = shown
-        st = self.state
-        st.unobserve(self._on_revision, "revision")
-        try:
-            with st.hold_trait_notifications():
-                st.pair_name = pair.name
-                st.image1, st.image2 = (_to_uint8(im.pixels) for im in ims)
-                st.image_sizes = (ims[0].size, ims[1].size)
-                st.scales = scales
-                st.K1, st.K2 = shown.K1, shown.K2
-                st.x1, st.x2 = (shown.x1, shown.x2) if with_matches else (np.zeros((0, 2)), np.zeros((0, 2)))
-                st.s1 = st.s2 = np.zeros((0, 4))
-                st.pending = st.pending_segment = st.selection = st.hover = None
-                st.result = None
-            st.reset_history()
-            self._fit_key = None
-            if not self._explicit_session:
-                self.session_path = default_session_path(pair.name)
-            self.estimate(force=True)
-            st.revision += 1
-            self._notify()
-        finally:
-            st.observe(self._on_revision, "revision")
-        (w1, h1), (w2, h2) = st.image_sizes
-        st.status = f"loaded {pair.name}: {w1} x {h1} and {w2} x {h2} px, {st.n_matches} matches"
-        if self.session_path is not None and self.session_path.is_file():
-            st.status += f"; an autosaved session is at {self.session_path} (Open to restore it)"
-        return True
 
     # ------------------------------------------------- point and segment edits
     def _half(self, kind: str, side: int, values: tuple, what: str) -> None:
@@ -563,123 +482,5 @@ class Controller:
             return False
         return self.auto_match_segments(replace=replace, **options)
 
-    # ----------------------------------------------------------------- session
-    def save_session_as(self, path: str = "") -> Path | None:
-        """Save to ``path`` (the session path when empty), which becomes the autosave file."""
-        if path.strip():
-            self.session_path, self._explicit_session = Path(path.strip()).expanduser(), True
-        out = self.save_session()
-        if out is not None:
-            self.state.status = f"session saved to {out}"
-        return out
 
-    def open_session_from(self, path: str = "") -> bool:
-        """Open ``path`` (the session path when empty); it becomes the autosave file."""
-        p = Path(path.strip()).expanduser() if path.strip() else self.session_path
-        ok = self.open_session(p)
-        if ok:
-            self.session_path, self._explicit_session = p, True
-        return ok
-
-    def session_dict(self) -> dict:
-        """The session as a JSON-able dict: pair, matches and segments in pixels of the image
-        files, settings, result summary."""
-        st = self.state
-        s1, s2 = st.scales
-        pair = {"name": st.pair_name}
-        if self.pair is not None and self.pair.folder is None:
-            pair["images"] = [str(p) for p in self.pair.images]
-        elif self.pair is not None:
-            pair["folder"] = str(self.pair.folder)
-        return {
-            "format": SESSION_FORMAT,
-            "version": SESSION_VERSION,
-            "saved_at": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
-            "pair": pair,
-            "coordinates": "pixels of the image files, origin at the centre of the top-left pixel",
-            "matches": {"x1": _file_pixels(st.x1, s1).tolist(), "x2": _file_pixels(st.x2, s2).tolist()},
-            "segments": {"s1": _file_pixels(st.s1, s1).tolist(), "s2": _file_pixels(st.s2, s2).tolist()},
-            "settings": {
-                "model": st.model,
-                "method": st.method,
-                "options": st.options,
-                "matcher": self.matcher,
-                "matcher_options": self.matcher_options,
-            },
-            "result": result_summary(st.result),
-        }
-
-    def save_session(self, path=None) -> Path | None:
-        """Write the session atomically to ``path`` (default: the session path); the file it
-        replaces, if it was a good session, is kept as ``<path>.bak``."""
-        path = Path(path) if path is not None else self.session_path
-        if path is None:
-            return None
-        try:
-            self._disk = write_session(path, self.session_dict(), self._disk)
-        except OSError as exc:
-            self._fail(OSError(f"cannot save the session to {path}: {exc}"))
-            return None
-        return path
-
-    def _autosave(self) -> None:
-        if self.session_path is not None and self.state.pair_name:
-            self.save_session(self.session_path)
-
-    def open_session(self, path=None) -> bool:
-        """Read a session file and restore its matches, segments and settings (one undoable
-        edit). A corrupt file changes nothing: the status says why, and where the last good
-        copy (``<path>.bak``) is; that copy and the file itself are left in place."""
-        path = Path(path) if path is not None else self.session_path
-        st = self.state
-        try:
-            data = read_session(path)
-        except SessionError as exc:
-            self.state.status = str(exc)
-            return False
-        name = data["pair"].get("name")
-        if name and st.pair_name and name != st.pair_name:
-            self.state.status = f"session {path} is of pair {name!r}, not of {st.pair_name!r}: load that pair first"
-            return False
-        sc1, sc2 = st.scales
-        m, s, cfg = data["matches"], data["segments"], data["settings"]
-        st.edit(
-            x1=_shown_pixels(np.asarray(m["x1"], float).reshape(-1, 2), sc1),
-            x2=_shown_pixels(np.asarray(m["x2"], float).reshape(-1, 2), sc2),
-            s1=_shown_pixels(np.asarray(s["s1"], float).reshape(-1, 4), sc1),
-            s2=_shown_pixels(np.asarray(s["s2"], float).reshape(-1, 4), sc2),
-            model=cfg.get("model", st.model),
-            method=cfg.get("method", st.method),
-            options=dict(cfg.get("options", {})),
-            pending=None,
-            pending_segment=None,
-            selection=None,
-        )
-        self.matcher = cfg.get("matcher", self.matcher)
-        self.matcher_options = dict(cfg.get("matcher_options", {}))
-        self._say(f"opened session {path}: {st.n_matches} matches, {st.n_segments} segments")
-        return True
-
-
-def parse_options(text: str) -> dict:
-    """``"threshold=1.0, max_iter=500, loss='huber'"`` -> dict; values are Python literals
-    (a bare word is a string). ``ValueError`` on a malformed item."""
-    import ast
-
-    out = {}
-    text = (text or "").strip()
-    if not text:
-        return out
-    for item in re.split(r",(?![^\[\(]*[\]\)])", text):
-        if not item.strip():
-            continue
-        key, sep, value = item.partition("=")
-        key = key.strip()
-        if not sep or not key.isidentifier():
-            raise ValueError(f"options: {item.strip()!r} is not key=value")
-        value = value.strip()
-        try:
-            out[key] = ast.literal_eval(value)
-        except (ValueError, SyntaxError):
-            out[key] = value
-    return out
+__all__ = ["Controller", "methods", "parse_options", "result_summary"]

@@ -5,13 +5,10 @@ controller. No logic lives here beyond formatting; every widget has a stable CSS
 from __future__ import annotations
 
 import html
-import tempfile
-from pathlib import Path
 
 import ipywidgets as w
 import numpy as np
 
-import explorer
 from explorer.app import overlay
 from explorer.app.canvas import PairCanvas
 from explorer.app.controller import methods
@@ -244,9 +241,12 @@ class MatchPanel(w.VBox):
 
 
 class EditPanel(w.VBox):
-    """Undo, redo, delete, clear; the counts; session save and open."""
+    """Undo, redo, delete, clear; the counts; the pair and session widgets
+    (:class:`explorer.app.session_panel.SessionBox`: ``pairs``, ``upload``, ``path``, ...)."""
 
     def __init__(self, controller):
+        from explorer.app.session_panel import SessionBox
+
         self.controller = controller
         st = controller.state
         self.undo = button("Undo", "ex-undo", controller.undo, "Ctrl-Z")
@@ -254,53 +254,28 @@ class EditPanel(w.VBox):
         delete = button("Delete selected", "ex-delete", controller.delete_selected, "Delete")
         clear = button("Clear matches", "ex-clear", controller.clear_matches)
         self.counts = with_class(w.HTML(), "ex-counts")
-        self.path = with_class(w.Text(description="session", layout=w.Layout(width="420px")), "ex-session-path")
-        save = button("Save", "ex-save", lambda: controller.save_session_as(self.path.value))
-        open_ = button("Open", "ex-open", lambda: controller.open_session_from(self.path.value))
-        self.pairs = with_class(w.Dropdown(options=explorer.list_pairs(), description="pair"), "ex-pair")
-        load = button("Load pair", "ex-load", lambda: controller.load_pair(self.pairs.value))
-        self.upload = with_class(w.FileUpload(accept="image/*", multiple=True, description="Two images"), "ex-upload")
-        self.upload.observe(self._uploaded, "value")
+        self.session = SessionBox(controller)
+        self.pairs, self.upload, self.path = self.session.pairs, self.session.upload, self.session.path
         super().__init__(
             [
                 w.HTML("<b>Edit</b>"),
                 w.HBox([self.undo, self.redo, delete, clear]),
                 self.counts,
                 w.HTML("<b>Pair and session</b>"),
-                w.HBox([self.pairs, load]),
-                self.upload,
-                self.path,
-                w.HBox([save, open_]),
+                self.session,
             ]
         )
         with_class(self, "ex-edit-panel")
-        st.observe(self._show, ["revision", "can_undo", "can_redo", "pair_name"])
+        st.observe(self._show, ["revision", "can_undo", "can_redo"])
         self._show()
 
     def _show(self, _change=None):
-        st, c = self.controller.state, self.controller
+        st = self.controller.state
         self.undo.disabled, self.redo.disabled = not st.can_undo, not st.can_redo
         self.counts.value = (
             f'<span class="ex-count" data-matches="{st.n_matches}" data-segments="{st.n_segments}">'
             f"{st.n_matches} matches, {st.n_segments} segments</span>"
         )
-        if c.session_path is not None and not self.path.value:
-            self.path.value = str(c.session_path)
-        if st.pair_name in self.pairs.options:
-            self.pairs.value = st.pair_name
-
-    def _uploaded(self, change):
-        files = list(change.new)
-        if len(files) != 2:
-            self.controller.state.status = f"upload two images at once (got {len(files)})"
-            return
-        folder = Path(tempfile.mkdtemp(prefix="explorer-upload-"))
-        paths = []
-        for f in files:
-            p = folder / Path(f["name"]).name
-            p.write_bytes(bytes(f["content"]))
-            paths.append(p)
-        self.controller.load_pair(tuple(paths))
 
 
 class StatusLine(w.HTML):

@@ -1,99 +1,107 @@
-"""Session files of the app: one JSON file per pair with the hand-picked matches, segments,
-settings and a summary of the result, written atomically after every edit; the file it
-replaces, when it was a good session, is kept as ``<file>.bak``, and a corrupt file is
-reported without touching either."""
+"""Session files of the app: reading them with bounds (regular files only, at most
+:data:`MAX_SESSION_BYTES`, nesting errors caught) into a checked
+:class:`~explorer.app.session_schema.SessionContent`, and writing a copy atomically without
+replacing an existing file unless asked to. Where the autosaves live is
+:mod:`explorer.app.session_store`."""
 
 from __future__ import annotations
 
 import json
 import os
-import re
-import shutil
+import secrets
 from pathlib import Path
 
-import numpy as np
-
+from explorer.app.session_schema import (
+    SESSION_FORMAT,
+    SESSION_VERSION,
+    SessionContent,
+    SessionError,
+    check_session,
+)
 from explorer.io import atomic_write_text
+from explorer.manifest import read_limited
 
-SESSION_FORMAT = "explorer-session"
-SESSION_VERSION = 1
+MAX_SESSION_BYTES = 64 * 2**20
 
-
-class SessionError(ValueError):
-    """A session file that cannot be read (corrupt, not a session, or of another pair)."""
+__all__ = [
+    "MAX_SESSION_BYTES",
+    "SESSION_FORMAT",
+    "SESSION_VERSION",
+    "SessionContent",
+    "SessionError",
+    "parse_session",
+    "read_session",
+    "session_dir",
+    "session_text",
+    "write_session_copy",
+]
 
 
 def session_dir() -> Path:
-    """Where sessions are autosaved: ``$EXPLORER_SESSION_DIR`` or ``~/.explorer/sessions``."""
+    """The session store: ``$EXPLORER_SESSION_DIR`` or ``~/.explorer/sessions``."""
     return Path(os.environ.get("EXPLORER_SESSION_DIR") or Path.home() / ".explorer" / "sessions").expanduser()
 
 
-def default_session_path(pair_name: str) -> Path:
-    """The autosave file of a pair: ``session_dir() / <pair name>.json``."""
-    safe = re.sub(r"[^A-Za-z0-9_.-]+", "_", pair_name).strip("._") or "session"
-    return session_dir() / f"{safe}.json"
-
-
-def backup_path(path) -> Path:
-    """The last good copy of a session file: ``<path>.bak``."""
-    path = Path(path)
-    return path.with_name(path.name + ".bak")
-
-
-def parse_session(text: str, path) -> dict:
-    """The checked content of a session file's ``text`` (``path`` names it in messages);
-    raises :class:`SessionError` saying what is wrong."""
+def parse_session(text: str, where) -> SessionContent:
+    """The checked content of a session file's ``text`` (``where`` names it in messages)."""
     try:
         data = json.loads(text)
+    except RecursionError:
+        raise SessionError(f"session file {where} is corrupt (nested too deeply to be a session)") from None
     except ValueError as exc:
-        raise SessionError(f"session file {path} is corrupt (not JSON: {exc})") from None
-    if not isinstance(data, dict) or data.get("format") != SESSION_FORMAT:
-        raise SessionError(f"{path} is not an explorer session file")
+        raise SessionError(f"session file {where} is corrupt (not JSON: {exc})") from None
+    return check_session(data, where)
+
+
+def _read_bounded(path: Path) -> str:
     try:
-        for key, cols in (("matches", ("x1", "x2")), ("segments", ("s1", "s2"))):
-            a, b = (np.asarray(data[key][c], float) for c in cols)
-            width = 2 if key == "matches" else 4
-            a, b = a.reshape(-1, width), b.reshape(-1, width)
-            if len(a) != len(b) or not (np.isfinite(a).all() and np.isfinite(b).all()):
-                raise ValueError(f"{key}: two lists of the same length of finite numbers expected")
-        if not isinstance(data["settings"], dict) or not isinstance(data["pair"], dict):
-            raise ValueError("settings and pair must be objects")
-    except (KeyError, TypeError, ValueError) as exc:
-        raise SessionError(f"session file {path} is corrupt ({exc})") from None
-    return data
+        raw = read_limited(path, MAX_SESSION_BYTES, "session")
+    except ValueError as exc:  # missing, not a regular file, too large, unreadable
+        raise SessionError(f"cannot read {exc}") from None
+    try:
+        return raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise SessionError(f"session file {path} is corrupt (not UTF-8: {exc.reason} at byte {exc.start})") from None
 
 
-def read_session(path) -> dict:
-    """The checked content of the session file ``path``; raises :class:`SessionError` whose
-    message says why it cannot be used and that nothing was loaded, and where the last good
-    copy is when there is one (both files are left as they are)."""
+def read_session(path) -> SessionContent:
+    """The checked content of the session file ``path``; raises :class:`SessionError` saying
+    why it cannot be used and that nothing was loaded. A file that is not a regular file (a
+    device, a pipe) or larger than :data:`MAX_SESSION_BYTES` is refused without reading it."""
     path = Path(path)
     try:
-        try:
-            text = path.read_text(encoding="utf-8")
-        except (OSError, UnicodeDecodeError) as exc:
-            raise SessionError(f"cannot read session {path}: {exc}") from None
-        return parse_session(text, path)
+        return parse_session(_read_bounded(path), path)
     except SessionError as exc:
-        bak = backup_path(path)
-        where = f"; the last good copy is kept at {bak}" if bak.is_file() else ""
-        raise SessionError(f"{exc}; nothing was loaded{where}") from None
+        raise SessionError(f"{exc}; nothing was loaded") from None
 
 
-def write_session(path, data: dict, last_written=None) -> tuple:
-    """Write the session ``data`` to ``path`` atomically, keeping the file it replaces as
-    ``<path>.bak`` when that was a good session (a file this process did not write last,
-    ``last_written`` = (path, mtime_ns, size), is checked first: a corrupt one never replaces
-    the last good copy). Returns the new (path, mtime_ns, size); raises ``OSError``."""
+def session_text(data: dict) -> str:
+    """The JSON text of a session dict (compact)."""
+    return json.dumps(data, separators=(",", ":"))
+
+
+def write_session_copy(path, data: dict, *, overwrite: bool = False) -> Path:
+    """Write the session ``data`` to ``path`` atomically (temp file + fsync + rename). An
+    existing ``path`` raises ``FileExistsError`` unless ``overwrite``: the new file is linked
+    into place, which fails rather than replace one that appeared meanwhile. ``OSError`` on
+    failure."""
     path = Path(path)
-    if path.is_file():
-        st = path.stat()
-        try:
-            if last_written != (path, st.st_mtime_ns, st.st_size):
-                parse_session(path.read_text(encoding="utf-8"), path)
-            shutil.copy2(path, backup_path(path))
-        except (SessionError, UnicodeDecodeError):
-            pass
-    atomic_write_text(path, json.dumps(data, separators=(",", ":")))
-    st = path.stat()
-    return path, st.st_mtime_ns, st.st_size
+    if path.is_dir():
+        raise IsADirectoryError(f"{path} is a folder")
+    if overwrite:
+        return atomic_write_text(path, session_text(data))
+    if path.exists():
+        raise FileExistsError(f"{path} exists")
+    staged = path.with_name(f".{path.name}.{secrets.token_hex(4)}.tmp")  # complete before it is linked
+    atomic_write_text(staged, session_text(data))
+    try:
+        os.link(staged, path)
+    except FileExistsError:
+        raise
+    except OSError:  # a file system without hard links: check, then rename
+        if path.exists():
+            raise FileExistsError(f"{path} exists") from None
+        os.replace(staged, path)
+    finally:
+        staged.unlink(missing_ok=True)
+    return path
