@@ -1,0 +1,506 @@
+"""Robust F and H on data nobody tuned to, side by side with OpenCV, kornia, PoseLib and pycolmap.
+
+    python benchmarks/robust.py [--seeds 10] [--quick]
+
+F, real pairs: the bundled corridor (its 93 tentative matches; score on the 13 hand-annotated
+correspondences) and the 8 pairs of ../shared/datasets/epipolar_dev/ (matched here with the
+package's default SIFT matcher; score on the 7-12 hand-annotated correspondences). The score
+is the RMS symmetric epipolar distance in pixels on the annotated points; more than 5 px,
+or no F, is a failure. For each seed, the median over the pairs and the number of
+failures; reported as the mean (and range) over the seeds.
+
+F, synthetic: random scenes (640 x 480, focal 600) with 0.5-1 px noise and 30 / 50 / 70 %
+outliers, a dominant plane (80 % of the inliers on one plane, 30 % outliers), 30 %
+duplicated matches, a short baseline, each a new scene per seed, scored on 20 noise-free
+correspondences of the scene; and a pure rotation, where F does not exist: there the right
+answer is a failure or a model-selection verdict of H.
+
+H: the whiteboard pair (its tentative matches; the RMS transfer error of its hand-annotated
+correspondences) and synthetic planes with 30 / 50 / 70 % outliers (the RMS transfer error
+of the noise-free inliers); more than 5 px is a failure.
+
+Speed: 1,000 matches with 30 % and 50 % outliers, each method called alternately with its
+anchor (medians of paired runs; this machine is shared: only ratios in one run mean
+anything). Writes docs/benchmarks/robust.md and docs/benchmarks/speed_robust.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import glob
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+import cv2  # noqa: E402
+
+import explorer  # noqa: E402
+from explorer.geometry.epipolar import rms, symmetric_residuals  # noqa: E402
+from explorer.images import load_image  # noqa: E402
+from explorer.synthetic.scenes import intrinsics, make_scene, project, random_scene, rotation  # noqa: E402
+
+DEV = ROOT.parent / "shared" / "datasets" / "epipolar_dev"
+FAIL = 5.0
+ANCHOR_THRESHOLD = 1.0
+
+
+# ----------------------------------------------------------------------- methods of F
+def explorer_method(method=None, **opts):
+    def run(x1, x2, seed):
+        kw = dict(opts)
+        r = (
+            explorer.estimate_fundamental(x1, x2, rng=seed, **kw)
+            if method is None
+            else (explorer.estimate_fundamental(x1, x2, method, rng=seed, **kw))
+        )
+        return r.F if r else None
+
+    return run
+
+
+def _usac_params(kind, seed, threshold):
+    p = cv2.UsacParams()
+    p.randomGeneratorState = int(seed)
+    p.confidence, p.maxIterations, p.threshold = 0.999, 10000, threshold
+    p.sampler = cv2.SAMPLING_UNIFORM
+    if kind == "magsac":
+        p.score, p.loMethod, p.loIterations, p.loSampleSize = cv2.SCORE_METHOD_MAGSAC, cv2.LOCAL_OPTIM_SIGMA, 10, 50
+        p.final_polisher, p.final_polisher_iterations = cv2.MAGSAC, 10
+    elif kind == "accurate":
+        p.score, p.loMethod, p.loIterations, p.loSampleSize = cv2.SCORE_METHOD_MSAC, cv2.LOCAL_OPTIM_GC, 10, 14
+        p.final_polisher, p.final_polisher_iterations = cv2.LSQ_POLISHER, 3
+    else:
+        p.score, p.loMethod, p.loIterations, p.loSampleSize = cv2.SCORE_METHOD_MSAC, cv2.LOCAL_OPTIM_INNER_LO, 14, 14
+        p.final_polisher = cv2.NONE_POLISHER
+    return p
+
+
+def opencv_usac(kind):
+    def run(x1, x2, seed):
+        F, _ = cv2.findFundamentalMat(x1, x2, _usac_params(kind, seed, ANCHOR_THRESHOLD))
+        return None if F is None else F[:3]
+
+    return run
+
+
+def opencv_flag(flag):
+    def run(x1, x2, seed):
+        cv2.setRNGSeed(int(seed))
+        F, _ = cv2.findFundamentalMat(x1, x2, flag, ANCHOR_THRESHOLD, 0.999, 10000)
+        return None if F is None else F[:3]
+
+    return run
+
+
+def kornia_ransac(x1, x2, seed):
+    r = explorer.estimate_fundamental(x1, x2, "kornia_ransac", rng=seed, threshold=ANCHOR_THRESHOLD, max_iter=100)
+    return r.F if r else None
+
+
+def poselib_f(x1, x2, seed):
+    import poselib
+
+    F, _ = poselib.estimate_fundamental(x1, x2, {"max_epipolar_error": ANCHOR_THRESHOLD, "seed": int(seed)}, {})
+    return F
+
+
+def pycolmap_f(x1, x2, seed):
+    import pycolmap
+
+    o = pycolmap.RANSACOptions()
+    o.max_error, o.random_seed = ANCHOR_THRESHOLD, int(seed)
+    r = pycolmap.estimate_fundamental_matrix(x1, x2, o)
+    return None if r is None else r["F"]
+
+
+def f_methods():
+    out = {
+        "explorer default": explorer_method(),
+        "explorer lmeds": explorer_method("lmeds"),
+        "explorer ransac": explorer_method("ransac"),
+        "explorer msac": explorer_method("msac"),
+        "explorer lo_ransac": explorer_method("lo_ransac"),
+        "cv2 USAC_MAGSAC": opencv_usac("magsac"),
+        "cv2 USAC_ACCURATE": opencv_usac("accurate"),
+        "cv2 USAC_DEFAULT": opencv_usac("default"),
+        "cv2 FM_LMEDS": opencv_flag(cv2.FM_LMEDS),
+        "cv2 FM_RANSAC": opencv_flag(cv2.FM_RANSAC),
+        "kornia RANSAC": kornia_ransac,
+    }
+    for name, fn, module in (("PoseLib", poselib_f, "poselib"), ("pycolmap", pycolmap_f, "pycolmap")):
+        try:
+            __import__(module)
+            out[name] = fn
+        except ImportError:
+            print(f"{name}: not installed ({module}), left out", file=sys.stderr)
+    return out
+
+
+# ------------------------------------------------------------------------- data
+def real_pairs():
+    """[(name, x1, x2, g1, g2)]: tentative matches and hand-annotated correspondences."""
+    pair = explorer.load_pair("corridor")
+    t1, t2 = pair.tentative()
+    g1, g2 = pair.matches(1)
+    out = [("corridor", t1, t2, g1, g2)]
+    for folder in sorted(p for p in DEV.iterdir() if p.is_dir()) if DEV.is_dir() else []:
+        name = folder.name
+        ims = sorted(glob.glob(str(folder / f"{name}[AB].*")))
+        a, b = (load_image(p).pixels for p in ims)
+        m = explorer.match_points(a, b, "sift")
+        v = np.loadtxt(folder / f"{name}_validation.txt", comments="#")
+        out.append((name, m.x1, m.x2, v[:, :2] / v[:, 2:3], v[:, 3:5] / v[:, 5:6]))
+    return out
+
+
+def _gt(sc, rng, m=20):
+    g = make_scene(sc.K1, sc.K2, sc.R, sc.t, m, rng=rng, image_size=sc.image_size, depth=(3.0, 8.0))
+    return g.x1_true, g.x2_true
+
+
+def _plane_points(K, R, t, n, rng, size=(640, 480)):
+    nrm = np.array([0.1, -0.2, -1.0]) / np.linalg.norm([0.1, -0.2, -1.0])
+    X = np.zeros((0, 3))
+    while len(X) < n:
+        pix = rng.uniform([0, 0], [size[0] - 1, size[1] - 1], (4 * n, 2))
+        rays = np.c_[pix, np.ones(len(pix))] @ np.linalg.inv(K).T
+        Y = rays * (-5.0 / (rays @ nrm))[:, None]
+        y2 = Y @ R.T + t
+        p2 = project(K, y2)
+        ok = (y2[:, 2] > 0.1) & np.all((p2 >= 0) & (p2 <= np.array(size) - 1), axis=1)
+        X = np.r_[X, Y[ok]]
+    return X[:n]
+
+
+def synthetic_f(case, seed, n=300):
+    """(x1, x2, g1, g2) of a synthetic case, a new scene per seed (g: noise-free
+    correspondences for the score; None for the pure rotation)."""
+    rng = np.random.default_rng(10_000 + seed)
+    noise = rng.uniform(0.5, 1.0)
+    if case.startswith("outliers"):
+        sc = random_scene(n, rng=rng, noise=noise, outlier_fraction=int(case[8:]) / 100)
+        return (sc.x1, sc.x2, *_gt(sc, rng))
+    if case == "dominant plane":
+        sc = random_scene(n, rng=rng)
+        n_in = int(0.7 * n)
+        n_plane = int(0.8 * n_in)
+        off = make_scene(sc.K1, sc.K2, sc.R, sc.t, n_in - n_plane, rng=rng, image_size=(640, 480), depth=(3.0, 8.0))
+        X = np.r_[_plane_points(sc.K1, sc.R, sc.t, n_plane, rng), off.X]
+        x1 = project(sc.K1, X) + rng.normal(0, noise, (len(X), 2))
+        x2 = project(sc.K2, X @ sc.R.T + sc.t) + rng.normal(0, noise, (len(X), 2))
+        o = rng.uniform([0, 0], [639, 479], (2, n - n_in, 2))
+        p = rng.permutation(n)
+        return (np.r_[x1, o[0]][p], np.r_[x2, o[1]][p], *_gt(sc, rng))
+    if case == "duplicates":
+        sc = random_scene(n, rng=rng, noise=noise, outlier_fraction=0.4)
+        k = rng.choice(n, int(0.3 * n))
+        return (np.r_[sc.x1, sc.x1[k]], np.r_[sc.x2, sc.x2[k]], *_gt(sc, rng))
+    K = intrinsics(600.0, (640, 480))
+    R = rotation(rng.normal(size=3), rng.uniform(0.02, 0.05) if case == "short baseline" else rng.uniform(0.05, 0.2))
+    t = rng.normal(size=3)
+    t = 0.1 * t / np.linalg.norm(t) if case == "short baseline" else 0.0 * t
+    sc = make_scene(K, K, R, t, n, rng=rng, image_size=(640, 480), depth=(3.0, 8.0), noise=noise, outlier_fraction=0.3)
+    return (sc.x1, sc.x2, *(_gt(sc, rng) if case == "short baseline" else (None, None)))
+
+
+F_CASES = ("outliers30", "outliers50", "outliers70", "dominant plane", "duplicates", "short baseline")
+
+
+# --------------------------------------------------------------------- scoring
+def score_f(fn, data, seeds):
+    """errors (seeds, pairs) in px (inf for no F) and the median time per call (ms)."""
+    err, times = np.full((seeds, len(data)), np.inf), []
+    for s in range(seeds):
+        for j, (_name, x1, x2, g1, g2) in enumerate(data(s) if callable(data) else data):
+            t0 = time.perf_counter()
+            try:
+                F = fn(np.asarray(x1, float), np.asarray(x2, float), s)
+            except Exception:  # an anchor's own error on hard data counts as no answer
+                F = None
+            times.append(time.perf_counter() - t0)
+            if F is not None and np.shape(F) == (3, 3) and np.all(np.isfinite(F)) and np.linalg.norm(F) > 0:
+                err[s, j] = rms(symmetric_residuals(F / np.linalg.norm(F), g1, g2))
+    return err, 1e3 * float(np.median(times))
+
+
+def summary(err):
+    med = np.median(err, axis=1)
+    fails = (err > FAIL).sum(axis=1)
+    return (
+        float(np.mean(med)),
+        float(med.min()),
+        float(med.max()),
+        float(fails.mean()),
+        float(fails.min()),
+        float(fails.max()),
+    )
+
+
+def fmt_row(name, err, ms):
+    m, lo, hi, f, flo, fhi = summary(err)
+    return f"| {name} | {m:.3f} [{lo:.3f}, {hi:.3f}] | {f:.2f} [{flo:.0f}, {fhi:.0f}] | {ms:.1f} |"
+
+
+def rotation_verdicts(seeds):
+    """(share of seeds where the default says 'no F' or GRIC says H, for each of 'explorer default')."""
+    ok = 0
+    for s in range(seeds):
+        x1, x2, _, _ = synthetic_f("pure rotation", s)
+        r = explorer.estimate_fundamental(x1, x2, rng=s)
+        ms = getattr(r, "model_selection", None) if r else None
+        ok += (not r) or (ms is not None and ms.verdict == "H")
+    return ok / seeds
+
+
+# ---------------------------------------------------------------------------- H
+def transfer_rms(H, g1, g2):
+    y = np.c_[g1, np.ones(len(g1))] @ np.asarray(H, float).T
+    with np.errstate(all="ignore"):
+        e = np.sqrt(np.mean(np.sum((y[:, :2] / y[:, 2:3] - g2) ** 2, axis=1)))
+    return float(e) if np.isfinite(e) else np.inf
+
+
+def h_methods():
+    def ours(method=None, **kw):
+        def run(x1, x2, seed):
+            r = (
+                explorer.estimate_homography(x1, x2, rng=seed, **kw)
+                if method is None
+                else explorer.estimate_homography(x1, x2, method=method, rng=seed, **kw)
+            )
+            return r.H if r else None
+
+        return run
+
+    def cv(flag, seed_usac=False):
+        def run(x1, x2, seed):
+            cv2.setRNGSeed(int(seed))
+            H, _ = cv2.findHomography(x1, x2, flag, 3.0, maxIters=10000, confidence=0.999)
+            return H
+
+        return run
+
+    def poselib_h(x1, x2, seed):
+        import poselib
+
+        H, _ = poselib.estimate_homography(x1, x2, {"max_reproj_error": 3.0, "seed": int(seed)}, {})
+        return H
+
+    def pycolmap_h(x1, x2, seed):
+        import pycolmap
+
+        o = pycolmap.RANSACOptions()
+        o.max_error, o.random_seed = 3.0, int(seed)
+        r = pycolmap.estimate_homography_matrix(x1, x2, o)
+        return None if r is None else r["H"]
+
+    out = {
+        "explorer default": ours(),
+        "explorer ransac": ours("ransac"),
+        "explorer lmeds": ours("lmeds"),
+        "explorer dlt": ours("dlt"),
+        "cv2 USAC_MAGSAC": cv(cv2.USAC_MAGSAC),
+        "cv2 USAC_ACCURATE": cv(cv2.USAC_ACCURATE),
+        "cv2 RANSAC": cv(cv2.RANSAC),
+        "cv2 LMEDS": cv(cv2.LMEDS),
+    }
+    for name, fn, module in (("PoseLib", poselib_h, "poselib"), ("pycolmap", pycolmap_h, "pycolmap")):
+        try:
+            __import__(module)
+            out[name] = fn
+        except ImportError:
+            pass
+    return out
+
+
+def synthetic_h(eps, seed, n=400):
+    rng = np.random.default_rng(20_000 + seed)
+    K = intrinsics(600.0, (640, 480))
+    R, t = rotation(rng.normal(size=3), 0.2), rng.normal(size=3)
+    X = np.c_[rng.uniform(-2, 2, (n, 2)), np.full(n, 5.0)] @ rotation(rng.normal(size=3), 0.3).T + [0, 0, 3]
+    x1t, x2t = project(K, X), project(K, X @ R.T + t)
+    noise = rng.uniform(0.5, 1.0)
+    a, b = x1t + rng.normal(0, noise, x1t.shape), x2t + rng.normal(0, noise, x2t.shape)
+    k = int(eps * n)
+    b[:k] = rng.uniform(0, 640, (k, 2))
+    return a, b, x1t[k:], x2t[k:]
+
+
+def score_h(fn, cases, seeds):
+    err, times = np.full((seeds, len(cases)), np.inf), []
+    for s in range(seeds):
+        for j, case in enumerate(cases):
+            x1, x2, g1, g2 = case(s)
+            t0 = time.perf_counter()
+            try:
+                H = fn(np.asarray(x1, float), np.asarray(x2, float), s)
+            except Exception:
+                H = None
+            times.append(time.perf_counter() - t0)
+            if H is not None and np.shape(H) == (3, 3) and np.all(np.isfinite(H)):
+                err[s, j] = transfer_rms(H, g1, g2)
+    return err, 1e3 * float(np.median(times))
+
+
+# ------------------------------------------------------------------------ speed
+def paired_ms(ours, anchor, repeats):
+    ours(), anchor()
+    a, b = [], []
+    for _ in range(repeats):
+        for fn, acc in ((ours, a), (anchor, b)):
+            t = time.perf_counter()
+            fn()
+            acc.append(time.perf_counter() - t)
+    return 1e3 * float(np.median(a)), 1e3 * float(np.median(b))
+
+
+def _speed_pairs(x1, x2):
+    return (
+        (
+            "default (usac) / USAC_MAGSAC",
+            lambda: explorer.estimate_fundamental(x1, x2, rng=0),
+            lambda: cv2.findFundamentalMat(x1, x2, _usac_params("magsac", 0, 1.0)),
+        ),
+        (
+            "lmeds / FM_LMEDS",
+            lambda: explorer.estimate_fundamental(x1, x2, "lmeds", rng=0),
+            lambda: cv2.findFundamentalMat(x1, x2, cv2.FM_LMEDS, 1.0, 0.99),
+        ),
+        (
+            "ransac / FM_RANSAC",
+            lambda: explorer.estimate_fundamental(x1, x2, "ransac", rng=0),
+            lambda: cv2.findFundamentalMat(x1, x2, cv2.FM_RANSAC, 1.0, 0.99),
+        ),
+        (
+            "normalized / FM_8POINT",
+            lambda: explorer.estimate_fundamental(x1, x2, "normalized"),
+            lambda: cv2.findFundamentalMat(x1, x2, cv2.FM_8POINT),
+        ),
+    )
+
+
+def speed(repeats):
+    rows = []
+    for eps in (0.3, 0.5):
+        s = random_scene(1000, rng=np.random.default_rng(0), noise=0.5, outlier_fraction=eps)
+        for name, ours, anchor in _speed_pairs(s.x1, s.x2):
+            a, b = paired_ms(ours, anchor, repeats)
+            rows.append(f"| {int(eps * 100)} % | {name} | {a:.2f} | {b:.2f} | {a / b:.2f} |")
+    return rows
+
+
+# ------------------------------------------------------------------------- main
+def main(argv=None):
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--seeds", type=int, default=10)
+    ap.add_argument("--repeats", type=int, default=20)
+    ap.add_argument("--quick", action="store_true", help="3 seeds, no anchors beyond OpenCV's USAC_MAGSAC")
+    ap.add_argument("--out", default=str(ROOT / "docs/benchmarks/robust.md"))
+    a = ap.parse_args(argv)
+    seeds = 3 if a.quick else a.seeds
+    from threadpoolctl import threadpool_limits
+
+    lines = [
+        "# Robust F and H on data nobody tuned to",
+        "",
+        f"Command: `python benchmarks/robust.py --seeds {seeds}` ({os.cpu_count()} cores; anchors at "
+        f"{ANCHOR_THRESHOLD:g} px for F and 3 px for H). Each cell: the mean over the seeds of the median error "
+        f"over the pairs (pixels), [min, max] over the seeds; failures (> {FAIL:g} px or no answer) per seed, "
+        "mean [min, max]; median time per call.",
+        "",
+    ]
+    methods = f_methods()
+    if a.quick:
+        methods = {k: methods[k] for k in ("explorer default", "explorer lmeds", "cv2 USAC_MAGSAC")}
+    with threadpool_limits(1):
+        real = real_pairs()
+        lines += [
+            "## F on real pairs",
+            "",
+            "Pairs: " + ", ".join(f"{n} ({len(x1)} matches)" for n, x1, *_ in real) + ".",
+            "",
+            "| method | median RMS (px) | failures per seed | ms |",
+            "| --- | --- | --- | --- |",
+        ]
+        per_pair = {}
+        for name, fn in methods.items():
+            err, ms = score_f(fn, real, seeds)
+            per_pair[name] = np.median(err, axis=0)
+            lines.append(fmt_row(name, err, ms))
+            print(lines[-1], flush=True)
+        lines += [
+            "",
+            "Per pair (median over the seeds, px):",
+            "",
+            "| method | " + " | ".join(n for n, *_ in real) + " |",
+            "| --- |" + " --- |" * len(real),
+        ]
+        lines += [f"| {k} | " + " | ".join(f"{e:.2f}" for e in v) + " |" for k, v in per_pair.items()]
+        for case in F_CASES:
+            lines += [
+                "",
+                f"## F, synthetic: {case}",
+                "",
+                "| method | median RMS (px) | failures per seed | ms |",
+                "| --- | --- | --- | --- |",
+            ]
+            for name, fn in methods.items():
+                err, ms = score_f(fn, lambda s, c=case: [(c, *synthetic_f(c, s))], seeds)
+                lines.append(fmt_row(name, err, ms))
+            print("\n".join(lines[-len(methods) :]), flush=True)
+        share = rotation_verdicts(seeds)
+        lines += [
+            "",
+            "## F, synthetic: a pure rotation",
+            "",
+            f"The default returns a failure or GRIC's verdict H (no F exists) on {100 * share:.0f} % of "
+            f"{seeds} scenes.",
+        ]
+        hm = h_methods()
+        if a.quick:
+            hm = {k: hm[k] for k in ("explorer default", "cv2 USAC_MAGSAC")}
+        wb = explorer.load_pair("whiteboard")
+        w1, w2 = wb.tentative()
+        v1, v2 = wb.validation
+        cases = [lambda s: (w1, w2, v1, v2)] + [lambda s, e=e: synthetic_h(e, s) for e in (0.3, 0.5, 0.7)]
+        lines += [
+            "",
+            "## H: whiteboard and synthetic planes (30 / 50 / 70 % outliers)",
+            "",
+            "| method | median RMS transfer (px) | failures per seed | whiteboard | 30 % | 50 % | 70 % | ms |",
+            "| --- | --- | --- | --- | --- | --- | --- | --- |",
+        ]
+        for name, fn in hm.items():
+            err, ms = score_h(fn, cases, seeds)
+            m, lo, hi, f, flo, fhi = summary(err)
+            per = np.median(err, axis=0)
+            lines.append(
+                f"| {name} | {m:.3f} [{lo:.3f}, {hi:.3f}] | {f:.2f} [{flo:.0f}, {fhi:.0f}] | "
+                + " | ".join(f"{e:.2f}" for e in per)
+                + f" | {ms:.1f} |"
+            )
+            print(lines[-1], flush=True)
+        sp = speed(a.repeats if not a.quick else 5)
+    Path(a.out).write_text("\n".join(lines) + "\n")
+    speed_lines = [
+        "# Speed of the robust estimators, side by side with OpenCV",
+        "",
+        f"Command: `python benchmarks/robust.py` (one BLAS thread, medians of {a.repeats} paired runs, 1,000 "
+        "matches, 0.5 px noise; this machine is shared: compare the ratios).",
+        "",
+        "| outliers | ours / anchor | ours (ms) | anchor (ms) | ratio |",
+        "| --- | --- | --- | --- | --- |",
+        *sp,
+    ]
+    Path(a.out).with_name("speed_robust.md").write_text("\n".join(speed_lines) + "\n")
+    print("\n".join(speed_lines))
+
+
+if __name__ == "__main__":
+    main()

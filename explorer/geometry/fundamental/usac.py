@@ -1,0 +1,144 @@
+"""``usac``: the default robust estimator of F, a USAC-class loop (see :mod:`explorer.robust.usac`).
+
+Three thresholds, all Sampson distances in pixels (review 3.5: the first-order distance of
+a match to the variety x2^T F x1 = 0):
+
+* ``threshold`` scores the models: MSAC's truncation, or MAGSAC++'s largest threshold
+  (sigma_max = threshold / 3.64), and counts the inliers of the stopping rule;
+* ``lo_threshold`` (default: ``threshold``) selects the inliers that local optimisation and
+  the final refinement refit;
+* ``mask_threshold`` (default: ``threshold``) sets the returned inlier mask.
+
+Exact duplicate matches are counted once (sampling, scores, the stopping rule) and
+reported. The best model is checked for a dominant plane once more at the end (the
+minimal-sample test of DEGENSAC misses planes that only the whole consensus shows): when a
+homography transfers half or more of its inliers, the plane-and-parallax recovery runs on
+it with a larger sample and local optimisation; the better model is kept. Finally the
+review's gradient criterion (3.5, LM over the 36 maps) refines F on the refinement inliers,
+weighted by the score, and the result is kept only when its score does not get worse.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from explorer.geometry.fundamental.usac_kernel import UsacFundamentalKernel
+from explorer.geometry.homography_dlt import homography_support, normalized_dlt
+from explorer.robust.scores import make_score
+from explorer.robust.usac import UsacOptions, local_optimization, usac_loop
+
+DOMINANT_PLANE_SHARE = 0.5
+
+
+def unique_matches(x1: np.ndarray, x2: np.ndarray):
+    """(first (M,), inverse (N,)): indices of the first of each set of identical rows of
+    [x1 x2], and for each row the index of its unique row."""
+    _, first, inverse = np.unique(np.hstack([x1, x2]), axis=0, return_index=True, return_inverse=True)
+    return first, inverse.ravel()
+
+
+def _dominant_plane(kernel, score, model, cost, options, rng):
+    """(model, cost, share): the plane-and-parallax recovery from the homography of the
+    best model's inliers when it transfers at least half of them."""
+    inl = np.flatnonzero(kernel.residuals_sq(model[None])[0] <= options.lo_threshold**2)
+    if inl.size < 8:
+        return model, cost, 0.0
+    support = homography_support(kernel.x1[inl], kernel.x2[inl], np.sqrt(kernel.h_t2), rng)
+    share = float(support.mean())
+    if share < DOMINANT_PLANE_SHARE:
+        return model, cost, share
+    H = normalized_dlt(kernel.x1[inl[support]], kernel.x2[inl[support]])
+    if H is None:
+        return model, cost, share
+    Hn = kernel.norm.T2 @ H @ np.linalg.inv(kernel.norm.T1)
+    cands = kernel.plane_and_parallax(kernel.refit_homography(Hn / np.linalg.norm(Hn)), rng, 4 * 64)
+    if not len(cands):
+        return model, cost, share
+    c = score.loss(kernel.residuals_sq(cands)).sum(axis=1)
+    j = int(np.argmin(c))
+    cand, c_j = local_optimization(kernel, score, cands[j], float(c[j]), options, rng)
+    return (cand, c_j, share) if c_j < cost else (model, cost, share)
+
+
+def _polish(kernel, score, model, cost, options):
+    r2 = kernel.residuals_sq(model[None])[0]
+    mask = r2 <= options.lo_threshold**2
+    F = kernel.to_pixels(model)
+    Fp = kernel.polish(F, mask, score.weights(r2))
+    mp = kernel.from_pixels(Fp)
+    cp = float(score.loss(kernel.residuals_sq(mp[None])).sum())
+    return (mp, cp, True) if cp <= cost * (1.0 + 1e-9) + 1e-12 else (model, cost, False)
+
+
+def usac(
+    x1,
+    x2,
+    rng,
+    control,
+    *,
+    threshold=1.5,
+    lo_threshold=None,
+    mask_threshold=None,
+    score="msac",
+    confidence=0.999,
+    min_iter=50,
+    max_iter=10000,
+    local_optimization=True,
+    degeneracy=True,
+    oriented=True,
+    refine=True,
+):
+    """The USAC-class estimator (module docstring); a method function of
+    :mod:`explorer.geometry.fundamental.methods` (pixel matches in, a dict out)."""
+    first, inverse = unique_matches(x1, x2)
+    if first.size < 8:
+        return f"only {first.size} distinct matches (8 are needed): the others are exact duplicates"
+    lo_t = threshold if lo_threshold is None else lo_threshold
+    mask_t = threshold if mask_threshold is None else mask_threshold
+    sc = make_score(score, float(threshold))
+    kernel = UsacFundamentalKernel(x1[first], x2[first], lo_t)
+    if not oriented:
+        kernel.check_sample = lambda F, idx: np.ones(F.shape[:2], bool)
+    opts = UsacOptions(
+        lo_threshold=lo_t,
+        confidence=confidence,
+        min_iter=min(min_iter, max_iter),
+        max_iter=max_iter,
+        local_optimization=local_optimization,
+        degeneracy=degeneracy,
+    )
+    out = usac_loop(kernel, sc, opts, rng, control)
+    if out.model is None:
+        if out.info["degenerate"]:
+            return (
+                "every sample that could be scored was explained by a homography, and no two matches off it "
+                "recover F: the scene is planar or the camera only rotated, so F is not determined (review 5.2)"
+            )
+        return "no sample gave a fundamental matrix (degenerate, repeated or inconsistently oriented matches)"
+    model, cost, share = out.model, out.cost, 0.0
+    if degeneracy:
+        model, cost, share = _dominant_plane(kernel, sc, model, cost, opts, rng)
+    polished = False
+    if refine:
+        model, cost, polished = _polish(kernel, sc, model, cost, opts)
+    inliers = (kernel.residuals_sq(model[None])[0] <= mask_t**2)[inverse]
+    n_dup = len(x1) - first.size
+    warnings = (f"{n_dup} exact duplicate matches were counted once",) if n_dup else ()
+    info = {
+        "thresholds": {"score": float(threshold), "refine": float(lo_t), "mask": float(mask_t)},
+        "score": score,
+        "cost": float(cost),
+        "duplicates": int(n_dup),
+        "unique_matches": int(first.size),
+        "degenerate_samples": out.info["degenerate"],
+        "local_optimizations": out.info["local_optimizations"],
+        "dominant_plane_share": share,
+        "refined": polished,
+    }
+    return {
+        "F": kernel.to_pixels(model),
+        "inliers": inliers,
+        "iterations": out.iterations,
+        "info": info,
+        "warnings": warnings,
+    }

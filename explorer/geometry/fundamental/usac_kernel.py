@@ -1,0 +1,215 @@
+"""The fundamental-matrix kernel of the USAC loop (:mod:`explorer.robust.usac`).
+
+Models live in the Hartley-normalized frame of the (unique) matches; residuals are Sampson
+distances in pixels (the first-order geometric distance of a match to F, review 3.5).
+
+* Sample check: the oriented epipolar constraint (Chum, Werner and Matas, "Epipolar
+  geometry estimation via RANSAC benefits from the oriented epipolar constraint", ICPR
+  2004): for points in front of both cameras, e2 x x2 and F x1 point the same way (up to
+  one sign shared by all matches), so a 7-point model whose sample mixes the signs is
+  rejected before it is scored.
+* Degeneracy: DEGENSAC (Chum, Werner and Matas, "Two-view geometry estimation unaffected
+  by a dominant plane", CVPR 2005): if 5 of the 7 sample points are related by a
+  homography compatible with F (computed from F and 3 of them, H = [e2]x F - e2 v^T with
+  v from the 3 points), the sample is H-degenerate; the homography is refitted on every
+  match it transfers, and F is recovered by plane and parallax, F = [e2]x H with e2 the
+  intersection of the lines x2 x H x1 of two matches off the plane (sampled), which
+  maximises the support off the plane. A degenerate model that cannot be recovered is
+  dropped.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from explorer.geometry.fundamental.criteria import gradient_criterion
+from explorer.geometry.fundamental.design import Normalization, design_matrix
+from explorer.geometry.fundamental.nonlinear import refine
+from explorer.geometry.fundamental.seven_point import seven_point_batch
+from explorer.geometry.homogeneous import to_homogeneous
+from explorer.geometry.homography_dlt import dlt_homographies
+from explorer.robust.usac import distinct_subsets
+
+# the triplets of DEGENSAC: five points of seven on one plane contain one of them
+_TRIPLETS = np.array([[0, 1, 2], [3, 4, 5], [0, 1, 6], [3, 4, 6], [2, 5, 6]])
+_PARALLAX_SAMPLES = 64
+
+
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise cross products of (..., 3) stacks (broadcasting), without np.cross's overhead."""
+    return np.stack(
+        [
+            a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1],
+            a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
+            a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0],
+        ],
+        axis=-1,
+    )
+
+
+def _skew_stack(e: np.ndarray) -> np.ndarray:
+    S = np.zeros((len(e), 3, 3))
+    S[:, 0, 1], S[:, 0, 2], S[:, 1, 2] = -e[:, 2], e[:, 1], -e[:, 0]
+    return S - np.swapaxes(S, 1, 2)
+
+
+def rank2_least_squares(U: np.ndarray) -> np.ndarray:
+    """Unit rank-2 F (S, 3, 3) closest (Frobenius) to the least eigenvector of each of the
+    stacked systems U (S, n >= 8, 9)."""
+    _, _, Vt = np.linalg.svd(U, full_matrices=False)
+    u, s, vt = np.linalg.svd(Vt[:, -1].reshape(-1, 3, 3))
+    s[:, 2] = 0.0
+    F = (u * s[:, None, :]) @ vt
+    return F / np.linalg.norm(F, axis=(1, 2), keepdims=True)
+
+
+class UsacFundamentalKernel:
+    """The kernel on (N, 2) pixel matches x1, x2 (unique rows: the caller removes
+    duplicates). ``homography_factor`` times the LO threshold is the transfer-error
+    tolerance (pixels) of the degeneracy test."""
+
+    sample_size = 7
+    min_fit = 8
+
+    def __init__(self, x1: np.ndarray, x2: np.ndarray, lo_threshold: float, homography_factor: float = 2.0):
+        self.x1, self.x2, self.n = x1, x2, len(x1)
+        self.norm = Normalization(x1, x2)
+        self.U = design_matrix(self.norm.x1, self.norm.x2)
+        self.h1, self.h2 = to_homogeneous(self.norm.x1), to_homogeneous(self.norm.x2)
+        self.h1T32, self.h2T32 = self.h1.T.astype(np.float32), self.h2.T.astype(np.float32)
+        self.scales = (float(self.norm.T1[0, 0]), float(self.norm.T2[0, 0]))
+        self.h_t2 = (homography_factor * lo_threshold) ** 2
+
+    # ------------------------------------------------------------ the loop's needs
+    def fit_minimal(self, idx: np.ndarray):
+        return seven_point_batch(self.U[idx])
+
+    def check_sample(self, F: np.ndarray, idx: np.ndarray) -> np.ndarray:
+        """The oriented epipolar constraint on the 7 points of each sample, (B, m) bool."""
+        e = cross(F[..., :, 0], F[..., :, 1])  # (B, m, 3), F^T e = 0 for a rank-2 F
+        lines = F @ np.swapaxes(self.h1[idx], 1, 2)[:, None]  # (B, m, 3, 7): F x1
+        p2 = self.h2[idx]
+        x, y = p2[:, None, :, 0], p2[:, None, :, 1]
+        ex, ey, ez = e[..., 0, None], e[..., 1, None], e[..., 2, None]
+        sgn = (ey - ez * y) * lines[:, :, 0] + (ez * x - ex) * lines[:, :, 1] + (ex * y - ey * x) * lines[:, :, 2]
+        return np.all(sgn > 0, axis=2) | np.all(sgn < 0, axis=2)
+
+    def residuals_sq(self, F: np.ndarray, subset=None) -> np.ndarray:
+        """Squared Sampson distances in pixels (K, N) of normalized models F (K, 3, 3);
+        float32 when ranking many models, inf where undefined."""
+        K = F.shape[0]
+        dt = np.float32 if K > 2 else np.float64
+        h1, h2 = (self.h1T32, self.h2T32) if dt == np.float32 else (self.h1.T, self.h2.T)
+        if subset is not None:
+            h1, h2 = h1[:, subset], h2[:, subset]
+        Fd = F.astype(dt, copy=False)
+        l2 = (Fd.reshape(3 * K, 3) @ h1).reshape(K, 3, -1)  # F x1: lines in image 2
+        l1 = (np.swapaxes(Fd, 1, 2).reshape(3 * K, 3) @ h2).reshape(K, 3, -1)  # F^T x2
+        r = l2[:, 0] * h2[0] + l2[:, 1] * h2[1] + l2[:, 2] * h2[2]
+        s1, s2 = self.scales
+        den = (l2[:, 0] ** 2 + l2[:, 1] ** 2) * dt(s2 * s2) + (l1[:, 0] ** 2 + l1[:, 1] ** 2) * dt(s1 * s1)
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            out = r * r / den
+        out[~np.isfinite(out)] = np.inf
+        return out
+
+    def fit_weighted(self, idx: np.ndarray, w) -> np.ndarray:
+        U = self.U[idx]
+        if w is not None:
+            U = U * np.sqrt(w / w.max(axis=1, keepdims=True))[..., None]
+        return rank2_least_squares(U)
+
+    def irls_weights(self, F: np.ndarray, r2: np.ndarray, score) -> np.ndarray:
+        """The score's weights divided by the squared Sampson gradient: the weighted
+        algebraic fit then minimises the weighted Sampson distances (review 3.5)."""
+        w = score.weights(r2)
+        l2 = self.h1 @ F.T
+        l1 = self.h2 @ F
+        s1, s2 = self.scales
+        g2 = (l1[:, 0] ** 2 + l1[:, 1] ** 2) * s1 * s1 + (l2[:, 0] ** 2 + l2[:, 1] ** 2) * s2 * s2
+        return np.where(g2 > 0, w / np.where(g2 > 0, g2, 1.0), 0.0)
+
+    # ------------------------------------------------------------- degeneracy
+    def transfer_sq(self, H: np.ndarray) -> np.ndarray:
+        """Squared transfer errors |x2 - H x1|^2 in pixels of image 2 (N,), normalized H."""
+        y = self.h1 @ H.T
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            d = np.sum((y[:, :2] / y[:, 2:3] - self.h2[:, :2]) ** 2, axis=1) / self.scales[1] ** 2
+        return np.where(np.isfinite(d), d, np.inf)
+
+    def sample_homography(self, F: np.ndarray, sample: np.ndarray):
+        """The homography compatible with F that 5 or more of the 7 sample points obey
+        (within the tolerance), or None: HZ eq. 13.6 from each triplet of DEGENSAC."""
+        e2 = cross(F[:, 0], F[:, 1])
+        e2 = e2 / np.linalg.norm(e2)
+        A = np.cross(e2, F.T).T  # [e2]x F
+        p1, p2 = self.h1[sample], self.h2[sample]
+        best, best_n = None, 4
+        for tri in _TRIPLETS:
+            q1, q2 = p1[tri], p2[tri]
+            c = cross(q2, e2[None])
+            b = np.einsum("ij,ij->i", cross(q2, q1 @ A.T), c) / np.einsum("ij,ij->i", c, c)
+            try:
+                v = np.linalg.solve(q1, b)
+            except np.linalg.LinAlgError:
+                continue
+            H = A - np.outer(e2, v)
+            y = p1 @ H.T
+            with np.errstate(all="ignore"):
+                d2 = np.sum((y[:, :2] / y[:, 2:3] - p2[:, :2]) ** 2, axis=1) / self.scales[1] ** 2
+            n = int(np.count_nonzero(d2 <= self.h_t2))
+            if n > best_n:
+                best, best_n = H, n
+        return best
+
+    def refit_homography(self, H: np.ndarray, rounds: int = 2) -> np.ndarray:
+        """H refitted by the DLT on the matches it transfers within the tolerance."""
+        for _ in range(rounds):
+            m = self.transfer_sq(H) <= self.h_t2
+            if m.sum() < 8:
+                break
+            Hn, ok = dlt_homographies(self.h1[m][None, :, :2], self.h2[m][None, :, :2])
+            if not ok[0]:
+                break
+            H = Hn[0]
+        return H
+
+    def plane_and_parallax(self, H: np.ndarray, rng, n_samples: int = _PARALLAX_SAMPLES):
+        """Models F = [e2]x H (S, 3, 3), e2 from pairs of matches off the plane of H;
+        an empty stack when fewer than two matches are off it."""
+        off = np.flatnonzero(self.transfer_sq(H) > self.h_t2)
+        if off.size < 2:
+            return np.zeros((0, 3, 3))
+        pairs = off[distinct_subsets(rng, off.size, 2, n_samples)]
+        la = cross(self.h2[pairs[:, 0]], self.h1[pairs[:, 0]] @ H.T)
+        lb = cross(self.h2[pairs[:, 1]], self.h1[pairs[:, 1]] @ H.T)
+        e2 = cross(la, lb)
+        norm = np.linalg.norm(e2, axis=1)
+        e2 = e2[norm > 1e-12] / norm[norm > 1e-12, None]
+        F = _skew_stack(e2) @ H
+        return F / np.linalg.norm(F, axis=(1, 2), keepdims=True)
+
+    def degeneracy(self, F: np.ndarray, sample: np.ndarray, rng, score):
+        H = self.sample_homography(F, sample)
+        if H is None:
+            return None
+        return self.plane_and_parallax(self.refit_homography(H), rng)
+
+    # --------------------------------------------------------------- frames
+    def to_pixels(self, F: np.ndarray) -> np.ndarray:
+        P = self.norm.denormalize(F)
+        return P / np.linalg.norm(P)
+
+    def from_pixels(self, F: np.ndarray) -> np.ndarray:
+        P = self.norm.normalize(F)
+        return P / np.linalg.norm(P)
+
+    def polish(self, F: np.ndarray, mask: np.ndarray, weights=None, max_iter: int = 20) -> np.ndarray:
+        """The review's gradient criterion (3.5, Levenberg-Marquardt over the 36 maps) on the
+        masked matches, optionally weighted; pixel F in and out."""
+        if np.count_nonzero(mask) < self.min_fit:
+            return F
+        x1, x2 = self.x1[mask], self.x2[mask]
+        sw = None if weights is None else np.sqrt(weights[mask])
+        out = refine(x1, x2, F, gradient_criterion, norm=Normalization(x1, x2), sqrt_w=sw, max_iter=max_iter)
+        return out.F / np.linalg.norm(out.F)

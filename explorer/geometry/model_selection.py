@@ -1,0 +1,118 @@
+"""Which model the matches support: F (a general scene), or H (a plane, or a camera that
+only rotated), by Torr's geometric robust information criterion (GRIC).
+
+P. H. S. Torr, "An assessment of information criteria for motion model selection", CVPR
+1997, and "Geometric motion segmentation and model selection", Phil. Trans. R. Soc. A 1998:
+
+    GRIC = sum_i rho(e_i^2 / sigma^2) + lambda1 d n + lambda2 k,
+    rho(x) = min(x, lambda3 (r - d)),
+
+for n matches in the r = 4 dimensional joint image space, a model of dimension d (F: 3, a
+3-dimensional variety; H: 2) and k parameters (F: 7, H: 8), with lambda1 = log r,
+lambda2 = log(r n), lambda3 = 2; e_i is the geometric residual (the Sampson distance of
+the match to the model, first-order in the 4-dimensional space) and sigma the noise of one
+coordinate. The lower GRIC wins: H wins on a plane, or a pure rotation, where F is not
+determined (review section 5.2) — without intrinsics the two cannot be told apart.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from explorer.geometry.epipolar import sampson_residuals
+from explorer.geometry.homogeneous import to_homogeneous
+from explorer.geometry.homography_dlt import homography_support, normalized_dlt
+
+R_DIM = 4
+LAMBDA3 = 2.0
+MODELS = {"F": (3, 7), "H": (2, 8)}  # (dimension d, parameters k)
+
+
+def gric(residuals_sq: np.ndarray, sigma: float, model: str) -> float:
+    """GRIC of a model ('F' or 'H') from the squared geometric residuals (N,) in pixels^2
+    and the noise sigma (pixels, one coordinate)."""
+    d, k = MODELS[model]
+    n = residuals_sq.size
+    rho = np.minimum(residuals_sq / sigma**2, LAMBDA3 * (R_DIM - d))
+    return float(rho.sum() + np.log(R_DIM) * d * n + np.log(R_DIM * n) * k)
+
+
+def homography_sampson_sq(H: np.ndarray, x1: np.ndarray, x2: np.ndarray) -> np.ndarray:
+    """Squared Sampson distances (N,) of matches to x2 ~ H x1 in the 4-dimensional joint
+    space (pixels^2): the algebraic error x2 x (H x1) (two rows) over its gradient."""
+    h1 = to_homogeneous(x1)
+    y = h1 @ H.T
+    u, v = x2[:, 0], x2[:, 1]
+    e = np.stack([y[:, 0] - u * y[:, 2], y[:, 1] - v * y[:, 2]], axis=1)  # (N, 2)
+    # gradients of e w.r.t. (x1, y1, x2, y2): J (N, 2, 4)
+    J = np.zeros((len(x1), 2, 4))
+    J[:, 0, :2] = H[0, :2] - u[:, None] * H[2, :2]
+    J[:, 1, :2] = H[1, :2] - v[:, None] * H[2, :2]
+    J[:, 0, 2] = -y[:, 2]
+    J[:, 1, 3] = -y[:, 2]
+    JJt = J @ np.swapaxes(J, 1, 2)
+    with np.errstate(all="ignore"):
+        d2 = np.einsum("ni,nij,nj->n", e, np.linalg.pinv(JJt), e)
+    return np.where(np.isfinite(d2) & (d2 >= 0), d2, np.inf)
+
+
+@dataclass(frozen=True)
+class ModelSelection:
+    """The verdict of GRIC between F and H on the matches.
+
+    verdict : 'F' or 'H' (a plane or a pure rotation). gric : {'F': value, 'H': value}.
+    sigma : the noise used (pixels). H : the homography fitted to the dominant plane
+    (pixels, x2 ~ H x1) or None; plane : (N,) bool, the matches it transfers within the
+    tolerance; share : the share of F's inliers among them.
+    """
+
+    verdict: str
+    gric: dict
+    sigma: float
+    H: np.ndarray | None = None
+    plane: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))
+    share: float = 0.0
+
+    def summary(self) -> str:
+        """One sentence for the app and the command line."""
+        gf, gh = self.gric["F"], self.gric["H"]
+        what = "a general scene (F)" if self.verdict == "F" else "a plane or a pure rotation (H)"
+        return (
+            f"GRIC prefers {what}: F {gf:.1f}, H {gh:.1f}; the dominant plane holds "
+            f"{int(self.plane.sum())} matches ({100 * self.share:.0f}% of the inliers of F)"
+        )
+
+
+def select_model(x1, x2, F, inliers, rng, *, sigma: float | None = None, tolerance: float | None = None):
+    """GRIC between F (pixels, x2^T F x1 = 0) and the homography of the dominant plane of
+    its inliers, on all (N, 2) matches x1, x2.
+
+    sigma : the noise of one coordinate (pixels); by default 1.4826 times the median
+    absolute Sampson residual of the inliers (at least 0.1 px). tolerance : the transfer
+    error (pixels) within which a match is on the plane; by default 3.5 sigma (the 95 %
+    quantile of a transfer error). Returns a :class:`ModelSelection`.
+    """
+    inliers = np.asarray(inliers, bool)
+    rF = sampson_residuals(F, x1, x2) ** 2
+    if sigma is None:
+        base = np.sqrt(rF[inliers]) if inliers.any() else np.sqrt(rF)
+        sigma = max(1.4826 * float(np.median(base)) if base.size else 1.0, 0.1)
+    tol = 3.5 * sigma if tolerance is None else float(tolerance)
+    idx = np.flatnonzero(inliers)
+    H, plane, share = None, np.zeros(len(x1), bool), 0.0
+    if idx.size >= 4:
+        support = homography_support(x1[idx], x2[idx], tol, rng)
+        if support.sum() >= 4:
+            H = normalized_dlt(x1[idx[support]], x2[idx[support]])
+    if H is None:
+        return ModelSelection("F", {"F": gric(rF, sigma, "F"), "H": float("inf")}, sigma, None, plane, 0.0)
+    rH = homography_sampson_sq(H, x1, x2)
+    y = to_homogeneous(x1) @ H.T
+    with np.errstate(all="ignore"):
+        transfer = np.hypot(*(y[:, :2] / y[:, 2:3] - x2).T)
+    plane = np.isfinite(transfer) & (transfer <= tol)
+    share = float(plane[idx].mean()) if idx.size else 0.0
+    g = {"F": gric(rF, sigma, "F"), "H": gric(rH, sigma, "H")}
+    return ModelSelection("H" if g["H"] < g["F"] else "F", g, sigma, H / np.linalg.norm(H), plane, share)

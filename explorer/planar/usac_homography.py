@@ -1,0 +1,213 @@
+"""The homography kernel of the USAC loop (:mod:`explorer.robust.usac`) and the ``usac``
+method of :func:`explorer.planar.homography.estimate_homography`.
+
+Points and lines mix as everywhere in the planar engine (Faugeras & Lustman, sections 3
+and 7): a minimal sample is four primitives, each giving two equations of the DLT
+(:func:`explorer.planar.primitives.design`). Models live in the Hartley frames of the
+primitives. The residual of a point is its symmetric transfer error,
+sqrt((|x2 - H x1|^2 + |x1 - H^-1 x2|^2) / 2) in pixels; of a line, the one of
+:func:`explorer.planar.primitives.residuals` (the larger endpoint distance in image 2).
+
+* Sample check: four points of a sample must keep their orientation — every triangle of
+  them turns the same way in both images, or every one the other way (a plane seen from
+  one side; Hartley and Zisserman 2.3, "an oriented homography") — and no three may be
+  collinear.
+* Final refinement: Levenberg-Marquardt (scipy) on the symmetric transfer errors of the
+  refinement inliers, eight parameters (the largest entry of H held fixed), kept only when
+  the score on all primitives does not get worse.
+"""
+
+from __future__ import annotations
+
+from itertools import combinations
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from explorer.planar.primitives import Primitives, design, normalizing_transforms, residuals, transform
+from explorer.robust.scores import make_score
+from explorer.robust.usac import UsacOptions, usac_loop
+
+_TRIANGLES = np.array(list(combinations(range(4), 3)))
+
+
+def _det3(a, b, c):
+    """Orientations det[a b c] of point triples (..., 2) (homogeneous w = 1)."""
+    return (b[..., 0] - a[..., 0]) * (c[..., 1] - a[..., 1]) - (b[..., 1] - a[..., 1]) * (c[..., 0] - a[..., 0])
+
+
+class UsacHomographyKernel:
+    """The kernel on validated :class:`Primitives` (pixels)."""
+
+    sample_size = 4
+    min_fit = 5
+
+    def __init__(self, prim: Primitives):
+        self.prim = prim
+        self.T1, self.T2 = normalizing_transforms(prim)
+        self.nprim = transform(prim, self.T1, self.T2)
+        self.rows = design(self.nprim).reshape(-1, 2, 9)
+        self.n, self.n_points = len(prim), prim.n_points
+        self.s1, self.s2 = float(self.T1[0, 0]), float(self.T2[0, 0])
+        p1, p2 = self.nprim.x1, self.nprim.x2
+        self.h1 = np.c_[p1, np.ones(len(p1))].T  # (3, N)
+        self.h2 = np.c_[p2, np.ones(len(p2))].T
+
+    def fit_minimal(self, idx: np.ndarray):
+        A = self.rows[idx].reshape(len(idx), 8, 9)
+        H, ok = np.zeros((len(idx), 9)), np.ones(len(idx), bool)
+        try:
+            h = np.linalg.solve(A[:, :, :8], -A[:, :, 8:])[:, :, 0]
+        except np.linalg.LinAlgError:  # a singular system in the stack: solve one by one
+            h = np.zeros((len(idx), 8))
+            for i in range(len(idx)):
+                try:
+                    h[i] = np.linalg.solve(A[i, :, :8], -A[i, :, 8])
+                except np.linalg.LinAlgError:
+                    ok[i] = False
+        H[:, :8], H[:, 8] = h, 1.0
+        ok &= np.all(np.isfinite(h), axis=1) & (np.abs(h).max(axis=1) < 1e8)
+        H = H / np.linalg.norm(H, axis=1, keepdims=True)
+        return H.reshape(-1, 1, 3, 3), ok[:, None]
+
+    def check_sample(self, H: np.ndarray, idx: np.ndarray) -> np.ndarray:
+        pts = np.all(idx < self.n_points, axis=1)
+        ok = np.ones(len(idx), bool)
+        if pts.any():
+            q = np.where(pts[:, None], idx, 0)
+            a = _det3(*(self.nprim.x1[q[:, _TRIANGLES[:, k]]] for k in range(3)))
+            b = _det3(*(self.nprim.x2[q[:, _TRIANGLES[:, k]]] for k in range(3)))
+            s = np.sign(a * b)
+            same = np.all(s > 0, axis=1) | np.all(s < 0, axis=1)
+            ok = np.where(pts, same & (np.abs(a).min(axis=1) > 1e-6) & (np.abs(b).min(axis=1) > 1e-6), ok)
+        return ok[:, None] & np.ones(H.shape[:2], bool)
+
+    def _point_residuals_sq(self, H, subset):
+        K = H.shape[0]
+        h1, h2 = (self.h1, self.h2) if subset is None else (self.h1[:, subset], self.h2[:, subset])
+        Hi = np.linalg.inv(H)
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            y = (H.reshape(3 * K, 3) @ h1).reshape(K, 3, -1)
+            z = (Hi.reshape(3 * K, 3) @ h2).reshape(K, 3, -1)
+            d2 = ((y[:, 0] / y[:, 2] - h2[0]) ** 2 + (y[:, 1] / y[:, 2] - h2[1]) ** 2) / self.s2**2
+            d1 = ((z[:, 0] / z[:, 2] - h1[0]) ** 2 + (z[:, 1] / z[:, 2] - h1[1]) ** 2) / self.s1**2
+            return 0.5 * (d1 + d2)
+
+    def residuals_sq(self, H: np.ndarray, subset=None) -> np.ndarray:
+        """Squared residuals in pixels (K, N) of normalized models H (K, 3, 3); inf where undefined."""
+        if subset is not None:
+            subset = np.asarray(subset)
+            pts, lines = subset[subset < self.n_points], subset[subset >= self.n_points] - self.n_points
+        else:
+            pts, lines = None, None
+        parts = [self._point_residuals_sq(H, pts)] if self.n_points else []
+        if self.prim.n_lines and (lines is None or len(lines)):
+            rl = np.stack([residuals(self.to_pixels(h), self.prim)[1] for h in H]) ** 2
+            parts.append(rl if lines is None else rl[:, lines])
+        out = np.concatenate(parts, axis=1) if len(parts) > 1 else parts[0]
+        out[~np.isfinite(out)] = np.inf
+        return out
+
+    def fit_weighted(self, idx: np.ndarray, w) -> np.ndarray:
+        A = self.rows[idx]  # (S, s, 2, 9)
+        if w is not None:
+            A = A * np.sqrt(w / w.max(axis=1, keepdims=True))[:, :, None, None]
+        _, _, Vt = np.linalg.svd(A.reshape(len(idx), -1, 9), full_matrices=False)
+        return Vt[:, -1].reshape(-1, 3, 3)
+
+    def irls_weights(self, H, r2, score) -> np.ndarray:
+        return score.weights(r2)
+
+    def degeneracy(self, H, sample, rng, score):
+        return None
+
+    def to_pixels(self, H: np.ndarray) -> np.ndarray:
+        P = np.linalg.inv(self.T2) @ H @ self.T1
+        return P / np.linalg.norm(P)
+
+    def from_pixels(self, H: np.ndarray) -> np.ndarray:
+        P = self.T2 @ H @ np.linalg.inv(self.T1)
+        return P / np.linalg.norm(P)
+
+    def polish(self, H: np.ndarray, weights: np.ndarray, max_nfev: int = 50) -> np.ndarray:
+        """Levenberg-Marquardt on the symmetric transfer errors of the points of positive
+        ``weights`` (N,), weighted by them (normalized frame H in and out); the lines keep
+        their algebraic fit."""
+        pm = np.flatnonzero(weights[: self.n_points] > 0)
+        if pm.size < 5:
+            return H
+        sw = np.sqrt(np.tile(weights[pm], 2))
+        H = H / np.abs(H).max()
+        k = int(np.argmax(np.abs(H.ravel())))
+        free = np.arange(9) != k
+
+        def fun(p):
+            h = H.ravel().copy()
+            h[free] = p
+            Hm = h.reshape(3, 3)
+            Hi = np.linalg.inv(Hm)
+            y = Hm @ self.h1[:, pm]
+            z = Hi @ self.h2[:, pm]
+            r2 = (y[:2] / y[2] - self.h2[:2, pm]) / self.s2
+            r1 = (z[:2] / z[2] - self.h1[:2, pm]) / self.s1
+            return np.concatenate([r1.ravel() * sw, r2.ravel() * sw]) * np.sqrt(0.5)
+
+        try:
+            with np.errstate(all="ignore"):
+                sol = least_squares(fun, H.ravel()[free], method="lm", max_nfev=max_nfev)
+        except (ValueError, np.linalg.LinAlgError):
+            return H
+        h = H.ravel().copy()
+        h[free] = sol.x
+        out = h.reshape(3, 3)
+        return out / np.linalg.norm(out) if np.all(np.isfinite(out)) else H
+
+
+def usac_homography(
+    prim: Primitives,
+    rng,
+    control,
+    *,
+    threshold,
+    lo_threshold=None,
+    mask_threshold=None,
+    score="msac",
+    confidence=0.999,
+    min_iter=50,
+    max_iter=10000,
+    refine=True,
+):
+    """The robust default of :func:`explorer.planar.homography.estimate_homography`: a dict
+    with ``H`` (pixels), ``inliers`` (points then lines), ``iterations`` and ``info``, or
+    the reason the primitives do not determine H."""
+    lo_t = threshold if lo_threshold is None else lo_threshold
+    mask_t = threshold if mask_threshold is None else mask_threshold
+    sc = make_score(score, float(threshold))
+    kernel = UsacHomographyKernel(prim)
+    opts = UsacOptions(
+        lo_threshold=lo_t,
+        confidence=confidence,
+        min_iter=min(min_iter, max_iter),
+        max_iter=max_iter,
+        lo_sample=12,
+        degeneracy=False,
+    )
+    out = usac_loop(kernel, sc, opts, rng, control)
+    if out.model is None:
+        return "no sample of four primitives gave a homography that keeps the orientation of its points"
+    model, cost, refined = out.model, out.cost, False
+    if refine:
+        r2 = kernel.residuals_sq(model[None])[0]
+        cand = kernel.polish(model, np.where(r2 <= lo_t**2, sc.weights(r2), 0.0))
+        c = float(sc.loss(kernel.residuals_sq(cand[None])).sum())
+        if c <= cost * (1.0 + 1e-9) + 1e-12:
+            model, cost, refined = cand, c, True
+    inliers = kernel.residuals_sq(model[None])[0] <= mask_t**2
+    info = {
+        "thresholds": {"score": float(threshold), "refine": float(lo_t), "mask": float(mask_t)},
+        "score": score,
+        "cost": float(cost),
+        "local_optimizations": out.info["local_optimizations"],
+        "refined": refined,
+    }
+    return {"H": kernel.to_pixels(model), "inliers": inliers, "iterations": out.iterations, "info": info}

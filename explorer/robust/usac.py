@@ -1,0 +1,190 @@
+"""A USAC-class robust loop (Raguram, Chum, Pollefeys, Matas and Frahm, "USAC: a universal
+framework for random sample consensus", TPAMI 2013), generic over a kernel (F or H).
+
+Each batch of minimal samples is drawn by integer sampling with rejection, solved at once,
+filtered by the kernel's sample check (the oriented epipolar constraint for F), scored
+first on a random subset of the matches (preemption: only models that may beat the best
+are scored on all of them), then in full. A model better than every earlier one goes
+through the kernel's degeneracy test (DEGENSAC for F: a degenerate model is replaced by
+the plane-and-parallax recovery or dropped), then local optimisation (an inner RANSAC on
+non-minimal samples of its inliers, then iteratively reweighted least squares), whose
+result is kept only when its score on all matches is better (re-verified). The loop stops
+when the probability of having missed a better all-inlier sample falls below
+1 - confidence, counted on the unique matches, after at least ``min_iter`` samples.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+
+from explorer.progress import Control
+
+
+class UsacKernel(Protocol):
+    """What the loop needs from a model family on N (unique) matches.
+
+    sample_size : matches per minimal sample; min_fit : least matches of a non-minimal fit.
+    fit_minimal(idx (B, k)) -> (models (B, m, ...), valid (B, m)).
+    check_sample(models (B, m, ...), idx (B, k)) -> (B, m) bool: models the sample allows.
+    residuals_sq(models (K, ...), subset=None) -> (K, N) or (K, len(subset)) squared px.
+    fit_weighted(idx (S, s), w (S, s) | None) -> models (S, ...): least-squares fits.
+    irls_weights(model, r2 (N,), score) -> (N,) weights of a reweighted fit.
+    degeneracy(model, sample (k,), rng, score) -> None (not degenerate) or candidate
+        models (K, ...) that replace it (K = 0: dropped).
+    """
+
+    sample_size: int
+    min_fit: int
+    n: int
+
+
+@dataclass(frozen=True)
+class UsacOptions:
+    """Settings of :func:`usac_loop`.
+
+    lo_threshold : pixels; the matches within it are the inliers that local optimisation
+        refits. confidence : probability of having drawn one all-inlier sample.
+    min_iter, max_iter : bounds on the number of minimal samples. batch : samples solved
+    at once. preemption : matches in the subset that screens each batch (0: off).
+    local_optimization : run LO on every new best. lo_inner, lo_sample : inner samples
+    per LO and their size. irls : reweighted refits per LO. degeneracy : call the
+    kernel's degeneracy test.
+    """
+
+    lo_threshold: float
+    confidence: float = 0.999
+    min_iter: int = 50
+    max_iter: int = 10000
+    batch: int = 128
+    preemption: int = 100
+    local_optimization: bool = True
+    lo_inner: int = 10
+    lo_sample: int = 14
+    irls: int = 4
+    degeneracy: bool = True
+
+
+@dataclass
+class UsacOutcome:
+    """The best model (kernel frame), its cost, the samples drawn and counters."""
+
+    model: np.ndarray
+    cost: float
+    iterations: int
+    info: dict = field(default_factory=dict)
+
+
+def trials_needed(inlier_ratio: float, sample_size: int, confidence: float) -> int:
+    """Samples needed to draw one all-inlier sample with probability ``confidence``
+    (review eq. 30 with epsilon = 1 - inlier_ratio); >= 1, 2**31 - 1 when hopeless."""
+    good = inlier_ratio**sample_size
+    if good >= 1.0:
+        return 1
+    if good <= 0.0:
+        return 2**31 - 1
+    return max(1, math.ceil(math.log(1.0 - confidence) / math.log1p(-good)))
+
+
+def distinct_subsets(rng: np.random.Generator, n: int, k: int, size: int) -> np.ndarray:
+    """(size, k) int: subsets of k distinct indices of range(n), drawn as integers and the
+    rows with a repeat drawn again (n >= k)."""
+    out = rng.integers(0, n, (size, k))
+    off_diagonal = ~np.eye(k, dtype=bool)
+    for _ in range(1000):
+        bad = ((out[:, :, None] == out[:, None, :]) & off_diagonal).any(axis=(1, 2))
+        if not bad.any():
+            return out
+        out[bad] = rng.integers(0, n, (int(bad.sum()), k))
+    return out[~bad]
+
+
+def _cost(kernel, score, models, subset=None) -> np.ndarray:
+    return score.loss(kernel.residuals_sq(models, subset)).sum(axis=1)
+
+
+def local_optimization(kernel, score, model, cost, options: UsacOptions, rng):
+    """(model, cost): an inner RANSAC of ``lo_inner`` least-squares fits to random
+    ``lo_sample``-subsets of the LO inliers, then ``irls`` reweighted fits from the best,
+    each kept only when its cost on all matches is lower (Lebeda, Matas and Chum 2012)."""
+    best, best_cost = model, cost
+    inl = np.flatnonzero(kernel.residuals_sq(model[None])[0] <= options.lo_threshold**2)
+    if inl.size < kernel.min_fit:
+        return best, best_cost
+    if inl.size > options.lo_sample:
+        cands = kernel.fit_weighted(inl[distinct_subsets(rng, inl.size, options.lo_sample, options.lo_inner)], None)
+        c = _cost(kernel, score, cands)
+        j = int(np.argmin(c))
+        if c[j] < best_cost:
+            best, best_cost = cands[j], float(c[j])
+    current = best
+    for _ in range(options.irls):
+        w = kernel.irls_weights(current, kernel.residuals_sq(current[None])[0], score)
+        keep = np.flatnonzero(w > 0)
+        if keep.size < kernel.min_fit:
+            break
+        current = kernel.fit_weighted(keep[None], w[keep][None])[0]
+        c = float(_cost(kernel, score, current[None])[0])
+        if c < best_cost:
+            best, best_cost = current, c
+    return best, best_cost
+
+
+def _screen(kernel, score, cand, which, best_cost, options, rng):
+    """Models of a batch that may beat ``best_cost``, by their cost on a random subset
+    (kept unless 3 standard deviations of a subset's cost above the best)."""
+    n, m = kernel.n, options.preemption
+    if not len(cand) or not m or n <= 2 * m or not np.isfinite(best_cost):
+        return cand, which
+    sub = rng.choice(n, m, replace=False)
+    keep = _cost(kernel, score, cand, sub) * (n / m) <= best_cost + 3.0 * math.sqrt(0.25 * m) * (n / m)
+    return cand[keep], tuple(w[keep] for w in which)
+
+
+def _new_best(kernel, score, model, cost, sample, options, rng, counters):
+    """The candidate that a new best minimal model becomes (degeneracy, then LO), or None."""
+    if options.degeneracy:
+        repl = kernel.degeneracy(model, sample, rng, score)
+        if repl is not None:
+            counters["degenerate"] += 1
+            if not len(repl):
+                return None
+            c = _cost(kernel, score, repl)
+            j = int(np.argmin(c))
+            model, cost = repl[j], float(c[j])
+    if options.local_optimization:
+        model, cost = local_optimization(kernel, score, model, cost, options, rng)
+        counters["local_optimizations"] += 1
+    return model, cost
+
+
+def usac_loop(kernel, score, options: UsacOptions, rng: np.random.Generator, control: Control | None = None):
+    """Run the loop; a :class:`UsacOutcome` whose model is None when no sample gave a
+    usable one (its counters say whether they were all degenerate)."""
+    control = control or Control(total=options.max_iter)
+    control.total = options.max_iter
+    best, best_cost, done, needed = None, np.inf, 0, options.max_iter
+    counters = {"degenerate": 0, "local_optimizations": 0}
+    while done < needed:
+        idx = distinct_subsets(rng, kernel.n, kernel.sample_size, min(options.batch, needed - done))
+        done += options.batch if len(idx) == 0 else len(idx)
+        models, valid = kernel.fit_minimal(idx)
+        valid &= kernel.check_sample(models, idx)
+        which = np.nonzero(valid)
+        cand, which = _screen(kernel, score, models[valid], which, best_cost, options, rng)
+        if len(cand):
+            c = _cost(kernel, score, cand)
+            j = int(np.argmin(c))
+            if c[j] < best_cost:
+                got = _new_best(kernel, score, cand[j], float(c[j]), idx[which[0][j]], options, rng, counters)
+                if got is not None and got[1] < best_cost:
+                    best, best_cost = got
+                    n_in = int(np.count_nonzero(kernel.residuals_sq(best[None])[0] <= score.t2))
+                    k = trials_needed(n_in / kernel.n, kernel.sample_size, options.confidence)
+                    needed = min(options.max_iter, max(options.min_iter, k))
+        control.total = needed
+        control.step(min(done, needed))
+    return UsacOutcome(best, best_cost, done, counters)
