@@ -18,10 +18,12 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 from PIL import Image
 
 from explorer.app.controller import Controller, parse_options
-from explorer.app.session import SessionError, read_session
+from explorer.app.session import SessionError, parse_session, read_session
 
 
 @pytest.fixture
@@ -74,10 +76,10 @@ def test_loading_a_pair_restores_its_autosave_and_two_clicks_keep_it(store):
     before = c.state.x1.copy()
     assert c.state.n_matches == 109 and c.state.n_segments == 1
     assert c.load_pair("corridor")  # the same app: Load pair > corridor
-    st = c.state
-    assert st.status.startswith("restored autosave of corridor from ")
-    assert "109 matches, 1 segments" in st.status
-    np.testing.assert_allclose(st.x1, before)
+    state = c.state
+    assert state.status.startswith("restored autosave of corridor from ")
+    assert "109 matches, 1 segments" in state.status
+    np.testing.assert_allclose(state.x1, before)
     c.click(1, 300.0, 300.0)
     c.click(2, 301.0, 302.0)
     fresh = loaded()  # a new kernel
@@ -171,6 +173,31 @@ def test_own_pair_images_survive_deletion_of_the_originals(store, tmp_path):
     by_name = Controller()
     assert by_name.load_pair(c.source.identity), by_name.state.status  # the store knows the pair
     assert by_name.state.pair_name == "left.png + right.png" and by_name.state.n_matches == 2
+
+
+def test_a_moved_store_still_finds_its_images_and_long_names_stay_readable(store, tmp_path, monkeypatch):
+    names = ["a" * 200 + ".png", "b" * 200 + ".png"]
+    a, b = write_pngs(tmp_path / "orig", names, np.random.default_rng(4))
+    c = loaded((a, b))
+    add_matches(c, 1)
+    copy = c.save_session_as(str(tmp_path / "mine.json"))
+    assert read_session(copy).pair["name"] == c.state.pair_name  # cut to what a file may hold
+    moved = tmp_path / "moved"
+    shutil.move(store, moved)
+    shutil.rmtree(tmp_path / "orig")
+    monkeypatch.setenv("EXPLORER_SESSION_DIR", str(moved))
+    other = Controller()
+    assert other.open_session(copy), other.state.status
+    assert other.state.n_matches == 1 and other.source.images[0].startswith(str(moved))
+
+
+def test_opening_the_autosave_file_itself_restores_it(store):
+    c = loaded()
+    add_matches(c, 2)
+    path, before = c.autosave_path(), c.autosave_path().read_bytes()
+    other = loaded("whiteboard")
+    assert other.open_session(path) and other.state.pair_name == "corridor" and other.state.n_matches == 108
+    assert "restored autosave of corridor" in other.state.status and path.read_bytes() == before
 
 
 def test_versions_rotate_and_every_one_is_a_complete_session(store):
@@ -301,6 +328,46 @@ def test_a_bad_session_file_changes_nothing_and_names_the_key(store, tmp_path, c
     assert c.autosave_path().read_bytes() == autosave
 
 
+JSON = st.recursive(
+    st.none() | st.booleans() | st.integers() | st.floats() | st.text(max_size=8),
+    lambda inner: st.lists(inner, max_size=4) | st.dictionaries(st.text(max_size=8), inner, max_size=4),
+    max_leaves=20,
+)
+
+
+@pytest.fixture(scope="module")
+def good_session() -> dict:
+    c = Controller(autosave=False)  # the store is neither read nor written
+    assert c.load_pair("corridor")
+    c.set_matches(c.state.x1[:12], c.state.x2[:12])
+    c.add_segment((1, 2, 3, 4), (5, 6, 7, 8))
+    return c.session_dict()
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(path=st.lists(st.sampled_from(["pair", "matches", "segments", "settings", "x1", "s2", "options",
+                                      "method", "model", "version", "name", "identity", "kind", "images", 0]),
+                     min_size=1, max_size=3), value=JSON)  # fmt: skip
+def test_any_change_to_a_session_is_read_or_refused_with_a_session_error(good_session, path, value):
+    data = json.loads(json.dumps(good_session))
+    node = data
+    for key in path[:-1]:
+        node = node.get(key) if isinstance(node, dict) else (node[key] if isinstance(node, list) and node else None)
+        if not isinstance(node, (dict, list)):
+            return
+    if isinstance(node, dict):
+        node[path[-1]] = value
+    elif node:
+        node[0] = value
+    try:
+        content = parse_session(json.dumps(data), "fuzzed.json")
+    except SessionError as exc:
+        assert str(exc).startswith(("session file fuzzed.json", "fuzzed.json is not"))
+        return
+    assert content.x1.shape == (len(content.x2), 2) and content.s1.shape == (len(content.s2), 4)
+    assert np.isfinite(content.x1).all() and isinstance(content.options, dict)
+
+
 def test_files_that_are_not_sessions_are_refused_without_reading_them(store, tmp_path):
     from explorer.app.session import MAX_SESSION_BYTES
 
@@ -385,6 +452,17 @@ def test_parse_options_is_bounded():
     }
 
 
+def widget_of(box, cls: str):
+    """The widget of CSS class ``cls`` inside ``box`` (depth first)."""
+    for child in getattr(box, "children", ()):
+        if cls in getattr(child, "_dom_classes", ()):
+            return child
+        found = widget_of(child, cls)
+        if found is not None:
+            return found
+    return None
+
+
 def test_the_session_widgets_drive_the_controller(store, tmp_path):
     from explorer.app.session_panel import SessionBox
 
@@ -398,7 +476,7 @@ def test_the_session_widgets_drive_the_controller(store, tmp_path):
     box.restore.click()
     assert c.state.n_matches == c.store.read_version("corridor", oldest).x1.shape[0]
     box.path.value = str(tmp_path / "copy.json")
-    save = next(b for b in box.children[-1].children if "ex-save" in b._dom_classes)
+    save = widget_of(box, "ex-save")
     save.click()
     assert (tmp_path / "copy.json").is_file()
     add_matches(c, 1)
@@ -412,6 +490,15 @@ def test_the_session_widgets_drive_the_controller(store, tmp_path):
     box._uploaded(SimpleNamespace(new=tuple(uploaded)))  # what FileUpload's observer gets
     assert c.state.pair_name == "u1.png + u2.png" and c.source.images[0].startswith(str(store / "images"))
     assert box.versions.options == () and box.restore.disabled
+    add_matches(c, 1)  # its first autosave: the own pair joins the pair picker
+    assert ("u1.png + u2.png (own)", c.source.identity) in box.pairs.options
+    assert box.pairs.value == c.source.identity
+    box.pairs.value = "corridor"
+    widget_of(box, "ex-load").click()
+    assert c.state.pair_name == "corridor" and box.pairs.value == "corridor"
+    box.pairs.value = c.store.own_pairs()[0][0]
+    widget_of(box, "ex-load").click()
+    assert c.state.pair_name == "u1.png + u2.png" and c.state.n_matches == 1
 
 
 # ------------------------------------------------------- SIGKILL during autosave
@@ -480,5 +567,8 @@ def test_sigkill_during_autosave_never_loses_an_acknowledged_edit(store):
         for v in (store / "corridor" / "versions").glob("*.json"):
             read_session(v)  # complete: never a partial file under a final name
         assert time.monotonic() < deadline, f"the loop ran out of time after {kills} kills"
-    print(f"\n{kills} SIGKILLs, {acked} acknowledged edits, 0 lost; {last + 1} in the final autosave")
+    left = len(list(store.rglob(".*.tmp")))  # temp files of writes a kill cut short
+    print(
+        f"\n{kills} SIGKILLs, {acked} acknowledged edits, 0 lost; {last + 1} in the final autosave; {left} temp files"
+    )
     assert kills == 40 and acked > 0

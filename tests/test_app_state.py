@@ -317,12 +317,12 @@ def test_the_widget_tree_and_its_events(sessions):
     assert (sessions / "corridor" / "current.json").is_file()  # autosaved by default in $EXPLORER_SESSION_DIR
 
 
-def test_lab_command_is_loopback_with_a_token(tmp_path):
+def test_lab_opens_the_app_notebook(tmp_path):
+    """The token and the loopback binding: tests/test_cli_and_pairs.py."""
     from explorer.app import launch
 
     assert launch.DEFAULT_NOTEBOOK.is_file()
-    cmd = launch.lab_command(8899, "abc", launch.DEFAULT_NOTEBOOK, open_browser=False)
-    assert "--ServerApp.ip=127.0.0.1" in cmd and "--IdentityProvider.token=abc" in cmd and "--no-browser" in cmd
+    cmd = launch.lab_command(8899, launch.DEFAULT_NOTEBOOK, open_browser=False)
     assert "--LabApp.default_url=/lab/tree/01_explorer.ipynb" in cmd
     with pytest.raises(ValueError, match="no such notebook"):
         launch.lab(notebook=tmp_path / "none.ipynb")

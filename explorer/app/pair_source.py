@@ -16,6 +16,7 @@ import hashlib
 from pathlib import Path
 
 import explorer
+from explorer.app.session_schema import IDENTITY_RE, MAX_NAME_CHARS
 from explorer.manifest import read_limited
 from explorer.pairs import SAMPLE_DIR, Pair
 
@@ -38,6 +39,9 @@ class PairSource:
     images: tuple = ()
     sources: tuple = ()
 
+    def __post_init__(self):
+        self.name = str(self.name)[:MAX_NAME_CHARS] or "pair"  # what a session file may hold
+
     def record(self) -> dict:
         """The session file's ``pair`` object."""
         out = {"name": self.name, "identity": self.identity, "kind": self.kind}
@@ -54,7 +58,7 @@ def _bundled_name(pair: Pair) -> str | None:
         return None
     folder = Path(pair.folder).resolve()
     if folder.parent == SAMPLE_DIR.resolve() and folder.name in explorer.list_pairs():
-        return folder.name
+        return folder.name if IDENTITY_RE.match(folder.name) else None  # else known by its images
     return None
 
 
@@ -128,10 +132,12 @@ def upload_pair(files, store) -> PairSource:
         raise
 
 
-def candidates(record: dict) -> list[tuple]:
+def candidates(record: dict, images_dir: Path) -> list[tuple]:
     """Where the pair of a session's ``pair`` record may be found, best first: (spec, name)
     for :func:`open_pair`. A version 1 record (no kind) tries its folder, a bundled pair of
-    its name, then its image paths."""
+    its name, then its image paths; a version 2 one its stored images, also under
+    ``images_dir`` (the store's images: a store moved or copied elsewhere), then the
+    originals."""
     kind, name = record.get("kind"), record["name"]
     shown = None if name == UNNAMED else name
     bundled = record.get("identity", name) if kind in (None, "bundled") else None
@@ -142,8 +148,9 @@ def candidates(record: dict) -> list[tuple]:
     if bundled in explorer.list_pairs():
         out.append((bundled, None))
     if kind != "bundled":
-        for key in ("images", "sources"):
-            paths = record.get(key) or ()
+        stored = record.get("images") or ()
+        moved = [str(Path(images_dir) / Path(p).name) for p in stored] if kind else ()
+        for paths in (stored, moved, record.get("sources") or ()):
             if len(paths) == 2 and all(Path(p).is_file() for p in paths):
                 out.append((tuple(paths), shown))
     return out

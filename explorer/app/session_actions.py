@@ -283,7 +283,7 @@ class SessionActions:
 
     def _pair_of(self, record: dict) -> _Loaded | None:
         """The pair of a session's record, found (bundled, its folder, its stored images)."""
-        for spec, name in candidates(record):
+        for spec, name in candidates(record, self.store.root / "images"):
             loaded, _why = self._try_load(lambda s=spec, n=name: open_pair(s, self.store, name=n))
             if loaded is not None and record.get("identity", loaded.src.identity) == loaded.src.identity:
                 return loaded
@@ -306,7 +306,7 @@ class SessionActions:
             return False
         record = content.pair
         if self._is_autosave_file(path, record):
-            return self.load_pair(record["identity"] if self._stored_record(record["identity"]) else record["name"])
+            return self.load_pair(record["identity"])  # a bundled pair's identity is its name
         if not self._is_loaded(record):
             loaded = self._pair_of(record)
             if loaded is None:
@@ -369,6 +369,7 @@ class SessionActions:
             self.state.status = "Save as: load a pair and type a file path" + self._autosaved_note()
             return None
         p = Path(text).expanduser()
+        self.flush()  # the autosave is as fresh as the copy
         try:
             write_session_copy(p, self.session_dict(), overwrite=overwrite)
         except FileExistsError:

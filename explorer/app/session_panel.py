@@ -18,7 +18,7 @@ class SessionBox(w.VBox):
 
     def __init__(self, controller):
         self.controller = c = controller
-        self.pairs = _with_class(w.Dropdown(options=explorer.list_pairs(), description="pair"), "ex-pair")
+        self.pairs = _with_class(w.Dropdown(options=self._pair_options(), description="pair"), "ex-pair")
         load = _button("Load pair", "ex-load", lambda: c.load_pair(self.pairs.value))
         self.upload = _with_class(w.FileUpload(accept="image/*", multiple=True, description="Two images"), "ex-upload")
         self.upload.observe(self._uploaded, "value")
@@ -52,11 +52,21 @@ class SessionBox(w.VBox):
         self._show_pair()
         self._show_versions()
 
+    def _pair_options(self) -> list:
+        """The bundled pairs, then the own pairs of the store (by identity)."""
+        own = self.controller.store.own_pairs() if self.controller.autosave else []
+        return [(n, n) for n in explorer.list_pairs()] + [(f"{name} (own)", ident) for ident, name in own]
+
     def _show_pair(self, _change=None):
-        if self.controller.state.pair_name in self.pairs.options:
-            self.pairs.value = self.controller.state.pair_name
+        src = self.controller.source
+        options = self._pair_options()
+        if options != list(self.pairs.options):
+            self.pairs.options = options
+        if src is not None and src.identity in {v for _label, v in options}:
+            self.pairs.value = src.identity  # a bundled pair's identity is its name
 
     def _show_versions(self):
+        self._show_pair()  # an own pair joins the picker with its first autosave
         vs = self.controller.session_versions()
         self.versions.options = [(v.label, v.id) for v in vs]
         self.versions.value = vs[0].id if vs else None

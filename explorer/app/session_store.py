@@ -2,6 +2,7 @@
 images of the user's own pairs, all under one folder (:func:`explorer.app.session.session_dir`)::
 
     <store>/<identity>/current.json            the working session of the pair (every edit)
+    <store>/<identity>/pair.json               its pair record (name, images: the pair picker)
     <store>/<identity>/versions/v<ns>_<N>m_<M>s_<reason>.json
                                                the last HISTORY versions, oldest dropped first
     <store>/images/<sha256><suffix>            own pairs' images, content-addressed
@@ -15,6 +16,7 @@ files left by a kill (``.*.tmp``) are removed on a later write to their folder o
 from __future__ import annotations
 
 import datetime as _dt
+import json
 import os
 import re
 import time
@@ -22,12 +24,14 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from explorer.app.session import SessionContent, SessionError, read_session, session_text
-from explorer.app.session_schema import IDENTITY_RE
+from explorer.app.session_schema import IDENTITY_RE, MAX_NAME_CHARS
 from explorer.io import atomic_write_bytes, atomic_write_text
+from explorer.manifest import read_limited
 
 HISTORY = 20
 VERSION_INTERVAL = 60.0  # s: an edit's autosave also becomes a version when the newest is this old
 STALE_TMP_AGE = 60.0  # s
+MAX_RECORD_BYTES = 64 * 2**10
 REASONS = ("edit", "before-start-empty", "before-open", "before-restore")
 _VERSION_RE = re.compile(r"^v(\d{20})_(\d+)m_(\d+)s_([a-z-]+)\.json$")
 
@@ -127,6 +131,18 @@ class SessionStore:
                 out.append(Version(n[:-5], int(m[1]), int(m[2]), int(m[3]), m[4]))
         return sorted(out, key=lambda v: v.saved_ns, reverse=True)
 
+    def own_pairs(self) -> list[tuple[str, str]]:
+        """(identity, name) of the own pairs (not bundled) with an autosave, by name."""
+        out = []
+        for pair_file in self.root.glob("sha256-*/pair.json"):
+            try:
+                name = json.loads(read_limited(pair_file, MAX_RECORD_BYTES, "pair record"))["name"]
+            except (ValueError, KeyError, TypeError, RecursionError):
+                continue  # unreadable: its session can still be opened as a file
+            if isinstance(name, str) and IDENTITY_RE.match(pair_file.parent.name):
+                out.append((pair_file.parent.name, name[:MAX_NAME_CHARS]))
+        return sorted(out, key=lambda t: (t[1], t[0]))
+
     def read_version(self, identity: str, version_id: str) -> SessionContent:
         if not _VERSION_RE.match(f"{version_id}.json"):
             raise SessionError(f"no version {version_id!r} of {identity}")
@@ -141,6 +157,8 @@ class SessionStore:
         folder.mkdir(parents=True, exist_ok=True)
         clean_stale_temp_files(folder)
         atomic_write_text(folder / "current.json", session_text(data))
+        if not (folder / "pair.json").is_file():
+            atomic_write_text(folder / "pair.json", json.dumps(data["pair"]))
         newest = self.versions(identity)[:1]
         if newest and time.time_ns() - newest[0].saved_ns < self.version_interval * 1e9:
             return False
