@@ -304,7 +304,9 @@ def test_a_version_1_file_of_the_old_layout_opens(store, tmp_path):
         (lambda d: d.update(version=999), "version: 999 is newer"),
         (lambda d: d.update(version="1"), "version"),
         (lambda d: d.pop("version"), "version: missing"),
+        (lambda d: d["settings"].update(options={"rng": 1}), "settings.options: 'rng'"),
         (lambda d: d["matches"].update(x1=[[1, 2], [3]]), "matches.x1"),
+        (lambda d: d["matches"]["x1"][0].__setitem__(0, 10**400), "matches.x1"),
         (lambda d: d["matches"].update(x1=d["matches"]["x1"][:3]), "matches.x2"),
         (lambda d: d["matches"]["x2"][0].__setitem__(0, float("nan")), "matches.x2"),
         (lambda d: d["segments"].update(s1=[[1, 2, 3]]), "segments.s1"),
@@ -437,6 +439,14 @@ def test_load_pair_reports_bad_files_and_never_raises(store, tmp_path, monkeypat
     monkeypatch.setattr("explorer.pairs.Pair.load_images", bomb)
     assert not c.load_pair("whiteboard")
     assert "DecompressionBombError: 30000 x 30000 pixels" in c.state.status and c.state.pair_name == "corridor"
+
+
+def test_an_option_json_cannot_hold_does_not_stop_the_autosave(store):
+    c = loaded()
+    assert c.set_options_text("s={2, 1}, n=b'x'")
+    add_matches(c, 1)
+    saved = json.loads(c.autosave_path().read_text())
+    assert len(saved["matches"]["x1"]) == 107 and saved["settings"]["options"] == {"s": [1, 2], "n": "b'x'"}
 
 
 def test_parse_options_is_bounded():

@@ -75,9 +75,19 @@ def read_session(path) -> SessionContent:
         raise SessionError(f"{exc}; nothing was loaded") from None
 
 
+def _plain(value):
+    """A JSON stand-in for what an option may hold beyond JSON (a set, a numpy value, ...)."""
+    if isinstance(value, (set, frozenset)):
+        return sorted(value, key=repr)
+    if hasattr(value, "tolist"):
+        return value.tolist()
+    return repr(value)
+
+
 def session_text(data: dict) -> str:
-    """The JSON text of a session dict (compact)."""
-    return json.dumps(data, separators=(",", ":"))
+    """The JSON text of a session dict (compact). Option values JSON has no type for are
+    written as lists or their repr, so that an odd option never stops the matches being saved."""
+    return json.dumps(data, separators=(",", ":"), default=_plain)
 
 
 def write_session_copy(path, data: dict, *, overwrite: bool = False) -> Path:

@@ -180,7 +180,7 @@ class SessionActions:
             when = local_time(self.store.current_path(src.identity).stat().st_mtime)
             st.status = (
                 f"restored autosave of {src.name} from {when}: {saved.counts} (Start empty to begin "
-                "again; earlier versions under Restore version)"
+                "again; earlier versions: the version list, Restore)"
             )
             return
         (w1, h1), (w2, h2) = st.image_sizes

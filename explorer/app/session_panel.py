@@ -27,11 +27,18 @@ class SessionBox(w.VBox):
             "Pair's matches", "ex-start-pair", lambda: c.start_empty(with_pair_matches=True), "start again from them"
         )
         self.versions = _with_class(w.Dropdown(options=[], description="version"), "ex-versions")
-        self.restore = _button("Restore version", "ex-restore-version", self._restore)
+        self.restore = _button("Restore", "ex-restore-version", self._restore, "make it the session (undoable)")
         self.path = _with_class(
-            w.Text(description="file", placeholder="a session file to save a copy to or to open"), "ex-session-path"
+            w.Text(
+                description="file",
+                placeholder="a session file to save a copy to or to open",
+                layout=w.Layout(width="420px"),
+            ),
+            "ex-session-path",
         )
-        self.overwrite = _with_class(w.Checkbox(description="replace", indent=False), "ex-overwrite")
+        self.overwrite = _with_class(
+            w.Checkbox(description="replace", indent=False, layout=w.Layout(width="90px")), "ex-overwrite"
+        )
         save = _button("Save as", "ex-save", self._save, "write a copy (the autosave goes on as before)")
         open_ = _button("Open", "ex-open", lambda: c.open_session_from(self.path.value))
         super().__init__(

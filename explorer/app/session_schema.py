@@ -19,6 +19,10 @@ SESSION_VERSION = 2
 PAIR_KINDS = ("bundled", "folder", "images")
 IDENTITY_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,99}$")
 MAX_NAME_CHARS = 300
+# the arguments the app passes to an estimator or matcher itself: never options of a file
+RESERVED_OPTIONS = frozenset(
+    {"x1", "x2", "method", "rng", "progress", "cancel", "lines1", "lines2", "image1", "image2", "s1", "s2"}
+)
 
 
 class SessionError(ValueError):
@@ -86,7 +90,7 @@ def _rows(block: dict, key: str, cols: int, where, prefix: str) -> np.ndarray:
     value = _get(block, key, (list,), where, prefix, required=True)
     try:
         a = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):  # not numbers, ragged, or an int beyond float
         _fail(where, prefix + key, f"rows of {cols} numbers expected")
     if a.size == 0:
         return np.zeros((0, cols))
@@ -139,7 +143,7 @@ def _pair(data: dict, version: int, where) -> dict:
 def _options(settings: dict, key: str, where) -> dict:
     value = _get(settings, key, (dict,), where, "settings.", {})
     for k in value:
-        if not k.isidentifier():
+        if not k.isidentifier() or k in RESERVED_OPTIONS:
             _fail(where, f"settings.{key}", f"{k[:40]!r} is not an option name")
     return dict(value)
 

@@ -55,7 +55,7 @@ class AppState(traitlets.HasTraits):
 
     Traits
     ------
-    pair_name : name of the loaded pair ("user pair" for two image files).
+    pair_name : name of the loaded pair (two image files: "IMG_1.jpg + IMG_2.jpg").
     image1, image2 : (H, W) or (H, W, 3) uint8 arrays shown in the app (maybe downscaled).
     image_sizes : ((w1, h1), (w2, h2)) of those arrays; ``scales`` of each from its file.
     K1, K2 : (3, 3) intrinsics in the shown images' pixels, or None.
