@@ -21,9 +21,10 @@ from explorer.app.state import AppState
 class ExplorerApp(w.VBox):
     """The explorer app on a pair: a bundled pair's name, a pair folder or two image paths.
 
-    session_path : the JSON file autosaved after every edit (default
-    ``$EXPLORER_SESSION_DIR/<pair>.json``, else ``~/.explorer/sessions/<pair>.json``);
-    autosave : False to save only with the Save button; max_size : the longer side of the
+    session_path : the file Save as and Open use when no path is typed (edits autosave to
+    the pair's own folder of the session store, ``$EXPLORER_SESSION_DIR`` or
+    ``~/.explorer/sessions``, with a history of versions; see docs/app.md);
+    autosave : False to neither restore nor autosave; max_size : the longer side of the
     shown images in pixels (larger ones are downscaled, coordinates with them).
 
     Attributes: ``state`` (:class:`AppState`), ``controller`` (:class:`Controller`),
