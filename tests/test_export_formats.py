@@ -2,7 +2,8 @@
 
 glTF by pygltflib and by a manual chunk parse, OBJ / VTP / VTK by meshio and pyvista, the
 HTML page by decoding its embedded arrays, COLMAP by a text parser written here (and by
-pycolmap when installed). Atomicity, bad paths and empty reconstructions at the end.
+pycolmap when installed). Atomicity, bad paths and empty reconstructions at the end (full
+disks, kills and hostile points: test_export_reliability.py).
 """
 
 import base64
@@ -12,11 +13,13 @@ import json
 import os
 import re
 import struct
+import time
 import warnings
 
 import numpy as np
 import pytest
 
+import explorer.io
 from explorer.export import FORMATS, SUFFIXES, export
 from explorer.export.colmap import quaternion
 from explorer.pipeline import reconstruct_pair
@@ -259,9 +262,29 @@ def browser_executable():
     return found, sync_api
 
 
-def test_html_page_draws_offline_in_a_headless_browser(metric, tmp_path):
+def dark_pixels_once_drawn(page, first: int) -> int:
+    """Wait for a frame drawn after ``first`` frames, then for it on screen (a deadline, never a
+    fixed delay); the dark pixels below the caption: points and frusta."""
     from PIL import Image
 
+    page.wait_for_function(f"() => window.__drawn > {first}")
+    deadline, dark = time.monotonic() + 30, 0
+    while dark <= 100 and time.monotonic() < deadline:
+        shot = np.asarray(Image.open(io.BytesIO(page.screenshot())).convert("L"))
+        dark = int((shot[60:] < 200).sum())
+    return dark
+
+
+LOSE_AND_RESTORE = """() => {
+  const x = document.getElementById("view").getContext("webgl").getExtension("WEBGL_lose_context");
+  const n = window.__drawn;
+  x.loseContext();
+  setTimeout(() => x.restoreContext(), 50);
+  return n;
+}"""
+
+
+def test_html_page_draws_offline_in_a_headless_browser(metric, tmp_path):
     executable, sync_api = browser_executable()
     path = export(metric, tmp_path / "scene.html")
     errors, requests = [], []
@@ -272,16 +295,19 @@ def test_html_page_draws_offline_in_a_headless_browser(metric, tmp_path):
         page.on("pageerror", lambda e: errors.append(str(e)))
         page.on("request", lambda r: requests.append(r.url))
         page.goto(path.as_uri())
+        page.wait_for_function("() => window.__drawn >= 1")  # the first frame, on load
+        first = page.evaluate("() => window.__drawn")
         page.mouse.move(200, 150)
         page.mouse.down()
         page.mouse.move(260, 170, steps=3)
         page.mouse.up()
         page.mouse.wheel(0, 200)
-        page.wait_for_timeout(100)
-        shot = np.asarray(Image.open(io.BytesIO(page.screenshot())).convert("L"))
+        dark = dark_pixels_once_drawn(page, first)  # a frame after them
+        # a lost WebGL context (a loaded machine loses it now and then) is drawn again once restored
+        dark_restored = dark_pixels_once_drawn(page, page.evaluate(LOSE_AND_RESTORE))
         browser.close()
     assert not errors and requests == [path.as_uri()]
-    assert (shot[60:] < 200).sum() > 100  # points and frusta drawn below the caption
+    assert dark > 100 and dark_restored > 100
 
 
 # --- COLMAP ---------------------------------------------------------------------------
@@ -444,43 +470,39 @@ def test_format_by_suffix_folder_or_name(metric, tmp_path):
         export(object(), tmp_path / "scene.glb")
 
 
-def raise_on_replace(monkeypatch, fail_on=(1,)):
-    """Make the n-th calls of os.replace (1-based, in ``fail_on``) raise OSError."""
-    real, calls = os.replace, []
+def fail_renames(monkeypatch):
+    """Make every rename (a file's replace, a folder's exchange or renames) raise OSError."""
 
-    def replace(a, b):
-        calls.append((a, b))
-        if len(calls) in fail_on:
-            raise OSError("disk full")
-        return real(a, b)
+    def fail(*args):
+        raise OSError("disk full")
 
-    monkeypatch.setattr(os, "replace", replace)
-    return calls
+    for target, name in ((os, "replace"), (os, "rename"), (explorer.io, "_exchange")):
+        monkeypatch.setattr(target, name, fail)
 
 
 @pytest.mark.parametrize("name", [f"scene{s}" for s in SUFFIXES] + ["model_colmap"])
 def test_a_failed_write_leaves_the_previous_file(metric, projective, tmp_path, monkeypatch, name):
     good = export(metric, tmp_path / name)
     before = {p.name: p.read_bytes() for p in ([good] if good.is_file() else sorted(good.iterdir()))}
-    raise_on_replace(monkeypatch, fail_on=range(1, 100))
+    fail_renames(monkeypatch)
     with pytest.raises(OSError, match="disk full"):
         export(dataclasses.replace(metric, points=metric.points * 2), tmp_path / name)
     after = {p.name: p.read_bytes() for p in ([good] if good.is_file() else sorted(good.iterdir()))}
     assert after == before and sorted(p.name for p in tmp_path.iterdir()) == [name]  # no temporaries left
 
 
-def test_a_colmap_write_failing_part_way_puts_the_old_files_back(metric, tmp_path, monkeypatch):
+def test_a_colmap_model_keeps_the_folders_other_files_and_fails_whole(metric, tmp_path, monkeypatch):
     folder = export(metric, tmp_path / "model", format="colmap")
     (folder / "notes.txt").write_text("mine")
+    export(dataclasses.replace(metric, points=metric.points * 3), folder, format="colmap")
     before = {p.name: p.read_bytes() for p in folder.iterdir()}
-    raise_on_replace(monkeypatch, fail_on=(2,))  # cameras.txt moved in, images.txt fails
+    assert before["notes.txt"] == b"mine" and len(before) == 4
+    fail_renames(monkeypatch)
     with pytest.raises(OSError):
         export(dataclasses.replace(metric, points=metric.points * 2), folder, format="colmap")
     assert {p.name: p.read_bytes() for p in folder.iterdir()} == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["model"]
-    monkeypatch.undo()
-    raise_on_replace(monkeypatch, fail_on=(1,))  # a new folder: nothing appears
-    with pytest.raises(OSError):
+    with pytest.raises(OSError):  # a new folder: nothing appears
         export(metric, tmp_path / "new", format="colmap")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["model"]
 

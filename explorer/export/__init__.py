@@ -13,6 +13,11 @@ frame (docs/conventions.md); see each module for its layout:
 * ``colmap`` (:mod:`~explorer.export.colmap`): a COLMAP text model in a folder (metric only;
   COLMAP's pixels are ours + 0.5).
 
+Every file is verified before it replaces the previous one: written, fsynced, read back
+(size and bytes) and parsed by the format's own check; a COLMAP model is swapped in as a
+whole folder (:mod:`explorer.io`). A failure (a full disk included) raises and leaves the
+previous file or model as it was.
+
 Camera-carrying formats write no camera for a projective reconstruction (its frame has no
 meaningful pose or frustum), except COLMAP, which raises. A reconstruction with no valid
 point raises a ValueError naming ``recon`` for every format but ``.json`` (its matrices
@@ -28,6 +33,7 @@ from pathlib import Path
 from explorer.export import colmap, gltf, html, matrices_json, obj, ply, vtk
 from explorer.export.matrices_json import matrices
 from explorer.export.ply import ply_bytes
+from explorer.io import named_path
 
 WRITERS = {
     ".ply": ply.write,
@@ -68,8 +74,9 @@ def export(recon, path, *, format: str | None = None) -> Path:
 
     The format is ``format`` (one of ``FORMATS``) when given, else a COLMAP model when
     ``path`` is a folder or its name ends in 'colmap', else the suffix (``SUFFIXES``).
-    Returns the path written. A failure leaves what was at ``path`` before in place."""
-    path = Path(path)
+    Returns the path written. A failure leaves what was at ``path`` before in place; a
+    ``path`` naming no file of its own (``""``, ``"."``) raises a ValueError naming it."""
+    path = named_path(path)
     return _writer(path, format)(recon, path)
 
 

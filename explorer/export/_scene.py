@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from explorer.reconstruction.cameras import image_corners
-from explorer.reconstruction.model import Reconstruction
+from explorer.reconstruction.model import Reconstruction, finite_valid
 
 #: Segments of a frustum over its 5 vertices (centre, then the 4 image corners).
 FRUSTUM_EDGES = np.array([[0, 1], [0, 2], [0, 3], [0, 4], [1, 2], [2, 3], [3, 4], [4, 1]])
@@ -91,20 +91,33 @@ def camera_to_world(R, t) -> np.ndarray:
     return M
 
 
+def valid_index(recon) -> np.ndarray:
+    """(M,) the rows of ``recon`` an export writes: valid, and finite even where a caller
+    marked a NaN or inf point valid after the reconstruction was made."""
+    return np.flatnonzero(finite_valid(check_reconstruction(recon).valid, recon.points))
+
+
+def scene_size(ends: np.ndarray) -> float:
+    """The diagonal of the bounding box of (M, 3) finite ``ends``, computed without overflow
+    for huge coordinates and capped at 1e300, so that frusta drawn at a fraction of it stay
+    finite."""
+    scale = float(np.abs(ends).max())
+    if not scale:
+        return 0.0
+    return min(scale * float(np.linalg.norm(ends.max(axis=0) / scale - ends.min(axis=0) / scale)), 1e300)
+
+
 def scene(recon) -> Scene:
     """The :class:`Scene` of a reconstruction; a ValueError naming ``recon`` when it has no
     valid point (there is nothing to draw)."""
-    check_reconstruction(recon)
-    valid = np.asarray(recon.valid, bool)
-    if not valid.any():
+    index = valid_index(recon)
+    if not len(index):
         raise ValueError("recon has no valid point (finite and in front of both cameras): nothing to export")
-    index = np.flatnonzero(valid)
     points = np.asarray(recon.points, float)[index]
     c = recon.cameras
     metric = c.kind == "metric"
     poses = [np.eye(4), camera_to_world(c.R, c.t)] if metric else []
-    ends = np.vstack([points] + [p[:3, 3] for p in poses])
-    depth = FRUSTUM_FRACTION * float(np.linalg.norm(ends.max(axis=0) - ends.min(axis=0)))
+    depth = FRUSTUM_FRACTION * scene_size(np.vstack([points] + [p[:3, 3] for p in poses]))
     depth = depth if depth > 0 else 1.0
     sizes = recon.image_sizes or (None, None)
     cams = []
@@ -113,6 +126,17 @@ def scene(recon) -> Scene:
         cams.append(SceneCamera(f"camera{k + 1}", np.asarray(K, float), size, pose, frustum(K, size, depth)))
     colors = np.asarray(recon.colors, np.uint8)[index]
     return Scene(points, colors, index, cams, list(recon.planes), metric, depth)
+
+
+def as_float32(a) -> np.ndarray:
+    """``a`` as float32 (what PLY, glTF and the HTML page store); a ValueError naming
+    ``recon`` when a value is beyond float32's range (it would be stored as inf)."""
+    a = np.asarray(a, float)
+    big = np.abs(a) > np.finfo(np.float32).max
+    if big.any():
+        top = np.abs(a[big]).max()
+        raise ValueError(f"recon has a coordinate of {top:.3g}, beyond the float32 range of this format")
+    return a.astype(np.float32)
 
 
 def fan_triangles(k: int) -> np.ndarray:

@@ -15,20 +15,24 @@ pixel's centre is (0.5, 0.5); explorer puts the centre at (0, 0). cx, cy and eve
 point therefore get +0.5 here (a reader's principal point minus 0.5 is ours).
 
 Only a metric reconstruction is a COLMAP model (a projective one raises a ValueError).
-The three files are staged beside the folder and moved in all together
-(:func:`~explorer.export._atomic.atomic_write_folder`): a failure leaves the previous model.
+The model is written whole into a hidden sibling folder, each file read back and the three
+parsed together (as many points as observations per image), then swapped in for the old
+folder (:func:`~explorer.io.atomic_write_folder`): a failure or a kill leaves the complete
+previous model or the complete new one, never a mix. Other files of the folder are kept.
 """
 
 from __future__ import annotations
 
+import functools
 import io
 import os
 from pathlib import Path
 
 import numpy as np
 
-from explorer.export._atomic import atomic_write_folder
 from explorer.export._scene import scene
+from explorer.export._verify import expect, expect_count, parse_check
+from explorer.io import atomic_write_folder
 
 #: COLMAP's pixel coordinates minus explorer's.
 PIXEL_OFFSET = 0.5
@@ -109,6 +113,26 @@ def model_files(recon) -> dict:
     return {name: text.encode("utf-8") for name, text in texts.items()}
 
 
+def _rows(data: bytes) -> list:
+    return [line for line in data.decode("utf-8").splitlines() if line and not line.startswith("#")]
+
+
+@parse_check
+def check_model(files: dict, n: int) -> None:
+    """A ValueError unless ``files`` (name -> bytes) are a whole model of :func:`model_files`
+    with ``n`` points: two cameras, two images with ``n`` observations each, ``n`` points."""
+    for name, data in files.items():
+        expect(data.endswith(b"\n"), f"{name} does not end with a newline (truncated)")
+    expect(len(_rows(files["cameras.txt"])) == 2, "cameras.txt does not hold two cameras")
+    images = _rows(files["images.txt"])
+    expect(len(images) == 4, "images.txt does not hold two images")
+    for line in images[1::2]:
+        expect_count(len(line.split()) // 3, n, "an image's observations")
+    expect_count(len(_rows(files["points3D.txt"])), n, "points3D.txt")
+
+
 def write(recon, folder) -> Path:
     """Write ``recon``'s COLMAP text model into ``folder`` (created when missing)."""
-    return atomic_write_folder(folder, model_files(recon))
+    files = model_files(recon)
+    n = len(scene(recon).points)
+    return atomic_write_folder(folder, files, check=functools.partial(check_model, n=n))

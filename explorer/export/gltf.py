@@ -23,13 +23,15 @@ buffer embedded as a base64 ``data:`` URI.
 from __future__ import annotations
 
 import base64
+import functools
 import json
 import struct
 from pathlib import Path
 
 import numpy as np
 
-from explorer.export._scene import FRUSTUM_EDGES, Scene, fan_triangles, plane_color, scene
+from explorer.export._scene import FRUSTUM_EDGES, Scene, as_float32, fan_triangles, plane_color, scene
+from explorer.export._verify import expect, expect_count, parse_check
 from explorer.io import atomic_write_bytes, atomic_write_text
 
 FLOAT, UNSIGNED_BYTE, UNSIGNED_INT = 5126, 5121, 5125
@@ -72,7 +74,7 @@ class _Document:
 
     def mesh(self, name: str, mode: int, positions, *, indices=None, material=None, **attributes) -> int:
         """Add a one-primitive mesh; ``attributes`` name further (N, C) vertex arrays."""
-        attrs = {"POSITION": self.accessor(np.asarray(positions, np.float32), ARRAY_BUFFER, bounds=True)}
+        attrs = {"POSITION": self.accessor(as_float32(positions), ARRAY_BUFFER, bounds=True)}
         attrs.update({k: self.accessor(a, ARRAY_BUFFER) for k, a in attributes.items()})
         prim = {"attributes": attrs, "mode": mode}
         if indices is not None:
@@ -170,11 +172,46 @@ def gltf_text(recon) -> str:
     return json.dumps(doc.finish(uri))
 
 
+def _points_count(doc: dict) -> int:
+    """The count of the ``points`` node's POSITION accessor."""
+    node = next(n for n in doc["nodes"] if n["name"] == "points")
+    return doc["accessors"][doc["meshes"][node["mesh"]]["primitives"][0]["attributes"]["POSITION"]]["count"]
+
+
+@parse_check
+def check_glb(data: bytes, n: int) -> None:
+    """A ValueError unless ``data`` is a whole GLB (its header's length, its two chunks) of
+    ``n`` points."""
+    expect(len(data) >= 28, f"a GLB of {len(data)} bytes is shorter than its headers")
+    magic, version, length = struct.unpack_from("<4sII", data)
+    expect((magic, version, length) == (b"glTF", 2, len(data)), f"the GLB header says {length} bytes, not {len(data)}")
+    n_json, kind = struct.unpack_from("<II", data, 12)
+    doc = json.loads(data[20 : 20 + n_json])
+    n_bin, kind_bin = struct.unpack_from("<II", data, 20 + n_json)
+    expect((kind, kind_bin) == (0x4E4F534A, 0x004E4942), "the GLB chunks are not JSON then BIN")
+    expect(28 + n_json + n_bin == len(data) == 28 + n_json + doc["buffers"][0]["byteLength"], "a GLB chunk is cut")
+    expect_count(_points_count(doc), n, "the GLB")
+
+
+@parse_check
+def check_gltf(data: bytes, n: int) -> None:
+    """A ValueError unless ``data`` is a glTF JSON of ``n`` points whose embedded buffer is whole."""
+    doc = json.loads(data)
+    buffer = doc["buffers"][0]
+    blob = base64.b64decode(buffer["uri"].split(",", 1)[1], validate=True)  # binascii.Error is a ValueError
+    expect(len(blob) == buffer["byteLength"], f"the glTF buffer holds {len(blob)} of {buffer['byteLength']} bytes")
+    expect_count(_points_count(doc), n, "the glTF")
+
+
+def _count(recon) -> int:
+    return len(scene(recon).points)
+
+
 def write_glb(recon, path) -> Path:
     """Write :func:`glb_bytes` of ``recon`` to ``path``."""
-    return atomic_write_bytes(path, glb_bytes(recon))
+    return atomic_write_bytes(path, glb_bytes(recon), check=functools.partial(check_glb, n=_count(recon)))
 
 
 def write_gltf(recon, path) -> Path:
     """Write :func:`gltf_text` of ``recon`` to ``path``."""
-    return atomic_write_text(path, gltf_text(recon))
+    return atomic_write_text(path, gltf_text(recon), check=functools.partial(check_gltf, n=_count(recon)))

@@ -8,19 +8,24 @@ file, every byte embedded. The scene (camera 1's frame) sits in a
 ``lines`` (2 S, 3) float32, the end points of the camera frusta's segments (metric
 reconstructions only); ``triangles`` (3 T, 3) float32 and ``triangle_colors`` (3 T, 3) uint8,
 the planes' fans, drawn translucent. Drag to rotate, wheel to zoom; the first view is
-camera 1's (looking down +Z, +Y down).
+an oblique one onto the scene. A lost WebGL context (a GPU reset, a loaded machine) is asked
+back and the scene drawn again once it is restored. ``window.__drawn`` counts the frames
+drawn (set after each), so that a test or a tool waits for a drawn frame, not a fixed delay.
 """
 
 from __future__ import annotations
 
 import base64
+import functools
 import html
 import json
+import re
 from pathlib import Path
 
 import numpy as np
 
-from explorer.export._scene import FRUSTUM_EDGES, Scene, fan_triangles, plane_color, scene
+from explorer.export._scene import FRUSTUM_EDGES, Scene, as_float32, fan_triangles, plane_color, scene
+from explorer.export._verify import expect, expect_count, parse_check
 from explorer.io import atomic_write_text
 
 _VIEWER = r"""
@@ -40,13 +45,6 @@ const fs = "precision mediump float; varying vec3 vc; uniform float alpha;" +
 function shader(type, src) {
   const s = gl.createShader(type); gl.shaderSource(s, src); gl.compileShader(s); return s;
 }
-const prog = gl.createProgram();
-gl.attachShader(prog, shader(gl.VERTEX_SHADER, vs));
-gl.attachShader(prog, shader(gl.FRAGMENT_SHADER, fs));
-gl.linkProgram(prog); gl.useProgram(prog);
-const loc = { p: gl.getAttribLocation(prog, "p"), c: gl.getAttribLocation(prog, "c"),
-  m: gl.getUniformLocation(prog, "m"), size: gl.getUniformLocation(prog, "size"),
-  alpha: gl.getUniformLocation(prog, "alpha") };
 function buffer(array) {
   const b = gl.createBuffer(); gl.bindBuffer(gl.ARRAY_BUFFER, b);
   gl.bufferData(gl.ARRAY_BUFFER, array, gl.STATIC_DRAW); return b;
@@ -56,8 +54,19 @@ function layer(pos, col, mode, alpha) {
   const c = col ? bytes(col) : new Uint8Array(3 * n).fill(40);
   return { n: n, p: buffer(p), c: buffer(c), mode: mode, alpha: alpha };
 }
-const layers = [layer(data.points, data.colors, gl.POINTS, 1.0), layer(data.lines, null, gl.LINES, 1.0),
-  layer(data.triangles, data.triangle_colors, gl.TRIANGLES, 0.35)];
+let loc = null, layers = [];
+function setup() {  // the GPU's side of the scene: again after a lost context is restored
+  const prog = gl.createProgram();
+  gl.attachShader(prog, shader(gl.VERTEX_SHADER, vs));
+  gl.attachShader(prog, shader(gl.FRAGMENT_SHADER, fs));
+  gl.linkProgram(prog); gl.useProgram(prog);
+  loc = { p: gl.getAttribLocation(prog, "p"), c: gl.getAttribLocation(prog, "c"),
+    m: gl.getUniformLocation(prog, "m"), size: gl.getUniformLocation(prog, "size"),
+    alpha: gl.getUniformLocation(prog, "alpha") };
+  layers = [layer(data.points, data.colors, gl.POINTS, 1.0), layer(data.lines, null, gl.LINES, 1.0),
+    layer(data.triangles, data.triangle_colors, gl.TRIANGLES, 0.35)];
+}
+setup();
 function mul(a, b) {
   const r = new Float32Array(16);
   for (let i = 0; i < 4; i++) for (let j = 0; j < 4; j++) {
@@ -76,6 +85,7 @@ function perspective(fovy, aspect, near, far) {
 }
 const view = { yaw: 0.6, pitch: 0.35, dist: 1.7 * data.radius };  // oblique: depth is visible at once
 function draw() {
+  if (gl.isContextLost()) return;  // drawn again once it is restored
   const w = canvas.clientWidth, h = canvas.clientHeight;
   canvas.width = w * devicePixelRatio; canvas.height = h * devicePixelRatio;
   gl.viewport(0, 0, canvas.width, canvas.height);
@@ -96,6 +106,7 @@ function draw() {
     gl.drawArrays(l.mode, 0, l.n);
   }
   gl.depthMask(true);
+  window.__drawn = (window.__drawn || 0) + 1;  // frames drawn: a signal for tests and tools
 }
 let drag = null;
 canvas.addEventListener("mousedown", (e) => { drag = [e.clientX, e.clientY]; });
@@ -108,6 +119,9 @@ window.addEventListener("mousemove", (e) => {
 canvas.addEventListener("wheel", (e) => { e.preventDefault(); view.dist *= Math.exp(0.001 * e.deltaY); draw(); },
   { passive: false });
 window.addEventListener("resize", draw);
+// a browser may lose the WebGL context (a GPU reset, a loaded machine): ask for it back, then redraw
+canvas.addEventListener("webglcontextlost", (e) => e.preventDefault());
+canvas.addEventListener("webglcontextrestored", () => { setup(); draw(); });
 draw();
 """
 
@@ -130,7 +144,11 @@ canvas {{ display: block; width: 100%; height: 100%; }}
 """
 
 
+_SCENE = re.compile(rb'<script type="application/json" id="explorer-scene">(.*?)</script>', re.S)
+
+
 def _b64(a: np.ndarray, dtype) -> str:
+    a = as_float32(a) if dtype == np.float32 else a
     return base64.b64encode(np.ascontiguousarray(a, dtype=np.dtype(dtype).newbyteorder("<")).tobytes()).decode("ascii")
 
 
@@ -163,6 +181,17 @@ def html_text(recon) -> str:
     return _PAGE.format(title=title, count=len(s.points), data=json.dumps(data), viewer=_VIEWER)
 
 
+@parse_check
+def check(data: bytes, n: int) -> None:
+    """A ValueError unless ``data`` is a whole page (it ends with ``</html>``) embedding ``n`` points."""
+    expect(data.endswith(b"</html>\n"), "the page does not end with </html> (truncated)")
+    block = _SCENE.search(data)
+    expect(block is not None, "the page has no scene block")
+    points = base64.b64decode(json.loads(block.group(1))["points"], validate=True)
+    expect_count(len(points) // 12, n, "the page")
+
+
 def write(recon, path) -> Path:
     """Write :func:`html_text` of ``recon`` to ``path``."""
-    return atomic_write_text(path, html_text(recon))
+    n = len(scene(recon).points)
+    return atomic_write_text(path, html_text(recon), check=functools.partial(check, n=n))

@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import functools
 import json
 from pathlib import Path
 
 import numpy as np
 
-from explorer.export._scene import check_reconstruction
+from explorer.export._scene import check_reconstruction, valid_index
+from explorer.export._verify import expect, expect_count, parse_check
 from explorer.io import atomic_write_text
 
 
@@ -31,7 +33,7 @@ def _covariances(recon) -> dict | None:
     """The full (3, 3) covariance of every valid point (camera 1's frame), not a summary."""
     if recon.covariances is None:
         return None
-    index = np.flatnonzero(recon.valid)
+    index = valid_index(recon)
     C = np.asarray(recon.covariances, float)[index]
     return {
         "frame": "the reconstruction's (camera 1's), units of points squared",
@@ -68,7 +70,7 @@ def matrices(recon) -> dict:
     if getattr(recon, "motion_cov", None) is not None:
         out["motion_cov"] = _list(recon.motion_cov)
         out["motion_cov_order"] = "rotation vector (rad) of R^T R_est, then t (unit norm)"
-    out["valid_points"] = int(np.count_nonzero(recon.valid))
+    out["valid_points"] = len(valid_index(recon))
     out["planes"] = [_plane(p) for p in recon.planes]
     covariances = _covariances(recon)
     if covariances is not None:
@@ -79,6 +81,20 @@ def matrices(recon) -> dict:
     return out
 
 
+def _no_constant(name: str):
+    raise ValueError(f"the JSON holds {name}")
+
+
+@parse_check
+def check(data: bytes, n: int) -> None:
+    """A ValueError unless ``data`` is strict JSON (no NaN or Infinity) of ``n`` valid points."""
+    d = json.loads(data, parse_constant=_no_constant)
+    expect(isinstance(d, dict) and "source" in d, "the JSON is not a whole reconstruction")
+    expect_count(d["valid_points"], n, "the JSON")
+
+
 def write(recon, path) -> Path:
     """Write :func:`matrices` of ``recon`` to ``path`` (also for a reconstruction with no valid point)."""
-    return atomic_write_text(path, json.dumps(matrices(recon), indent=1, allow_nan=False) + "\n")
+    d = matrices(recon)
+    text = json.dumps(d, indent=1, allow_nan=False) + "\n"
+    return atomic_write_text(path, text, check=functools.partial(check, n=d["valid_points"]))

@@ -14,12 +14,14 @@ that keep vertex arrays aligned (meshio) read it:
 
 from __future__ import annotations
 
+import functools
 import io
 from pathlib import Path
 
 import numpy as np
 
 from explorer.export._scene import FRUSTUM_EDGES, fan_triangles, plane_color, scene
+from explorer.export._verify import expect, expect_count, last_line
 from explorer.io import atomic_write_text
 
 _CAMERA_COLOR = np.array([0.1, 0.1, 0.1])
@@ -34,6 +36,14 @@ def _elements(out, keyword: str, rows, base: int, *, normals: bool = False) -> N
     for r in np.atleast_2d(rows) + base:
         items = [f"{i}//{i}" for i in r] if normals else [str(i) for i in r]
         out.write(f"{keyword} {' '.join(items)}\n")
+
+
+def _unit_rows(v: np.ndarray) -> np.ndarray:
+    """(N, 3) the rows of ``v`` scaled to unit length (zero rows stay zero), without overflow
+    for huge coordinates."""
+    m = np.abs(v).max(axis=1, keepdims=True)
+    u = v / np.where(m > 0, m, 1.0)
+    return u / np.maximum(np.linalg.norm(u, axis=1, keepdims=True), 1e-300)
 
 
 def obj_text(recon) -> str:
@@ -54,12 +64,19 @@ def obj_text(recon) -> str:
         _elements(out, "l", FRUSTUM_EDGES, base)
         base += 5
     out.write("o points\n")
-    towards = -s.points / np.maximum(np.linalg.norm(s.points, axis=1, keepdims=True), 1e-300)
-    _vertices(out, s.points, s.colors / 255.0, towards)
+    _vertices(out, s.points, s.colors / 255.0, _unit_rows(-s.points))
     _elements(out, "p", np.arange(len(s.points))[None], base)
     return out.getvalue()
 
 
+def check(data: bytes, n: int) -> None:
+    """A ValueError unless ``data`` is an OBJ ending with the ``p`` element of ``n`` points."""
+    last = last_line(data).split()
+    expect(last[:1] == [b"p"], "the OBJ does not end with its points element (truncated)")
+    expect_count(len(last) - 1, n, "the OBJ")
+
+
 def write(recon, path) -> Path:
     """Write :func:`obj_text` of ``recon`` to ``path``."""
-    return atomic_write_text(path, obj_text(recon))
+    n = len(scene(recon).points)
+    return atomic_write_text(path, obj_text(recon), check=functools.partial(check, n=n))

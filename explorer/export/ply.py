@@ -2,29 +2,51 @@
 
 from __future__ import annotations
 
+import functools
+import re
 from pathlib import Path
 
 import numpy as np
 
-from explorer.export._scene import scene
+from explorer.export._scene import as_float32, scene
+from explorer.export._verify import expect, expect_count, parse_check
 from explorer.io import atomic_write_bytes
+
+_RECORD = np.dtype([("x", "<f4"), ("y", "<f4"), ("z", "<f4"), ("r", "u1"), ("g", "u1"), ("b", "u1")])
+_END = b"end_header\n"
 
 
 def ply_bytes(points: np.ndarray, colors: np.ndarray) -> bytes:
-    """A binary little-endian PLY of (N, 3) points with (N, 3) uint8 colours."""
-    n = len(points)
+    """A binary little-endian PLY of (N, 3) points with (N, 3) uint8 colours; a ValueError
+    naming ``recon`` for a coordinate beyond float32's range."""
+    points, n = as_float32(points), len(points)
     header = (
         "ply\nformat binary_little_endian 1.0\ncomment written by explorer\n"
         f"element vertex {n}\nproperty float x\nproperty float y\nproperty float z\n"
         "property uchar red\nproperty uchar green\nproperty uchar blue\nend_header\n"
     )
-    rec = np.zeros(n, dtype=[("x", "<f4"), ("y", "<f4"), ("z", "<f4"), ("r", "u1"), ("g", "u1"), ("b", "u1")])
+    rec = np.zeros(n, dtype=_RECORD)
     rec["x"], rec["y"], rec["z"] = points[:, 0], points[:, 1], points[:, 2]
     rec["r"], rec["g"], rec["b"] = colors[:, 0], colors[:, 1], colors[:, 2]
     return header.encode("ascii") + rec.tobytes()
 
 
+@parse_check
+def check(data: bytes, n: int) -> None:
+    """A ValueError unless ``data`` is a PLY of :func:`ply_bytes`'s layout with ``n`` finite points."""
+    end = data.find(_END)
+    expect(data.startswith(b"ply\n") and end > 0, "no PLY header")
+    body = end + len(_END)
+    count = re.search(rb"^element vertex (\d+)$", data[:body], re.M)
+    expect(count is not None, "the PLY header has no vertex element")
+    expect_count(int(count.group(1)), n, "the PLY header")
+    expect(len(data) - body == n * _RECORD.itemsize, f"the PLY body holds {len(data) - body} bytes, not {n} points")
+    rec = np.frombuffer(data, _RECORD, n, body)
+    expect(np.isfinite([rec["x"], rec["y"], rec["z"]]).all(), "a PLY point is not finite")
+
+
 def write(recon, path) -> Path:
     """Write the valid points of ``recon`` (camera 1's frame) with their colours to ``path``."""
     s = scene(recon)
-    return atomic_write_bytes(path, ply_bytes(s.points, s.colors))
+    data = ply_bytes(s.points, s.colors)
+    return atomic_write_bytes(path, data, check=functools.partial(check, n=len(s.points)))

@@ -48,6 +48,18 @@ class Reconstruction:
     F_cov: np.ndarray | None = None
     motion_cov: np.ndarray | None = None
 
+    def __post_init__(self):
+        self.valid = finite_valid(self.valid, self.points)
+
+
+def finite_valid(valid, points) -> np.ndarray:
+    """(N,) bool ``valid`` where ``points`` (N, 3) is finite: a point with a NaN or inf
+    coordinate is never valid, whatever it was marked."""
+    valid, points = np.asarray(valid, bool), np.asarray(points, float)
+    if points.ndim != 2 or valid.shape != points.shape[:1]:
+        raise ValueError(f"valid must have shape ({len(points)},) to match points {points.shape}, got {valid.shape}")
+    return valid & np.isfinite(points).all(axis=1)
+
 
 @dataclass
 class PlanePatch:

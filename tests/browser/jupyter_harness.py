@@ -204,6 +204,19 @@ def run_all(page) -> None:
     )
 
 
+def until(condition, what: str, timeout: float = 30.0):
+    """Poll ``condition()`` until it returns something true (returned) or ``timeout`` seconds
+    pass (an AssertionError saying ``what``): a wait on a state, never a fixed delay."""
+    deadline = time.monotonic() + timeout
+    while True:
+        value = condition()
+        if value:
+            return value
+        if time.monotonic() > deadline:
+            raise AssertionError(f"{what} (after {timeout:g} s)")
+        time.sleep(0.05)
+
+
 def report_timing(line: str) -> None:
     """Print a measured timing (never asserted) and, when ``EXPLORER_TIMINGS`` names a file,
     append it there (benchmarks/app_latency.py collects them into docs/benchmarks/app.md)."""

@@ -9,7 +9,7 @@ from __future__ import annotations
 import statistics
 
 import numpy as np
-from jupyter_harness import open_notebook, report_timing, run_all
+from jupyter_harness import open_notebook, report_timing, run_all, until
 
 ROOT_JS = "window.jupyterapp.shell.currentWidget.node.querySelector('.ex-root')"
 
@@ -37,6 +37,16 @@ def wait_ack(page) -> None:
     """Wait until Python has answered the last event the canvas sent."""
     last = js(page, "return root.explorerStats.nextId - 1;")
     page.wait_for_function(f"() => Number({ROOT_JS}.dataset.ack) >= {last}")
+
+
+def hover_to(page, xy) -> None:
+    """Move the pointer to the client position ``xy`` and wait until Python answered this
+    move's hover report (reports are throttled: sent up to 30 ms later, the last one wins; a
+    queued leave may go first), seen as one more hover round trip."""
+    count = "root.explorerStats.roundtrip.filter((r) => r.type === 'hover').length"
+    before = js(page, f"return {count};")
+    page.mouse.move(*xy)
+    page.wait_for_function(f"() => {{ const root = {ROOT_JS}; return {count} > {before}; }}")
 
 
 def click_image(page, side: int, x: float, y: float) -> None:
@@ -131,7 +141,7 @@ def test_drag_a_segment_in_each_image_then_move_a_point_and_undo(app_page, shots
     shots(page, "point_moved")
     page.click("button.ex-undo")
     page.wait_for_function(f"() => Number({ROOT_JS}.dataset.overlaySeq) > 0")
-    page.wait_for_timeout(300)
+    until(lambda: np.allclose(k.py("app.state.x2[-1].tolist()"), old, atol=1e-9), "undo did not put the point back")
     np.testing.assert_allclose(k.py("app.state.x2[-1].tolist()"), old, atol=1e-9)
 
 
@@ -177,15 +187,14 @@ def test_timings_with_1000_matches(app_page, shots):
     spots = empty_spots(np.zeros((0, 2)), (512, 512), 20, region=(20, 380, 490, 500), clearance=15)
     for i, s in enumerate(spots):
         click_image(page, 1 + i % 2, *s)
-    page.wait_for_timeout(400)  # let the last estimate and autosave pass
+    estimated = "len(getattr(app.state.result, 'inliers', ())) == app.state.n_matches == 1010"
+    until(lambda: k.py(estimated), "the last estimate did not cover the 1010 matches")  # then measure alone
     shots(page, "1000_matches_all_lines")
     clicks = [r["ms"] for r in js(page, "return root.explorerStats.roundtrip;") if r["type"] == "click"]
     js(page, "root.explorerStats.roundtrip.length = 0; return 0;")
     b = box(page, 2)
     for i in range(20):  # hover alone: the epipolar line of the pointer's point, drawn in the other image
-        page.mouse.move(*client_xy(b, 30 + 22 * i, 100 + 9 * i))
-        page.wait_for_timeout(60)
-        wait_ack(page)
+        hover_to(page, client_xy(b, 30 + 22 * i, 100 + 9 * i))
     hovers = [r["ms"] for r in js(page, "return root.explorerStats.roundtrip;") if r["type"] == "hover"]
     draws = js(page, "const t = []; for (let i = 0; i < 40; i++) t.push(root.explorerRedraw()); return t;")
     draws2 = js(page, "const t = []; for (let i = 0; i < 40; i++) t.push(root.explorerRedraw(2)); return t;")

@@ -11,7 +11,7 @@ from __future__ import annotations
 import statistics
 
 from jupyter_harness import report_timing
-from test_app_browser import ROOT_JS, box, client_xy, js, wait_ack
+from test_app_browser import ROOT_JS, box, client_xy, hover_to, js, wait_ack
 
 PANEL = "next(p for p in app.views.children if type(p).__name__ == 'PlanesPanel')"
 
@@ -109,13 +109,11 @@ def test_hover_draws_the_uncertainty_band(app_page, shots):
     wait_ack(page)
     assert js(page, "return Number(root.dataset.nBandLines);") == 0 and k.py("panel.bands.drawn") == 0
     page.locator(".ex-bands input").first.check()
-    page.mouse.move(*client_xy(box(page, 1), w * 0.6, h * 0.5))
+    # hover and leave reports are throttled (30 ms, the last one wins): a band seen at once may come
+    # from re-checking the box, before the leave of that click and this hover reached Python; so
+    # wait for the answer to this hover's own report
+    hover_to(page, client_xy(box(page, 1), w * 0.6, h * 0.5))
     page.wait_for_function(f"() => Number({ROOT_JS}.dataset.nBandLines) > 0")
-    # hover and leave reports are throttled (30 ms, the last one wins): the band above may come from
-    # re-checking the box, before the leave of that click and this hover reached Python. Let the
-    # queued report go, then wait for its answer.
-    page.wait_for_timeout(150)
-    wait_ack(page)
     assert k.py("panel.bands.enabled") and k.py("panel.bands.drawn") >= 1
 
 

@@ -9,6 +9,7 @@ import io
 import time
 
 import numpy as np
+from jupyter_harness import until
 
 NODE = "window.jupyterapp.shell.currentWidget.node"
 
@@ -67,10 +68,14 @@ def test_reconstruct_shows_a_vtk_scene_that_turns_under_a_drag(app_page, shots):
     page.mouse.down()
     page.mouse.move(cx + 160, cy + 60, steps=12)
     page.mouse.up()
-    time.sleep(0.5)
-    after = iframe.screenshot()
+
+    def turned():  # vtk.js redraws on its own schedule: the screenshot that shows it
+        png = iframe.screenshot()
+        return png if changed(before, png) > 0.01 else None
+
+    after = until(turned, "a drag did not turn the scene")
     shots(page, "3d_after_drag")
-    assert changed(before, after) > 0.01, "a drag did not turn the scene"
+    assert changed(before, after) > 0.01
 
 
 def test_static_image_fallback(app_page, shots):
