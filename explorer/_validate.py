@@ -14,9 +14,10 @@ import numpy as np
 MAX_SAMPLES = 100_000
 #: Most iterations an iterative method (Levenberg-Marquardt, reweighting, IRLS) may run.
 MAX_ITERATIONS = 10_000
-#: Largest |coordinate| of a pixel point: beyond any image (a gigapixel panorama is ~1e5 px
-#: wide), so larger values are a caller's mistake (e.g. points divided by w ~ 0); within it,
-#: every product the estimators form stays far from overflow.
+#: Largest |coordinate| of a pixel point the estimators (F, H, triangulation, covariance)
+#: accept: beyond any image (a gigapixel panorama is ~1e5 px wide), so larger values are a
+#: caller's mistake (e.g. points divided by w ~ 0); within it, every product they form stays
+#: far from overflow.
 MAX_COORDINATE = 1e8
 
 
@@ -37,33 +38,35 @@ def real_array(x, name: str, what: str) -> np.ndarray:
     return arr
 
 
-def _pixel_range(arr: np.ndarray, name: str) -> None:
+def _in_range(arr: np.ndarray, name: str, max_abs) -> None:
     big = float(np.abs(arr).max(initial=0.0))
-    if big > MAX_COORDINATE:
-        raise ValueError(f"{name} has a coordinate of {big:.3g} px, beyond the {MAX_COORDINATE:.0e} px of any image")
+    if max_abs is not None and big > max_abs:
+        raise ValueError(f"{name} has a coordinate of {big:.3g} px, beyond the {max_abs:.0e} px of any image")
 
 
-def as_points(x, name: str, *, min_count: int = 0) -> np.ndarray:
+def as_points(x, name: str, *, min_count: int = 0, max_abs: float | None = None) -> np.ndarray:
     """Return ``x`` as a finite float64 array of shape (N, 2) pixel points.
 
     Raises ``ValueError`` naming ``name`` when the shape is not (N, 2), when values are
-    complex, NaN/inf, beyond :data:`MAX_COORDINATE` or not numeric, or when N < ``min_count``.
+    complex, NaN/inf, not numeric or beyond ``max_abs`` (the estimators pass
+    :data:`MAX_COORDINATE`), or when N < ``min_count``.
     """
     arr = real_array(x, name, "an (N, 2) array")
     if arr.ndim != 2 or arr.shape[1] != 2:
         raise ValueError(f"{name} must have shape (N, 2), got {arr.shape}")
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"{name} contains NaN or inf")
-    _pixel_range(arr, name)
+    _in_range(arr, name, max_abs)
     if arr.shape[0] < min_count:
         raise ValueError(f"{name} needs at least {min_count} points, got {arr.shape[0]}")
     return arr
 
 
-def as_matches(x1, x2, *, min_count: int = 0) -> tuple[np.ndarray, np.ndarray]:
-    """Validate a pair of (N, 2) point arrays of equal length (image 1, image 2)."""
-    a = as_points(x1, "x1")
-    b = as_points(x2, "x2")
+def as_matches(x1, x2, *, min_count: int = 0, max_abs: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Validate a pair of (N, 2) point arrays of equal length (image 1, image 2), each within
+    ``max_abs`` (see :func:`as_points`)."""
+    a = as_points(x1, "x1", max_abs=max_abs)
+    b = as_points(x2, "x2", max_abs=max_abs)
     if a.shape[0] != b.shape[0]:
         raise ValueError(f"x1 and x2 must have the same length, got {a.shape[0]} and {b.shape[0]}")
     if a.shape[0] < min_count:
@@ -83,17 +86,17 @@ def as_matrix(m, name: str, shape: tuple) -> np.ndarray:
     return arr
 
 
-def as_lines(lines, name: str) -> np.ndarray:
+def as_lines(lines, name: str, *, max_abs: float | None = None) -> np.ndarray:
     """``lines`` as finite float64 (M, 3) homogeneous lines (a, b, c) or (M, 4) segments
-    (x_a, y_a, x_b, y_b) in pixels (within :data:`MAX_COORDINATE`), or ``ValueError``
-    naming ``name``."""
+    (x_a, y_a, x_b, y_b) in pixels (endpoints within ``max_abs``), or ``ValueError`` naming
+    ``name``."""
     arr = real_array(lines, name, "an (M, 3) or (M, 4) array")
     if arr.ndim != 2 or arr.shape[1] not in (3, 4):
         raise ValueError(f"{name} must be (M, 3) homogeneous lines or (M, 4) segments, got shape {arr.shape}")
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"{name} contains NaN or inf")
     if arr.shape[1] == 4:
-        _pixel_range(arr, name)
+        _in_range(arr, name, max_abs)
     return arr
 
 

@@ -129,3 +129,68 @@ def test_cancel_gives_a_failure_and_progress_is_reported(pts):
     ev.set()
     r = explorer.estimate_fundamental(*pts, "lmeds", n_samples=1000, cancel=ev)
     assert not r and "cancelled" in r.reason
+
+
+def _complex(a):
+    return np.asarray(a, float) * (1 + 0j)
+
+
+@pytest.mark.parametrize(
+    "call, name",
+    [
+        (lambda s: explorer.estimate_fundamental(_complex(s.x1), s.x2, "normalized"), "x1"),
+        (lambda s: explorer.estimate_fundamental(s.x1, _complex(s.x2), "opencv_8point"), "x2"),
+        (lambda s: explorer.epipolar_lines(_complex(s.F), s.x1), "F"),
+        (lambda s: explorer.symmetric_residuals(s.F, _complex(s.x1), s.x2), "x1"),
+        (lambda s: explorer.covariance_analytic(_complex(s.F), s.x1, s.x2), "F"),
+        (lambda s: explorer.estimate_homography(s.x1, _complex(s.x2)), "x2"),
+        (
+            lambda s: explorer.estimate_homography(s.x1[:2], s.x2[:2], _complex(np.ones((3, 3))), np.ones((3, 3))),
+            "lines1",
+        ),
+        (lambda s: explorer.estimate_homography(lines1=np.ones((4, 4)), lines2=_complex(np.ones((4, 4)))), "lines2"),
+        (lambda s: explorer.decompose_homography(_complex(np.eye(3))), "A"),
+        (lambda s: explorer.decompose_pixel_homography(np.eye(3), _complex(s.K1), s.K2), "K1"),
+        (lambda s: explorer.triangulate(_complex(s.K1 @ np.eye(3, 4)), s.K2 @ np.c_[s.R, s.t], s.x1, s.x2), "P1"),
+    ],
+)
+def test_complex_input_is_refused_never_truncated(call, name):
+    s = random_scene(30, rng=np.random.default_rng(4), noise=0.3)
+    with pytest.raises(ValueError, match=rf"{name} must be .*real numbers, got complex"):
+        call(s)
+
+
+@pytest.mark.parametrize(
+    "call",
+    [
+        lambda s, k: explorer.estimate_fundamental(s.x1 * k, s.x2 * k, "normalized"),
+        lambda s, k: explorer.estimate_homography(s.x1 * k, s.x2 * k, method="dlt"),
+        lambda s, k: explorer.triangulate(s.K1 @ np.eye(3, 4), s.K2 @ np.c_[s.R, s.t], s.x1 * k, s.x2 * k, "optimal"),
+        lambda s, k: explorer.covariance_analytic(s.F, s.x1 * k, s.x2 * k),
+    ],
+)
+def test_coordinates_beyond_any_image_are_a_callers_mistake(call):
+    """1e150 px is no pixel: ValueError naming x1 (it used to be a LinAlgError)."""
+    s = random_scene(30, rng=np.random.default_rng(4), noise=0.3)
+    with pytest.raises(ValueError, match=r"x1 has a coordinate of .* beyond the 1e\+08 px"):
+        call(s, 1e150)
+
+
+@pytest.mark.parametrize("scale", [1e300, 1e-300, -1e300])
+def test_decomposition_is_the_same_at_any_scale(scale):
+    R, n = rotation([0.1, 1, 0.2], 0.3), np.array([0.1, -0.2, -1.0]) / np.linalg.norm([0.1, -0.2, -1.0])
+    A = explorer.planar.compose_homography(R, np.array([0.3, 0.1, 0.05]), n, -2.0)
+    unit, scaled = explorer.decompose_homography(A), explorer.decompose_homography(A * scale)
+    assert unit and scaled and scaled.case == unit.case and len(scaled) == len(unit) == 8
+    for a, b in zip(unit.candidates, scaled.candidates):
+        assert np.allclose(a.R, b.R, atol=1e-12) and np.allclose(a.t_over_d, b.t_over_d, atol=1e-12)
+        assert np.allclose(a.n, b.n, atol=1e-12) and np.isclose(b.scale, a.scale * scale, rtol=1e-12)
+    assert np.allclose(scaled.singular_values, unit.singular_values * abs(scale), rtol=1e-12)
+    assert not explorer.decompose_homography(np.zeros((3, 3)))
+
+
+def test_covariance_refuses_what_is_no_fundamental_matrix(pts):
+    with pytest.raises(ValueError, match="F must be a fundamental matrix"):
+        explorer.covariance_analytic(np.zeros((3, 3)), *pts)
+    with pytest.raises(ValueError, match="estimator must be callable"):
+        explorer.covariance_monte_carlo(explorer.estimate_fundamental(*pts, "normalized").F, *pts, "normalized")

@@ -237,10 +237,22 @@ def test_a_zero_or_rank3_library_answer_is_a_failure(rng, monkeypatch):
         assert not r and ("rank" in r.reason or "finite" in r.reason), r.reason
 
 
-def test_kornia_never_succeeds_with_a_zero_matrix(rng):
-    """kornia's RANSAC returns F = 0 on degenerate samples; the result must say so."""
-    for case in ("duplicated", "eight_points", "large_image", "tiny", "integer"):
-        for seed in range(3):
-            x1, x2 = HOSTILE[case](np.random.default_rng(seed))
-            r = _obeys_contract(_call("F", "kornia_ransac", x1, x2), "F")
-            assert not r or np.linalg.norm(r.F) > 0.5
+def _one_off_a_line(rng, n=40):
+    """Collinear points but one: not collinear for the pre-check, degenerate for a sampler."""
+    x1, x2 = _collinear(rng, n)
+    x1[0, 1] += 5.0
+    return x1, x2
+
+
+def test_kornia_never_succeeds_with_a_zero_matrix():
+    """kornia's RANSAC returns F = 0 here (on every seed); the post-check says so."""
+    x1, x2 = _one_off_a_line(np.random.default_rng(0))
+    for seed in range(3):
+        r = _obeys_contract(lambda s=seed: explorer.estimate_fundamental(x1, x2, "kornia_ransac", rng=s), "F")
+        assert not r and "rank below 2" in r.reason
+
+
+@pytest.mark.parametrize("method", F_METHODS)
+def test_every_method_on_points_one_off_a_line(method):
+    x1, x2 = _one_off_a_line(np.random.default_rng(0))
+    _obeys_contract(_call("F", method, x1, x2), "F")

@@ -51,6 +51,20 @@ def transfer_errors_sq(Hs: np.ndarray, x1h: np.ndarray, x2: np.ndarray) -> np.nd
     return out
 
 
+def _best_support(Hs, x1h, x2, t2, max_elements: int = 2**20) -> np.ndarray:
+    """Inlier mask (N,) of the homography of Hs (M, 3, 3) with the most transfer errors
+    within t2 (first on ties), in chunks of models: at most ``max_elements`` errors at once."""
+    chunk = max(1, max_elements // max(1, x1h.shape[0]))
+    counts = np.concatenate(
+        [
+            np.count_nonzero(transfer_errors_sq(Hs[k : k + chunk], x1h, x2) <= t2, axis=1)
+            for k in range(0, len(Hs), chunk)
+        ]
+    )
+    j = int(np.argmax(counts))
+    return transfer_errors_sq(Hs[j : j + 1], x1h, x2)[0] <= t2
+
+
 def homography_support(x1: np.ndarray, x2: np.ndarray, threshold: float, rng, n_samples: int = 100) -> np.ndarray:
     """Mask (N,) of the matches explained by a homography (transfer error <= threshold px):
     the best of ``n_samples`` 4-point homographies, refitted by the normalized DLT on its
@@ -65,8 +79,7 @@ def homography_support(x1: np.ndarray, x2: np.ndarray, threshold: float, rng, n_
     if not np.any(valid):
         return np.zeros(n, bool)
     Hs = np.linalg.inv(norm.T2) @ Hs[valid] @ norm.T1
-    inl = transfer_errors_sq(Hs, x1h, x2) <= threshold**2
-    best = inl[int(np.argmax(inl.sum(axis=1)))]
+    best = _best_support(Hs, x1h, x2, threshold**2)
     for _ in range(5):
         if best.sum() < 4:
             break

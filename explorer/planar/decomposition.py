@@ -20,7 +20,7 @@ signed factor of eq. 8 (the paper's d = s d', in the units of the A given) is ke
 from __future__ import annotations
 
 import numbers
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -177,6 +177,26 @@ def decompose_homography(A, *, rtol: float = 1e-6):
     """
     A = as_matrix3(A, "A")
     rtol = positive(rtol, "rtol")
+    big = float(np.abs(A).max())
+    if big == 0:
+        return EstimationFailure("decompose_homography", "A = 0: no plane and motion produce it")
+    dec = _decompose(A / big, rtol)  # any scale: 1e300 and 1e-300 included
+    return _in_units_of(dec, A, big) if dec else dec
+
+
+def _in_units_of(dec: Decomposition, A, big: float):
+    """The decomposition ``dec`` of A / big, its scales (singular values, d) in the units of A."""
+    with np.errstate(over="ignore"):
+        sv = dec.singular_values * big
+    if not np.all(np.isfinite(sv)):
+        return EstimationFailure("decompose_homography", f"A is too large ({big:.3g}): its singular values overflow")
+    cands = [replace(c, scale=c.scale * big) for c in dec.candidates]
+    fam = None if dec.family is None else replace(dec.family, scale=dec.family.scale * big)
+    return replace(dec, A=A, singular_values=sv, scale=dec.scale * big, candidates=cands, family=fam)
+
+
+def _decompose(A, rtol):
+    """:func:`decompose_homography` of A (3, 3) of largest entry 1."""
     U, sv, Vt = np.linalg.svd(A)
     V = Vt.T
     if not sv[0] > 0 or sv[1] <= 1e-12 * sv[0]:
@@ -363,7 +383,7 @@ def _proposition5(c: Candidate, m1, m2):
     if c.n is None:  # pure rotation: only Z2/Z1 = (R m1)_3 is defined
         z1, z2 = np.ones(len(m1)), m1 @ c.R[2]
     else:
-        with np.errstate(divide="ignore", invalid="ignore"):  # a ray parallel to the plane: z1 = inf, rejected
+        with np.errstate(all="ignore"):  # a ray parallel to the plane: z1 = inf, rejected
             z1 = c.d / (m1 @ c.n)
             X2 = (z1[:, None] * m1) @ c.normalized_matrix().T
             z2 = X2[:, 2] if m2 is None else np.einsum("ij,ij->i", m2, X2) / np.einsum("ij,ij->i", m2, m2)

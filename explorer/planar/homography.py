@@ -244,8 +244,12 @@ def estimate_homography(
     """
     t0 = time.perf_counter()
     v.choice(method, "method", HOMOGRAPHY_METHODS)
-    lines = [None if m is None else v.as_lines(m, name) for m, name in ((lines1, "lines1"), (lines2, "lines2"))]
-    prim = as_primitives(x1, x2, *lines)
+    big = v.MAX_COORDINATE
+    x1, x2 = (None if x is None else v.as_points(x, name, max_abs=big) for x, name in ((x1, "x1"), (x2, "x2")))
+    lines1, lines2 = (
+        None if m is None else v.as_lines(m, name, max_abs=big) for m, name in ((lines1, "lines1"), (lines2, "lines2"))
+    )
+    prim = as_primitives(x1, x2, lines1, lines2)
     if len(prim) < 4:
         raise ValueError(f"x1/x2, lines1/lines2: need at least 4 primitives (points + lines), got {len(prim)}")
     v.positive(threshold, "threshold")

@@ -70,7 +70,10 @@ class Triangulation:
 
 
 def _as_camera(P, name: str) -> np.ndarray:
+    """P (3, 4) of rank 3, divided by its largest entry (x ~ P X: any scale; no overflow)."""
     arr = v.as_matrix(P, name, (3, 4))
+    big = np.abs(arr).max()
+    arr = arr / (big if big > 0 else 1.0)
     s = np.linalg.svd(arr, compute_uv=False)
     if s[0] == 0 or s[2] <= 1e-12 * s[0]:
         raise ValueError(f"{name} must have rank 3")
@@ -179,6 +182,26 @@ def _residuals(P1, P2, x1, x2, X):
     return r, ok1 & ok2
 
 
+def _damped_normal_equations(P1, P2, Xa, B, r, lam):
+    """(J^T J + lam diag, J^T r) in the tangent basis B (n, 4, 3) of each unit X (n, 4). A
+    point whose Jacobian overflows (near a focal plane) gets (I, 0): a zero step, so it stops."""
+    J = np.empty((len(Xa), 4, 4))
+    with np.errstate(all="ignore"):
+        for P, sl in ((P1, slice(0, 2)), (P2, slice(2, 4))):
+            h = Xa @ P.T
+            proj = h[:, :2] / h[:, 2:3]
+            J[:, sl, :] = (P[None, :2, :] - proj[:, :, None] * P[None, 2:3, :]) / h[:, 2, None, None]
+        Jb = J @ B  # (n, 4, 3)
+        H = Jb.transpose(0, 2, 1) @ Jb
+        g = np.einsum("nij,ni->nj", Jb, r)
+        d = np.diagonal(H, axis1=1, axis2=2)
+        damp = lam[:, None] * (d + 1e-12 * np.max(d, axis=1, keepdims=True) + 1e-300)
+        Hd = H + damp[:, :, None] * np.eye(3)[None]
+    bad = ~(np.isfinite(Hd).all(axis=(1, 2)) & np.isfinite(g).all(axis=1))
+    Hd[bad], g[bad] = np.eye(3), 0.0
+    return Hd, g
+
+
 def _nonlinear(P1, P2, x1, x2, X, max_steps, tol):
     """Levenberg-Marquardt on the image error of A.3.3 over the 3-dof tangent space of each unit X."""
     N = len(X)
@@ -193,17 +216,7 @@ def _nonlinear(P1, P2, x1, x2, X, max_steps, tol):
         idx = np.flatnonzero(active)
         Xa = X[idx]
         B = np.linalg.svd(Xa[:, None, :])[2][:, 1:, :].transpose(0, 2, 1)  # (n, 4, 3) basis of X^perp
-        J = np.empty((len(idx), 4, 4))
-        for P, sl in ((P1, slice(0, 2)), (P2, slice(2, 4))):
-            h = Xa @ P.T
-            proj = h[:, :2] / h[:, 2:3]
-            J[:, sl, :] = (P[None, :2, :] - proj[:, :, None] * P[None, 2:3, :]) / h[:, 2, None, None]
-        Jb = J @ B  # (n, 4, 3)
-        H = Jb.transpose(0, 2, 1) @ Jb
-        g = np.einsum("nij,ni->nj", Jb, r[idx])
-        d = np.diagonal(H, axis1=1, axis2=2)
-        damp = lam[idx, None] * (d + 1e-12 * np.max(d, axis=1, keepdims=True) + 1e-300)
-        Hd = H + damp[:, :, None] * np.eye(3)[None]
+        Hd, g = _damped_normal_equations(P1, P2, Xa, B, r[idx], lam[idx])
         delta = -np.linalg.solve(Hd, g[:, :, None])[:, :, 0]
         Xt = Xa + np.einsum("nij,nj->ni", B, delta)
         Xt = Xt / np.linalg.norm(Xt, axis=1, keepdims=True)
@@ -377,7 +390,7 @@ def triangulate(P1, P2, x1, x2, method: str = "optimal", *, max_iter: int = 10, 
     Parameters
     ----------
     P1, P2 : (3, 4) projection matrices, x ~ P X, eqs. (43) and (44).
-    x1, x2 : (N, 2) matched pixels in image 1 and image 2.
+    x1, x2 : (N, 2) matched pixels in image 1 and image 2, within ``MAX_COORDINATE`` (1e8 px).
     method : one of ``TRIANGULATION_METHODS``:
         ``linear_eigen`` least eigenvector of A^T A with A of eq. (45); ``linear_ls`` t = 1 and
         linear least squares (ill-conditioned systems are flagged at infinity and given the
@@ -385,7 +398,8 @@ def triangulate(P1, P2, x1, x2, method: str = "optimal", *, max_iter: int = 10, 
         ``nonlinear`` Levenberg-Marquardt on the image error (A.3.3) from ``iterative_linear``;
         ``optimal`` Hartley & Sturm's polynomial correction, then linear triangulation.
     max_iter : reweightings of ``iterative_linear`` (also the start of ``nonlinear``); the
-        Levenberg-Marquardt stage of ``nonlinear`` runs at most 5 * max_iter steps.
+        Levenberg-Marquardt stage of ``nonlinear`` runs at most 5 * max_iter steps; a whole
+        number in [1, MAX_ITERATIONS].
     tol : relative change in the solution or the weights (or the cost) that stops iterating.
 
     Returns
@@ -394,9 +408,9 @@ def triangulate(P1, P2, x1, x2, method: str = "optimal", *, max_iter: int = 10, 
     """
     P1 = _as_camera(P1, "P1")
     P2 = _as_camera(P2, "P2")
-    x1, x2 = as_matches(x1, x2)
+    x1, x2 = as_matches(x1, x2, max_abs=v.MAX_COORDINATE)
     choice(method, "method", TRIANGULATION_METHODS)
-    positive(max_iter, "max_iter", integer=True)
+    v.count(max_iter, "max_iter", cap=v.MAX_ITERATIONS, what="iterations")
     positive(tol, "tol")
     # Unit-norm cameras: the result does not depend on the cameras' arbitrary scale.
     Q1, Q2 = P1 / np.linalg.norm(P1), P2 / np.linalg.norm(P2)

@@ -104,6 +104,7 @@ def motion_covariance(F, F_cov, K1, K2, R, t, *, step: float = 1e-6) -> np.ndarr
     F = v.as_matrix3(F, "F")
     C = v.as_matrix(F_cov, "F_cov", (9, 9))
     K1, K2, R0 = v.as_matrix3(K1, "K1"), v.as_matrix3(K2, "K2"), v.as_matrix3(R, "R")
+    K1, K2 = (K / (np.abs(K).max() or 1.0) for K in (K1, K2))  # E's scale is free: no overflow
     t0 = v.as_matrix(t, "t", (3,))
     h = v.positive(step, "step") * np.linalg.norm(F)
 

@@ -30,6 +30,17 @@ class Kernel(Protocol):
     def fit(self, mask: np.ndarray): ...
 
 
+#: Most residuals (models x matches) a robust loop holds at once, so that its memory stays
+#: linear in the number of matches N: batches of subsamples shrink when N is large.
+MAX_RESIDUALS = 2**22
+
+
+def batch_size(default: int, n: int, models_per_sample: int = 3) -> int:
+    """The subsamples per batch: ``default``, fewer when n matches would hold more than
+    :data:`MAX_RESIDUALS` residuals (at least 1)."""
+    return int(max(1, min(default, MAX_RESIDUALS // max(1, n * models_per_sample))))
+
+
 def best_of_batch(kernel, sampler, rng, size: int, cost):
     """Draw ``size`` subsamples, fit every minimal model, and return (cost, model) of the
     model of least ``cost(residuals_sq (M, N)) -> (M,)``; (inf, None) when none is valid."""

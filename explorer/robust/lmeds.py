@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from explorer.progress import Control
-from explorer.robust.kernel import best_of_batch
+from explorer.robust.kernel import batch_size, best_of_batch
 
 
 @dataclass
@@ -33,7 +33,7 @@ def lmeds(kernel, sampler, *, n_samples: int, rng, control: Control | None = Non
     done = 0
     h = kernel.n // 2  # the median order statistic (the upper one for even n)
     while done < n_samples:
-        b = min(batch, n_samples - done)
+        b = min(batch_size(batch, kernel.n), n_samples - done)
         med, model = best_of_batch(kernel, sampler, rng, b, lambda r2: np.partition(r2, h, axis=1)[:, h])
         done += b
         if med < best_med:

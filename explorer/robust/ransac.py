@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from explorer.progress import Control
-from explorer.robust.kernel import best_of_batch
+from explorer.robust.kernel import batch_size, best_of_batch
 from explorer.robust.lmeds import RobustOutcome
 from explorer.robust.sampling import trials_needed
 
@@ -62,7 +62,7 @@ def ransac(
     best_cost, best_model, lo_runs = np.inf, None, 0
     score_variant = "ransac" if variant == "lo" else variant
     while done < needed:
-        b = min(batch, needed - done)
+        b = min(batch_size(batch, kernel.n), needed - done)
         cost, model = best_of_batch(kernel, sampler, rng, b, lambda r2: _cost(r2, t2, score_variant))
         done += b
         if cost < best_cost:

@@ -35,13 +35,25 @@ def bounded_trials(outlier_fraction: float, confidence: float, sample_size: int)
     return m
 
 
+#: Most random keys (subsets x candidates) drawn at once: memory linear in the candidates.
+MAX_KEYS = 2**20
+
+
 def weighted_subsets(rng: np.random.Generator, weights: np.ndarray, k: int, size: int) -> np.ndarray:
     """``size`` subsets of k distinct indices, each drawn sequentially without replacement
-    with probability proportional to ``weights`` (Gumbel top-k). (size, k) int."""
+    with probability proportional to ``weights`` (Gumbel top-k). (size, k) int.
+
+    The keys are drawn in chunks of subsets (at most :data:`MAX_KEYS` at once, the same
+    random stream as one draw), so memory stays linear in ``weights.size``."""
     with np.errstate(divide="ignore"):
         logw = np.log(weights)
-    keys = logw[None, :] - np.log(-np.log(rng.random((size, weights.size))))
-    return np.argpartition(-keys, k - 1, axis=1)[:, :k]
+    chunk = max(1, MAX_KEYS // max(1, weights.size))
+    out = np.empty((size, k), dtype=np.intp)
+    for a in range(0, size, chunk):
+        b = min(size, a + chunk)
+        keys = logw[None, :] - np.log(-np.log(rng.random((b - a, weights.size))))
+        out[a:b] = np.argpartition(-keys, k - 1, axis=1)[:, :k]
+    return out
 
 
 def uniform_subsets(rng: np.random.Generator, n: int, k: int, size: int) -> np.ndarray:

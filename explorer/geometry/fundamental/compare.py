@@ -31,19 +31,20 @@ def _clip_lines(lines, w, h):
     n = np.hypot(lines[:, 0], lines[:, 1])
     ok = n > 0
     n = np.where(ok, n, 1.0)
-    a, b, c = lines[:, 0] / n, lines[:, 1] / n, lines[:, 2] / n
-    p0 = np.stack([-a * c, -b * c], axis=1)
-    d = np.stack([-b, a], axis=1)
     t0 = np.full(len(lines), -np.inf)
     t1 = np.full(len(lines), np.inf)
-    for k, hi in ((0, w - 1.0), (1, h - 1.0)):
-        dk, pk = d[:, k], p0[:, k]
-        par = np.abs(dk) < 1e-15
-        ok &= ~par | ((pk >= 0) & (pk <= hi))
-        with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(all="ignore"):  # a line nearly at infinity overflows: not inside (ok False)
+        a, b, c = lines[:, 0] / n, lines[:, 1] / n, lines[:, 2] / n
+        p0 = np.stack([-a * c, -b * c], axis=1)
+        d = np.stack([-b, a], axis=1)
+        for k, hi in ((0, w - 1.0), (1, h - 1.0)):
+            dk, pk = d[:, k], p0[:, k]
+            par = np.abs(dk) < 1e-15
+            ok &= ~par | ((pk >= 0) & (pk <= hi))
             ta, tb = (0.0 - pk) / dk, (hi - pk) / dk
-        lo_k, hi_k = np.where(par, -np.inf, np.minimum(ta, tb)), np.where(par, np.inf, np.maximum(ta, tb))
-        t0, t1 = np.maximum(t0, lo_k), np.minimum(t1, hi_k)
+            lo_k, hi_k = np.where(par, -np.inf, np.minimum(ta, tb)), np.where(par, np.inf, np.maximum(ta, tb))
+            t0, t1 = np.maximum(t0, lo_k), np.minimum(t1, hi_k)
+    ok &= np.isfinite(p0).all(axis=1) & np.isfinite(t0) & np.isfinite(t1)
     return p0, d, t0, t1, ok & (t1 > t0)
 
 
@@ -53,11 +54,17 @@ def _point_line_distance(p, lines):
     )
 
 
+#: Most points drawn at once by :func:`fundamental_distance` (memory bounded for any N).
+DRAW_CHUNK = 2**18
+#: Most samples ``n_samples`` of :func:`fundamental_distance` (per role; 50,000 by default).
+MAX_DISTANCE_SAMPLES = 10_000_000
+
+
 def _one_role(Fa, Fb, size1, size2, n, rng, control, done0, max_draws):
     """Steps 1-6 with Fa drawing the epipolar lines, n valid samples: (n, 2) distances."""
     out, have, draws = [], 0, 0
     while have < n:
-        m = max(1024, 2 * (n - have))
+        m = min(max(1024, 2 * (n - have)), DRAW_CHUNK)
         draws += m
         if draws > max_draws:
             return None
@@ -85,7 +92,8 @@ def fundamental_distance(F1, F2, image_size, n_samples: int = 50000, rng=None, *
     F1, F2 : (3, 3) with x2^T F x1 = 0 (any scale).
     image_size : (width, height) of both images, or ((w1, h1), (w2, h2)). Points are
         drawn in [0, w-1] x [0, h-1] (pixel centres; origin at the top-left pixel).
-    n_samples : N of step 8, for each of the two roles (F1 drawing, then F2 drawing).
+    n_samples : N of step 8, for each of the two roles (F1 drawing, then F2 drawing); at
+        most ``MAX_DISTANCE_SAMPLES`` (drawn in chunks: memory 16 bytes a sample).
     rng : None, int or numpy Generator. The two roles use two streams spawned from it and
         assigned in a canonical order of (F1, F2), so the result is exactly symmetric for
         a given seed.
@@ -105,7 +113,7 @@ def fundamental_distance(F1, F2, image_size, n_samples: int = 50000, rng=None, *
         size1, size2 = v.image_size(size[0]), v.image_size(size[1])
     else:
         size1 = size2 = v.image_size(size)
-    v.positive(n_samples, "n_samples", integer=True)
+    v.count(n_samples, "n_samples", cap=MAX_DISTANCE_SAMPLES, what="samples")
     if isinstance(rng, np.random.Generator):
         streams = rng.spawn(2)
     else:

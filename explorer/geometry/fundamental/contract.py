@@ -69,7 +69,7 @@ def run_estimator(method: str, spec: MethodSpec, x1, x2, rng, options: dict):
     """Validate, pre-check, run ``spec`` and post-check: a :class:`FundamentalResult` or a
     falsy :class:`EstimationFailure` (the module docstring gives the steps)."""
     t0 = time.perf_counter()
-    x1, x2 = v.as_matches(x1, x2, min_count=spec.min_count)
+    x1, x2 = v.as_matches(x1, x2, min_count=spec.min_count, max_abs=v.MAX_COORDINATE)
     opts = check_options(method, spec.options, options)
     check = boolean(options.get("degeneracy_check", True), "degeneracy_check")
     control = Control(options.get("progress"), options.get("cancel"))

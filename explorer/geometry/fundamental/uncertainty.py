@@ -20,11 +20,15 @@ from explorer import _validate as v
 from explorer.failure import EstimationFailure
 from explorer.geometry.epipolar import sampson_residuals
 from explorer.geometry.epipolar_correction import correct_matches
+from explorer.geometry.fundamental.contract import rank_problem
 from explorer.geometry.fundamental.criteria import gradient_criterion
 from explorer.geometry.fundamental.design import Normalization
 from explorer.geometry.fundamental.parameterization import Map, choose_map, from_params, to_params
 from explorer.geometry.homogeneous import normalize_matrix, to_homogeneous, unit_norm_jacobian
 from explorer.progress import Control
+
+#: Most trials of :func:`covariance_monte_carlo` (each runs the estimator once; the review uses 100).
+MAX_TRIALS = 10_000
 
 
 @dataclass
@@ -52,10 +56,13 @@ class FundamentalCovariance:
 
 
 def _setup(F, x1, x2):
-    x1, x2 = v.as_matches(x1, x2, min_count=8)
+    x1, x2 = v.as_matches(x1, x2, min_count=8, max_abs=v.MAX_COORDINATE)
     F = normalize_matrix(v.as_matrix3(F, "F"))
     norm = Normalization(x1, x2)
     Fn = norm.normalize(F)
+    problem = rank_problem(Fn, allow_rank3=True)  # judged in the frame of the matches
+    if problem:
+        raise ValueError(f"F must be a fundamental matrix of these matches: {problem.split(':')[0]}")
     m = choose_map(Fn)
     return x1, x2, norm, m, to_params(Fn / np.linalg.norm(Fn), m)
 
@@ -96,10 +103,13 @@ def covariance_monte_carlo(
     Each trial adds Gaussian noise of std ``sigma`` (default: the RMS gradient-weighted
     residual of F, n / (n - 7) corrected) to the matches corrected onto F. Trials whose
     estimator fails are skipped (fewer than two successes give an EstimationFailure).
+    ``n_trials`` is a whole number in [2, MAX_TRIALS].
     Raises :class:`explorer.progress.Cancelled` if cancelled.
     """
     x1, x2, norm, m, p_ref = _setup(F, x1, x2)
-    v.positive(n_trials, "n_trials", integer=True)
+    if not callable(estimator):
+        raise ValueError(f"estimator must be callable(x1, x2) -> F, got {type(estimator).__name__}")
+    v.count(n_trials, "n_trials", cap=MAX_TRIALS, what="trials")
     if n_trials < 2:
         raise ValueError("n_trials must be at least 2")
     Fref = normalize_matrix(v.as_matrix3(F, "F"))
