@@ -256,3 +256,13 @@ def test_kornia_never_succeeds_with_a_zero_matrix():
 def test_every_method_on_points_one_off_a_line(method):
     x1, x2 = _one_off_a_line(np.random.default_rng(0))
     _obeys_contract(_call("F", method, x1, x2), "F")
+
+
+@pytest.mark.parametrize("method", explorer.ANCHOR_METHODS)
+def test_anchors_take_progress_and_cancel_like_ours(method, rng):
+    x1, x2 = _general(rng)
+    seen = []
+    assert explorer.estimate_fundamental(x1, x2, method, rng=0, progress=lambda d, t: seen.append((d, t)))
+    assert seen[-1] == (1, 1)
+    r = explorer.estimate_fundamental(x1, x2, method, rng=0, cancel=lambda: True)
+    assert not r and "cancelled" in r.reason
