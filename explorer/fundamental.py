@@ -12,7 +12,7 @@ from explorer.geometry.fundamental.estimate import estimate_fundamental as _core
 ALL_METHODS = FUNDAMENTAL_METHODS + ANCHOR_METHODS
 
 
-def estimate_fundamental(x1, x2, method: str = "lmeds", *, rng=None, **options):
+def estimate_fundamental(x1, x2, method: str = "usac", *, rng=None, **options):
     if method in ANCHOR_METHODS:
         return estimate_fundamental_anchor(x1, x2, method, rng=rng, **options)
     return _core_estimate(x1, x2, method, rng=rng, **options)

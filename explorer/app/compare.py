@@ -16,7 +16,7 @@ import explorer
 from explorer.comparison import compare_methods, table1_markdown, table2_markdown
 from explorer.failure import EstimationFailure
 
-DEFAULT_METHODS = ("normalized", "nonlinear", "lmeds", "ransac", "opencv_lmeds")
+DEFAULT_METHODS = ("normalized", "nonlinear", "lmeds", "usac", "opencv_lmeds")
 DEFAULT_SAMPLES = 50000
 REFERENCE_NAME = "ground truth"
 

@@ -25,7 +25,7 @@ from explorer.failure import EstimationFailure
 DEFAULT_MAX_SIZE = 1024
 AUTOSAVE_DELAY = 0.25  # s after the last edit (in a kernel; at once elsewhere)
 ESTIMATE_DELAY = 0.005  # s: lets the redraw of an edit leave the kernel before the estimate
-BACKGROUND_METHODS = frozenset({"lmeds", "ransac", "msac", "lo_ransac", "reprojection", "m_estimator"})
+BACKGROUND_METHODS = frozenset({"lmeds", "ransac", "msac", "lo_ransac", "usac", "reprojection", "m_estimator"})
 _FIT_KEYS = ("x1", "x2", "s1", "s2", "model", "method", "options")
 _KINDS = {"match": ("x1", "x2", 2, "pending"), "segment": ("s1", "s2", 4, "pending_segment")}
 

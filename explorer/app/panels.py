@@ -188,7 +188,7 @@ class EstimatorPanel(w.VBox):
 
     def _model_changed(self, change):
         if not self._syncing:
-            self.controller.set_method("lmeds", change.new)
+            self.controller.set_method("usac", change.new)
 
     def _method_changed(self, change):
         if not self._syncing and change.new is not None:

@@ -139,7 +139,7 @@ class Scene3D(traitlets.HasTraits):
         r = st.result
         if r and hasattr(r, "F") and len(np.asarray(r.inliers)) == st.n_matches:
             return r
-        return st.method if st.model == "fundamental" else "lmeds"
+        return st.method if st.model == "fundamental" else "usac"
 
     def _image_paths(self):
         """Image files in the shown pixel frame: the pair's files, or the shown (downscaled)

@@ -43,7 +43,7 @@ class SessionContent:
     s1: np.ndarray
     s2: np.ndarray
     model: str = "fundamental"
-    method: str = "lmeds"
+    method: str = "usac"
     options: dict = field(default_factory=dict)
     matcher: str = "sift"
     matcher_options: dict = field(default_factory=dict)
@@ -155,7 +155,7 @@ def _settings(data: dict, where) -> dict:
     model = _get(cfg, "model", (str,), where, "settings.", "fundamental")
     if model not in MODELS:
         _fail(where, "settings.model", f"{model[:40]!r} is not one of {MODELS}")
-    method = _get(cfg, "method", (str,), where, "settings.", "lmeds" if model == "fundamental" else "dlt")
+    method = _get(cfg, "method", (str,), where, "settings.", "usac")
     if method not in methods(model):
         _fail(where, "settings.method", f"{method[:40]!r} is not a {model} method")
     matcher = _get(cfg, "matcher", (str,), where, "settings.", "sift")

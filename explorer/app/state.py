@@ -86,7 +86,7 @@ class AppState(traitlets.HasTraits):
     selection = traitlets.Any(None)
     hover = traitlets.Any(None)
     model = traitlets.Enum(MODELS, default_value="fundamental")
-    method = traitlets.Unicode("lmeds")
+    method = traitlets.Unicode("usac")
     options = traitlets.Dict()
     result = traitlets.Any(None)
     status = traitlets.Unicode("")

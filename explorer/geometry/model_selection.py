@@ -52,9 +52,9 @@ def homography_sampson_sq(H: np.ndarray, x1: np.ndarray, x2: np.ndarray) -> np.n
     J[:, 1, :2] = H[1, :2] - v[:, None] * H[2, :2]
     J[:, 0, 2] = -y[:, 2]
     J[:, 1, 3] = -y[:, 2]
-    JJt = J @ np.swapaxes(J, 1, 2)
+    a, b, c = (J[:, 0] ** 2).sum(1), (J[:, 0] * J[:, 1]).sum(1), (J[:, 1] ** 2).sum(1)  # J J^T
     with np.errstate(all="ignore"):
-        d2 = np.einsum("ni,nij,nj->n", e, np.linalg.pinv(JJt), e)
+        d2 = (c * e[:, 0] ** 2 - 2 * b * e[:, 0] * e[:, 1] + a * e[:, 1] ** 2) / (a * c - b * b)
     return np.where(np.isfinite(d2) & (d2 >= 0), d2, np.inf)
 
 
@@ -85,14 +85,16 @@ class ModelSelection:
         )
 
 
-def select_model(x1, x2, F, inliers, rng, *, sigma: float | None = None, tolerance: float | None = None):
+def select_model(x1, x2, F, inliers, rng, *, sigma=None, tolerance=None, plane=None):
     """GRIC between F (pixels, x2^T F x1 = 0) and the homography of the dominant plane of
     its inliers, on all (N, 2) matches x1, x2.
 
     sigma : the noise of one coordinate (pixels); by default 1.4826 times the median
     absolute Sampson residual of the inliers (at least 0.1 px). tolerance : the transfer
     error (pixels) within which a match is on the plane; by default 3.5 sigma (the 95 %
-    quantile of a transfer error). Returns a :class:`ModelSelection`.
+    quantile of a transfer error). plane : (N,) bool, the dominant plane's matches when
+    already found (e.g. by :func:`explorer.geometry.fundamental.configuration.dominant_plane`);
+    its homography is then fitted to them. Returns a :class:`ModelSelection`.
     """
     inliers = np.asarray(inliers, bool)
     rF = sampson_residuals(F, x1, x2) ** 2
@@ -101,11 +103,13 @@ def select_model(x1, x2, F, inliers, rng, *, sigma: float | None = None, toleran
         sigma = max(1.4826 * float(np.median(base)) if base.size else 1.0, 0.1)
     tol = 3.5 * sigma if tolerance is None else float(tolerance)
     idx = np.flatnonzero(inliers)
-    H, plane, share = None, np.zeros(len(x1), bool), 0.0
-    if idx.size >= 4:
-        support = homography_support(x1[idx], x2[idx], tol, rng)
-        if support.sum() >= 4:
-            H = normalized_dlt(x1[idx[support]], x2[idx[support]])
+    H, share = None, 0.0
+    if plane is None and idx.size >= 4:
+        plane = np.zeros(len(x1), bool)
+        plane[idx[homography_support(x1[idx], x2[idx], tol, rng)]] = True
+    plane = np.zeros(len(x1), bool) if plane is None else np.asarray(plane, bool)
+    if plane.sum() >= 4:
+        H = normalized_dlt(x1[plane], x2[plane])
     if H is None:
         return ModelSelection("F", {"F": gric(rF, sigma, "F"), "H": float("inf")}, sigma, None, plane, 0.0)
     rH = homography_sampson_sq(H, x1, x2)

@@ -7,7 +7,10 @@ Methods (``HOMOGRAPHY_METHODS``):
 * ``dlt``: the normalized direct linear transform (unit-norm A, Hartley normalization);
 * ``kalman``: the extended Kalman filter of the appendix, with pixel covariances;
 * ``ransac`` and ``lmeds``: robust, over samples of four primitives (points and lines
-  mixed), refitted by ``dlt`` on the inliers.
+  mixed), refitted by ``dlt`` on the inliers;
+* ``usac`` (the default): the USAC-class loop of :mod:`explorer.planar.usac_homography`
+  (oriented samples, local optimisation, re-verification, a final refinement of the
+  symmetric transfer error).
 Any mix of at least four primitives works; degenerate sets (three of four points
 collinear, concurrent lines ...) give a falsy failure with the reason.
 """
@@ -23,12 +26,14 @@ from explorer import _validate as v
 from explorer.failure import EstimationFailure, EstimationSuccess
 from explorer.geometry.homogeneous import normalize_matrix
 from explorer.planar.primitives import Primitives, as_primitives, design, normalizing_transforms, residuals, transform
+from explorer.planar.usac_homography import usac_homography
 from explorer.progress import Cancelled, Control
 from explorer.robust.lmeds import lmeds as lmeds_loop
+from explorer.robust.lmeds import scale_problem
 from explorer.robust.ransac import ransac as ransac_loop
 from explorer.robust.sampling import trials_needed, uniform_subsets
 
-HOMOGRAPHY_METHODS = ("a33", "dlt", "kalman", "ransac", "lmeds")
+HOMOGRAPHY_METHODS = ("a33", "dlt", "kalman", "ransac", "lmeds", "usac")
 DEGENERATE = (
     "the primitives are not projectively independent (three of four points collinear, concurrent lines, "
     "or two points with two lines, which give only 7 independent equations)"
@@ -176,9 +181,15 @@ def _robust(prim, method, rng, control, threshold, confidence, max_iter, n_sampl
         )
     else:
         m = n_samples if n_samples is not None else trials_needed(0.4, confidence, 4)
-        out = lmeds_loop(kernel, _Sampler(len(prim)), n_samples=m, rng=rng, control=control)
+        adaptive = (confidence, v.MAX_SAMPLES) if n_samples is None else None
+        out = lmeds_loop(kernel, _Sampler(len(prim)), n_samples=m, rng=rng, control=control, adaptive=adaptive)
     if out is None:
         return DEGENERATE
+    if method == "lmeds":
+        pts = prim.x2 if prim.n_points else (None if prim.s2 is None else prim.s2.reshape(-1, 2))
+        problem = None if pts is None else scale_problem(out.info["sigma"], pts)
+        if problem:
+            return problem
     limit = threshold**2 if method == "ransac" else (2.5 * out.info["sigma"]) ** 2
     H, inliers = out.model, out.inliers
     for _ in range(3):
@@ -217,25 +228,36 @@ def estimate_homography(
     lines1=None,
     lines2=None,
     *,
-    method: str = "dlt",
+    method: str = "usac",
     rng=None,
-    threshold: float = 2.0,
-    confidence: float = 0.99,
-    max_iter: int = 5000,
+    threshold: float | None = None,
+    confidence: float | None = None,
+    max_iter: int | None = None,
     n_samples=None,
     sigma: float = 1.0,
     gate_confidence=None,
     progress=None,
     cancel=None,
+    lo_threshold: float | None = None,
+    mask_threshold: float | None = None,
+    score: str = "msac",
+    refine: bool = True,
 ):
     """Estimate the collineation x2 ~ H x1 of a plane from points and/or lines.
 
     x1, x2 : (N, 2) matched pixel points of image 1 and image 2 (optional).
     lines1, lines2 : (M, 3) matched homogeneous lines (a x + b y + c = 0), or (M, 4)
         matched segments (x_a, y_a, x_b, y_b) whose endpoints need not correspond (optional).
-    method : one of ``HOMOGRAPHY_METHODS``. threshold : inlier threshold in pixels (ransac).
-    max_iter : most subsamples of ``ransac``; n_samples : subsamples of ``lmeds`` (None:
-    enough for 40 % outliers at ``confidence``); both whole numbers in [1, MAX_SAMPLES].
+    method : one of ``HOMOGRAPHY_METHODS`` (default ``usac``). threshold : inlier threshold
+    in pixels (``usac``: its scoring threshold on the symmetric transfer error, default 3;
+    ``ransac``: default 2). lo_threshold, mask_threshold, score, refine : ``usac``'s
+    refinement-inlier threshold, returned-mask threshold (both default ``threshold``),
+    'msac' or 'magsac', and its final refinement (:mod:`explorer.planar.usac_homography`).
+    confidence : default 0.999 for ``usac``, 0.99 otherwise. max_iter : most subsamples of
+    ``ransac`` (default 5000) and ``usac`` (10000); n_samples : subsamples of ``lmeds``
+    (None: enough for 40 % outliers at ``confidence``, more when the best model shows
+    more); both whole numbers in [1, MAX_SAMPLES]. LMedS that finds no consensus of half
+    of the matches is a failure saying so (:func:`explorer.robust.lmeds.scale_problem`).
     sigma : pixel noise for the Kalman filter; gate_confidence : its Mahalanobis gate
     (None: accept every match). rng : seed or Generator for the robust methods.
 
@@ -252,17 +274,36 @@ def estimate_homography(
     prim = as_primitives(x1, x2, lines1, lines2)
     if len(prim) < 4:
         raise ValueError(f"x1/x2, lines1/lines2: need at least 4 primitives (points + lines), got {len(prim)}")
+    usac = method == "usac"
+    threshold = (3.0 if usac else 2.0) if threshold is None else threshold
+    confidence = (0.999 if usac else 0.99) if confidence is None else confidence
+    max_iter = (10000 if usac else 5000) if max_iter is None else max_iter
     v.positive(threshold, "threshold")
     v.probability(confidence, "confidence")
     v.positive(sigma, "sigma")
     v.count(max_iter, "max_iter", cap=v.MAX_SAMPLES, what="subsamples")
+    for value, name in ((lo_threshold, "lo_threshold"), (mask_threshold, "mask_threshold")):
+        if value is not None:
+            v.positive(value, name)
+    v.choice(score, "score", ("msac", "magsac"))
+    if not isinstance(refine, (bool, np.bool_)):
+        raise ValueError(f"refine must be True or False, got {refine!r}")
+    extra = {"lo_threshold": lo_threshold, "mask_threshold": mask_threshold, "score": score, "refine": bool(refine)}
     if n_samples is not None:
         v.count(n_samples, "n_samples", cap=v.MAX_SAMPLES, what="subsamples")
     gen = v.as_rng(rng)
     control = Control(progress, cancel)
     try:
         with np.errstate(all="ignore"):
-            out = _run(prim, method, gen, control, threshold, confidence, max_iter, n_samples, sigma, gate_confidence)
+            if usac:
+                out = usac_homography(
+                    prim, gen, control, threshold=threshold, confidence=confidence, max_iter=max_iter, **extra
+                )
+                out = DEGENERATE + "; or no four keep the orientation of their points" if out is None else out
+            else:
+                out = _run(
+                    prim, method, gen, control, threshold, confidence, max_iter, n_samples, sigma, gate_confidence
+                )
             if isinstance(out, str):
                 return EstimationFailure(method, out, time.perf_counter() - t0)
             return _finish(prim, method, out, t0)

@@ -67,6 +67,10 @@ class UsacHomographyKernel:
                     ok[i] = False
         H[:, :8], H[:, 8] = h, 1.0
         ok &= np.all(np.isfinite(h), axis=1) & (np.abs(h).max(axis=1) < 1e8)
+        # rank 8: every 8 x 8 minor of a rank-7 system vanishes (concurrent lines, three
+        # collinear points), so |det A8| against Hadamard's bound tells a determined sample
+        bound = np.prod(np.linalg.norm(A[:, :, :8], axis=2), axis=1)
+        ok &= np.abs(np.linalg.det(A[:, :, :8])) > 1e-10 * bound
         H = H / np.linalg.norm(H, axis=1, keepdims=True)
         return H.reshape(-1, 1, 3, 3), ok[:, None]
 
@@ -179,7 +183,8 @@ def usac_homography(
 ):
     """The robust default of :func:`explorer.planar.homography.estimate_homography`: a dict
     with ``H`` (pixels), ``inliers`` (points then lines), ``iterations`` and ``info``, or
-    the reason the primitives do not determine H."""
+    None when no sample of four gave a homography (not projectively independent, or none
+    keeps the orientation of its points)."""
     lo_t = threshold if lo_threshold is None else lo_threshold
     mask_t = threshold if mask_threshold is None else mask_threshold
     sc = make_score(score, float(threshold))
@@ -194,7 +199,7 @@ def usac_homography(
     )
     out = usac_loop(kernel, sc, opts, rng, control)
     if out.model is None:
-        return "no sample of four primitives gave a homography that keeps the orientation of its points"
+        return None
     model, cost, refined = out.model, out.cost, False
     if refine:
         r2 = kernel.residuals_sq(model[None])[0]

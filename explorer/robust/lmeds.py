@@ -5,6 +5,16 @@ the squared residuals over all matches, the model of least median kept. Then the
 standard deviation sigma = 1.4826 [1 + 5/(n - p)] sqrt(M_J) and the weights
 w_i = 1 if r_i^2 <= (2.5 sigma)^2 else 0 select the inliers for step 5 (refinement, done
 by the caller). Subsamples are processed in vectorized batches.
+
+Two guards beyond the review, both documented in docs/estimators.md:
+
+* ``adaptive=(confidence, cap)``: the count m of eq. 30 assumes an outlier fraction; after
+  each batch that improves the median, the fraction is re-estimated from the best model
+  (the matches beyond 2.5 sigma) and m raised to what eq. 30 asks for it (at most ``cap``),
+  so that 50 % of outliers does not leave the default 163 subsamples short.
+* :func:`scale_problem`: a least median that is an outlier's residual (more than half of
+  the matches are outliers: LMedS's breakdown point) shows as a robust sigma of a sizeable
+  share of the image; such an answer is a failure with the reason, never a silent one.
 """
 
 from __future__ import annotations
@@ -15,6 +25,12 @@ import numpy as np
 
 from explorer.progress import Control
 from explorer.robust.kernel import batch_size, best_of_batch
+from explorer.robust.sampling import trials_needed
+
+#: A robust sigma above this share of the images' extent (and above SCALE_FLOOR px) means
+#: the least median is an outlier's residual.
+SCALE_SHARE = 0.02
+SCALE_FLOOR = 3.0
 
 
 @dataclass
@@ -25,8 +41,14 @@ class RobustOutcome:
     info: dict = field(default_factory=dict)
 
 
-def lmeds(kernel, sampler, *, n_samples: int, rng, control: Control | None = None, batch: int = 128):
-    """Return a :class:`RobustOutcome` or None when no subsample gave a model."""
+def _sigma(kernel, median_sq):
+    n, p = kernel.n, kernel.n_params
+    return 1.4826 * (1.0 + 5.0 / max(n - p, 1)) * np.sqrt(median_sq)
+
+
+def lmeds(kernel, sampler, *, n_samples: int, rng, control: Control | None = None, batch: int = 128, adaptive=None):
+    """Return a :class:`RobustOutcome` or None when no subsample gave a model.
+    ``adaptive``: None (exactly ``n_samples``) or (confidence, cap) (module docstring)."""
     control = control or Control(total=n_samples)
     control.total = n_samples
     best_med, best_model = np.inf, None
@@ -38,11 +60,31 @@ def lmeds(kernel, sampler, *, n_samples: int, rng, control: Control | None = Non
         done += b
         if med < best_med:
             best_med, best_model = med, model
+            if adaptive is not None:
+                limit = (2.5 * _sigma(kernel, best_med)) ** 2
+                ratio = np.count_nonzero(kernel.residuals_sq(best_model[None])[0] <= limit) / kernel.n
+                need = trials_needed(1.0 - ratio, adaptive[0], kernel.sample_size)
+                n_samples = max(n_samples, min(adaptive[1], need))
+                control.total = n_samples
         control.step(done)
     if best_model is None:
         return None
-    n, p = kernel.n, kernel.n_params
-    sigma = 1.4826 * (1.0 + 5.0 / max(n - p, 1)) * np.sqrt(best_med)
+    sigma = _sigma(kernel, best_med)
     r2 = kernel.residuals_sq(best_model[None])[0]
     inliers = r2 <= (2.5 * sigma) ** 2
     return RobustOutcome(best_model, inliers, done, {"median_sq": best_med, "sigma": float(sigma)})
+
+
+def scale_problem(sigma: float, points: np.ndarray) -> str | None:
+    """Why a robust ``sigma`` (pixels) of LMedS cannot be the noise of the inliers of
+    (N, 2) ``points`` (one image's), or None: more than :data:`SCALE_SHARE` of the extent
+    of the points and more than :data:`SCALE_FLOOR` px."""
+    extent = float(np.sqrt(2.0) * np.mean(np.linalg.norm(points - points.mean(axis=0), axis=1))) if len(points) else 0.0
+    if sigma > max(SCALE_FLOOR, SCALE_SHARE * extent):
+        return (
+            f"no consensus of half of the matches: LMedS's robust sigma is {sigma:.3g} px, "
+            f"{100 * sigma / max(extent, 1e-300):.0f}% of the images' extent, so its least median is an "
+            "outlier's residual (more than half of the matches are outliers, LMedS's breakdown point); "
+            "use a RANSAC-type method (usac) instead"
+        )
+    return None

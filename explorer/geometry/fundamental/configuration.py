@@ -47,15 +47,28 @@ def noise_threshold(x1, x2) -> float:
     return max(5.0 * float(np.median(symmetric_residuals(F, x1, x2))), 0.5)
 
 
-def planar_degeneracy(x1, x2, inliers, rng):
+def dominant_plane(x1, x2, inliers, rng):
+    """(plane (N,) bool, threshold px): the inliers that the homography of the largest
+    support among them transfers within :func:`noise_threshold`; all False (and threshold
+    0) with fewer than 8 inliers."""
+    idx = np.flatnonzero(inliers)
+    plane = np.zeros(len(x1), bool)
+    if idx.size < 8:
+        return plane, 0.0
+    threshold = noise_threshold(x1[idx], x2[idx])
+    plane[idx[homography_support(x1[idx], x2[idx], threshold, rng)]] = True
+    return plane, threshold
+
+
+def planar_degeneracy(x1, x2, inliers, rng, plane=None):
     """(failure_reason | None, warning | None, share) for a homography that explains the
-    inliers: a plane or a pure rotation (review 5.2), where F is not determined."""
+    inliers: a plane or a pure rotation (review 5.2), where F is not determined.
+    ``plane``: a (plane, threshold) of :func:`dominant_plane` already computed."""
     idx = np.flatnonzero(inliers)
     if idx.size < 8:
         return None, None, 0.0
-    threshold = noise_threshold(x1[idx], x2[idx])
-    support = homography_support(x1[idx], x2[idx], threshold, rng)
-    share = float(support.mean())
+    support, threshold = plane if plane is not None else dominant_plane(x1, x2, inliers, rng)
+    share = float(support[idx].mean())
     msg = (
         f"one homography explains {100 * share:.0f}% of the {idx.size} inlier matches "
         f"(within {threshold:.2g} px): the scene is planar or the camera only rotated"

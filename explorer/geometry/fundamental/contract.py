@@ -9,7 +9,8 @@
 4. :func:`check_fundamental` post-checks its answer: a non-finite F, F = 0, a rank below 2,
    or a rank of 3 the caller did not ask for (``rank2=False``) are failures with the reason;
    a homography that explains the inliers (a plane, a pure rotation: review 5.2) is a failure
-   at 95 % of them and a warning at 60 % (:mod:`~explorer.geometry.fundamental.configuration`).
+   at 95 % of them and a warning at 60 % (:mod:`~explorer.geometry.fundamental.configuration`),
+   and GRIC chooses between F and that homography (:mod:`~explorer.geometry.model_selection`).
 
 A success is a :class:`FundamentalResult` with F of unit Frobenius norm and the sign rule.
 """
@@ -25,11 +26,12 @@ import numpy as np
 from explorer import _validate as v
 from explorer.failure import EstimationFailure
 from explorer.geometry.epipolar import symmetric_residuals
-from explorer.geometry.fundamental.configuration import configuration_problem, planar_degeneracy
+from explorer.geometry.fundamental.configuration import configuration_problem, dominant_plane, planar_degeneracy
 from explorer.geometry.fundamental.design import Normalization
 from explorer.geometry.fundamental.options import boolean
 from explorer.geometry.fundamental.result import FundamentalResult
 from explorer.geometry.homogeneous import enforce_rank2, normalize_matrix
+from explorer.geometry.model_selection import select_model
 from explorer.progress import Cancelled, Control
 
 #: Singular values s2 / s1 at or below this: F has rank below 2.
@@ -144,12 +146,15 @@ def check_fundamental(method, out, x1, x2, gen, check, opts, t0):
     if problem:
         warnings.append(problem)
     inliers = np.asarray(out.get("inliers", np.ones(len(x1), bool)), bool).reshape(len(x1))
+    selection = None
     if check:
-        reason, warning, _ = planar_degeneracy(x1, x2, inliers, gen)
+        plane = dominant_plane(x1, x2, inliers, gen)
+        reason, warning, _ = planar_degeneracy(x1, x2, inliers, gen, plane)
         if reason:
             return fail(reason)
         if warning:
             warnings.append(warning)
+        selection = select_model(x1, x2, F, inliers, gen, plane=plane[0], tolerance=plane[1] or None)
     sols = [as_fundamental(G, norm, allow_rank3=allow_rank3)[0] for G in out.get("solutions", (F,))]
     return FundamentalResult(
         F=F,
@@ -162,4 +167,5 @@ def check_fundamental(method, out, x1, x2, gen, check, opts, t0):
         solutions=tuple(G for G in sols if G is not None) or (F,),
         options=opts,
         info=dict(out.get("info", {})),
+        model_selection=selection,
     )

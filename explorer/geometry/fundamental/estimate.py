@@ -12,6 +12,17 @@ from explorer.geometry.fundamental.contract import MethodSpec, run_estimator
 from explorer.geometry.fundamental.methods import METHOD_FUNCTIONS
 
 _RANSAC_OPTIONS = {**o.SAMPLING_OPTIONS, "bucketing": o.boolean, "buckets": o.buckets, "refine": o.boolean}
+_USAC_OPTIONS = {
+    **o.SAMPLING_OPTIONS,
+    "lo_threshold": o.optional_positive,
+    "mask_threshold": o.optional_positive,
+    "score": o.score,
+    "min_iter": o.samples,
+    "local_optimization": o.boolean,
+    "degeneracy": o.boolean,
+    "oriented": o.boolean,
+    "refine": o.boolean,
+}
 _LMEDS_OPTIONS = {
     "n_samples": o.optional_samples,
     "outlier_fraction": o.outlier_fraction,
@@ -41,13 +52,14 @@ _OPTIONS = {
     "ransac": (8, _RANSAC_OPTIONS),
     "msac": (8, _RANSAC_OPTIONS),
     "lo_ransac": (8, _RANSAC_OPTIONS),
+    "usac": (8, _USAC_OPTIONS),
 }
 #: method -> MethodSpec(minimum number of matches, {option: validator}, method function)
 SPECS = {name: MethodSpec(n, opts, METHOD_FUNCTIONS[name]) for name, (n, opts) in _OPTIONS.items()}
 FUNDAMENTAL_METHODS = tuple(METHOD_FUNCTIONS)
 
 
-def estimate_fundamental(x1, x2, method: str = "lmeds", *, rng=None, **options):
+def estimate_fundamental(x1, x2, method: str = "usac", *, rng=None, **options):
     """Estimate F with x2^T F x1 = 0 from point matches.
 
     Parameters
@@ -55,7 +67,8 @@ def estimate_fundamental(x1, x2, method: str = "lmeds", *, rng=None, **options):
     x1, x2 : (N, 2) arrays of pixel coordinates (origin at the top-left pixel) in image 1
         and image 2; row i of x1 matches row i of x2.
     method : one of :data:`FUNDAMENTAL_METHODS` (see docs/estimators.md for the review
-        section each implements).
+        section each implements); the default ``usac`` is the USAC-class robust estimator
+        of :mod:`explorer.geometry.fundamental.usac`.
     rng : None, an int seed or a ``numpy.random.Generator`` (robust methods sample with it).
     **options : method options (validated; an unknown one raises ``ValueError``), plus
         ``degeneracy_check`` (default True: a homography explaining the inliers gives a
@@ -67,7 +80,9 @@ def estimate_fundamental(x1, x2, method: str = "lmeds", *, rng=None, **options):
     :class:`FundamentalResult` (truthy) with ``F`` (3, 3) of unit Frobenius norm (sign
     rule of docs/conventions.md), ``inliers`` (N,) bool, ``residuals`` (N,) pixels (RMS of
     the two point-to-epipolar-line distances), ``iterations``, ``elapsed``, ``warnings``,
-    ``solutions``; or an :class:`EstimationFailure` (falsy) with the ``reason``.
+    ``solutions``, ``model_selection`` (GRIC between F and the homography of the dominant
+    plane, :class:`explorer.geometry.model_selection.ModelSelection`; None without the
+    degeneracy check); or an :class:`EstimationFailure` (falsy) with the ``reason``.
     """
     v.choice(method, "method", FUNDAMENTAL_METHODS)
     return run_estimator(method, SPECS[method], x1, x2, rng, options)

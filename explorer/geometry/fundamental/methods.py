@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from explorer._validate import MAX_SAMPLES
 from explorer.geometry.epipolar import sampson_residuals, symmetric_residuals
 from explorer.geometry.fundamental.analytic_rank2 import analytic_rank2_solution
 from explorer.geometry.fundamental.criteria import epipolar_criterion, gradient_criterion
@@ -20,8 +21,10 @@ from explorer.geometry.fundamental.linear import best_fixed_coefficient, eigen_s
 from explorer.geometry.fundamental.nonlinear import refine
 from explorer.geometry.fundamental.reprojection import reprojection_criterion
 from explorer.geometry.fundamental.seven_point import seven_point_solutions
+from explorer.geometry.fundamental.usac import usac
 from explorer.geometry.homogeneous import enforce_rank2, to_homogeneous
 from explorer.robust.lmeds import lmeds as lmeds_loop
+from explorer.robust.lmeds import scale_problem
 from explorer.robust.losses import HARD_REJECTION, LOSSES, robust_sigma
 from explorer.robust.ransac import ransac as ransac_loop
 from explorer.robust.sampling import BucketSampler, bounded_trials
@@ -199,13 +202,20 @@ def lmeds(
     buckets=8,
     refine=True,
 ):
-    """Section 3.7.2: least median of squares with 7-point subsamples and bucketing."""
+    """Section 3.7.2: least median of squares with 7-point subsamples and bucketing; with
+    ``n_samples=None`` the count of eq. 30 for ``outlier_fraction`` (163 at 40 %) grows when
+    the best model shows more outliers (:mod:`explorer.robust.lmeds`)."""
     m = bounded_trials(outlier_fraction, confidence, 7) if n_samples is None else n_samples
     sampler, warnings = _sampler(x1, bucketing, buckets)
     kernel = FundamentalKernel(x1, x2, "symmetric")
-    out = lmeds_loop(kernel, sampler, n_samples=m, rng=rng, control=control)
+    adaptive = (confidence, MAX_SAMPLES) if n_samples is None else None
+    out = lmeds_loop(kernel, sampler, n_samples=m, rng=rng, control=control, adaptive=adaptive)
     if out is None:
         return "no subsample gave a fundamental matrix (degenerate or repeated matches)"
+    # the review's d1^2 + d2^2 is twice a point-to-line distance squared: sigma / sqrt(2) px
+    problem = scale_problem(out.info["sigma"] / np.sqrt(2.0), x2)
+    if problem:
+        return problem
     limit = (2.5 * out.info["sigma"]) ** 2
     F, inliers = _refine_inliers(x1, x2, kernel, out, rng, control, refine, limit)
     return {"F": F, "inliers": inliers, "iterations": out.iterations, "info": out.info, "warnings": warnings}
@@ -266,4 +276,5 @@ METHOD_FUNCTIONS = {
     "ransac": ransac,
     "msac": msac,
     "lo_ransac": lo_ransac,
+    "usac": usac,
 }

@@ -62,6 +62,11 @@ def buckets(x, name):
     return b
 
 
+def score(x, name):
+    """The score of a USAC loop: 'msac' or 'magsac' (:mod:`explorer.robust.scores`)."""
+    return v.choice(x, name, ("msac", "magsac"))
+
+
 def outlier_fraction(x, name):
     if isinstance(x, bool) or not isinstance(x, (int, float)) or not 0 <= x < 1:
         raise ValueError(f"{name} must be in [0, 1), got {x!r}")

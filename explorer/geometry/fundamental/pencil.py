@@ -24,13 +24,34 @@ def _cubic_coefficients(F1, F2):
 
 
 def _real_roots_monic(a):
-    """Roots of z^3 + a2 z^2 + a1 z + a0 for a stack (B, 3) = [a0, a1, a2]; (B, 3) complex."""
-    B = a.shape[0]
-    C = np.zeros((B, 3, 3))
-    C[:, 0, :] = -a[:, ::-1]
-    C[:, 1, 0] = 1.0
-    C[:, 2, 1] = 1.0
-    return np.linalg.eigvals(C)
+    """Roots of z^3 + a2 z^2 + a1 z + a0 for a stack (B, 3) = [a0, a1, a2]; (B, 3) complex
+    (a complex pair for one real root). Closed form (the trigonometric solution for three
+    real roots, Cardano's for one), each root polished by one Newton step: the batched
+    eigenvalues of the companion matrix cost five times as much."""
+    a0, a1, a2 = a[:, 0], a[:, 1], a[:, 2]
+    p = a1 - a2 * a2 / 3.0
+    q = 2.0 * a2**3 / 27.0 - a2 * a1 / 3.0 + a0
+    disc = (q / 2.0) ** 2 + (p / 3.0) ** 3
+    z = np.zeros((len(a), 3), complex)
+    three = disc < 0
+    with np.errstate(all="ignore"):
+        if three.any():
+            m = 2.0 * np.sqrt(-p[three] / 3.0)
+            th = np.arccos(np.clip(3.0 * q[three] / (p[three] * m), -1.0, 1.0)) / 3.0
+            z[three] = m[:, None] * np.cos(th[:, None] - 2.0 * np.pi * np.arange(3) / 3.0)
+        one = ~three
+        if one.any():
+            sq = np.sqrt(disc[one])
+            u, w = np.cbrt(-q[one] / 2.0 + sq), np.cbrt(-q[one] / 2.0 - sq)
+            re, im = -(u + w) / 2.0, (u - w) * np.sqrt(3.0) / 2.0
+            z[one] = np.stack([u + w + 0j, re + 1j * im, re - 1j * im], axis=1)
+        z = z - a2[:, None] / 3.0
+        r = z.real
+        f = a0[:, None] + r * (a1[:, None] + r * (a2[:, None] + r))
+        df = a1[:, None] + r * (2.0 * a2[:, None] + 3.0 * r)
+        step = np.where(np.abs(df) > 0, f / np.where(df == 0, 1.0, df), 0.0)
+        polished = np.where(np.isfinite(step) & (z.imag == 0), r - step, r)
+    return np.where(np.isfinite(polished), polished, r) + 1j * z.imag
 
 
 def rank2_members(F1: np.ndarray, F2: np.ndarray, *, imag_tol: float = 1e-7):

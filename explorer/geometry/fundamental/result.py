@@ -26,6 +26,9 @@ class FundamentalResult(EstimationSuccess):
     warnings : tuple of str (e.g. planar degeneracy).
     solutions : every candidate F (the 7-point method's 1 or 3; else just F).
     info : method-specific diagnostics (e.g. LMedS median, robust sigma, map switches).
+    model_selection : :class:`explorer.geometry.model_selection.ModelSelection`, GRIC
+        between F and the homography of the dominant plane of the inliers (its matches,
+        its share of the inliers); None when the degeneracy check was off.
     """
 
     F: np.ndarray
@@ -38,6 +41,7 @@ class FundamentalResult(EstimationSuccess):
     solutions: tuple = ()
     options: dict = field(default_factory=dict)
     info: dict = field(default_factory=dict)
+    model_selection: object = None
 
     @property
     def epipoles(self) -> tuple[np.ndarray, np.ndarray]:

@@ -111,8 +111,8 @@ def usac(
     if out.model is None:
         if out.info["degenerate"]:
             return (
-                "every sample that could be scored was explained by a homography, and no two matches off it "
-                "recover F: the scene is planar or the camera only rotated, so F is not determined (review 5.2)"
+                "a homography explains every sample that could be scored, and no two matches off it recover F: "
+                "the scene is planar or the camera only rotated, so F is not determined (review section 5.2)"
             )
         return "no sample gave a fundamental matrix (degenerate, repeated or inconsistently oriented matches)"
     model, cost, share = out.model, out.cost, 0.0
