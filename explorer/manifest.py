@@ -1,7 +1,7 @@
 """The schema of a pair folder's ``manifest.json``, checked in one place.
 
 :func:`read_manifest` reads the file (at most :data:`MAX_MANIFEST_BYTES`, strict JSON: no
-NaN or Infinity, numbers within float64, nesting at most :data:`MAX_DEPTH` deep) and
+NaN or Infinity, nesting at most :data:`MAX_DEPTH` deep) and
 :func:`check_manifest` checks every key the loader uses, returning a :class:`Manifest`.
 Anything wrong raises ``ValueError`` naming the manifest and the key (``matches.format``,
 ``reference.planes[1].label``, ...); no other exception type escapes, and no message quotes
@@ -111,7 +111,7 @@ def role_of(meaning: str) -> str:
 def label_entry(meaning: str, role: str) -> dict:
     """A label's entry in a manifest, ``{"meaning": meaning, "role": role}`` (a role of
     :data:`ROLES`; ValueError otherwise)."""
-    if role not in ROLES:
+    if not isinstance(role, str) or role not in ROLES:
         raise ValueError(f"role: {role!r} is not one of {sorted(ROLES)}")
     return {"meaning": str(meaning), "role": role}
 
@@ -138,13 +138,6 @@ def _no_constant(name):
     raise ValueError(f"{name} is not a number JSON allows")
 
 
-def _finite_float(text):
-    value = float(text)
-    if not math.isfinite(value):
-        raise ValueError(f"a number beyond float64 ({text[:20]})")
-    return value
-
-
 def _check_depth(obj, where) -> None:
     stack = [(obj, 1)]
     while stack:
@@ -156,14 +149,15 @@ def _check_depth(obj, where) -> None:
 
 
 def parse_json(data: bytes, where) -> object:
-    """Strict JSON of ``data`` (UTF-8; no NaN/Infinity; finite numbers; at most
-    :data:`MAX_DEPTH` deep), or ValueError naming ``where``."""
+    """Strict JSON of ``data`` (UTF-8; no NaN/Infinity literals; at most :data:`MAX_DEPTH`
+    deep), or ValueError naming ``where``. A number beyond float64 (1e400) reads as inf,
+    which the checks of the keys then refuse by name."""
     try:
         text = data.decode("utf-8")
     except UnicodeDecodeError:
         raise ValueError(f"{where}: malformed JSON: not UTF-8 text") from None
     try:
-        obj = json.loads(text, parse_constant=_no_constant, parse_float=_finite_float)
+        obj = json.loads(text, parse_constant=_no_constant)
     except RecursionError:
         raise ValueError(f"{where}: malformed manifest: nested deeper than {MAX_DEPTH} levels") from None
     except ValueError as exc:
@@ -292,7 +286,7 @@ def _data_file(c: _Checker, man: dict, key: str) -> DataFile | None:
         if part not in sec:
             raise c.fail(f"{key}.{part}", f"missing (formats: {sorted(FORMATS)})" if part == "format" else "missing")
     fmt = sec["format"]
-    if fmt not in FORMATS:
+    if not isinstance(fmt, str) or fmt not in FORMATS:
         raise c.fail(f"{key}.format", f"{_show(fmt)} is not one of {sorted(FORMATS)}")
     return DataFile(c.inside(sec["file"], f"{key}.file"), fmt)
 
@@ -303,7 +297,7 @@ def _labels(c: _Checker, man: dict) -> dict:
     labels = c.kind(man["matches"]["labels"], (dict,), "matches.labels", "an object {label: meaning}")
     out = {}
     for k, v in labels.items():
-        key = f"matches.labels.{_show(k)}"
+        key = f"matches.labels.{str(k)[:20]}"
         if not _LABEL_KEY.fullmatch(str(k)) or int(k) > MAX_LABEL:
             raise c.fail(key, f"a label must be an integer from 0 to {MAX_LABEL}")
         if isinstance(v, dict):
