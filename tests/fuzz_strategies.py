@@ -8,6 +8,8 @@ never NaN in a result marked valid, never a RuntimeWarning (pytest makes it an e
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 from hypothesis import HealthCheck, settings
 from hypothesis import strategies as st
@@ -16,10 +18,11 @@ from hypothesis.extra.numpy import arrays
 
 def fuzz(max_examples: int):
     """The settings of every fuzz test: ``max_examples`` (kept modest: the suite runs in a
-    minute on two cores), no deadline (a shared CI machine), no too_slow health check. The
-    CI profile of conftest.py (derandomized, no database) is the parent when loaded."""
+    minute on two cores; ``EXPLORER_FUZZ_SCALE=20`` multiplies them for a deeper search by
+    hand), no deadline (a shared CI machine), no too_slow health check. The CI profile of
+    conftest.py (derandomized, no database) is the parent when loaded."""
     return settings(
-        max_examples=max_examples,
+        max_examples=max(1, round(max_examples * float(os.environ.get("EXPLORER_FUZZ_SCALE", "1")))),
         deadline=None,
         suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
     )

@@ -29,6 +29,10 @@ estimate_homography, every method, points,     planar: test_homography_estimator
 kalman.homography.kalman_homography            planar: test_kalman_homography_never_gives_garbage
 kalman.homography.prior_from_motion,           planar: test_prior_from_motion_is_finite_or_refuses
   vertical_axis_covariance
+kalman.homography.line_from_segment,           planar: test_kalman_helpers_reject_or_answer
+  point_measurement, matrix_to_params,
+  params_to_matrix, rotation_derivatives,
+  homography_from_motion
 decompose_homography, prune                    planar: test_decomposition_and_pruning_are_finite_at_any_scale
 decompose_pixel_homography                     planar: test_pixel_decomposition_refuses_bad_intrinsics
 planar.compose_homography,                     planar: test_compose_and_plane_motion_F_are_finite_or_refuse
@@ -37,7 +41,7 @@ planar.points_from_line_match                  planar: test_points_from_line_mat
 planar.by_second_plane, by_third_view,         planar: test_section6_choices_are_reasoned
   by_known_angle
 grow_planes, grouping mode (points, segments,  planar: test_grouping_on_hostile_matches
-  K1/K2, record)
+  K1/K2, record, prior)
 grow_planes, matching mode (keypoints, seeds,  planar: test_matching_on_hostile_keypoints
   segments, K1/K2)
 calibrate_from_grid (two and three views)      planar: test_grid_calibration_is_finite_or_a_failure
@@ -51,19 +55,21 @@ reconstruction.motions_from_essential,         recon: test_motions_of_any_essent
   choose_motion
 reconstruction.metric_cameras, metric_upgrade  recon: test_metric_cameras_refuse_bad_intrinsics
 reconstruction.cameras.cameras_from_basis      fuzz: test_basis_cameras_are_finite_or_a_failure
+  (F, both bases, image_size)
 reconstruction.model.reconstruct               recon: test_reconstruct_is_finite_or_refused,
                                                  test_reconstruct_names_a_singular_K
 pipeline.reconstruct_matches                   recon: test_reconstruct_matches_is_finite_or_a_failure,
                                                  test_reconstruction_entry_points_reject_or_answer
-pipeline.reconstruct_pair                      io: test_load_pair_on_fuzzed_manifests loads the pair;
-                                                 the rest is reconstruct_matches (recon)
+pipeline.reconstruct_pair                      io: test_load_pair_on_fuzzed_manifests (on each pair that
+                                                 loads)
 reconstruction.uncertainty.point_covariances,  fuzz: test_point_covariances_and_plane_patches_never_nan
   ellipsoid_axes; model.plane_patches
 reconstruction.uncertainty.motion_covariance   recon: test_motion_covariance_is_finite_or_refused
 save_matches, load_matches                     io: test_matches_round_trip_exactly_and_atomically,
                                                  test_load_matches_on_damaged_files
 load_pair (a folder), Pair.matches,            io: test_load_pair_on_fuzzed_manifests
-  Pair.tentative_mask
+  Pair.tentative_mask, Pair.load_images
+load_pair (two image files)                    io: test_load_pair_of_two_image_files
 load_image                                     io: test_load_image_on_any_file
 list_pairs                                     not fuzzed: no input
 app.session.parse_session, read_session        io: test_parse_session_on_fuzzed_json,
@@ -228,12 +234,21 @@ def test_public_helpers_reject_or_answer(a, b):
                 assert not np.any(np.isnan(arr))
 
 
+basis_points = st.one_of(
+    st.none(),
+    arrays(np.float64, (5, 2), elements=st.floats(-1e3, 1e3)),
+    arrays(np.float64, (5, 2), elements=st.sampled_from([0.0, 1.0, 1e8])),
+)
+
+
 @fuzz(60)
-@given(F=rank2_F(), size=st.tuples(st.integers(2, 4000), st.integers(2, 4000)))
-def test_basis_cameras_are_finite_or_a_failure(F, size):
+@given(F=rank2_F(), size=st.tuples(st.integers(2, 4000), st.integers(2, 4000)), b1=basis_points, b2=basis_points)
+def test_basis_cameras_are_finite_or_a_failure(F, size, b1, b2):
     from explorer.reconstruction.cameras import cameras_from_basis
 
-    c = cameras_from_basis(F, image_size=size)
+    c = refuses(lambda: cameras_from_basis(F, b1, b2, image_size=size))
+    if c is None:
+        return
     if c:
         assert_finite(c.P1, c.P2, *c.basis)
     else:

@@ -41,6 +41,7 @@ from explorer.kalman.implicit_ekf import (
     as_covariance,
     as_vector,
 )
+from explorer.planar.primitives import as_lines
 
 METHOD = "kalman_homography"
 LINE_EQUATIONS = ("auto", "eq6", "endpoints1", "endpoints2")
@@ -300,16 +301,7 @@ class _LineObs:
 def _as_line_array(a, name):
     if a is None:
         return None
-    try:
-        arr = np.asarray(a, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name} must be an (L, 3) or (L, 4) array of numbers: {exc}") from None
-    if arr.ndim != 2 or arr.shape[1] not in (3, 4):
-        raise ValueError(f"{name} must be (L, 3) homogeneous lines or (L, 4) segments, got shape {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} contains NaN or inf")
-    if arr.shape[1] == 3 and np.any(np.hypot(arr[:, 0], arr[:, 1]) == 0):
-        raise ValueError(f"{name} contains the line at infinity (a = b = 0)")
+    arr = as_lines(a, name)
     if arr.shape[1] == 4 and np.any(np.all(arr[:, :2] == arr[:, 2:], axis=1)):
         raise ValueError(f"{name} contains a segment with coincident endpoints")
     return arr
@@ -318,7 +310,7 @@ def _as_line_array(a, name):
 def _line_covs(cov, count, name):
     if cov is None:
         return None
-    arr = np.asarray(cov, dtype=np.float64)
+    arr = v.real_array(cov, name, "a (3, 3) or (L, 3, 3) array")
     if arr.shape == (3, 3):
         arr = np.broadcast_to(arr, (count, 3, 3))
     if arr.shape != (count, 3, 3):
@@ -450,7 +442,9 @@ class KalmanHomographyResult(EstimationSuccess):
 # ----------------------------------------------------------------------------- estimator
 
 
-def _parse_prior(prior):
+def parse_prior(prior) -> tuple[np.ndarray, np.ndarray]:
+    """(a0 (8,), S0 (8, 8)) of a :class:`HomographyPrior` or a pair (a0, S0): a finite vector
+    and a symmetric positive semi-definite covariance, else ``ValueError`` naming them."""
     if isinstance(prior, HomographyPrior):
         a0, S0 = prior.a, prior.S
     else:
@@ -487,7 +481,7 @@ def _validate_inputs(x1, x2, lines1, lines2, line_cov1, line_cov2, line_equation
         raise ValueError("x1 and x2 must be given together")
     if (lines1 is None) != (lines2 is None):
         raise ValueError("lines1 and lines2 must be given together")
-    p1, p2 = v.as_matches(x1, x2) if x1 is not None else (np.zeros((0, 2)), np.zeros((0, 2)))
+    p1, p2 = v.as_matches(x1, x2, max_abs=v.MAX_COORDINATE) if x1 is not None else (np.zeros((0, 2)), np.zeros((0, 2)))
     L1, L2 = _as_line_array(lines1, "lines1"), _as_line_array(lines2, "lines2")
     nl = 0 if L1 is None else len(L1)
     if L1 is not None and len(L1) != len(L2):
@@ -570,7 +564,7 @@ def kalman_homography(
     if linearize is None:
         linearize = "start" if prior is None and confidence is None else "running"
     v.choice(linearize, "linearize", ("running", "start"))
-    prior_ = None if prior is None else _parse_prior(prior)
+    prior_ = None if prior is None else parse_prior(prior)
     nl = 0 if L1 is None else len(L1)
     count = len(p1) + nl
     if count < 4 and prior_ is None:

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from explorer._validate import probability
+from explorer._validate import probability, real_array
 
 RANK_TOL = 1e-12
 
@@ -37,10 +37,7 @@ RANK_TOL = 1e-12
 
 def as_vector(v, name: str, size: int | None = None) -> np.ndarray:
     """``v`` as a finite float64 (size,) vector, or ``ValueError`` naming ``name``."""
-    try:
-        arr = np.asarray(v, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name} must be a vector of numbers: {exc}") from None
+    arr = real_array(v, name, "a vector")
     if arr.ndim != 1 or (size is not None and arr.shape[0] != size):
         want = f"({size},)" if size is not None else "(m,)"
         raise ValueError(f"{name} must have shape {want}, got {arr.shape}")
@@ -55,10 +52,7 @@ def as_covariance(C, name: str, size: int) -> np.ndarray:
     Covariances may be singular (Λ >= 0 and S >= 0 in the paper); a negative eigenvalue
     beyond rounding, asymmetry, NaN or a wrong shape is the caller's mistake.
     """
-    try:
-        arr = np.asarray(C, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name} must be a ({size}, {size}) matrix of numbers: {exc}") from None
+    arr = real_array(C, name, f"a ({size}, {size}) matrix")
     if arr.shape != (size, size):
         raise ValueError(f"{name} must have shape ({size}, {size}), got {arr.shape}")
     if not np.all(np.isfinite(arr)):

@@ -13,12 +13,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from explorer._validate import as_matches, as_matrix3, as_points, positive
+from explorer._validate import MAX_COORDINATE, as_matches, as_points, positive
 from explorer.failure import EstimationFailure
 from explorer.geometry.homogeneous import normalize_matrix, to_homogeneous
 from explorer.geometry.homography_dlt import normalized_dlt
 from explorer.planar.decomposition import decompose_homography, prune
 from explorer.planar.disambiguation import Choice, Score, by_third_view, line_angle_deg, line_direction
+from explorer.reconstruction.cameras import as_intrinsics, normalized_coordinates
 
 METHOD = "calibrate_from_grid"
 
@@ -81,7 +82,8 @@ def calibrate_from_grid(corners1, corners2, grid_points, K1, K2, *, square=None,
     grid_points : (M, 2) the corners' coordinates in the grid plane, grid units (e.g.
         (i * square, j * square)); the lines of constant first or second coordinate are the
         grid lines used by the right-angle criterion.
-    K1, K2 : (3, 3) intrinsics of cameras 1 and 2.
+    K1, K2 : (3, 3) intrinsics of cameras 1 and 2, upper triangular and invertible (else
+        ValueError naming them).
     square : the distance between neighbouring corners (grid units); by default the
         smallest distance between two grid points.
     corners3, K3 : (M, 2) pixels in a third image and its intrinsics: the ambiguity is then
@@ -92,21 +94,21 @@ def calibrate_from_grid(corners1, corners2, grid_points, K1, K2, *, square=None,
     :class:`GridCalibration`, or a falsy EstimationFailure saying why the data do not
     determine the motion (collinear corners, a pure rotation, no visible solution, ...).
     """
-    x1, x2 = as_matches(corners1, corners2, min_count=4)
-    g = as_points(grid_points, "grid_points")
+    x1, x2 = as_matches(corners1, corners2, min_count=4, max_abs=MAX_COORDINATE)
+    g = as_points(grid_points, "grid_points", max_abs=MAX_COORDINATE)
     if g.shape[0] != x1.shape[0]:
         raise ValueError(f"grid_points must have one row per corner ({x1.shape[0]}), got {g.shape[0]}")
-    K1, K2 = as_matrix3(K1, "K1"), as_matrix3(K2, "K2")
+    K1, K2 = as_intrinsics(K1, "K1"), as_intrinsics(K2, "K2")
     if (corners3 is None) != (K3 is None):
         raise ValueError("corners3 and K3 must be given together")
     if corners3 is not None:
-        corners3, K3 = as_points(corners3, "corners3"), as_matrix3(K3, "K3")
+        corners3, K3 = as_points(corners3, "corners3", max_abs=MAX_COORDINATE), as_intrinsics(K3, "K3")
         if corners3.shape[0] != x1.shape[0]:
             raise ValueError(f"corners3 must have one row per corner ({x1.shape[0]}), got {corners3.shape[0]}")
     square = _square(g, square)
     if isinstance(square, EstimationFailure):
         return square
-    m1, m2 = _normalized(x1, K1), _normalized(x2, K2)
+    m1, m2 = normalized_coordinates(K1, x1), normalized_coordinates(K2, x2)
     H = normalized_dlt(x1, x2)
     if H is None:
         return EstimationFailure(METHOD, "the corners do not determine a homography (collinear or coincident)")
@@ -152,12 +154,6 @@ def calibrate_from_grid(corners1, corners2, grid_points, K1, K2, *, square=None,
         best.R, -k * best.t_over_d, best.n, -k, normalize_matrix(H), pr, choice, method,
         residuals, _grid_rms(k * X, g), k * X, R3, t3, pr3, reason,
     )  # fmt: skip
-
-
-def _normalized(x, K):
-    """(N, 2) pixels -> (N, 2) normalized camera coordinates K^-1 x."""
-    m = to_homogeneous(x) @ np.linalg.inv(K).T
-    return m[:, :2] / m[:, 2:3]
 
 
 def _square(g, square):
@@ -212,7 +208,7 @@ def _third_view(two, x1, corners3, K1, K3):
     dec3 = decompose_homography(np.linalg.inv(K3) @ H13 @ K1)
     if not dec3 or dec3.case == "triple":
         return EstimationFailure(METHOD, f"views 1 and 3: {dec3.reason}")
-    pr3 = prune(dec3, _normalized(x1, K1), _normalized(x3, K3))
+    pr3 = prune(dec3, normalized_coordinates(K1, x1), normalized_coordinates(K3, x3))
     if not pr3.after_proposition4:
         return EstimationFailure(METHOD, f"views 1 and 3: {pr3.reason}")
     choice = by_third_view(two, pr3.after_proposition4)

@@ -30,8 +30,9 @@ import numpy as np
 from explorer import _validate as v
 from explorer.geometry.homogeneous import normalize_matrix, unit_norm_jacobian
 from explorer.planar.homography import linear_homography
-from explorer.planar.primitives import as_primitives
+from explorer.planar.primitives import as_lines, as_primitives
 from explorer.progress import Cancelled, Control
+from explorer.reconstruction.cameras import as_intrinsics, normalized_coordinates
 
 MODES = ("grouping", "matching")
 
@@ -332,8 +333,9 @@ def prior_in_frames(prior, frames) -> tuple:
     """A prior on A in pixels -- (a (8,), S (8, 8)) with a33 = 1, or an
     :class:`explorer.kalman.homography.HomographyPrior` -- as (a, P) in the Hartley frames
     of the growth (first-order: the 8 x 8 Jacobian of the change of frames)."""
-    a_pix, S_pix = (prior.a, prior.S) if hasattr(prior, "S") else prior
-    a_pix, S_pix = np.asarray(a_pix, float).reshape(8), np.asarray(S_pix, float).reshape(8, 8)
+    from explorer.kalman.homography import parse_prior
+
+    a_pix, S_pix = parse_prior(prior)
 
     def to_frame(a):
         An = frames.T2 @ _A(a) @ np.linalg.inv(frames.T1)
@@ -723,21 +725,16 @@ def _line_point_matches(g, seg1, seg2, K1, K2):
     if motion is None or g.info.get("segment_matches") is None or not len(g.info["segment_matches"]):
         return None
     c = motion["choice"].chosen[0]
+    if not np.linalg.norm(c.t_over_d) > 1e-12:  # a pure rotation: no epipolar geometry
+        return None
     F = fundamental_from_plane_motion(c.R, c.t_over_d, K1, K2)
     m = g.info["segment_matches"]
     l2 = segment_lines(seg2[m[:, 1]])
     pairs = [points_from_line_match(F, seg1[i], line) for i, line in zip(m[:, 0], l2, strict=True)]
-    pairs = [q for q in pairs if q is not None]
+    pairs = [q for q in pairs if q is not None and np.all(np.isfinite(q[1]))]
     if not pairs:
         return None
     return np.concatenate([q[0] for q in pairs]), np.concatenate([q[1] for q in pairs])
-
-
-def _as_segments(s, name):
-    a = np.asarray(s, float)
-    if a.ndim != 2 or a.shape[1] != 4 or not np.all(np.isfinite(a)):
-        raise ValueError(f"{name} must be a finite (M, 4) array of segments")
-    return a
 
 
 def _decompose(planes, K1, K2, pts1, pts2):
@@ -747,9 +744,8 @@ def _decompose(planes, K1, K2, pts1, pts2):
         dec = decompose_pixel_homography(pl.H, K1, K2)
         if not dec:
             continue
-        n1 = np.c_[x1, np.ones(len(x1))] @ np.linalg.inv(K1).T
-        n2 = np.c_[x2, np.ones(len(x2))] @ np.linalg.inv(K2).T
-        pl.decomposition, pl.pruning = dec, prune(dec, n1[:, :2] / n1[:, 2:], n2[:, :2] / n2[:, 2:])
+        n1, n2 = normalized_coordinates(K1, x1), normalized_coordinates(K2, x2)
+        pl.decomposition, pl.pruning = dec, prune(dec, n1, n2)
 
 
 def _common_motion(planes):
@@ -807,9 +803,10 @@ def grow_planes(
         (chi-square, 2 dof). min_support : matches a hypothesis needs to become a plane.
     hypotheses : tries per plane (the best is kept). ambiguity : in matching mode, the
         nearest candidate must be below this fraction of the second's distance.
-    K1, K2 : intrinsics (3, 3); when given, each plane carries its decomposition into the
-        eight candidates and their pruning, and ``info['motion']`` the motion on which the
-        two largest planes agree (section 6, disambiguation by a second plane).
+    K1, K2 : intrinsics (3, 3), upper triangular and invertible (else ValueError); when
+        given, each plane carries its decomposition into the eight candidates and their
+        pruning, and ``info['motion']`` the motion on which the two largest planes agree
+        (section 6, disambiguation by a second plane).
         prior : a priori knowledge on the first plane's A (section 9.1), in pixels: (a (8,),
             S (8, 8)) with a33 = 1 or a ``HomographyPrior`` of
             :func:`explorer.kalman.homography.prior_from_motion` (grouping mode).
@@ -832,6 +829,8 @@ def grow_planes(
     v.probability(ambiguity, "ambiguity")
     if (K1 is None) != (K2 is None):
         raise ValueError("K1 and K2 must be given together")
+    if K1 is not None:
+        K1, K2 = as_intrinsics(K1, "K1"), as_intrinsics(K2, "K2")
     gen = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
     control, events, gate = Control(progress, cancel, total=hypotheses * max_planes), [], _chi2_2(confidence)
     run = _Run(gate, min_support, max_planes, hypotheses, max_passes, ambiguity, record, gen, control, events)
@@ -861,8 +860,8 @@ def grow_planes(
             else:
                 line_labels = None
                 k1, k2 = (
-                    v.as_points(keypoints1, "keypoints1", min_count=4),
-                    v.as_points(keypoints2, "keypoints2", min_count=4),
+                    v.as_points(keypoints1, "keypoints1", min_count=4, max_abs=v.MAX_COORDINATE),
+                    v.as_points(keypoints2, "keypoints2", min_count=4, max_abs=v.MAX_COORDINATE),
                 )
                 if prim.n_points < 4:
                     raise ValueError(f"x1, x2: matching needs at least 4 seed matches, got {prim.n_points}")
@@ -872,7 +871,10 @@ def grow_planes(
                 pts = [(k1[matches[p.members, 0]], k2[matches[p.members, 1]]) for p in planes]
                 seg_matches = None
                 if segments1 is not None:
-                    g1, g2 = _as_segments(segments1, "segments1"), _as_segments(segments2, "segments2")
+                    g1, g2 = (
+                        as_lines(s, name, columns=(4,))
+                        for s, name in ((segments1, "segments1"), (segments2, "segments2"))
+                    )
                     order = sorted(run.states, key=lambda st: -len(next(p for p in planes if p.label == st[0]).members))
                     seg_matches = _match_segments(order, g1, g2, frames, run, events)
                     for pl in planes:
@@ -885,7 +887,7 @@ def grow_planes(
     if mode == "matching":
         info["segment_matches"] = seg_matches
     if K1 is not None and planes:
-        _decompose(planes, v.as_matrix3(K1, "K1"), v.as_matrix3(K2, "K2"), *zip(*pts))
+        _decompose(planes, K1, K2, *zip(*pts))
         info["motion"] = _common_motion(planes)
     result = PlaneGrowth(
         mode,

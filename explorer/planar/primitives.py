@@ -47,12 +47,19 @@ def _unit_lines(lines):
     return lines / np.where(n > 0, n, 1.0)[:, None]
 
 
-def _as_lines(a, name):
-    arr = np.asarray(a, dtype=float)
-    if arr.ndim != 2 or arr.shape[1] not in (3, 4):
-        raise ValueError(f"{name} must be (M, 3) homogeneous lines or (M, 4) segments, got shape {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} contains NaN or inf")
+def as_lines(a, name: str, *, columns=(3, 4)) -> np.ndarray:
+    """``a`` as :func:`explorer._validate.as_lines` checks it for the estimators (finite
+    (M, 3) homogeneous lines or (M, 4) segments, endpoints within
+    :data:`~explorer._validate.MAX_COORDINATE` px), with ``columns`` the widths allowed and
+    every line (a, b, c) passing within that distance of the origin (|c| / hypot(a, b): never
+    the line at infinity a = b = 0). ``ValueError`` naming ``name`` otherwise."""
+    arr = v.as_lines(a, name, max_abs=v.MAX_COORDINATE)
+    if arr.shape[1] not in columns:
+        raise ValueError(f"{name} must be (M, {columns[0]}), got shape {arr.shape}")
+    if arr.shape[1] == 3 and np.any(
+        ~(np.abs(arr[:, 2]) / v.MAX_COORDINATE <= np.hypot(arr[:, 0], arr[:, 1])) | ~np.any(arr[:, :2], 1)
+    ):
+        raise ValueError(f"{name} contains a line at infinity or beyond {v.MAX_COORDINATE:.0e} px from the origin")
     return arr
 
 
@@ -69,18 +76,16 @@ def as_primitives(x1=None, x2=None, lines1=None, lines2=None) -> Primitives:
         raise ValueError("x1 and x2 must be given together")
     if (lines1 is None) != (lines2 is None):
         raise ValueError("lines1 and lines2 must be given together")
-    p1, p2 = v.as_matches(x1, x2) if x1 is not None else (np.zeros((0, 2)), np.zeros((0, 2)))
+    p1, p2 = v.as_matches(x1, x2, max_abs=v.MAX_COORDINATE) if x1 is not None else (np.zeros((0, 2)), np.zeros((0, 2)))
     if lines1 is None:
         return Primitives(p1, p2, np.zeros((0, 3)), np.zeros((0, 3)), None, None)
-    a, b = _as_lines(lines1, "lines1"), _as_lines(lines2, "lines2")
+    a, b = as_lines(lines1, "lines1"), as_lines(lines2, "lines2")
     if len(a) != len(b):
         raise ValueError(f"lines1 and lines2 must have the same length, got {len(a)} and {len(b)}")
     if a.shape[1] != b.shape[1]:
         raise ValueError("lines1 and lines2 must both be lines (M, 3) or both segments (M, 4)")
     if a.shape[1] == 4:
         return Primitives(p1, p2, segment_lines(a), segment_lines(b), a, b)
-    if np.any(np.hypot(a[:, 0], a[:, 1]) == 0) or np.any(np.hypot(b[:, 0], b[:, 1]) == 0):
-        raise ValueError("lines1 / lines2 contain the line at infinity (a = b = 0)")
     return Primitives(p1, p2, _unit_lines(a), _unit_lines(b), None, None)
 
 

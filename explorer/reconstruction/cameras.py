@@ -118,7 +118,7 @@ def metric_cameras(F, K1, K2, x1, x2) -> CameraPair:
     the essential manifold, its four motions, the cheirality choice on the matches x1, x2
     (N >= 1, 2) pixels. Singular intrinsics raise ``ValueError`` naming K1 or K2."""
     K1, K2 = as_intrinsics(K1, "K1"), as_intrinsics(K2, "K2")
-    x1, x2 = v.as_matches(x1, x2, min_count=1)
+    x1, x2 = v.as_matches(x1, x2, min_count=1, max_abs=v.MAX_COORDINATE)
     E = K2.T @ v.as_matrix3(F, "F") @ K1
     U, _, Vt = np.linalg.svd(E)
     E = U @ np.diag([1.0, 1.0, 0.0]) @ Vt
@@ -201,8 +201,8 @@ def cameras_from_basis(F, basis1=None, basis2=None, *, image_size=(1000, 1000), 
     with the canonical pair of A.2.1 (any pair of F will do: Proposition 2), take the 4 x 4 M
     mapping the standard basis to them, and P_k = P_k,canonical M. Raises ``ValueError`` for
     bad input; returns an :class:`~explorer.failure.EstimationFailure` when four of the five
-    points are (nearly) coplanar or a basis point of image 1 is the epipole (its epipolar
-    line is undefined)."""
+    points are (nearly) coplanar, two basis points of image 1 coincide, or a basis point of
+    image 1 is the epipole (its epipolar line is undefined)."""
     from explorer.failure import EstimationFailure
     from explorer.reconstruction.triangulation import triangulate
 
@@ -213,6 +213,9 @@ def cameras_from_basis(F, basis1=None, basis2=None, *, image_size=(1000, 1000), 
     guess = pentagon(image_size, phase_deg=126.0) if basis2 is None else v.as_points(basis2, "basis2")
     if m1.shape != (5, 2) or guess.shape != (5, 2):
         raise ValueError("basis1 and basis2 must have shape (5, 2)")
+    gaps = np.linalg.norm(m1[:, None] - m1[None], axis=2)[np.triu_indices(5, 1)]
+    if gaps.min() <= 1e-9 * max(np.abs(m1).max(), 1.0):
+        return EstimationFailure("basis", "two basis points of image 1 coincide: their space points are one")
     lines = np.c_[m1, np.ones(5)] @ F.T
     ab = np.linalg.norm(lines[:, :2], axis=1)
     if np.any(ab <= 1e-12 * np.linalg.norm(lines, axis=1).max()):

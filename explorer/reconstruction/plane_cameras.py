@@ -20,7 +20,7 @@ from explorer.failure import EstimationFailure, EstimationSuccess
 from explorer.geometry.homogeneous import normalize_matrix, skew
 from explorer.planar.decomposition import Candidate, Pruning, decompose_pixel_homography, prune
 from explorer.planar.disambiguation import by_second_plane
-from explorer.reconstruction.cameras import CameraPair
+from explorer.reconstruction.cameras import CameraPair, as_intrinsics, normalized_coordinates
 
 
 @dataclass
@@ -38,17 +38,16 @@ class PlaneMotion(EstimationSuccess):
     reason: str
 
 
-def _normalized(K, x):
-    n = np.c_[x, np.ones(len(x))] @ np.linalg.inv(K).T
-    return n[:, :2] / n[:, 2:]
-
-
 def prune_pixel_homography(H, K1, K2, x1, x2) -> Pruning:
     """The pruned decomposition (Propositions 4 and 5) of a pixel homography ``H`` (3, 3) with
-    intrinsics ``K1``, ``K2`` and the plane's matches ``x1``, ``x2`` (N >= 1, 2) pixels."""
-    x1, x2 = v.as_matches(x1, x2, min_count=1)
+    intrinsics ``K1``, ``K2`` and the plane's matches ``x1``, ``x2`` (N >= 1, 2) pixels.
+    ``ValueError`` for singular intrinsics or an H of rank <= 1."""
+    x1, x2 = v.as_matches(x1, x2, min_count=1, max_abs=v.MAX_COORDINATE)
+    K1, K2 = as_intrinsics(K1, "K1"), as_intrinsics(K2, "K2")
     dec = decompose_pixel_homography(H, K1, K2)
-    return prune(dec, _normalized(K1, x1), _normalized(K2, x2))
+    if not dec:
+        raise ValueError(f"H is not the homography of a plane: {dec.reason}")
+    return prune(dec, normalized_coordinates(K1, x1), normalized_coordinates(K2, x2))
 
 
 def cameras_from_plane(H, K1, K2, x1, x2, *, second=None) -> PlaneMotion | EstimationFailure:
@@ -58,7 +57,7 @@ def cameras_from_plane(H, K1, K2, x1, x2, *, second=None) -> PlaneMotion | Estim
     two candidates (section 6). Returns a :class:`PlaneMotion`, or an
     :class:`~explorer.failure.EstimationFailure` saying why no single motion follows (a pure
     rotation, two candidates and no second plane, an ambiguous second plane)."""
-    K1, K2 = v.as_matrix3(K1, "K1"), v.as_matrix3(K2, "K2")
+    K1, K2 = as_intrinsics(K1, "K1"), as_intrinsics(K2, "K2")
     pr = prune_pixel_homography(v.as_matrix3(H, "H"), K1, K2, x1, x2)
     choice = None
     if not pr.remaining:
