@@ -173,7 +173,7 @@ def _check_options(method, data, options):
         check_fundamental(r, len(x1))
 
 
-@pytest.mark.parametrize("method", OPENCV)
+@pytest.mark.parametrize("method", explorer.ANCHOR_METHODS)
 @fuzz(15)
 @given(data=matches(n_max=20), options=hostile_options)
 def test_anchor_options_are_checked(method, data, options):

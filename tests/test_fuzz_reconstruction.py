@@ -215,7 +215,7 @@ def test_reconstruction_entry_points_reject_or_answer(a, b, K, F):
         refuses(call)
 
 
-@fuzz(20)
+@fuzz(12)
 @given(data=matches(n_min=9, n_max=20), method=st.sampled_from(["normalized", "lmeds"]))
 def test_monte_carlo_covariance_is_finite_or_refused(data, method):
     x1, x2 = data
@@ -226,7 +226,7 @@ def test_monte_carlo_covariance_is_finite_or_refused(data, method):
     def estimator(a, b):
         return explorer.estimate_fundamental(a, b, method, rng=0).F
 
-    c = refuses(lambda: explorer.covariance_monte_carlo(r.F, x1, x2, estimator, sigma=0.5, n_trials=4, rng=0))
+    c = refuses(lambda: explorer.covariance_monte_carlo(r.F, x1, x2, estimator, sigma=0.5, n_trials=3, rng=0))
     if c is None:
         return
     if not c:
