@@ -43,6 +43,7 @@ import cv2  # noqa: E402
 import explorer  # noqa: E402
 from explorer.geometry.epipolar import rms, symmetric_residuals  # noqa: E402
 from explorer.images import load_image  # noqa: E402
+from explorer.matching import match_points  # noqa: E402
 from explorer.synthetic.scenes import intrinsics, make_scene, project, random_scene, rotation  # noqa: E402
 
 DEV = ROOT.parent / "shared" / "datasets" / "epipolar_dev"
@@ -153,7 +154,7 @@ def real_pairs():
         name = folder.name
         ims = sorted(glob.glob(str(folder / f"{name}[AB].*")))
         a, b = (load_image(p).pixels for p in ims)
-        m = explorer.match_points(a, b, "sift")
+        m = match_points(a, b, "sift")
         v = np.loadtxt(folder / f"{name}_validation.txt", comments="#")
         out.append((name, m.x1, m.x2, v[:, :2] / v[:, 2:3], v[:, 3:5] / v[:, 5:6]))
     return out
@@ -215,7 +216,8 @@ F_CASES = ("outliers30", "outliers50", "outliers70", "dominant plane", "duplicat
 # --------------------------------------------------------------------- scoring
 def score_f(fn, data, seeds):
     """errors (seeds, pairs) in px (inf for no F) and the median time per call (ms)."""
-    err, times = np.full((seeds, len(data)), np.inf), []
+    n_pairs = len(data(0)) if callable(data) else len(data)
+    err, times = np.full((seeds, n_pairs), np.inf), []
     for s in range(seeds):
         for j, (_name, x1, x2, g1, g2) in enumerate(data(s) if callable(data) else data):
             t0 = time.perf_counter()

@@ -25,6 +25,7 @@ from explorer.geometry.fundamental.uncertainty import (
     covariance_monte_carlo,
     epipolar_band,
 )
+from explorer.homography import estimate_homography
 from explorer.images import LoadedImage, load_image
 from explorer.matches_io import load_matches, save_matches
 from explorer.pairs import Pair, list_pairs, load_pair
@@ -33,7 +34,6 @@ from explorer.planar import (
     calibrate_from_grid,
     decompose_homography,
     decompose_pixel_homography,
-    estimate_homography,
     grow_planes,
     prune,
 )

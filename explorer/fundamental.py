@@ -8,10 +8,12 @@ from explorer.adapters.fundamental import ANCHOR_METHODS, estimate_fundamental_a
 from explorer.geometry import epipolar as _epi
 from explorer.geometry.fundamental.estimate import FUNDAMENTAL_METHODS
 from explorer.geometry.fundamental.estimate import estimate_fundamental as _core_estimate
+from explorer.threads import one_blas_thread
 
 ALL_METHODS = FUNDAMENTAL_METHODS + ANCHOR_METHODS
 
 
+@one_blas_thread
 def estimate_fundamental(x1, x2, method: str = "usac", *, rng=None, **options):
     if method in ANCHOR_METHODS:
         return estimate_fundamental_anchor(x1, x2, method, rng=rng, **options)
@@ -22,7 +24,8 @@ estimate_fundamental.__doc__ = (
     (_core_estimate.__doc__ or "")
     + """
     The names in ``explorer.ANCHOR_METHODS`` run OpenCV or kornia instead (see
-    :func:`explorer.adapters.estimate_fundamental_anchor`).
+    :func:`explorer.adapters.estimate_fundamental_anchor`). The call runs with one BLAS
+    thread (:mod:`explorer.threads`).
     """
 )
 

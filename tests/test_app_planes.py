@@ -248,7 +248,7 @@ def test_the_panel_is_wired_to_the_planes_controller(tmp_path, monkeypatch):
     panel.band_source.value = "monte_carlo"  # a job of the app's runner (its progress bar and Cancel)
     assert panel.bands.n_trials == 4 and panel.bands.source == "monte_carlo"
     app.jobs.wait(60)
-    assert panel.bands.covariance().method == "monte_carlo" and "Monte Carlo covariance of F (4 trials of lmeds)" in (
+    assert panel.bands.covariance().method == "monte_carlo" and "Monte Carlo covariance of F (4 trials of usac)" in (
         panel.band_status.value
     )
 

@@ -44,7 +44,7 @@ def test_state_history_undo_redo():
     st.edit(x1=[[1, 1]], x2=[[2, 2]])
     st.edit(method="normalized")
     assert st.can_undo and not st.can_redo and st.revision == 2
-    assert st.undo() and st.method == "lmeds" and st.n_matches == 1
+    assert st.undo() and st.method == "usac" and st.n_matches == 1
     assert st.undo() and st.n_matches == 0 and not st.undo()
     assert st.redo() and st.redo() and st.method == "normalized" and not st.redo()
     with pytest.raises(ValueError, match="not editable"):
@@ -309,7 +309,7 @@ def test_the_widget_tree_and_its_events(sessions):
     assert app.state.method == "normalized" and 'data-method="normalized"' in app.estimator_panel.result.value
     assert app.estimator_panel.result.value != before and "ex-histogram" in app.estimator_panel.result.value
     app.canvas._on_custom_msg(None, {"type": "key", "key": "undo", "id": 9}, [])
-    assert app.state.method == "lmeds" and app.estimator_panel.method.value == "lmeds"
+    assert app.state.method == "usac" and app.estimator_panel.method.value == "usac"
     app.estimator_panel.model.value = "homography"
     assert app.state.model == "homography" and app.estimator_panel.method.options == explorer.HOMOGRAPHY_METHODS
     assert f'data-matches="{n + 1}"' in app.edit_panel.counts.value

@@ -297,3 +297,25 @@ def test_homography_lmeds_never_returns_a_wild_answer_silently():
             assert err < 5.0
         else:
             assert "outlier" in r.reason or "consensus" in r.reason
+
+
+def test_distinct_subsets_when_k_is_close_to_n():
+    """14 of 15 (local optimisation on few inliers): rejection alone would almost never finish."""
+    s = distinct_subsets(np.random.default_rng(1), 15, 14, 50)
+    assert s.shape == (50, 14) and all(len(set(r)) == 14 for r in s) and s.max() < 15
+
+
+def test_few_matches_give_an_answer_or_a_reason():
+    rng = np.random.default_rng(11)
+    sc = random_scene(30, rng=rng, noise=0.5, outlier_fraction=0.4)
+    for seed in range(5):
+        r = explorer.estimate_fundamental(sc.x1, sc.x2, rng=seed)
+        assert r or r.reason
+
+
+def test_trials_needed_counts_draws_without_replacement():
+    # 15 inliers of 29: C(15, 7) / C(29, 7) = 6435 / 1560780
+    p = 6435 / 1560780
+    assert trials_needed(15 / 29, 7, 0.999, 29) == int(np.ceil(np.log(0.001) / np.log1p(-p)))
+    assert trials_needed(15 / 29, 7, 0.999, 29) > trials_needed(15 / 29, 7, 0.999)
+    assert trials_needed(6 / 29, 7, 0.999, 29) == 2**31 - 1  # fewer inliers than a sample

@@ -22,6 +22,10 @@ from typing import Protocol
 import numpy as np
 
 from explorer.progress import Control
+from explorer.robust.scores import make_score
+
+LO_WIDEST = 3.0  # the IRLS of local optimisation starts from 3 times the LO threshold
+LO_ROUNDS = 3
 
 
 class UsacKernel(Protocol):
@@ -78,10 +82,17 @@ class UsacOutcome:
     info: dict = field(default_factory=dict)
 
 
-def trials_needed(inlier_ratio: float, sample_size: int, confidence: float) -> int:
+def trials_needed(inlier_ratio: float, sample_size: int, confidence: float, n: int | None = None) -> int:
     """Samples needed to draw one all-inlier sample with probability ``confidence``
-    (review eq. 30 with epsilon = 1 - inlier_ratio); >= 1, 2**31 - 1 when hopeless."""
-    good = inlier_ratio**sample_size
+    (review eq. 30 with epsilon = 1 - inlier_ratio); >= 1, 2**31 - 1 when hopeless. With
+    ``n`` matches the chance of an all-inlier sample is the exact one of drawing without
+    replacement, prod_i (m - i) / (n - i) for m = inlier_ratio n inliers (eq. 30's power
+    overstates it when n is small: 0.0099 against 0.0041 for 15 inliers of 29)."""
+    if n is None:
+        good = inlier_ratio**sample_size
+    else:
+        m = inlier_ratio * n
+        good = float(np.prod(np.maximum(m - np.arange(sample_size), 0.0) / (n - np.arange(sample_size))))
     if good >= 1.0:
         return 1
     if good <= 0.0:
@@ -90,26 +101,27 @@ def trials_needed(inlier_ratio: float, sample_size: int, confidence: float) -> i
 
 
 def distinct_subsets(rng: np.random.Generator, n: int, k: int, size: int) -> np.ndarray:
-    """(size, k) int: subsets of k distinct indices of range(n), drawn as integers and the
-    rows with a repeat drawn again (n >= k)."""
+    """(size, k) int: subsets of k distinct indices of range(n) (n >= k), drawn as integers
+    and the rows with a repeat drawn again; rows still repeating after a few rounds (k near
+    n) are drawn by random keys instead, so every row is a uniform k-subset."""
     out = rng.integers(0, n, (size, k))
     off_diagonal = ~np.eye(k, dtype=bool)
-    for _ in range(1000):
+    for _ in range(8):
         bad = ((out[:, :, None] == out[:, None, :]) & off_diagonal).any(axis=(1, 2))
         if not bad.any():
             return out
         out[bad] = rng.integers(0, n, (int(bad.sum()), k))
-    return out[~bad]
+    bad = ((out[:, :, None] == out[:, None, :]) & off_diagonal).any(axis=(1, 2))
+    if bad.any():
+        out[bad] = np.argpartition(rng.random((int(bad.sum()), n)), k - 1, axis=1)[:, :k]
+    return out
 
 
 def _cost(kernel, score, models, subset=None) -> np.ndarray:
     return score.loss(kernel.residuals_sq(models, subset)).sum(axis=1)
 
 
-def local_optimization(kernel, score, model, cost, options: UsacOptions, rng):
-    """(model, cost): an inner RANSAC of ``lo_inner`` least-squares fits to random
-    ``lo_sample``-subsets of the LO inliers, then ``irls`` reweighted fits from the best,
-    each kept only when its cost on all matches is lower (Lebeda, Matas and Chum 2012)."""
+def _lo_round(kernel, score, model, cost, options: UsacOptions, rng):
     best, best_cost = model, cost
     inl = np.flatnonzero(kernel.residuals_sq(model[None])[0] <= options.lo_threshold**2)
     if inl.size < kernel.min_fit:
@@ -121,8 +133,9 @@ def local_optimization(kernel, score, model, cost, options: UsacOptions, rng):
         if c[j] < best_cost:
             best, best_cost = cands[j], float(c[j])
     current = best
-    for _ in range(options.irls):
-        w = kernel.irls_weights(current, kernel.residuals_sq(current[None])[0], score)
+    for mult in np.linspace(LO_WIDEST, 1.0, options.irls) if options.irls > 1 else [1.0]:
+        weigh = make_score(score.name, float(mult * options.lo_threshold))
+        w = kernel.irls_weights(current, kernel.residuals_sq(current[None])[0], weigh)
         keep = np.flatnonzero(w > 0)
         if keep.size < kernel.min_fit:
             break
@@ -131,6 +144,21 @@ def local_optimization(kernel, score, model, cost, options: UsacOptions, rng):
         if c < best_cost:
             best, best_cost = current, c
     return best, best_cost
+
+
+def local_optimization(kernel, score, model, cost, options: UsacOptions, rng):
+    """(model, cost) after local optimisation (Lebeda, Matas and Chum, "Fixing the locally
+    optimized RANSAC", BMVC 2012): an inner RANSAC of ``lo_inner`` least-squares fits to
+    random ``lo_sample``-subsets of the LO inliers, then ``irls`` reweighted fits from the
+    best with the weighting threshold shrinking from 3 to 1 times the LO threshold; every
+    candidate is kept only when its cost on all matches is lower (re-verified), and rounds
+    repeat while they improve (at most :data:`LO_ROUNDS`)."""
+    for _ in range(LO_ROUNDS):
+        new, new_cost = _lo_round(kernel, score, model, cost, options, rng)
+        if not new_cost < cost:
+            break
+        model, cost = new, new_cost
+    return model, cost
 
 
 def _screen(kernel, score, cand, which, best_cost, options, rng):
@@ -170,7 +198,7 @@ def usac_loop(kernel, score, options: UsacOptions, rng: np.random.Generator, con
     counters = {"degenerate": 0, "local_optimizations": 0}
     while done < needed:
         idx = distinct_subsets(rng, kernel.n, kernel.sample_size, min(options.batch, needed - done))
-        done += options.batch if len(idx) == 0 else len(idx)
+        done += len(idx)
         models, valid = kernel.fit_minimal(idx)
         valid &= kernel.check_sample(models, idx)
         which = np.nonzero(valid)
@@ -183,7 +211,7 @@ def usac_loop(kernel, score, options: UsacOptions, rng: np.random.Generator, con
                 if got is not None and got[1] < best_cost:
                     best, best_cost = got
                     n_in = int(np.count_nonzero(kernel.residuals_sq(best[None])[0] <= score.t2))
-                    k = trials_needed(n_in / kernel.n, kernel.sample_size, options.confidence)
+                    k = trials_needed(n_in / kernel.n, kernel.sample_size, options.confidence, kernel.n)
                     needed = min(options.max_iter, max(options.min_iter, k))
         control.total = needed
         control.step(min(done, needed))

@@ -149,7 +149,7 @@ def test_switching_the_estimator_changes_the_displayed_result(app_page, shots):
     page, k = app_page
     body = page.locator(".ex-result-body")
     before = (body.get_attribute("data-method"), body.get_attribute("data-rms"))
-    assert before[0] == "lmeds"
+    assert before[0] == "usac"  # the default estimator
     for method in ("normalized", "m_estimator", "opencv_8point"):
         page.select_option(".ex-method select", method)
         page.wait_for_selector(f".ex-result-body[data-method='{method}']", state="attached")
