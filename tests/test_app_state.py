@@ -412,3 +412,24 @@ def test_robust_estimates_run_as_cancellable_jobs_in_a_kernel(tmp_path, monkeypa
         assert seen.count(True) >= 2  # the first run was cancelled and a second one ran
 
     _run_in_a_loop_of_its_own(scenario, timeout=60)
+
+
+def test_the_model_selection_is_shown_and_its_plane_highlighted(ctl):
+    """Issue 11: GRIC's verdict in the estimator panel, the dominant plane's matches drawn."""
+    from test_usac import _plane_scene
+
+    from explorer.app.panels import EstimatorPanel
+
+    x1, x2, labels, _sc = _plane_scene(np.random.default_rng(3), noise=0.5)
+    ctl.set_matches(x1, x2)
+    r = ctl.state.result
+    assert r and r.method == "usac" and r.model_selection.verdict == "F"
+    plane = ctl.dominant_plane()
+    assert plane is not None and plane[labels == 1].mean() > 0.8 and plane.sum() > 100
+    panel = EstimatorPanel(ctl)
+    assert 'class="ex-model-selection" data-verdict="F"' in panel.result.value
+    assert f'data-plane="{plane.sum()}"' in panel.result.value
+    dots = overlay.unpack(overlay.build_overlay(ctl)["dots"], overlay.DOT_COLS)
+    assert len(dots) == 2 * plane.sum() and np.allclose(dots[:, 4:], overlay.PLANE_RGB)
+    panel.show_plane.value = False
+    assert not ctl.show_plane and len(overlay.unpack(overlay.build_overlay(ctl)["dots"], overlay.DOT_COLS)) == 0

@@ -62,6 +62,7 @@ class Controller(SessionActions):
         self.autosave = autosave
         self.max_size = max_size
         self.auto_estimate = True
+        self.show_plane = True  # draw the matches of the dominant plane of F's model selection
         self.pair = None
         self.matcher = "sift"
         self.matcher_options: dict = {}
@@ -405,6 +406,21 @@ class Controller(SessionActions):
                 self._notify()
 
         return jobs.start("estimate", lambda progress, cancel: self._fit(progress, cancel), done)
+
+    def set_show_plane(self, flag: bool) -> None:
+        """Highlight (or not) the matches of the dominant plane that the model selection of
+        the current F found (:mod:`explorer.geometry.model_selection`)."""
+        self.show_plane = bool(flag)
+        self._notify()
+
+    def dominant_plane(self):
+        """(N,) bool: the matches of the dominant plane of the current F's model selection,
+        or None (no F, no selection, or it no longer fits the matches)."""
+        r = self.state.result
+        sel = getattr(r, "model_selection", None) if r else None
+        if sel is None or len(sel.plane) != self.state.n_matches:
+            return None
+        return np.asarray(sel.plane, bool)
 
     def point_residuals(self):
         """(residuals (N,) px, inlier flags (N,) bool) of the matches by the current result,

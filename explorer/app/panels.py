@@ -90,10 +90,23 @@ def result_html(result, residuals=None, inliers=None) -> str:
         f"RMS <b>{result.rms:.3f} px</b>, inliers <b>{result.n_inliers}</b>{f' / {n}' if n else ''}, "
         f"{result.iterations} iterations, {result.elapsed * 1e3:.1f} ms{warn}"
     )
+    parts.append(model_selection_html(getattr(result, "model_selection", None)))
     if residuals is not None and len(residuals):
         parts.append(histogram_svg(residuals, inliers))
     parts.append("</div>")
     return "".join(parts)
+
+
+def model_selection_html(selection) -> str:
+    """GRIC's verdict between F and the dominant plane's H (issue 11): '' without one."""
+    if selection is None:
+        return ""
+    colour = "#a03070" if selection.verdict == "H" else "#555"
+    return (
+        f'<div class="ex-model-selection" data-verdict="{selection.verdict}" data-plane="{int(selection.plane.sum())}"'
+        f' style="color:{colour}">{html.escape(selection.summary())}; '
+        '<span style="color:#c040a0">&#9632;</span> marks the plane\'s matches</div>'
+    )
 
 
 class CanvasPanel(w.VBox):
@@ -176,7 +189,13 @@ class EstimatorPanel(w.VBox):
         )
         self.result = with_class(w.HTML(result_html(None)), "ex-result")
         go = button("Estimate", "ex-estimate", controller.estimate)
-        super().__init__([w.HTML("<b>Estimator</b>"), self.model, self.method, w.HBox([self.options, go]), self.result])
+        self.show_plane = with_class(
+            w.Checkbox(value=controller.show_plane, description="highlight the dominant plane", indent=False),
+            "ex-show-plane",
+        )
+        self.show_plane.observe(lambda ch: controller.set_show_plane(ch.new), "value")
+        rows = [w.HTML("<b>Estimator</b>"), self.model, self.method, w.HBox([self.options, go])]
+        super().__init__([*rows, self.show_plane, self.result])
         with_class(self, "ex-estimator-panel")
         self._syncing = False
         self.model.observe(self._model_changed, "value")

@@ -24,7 +24,6 @@ import numpy as np
 from explorer.progress import Control
 from explorer.robust.scores import make_score
 
-LO_WIDEST = 3.0  # the IRLS of local optimisation starts from 3 times the LO threshold
 LO_ROUNDS = 3
 
 
@@ -133,8 +132,8 @@ def _lo_round(kernel, score, model, cost, options: UsacOptions, rng):
         if c[j] < best_cost:
             best, best_cost = cands[j], float(c[j])
     current = best
-    for mult in np.linspace(LO_WIDEST, 1.0, options.irls) if options.irls > 1 else [1.0]:
-        weigh = make_score(score.name, float(mult * options.lo_threshold))
+    weigh = make_score(score.name, float(options.lo_threshold))
+    for _ in range(options.irls):
         w = kernel.irls_weights(current, kernel.residuals_sq(current[None])[0], weigh)
         keep = np.flatnonzero(w > 0)
         if keep.size < kernel.min_fit:
@@ -150,9 +149,11 @@ def local_optimization(kernel, score, model, cost, options: UsacOptions, rng):
     """(model, cost) after local optimisation (Lebeda, Matas and Chum, "Fixing the locally
     optimized RANSAC", BMVC 2012): an inner RANSAC of ``lo_inner`` least-squares fits to
     random ``lo_sample``-subsets of the LO inliers, then ``irls`` reweighted fits from the
-    best with the weighting threshold shrinking from 3 to 1 times the LO threshold; every
-    candidate is kept only when its cost on all matches is lower (re-verified), and rounds
-    repeat while they improve (at most :data:`LO_ROUNDS`)."""
+    best, weighted by the score at the LO threshold; every candidate is kept only when its
+    cost on all matches is lower (re-verified), and rounds repeat while they improve (at
+    most :data:`LO_ROUNDS`: a rough model from a sample with an outlier grows into the
+    consensus in two or three). LO+'s weighting threshold shrinking from 3x was measured
+    and left out: on the development data it was worse (docs/estimators.md)."""
     for _ in range(LO_ROUNDS):
         new, new_cost = _lo_round(kernel, score, model, cost, options, rng)
         if not new_cost < cost:
