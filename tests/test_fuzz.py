@@ -7,6 +7,9 @@ unit-norm model, or falsy with a non-empty reason -- or raises ValueError naming
 wrong. pytest turns any RuntimeWarning into an error. Strategies and checks are shared in
 tests/fuzz_strategies.py; CI runs them derandomized without a database (conftest.py).
 
+A deeper search by hand: ``EXPLORER_FUZZ_SCALE=8 pytest tests/test_fuzz*.py`` (8 times the examples);
+what it finds that the default budget misses becomes a fixed case next to its property.
+
 Coverage: every public function and where it is fuzzed (``fuzz`` = tests/test_fuzz.py,
 ``planar``, ``recon``, ``io``, ``export``, ``matching`` = tests/test_fuzz_<name>.py).
 
@@ -48,7 +51,8 @@ calibrate_from_grid (two and three views)      planar: test_grid_calibration_is_
 reconstruction.plane_cameras.cameras_from_     planar: test_cameras_from_plane_are_finite_or_a_failure
   plane
 triangulate, every TRIANGULATION_METHODS       recon: test_triangulation_on_any_cameras,
-                                                 test_triangulation_at_any_coordinate_scale
+                                                 test_triangulation_at_any_coordinate_scale,
+                                                 test_triangulation_of_a_tiny_coordinate_on_identical_cameras
 reconstruction.cameras_from_fundamental        recon: test_cameras_of_F_are_finite_or_refused
 reconstruction.fundamental_from_cameras        recon: test_fundamental_of_any_cameras
 reconstruction.motions_from_essential,         recon: test_motions_of_any_essential_matrix
@@ -57,7 +61,8 @@ reconstruction.metric_cameras, metric_upgrade  recon: test_metric_cameras_refuse
 reconstruction.cameras.cameras_from_basis      fuzz: test_basis_cameras_are_finite_or_a_failure
   (F, both bases, image_size)
 reconstruction.model.reconstruct               recon: test_reconstruct_is_finite_or_refused,
-                                                 test_reconstruct_names_a_singular_K
+                                                 test_reconstruct_names_a_singular_K,
+                                                 test_reconstruct_at_the_epipole_of_a_nearly_degenerate_F
 pipeline.reconstruct_matches                   recon: test_reconstruct_matches_is_finite_or_a_failure,
                                                  test_reconstruction_entry_points_reject_or_answer
 pipeline.reconstruct_pair                      io: test_load_pair_on_fuzzed_manifests (on each pair that
@@ -66,7 +71,8 @@ reconstruction.uncertainty.point_covariances,  fuzz: test_point_covariances_and_
   ellipsoid_axes; model.plane_patches
 reconstruction.uncertainty.motion_covariance   recon: test_motion_covariance_is_finite_or_refused
 save_matches, load_matches                     io: test_matches_round_trip_exactly_and_atomically,
-                                                 test_load_matches_on_damaged_files
+                                                 test_load_matches_on_damaged_files,
+                                                 test_load_matches_refuses_an_npz_of_an_unsupported_zip_version
 load_pair (a folder), Pair.matches,            io: test_load_pair_on_fuzzed_manifests
   Pair.tentative_mask, Pair.load_images
 load_pair (two image files)                    io: test_load_pair_of_two_image_files
