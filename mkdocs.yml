@@ -10,6 +10,7 @@ nav:
   - Home: index.md
   - Conventions: conventions.md
   - The app: app.md
+  - Reliability: reliability.md
   - Theory and use:
       - Estimators of F (Zhang 1996): estimators.md
       - Piecewise-planar engine (Faugeras & Lustman 1988): planar.md
