@@ -165,6 +165,9 @@ def test_changed_matches_make_the_growth_stale_and_play_runs_on_a_loop():
     assert not PlanesController(c, JobRunner()).play(), "play needs a growth"
     c.delete_match(0)
     assert pl.stale and "matches changed" in ov.build_overlay(c)["caption"]
+    left = ov.unpack(ov.build_overlay(c)["dots"], ov.DOT_COLS)  # the stale growth draws nothing ...
+    assert np.allclose(left[:, 4:7], ov.DOMINANT_PLANE_RGB)  # ... but F's dominant plane may show
+    c.set_show_plane(False)
     assert len(ov.unpack(ov.build_overlay(c)["dots"], ov.DOT_COLS)) == 0
 
 

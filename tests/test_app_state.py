@@ -430,6 +430,6 @@ def test_the_model_selection_is_shown_and_its_plane_highlighted(ctl):
     assert 'class="ex-model-selection" data-verdict="F"' in panel.result.value
     assert f'data-plane="{plane.sum()}"' in panel.result.value
     dots = overlay.unpack(overlay.build_overlay(ctl)["dots"], overlay.DOT_COLS)
-    assert len(dots) == 2 * plane.sum() and np.allclose(dots[:, 4:], overlay.PLANE_RGB)
+    assert len(dots) == 2 * plane.sum() and np.allclose(dots[:, 4:], overlay.DOMINANT_PLANE_RGB)
     panel.show_plane.value = False
     assert not ctl.show_plane and len(overlay.unpack(overlay.build_overlay(ctl)["dots"], overlay.DOT_COLS)) == 0

@@ -408,7 +408,7 @@ def test_safe_name_always_names_one_file_of_the_folder(name):
 
 
 def test_export_paths_stay_in_the_chosen_folder(tmp_path):
-    from explorer.app.export_panel import export_path
+    from explorer.app.scene3d import export_path
 
     out = tmp_path / "exports"
     assert export_path(out, "../../outside/owned", "ply") == out / "outside_owned_reconstruction.ply"

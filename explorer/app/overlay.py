@@ -150,7 +150,7 @@ HOVER_RGB = (1.0, 0.55, 0.0)
 SELECTED_RGB = (1.0, 1.0, 1.0)
 PENDING_RGB = (1.0, 1.0, 0.0)
 SEGMENT_RGB = (0.24, 0.76, 1.0)
-PLANE_RGB = (0.75, 0.25, 0.63)  # the dominant plane of F's model selection
+DOMINANT_PLANE_RGB = (0.75, 0.25, 0.63)  # the dominant plane of F's model selection
 ALL_RGB = {UNKNOWN: (0.85, 0.75, 0.2), INLIER: (0.15, 0.65, 0.3), OUTLIER: (0.8, 0.2, 0.3)}
 
 
@@ -213,8 +213,11 @@ def build_overlay(controller, *, all_lines: bool = False) -> dict:
                 marks.append((side, e[0], e[1], 1))
     extra = _layers(controller)
     plane = controller.dominant_plane() if getattr(controller, "show_plane", False) else None
-    if plane is not None and plane.any():
-        extra["dots"] += [dot_rows(1, st.x1[plane], SQUARE, PLANE_RGB), dot_rows(2, st.x2[plane], SQUARE, PLANE_RGB)]
+    if plane is not None and plane.any() and not extra["dots"]:  # a view with dots of its own (planes) owns them
+        extra["dots"] += [
+            dot_rows(1, st.x1[plane], SQUARE, DOMINANT_PLANE_RGB),
+            dot_rows(2, st.x2[plane], SQUARE, DOMINANT_PLANE_RGB),
+        ]
     rows += [r.reshape(-1, LINE_COLS) for r in extra["lines"]]
     lines = np.vstack(rows) if rows else np.zeros((0, LINE_COLS))
     bg_lines = np.vstack(bg) if bg else np.zeros((0, LINE_COLS))

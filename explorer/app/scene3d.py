@@ -27,6 +27,7 @@ import traitlets
 import explorer
 from explorer.app.compare import start_job
 from explorer.failure import EstimationFailure
+from explorer.pairs import safe_name
 
 MODES = ("metric", "projective", "side by side")
 DISPLAYS = ("interactive", "static image")
@@ -153,7 +154,7 @@ class Scene3D(traitlets.HasTraits):
             self._shown_dir = Path(tempfile.mkdtemp(prefix="explorer-shown-"))
         out = []
         for k, im in enumerate((st.image1, st.image2), 1):
-            p = self._shown_dir / f"{st.pair_name or 'pair'}_{k}.png"
+            p = self._shown_dir / f"{safe_name(st.pair_name or 'pair')}_{k}.png"
             Image.fromarray(im).save(p)
             out.append(str(p))
         return tuple(out)
@@ -384,9 +385,6 @@ class Scene3D(traitlets.HasTraits):
         if self.recon is None:
             self.export_status = "nothing to export yet: press Reconstruct in the 3D view"
             return None
-        folder = Path(str(folder).strip() or "exports").expanduser()
-        name = f"{self.state.pair_name or 'pair'}_reconstruction"
-        path = folder / (f"{name}_colmap" if fmt == "colmap" else f"{name}.{fmt}")
         if fmt == "colmap" and self.recon.cameras.kind != "metric":
             self.export_status = (
                 "COLMAP needs a metric reconstruction (cameras with intrinsics and a pose); this one is projective: "
@@ -394,7 +392,8 @@ class Scene3D(traitlets.HasTraits):
             )
             return None
         try:
-            folder.mkdir(parents=True, exist_ok=True)
+            path = export_path(folder, self.state.pair_name, fmt)
+            path.parent.mkdir(parents=True, exist_ok=True)
             out = explorer.export(self.recon, path, format=fmt)
         except (ValueError, OSError) as exc:
             self.export_status = _html.escape(f"{fmt}: not written: {exc}")
@@ -405,6 +404,19 @@ class Scene3D(traitlets.HasTraits):
             f'{fmt}: wrote <code class="ex-export-path">{_html.escape(str(out))}</code> ({size / 1024:.1f} KiB) {link}'
         )
         return out
+
+
+def export_path(folder, pair_name: str, fmt: str) -> Path:
+    """The path an export of ``fmt`` writes: ``folder`` (blank: ``exports``; ``~`` expanded)
+    / ``<safe_name(pair_name)>_reconstruction.<fmt>``, or ``..._colmap`` (a folder) for
+    COLMAP. ValueError naming ``folder`` if that path, symlinks followed, would not lie
+    directly inside ``folder``."""
+    base = Path(str(folder).strip() or "exports").expanduser()
+    stem = f"{safe_name(pair_name or 'pair')}_reconstruction"
+    path = base / (f"{stem}_colmap" if fmt == "colmap" else f"{stem}.{fmt}")
+    if path.resolve().parent != base.resolve():
+        raise ValueError(f"folder: {path} would be written outside {base} (is it a symlink?)")
+    return path
 
 
 class _PatchesAsGrowth:
