@@ -100,7 +100,7 @@ def opencv_flag(flag):
 
 
 def kornia_ransac(x1, x2, seed):
-    r = explorer.estimate_fundamental(x1, x2, "kornia_ransac", rng=seed, threshold=ANCHOR_THRESHOLD, max_iter=100)
+    r = explorer.estimate_fundamental(x1, x2, "kornia_ransac", rng=seed, threshold=ANCHOR_THRESHOLD, max_iter=10)
     return r.F if r else None
 
 

@@ -32,8 +32,12 @@ def _null_space_lu(U: np.ndarray):
     N = np.zeros((len(U), 2, 9))
     N[:, :, :7] = np.swapaxes(np.where(np.isfinite(X), X, 0.0), 1, 2)
     N[:, 0, 7] = N[:, 1, 8] = 1.0
-    N /= np.linalg.norm(N, axis=2, keepdims=True)
-    return N[:, 0].reshape(-1, 3, 3), N[:, 1].reshape(-1, 3, 3), ok
+    # an orthonormal basis of the null space (Gram-Schmidt): the pencil is then as well
+    # conditioned as the SVD's, and so are the roots of its cubic
+    a = N[:, 0] / np.linalg.norm(N[:, 0], axis=1, keepdims=True)
+    b = N[:, 1] - np.einsum("bi,bi->b", N[:, 1], a)[:, None] * a
+    b /= np.linalg.norm(b, axis=1, keepdims=True)
+    return a.reshape(-1, 3, 3), b.reshape(-1, 3, 3), ok
 
 
 def seven_point_batch(U: np.ndarray, *, rank_tol: float = 1e-10):
