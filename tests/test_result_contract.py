@@ -245,11 +245,17 @@ def _one_off_a_line(rng, n=40):
 
 
 def test_kornia_never_succeeds_with_a_zero_matrix():
-    """kornia's RANSAC returns F = 0 here (on every seed); the post-check says so."""
+    """kornia's RANSAC returns F = 0 on points collinear but for one (on every seed): the
+    pre-check now refuses such points, and the post-check refuses F = 0 from any method."""
+    from explorer.geometry.fundamental.contract import check_fundamental
+
     x1, x2 = _one_off_a_line(np.random.default_rng(0))
     for seed in range(3):
         r = _obeys_contract(lambda s=seed: explorer.estimate_fundamental(x1, x2, "kornia_ransac", rng=s), "F")
-        assert not r and "rank below 2" in r.reason
+        assert not r and ("rank below 2" in r.reason or "collinear but for one" in r.reason)
+    g1, g2 = _general(np.random.default_rng(1))
+    r = check_fundamental("kornia_ransac", {"F": np.zeros((3, 3))}, g1, g2, np.random.default_rng(0), True, {}, 0.0)
+    assert not r and "rank below 2" in r.reason
 
 
 @pytest.mark.parametrize("method", F_METHODS)

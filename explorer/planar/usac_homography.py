@@ -24,6 +24,7 @@ from itertools import combinations
 import numpy as np
 from scipy.optimize import least_squares
 
+from explorer.geometry.homography_dlt import null_vectors_8x9
 from explorer.planar.primitives import Primitives, design, normalizing_transforms, residuals, transform
 from explorer.robust.scores import make_score
 from explorer.robust.usac import UsacOptions, usac_loop
@@ -54,25 +55,8 @@ class UsacHomographyKernel:
         self.h2 = np.c_[p2, np.ones(len(p2))].T
 
     def fit_minimal(self, idx: np.ndarray):
-        A = self.rows[idx].reshape(len(idx), 8, 9)
-        H, ok = np.zeros((len(idx), 9)), np.ones(len(idx), bool)
-        try:
-            h = np.linalg.solve(A[:, :, :8], -A[:, :, 8:])[:, :, 0]
-        except np.linalg.LinAlgError:  # a singular system in the stack: solve one by one
-            h = np.zeros((len(idx), 8))
-            for i in range(len(idx)):
-                try:
-                    h[i] = np.linalg.solve(A[i, :, :8], -A[i, :, 8])
-                except np.linalg.LinAlgError:
-                    ok[i] = False
-        H[:, :8], H[:, 8] = h, 1.0
-        ok &= np.all(np.isfinite(h), axis=1) & (np.abs(h).max(axis=1) < 1e8)
-        # rank 8: every 8 x 8 minor of a rank-7 system vanishes (concurrent lines, three
-        # collinear points), so |det A8| against Hadamard's bound tells a determined sample
-        bound = np.prod(np.linalg.norm(A[:, :, :8], axis=2), axis=1)
-        ok &= np.abs(np.linalg.det(A[:, :, :8])) > 1e-10 * bound
-        H = H / np.linalg.norm(H, axis=1, keepdims=True)
-        return H.reshape(-1, 1, 3, 3), ok[:, None]
+        h, ok = null_vectors_8x9(self.rows[idx].reshape(len(idx), 8, 9))
+        return h.reshape(-1, 1, 3, 3), ok[:, None]
 
     def check_sample(self, H: np.ndarray, idx: np.ndarray) -> np.ndarray:
         pts = np.all(idx < self.n_points, axis=1)

@@ -30,7 +30,20 @@ def configuration_problem(x1: np.ndarray, x2: np.ndarray) -> str | None:
             return f"all points of {name} coincide"
         if small <= 1e-9 * big:
             return f"the points of {name} are collinear"
+        if _collinear_but_one(x, big):
+            return f"the points of {name} are collinear but for one, which leaves F undetermined"
     return None
+
+
+def _collinear_but_one(x: np.ndarray, big: float) -> bool:
+    """All points of ``x`` (N, 2) but the one farthest from their total-least-squares line
+    lie on one line (within 1e-9 of the spread)."""
+    if len(x) < 4:
+        return False
+    c = x - x.mean(axis=0)
+    normal = np.linalg.svd(c, full_matrices=False)[2][1]
+    rest = np.delete(x, int(np.argmax(np.abs(c @ normal))), axis=0)
+    return _spread(rest)[1] <= 1e-9 * big
 
 
 def noise_threshold(x1, x2) -> float:

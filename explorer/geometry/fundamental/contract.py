@@ -132,7 +132,10 @@ def as_fundamental(F, norm: Normalization, *, allow_rank3: bool = False):
 
 def check_fundamental(method, out, x1, x2, gen, check, opts, t0):
     """The post-check of every method's answer ``out`` (a dict with ``F`` and optionally
-    ``inliers``, ``iterations``, ``solutions``, ``warnings``, ``info``): a result or a failure."""
+    ``inliers``, ``iterations``, ``solutions``, ``warnings``, ``info``, and ``plane``: the
+    (N,) mask and tolerance in px of a dominant plane the method found already, as
+    :func:`~explorer.geometry.fundamental.configuration.dominant_plane` gives): a result or a
+    failure."""
     warnings = list(out.get("warnings", ()))
 
     def fail(reason):
@@ -148,7 +151,7 @@ def check_fundamental(method, out, x1, x2, gen, check, opts, t0):
     inliers = np.asarray(out.get("inliers", np.ones(len(x1), bool)), bool).reshape(len(x1))
     selection = None
     if check:
-        plane = dominant_plane(x1, x2, inliers, gen)
+        plane = out.get("plane") or dominant_plane(x1, x2, inliers, gen)  # a method may have found it
         reason, warning, _ = planar_degeneracy(x1, x2, inliers, gen, plane)
         if reason:
             return fail(reason)

@@ -38,26 +38,29 @@ def unique_matches(x1: np.ndarray, x2: np.ndarray):
 
 
 def _dominant_plane(kernel, score, model, cost, options, rng):
-    """(model, cost, share): the plane-and-parallax recovery from the homography of the
-    best model's inliers when it transfers at least half of them."""
+    """(model, cost, share, plane): the plane-and-parallax recovery from the homography of
+    the best model's inliers when it transfers at least half of them; ``plane`` (M,) bool
+    marks the unique matches on that homography (None with fewer than 8 inliers)."""
     inl = np.flatnonzero(kernel.residuals_sq(model[None])[0] <= options.lo_threshold**2)
     if inl.size < 8:
-        return model, cost, 0.0
+        return model, cost, 0.0, None
     support = homography_support(kernel.x1[inl], kernel.x2[inl], np.sqrt(kernel.h_t2), rng)
+    plane = np.zeros(kernel.n, bool)
+    plane[inl[support]] = True
     share = float(support.mean())
     if share < DOMINANT_PLANE_SHARE:
-        return model, cost, share
+        return model, cost, share, plane
     H = normalized_dlt(kernel.x1[inl[support]], kernel.x2[inl[support]])
     if H is None:
-        return model, cost, share
+        return model, cost, share, plane
     Hn = kernel.norm.T2 @ H @ np.linalg.inv(kernel.norm.T1)
     cands = kernel.plane_and_parallax(kernel.refit_homography(Hn / np.linalg.norm(Hn)), rng, 4 * 64)
     if not len(cands):
-        return model, cost, share
+        return model, cost, share, plane
     c = score.loss(kernel.residuals_sq(cands)).sum(axis=1)
     j = int(np.argmin(c))
     cand, c_j = local_optimization(kernel, score, cands[j], float(c[j]), options, rng)
-    return (cand, c_j, share) if c_j < cost else (model, cost, share)
+    return (cand, c_j, share, plane) if c_j < cost else (model, cost, share, plane)
 
 
 def _polish(kernel, score, model, cost, options):
@@ -115,9 +118,9 @@ def usac(
                 "the scene is planar or the camera only rotated, so F is not determined (review section 5.2)"
             )
         return "no sample gave a fundamental matrix (degenerate, repeated or inconsistently oriented matches)"
-    model, cost, share = out.model, out.cost, 0.0
+    model, cost, share, plane = out.model, out.cost, 0.0, None
     if degeneracy:
-        model, cost, share = _dominant_plane(kernel, sc, model, cost, opts, rng)
+        model, cost, share, plane = _dominant_plane(kernel, sc, model, cost, opts, rng)
     polished = False
     if refine:
         model, cost, polished = _polish(kernel, sc, model, cost, opts)
@@ -138,6 +141,8 @@ def usac(
     return {
         "F": kernel.to_pixels(model),
         "inliers": inliers,
+        # the dominant plane found above, for the degeneracy check and the model selection
+        "plane": None if plane is None else (plane[inverse], float(np.sqrt(kernel.h_t2))),
         "iterations": out.iterations,
         "info": info,
         "warnings": warnings,
