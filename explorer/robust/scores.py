@@ -11,7 +11,7 @@ from __future__ import annotations
 import functools
 
 import numpy as np
-from scipy import special, stats
+from scipy import special  # not scipy.stats: importing it costs ~0.5 s (the kalman filter's import test)
 
 _TABLE = 4096  # entries of the MAGSAC++ look-up tables over [0, threshold^2]
 
@@ -52,7 +52,7 @@ class MagsacScore:
     def __init__(self, threshold: float, dof: int = 4):
         self.threshold = float(threshold)
         self.t2 = self.threshold**2
-        k = float(np.sqrt(stats.chi2.ppf(0.99, dof)))
+        k = float(np.sqrt(special.chdtri(dof, 0.01)))  # the 0.99 quantile of chi^2_dof
         sigma_max2 = (self.threshold / k) ** 2
         a = (dof - 1) / 2.0
         r2 = np.linspace(0.0, self.t2, _TABLE + 1)
