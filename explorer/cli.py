@@ -1,4 +1,4 @@
-"""The command line: ``explorer estimate PAIR --method lmeds`` and friends.
+"""The command line: ``explorer estimate PAIR [--method usac]`` and friends.
 
 Estimates use a pair's tentative matches (:meth:`explorer.pairs.Pair.tentative`: outliers
 included, hand-annotated ground truth kept out) and are scored on
@@ -24,7 +24,7 @@ from explorer.manifest import MAX_IMAGE_SIDE
 from explorer.pairs import list_pairs, load_pair
 from explorer.reconstruction import TRIANGULATION_METHODS
 
-ROBUST = {"lmeds", "ransac", "msac", "lo_ransac"}
+ROBUST = {"lmeds", "ransac", "msac", "lo_ransac", "usac"}
 #: Most Monte Carlo trials ``explorer uncertainty`` runs.
 MAX_TRIALS = 100_000
 
@@ -188,9 +188,9 @@ def _match(pair, method, lines, out, max_size) -> int:
             f"in {sm.elapsed * 1e3:.0f} ms"
         )
         seg = {"s1": sm.s1, "s2": sm.s2, "segment_scores": sm.scores}
-    res = estimate_fundamental(pm.x1, pm.x2, "lmeds", rng=0) if len(pm) >= 8 else None
+    res = estimate_fundamental(pm.x1, pm.x2, rng=0) if len(pm) >= 8 else None
     if res:
-        print(f"LMedS F: {res.n_inliers} inliers, RMS {res.rms:.3f} px")
+        print(f"F ({res.method}): {res.n_inliers} inliers, RMS {res.rms:.3f} px")
         gt = _score(pair.scaled((im1.scale, im2.scale)), res.F)
         if gt is not None:
             print(f"RMS epipolar distance on {gt[0]}: {gt[1]:.3f} px")
@@ -264,7 +264,7 @@ def parser() -> argparse.ArgumentParser:
     sub = top.add_subparsers(dest="command", required=True)
     est = sub.add_parser("estimate", help="estimate F on a pair's tentative matches")
     est.add_argument("pair", help=f"a bundled pair ({', '.join(list_pairs())}) or a pair folder")
-    est.add_argument("--method", default="lmeds", choices=ALL_METHODS)
+    est.add_argument("--method", default="usac", choices=ALL_METHODS)
     est.add_argument("--seed", type=SEED, default=0, help="seed of the robust methods' sampling")
     est.add_argument("--all", action="store_true", help="run every method and print a table")
     unc = sub.add_parser("uncertainty", help="covariance of F: analytic (eq. 39-40) and Monte Carlo (eq. 32)")
@@ -283,7 +283,7 @@ def parser() -> argparse.ArgumentParser:
     )
     rec = sub.add_parser("reconstruct", help="triangulate a pair's matches (metric with K, else projective)")
     rec.add_argument("pair", help="a bundled pair or a pair folder with matches")
-    rec.add_argument("--method", default="lmeds", choices=ALL_METHODS, help="estimator of F")
+    rec.add_argument("--method", default="usac", choices=ALL_METHODS, help="estimator of F")
     rec.add_argument("--triangulation", default="optimal", choices=TRIANGULATION_METHODS)
     rec.add_argument("--projective", action="store_true", help="ignore the intrinsics: the projective frame of F")
     rec.add_argument("--no-planes", action="store_true", help="skip the plane growing")

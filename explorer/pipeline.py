@@ -42,7 +42,7 @@ def _motion_uncertainty(recon) -> None:
 def reconstruct_pair(
     pair,
     *,
-    estimator: str = "lmeds",
+    estimator: str = "usac",
     triangulation: str = "optimal",
     planes: bool = True,
     metric: bool = True,
@@ -61,9 +61,10 @@ def reconstruct_pair(
     pair = pair if isinstance(pair, Pair) else load_pair(pair)
     use_k = metric and pair.K1 is not None and pair.K2 is not None
     images = pair.load_images() if all(p.exists() for p in pair.images) else None
+    x1, x2 = pair.tentative()  # the estimator's matches: hand-annotated rows stay out
     return reconstruct_matches(
-        pair.x1,
-        pair.x2,
+        x1,
+        x2,
         estimator,
         K1=pair.K1 if use_k else None,
         K2=pair.K2 if use_k else None,
@@ -82,7 +83,7 @@ def reconstruct_pair(
 def reconstruct_matches(
     x1,
     x2,
-    estimate="lmeds",
+    estimate="usac",
     *,
     K1=None,
     K2=None,

@@ -149,9 +149,9 @@ def test_match(capsys, name, tmp_path):
     pm = match_points(im1.pixels, im2.pixels, "orb")
     (n,) = number(r": (\d+) orb matches", out)
     assert int(n) == len(pm) and len(explorer.load_matches(out_file)["x1"]) == len(pm)
-    r = explorer.estimate_fundamental(pm.x1, pm.x2, "lmeds", rng=0) if len(pm) >= 8 else None
+    r = explorer.estimate_fundamental(pm.x1, pm.x2, rng=0) if len(pm) >= 8 else None
     if r:
-        k, e = number(r"LMedS F: (\d+) inliers, RMS ([\d.]+) px", out)
+        k, e = number(r"F \(usac\): (\d+) inliers, RMS ([\d.]+) px", out)
         assert (int(k), e) == (r.n_inliers, f"{r.rms:.3f}")
 
 
