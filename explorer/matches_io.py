@@ -219,6 +219,15 @@ def _csv_row(r) -> list:
 
 
 def _read_npz(path: Path) -> dict:
+    """The members of an NPZ; a zip feature zipfile does not support (a later zip version,
+    an unknown compression, encryption: its NotImplementedError) is a ``ValueError``."""
+    try:
+        return _read_zip_members(path)
+    except NotImplementedError as exc:
+        raise ValueError(f"unsupported zip file: {exc}") from None
+
+
+def _read_zip_members(path: Path) -> dict:
     out = {}
     with zipfile.ZipFile(path) as zf:
         for info in zf.infolist():

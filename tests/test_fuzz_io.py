@@ -11,7 +11,6 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
-import pytest
 from fuzz_strategies import assert_finite, fuzz, reads
 from hypothesis import assume, example, given
 from hypothesis import strategies as st
@@ -327,13 +326,6 @@ def test_load_pair_of_two_image_files(a, b):
         shutil.rmtree(folder)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=NotImplementedError,
-    reason="matches_io._read_npz lets zipfile's NotImplementedError ('zip file version 6.4') out for an NPZ whose "
-    "central directory asks for an unsupported zip version; it should be a ValueError naming the file "
-    "(owner: explorer/matches_io.py). Found by test_load_matches_on_damaged_files with EXPLORER_FUZZ_SCALE=6",
-)
 def test_load_matches_refuses_an_npz_of_an_unsupported_zip_version(tmp_path):
     path = explorer.save_matches(tmp_path / "m.npz", x1=np.zeros((2, 2)), x2=np.zeros((2, 2)))
     raw = bytearray(path.read_bytes())

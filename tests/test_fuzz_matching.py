@@ -109,13 +109,6 @@ def test_segment_candidates_of_any_segments(a, b, s1, s2):
             assert not np.any(np.isnan(value))
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=RuntimeWarning,
-    reason="matching.result.segments_to_lines validates nothing: complex segments are cast to their real part "
-    "(ComplexWarning), NaN or inf segments give NaN lines, a (2, 2) array is silently reshaped into one segment; "
-    "it should refuse them with a ValueError naming segments (owner: explorer/matching/result.py, no helper)",
-)
 @fuzz(40)
 @given(s=st.one_of(hostile, arrays(np.float64, st.tuples(st.integers(0, 5), st.just(4)), elements=coords)))
 @example(s=np.ones((2, 4)) * (1 + 1j))

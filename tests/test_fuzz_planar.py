@@ -182,18 +182,6 @@ def test_compose_homography_is_finite_or_refuses(R, t, n, d):
         assert_finite(A)
 
 
-EPIPOLAR_TRANSFER = (
-    "explorer/planar/epipolar_transfer.py, which no helper owns: it neither validates nor guards its divisions"
-)
-
-
-@pytest.mark.xfail(
-    strict=True,
-    raises=RuntimeWarning,
-    reason="fundamental_from_plane_motion(R, t_over_d, K1, K2) divides by |F| = 0 (t_over_d = 0 or R = 0: "
-    "RuntimeWarning, NaN F) and inverts K unchecked (singular K: LinAlgError); it should refuse them with a "
-    f"ValueError ({EPIPOLAR_TRANSFER})",
-)
 @fuzz(30)
 @given(R=matrix3(st.floats(-1, 1)), t=arrays(np.float64, 3, elements=finite), K1=intrinsics(), K2=intrinsics())
 @example(R=np.eye(3), t=np.zeros(3), K1=K0, K2=K0)
@@ -221,13 +209,6 @@ def test_section6_choices_are_reasoned(A, B, x, angle):
         assert isinstance(c.reason, str) and c.reason
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=RuntimeWarning,
-    reason="points_from_line_match(F, segment1, line2) divides by q3 = 0 when an epipolar line and line2 are "
-    "both zero (F = 0 or line2 = 0: `|q3| < 1e-12 |q|` is false for q = 0), a RuntimeWarning and NaN points; "
-    f"it should return None or refuse F = 0 / line2 = 0 ({EPIPOLAR_TRANSFER})",
-)
 @fuzz(40)
 @given(F=matrix3(), seg=arrays(np.float64, 4, elements=coords), line=arrays(np.float64, 3, elements=coords))
 @example(F=np.zeros((3, 3)), seg=np.zeros(4), line=np.zeros(3))

@@ -259,18 +259,9 @@ def test_epipolar_band_is_finite_or_refused(F, cov, x, from_image, confidence):
 
 # Found by the properties above with EXPLORER_FUZZ_SCALE=8 (too rare for the default budget),
 # kept as fixed cases: each must give a valid triangulation or a ValueError, no RuntimeWarning.
-TRIANGULATION = "explorer/reconstruction/triangulation.py"
 
 
-def _xfail_for(methods, reason):
-    mark = pytest.mark.xfail(strict=True, raises=RuntimeWarning, reason=f"{reason} (owner: {TRIANGULATION})")
-    return [pytest.param(m, marks=mark) if m in methods else m for m in explorer.TRIANGULATION_METHODS]
-
-
-@pytest.mark.parametrize(
-    "method",
-    _xfail_for(("linear_ls",), "_linear_ls overflows in 1 / s (s ~ 1e-300) for x = (1e-300, 0) on two [I | 0]"),
-)
+@pytest.mark.parametrize("method", explorer.TRIANGULATION_METHODS)
 def test_triangulation_of_a_tiny_coordinate_on_identical_cameras(method):
     P = np.c_[np.eye(3), np.zeros(3)]
     tri = refuses(lambda: explorer.triangulate(P, P, [[1e-300, 0.0]], [[1e-300, 0.0]], method))
@@ -278,14 +269,7 @@ def test_triangulation_of_a_tiny_coordinate_on_identical_cameras(method):
         _check_triangulation(tri, 1)
 
 
-@pytest.mark.parametrize(
-    "method",
-    _xfail_for(
-        ("linear_eigen", "linear_ls", "iterative_linear", "nonlinear"),
-        "the canonical pair of F = [[1, -3e-163, -3e-163], [3e-163, .5, .5], [3e-163, .5, .5]] and the match "
-        "(0, 0) <-> (0, 0): the reprojection errors (_result) and the LM cost (_nonlinear) overflow",
-    ),
-)
+@pytest.mark.parametrize("method", explorer.TRIANGULATION_METHODS)
 def test_reconstruct_at_the_epipole_of_a_nearly_degenerate_F(method):
     F = np.array([[1.0, -3.2e-163, -3.2e-163], [3.2e-163, 0.5, 0.5], [3.2e-163, 0.5, 0.5]])
     r = refuses(lambda: reconstruct(F, [[0.0, 0.0]], [[0.0, 0.0]], method=method))

@@ -11,6 +11,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from explorer import _validate as v
+
 
 @dataclass
 class PointMatches:
@@ -65,8 +67,12 @@ class SegmentMatches:
 
 
 def segments_to_lines(segments: np.ndarray) -> np.ndarray:
-    """Homogeneous lines (N, 3), a x + b y + c = 0 with a^2 + b^2 = 1, through (N, 4) segments."""
-    s = np.asarray(segments, np.float64).reshape(-1, 4)
+    """Homogeneous lines (N, 3), a x + b y + c = 0 with a^2 + b^2 = 1, through (N, 4) segments
+    (x_a, y_a, x_b, y_b) pixels; a zero-length segment gives the zero line (0, 0, 0).
+    ``ValueError`` naming ``segments`` unless they are real, finite, (N, 4) and within
+    :data:`explorer._validate.MAX_COORDINATE`."""
+    s = v.as_matrix(segments, "segments", (None, 4))
+    v.as_points(s.reshape(-1, 2), "segments", max_abs=v.MAX_COORDINATE)
     p = np.c_[s[:, :2], np.ones(len(s))]
     q = np.c_[s[:, 2:], np.ones(len(s))]
     lines = np.cross(p, q)

@@ -33,6 +33,9 @@ TRIANGULATION_METHODS = ("linear_eigen", "linear_ls", "iterative_linear", "nonli
 
 #: |w| / ||X|| below this marks a point at infinity.
 INFINITY_TOL = 1e-10
+#: |h3| / max(|h1|, |h2|) of a projection h = P X below this: X projects to infinity (beyond
+#: 1e100 px, whose squared reprojection error would overflow).
+PROJECTION_TOL = 1e-100
 #: Reciprocal condition number below which the t = 1 system of ``linear_ls`` is ill-conditioned.
 LS_RCOND = 1e-12
 
@@ -107,9 +110,11 @@ def _design(P1, P2, x1, x2) -> np.ndarray:
 
 
 def _project(P, X):
-    """Projections (N, 2) of homogeneous X (N, 4) and the validity mask (third coordinate nonzero)."""
+    """Projections (N, 2) of homogeneous X (N, 4) and the validity mask: false where the
+    projection lies beyond ``1 / PROJECTION_TOL`` px (the third coordinate zero or nearly
+    so), whose squared error would overflow."""
     h = X @ P.T
-    ok = np.abs(h[:, 2]) > 1e-300
+    ok = np.abs(h[:, 2]) > PROJECTION_TOL * np.abs(h[:, :2]).max(axis=1)
     den = np.where(ok, h[:, 2], 1.0)
     return h[:, :2] / den[:, None], ok
 
@@ -138,8 +143,9 @@ def _linear_ls(P1, P2, x1, x2):
     A = _design(P1, P2, x1, x2)
     A3, b = A[:, :, :3], -A[:, :, 3]
     U, s, Vt = np.linalg.svd(A3, full_matrices=False)
-    ill = s[:, 2] <= LS_RCOND * s[:, 0]
-    sinv = np.where(ill[:, None], 0.0, 1.0 / np.where(s > 0, s, 1.0))
+    ill = ~(s[:, 2] > LS_RCOND * s[:, 0])
+    # well-conditioned rows have s >= s_3 > LS_RCOND s_1: 1 / s stays finite; ill rows use 1
+    sinv = np.where(ill[:, None], 0.0, 1.0 / np.where(ill[:, None], 1.0, s))
     # pseudo-inverse solve: xyz = V diag(1/s) U^T b
     xyz = np.einsum("nki,nk->ni", Vt, sinv * np.einsum("njk,nj->nk", U, b))
     X = np.concatenate([xyz, np.ones((len(b), 1))], axis=1)

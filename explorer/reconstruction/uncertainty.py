@@ -13,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from explorer import _validate as v
+from explorer.reconstruction.cameras import as_intrinsics, motions_from_essential
 
 
 def projection_jacobian(P, points) -> np.ndarray:
@@ -87,8 +88,6 @@ def _rotation_vector(R) -> np.ndarray:
 
 
 def _nearest_motion(E, R0, t0):
-    from explorer.reconstruction.cameras import motions_from_essential
-
     motions = motions_from_essential(E)
     R, t = min(motions, key=lambda m: np.linalg.norm(m[0] - R0) + np.linalg.norm(m[1] - t0))
     return R, t
@@ -100,10 +99,12 @@ def motion_covariance(F, F_cov, K1, K2, R, t, *, step: float = 1e-6) -> np.ndarr
     (9, 9, F.ravel()) gives through E = K2^T F K1 and its decomposition, at the chosen motion
     ``R`` (3, 3), ``t`` (3,) (e.g. a metric CameraPair's). The Jacobian is taken by central
     differences of the decomposition (each perturbed E follows the branch nearest to (R, t));
-    the translation block has rank 2 (|t| = 1)."""
+    the translation block has rank 2 (|t| = 1). K1, K2 (3, 3) must be intrinsics (upper
+    triangular, invertible: :func:`~explorer.reconstruction.cameras.as_intrinsics`), else
+    ``ValueError`` naming them."""
     F = v.as_matrix3(F, "F")
     C = v.as_matrix(F_cov, "F_cov", (9, 9))
-    K1, K2, R0 = v.as_matrix3(K1, "K1"), v.as_matrix3(K2, "K2"), v.as_matrix3(R, "R")
+    K1, K2, R0 = as_intrinsics(K1, "K1"), as_intrinsics(K2, "K2"), v.as_matrix3(R, "R")
     K1, K2 = (K / (np.abs(K).max() or 1.0) for K in (K1, K2))  # E's scale is free: no overflow
     t0 = v.as_matrix(t, "t", (3,))
     h = v.positive(step, "step") * np.linalg.norm(F)
