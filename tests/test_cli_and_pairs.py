@@ -187,9 +187,9 @@ def test_the_running_lab_has_no_token_on_its_command_line_and_demands_it():
     try:
         token = url.split("token=")[1]
         base = url.split("/lab/")[0]
+        _wait_until_up(base, token, proc)  # first: right after the fork, before exec, cmdline is empty
         cmdline = Path(f"/proc/{proc.pid}/cmdline").read_bytes()
         assert token.encode() not in cmdline and b"jupyterlab" in cmdline
-        _wait_until_up(base, token, proc)
         assert _get(f"{base}/api/status") == 403
         assert _get(f"{base}/api/status", "not-the-token") == 403
         assert _get(f"{base}/api/status", token) == 200

@@ -59,6 +59,7 @@ class MagsacScore:
         w = np.maximum(special.gammaincc(a, r2 / (2.0 * sigma_max2)) - special.gammaincc(a, k * k / 2.0), 0.0)
         # rho = int s w(s) ds = 1/2 int w d(s^2): the trapezoid rule on the r^2 grid
         rho = np.concatenate([[0.0], np.cumsum(0.5 * (w[1:] + w[:-1]) * np.diff(r2))])
+        w[-1] = 0.0  # the threshold itself: exactly 0 whatever the rounding of the two gammas
         self._w = (w / w[0]).astype(np.float32)
         self._rho = (rho / rho[-1]).astype(np.float32)
         self._scale = _TABLE / self.t2

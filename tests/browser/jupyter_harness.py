@@ -19,6 +19,8 @@ import time
 import urllib.request
 from pathlib import Path
 
+from explorer.app.launch import lab_environment
+
 ROOT = Path(__file__).resolve().parents[2]
 CHROMIUM = Path(os.environ.get("EXPLORER_CHROMIUM", "/usr/bin/chromium"))
 CHROMIUM_ARGS = [
@@ -59,7 +61,7 @@ class Lab:
         )
         self.runtime = tmp / "jupyter_runtime"
         self.sessions = tmp / "sessions"
-        env = dict(os.environ)
+        env = lab_environment(TOKEN)  # the token through the environment, as `explorer lab` passes it
         env.update(
             JUPYTER_CONFIG_DIR=str(cfg),
             JUPYTER_DATA_DIR=str(tmp / "jupyter_data"),
@@ -81,7 +83,6 @@ class Lab:
             "--ServerApp.ip=127.0.0.1",
             f"--ServerApp.port={self.port}",
             "--ServerApp.port_retries=0",
-            f"--IdentityProvider.token={TOKEN}",
             f"--ServerApp.root_dir={self.root}",
             "--LabApp.expose_app_in_browser=True",
             "--allow-root",

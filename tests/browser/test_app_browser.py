@@ -234,7 +234,15 @@ def test_session_save_reload_and_open(app_page, lab, shots, tmp_path_factory):
     run_all(page)
     assert k.py("app.state.n_matches") == n  # a fresh app restores the pair's autosave
     shots(page, "reloaded")
-    page.click("button.ex-start-pair")  # start again from the pair's own matches, then Open
+    # start again from the pair's own matches (idempotent: clicked again if a click right
+    # after the reload reached no widget yet), then Open
+    for _ in range(3):
+        page.click("button.ex-start-pair")
+        try:
+            until(lambda: k.py("app.state.n_matches") == n - 1, "start from the pair's matches", timeout=10)
+            break
+        except AssertionError:
+            continue
     count_is(page, n - 1)
     page.fill(".ex-session-path input", str(path))
     page.click("button.ex-open")
