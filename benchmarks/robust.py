@@ -39,6 +39,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 import cv2  # noqa: E402
+from speed import paired_ms  # noqa: E402  (benchmarks/speed.py: one paired timer)
 
 import explorer  # noqa: E402
 from explorer.geometry.epipolar import rms, symmetric_residuals  # noqa: E402
@@ -351,17 +352,6 @@ def score_h(fn, cases, seeds):
 
 
 # ------------------------------------------------------------------------ speed
-def paired_ms(ours, anchor, repeats):
-    ours(), anchor()
-    a, b = [], []
-    for _ in range(repeats):
-        for fn, acc in ((ours, a), (anchor, b)):
-            t = time.perf_counter()
-            fn()
-            acc.append(time.perf_counter() - t)
-    return 1e3 * float(np.median(a)), 1e3 * float(np.median(b))
-
-
 def _speed_pairs(x1, x2):
     return (
         (

@@ -11,8 +11,8 @@ from explorer.geometry.epipolar import rms, sampson_residuals, symmetric_residua
 from explorer.geometry.fundamental.design import design_matrix
 from explorer.geometry.fundamental.usac_kernel import UsacFundamentalKernel
 from explorer.geometry.model_selection import gric, select_model
+from explorer.robust.sampling import distinct_subsets, trials_needed
 from explorer.robust.scores import MagsacScore, MsacScore, make_score
-from explorer.robust.usac import distinct_subsets, trials_needed
 from explorer.synthetic.scenes import intrinsics, make_scene, project, random_scene, rotation
 
 
@@ -55,9 +55,9 @@ def test_distinct_subsets_draw_distinct_indices_uniformly():
 
 
 def test_trials_needed_is_eq_30():
-    assert trials_needed(0.6, 7, 0.99) == 163  # the review's 163 for 40 % outliers
-    assert trials_needed(1.0, 7, 0.999) == 1
-    assert trials_needed(0.0, 7, 0.999) == 2**31 - 1
+    assert trials_needed(0.4, 0.99, 7) == 163  # the review's 163 for 40 % outliers
+    assert trials_needed(0.0, 0.999, 7) == 1
+    assert trials_needed(1.0, 0.999, 7) == 2**31 - 1
 
 
 @pytest.mark.parametrize("cls", [MsacScore, MagsacScore])
@@ -316,6 +316,6 @@ def test_few_matches_give_an_answer_or_a_reason():
 def test_trials_needed_counts_draws_without_replacement():
     # 15 inliers of 29: C(15, 7) / C(29, 7) = 6435 / 1560780
     p = 6435 / 1560780
-    assert trials_needed(15 / 29, 7, 0.999, 29) == int(np.ceil(np.log(0.001) / np.log1p(-p)))
-    assert trials_needed(15 / 29, 7, 0.999, 29) > trials_needed(15 / 29, 7, 0.999)
-    assert trials_needed(6 / 29, 7, 0.999, 29) == 2**31 - 1  # fewer inliers than a sample
+    assert trials_needed(14 / 29, 0.999, 7, 29) == int(np.ceil(np.log(0.001) / np.log1p(-p)))
+    assert trials_needed(14 / 29, 0.999, 7, 29) > trials_needed(14 / 29, 0.999, 7)
+    assert trials_needed(23 / 29, 0.999, 7, 29) == 2**31 - 1  # fewer inliers than a sample

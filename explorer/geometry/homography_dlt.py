@@ -10,7 +10,7 @@ import numpy as np
 
 from explorer.geometry.fundamental.design import Normalization
 from explorer.geometry.homogeneous import to_homogeneous
-from explorer.robust.usac import distinct_subsets
+from explorer.robust.sampling import distinct_subsets
 
 
 def homography_rows(x1: np.ndarray, x2: np.ndarray) -> np.ndarray:

@@ -9,12 +9,20 @@ import numpy as np
 from explorer._validate import MAX_SAMPLES
 
 
-def trials_needed(outlier_fraction: float, confidence: float, sample_size: int) -> int:
-    """m = log(1 - P) / log(1 - (1 - eps)^p) (review eq. 30), rounded up; >= 1.
+def trials_needed(outlier_fraction: float, confidence: float, sample_size: int, n: int | None = None) -> int:
+    """m = log(1 - P) / log(1 - (1 - eps)^p) (review eq. 30), rounded up; >= 1, and
+    2**31 - 1 when no sample can be all inliers.
 
-    163 for eps = 0.4, P = 0.99, p = 7.
+    163 for eps = 0.4, P = 0.99, p = 7. With ``n`` matches the chance of an all-inlier
+    sample is the exact one of drawing without replacement, prod_i (k - i) / (n - i) for
+    k = (1 - eps) n inliers (eq. 30's power overstates it when n is small: 0.0099 against
+    0.0041 for 15 inliers of 29).
     """
-    good = (1.0 - outlier_fraction) ** sample_size
+    if n is None:
+        good = (1.0 - outlier_fraction) ** sample_size
+    else:
+        k = (1.0 - outlier_fraction) * n
+        good = float(np.prod(np.maximum(k - np.arange(sample_size), 0.0) / (n - np.arange(sample_size))))
     if good >= 1.0:
         return 1
     if good <= 0.0:
@@ -87,3 +95,20 @@ class BucketSampler:
         b = weighted_subsets(rng, self.count.astype(float), self.k, size)
         pick = self.start[b] + (rng.random(b.shape) * self.count[b]).astype(int)
         return self.order[pick]
+
+
+def distinct_subsets(rng: np.random.Generator, n: int, k: int, size: int) -> np.ndarray:
+    """(size, k) int: subsets of k distinct indices of range(n) (n >= k), drawn as integers
+    and the rows with a repeat drawn again; rows still repeating after a few rounds (k near
+    n) are drawn by random keys instead, so every row is a uniform k-subset."""
+    out = rng.integers(0, n, (size, k))
+    off_diagonal = ~np.eye(k, dtype=bool)
+    for _ in range(8):
+        bad = ((out[:, :, None] == out[:, None, :]) & off_diagonal).any(axis=(1, 2))
+        if not bad.any():
+            return out
+        out[bad] = rng.integers(0, n, (int(bad.sum()), k))
+    bad = ((out[:, :, None] == out[:, None, :]) & off_diagonal).any(axis=(1, 2))
+    if bad.any():
+        out[bad] = np.argpartition(rng.random((int(bad.sum()), n)), k - 1, axis=1)[:, :k]
+    return out

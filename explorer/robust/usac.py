@@ -22,6 +22,7 @@ from typing import Protocol
 import numpy as np
 
 from explorer.progress import Control
+from explorer.robust.sampling import distinct_subsets, trials_needed
 from explorer.robust.scores import make_score
 
 LO_ROUNDS = 3
@@ -79,41 +80,6 @@ class UsacOutcome:
     cost: float
     iterations: int
     info: dict = field(default_factory=dict)
-
-
-def trials_needed(inlier_ratio: float, sample_size: int, confidence: float, n: int | None = None) -> int:
-    """Samples needed to draw one all-inlier sample with probability ``confidence``
-    (review eq. 30 with epsilon = 1 - inlier_ratio); >= 1, 2**31 - 1 when hopeless. With
-    ``n`` matches the chance of an all-inlier sample is the exact one of drawing without
-    replacement, prod_i (m - i) / (n - i) for m = inlier_ratio n inliers (eq. 30's power
-    overstates it when n is small: 0.0099 against 0.0041 for 15 inliers of 29)."""
-    if n is None:
-        good = inlier_ratio**sample_size
-    else:
-        m = inlier_ratio * n
-        good = float(np.prod(np.maximum(m - np.arange(sample_size), 0.0) / (n - np.arange(sample_size))))
-    if good >= 1.0:
-        return 1
-    if good <= 0.0:
-        return 2**31 - 1
-    return max(1, math.ceil(math.log(1.0 - confidence) / math.log1p(-good)))
-
-
-def distinct_subsets(rng: np.random.Generator, n: int, k: int, size: int) -> np.ndarray:
-    """(size, k) int: subsets of k distinct indices of range(n) (n >= k), drawn as integers
-    and the rows with a repeat drawn again; rows still repeating after a few rounds (k near
-    n) are drawn by random keys instead, so every row is a uniform k-subset."""
-    out = rng.integers(0, n, (size, k))
-    off_diagonal = ~np.eye(k, dtype=bool)
-    for _ in range(8):
-        bad = ((out[:, :, None] == out[:, None, :]) & off_diagonal).any(axis=(1, 2))
-        if not bad.any():
-            return out
-        out[bad] = rng.integers(0, n, (int(bad.sum()), k))
-    bad = ((out[:, :, None] == out[:, None, :]) & off_diagonal).any(axis=(1, 2))
-    if bad.any():
-        out[bad] = np.argpartition(rng.random((int(bad.sum()), n)), k - 1, axis=1)[:, :k]
-    return out
 
 
 def _cost(kernel, score, models, subset=None) -> np.ndarray:
@@ -212,7 +178,7 @@ def usac_loop(kernel, score, options: UsacOptions, rng: np.random.Generator, con
                 if got is not None and got[1] < best_cost:
                     best, best_cost = got
                     n_in = int(np.count_nonzero(kernel.residuals_sq(best[None])[0] <= score.t2))
-                    k = trials_needed(n_in / kernel.n, kernel.sample_size, options.confidence, kernel.n)
+                    k = trials_needed(1.0 - n_in / kernel.n, options.confidence, kernel.sample_size, kernel.n)
                     needed = min(options.max_iter, max(options.min_iter, k))
         control.total = needed
         control.step(min(done, needed))

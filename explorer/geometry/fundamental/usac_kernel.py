@@ -28,7 +28,7 @@ from explorer.geometry.fundamental.nonlinear import refine
 from explorer.geometry.fundamental.seven_point import seven_point_batch
 from explorer.geometry.homogeneous import to_homogeneous
 from explorer.geometry.homography_dlt import dlt_homographies
-from explorer.robust.usac import distinct_subsets
+from explorer.robust.sampling import distinct_subsets
 
 # the triplets of DEGENSAC: five points of seven on one plane contain one of them
 _TRIPLETS = np.array([[0, 1, 2], [3, 4, 5], [0, 1, 6], [3, 4, 6], [2, 5, 6]])
