@@ -83,6 +83,26 @@ def count_is(page, n: int) -> None:
     page.wait_for_selector(f".ex-count[data-matches='{n}']", state="attached")
 
 
+def click_until(page, k, selector: str, done, *, tries: int = 6, wait: float = 10.0) -> None:
+    """Click the widget button ``selector`` until ``done()`` holds in the kernel (a click on a
+    view whose comm is not open yet reaches no Python: idempotent actions only); fail with what
+    the page and the kernel showed."""
+    for _ in range(tries):
+        page.locator(selector).last.click()
+        try:
+            until(done, f"{selector} took effect", timeout=wait)
+            return
+        except AssertionError:
+            continue
+    shown = page.evaluate(
+        f"() => [...document.querySelectorAll('{selector}, .ex-count')].map(e => e.outerHTML.slice(0, 160))"
+    )
+    raise AssertionError(
+        f"{selector}: no effect after {tries} clicks; kernel status {k.py('app.state.status')!r}, "
+        f"{k.py('app.state.n_matches')} matches; page: {shown}"
+    )
+
+
 def tolerance(page, side: int) -> float:
     b = box(page, side)
     return 0.75 * b["w"] / b["cw"] + 0.02  # one CSS pixel, in image pixels
@@ -233,16 +253,10 @@ def test_session_save_reload_and_open(app_page, lab, shots, tmp_path_factory):
     open_notebook(page, lab)
     run_all(page)
     assert k.py("app.state.n_matches") == n  # a fresh app restores the pair's autosave
+    count_is(page, n)  # ... and the page shows the new kernel's app, not a view left from the old one
     shots(page, "reloaded")
-    # start again from the pair's own matches (idempotent: clicked again if a click right
-    # after the reload reached no widget yet), then Open
-    for _ in range(3):
-        page.click("button.ex-start-pair")
-        try:
-            until(lambda: k.py("app.state.n_matches") == n - 1, "start from the pair's matches", timeout=10)
-            break
-        except AssertionError:
-            continue
+    # start again from the pair's own matches, then Open
+    click_until(page, k, "button.ex-start-pair", lambda: k.py("app.state.n_matches") == n - 1)
     count_is(page, n - 1)
     page.fill(".ex-session-path input", str(path))
     page.click("button.ex-open")
