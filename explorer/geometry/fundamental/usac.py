@@ -23,7 +23,7 @@ from __future__ import annotations
 import numpy as np
 
 from explorer.geometry.fundamental.usac_kernel import UsacFundamentalKernel
-from explorer.geometry.homography_dlt import homography_support, normalized_dlt
+from explorer.geometry.fundamental.usac_plane import plane_support
 from explorer.robust.scores import make_score
 from explorer.robust.usac import UsacOptions, local_optimization, usac_loop
 
@@ -44,17 +44,13 @@ def _dominant_plane(kernel, score, model, cost, options, rng):
     inl = np.flatnonzero(kernel.residuals_sq(model[None])[0] <= options.lo_threshold**2)
     if inl.size < 8:
         return model, cost, 0.0, None
-    support = homography_support(kernel.x1[inl], kernel.x2[inl], np.sqrt(kernel.h_t2), rng)
+    support, H = plane_support(kernel.h1[inl], kernel.h2[inl], kernel.h_t2 * kernel.scales[1] ** 2, rng)
     plane = np.zeros(kernel.n, bool)
     plane[inl[support]] = True
     share = float(support.mean())
-    if share < DOMINANT_PLANE_SHARE:
+    if share < DOMINANT_PLANE_SHARE or H is None:
         return model, cost, share, plane
-    H = normalized_dlt(kernel.x1[inl[support]], kernel.x2[inl[support]])
-    if H is None:
-        return model, cost, share, plane
-    Hn = kernel.norm.T2 @ H @ np.linalg.inv(kernel.norm.T1)
-    cands = kernel.plane_and_parallax(kernel.refit_homography(Hn / np.linalg.norm(Hn)), rng, 4 * 64)
+    cands = kernel.plane_and_parallax(kernel.refit_homography(H), rng, 4 * 64)
     if not len(cands):
         return model, cost, share, plane
     c = score.loss(kernel.residuals_sq(cands)).sum(axis=1)
@@ -66,9 +62,7 @@ def _dominant_plane(kernel, score, model, cost, options, rng):
 def _polish(kernel, score, model, cost, options):
     r2 = kernel.residuals_sq(model[None])[0]
     mask = r2 <= options.lo_threshold**2
-    F = kernel.to_pixels(model)
-    Fp = kernel.polish(F, mask, score.weights(r2))
-    mp = kernel.from_pixels(Fp)
+    mp = kernel.polish(model, mask, score.weights(r2))
     cp = float(score.loss(kernel.residuals_sq(mp[None])).sum())
     return (mp, cp, True) if cp <= cost * (1.0 + 1e-9) + 1e-12 else (model, cost, False)
 

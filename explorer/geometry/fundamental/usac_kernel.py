@@ -22,10 +22,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from explorer.geometry.fundamental.criteria import gradient_criterion
 from explorer.geometry.fundamental.design import Normalization, design_matrix
-from explorer.geometry.fundamental.nonlinear import refine
 from explorer.geometry.fundamental.seven_point import seven_point_batch
+from explorer.geometry.fundamental.usac_polish import polish_sampson
 from explorer.geometry.homogeneous import to_homogeneous
 from explorer.geometry.homography_dlt import dlt_homographies
 from explorer.robust.sampling import distinct_subsets
@@ -204,12 +203,11 @@ class UsacFundamentalKernel:
         P = self.norm.normalize(F)
         return P / np.linalg.norm(P)
 
-    def polish(self, F: np.ndarray, mask: np.ndarray, weights=None, max_iter: int = 20) -> np.ndarray:
-        """The review's gradient criterion (3.5, Levenberg-Marquardt over the 36 maps) on the
-        masked matches, optionally weighted; pixel F in and out."""
+    def polish(self, F: np.ndarray, mask: np.ndarray, weights=None, max_iter: int = 10) -> np.ndarray:
+        """The review's gradient criterion (3.5: the squared Sampson distances in pixels) on the
+        masked matches, optionally weighted, minimised by the vectorised Levenberg-Marquardt
+        of :mod:`~explorer.geometry.fundamental.usac_polish`; normalized F in and out."""
         if np.count_nonzero(mask) < self.min_fit:
             return F
-        x1, x2 = self.x1[mask], self.x2[mask]
-        sw = None if weights is None else np.sqrt(weights[mask])
-        out = refine(x1, x2, F, gradient_criterion, norm=Normalization(x1, x2), sqrt_w=sw, max_iter=max_iter)
-        return out.F / np.linalg.norm(out.F)
+        w = None if weights is None else weights[mask]
+        return polish_sampson(F, self.h1[mask], self.h2[mask], self.scales, w, max_iter=max_iter)
