@@ -24,7 +24,6 @@ nav:
       - Speed beside OpenCV and kornia: benchmarks/speed.md
       - The corridor: benchmarks/corridor.md
       - Robust F and H beside the anchors: benchmarks/robust.md
-      - Speed of the robust estimators: benchmarks/speed_robust.md
       - Matching: benchmarks/matching.md
       - Planes: benchmarks/planes.md
       - Fig. 5 of Faugeras & Lustman: benchmarks/fig5_stability.md

@@ -19,9 +19,8 @@ H: the whiteboard pair (its tentative matches; the RMS transfer error of its han
 correspondences) and synthetic planes with 30 / 50 / 70 % outliers (the RMS transfer error
 of the noise-free inliers); more than 5 px is a failure.
 
-Speed: 1,000 matches with 30 % and 50 % outliers, each method called alternately with its
-anchor (medians of paired runs; this machine is shared: only ratios in one run mean
-anything). Writes docs/benchmarks/robust.md and docs/benchmarks/speed_robust.md.
+Writes docs/benchmarks/robust.md. Speed, side by side with the same anchors, is
+benchmarks/speed.py (docs/benchmarks/speed.md).
 """
 
 from __future__ import annotations
@@ -39,7 +38,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 import cv2  # noqa: E402
-from speed import paired_ms  # noqa: E402  (benchmarks/speed.py: one paired timer)
+from anchors import usac_params  # noqa: E402  (benchmarks/anchors.py)
 
 import explorer  # noqa: E402
 from explorer.geometry.epipolar import rms, symmetric_residuals  # noqa: E402
@@ -66,26 +65,9 @@ def explorer_method(method=None, **opts):
     return run
 
 
-def _usac_params(kind, seed, threshold):
-    p = cv2.UsacParams()
-    p.randomGeneratorState = int(seed)
-    p.confidence, p.maxIterations, p.threshold = 0.999, 10000, threshold
-    p.sampler = cv2.SAMPLING_UNIFORM
-    if kind == "magsac":
-        p.score, p.loMethod, p.loIterations, p.loSampleSize = cv2.SCORE_METHOD_MAGSAC, cv2.LOCAL_OPTIM_SIGMA, 10, 50
-        p.final_polisher, p.final_polisher_iterations = cv2.MAGSAC, 10
-    elif kind == "accurate":
-        p.score, p.loMethod, p.loIterations, p.loSampleSize = cv2.SCORE_METHOD_MSAC, cv2.LOCAL_OPTIM_GC, 10, 14
-        p.final_polisher, p.final_polisher_iterations = cv2.LSQ_POLISHER, 3
-    else:
-        p.score, p.loMethod, p.loIterations, p.loSampleSize = cv2.SCORE_METHOD_MSAC, cv2.LOCAL_OPTIM_INNER_LO, 14, 14
-        p.final_polisher = cv2.NONE_POLISHER
-    return p
-
-
 def opencv_usac(kind):
     def run(x1, x2, seed):
-        F, _ = cv2.findFundamentalMat(x1, x2, _usac_params(kind, seed, ANCHOR_THRESHOLD))
+        F, _ = cv2.findFundamentalMat(x1, x2, usac_params(kind, seed, ANCHOR_THRESHOLD))
         return None if F is None else F[:3]
 
     return run
@@ -351,47 +333,10 @@ def score_h(fn, cases, seeds):
     return err, 1e3 * float(np.median(times))
 
 
-# ------------------------------------------------------------------------ speed
-def _speed_pairs(x1, x2):
-    return (
-        (
-            "default (usac) / USAC_MAGSAC",
-            lambda: explorer.estimate_fundamental(x1, x2, rng=0),
-            lambda: cv2.findFundamentalMat(x1, x2, _usac_params("magsac", 0, 1.0)),
-        ),
-        (
-            "lmeds / FM_LMEDS",
-            lambda: explorer.estimate_fundamental(x1, x2, "lmeds", rng=0),
-            lambda: cv2.findFundamentalMat(x1, x2, cv2.FM_LMEDS, 1.0, 0.99),
-        ),
-        (
-            "ransac / FM_RANSAC",
-            lambda: explorer.estimate_fundamental(x1, x2, "ransac", rng=0),
-            lambda: cv2.findFundamentalMat(x1, x2, cv2.FM_RANSAC, 1.0, 0.99),
-        ),
-        (
-            "normalized / FM_8POINT",
-            lambda: explorer.estimate_fundamental(x1, x2, "normalized"),
-            lambda: cv2.findFundamentalMat(x1, x2, cv2.FM_8POINT),
-        ),
-    )
-
-
-def speed(repeats):
-    rows = []
-    for eps in (0.3, 0.5):
-        s = random_scene(1000, rng=np.random.default_rng(0), noise=0.5, outlier_fraction=eps)
-        for name, ours, anchor in _speed_pairs(s.x1, s.x2):
-            a, b = paired_ms(ours, anchor, repeats)
-            rows.append(f"| {int(eps * 100)} % | {name} | {a:.2f} | {b:.2f} | {a / b:.2f} |")
-    return rows
-
-
 # ------------------------------------------------------------------------- main
 def main(argv=None):
     ap = argparse.ArgumentParser()
     ap.add_argument("--seeds", type=int, default=10)
-    ap.add_argument("--repeats", type=int, default=20)
     ap.add_argument("--quick", action="store_true", help="3 seeds, no anchors beyond OpenCV's USAC_MAGSAC")
     ap.add_argument("--out", default=str(ROOT / "docs/benchmarks/robust.md"))
     a = ap.parse_args(argv)
@@ -478,20 +423,7 @@ def main(argv=None):
                 + f" | {ms:.1f} |"
             )
             print(lines[-1], flush=True)
-        sp = speed(a.repeats if not a.quick else 5)
     Path(a.out).write_text("\n".join(lines) + "\n")
-    speed_lines = [
-        "# Speed of the robust estimators, side by side with OpenCV",
-        "",
-        f"Command: `python benchmarks/robust.py` (one BLAS thread, medians of {a.repeats} paired runs, 1,000 "
-        "matches, 0.5 px noise; this machine is shared: compare the ratios).",
-        "",
-        "| outliers | ours / anchor | ours (ms) | anchor (ms) | ratio |",
-        "| --- | --- | --- | --- | --- |",
-        *sp,
-    ]
-    Path(a.out).with_name("speed_robust.md").write_text("\n".join(speed_lines) + "\n")
-    print("\n".join(speed_lines))
 
 
 if __name__ == "__main__":
