@@ -1,0 +1,140 @@
+"""The Kalman filter's steps for a batch of K measurements at once (numpy and scipy.special).
+
+Faugeras & Lustman (1988), appendix: the innovation covariance of eq. (24)
+Q = W + M S M^T, the generalized Mahalanobis distance f^T Q^-1 f of eq. (28), its
+chi-square gate (eq. 29), and the information-form update (eq. 26) with its estimate,
+the minimizer of criterion (27) linearized at a:
+
+    P' = P + sum_k M_k^T W_k^-1 M_k,      P' a' = P a + sum_k M_k^T W_k^-1 y_k,
+
+with y_k = -f_k + M_k a (eq. 22) -- the same estimate as the recursive filter (23)-(25)
+applied to the K measurements one at a time with the same linearizations (the end of
+A.3). Measurements come from :mod:`explorer.kalman.batch_equations` (any object with
+``residuals``, ``M`` and ``noise_cov``); every matrix here is (K, p, p) with p = 1 or 2,
+inverted in closed form. State: a (8,), its covariance S (8, 8) and information P = S^-1.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import numpy as np
+from scipy import special
+
+from explorer.kalman.batch_equations import PointBatch
+
+_PINV_RCOND = 1e-15  # numpy.linalg.pinv's default: below it an eigenvalue counts as zero
+
+
+@functools.lru_cache(maxsize=256)
+def chi2_quantile(confidence: float, dof: int) -> float:
+    """chi2.ppf(confidence, dof), the gate's threshold of eq. (29): -2 log(1 - confidence)
+    for 2 dof, else 2 P^-1(dof / 2, confidence) (the inverse regularized gamma function, as
+    scipy.stats computes it); +inf for dof = 0 (nothing testable: always accepted)."""
+    if dof <= 0:
+        return float("inf")
+    if dof == 2:
+        return float(-2.0 * np.log1p(-confidence))
+    return float(2.0 * special.gammaincinv(0.5 * dof, confidence))
+
+
+def innovation_cov(M, W, S) -> np.ndarray:
+    """Q = W + M S M^T (K, p, p): the covariance of the residual f predicted by the state
+    (a, S) (the bracket of eq. 24); M (K, p, 8), W (K, p, p), S (8, 8)."""
+    MS = M @ S
+    return W + np.einsum("kin,kjn->kij", MS, M)
+
+
+def _det(Q):
+    if Q.shape[1] == 1:
+        return Q[:, 0, 0]
+    return Q[:, 0, 0] * Q[:, 1, 1] - Q[:, 0, 1] * Q[:, 1, 0]
+
+
+def _adjugate(Q):
+    if Q.shape[1] == 1:
+        return np.ones_like(Q)
+    adj = np.empty_like(Q)
+    adj[:, 0, 0], adj[:, 1, 1] = Q[:, 1, 1], Q[:, 0, 0]
+    adj[:, 0, 1], adj[:, 1, 0] = -Q[:, 0, 1], -Q[:, 1, 0]
+    return adj
+
+
+def mahalanobis(f, Q) -> np.ndarray:
+    """The generalized Mahalanobis distances f^T Q^-1 f (K,) of eq. (28) for residuals
+    f (K, p) with covariances Q (K, p, p), p = 1 or 2, in closed form; +inf where Q is
+    singular or not finite (such a match cannot be tested, and is never accepted)."""
+    det = _det(Q)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        d = np.einsum("ki,kij,kj->k", f, _adjugate(Q), f) / det
+    return np.where(np.isfinite(d) & (det > 0), d, np.inf)
+
+
+def within_gate(d, confidence: float, dof: int = 2) -> np.ndarray:
+    """The gate of eq. (29): d < chi2.ppf(confidence, dof), (K,) bool."""
+    return np.asarray(d) < chi2_quantile(float(confidence), int(dof))
+
+
+def psd_inverse(W) -> np.ndarray:
+    """W^+ (K, p, p) of symmetric positive semi-definite W (K, p, p): the closed-form inverse,
+    and numpy's pseudo-inverse where W is singular (an eigenvalue ratio below 1e-15)."""
+    det = _det(W)
+    regular = det > (_PINV_RCOND * np.trace(W, axis1=1, axis2=2) ** 2 if W.shape[1] == 2 else 0.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        out = _adjugate(W) / det[:, None, None]
+    if not np.all(regular):
+        out[~regular] = np.linalg.pinv(W[~regular])
+    return out
+
+
+def information_update(a, P, f, M, W):
+    """Information-form update (eq. 26) with a batch linearized at a, and its estimate.
+
+    Parameters: a (8,) the state, P (8, 8) its information S^-1; f (K, p) the residuals at
+    a, M (K, p, 8) = df/da, W (K, p, p) the measurement-noise covariances. With
+    y = -f + M a (eq. 22): P' = P + sum M^T W^-1 M and a' = P'^-1 (P a + sum M^T W^-1 y)
+    (least squares, and P' + 1e-12 I, when P' is singular). Returns (a' (8,), P' (8, 8))."""
+    Wi = psd_inverse(W)
+    y = -f + M @ a
+    WiM = (Wi @ M).reshape(-1, M.shape[2])
+    Mf = M.reshape(-1, M.shape[2])
+    Pn = P + Mf.T @ WiM
+    rhs = P @ a + WiM.T @ y.reshape(-1)
+    try:
+        return np.linalg.solve(Pn, rhs), Pn
+    except np.linalg.LinAlgError:
+        return np.linalg.lstsq(Pn, rhs, rcond=None)[0], Pn + 1e-12 * np.eye(len(a))
+
+
+def batch_distances(batch, a, S, idx=None) -> np.ndarray:
+    """Mahalanobis distances (K,) of eq. (28) of the measurements ``idx`` of ``batch`` (all
+    when None) under the state (a, S)."""
+    M = batch.M if idx is None else batch.M[idx]
+    return mahalanobis(batch.residuals(a, idx), innovation_cov(M, batch.noise_cov(a, idx), S))
+
+
+def batch_update(batch, a, P, idx=None):
+    """The information update (eq. 26) of the state (a, P) with the measurements ``idx`` of
+    ``batch`` (all when None), linearized at a. Returns (a', P')."""
+    M = batch.M if idx is None else batch.M[idx]
+    return information_update(a, P, batch.residuals(a, idx), M, batch.noise_cov(a, idx))
+
+
+def point_mahalanobis(a, S, X1, X2, lam) -> np.ndarray:
+    """Mahalanobis distances (K,) of eq. (28) for point matches X1, X2 (K, 2) under the state
+    (a, S); ``lam`` (4,) the variances of (x1, y1, x2, y2)."""
+    return batch_distances(PointBatch(X1, X2, lam), a, S)
+
+
+def point_information_update(a, P, X1, X2, lam):
+    """The information update (eq. 26) of (a, P) with point matches X1, X2 (K, 2), linearized
+    at a; ``lam`` (4,) as in :func:`point_mahalanobis`. Returns (a', P')."""
+    return batch_update(PointBatch(X1, X2, lam), a, P)
+
+
+def state_covariance(P) -> np.ndarray:
+    """The state covariance S = P^-1 (8, 8) (the pseudo-inverse when P is singular)."""
+    try:
+        return np.linalg.inv(P)
+    except np.linalg.LinAlgError:
+        return np.linalg.pinv(P)
