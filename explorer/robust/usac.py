@@ -26,6 +26,8 @@ from explorer.robust.sampling import distinct_subsets, trials_needed
 from explorer.robust.scores import make_score
 
 LO_ROUNDS = 3
+#: IRLS stops when a reweighted fit lowers the cost by less than this share of it.
+IRLS_TOL = 1e-6
 
 
 class UsacKernel(Protocol):
@@ -87,55 +89,70 @@ def _cost(kernel, score, models, subset=None) -> np.ndarray:
 
 
 def _lo_round(kernel, score, model, cost, options: UsacOptions, rng):
+    """(model, cost, converged) after one round: the inner RANSAC, then IRLS until its cost
+    stops falling (``converged``: by less than :data:`IRLS_TOL` of it) or ``irls`` fits."""
     best, best_cost = model, cost
-    inl = np.flatnonzero(kernel.residuals_sq(model[None])[0] <= options.lo_threshold**2)
+    r2 = kernel.residuals_sq(model[None])[0]
+    inl = np.flatnonzero(r2 <= options.lo_threshold**2)
     if inl.size < kernel.min_fit:
-        return best, best_cost
+        return best, best_cost, True
     if inl.size > options.lo_sample:
         cands = kernel.fit_weighted(inl[distinct_subsets(rng, inl.size, options.lo_sample, options.lo_inner)], None)
         c = _cost(kernel, score, cands)
         j = int(np.argmin(c))
         if c[j] < best_cost:
             best, best_cost = cands[j], float(c[j])
-    current = best
+            r2 = kernel.residuals_sq(best[None])[0]
+    current, current_cost = best, best_cost
     weigh = make_score(score.name, float(options.lo_threshold))
     for _ in range(options.irls):
-        w = kernel.irls_weights(current, kernel.residuals_sq(current[None])[0], weigh)
+        w = kernel.irls_weights(current, r2, weigh)
         keep = np.flatnonzero(w > 0)
         if keep.size < kernel.min_fit:
-            break
+            return best, best_cost, True
         current = kernel.fit_weighted(keep[None], w[keep][None])[0]
-        c = float(_cost(kernel, score, current[None])[0])
+        r2 = kernel.residuals_sq(current[None])[0]
+        c = float(score.loss(r2).sum())
         if c < best_cost:
             best, best_cost = current, c
-    return best, best_cost
+        if not c < current_cost * (1.0 - IRLS_TOL):
+            return best, best_cost, True
+        current_cost = c
+    return best, best_cost, False
 
 
 def local_optimization(kernel, score, model, cost, options: UsacOptions, rng):
     """(model, cost) after local optimisation (Lebeda, Matas and Chum, "Fixing the locally
     optimized RANSAC", BMVC 2012): an inner RANSAC of ``lo_inner`` least-squares fits to
-    random ``lo_sample``-subsets of the LO inliers, then ``irls`` reweighted fits from the
-    best, weighted by the score at the LO threshold; every candidate is kept only when its
-    cost on all matches is lower (re-verified), and rounds repeat while they improve (at
-    most :data:`LO_ROUNDS`: a rough model from a sample with an outlier grows into the
-    consensus in two or three). LO+'s weighting threshold shrinking from 3x was measured
+    random ``lo_sample``-subsets of the LO inliers, then up to ``irls`` reweighted fits from
+    the best, weighted by the score at the LO threshold, stopped when the cost stops
+    falling; every candidate is kept only when its cost on all matches is lower
+    (re-verified). A round is repeated (at most :data:`LO_ROUNDS`) while it improves and
+    its IRLS has not converged: a rough model from a sample with an outlier grows into the
+    consensus in two or three. LO+'s weighting threshold shrinking from 3x was measured
     and left out: on the development data it was worse (docs/estimators.md)."""
     for _ in range(LO_ROUNDS):
-        new, new_cost = _lo_round(kernel, score, model, cost, options, rng)
+        new, new_cost, converged = _lo_round(kernel, score, model, cost, options, rng)
         if not new_cost < cost:
             break
         model, cost = new, new_cost
+        if converged:
+            break
     return model, cost
 
 
 def _screen(kernel, score, cand, which, best_cost, options, rng):
     """Models of a batch that may beat ``best_cost``, by their cost on a random subset
-    (kept unless 3 standard deviations of a subset's cost above the best)."""
+    (kept unless 3 standard deviations of a subset's cost above the best). Before any best
+    (``best_cost`` inf), the bound is the full cost of the batch's best model on the subset."""
     n, m = kernel.n, options.preemption
-    if not len(cand) or not m or n <= 2 * m or not np.isfinite(best_cost):
+    if not len(cand) or not m or n <= 2 * m:
         return cand, which
     sub = rng.choice(n, m, replace=False)
-    keep = _cost(kernel, score, cand, sub) * (n / m) <= best_cost + 3.0 * math.sqrt(0.25 * m) * (n / m)
+    c_sub = _cost(kernel, score, cand, sub) * (n / m)
+    if not np.isfinite(best_cost):
+        best_cost = float(_cost(kernel, score, cand[int(np.argmin(c_sub))][None])[0])
+    keep = c_sub <= best_cost + 3.0 * math.sqrt(0.25 * m) * (n / m)
     return cand[keep], tuple(w[keep] for w in which)
 
 

@@ -52,14 +52,30 @@ def _skew_stack(e: np.ndarray) -> np.ndarray:
     return S - np.swapaxes(S, 1, 2)
 
 
-def rank2_least_squares(U: np.ndarray) -> np.ndarray:
+def rank2_least_squares(U: np.ndarray, w=None) -> np.ndarray:
     """Unit rank-2 F (S, 3, 3) closest (Frobenius) to the least eigenvector of each of the
-    stacked systems U (S, n >= 8, 9)."""
-    _, _, Vt = np.linalg.svd(U, full_matrices=False)
-    u, s, vt = np.linalg.svd(Vt[:, -1].reshape(-1, 3, 3))
+    stacked systems U (S, n >= 8, 9), rows weighted by w (S, n) when given: the eigenvector
+    of the 9 x 9 normal matrix U^T diag(w) U (well conditioned in the Hartley frame)."""
+    Uw = U if w is None else U * w[..., None]
+    _, vec = np.linalg.eigh(np.swapaxes(Uw, 1, 2) @ U)
+    u, s, vt = np.linalg.svd(vec[:, :, 0].reshape(-1, 3, 3))
     s[:, 2] = 0.0
     F = (u * s[:, None, :]) @ vt
     return F / np.linalg.norm(F, axis=(1, 2), keepdims=True)
+
+
+def _solve_each(A: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """x (K, 3) with A[k] x[k] = b[k] for a stack A (K, 3, 3); NaN rows where A[k] is singular."""
+    try:
+        return np.linalg.solve(A, b[..., None])[..., 0]
+    except np.linalg.LinAlgError:  # one singular system in the stack: solve one by one
+        out = np.full(b.shape, np.nan)
+        for k in range(len(A)):
+            try:
+                out[k] = np.linalg.solve(A[k], b[k])
+            except np.linalg.LinAlgError:
+                pass
+        return out
 
 
 class UsacFundamentalKernel:
@@ -75,7 +91,8 @@ class UsacFundamentalKernel:
         self.norm = Normalization(x1, x2)
         self.U = design_matrix(self.norm.x1, self.norm.x2)
         self.h1, self.h2 = to_homogeneous(self.norm.x1), to_homogeneous(self.norm.x2)
-        self.h1T32, self.h2T32 = self.h1.T.astype(np.float32), self.h2.T.astype(np.float32)
+        self.h1T, self.h2T = np.ascontiguousarray(self.h1.T), np.ascontiguousarray(self.h2.T)
+        self.h1T32, self.h2T32 = self.h1T.astype(np.float32), self.h2T.astype(np.float32)
         self.scales = (float(self.norm.T1[0, 0]), float(self.norm.T2[0, 0]))
         self.h_t2 = (homography_factor * lo_threshold) ** 2
 
@@ -98,7 +115,7 @@ class UsacFundamentalKernel:
         float32 when ranking many models, inf where undefined."""
         K = F.shape[0]
         dt = np.float32 if K > 2 else np.float64
-        h1, h2 = (self.h1T32, self.h2T32) if dt == np.float32 else (self.h1.T, self.h2.T)
+        h1, h2 = (self.h1T32, self.h2T32) if dt == np.float32 else (self.h1T, self.h2T)
         if subset is not None:
             h1, h2 = h1[:, subset], h2[:, subset]
         Fd = F.astype(dt, copy=False)
@@ -113,19 +130,16 @@ class UsacFundamentalKernel:
         return out
 
     def fit_weighted(self, idx: np.ndarray, w) -> np.ndarray:
-        U = self.U[idx]
-        if w is not None:
-            U = U * np.sqrt(w / w.max(axis=1, keepdims=True))[..., None]
-        return rank2_least_squares(U)
+        return rank2_least_squares(self.U[idx], None if w is None else w / w.max(axis=1, keepdims=True))
 
     def irls_weights(self, F: np.ndarray, r2: np.ndarray, score) -> np.ndarray:
         """The score's weights divided by the squared Sampson gradient: the weighted
         algebraic fit then minimises the weighted Sampson distances (review 3.5)."""
         w = score.weights(r2)
-        l2 = self.h1 @ F.T
-        l1 = self.h2 @ F
+        l2 = F @ self.h1T
+        l1 = F.T @ self.h2T
         s1, s2 = self.scales
-        g2 = (l1[:, 0] ** 2 + l1[:, 1] ** 2) * s1 * s1 + (l2[:, 0] ** 2 + l2[:, 1] ** 2) * s2 * s2
+        g2 = (l1[0] ** 2 + l1[1] ** 2) * s1 * s1 + (l2[0] ** 2 + l2[1] ** 2) * s2 * s2
         return np.where(g2 > 0, w / np.where(g2 > 0, g2, 1.0), 0.0)
 
     # ------------------------------------------------------------- degeneracy
@@ -138,28 +152,23 @@ class UsacFundamentalKernel:
 
     def sample_homography(self, F: np.ndarray, sample: np.ndarray):
         """The homography compatible with F that 5 or more of the 7 sample points obey
-        (within the tolerance), or None: HZ eq. 13.6 from each triplet of DEGENSAC."""
+        (within the tolerance), or None: HZ eq. 13.6 from each triplet of DEGENSAC, the
+        five solved at once."""
         e2 = cross(F[:, 0], F[:, 1])
         e2 = e2 / np.linalg.norm(e2)
         A = np.cross(e2, F.T).T  # [e2]x F
         p1, p2 = self.h1[sample], self.h2[sample]
-        best, best_n = None, 4
-        for tri in _TRIPLETS:
-            q1, q2 = p1[tri], p2[tri]
-            c = cross(q2, e2[None])
-            b = np.einsum("ij,ij->i", cross(q2, q1 @ A.T), c) / np.einsum("ij,ij->i", c, c)
-            try:
-                v = np.linalg.solve(q1, b)
-            except np.linalg.LinAlgError:
-                continue
-            H = A - np.outer(e2, v)
-            y = p1 @ H.T
-            with np.errstate(all="ignore"):
-                d2 = np.sum((y[:, :2] / y[:, 2:3] - p2[:, :2]) ** 2, axis=1) / self.scales[1] ** 2
-            n = int(np.count_nonzero(d2 <= self.h_t2))
-            if n > best_n:
-                best, best_n = H, n
-        return best
+        q1, q2 = p1[_TRIPLETS], p2[_TRIPLETS]  # (5, 3, 3)
+        c = cross(q2, e2)
+        b = np.sum(cross(q2, q1 @ A.T) * c, axis=2) / np.sum(c * c, axis=2)
+        v = _solve_each(q1, b)  # (5, 3), NaN where a triplet's points are collinear
+        H = A[None] - e2[None, :, None] * v[:, None, :]
+        y = np.einsum("tij,kj->tki", H, p1)
+        with np.errstate(all="ignore"):
+            d2 = np.sum((y[..., :2] / y[..., 2:3] - p2[None, :, :2]) ** 2, axis=2) / self.scales[1] ** 2
+        n = np.count_nonzero(d2 <= self.h_t2, axis=1)
+        j = int(np.argmax(n))
+        return H[j] if n[j] > 4 else None
 
     def refit_homography(self, H: np.ndarray, rounds: int = 2) -> np.ndarray:
         """H refitted by the DLT on the matches it transfers within the tolerance."""
