@@ -10,48 +10,53 @@ from __future__ import annotations
 import numpy as np
 
 
+_NEXT, _PREV = [1, 2, 0], [2, 0, 1]
+
+
+def _cofactors(A):
+    """Cofactor matrices (B, 3, 3) of a stack A (B, 3, 3): rows A1 x A2, A2 x A0, A0 x A1,
+    the three cross products at once."""
+    a, b = A[:, _NEXT], A[:, _PREV]
+    return a[:, :, _NEXT] * b[:, :, _PREV] - a[:, :, _PREV] * b[:, :, _NEXT]
+
+
 def _cubic_coefficients(F1, F2):
-    """c0..c3 of p(t) = det(F2 + t (F1 - F2)), from exact evaluation at four points."""
+    """c0..c3 of p(t) = det(F2 + t (F1 - F2)) = det F2 + t tr(adj(F2) D) + t^2 tr(F2 adj(D))
+    + t^3 det D, D = F1 - F2 (the traces as sums of entrywise products with cofactors)."""
     D = F1 - F2
-    ts = np.array([0.0, 1.0, -1.0, 2.0])
-    v = np.linalg.det(F2[:, None] + ts[None, :, None, None] * D[:, None])
-    c0 = v[:, 0]
-    c2 = 0.5 * (v[:, 1] + v[:, 2]) - c0
-    s = 0.5 * (v[:, 1] - v[:, 2])
-    c3 = (v[:, 3] - c0 - 4.0 * c2 - 2.0 * s) / 6.0
-    c1 = s - c3
+    C2, CD = _cofactors(F2), _cofactors(D)
+    c0 = (F2[:, 0] * C2[:, 0]).sum(axis=1)
+    c3 = (D[:, 0] * CD[:, 0]).sum(axis=1)
+    c1 = (C2 * D).sum(axis=(1, 2))
+    c2 = (F2 * CD).sum(axis=(1, 2))
     return np.stack([c0, c1, c2, c3], axis=1), D
 
 
 def _real_roots_monic(a):
-    """Roots of z^3 + a2 z^2 + a1 z + a0 for a stack (B, 3) = [a0, a1, a2]; (B, 3) complex
-    (a complex pair for one real root). Closed form (the trigonometric solution for three
-    real roots, Cardano's for one), each root polished by one Newton step: the batched
-    eigenvalues of the companion matrix cost five times as much."""
-    a0, a1, a2 = a[:, 0], a[:, 1], a[:, 2]
+    """Roots of z^3 + a2 z^2 + a1 z + a0 for a stack (B, 3) = [a0, a1, a2]: (re (B, 3), im
+    (B, 3)) (a complex pair for one real root). Closed form in real arithmetic (the
+    trigonometric solution for three real roots, Cardano's for one, both evaluated for the
+    whole stack and chosen by the discriminant), each real root polished by one Newton
+    step: the batched eigenvalues of the companion matrix cost five times as much."""
+    a0, a1, a2 = a[:, 0, None], a[:, 1, None], a[:, 2, None]
     p = a1 - a2 * a2 / 3.0
     q = 2.0 * a2**3 / 27.0 - a2 * a1 / 3.0 + a0
     disc = (q / 2.0) ** 2 + (p / 3.0) ** 3
-    z = np.zeros((len(a), 3), complex)
     three = disc < 0
     with np.errstate(all="ignore"):
-        if three.any():
-            m = 2.0 * np.sqrt(-p[three] / 3.0)
-            th = np.arccos(np.clip(3.0 * q[three] / (p[three] * m), -1.0, 1.0)) / 3.0
-            z[three] = m[:, None] * np.cos(th[:, None] - 2.0 * np.pi * np.arange(3) / 3.0)
-        one = ~three
-        if one.any():
-            sq = np.sqrt(disc[one])
-            u, w = np.cbrt(-q[one] / 2.0 + sq), np.cbrt(-q[one] / 2.0 - sq)
-            re, im = -(u + w) / 2.0, (u - w) * np.sqrt(3.0) / 2.0
-            z[one] = np.stack([u + w + 0j, re + 1j * im, re - 1j * im], axis=1)
-        z = z - a2[:, None] / 3.0
-        r = z.real
-        f = a0[:, None] + r * (a1[:, None] + r * (a2[:, None] + r))
-        df = a1[:, None] + r * (2.0 * a2[:, None] + 3.0 * r)
+        m = 2.0 * np.sqrt(-p / 3.0)
+        th = np.arccos(np.clip(3.0 * q / (p * m), -1.0, 1.0)) / 3.0
+        z3 = m * np.cos(th - 2.0 * np.pi * np.arange(3) / 3.0)
+        sq = np.sqrt(disc)
+        u, w = np.cbrt(-q / 2.0 + sq), np.cbrt(-q / 2.0 - sq)
+        s, d = u + w, (u - w) * (np.sqrt(3.0) / 2.0)
+        re = np.where(three, z3, np.concatenate([s, -s / 2.0, -s / 2.0], axis=1)) - a2 / 3.0
+        im = np.where(three, 0.0, np.concatenate([np.zeros_like(d), d, -d], axis=1))
+        f = a0 + re * (a1 + re * (a2 + re))
+        df = a1 + re * (2.0 * a2 + 3.0 * re)
         step = np.where(np.abs(df) > 0, f / np.where(df == 0, 1.0, df), 0.0)
-        polished = np.where(np.isfinite(step) & (z.imag == 0), r - step, r)
-    return np.where(np.isfinite(polished), polished, r) + 1j * z.imag
+        polished = np.where(np.isfinite(step) & (im == 0), re - step, re)
+    return np.where(np.isfinite(polished), polished, re), im
 
 
 def rank2_members(F1: np.ndarray, F2: np.ndarray, *, imag_tol: float = 1e-7):
@@ -72,14 +77,12 @@ def rank2_members(F1: np.ndarray, F2: np.ndarray, *, imag_tol: float = 1e-7):
     lead = np.where(lead == 0, 1.0, lead)
     mon_f = coef[:, :3] / lead[:, None]
     mon_b = coef[:, [3, 2, 1]] / lead[:, None]
-    roots = _real_roots_monic(np.where(forward[:, None], mon_f, mon_b))
-    real = np.abs(roots.imag) <= imag_tol * (1.0 + np.abs(roots))
-    t = roots.real
-    Fs = np.where(
-        forward[:, None, None, None],
-        F2[:, None] + t[:, :, None, None] * D[:, None],
-        t[:, :, None, None] * F2[:, None] + D[:, None],
-    )
+    t, im = _real_roots_monic(np.where(forward[:, None], mon_f, mon_b))
+    with np.errstate(invalid="ignore"):
+        real = np.abs(im) <= imag_tol * (1.0 + np.hypot(t, im))
+    alpha = np.where(forward[:, None], 1.0, t)[:, :, None, None]
+    beta = np.where(forward[:, None], t, 1.0)[:, :, None, None]
+    Fs = alpha * F2[:, None] + beta * D[:, None]
     norms = np.linalg.norm(Fs.reshape(Fs.shape[0], 3, 9), axis=2)
     valid = real & (norms > 1e-12) & ~degenerate[:, None]
     Fs = Fs / np.where(norms > 0, norms, 1.0)[:, :, None, None]
