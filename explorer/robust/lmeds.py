@@ -24,7 +24,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from explorer.progress import Control
-from explorer.robust.kernel import batch_size, best_of_batch
+from explorer.robust.kernel import batch_size
+from explorer.robust.scored_samples import ScoredSamples
 from explorer.robust.sampling import trials_needed
 
 #: A robust sigma above this share of the images' extent (and above SCALE_FLOOR px) means
@@ -46,6 +47,16 @@ def _sigma(kernel, median_sq):
     return 1.4826 * (1.0 + 5.0 / max(n - p, 1)) * np.sqrt(median_sq)
 
 
+def _median_cost(kernel):
+    """``cost(models) -> (M,)``: the median order statistic (the upper one for even n) of
+    each model's squared residuals; the kernel's own ``median_sq`` when it has one."""
+    h = kernel.n // 2
+    fast = getattr(kernel, "median_sq", None)
+    if fast is not None:
+        return lambda models: fast(models, h)
+    return lambda models: np.partition(kernel.residuals_sq(models), h, axis=1)[:, h]
+
+
 def lmeds(kernel, sampler, *, n_samples: int, rng, control: Control | None = None, batch: int = 128, adaptive=None):
     """Return a :class:`RobustOutcome` or None when no subsample gave a model.
     ``adaptive``: None (exactly ``n_samples``) or (confidence, cap) (module docstring)."""
@@ -53,10 +64,10 @@ def lmeds(kernel, sampler, *, n_samples: int, rng, control: Control | None = Non
     control.total = n_samples
     best_med, best_model = np.inf, None
     done = 0
-    h = kernel.n // 2  # the median order statistic (the upper one for even n)
+    samples = ScoredSamples(kernel, sampler, rng, _median_cost(kernel))
     while done < n_samples:
         b = min(batch_size(batch, kernel.n), n_samples - done)
-        med, model = best_of_batch(kernel, sampler, rng, b, lambda r2: np.partition(r2, h, axis=1)[:, h])
+        med, model = samples.take(b, n_samples - done)
         done += b
         if med < best_med:
             best_med, best_model = med, model

@@ -14,8 +14,9 @@ from __future__ import annotations
 import numpy as np
 
 from explorer.progress import Control
-from explorer.robust.kernel import batch_size, best_of_batch
+from explorer.robust.kernel import batch_size
 from explorer.robust.lmeds import RobustOutcome
+from explorer.robust.scored_samples import ScoredSamples
 from explorer.robust.sampling import trials_needed
 
 VARIANTS = ("ransac", "msac", "lo")
@@ -26,6 +27,15 @@ def _cost(r2, t2, variant):
     if variant == "msac":
         return np.fmin(r2, t2).sum(axis=-1)
     return -np.count_nonzero(r2 <= t2, axis=-1).astype(float)
+
+
+def batch_cost(kernel, t2, variant):
+    """``cost(models) -> (M,)`` of ``variant`` for many models: the kernel's own batched
+    scoring when it has one (``ransac_costs``), else from its squared residuals."""
+    fast = getattr(kernel, "ransac_costs", None)
+    if fast is not None:
+        return lambda models: fast(models, t2, variant)
+    return lambda models: _cost(kernel.residuals_sq(models), t2, variant)
 
 
 def _local_optimization(kernel, model, t2, variant):
@@ -61,9 +71,10 @@ def ransac(
     needed, done = max_iter, 0
     best_cost, best_model, lo_runs = np.inf, None, 0
     score_variant = "ransac" if variant == "lo" else variant
+    samples = ScoredSamples(kernel, sampler, rng, batch_cost(kernel, t2, score_variant))
     while done < needed:
         b = min(batch_size(batch, kernel.n), needed - done)
-        cost, model = best_of_batch(kernel, sampler, rng, b, lambda r2: _cost(r2, t2, score_variant))
+        cost, model = samples.take(b, needed - done)
         done += b
         if cost < best_cost:
             best_cost, best_model = cost, model

@@ -12,6 +12,7 @@ import numpy as np
 from explorer.geometry.epipolar import batch_squared_distances
 from explorer.geometry.fundamental.design import Normalization, design_matrix
 from explorer.geometry.fundamental.linear import eigen_solution
+from explorer.geometry.fundamental.residual_forms import EpipolarForms
 from explorer.geometry.fundamental.seven_point import seven_point_batch
 from explorer.geometry.homogeneous import to_homogeneous
 
@@ -30,6 +31,7 @@ class FundamentalKernel:
         self.scales = (self.norm.T1[0, 0], self.norm.T2[0, 0])
         self.n = x1.shape[0]
         self.residual = residual
+        self.forms = EpipolarForms(self.norm.x1, self.norm.x2, self.scales)
 
     def fit_minimal(self, idx: np.ndarray):
         return seven_point_batch(self.U[idx])
@@ -37,6 +39,18 @@ class FundamentalKernel:
     def residuals_sq(self, models: np.ndarray) -> np.ndarray:
         dtype = np.float32 if models.shape[0] > 2 else np.float64
         return batch_squared_distances(models, self.x1h, self.x2h, self.residual, scales=self.scales, dtype=dtype)
+
+    def ransac_costs(self, models: np.ndarray, t2: float, variant: str) -> np.ndarray:
+        """(M,) costs of many models on the Sampson distance, float32 ranking: minus the
+        number of matches within t2 (px^2) ('ransac'), or sum min(d^2, t2) ('msac')."""
+        if variant == "msac":
+            return np.fmin(self.forms.sampson_sq(models), np.float32(t2)).sum(axis=1)
+        return -self.forms.sampson_counts(models, t2).astype(float)
+
+    def median_sq(self, models: np.ndarray, h: int) -> np.ndarray:
+        """(M,) order statistic h of each model's squared residuals (this kernel's kind)."""
+        r2 = self.forms.symmetric_sq(models) if self.residual == "symmetric" else self.forms.sampson_sq(models)
+        return np.partition(r2, h, axis=1)[:, h]
 
     def fit(self, mask: np.ndarray):
         if np.count_nonzero(mask) < 8:

@@ -28,6 +28,7 @@ from explorer.robust.lmeds import scale_problem
 from explorer.robust.losses import HARD_REJECTION, LOSSES, robust_sigma
 from explorer.robust.ransac import ransac as ransac_loop
 from explorer.robust.sampling import BucketSampler, bounded_trials
+from explorer.robust.uniform_sampler import UniformSampler
 
 CRITERIA = {"epipolar": epipolar_criterion, "gradient": gradient_criterion, "reprojection": reprojection_criterion}
 
@@ -163,11 +164,13 @@ def m_estimator(x1, x2, rng, control, *, loss="tukey", c=None, init="normalized"
 
 
 def _sampler(x1, bucketing, buckets):
-    sampler = BucketSampler(x1, 7, buckets if bucketing else 1)
-    warnings = ()
-    if bucketing and not sampler.bucketed:
-        warnings = (f"fewer than 7 of the {buckets}x{buckets} buckets hold matches: sampled uniformly",)
-    return sampler, warnings
+    """Zhang's bucketing, or uniform subsamples (integer draws) without it or when fewer
+    than 7 buckets hold matches (with a warning then)."""
+    sampler = BucketSampler(x1, 7, buckets) if bucketing else None
+    if sampler is not None and sampler.bucketed:
+        return sampler, ()
+    warnings = (f"fewer than 7 of the {buckets}x{buckets} buckets hold matches: sampled uniformly",) if bucketing else ()
+    return UniformSampler(len(x1), 7), warnings
 
 
 def _refine_inliers(x1, x2, kernel, outcome, rng, control, refine_f, limit_sq, rounds=3):

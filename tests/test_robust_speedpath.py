@@ -1,0 +1,94 @@
+"""The batched scoring of the review's robust loops (residual_forms, ScoredSamples, the
+integer sampler) computes what the per-model formulas compute."""
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from explorer.geometry.epipolar import batch_squared_distances
+from explorer.geometry.fundamental.kernel import FundamentalKernel
+from explorer.geometry.fundamental.residual_forms import row_counts
+from explorer.robust.scored_samples import ScoredSamples
+from explorer.robust.uniform_sampler import UniformSampler
+from explorer.synthetic import random_scene
+
+
+@pytest.fixture(scope="module")
+def kernel():
+    s = random_scene(300, rng=np.random.default_rng(3), noise=0.5, outlier_fraction=0.3)
+    return FundamentalKernel(s.x1, s.x2, "sampson")
+
+
+def _models(kernel, rng, size=40):
+    models, valid = kernel.fit_minimal(UniformSampler(kernel.n, 7).sample(rng, size))
+    return models[valid]
+
+
+def test_forms_match_the_line_formulas(kernel):
+    models = _models(kernel, np.random.default_rng(0))
+    for kind, fast in (("sampson", kernel.forms.sampson_sq), ("symmetric", kernel.forms.symmetric_sq)):
+        ref = batch_squared_distances(models, kernel.x1h, kernel.x2h, kind, scales=kernel.scales)
+        got = fast(models)
+        # distances in px to float32's rounding of terms of order 1 in the Hartley frame
+        # (~1e-7 of the image's extent); the near-epipole ones (beyond 100 px) lose more
+        # (the symmetric distance divides by n1 n2: near an epipole its float32 quadratic
+        # forms lose more, which moves no median)
+        small = ref < 1e4
+        d, scale = np.abs(np.sqrt(got[small]) - np.sqrt(ref[small])), np.sqrt(ref[small])
+        assert np.mean(d <= 1e-3 + 1e-3 * scale) > 0.999 and np.all(d <= 0.05 + 1e-3 * scale)
+
+
+def test_counts_match_the_float64_counts(kernel):
+    models = _models(kernel, np.random.default_rng(1))
+    for t in (0.5, 1.0, 3.0):
+        ref = np.count_nonzero(
+            batch_squared_distances(models, kernel.x1h, kernel.x2h, "sampson", scales=kernel.scales) <= t * t, axis=1
+        )
+        got = kernel.forms.sampson_counts(models, t * t)
+        assert np.abs(got - ref).max() <= 1 and np.mean(got == ref) > 0.9
+        assert np.array_equal(kernel.ransac_costs(models, t * t, "ransac"), -got.astype(float))
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(1, 6), st.integers(1, 2200), st.integers(0, 2**32 - 1))
+def test_row_counts_equals_count_nonzero(m, n, seed):
+    rng = np.random.default_rng(seed)
+    a, b = rng.random((m, n)), rng.random((m, n))
+    assert np.array_equal(row_counts(np.less_equal, a, b), np.count_nonzero(a <= b, axis=1))
+
+
+def test_scored_samples_replays_chunks(kernel):
+    """Chunks taken from a block are the chunks one would score one at a time: the same
+    least cost among the same subsamples."""
+    cost = lambda models: kernel.ransac_costs(models, 1.0, "ransac")
+    stream = ScoredSamples(kernel, UniformSampler(kernel.n, 7), np.random.default_rng(7), cost)
+    sizes = (32, 32, 17, 32, 5)
+    rng = np.random.default_rng(7)
+    got = [stream.take(k, remaining=10_000) for k in sizes]
+    # replay by hand: the same blocks drawn, scored per chunk
+    blocks, sampler = [], UniformSampler(kernel.n, 7)
+    have, nxt = 0, 1
+    for k in sizes:
+        if have < k:
+            size = min(max(k - have, nxt), 10_000)
+            blocks.append(sampler.sample(rng, size))
+            nxt = min(2 * max(nxt, size), stream.block)
+            have += size
+        have -= k
+    idx = np.concatenate(blocks)
+    start = 0
+    for k, (c, model) in zip(sizes, got):
+        models, valid = kernel.fit_minimal(idx[start : start + k])
+        costs = cost(models[valid])
+        assert c == costs.min()
+        assert np.array_equal(model, models[valid][np.argmin(costs)])
+        start += k
+
+
+def test_uniform_sampler_draws_distinct_uniform_subsets():
+    idx = UniformSampler(10, 7).sample(np.random.default_rng(0), 4000)
+    assert idx.shape == (4000, 7)
+    assert all(len(set(row)) == 7 for row in idx)
+    freq = np.bincount(idx.ravel(), minlength=10) / idx.size
+    assert np.allclose(freq, 0.1, atol=0.01)
