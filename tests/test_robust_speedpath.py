@@ -61,7 +61,10 @@ def test_row_counts_equals_count_nonzero(m, n, seed):
 def test_scored_samples_replays_chunks(kernel):
     """Chunks taken from a block are the chunks one would score one at a time: the same
     least cost among the same subsamples."""
-    cost = lambda models: kernel.ransac_costs(models, 1.0, "ransac")
+
+    def cost(models):
+        return kernel.ransac_costs(models, 1.0, "ransac")
+
     stream = ScoredSamples(kernel, UniformSampler(kernel.n, 7), np.random.default_rng(7), cost)
     sizes = (32, 32, 17, 32, 5)
     rng = np.random.default_rng(7)

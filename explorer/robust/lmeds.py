@@ -25,8 +25,8 @@ import numpy as np
 
 from explorer.progress import Control
 from explorer.robust.kernel import batch_size
-from explorer.robust.scored_samples import ScoredSamples
 from explorer.robust.sampling import trials_needed
+from explorer.robust.scored_samples import ScoredSamples
 
 #: A robust sigma above this share of the images' extent (and above SCALE_FLOOR px) means
 #: the least median is an outlier's residual.

@@ -16,8 +16,8 @@ import numpy as np
 from explorer.progress import Control
 from explorer.robust.kernel import batch_size
 from explorer.robust.lmeds import RobustOutcome
-from explorer.robust.scored_samples import ScoredSamples
 from explorer.robust.sampling import trials_needed
+from explorer.robust.scored_samples import ScoredSamples
 
 VARIANTS = ("ransac", "msac", "lo")
 LO_STEPS = (3.0, 2.0, 1.5, 1.0)

@@ -16,7 +16,6 @@ import numpy as np
 
 from explorer.robust.kernel import batch_size
 
-
 #: Models scored by one call of the cost: their residuals stay in the cache.
 CHUNK = 64
 

@@ -169,7 +169,9 @@ def _sampler(x1, bucketing, buckets):
     sampler = BucketSampler(x1, 7, buckets) if bucketing else None
     if sampler is not None and sampler.bucketed:
         return sampler, ()
-    warnings = (f"fewer than 7 of the {buckets}x{buckets} buckets hold matches: sampled uniformly",) if bucketing else ()
+    warnings = ()
+    if bucketing:
+        warnings = (f"fewer than 7 of the {buckets}x{buckets} buckets hold matches: sampled uniformly",)
     return UniformSampler(len(x1), 7), warnings
 
 
