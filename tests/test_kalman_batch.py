@@ -188,20 +188,47 @@ def test_a_singular_batch_keeps_a_finite_state():
 
 def test_same_numbers_as_the_equations_plane_growing_had():
     """Plane growing (explorer/planar/growing.py) wrote eq. 17, the segment endpoint
-    equations, the Mahalanobis distance and the information update a second time; these
-    are the numbers that copy gave on the fixed scene, now from explorer.kalman."""
-    import explorer.planar.growing as old
-
+    equations, the Mahalanobis distance and the information update a second time; these are
+    the numbers that copy gave on the fixed scene (recorded from it before it went, and
+    compared with this API while both existed), now from explorer.kalman."""
     X1, X2, Q1, P2 = _scene()
     S0 = np.diag(np.full(8, 1e-2)) + 1e-3
     P0 = np.linalg.inv(S0)
     pb, sb = PointBatch(X1, X2, LAM), SegmentBatch(Q1, P2, LAM_SEG)
-    assert np.allclose(batch_distances(pb, A0, S0), old.mahalanobis(A0, S0, X1, X2, LAM), rtol=1e-12)
-    ref_a, ref_P = old.information_update(A0, P0, X1, X2, LAM)
+    d = [0.0245951706939431, 0.06665960510598931, 0.02481414981468228, 0.01894602373541011, 0.00114733592276795]
+    assert np.allclose(batch_distances(pb, A0, S0)[:5], d, rtol=1e-11, atol=0)
     a, P = batch_update(pb, A0, P0)
-    assert np.allclose(a, ref_a, rtol=1e-12) and np.allclose(P, ref_P, rtol=1e-12)
-    kind = np.ones(len(Q1), int)
-    assert np.allclose(batch_distances(sb, A0, S0), old.mahalanobis_any(A0, S0, Q1, P2, kind, LAM), rtol=1e-12)
-    ref_a, ref_P = old.update_any(A0, P0, Q1, P2, kind, LAM)
+    ref_a = [1.016181659110778, 0.02955566205768699, 0.09957186265027752, -0.02072969492329235]
+    ref_a += [0.96828979430248, -0.04895625275707666, 0.01903516831497985, -0.02707452619455062]
+    ref_P = [21676.830239031355, 15699.279702008702, 38955.79599643295, 22765.712779663183]
+    ref_P += [16579.976816721053, 40887.661532502214, 29038.561991816237, 22309.0594125172]
+    assert np.allclose(a, ref_a, rtol=1e-11, atol=0) and np.allclose(np.diag(P), ref_P, rtol=1e-11, atol=0)
+    d = [0.03604294296291118, 0.10077042641670617, 0.02107464747022278, 0.01552831526810724]
+    assert np.allclose(batch_distances(sb, A0, S0), d, rtol=1e-10, atol=0)
     a, P = batch_update(sb, A0, P0)
-    assert np.allclose(a, ref_a, rtol=1e-11) and np.allclose(P, ref_P, rtol=1e-11)
+    ref_a = [1.0236809448174111, 0.0147296565691221, 0.09933260018336036, -0.01772465026106522]
+    ref_a += [0.9602863228243053, -0.04181455210154431, -0.02269072637172731, -0.00244563858831507]
+    ref_P = [4324.326650652271, 4361.2505353267425, 12529.54218983813, 4912.983171911951]
+    ref_P += [5067.102265845821, 14452.85549596935, 1114.6963650683174, 1654.4489758251873]
+    assert np.allclose(a, ref_a, rtol=1e-10, atol=0) and np.allclose(np.diag(P), ref_P, rtol=1e-10, atol=0)
+
+
+def test_growing_uses_the_kalman_equations_and_has_no_copy_of_them():
+    """Issue 12's done-when: one Kalman filter. The growth modules import explorer.kalman's
+    batched equations and define no linearization, Mahalanobis or update of their own."""
+    import ast
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parent.parent / "explorer/planar"
+    files = [root / "growing.py", *sorted(set(root.glob("growth_*.py")) - {root / "growth_view.py"})]  # the view draws
+    defined, imported = set(), set()
+    for f in files:
+        for node in ast.walk(ast.parse(f.read_text())):
+            if isinstance(node, ast.FunctionDef):
+                defined.add(node.name)
+            elif isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("explorer.kalman.batch"):
+                imported.update(a.name for a in node.names)
+    old = {"_linearize", "_lin_points", "_linearize_segments", "_lin_any", "_mahal", "_update", "update_any"}
+    copies = defined & (old | {"mahalanobis", "mahalanobis_any", "information_update"})
+    assert not copies, copies
+    assert {"PointBatch", "SegmentBatch", "information_update", "mahalanobis", "innovation_cov"} <= imported

@@ -30,8 +30,9 @@ def _select(arr, idx):
     return arr if idx is None else arr[idx]
 
 
-def _A(a):
-    return np.append(a, 1.0).reshape(3, 3)
+def params_to_matrix(a) -> np.ndarray:
+    """The 3x3 A of the 8 parameters a (8,) (a11 ... a32) with a33 = 1."""
+    return np.append(np.asarray(a, dtype=np.float64), 1.0).reshape(3, 3)
 
 
 def _sandwich(J, lam):
@@ -163,7 +164,7 @@ class SegmentBatch:
     def jacobian_x(self, a, idx=None) -> np.ndarray:
         """df/dx (K, 2, 8) at a: l2^T A[:, :2] on the own endpoint, (A q_e)^T dl2/dp on the
         image-2 endpoints."""
-        A = _A(a)
+        A = params_to_matrix(a)
         Q1, l2, J_l = _select(self.Q1, idx), _select(self.l2, idx), _select(self.J_l, idx)
         J = np.zeros((len(Q1), 2, 8))
         for e in (0, 1):
@@ -210,7 +211,7 @@ class LineBatch:
 
     def jacobian_x(self, a, idx=None) -> np.ndarray:
         """df/dx (K, 2, 6) at a: (l_i e_k - l_k e_i, n1_k A[:, i] - n1_i A[:, k])."""
-        A = _A(a)
+        A = params_to_matrix(a)
         n1, n2 = _select(self.n1, idx), _select(self.n2, idx)
         kk, ii = _select(self.kk, idx), _select(self.ii, idx)
         rows = np.arange(len(n1))

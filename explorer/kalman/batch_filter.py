@@ -40,9 +40,17 @@ def chi2_quantile(confidence: float, dof: int) -> float:
 
 def innovation_cov(M, W, S) -> np.ndarray:
     """Q = W + M S M^T (K, p, p): the covariance of the residual f predicted by the state
-    (a, S) (the bracket of eq. 24); M (K, p, 8), W (K, p, p), S (8, 8)."""
-    MS = M @ S
-    return W + np.einsum("kin,kjn->kij", MS, M)
+    (a, S) (the bracket of eq. 24); M (K, p, 8), W (K, p, p), S (8, 8) symmetric."""
+    k, p, n = M.shape
+    MS = (M.reshape(-1, n) @ S).reshape(k, p, n)
+    Q = np.array(W, dtype=float)
+    for i in range(p):
+        for j in range(i, p):
+            q = np.einsum("kn,kn->k", MS[:, i], M[:, j])
+            Q[:, i, j] += q
+            if j != i:
+                Q[:, j, i] += q
+    return Q
 
 
 def _det(Q):
@@ -65,8 +73,13 @@ def mahalanobis(f, Q) -> np.ndarray:
     f (K, p) with covariances Q (K, p, p), p = 1 or 2, in closed form; +inf where Q is
     singular or not finite (such a match cannot be tested, and is never accepted)."""
     det = _det(Q)
+    if Q.shape[1] == 1:
+        num = f[:, 0] * f[:, 0]
+    else:
+        f0, f1 = f[:, 0], f[:, 1]
+        num = f0 * f0 * Q[:, 1, 1] - f0 * f1 * (Q[:, 0, 1] + Q[:, 1, 0]) + f1 * f1 * Q[:, 0, 0]
     with np.errstate(divide="ignore", invalid="ignore"):
-        d = np.einsum("ki,kij,kj->k", f, _adjugate(Q), f) / det
+        d = num / det
     return np.where(np.isfinite(d) & (det > 0), d, np.inf)
 
 

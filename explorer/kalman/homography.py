@@ -34,6 +34,7 @@ import numpy as np
 from explorer import _validate as v
 from explorer.failure import EstimationFailure, EstimationSuccess
 from explorer.geometry.homogeneous import hartley_transform, normalize_matrix, skew
+from explorer.kalman.batch_equations import params_to_matrix
 from explorer.kalman.implicit_ekf import (
     ImplicitEKF,
     Measurement,
@@ -49,11 +50,6 @@ _E = np.eye(9)[:, :8]  # d vec(A) / d a, row-major vec, a33 fixed at 1
 
 
 # ----------------------------------------------------------------------------- parameters
-
-
-def params_to_matrix(a) -> np.ndarray:
-    """The 3x3 A of the 8 parameters a (8,) (a11 ... a32) with a33 = 1."""
-    return np.append(np.asarray(a, dtype=np.float64), 1.0).reshape(3, 3)
 
 
 def matrix_to_params(A) -> np.ndarray:

@@ -16,18 +16,18 @@ Mahalanobis distance (eq. 28) and its chi-square threshold (eq. 29).
 Two starts are supported: a prior (â_0, S_0) (covariance form, :class:`ImplicitEKF`), and
 no prior at all, S_0^-1 = 0 (:meth:`ImplicitEKF.from_information`): the filter then runs
 in the information form (eq. 26) until the accumulated information S^-1 has full rank, and
-switches to the covariance form from there. Only numpy and (lazily) scipy.stats are used.
+switches to the covariance form from there. Only numpy and scipy.special are used.
 """
 
 from __future__ import annotations
 
-import functools
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from explorer._validate import probability, real_array
+from explorer.kalman.batch_filter import chi2_quantile
 
 RANK_TOL = 1e-12
 
@@ -79,15 +79,11 @@ def _psd_pinv(Q: np.ndarray, tol: float = RANK_TOL) -> tuple[np.ndarray, int]:
     return (Vk / w[keep]) @ Vk.T, int(keep.sum())
 
 
-@functools.lru_cache(maxsize=256)
 def chi2_threshold(confidence: float, dof: int) -> float:
     """The chi-square quantile ``chi2.ppf(confidence, dof)`` of the gate (eq. 29); +inf for
-    dof = 0 (a measurement that carries no testable information is always accepted)."""
-    if dof <= 0:
-        return float("inf")
-    from scipy.stats import chi2  # lazily: keeps ``import explorer.kalman`` light
-
-    return float(chi2.ppf(confidence, dof))
+    dof = 0 (a measurement that carries no testable information is always accepted).
+    :func:`explorer.kalman.batch_filter.chi2_quantile`, without scipy.stats."""
+    return chi2_quantile(float(confidence), int(dof))
 
 
 # ----------------------------------------------------------------------------- data

@@ -1,0 +1,57 @@
+"""The event history of a plane growing (Faugeras & Lustman, section 9), and its replay.
+
+Every step of :func:`explorer.planar.grow_planes` is an :class:`Event`: a hypothesis formed,
+a prediction pass, a match accepted (or rejected in the verification) with its Mahalanobis
+distance (eq. 28), a candidate, a plane accepted or a hypothesis abandoned. The app's planes
+view and the notebook figures play the history back through :func:`replay`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass
+class Event:
+    """One step: ``kind`` in {'hypothesis', 'pass', 'accept', 'reject', 'candidate', 'plane',
+    'abandon'}; ``hypothesis`` its id; ``plane`` the plane label when one is being grown or
+    accepted; ``data``: the step's numbers (indices, Mahalanobis distances, A, predictions ...)."""
+
+    kind: str
+    hypothesis: int
+    plane: int
+    data: dict = field(default_factory=dict)
+
+
+def replay(events, n_points: int, n_lines: int = 0) -> dict:
+    """The state after ``events`` (a prefix of a run's history): current labels of the
+    ``n_points`` point matches and the ``n_lines`` segment matches (indices in events run over
+    the points, then the segments), the hypothesis being grown (id, support so far, its A)
+    and the planes accepted so far."""
+    labels = np.zeros(n_points + n_lines, int)
+    support, hyp, A, planes = [], None, None, []
+    for ev in events:
+        if ev.kind == "hypothesis":
+            hyp, support, A = ev.hypothesis, [], ev.data["A"]
+        elif ev.kind == "accept":
+            support.append(ev.data["index"])
+        elif ev.kind == "pass" and "A" in ev.data:
+            A = ev.data["A"]
+        elif ev.kind == "plane":
+            labels[np.asarray(ev.data["members"], int)] = ev.plane
+            planes.append(ev.plane)
+            support, hyp = [], None
+        elif ev.kind == "abandon":
+            support, hyp = [], None
+        elif ev.kind == "reject" and ev.data.get("stage") == "verification" and ev.data["index"] in support:
+            support.remove(ev.data["index"])
+    return {
+        "labels": labels[:n_points],
+        "line_labels": labels[n_points:],
+        "hypothesis": hyp,
+        "support": np.array(support, int),
+        "A": A,
+        "planes": planes,
+    }

@@ -1,0 +1,135 @@
+"""Growing one hypothesis by prediction and verification (Faugeras & Lustman, section 9).
+
+A hypothesis' Kalman state predicts every match of the pool, nearest first: a match
+inside the Mahalanobis gate (eqs. 28-29) is accepted and refines the state (eq. 26), pass
+after pass until none is added; the matches accepted while the gate was wide are then
+re-tested against the final state (verification). Each step is recorded as an event.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from explorer.kalman.batch_filter import state_covariance
+from explorer.planar.growth_events import Event
+from explorer.planar.growth_seeds import by_distance, chunks, seed_indices, seed_state
+from explorer.progress import Control
+
+
+@dataclass
+class GrowthRun:
+    """The settings and the event log shared by the steps of one run: ``gate`` the
+    chi-square threshold of eq. (29), ``min_support`` matches a plane needs, ``max_planes``,
+    ``hypotheses`` tries per plane, ``max_passes`` per hypothesis, ``ambiguity`` (matching
+    mode), ``record`` (keep rejected candidates), ``rng``, ``control`` (progress, cancel),
+    ``events``, the grown ``states`` (label, hypothesis, (a, P)) and the first plane's
+    ``prior`` (a, P) in the normalized frames."""
+
+    gate: float
+    min_support: int
+    max_planes: int
+    hypotheses: int
+    max_passes: int
+    ambiguity: float
+    record: bool
+    rng: np.random.Generator
+    control: Control
+    events: list
+    states: list = field(default_factory=list)
+    prior: tuple | None = None
+
+
+def _accept_event(st, i, d, hyp, plane):
+    return Event(
+        "accept", hyp, plane, {"index": int(i), "distance": float(d), "kind": "segment" if st.kind[i] else "point"}
+    )
+
+
+def _pixel_state(st, a, P) -> dict:
+    """The state that gates a pass's first chunk, in pixels: ``H_start`` (3, 3, unit norm) and
+    ``H_cov_start`` (9, 9), so that a view can draw the filter's own gates (eq. 28)."""
+    return {"H_start": st.frames.pixel_H(a), "H_cov_start": st.frames.pixel_H_cov(a, state_covariance(P))}
+
+
+def grow(a, P, st, pool, run: GrowthRun, hyp, plane, centre):
+    """Grow one hypothesis (a, P) over the matches ``pool`` (indices into the
+    :class:`~explorer.planar.growth_store.MatchStore` ``st``), nearest to ``centre`` (2,)
+    first: each chunk of candidates is gated with the current state (eqs. 28-29) and the
+    accepted ones update it (eq. 26) before the next, farther chunk. Passes repeat over what
+    is left until one adds nothing; then :func:`verify`. Returns (a, P, support indices)."""
+    support = np.zeros(len(st), bool)
+    order = by_distance(st.pos, pool, centre)  # a stable order: each pass keeps what is left of it
+    for p in range(run.max_passes):
+        cand = order[~support[order]]
+        added, rej, rej_d = 0, [], []
+        start = _pixel_state(st, a, P) if run.record else {}
+        for sl in chunks(len(cand)):
+            c = cand[sl]
+            d = st.distances(a, P, c)
+            ok = d < run.gate
+            run.events.extend(_accept_event(st, i, di, hyp, plane) for i, di in zip(c[ok], d[ok], strict=True))
+            if run.record:
+                near = ~ok & (d < 4 * run.gate)
+                rej.append(c[near])
+                rej_d.append(d[near])
+            if np.any(ok):
+                support[c[ok]] = True
+                added += int(ok.sum())
+                a, P = st.update(a, P, c[ok])
+        data = {"candidates": len(cand), "accepted": added, "gate": run.gate, "pass": p, **start}
+        if run.record and rej:
+            data.update(rejected=np.concatenate(rej), rejected_distance=np.concatenate(rej_d))
+        run.events.append(Event("pass", hyp, plane, data))
+        if added == 0:
+            break
+    return verify(a, P, st, support, run, hyp, plane)
+
+
+def verify(a, P, st, support, run: GrowthRun, hyp, plane, rounds=3):
+    """Re-test every accepted match (``support`` (K,) bool) against the final state (matches
+    accepted early, while the gate was wide, may not fit the plane the others define) and
+    refit A from those that do, until none is dropped. Returns (a, P, support indices)."""
+    sup = np.flatnonzero(support)
+    for _ in range(rounds):
+        if len(sup) < 4:
+            break
+        d = st.distances(a, P, sup)
+        bad = d >= run.gate
+        if not np.any(bad):
+            break
+        run.events.extend(
+            Event("reject", hyp, plane, {"index": int(i), "distance": float(di), "stage": "verification"})
+            for i, di in zip(sup[bad], d[bad], strict=True)
+        )
+        sup = sup[~bad]
+        for _ in range(2):  # refit, then relinearized at the refit
+            a, P = st.update(a, np.eye(8) * 1e-8, sup)
+    return a, P, sup
+
+
+def try_hypothesis(st, pool, run: GrowthRun, hyp, label):
+    """Form one hypothesis from four neighbouring point matches of the pool and grow it;
+    returns (a, P, support) or None (the events say why)."""
+    points = pool[st.kind[pool] == 0]
+    seed = seed_indices(run.rng, st.pos[points])
+    if seed is None:
+        return None
+    seed = points[seed]
+    prior = run.prior if label == 1 else None
+    state = seed_state(st.points.X1[seed], st.points.X2[seed], st.frames.lam, prior)
+    if state is None:
+        run.events.append(Event("abandon", hyp, 0, {"reason": "degenerate seed", "seed": seed}))
+        return None
+    run.events.append(Event("hypothesis", hyp, label, {"seed": seed, "A": st.frames.pixel_H(state[0])}))
+    try:
+        a, P, sup = grow(*state, st, pool, run, hyp, label, st.pos[seed].mean(axis=0))
+    except np.linalg.LinAlgError:
+        run.events.append(Event("abandon", hyp, 0, {"reason": "numerically degenerate state"}))
+        return None
+    if len(sup) < run.min_support:
+        run.events.append(Event("abandon", hyp, 0, {"reason": f"only {len(sup)} matches (< {run.min_support})"}))
+        return None
+    run.events.append(Event("candidate", hyp, label, {"support": len(sup)}))
+    return a, P, sup
