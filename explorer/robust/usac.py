@@ -26,8 +26,6 @@ from explorer.robust.sampling import distinct_subsets, trials_needed
 from explorer.robust.scores import make_score
 
 LO_ROUNDS = 3
-#: IRLS stops when a reweighted fit lowers the cost by less than this share of it.
-IRLS_TOL = 1e-6
 
 
 class UsacKernel(Protocol):
@@ -89,13 +87,13 @@ def _cost(kernel, score, models, subset=None) -> np.ndarray:
 
 
 def _lo_round(kernel, score, model, cost, options: UsacOptions, rng):
-    """(model, cost, converged) after one round: the inner RANSAC, then IRLS until its cost
-    stops falling (``converged``: by less than :data:`IRLS_TOL` of it) or ``irls`` fits."""
+    """(model, cost) after one round: the inner RANSAC, then ``irls`` reweighted fits, cut
+    short at a fixed point (weights equal to the previous ones give the same fit again)."""
     best, best_cost = model, cost
     r2 = kernel.residuals_sq(model[None])[0]
     inl = np.flatnonzero(r2 <= options.lo_threshold**2)
     if inl.size < kernel.min_fit:
-        return best, best_cost, True
+        return best, best_cost
     if inl.size > options.lo_sample:
         cands = kernel.fit_weighted(inl[distinct_subsets(rng, inl.size, options.lo_sample, options.lo_inner)], None)
         c = _cost(kernel, score, cands)
@@ -103,41 +101,39 @@ def _lo_round(kernel, score, model, cost, options: UsacOptions, rng):
         if c[j] < best_cost:
             best, best_cost = cands[j], float(c[j])
             r2 = kernel.residuals_sq(best[None])[0]
-    current, current_cost = best, best_cost
+    current, previous = best, None
     weigh = make_score(score.name, float(options.lo_threshold))
     for _ in range(options.irls):
         w = kernel.irls_weights(current, r2, weigh)
+        if previous is not None and np.array_equal(w, previous):
+            break
         keep = np.flatnonzero(w > 0)
         if keep.size < kernel.min_fit:
-            return best, best_cost, True
-        current = kernel.fit_weighted(keep[None], w[keep][None])[0]
+            break
+        current, previous = kernel.fit_weighted(keep[None], w[keep][None])[0], w
         r2 = kernel.residuals_sq(current[None])[0]
         c = float(score.loss(r2).sum())
         if c < best_cost:
             best, best_cost = current, c
-        if not c < current_cost * (1.0 - IRLS_TOL):
-            return best, best_cost, True
-        current_cost = c
-    return best, best_cost, False
+    return best, best_cost
 
 
 def local_optimization(kernel, score, model, cost, options: UsacOptions, rng):
     """(model, cost) after local optimisation (Lebeda, Matas and Chum, "Fixing the locally
     optimized RANSAC", BMVC 2012): an inner RANSAC of ``lo_inner`` least-squares fits to
-    random ``lo_sample``-subsets of the LO inliers, then up to ``irls`` reweighted fits from
-    the best, weighted by the score at the LO threshold, stopped when the cost stops
-    falling; every candidate is kept only when its cost on all matches is lower
-    (re-verified). A round is repeated (at most :data:`LO_ROUNDS`) while it improves and
-    its IRLS has not converged: a rough model from a sample with an outlier grows into the
-    consensus in two or three. LO+'s weighting threshold shrinking from 3x was measured
-    and left out: on the development data it was worse (docs/estimators.md)."""
+    random ``lo_sample``-subsets of the LO inliers, then ``irls`` reweighted fits from the
+    best, weighted by the score at the LO threshold; every candidate is kept only when its
+    cost on all matches is lower (re-verified), and rounds repeat while they improve (at
+    most :data:`LO_ROUNDS`: a rough model from a sample with an outlier grows into the
+    consensus in two or three). LO+'s weighting threshold shrinking from 3x was measured
+    and left out: on the development data it was worse (docs/estimators.md). Stopping the
+    IRLS when its cost stops falling, or the rounds when it converged, was measured worse
+    too (a failure on the development pairs): only exact fixed points are cut short."""
     for _ in range(LO_ROUNDS):
-        new, new_cost, converged = _lo_round(kernel, score, model, cost, options, rng)
+        new, new_cost = _lo_round(kernel, score, model, cost, options, rng)
         if not new_cost < cost:
             break
         model, cost = new, new_cost
-        if converged:
-            break
     return model, cost
 
 

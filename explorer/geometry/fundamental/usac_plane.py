@@ -39,6 +39,16 @@ def transfer_sq(Hs: np.ndarray, p1T: np.ndarray, p2T: np.ndarray) -> np.ndarray:
     return d
 
 
+def _counts_within(Hs: np.ndarray, p1T: np.ndarray, p2T: np.ndarray, t2: float) -> np.ndarray:
+    """(K,) matches each homography transfers within sqrt(t2): |w x2 - (u, v)|^2 <= t2 w^2
+    for H x1 = (u, v, w), without a division (NaN compares false)."""
+    y = (Hs.astype(p1T.dtype).reshape(-1, 3) @ p1T).reshape(len(Hs), 3, -1)
+    w = y[:, 2]
+    with np.errstate(invalid="ignore", over="ignore"):
+        d = (y[:, 0] - p2T[0] * w) ** 2 + (y[:, 1] - p2T[1] * w) ** 2
+        return np.count_nonzero(d <= (t2 * w) * w, axis=1)
+
+
 def plane_support(p1: np.ndarray, p2: np.ndarray, t2: float, rng, n_samples: int = PLANE_SAMPLES):
     """(mask (m,), H (3, 3) or None): the matches (m, 3) homogeneous points of image 1 and 2
     that the best homography transfers within sqrt(t2) (units of the points' frame), and
@@ -53,7 +63,7 @@ def plane_support(p1: np.ndarray, p2: np.ndarray, t2: float, rng, n_samples: int
         return none
     Hs = h[ok].reshape(-1, 3, 3)
     p1T, p2T = np.ascontiguousarray(p1.T), np.ascontiguousarray(p2.T)
-    counts = np.count_nonzero(transfer_sq(Hs, p1T.astype(np.float32), p2T.astype(np.float32)) <= t2, axis=1)
+    counts = _counts_within(Hs, p1T.astype(np.float32), p2T.astype(np.float32), t2)
     H = Hs[int(np.argmax(counts))]
     best = transfer_sq(H[None], p1T, p2T)[0] <= t2
     for _ in range(PLANE_ROUNDS):
