@@ -94,6 +94,8 @@ class UsacFundamentalKernel:
         self.h1T, self.h2T = np.ascontiguousarray(self.h1.T), np.ascontiguousarray(self.h2.T)
         self.h1T32, self.h2T32 = self.h1T.astype(np.float32), self.h2T.astype(np.float32)
         self.scales = (float(self.norm.T1[0, 0]), float(self.norm.T2[0, 0]))
+        self.q2T = self.h2T[:2] / self.scales[1]  # x2's coordinates over s2 (residuals_sq)
+        self.q2T32 = self.q2T.astype(np.float32)
         self.h_t2 = (homography_factor * lo_threshold) ** 2
 
     # ------------------------------------------------------------ the loop's needs
@@ -112,22 +114,35 @@ class UsacFundamentalKernel:
 
     def residuals_sq(self, F: np.ndarray, subset=None) -> np.ndarray:
         """Squared Sampson distances in pixels (K, N) of normalized models F (K, 3, 3);
-        float32 when ranking many models, inf where undefined."""
+        float32 when ranking many models, inf where undefined.
+
+        r = x2^T F x1 over the gradient's norm in pixels, sqrt(s2^2 |(F x1)_xy|^2 + s1^2
+        |(F^T x2)_xy|^2): the rows of F x1 and F^T x2 that the gradient uses are computed
+        scaled (s2 F_0, s2 F_1, F_2 against x1; s1 F^T_0, s1 F^T_1 against x2), and x2's
+        coordinates divided by s2 once, so r and the gradient come from two products."""
         K = F.shape[0]
         dt = np.float32 if K > 2 else np.float64
         h1, h2 = (self.h1T32, self.h2T32) if dt == np.float32 else (self.h1T, self.h2T)
+        q2 = self.q2T32 if dt == np.float32 else self.q2T
         if subset is not None:
-            h1, h2 = h1[:, subset], h2[:, subset]
-        Fd = F.astype(dt, copy=False)
-        l2 = (Fd.reshape(3 * K, 3) @ h1).reshape(K, 3, -1)  # F x1: lines in image 2
-        l1 = (np.swapaxes(Fd, 1, 2).reshape(3 * K, 3) @ h2).reshape(K, 3, -1)  # F^T x2
-        r = l2[:, 0] * h2[0] + l2[:, 1] * h2[1] + l2[:, 2] * h2[2]
+            h1, h2, q2 = h1[:, subset], h2[:, subset], q2[:, subset]
         s1, s2 = self.scales
-        den = (l2[:, 0] ** 2 + l2[:, 1] ** 2) * dt(s2 * s2) + (l1[:, 0] ** 2 + l1[:, 1] ** 2) * dt(s1 * s1)
+        G = F.astype(dt) * np.array([s2, s2, 1.0], dt)[:, None]
+        H = np.swapaxes(F[:, :, :2], 1, 2).astype(dt) * dt(s1)
+        a = (G.reshape(3 * K, 3) @ h1).reshape(K, 3, -1)  # s2 (F x1)_x, s2 (F x1)_y, (F x1)_w
+        b = (H.reshape(2 * K, 3) @ h2).reshape(K, 2, -1)  # s1 (F^T x2)_x, s1 (F^T x2)_y
+        r = a[:, 0] * q2[0]
+        r += a[:, 1] * q2[1]
+        r += a[:, 2]
+        a *= a
+        b *= b
+        den = a[:, 0] + a[:, 1]
+        den += b[:, 0]
+        den += b[:, 1]
         with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-            out = r * r / den
-        out[~np.isfinite(out)] = np.inf
-        return out
+            r *= r
+            r /= den
+        return np.fmin(r, np.inf, out=r)  # 0 / 0 (NaN) as inf
 
     def fit_weighted(self, idx: np.ndarray, w) -> np.ndarray:
         return rank2_least_squares(self.U[idx], None if w is None else w / w.max(axis=1, keepdims=True))
