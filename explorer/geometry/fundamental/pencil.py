@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import numpy as np
 
-
 _NEXT, _PREV = [1, 2, 0], [2, 0, 1]
 
 
