@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from explorer.kalman.batch_filter import state_covariance
+from explorer.kalman.batch_filter import information_update, innovation_cov, mahalanobis, state_covariance
 from explorer.planar.growth_events import Event
 from explorer.planar.growth_seeds import by_distance, chunks, seed_indices, seed_state
 from explorer.progress import Control
@@ -67,7 +67,8 @@ def grow(a, P, st, pool, run: GrowthRun, hyp, plane, centre):
         start = _pixel_state(st, a, P) if run.record else {}
         for sl in chunks(len(cand)):
             c = cand[sl]
-            d = st.distances(a, P, c)
+            f, M, W = st.linearized(a, c)  # at the state that gates the chunk, reused by its update
+            d = mahalanobis(f, innovation_cov(M, W, st.covariance(P)))
             ok = d < run.gate
             run.events.extend(_accept_event(st, i, di, hyp, plane) for i, di in zip(c[ok], d[ok], strict=True))
             if run.record:
@@ -77,7 +78,7 @@ def grow(a, P, st, pool, run: GrowthRun, hyp, plane, centre):
             if np.any(ok):
                 support[c[ok]] = True
                 added += int(ok.sum())
-                a, P = st.update(a, P, c[ok])
+                a, P = information_update(a, P, f[ok], M[ok], W[ok])
         data = {"candidates": len(cand), "accepted": added, "gate": run.gate, "pass": p, **start}
         if run.record and rej:
             data.update(rejected=np.concatenate(rej), rejected_distance=np.concatenate(rej_d))
