@@ -150,12 +150,18 @@ def image_size(size, name: str = "image_size") -> tuple[float, float]:
     return w, h
 
 
+def check_rng(rng) -> None:
+    """``ValueError`` naming ``rng`` unless it is None, a non-negative int seed or a Generator."""
+    if rng is None or isinstance(rng, np.random.Generator):
+        return
+    if isinstance(rng, (int, np.integer)) and not isinstance(rng, bool):
+        if rng < 0:
+            raise ValueError(f"rng must be a non-negative int seed, got {rng}")
+        return
+    raise ValueError(f"rng must be None, an int seed or a numpy Generator, got {type(rng).__name__}")
+
+
 def as_rng(rng) -> np.random.Generator:
     """None, an int seed or a Generator; ``ValueError`` naming ``rng`` otherwise."""
-    if rng is None or (isinstance(rng, (int, np.integer)) and not isinstance(rng, bool)):
-        if rng is not None and rng < 0:
-            raise ValueError(f"rng must be a non-negative int seed, got {rng}")
-        return np.random.default_rng(rng)
-    if isinstance(rng, np.random.Generator):
-        return rng
-    raise ValueError(f"rng must be None, an int seed or a numpy Generator, got {type(rng).__name__}")
+    check_rng(rng)
+    return rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)

@@ -58,10 +58,30 @@ def epipolar_distances(F: np.ndarray, x1: np.ndarray, x2: np.ndarray):
     d1: from x1 to its epipolar line F^T x2 in image 1; d2: from x2 to F x1 in image 2.
     A match whose line is undefined (point at the epipole) gets the distance 0.
     """
-    r, l1, l2 = _line_terms(F, x1, x2)
-    n1 = np.hypot(l1[:, 0], l1[:, 1])
-    n2 = np.hypot(l2[:, 0], l2[:, 1])
-    return _safe_ratio(r, n1, l1), _safe_ratio(r, n2, l2)
+    x1t, x2t = x1.T, x2.T  # (2, N) views: the lines' coordinates as contiguous rows
+    l2 = F[:, :2] @ x1t + F[:, 2:]  # (3, N) lines in image 2
+    l1 = F[:2, :].T @ x2t + F[2:, :].T  # (3, N) lines in image 1
+    r = l2[0] * x2t[0] + l2[1] * x2t[1] + l2[2]
+    return _fast_ratio(r, _norm2(l1), l1), _fast_ratio(r, _norm2(l2), l2)
+
+
+def _norm2(lines):
+    """|(a, b)| of lines (3, N): sqrt(a^2 + b^2), or hypot where the squares overflow."""
+    with np.errstate(over="ignore"):
+        n = np.sqrt(lines[0] * lines[0] + lines[1] * lines[1])
+    return n if np.isfinite(n).all() else np.hypot(lines[0], lines[1])
+
+
+def _fast_ratio(r, n, lines):
+    """:func:`_safe_ratio` for lines (3, N): r / n directly when every normal is clearly
+    nonzero and every ratio finite (the common case), else the guarded ratio."""
+    big = float(np.abs(lines).max(initial=0.0))
+    if n.size and float(n.min()) > 1e-12 * big:
+        with np.errstate(over="ignore"):
+            out = r / n
+        if np.isfinite(out).all():
+            return out
+    return _safe_ratio(r, n, lines.T)
 
 
 def _safe_ratio(r, n, lines):

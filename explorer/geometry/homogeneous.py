@@ -26,10 +26,28 @@ def hartley_transform(x: np.ndarray) -> np.ndarray:
     points so that their mean distance from it is sqrt(2). When all points coincide the
     scale is 1 (the caller detects that degeneracy separately).
     """
-    c = x.mean(axis=0)
-    mean_dist = np.mean(np.linalg.norm(x - c, axis=1))
+    return hartley_normalize(x)[0]
+
+
+def hartley_normalize(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(T, x normalized (N, 2)) of :func:`hartley_transform` for (N >= 1, 2) points, the
+    normalized points as s (x - centroid). (Sums by a product with ones: numpy's column
+    reductions of an (N, 2) array are several times slower.)"""
+    n = x.shape[0]
+    d = np.array(x.T, dtype=np.float64, order="C")  # (2, N): contiguous coordinate rows
+    c = d.sum(axis=1) / n
+    d -= c[:, None]
+    mean_dist = np.sqrt(d[0] * d[0] + d[1] * d[1]).sum() / n  # no overflow below 1e150 px
     s = np.sqrt(2.0) / mean_dist if mean_dist > 1e-12 * (1.0 + np.abs(c).max()) else 1.0
-    return np.array([[s, 0.0, -s * c[0]], [0.0, s, -s * c[1]], [0.0, 0.0, 1.0]])
+    d *= s
+    return np.array([[s, 0.0, -s * c[0]], [0.0, s, -s * c[1]], [0.0, 0.0, 1.0]]), d.T
+
+
+def similarity_inverse(T: np.ndarray) -> np.ndarray:
+    """The inverse of a 3x3 scaling-and-translation T = [[s1, 0, a], [0, s2, b], [0, 0, 1]]
+    (s1, s2 nonzero), in closed form."""
+    a, b = 1.0 / T[0, 0], 1.0 / T[1, 1]
+    return np.array([[a, 0.0, -T[0, 2] * a], [0.0, b, -T[1, 2] * b], [0.0, 0.0, 1.0]])
 
 
 def apply_transform(T: np.ndarray, x: np.ndarray) -> np.ndarray:
@@ -44,6 +62,8 @@ def normalize_matrix(M: np.ndarray) -> np.ndarray:
     row-major order on ties). Works on (..., 3, 3) stacks. A zero matrix is returned as is.
     """
     M = np.asarray(M, dtype=np.float64)
+    if M.ndim == 2:
+        return _normalize_one(M)
     flat = M.reshape(M.shape[:-2] + (-1,))
     big = np.max(np.abs(flat), axis=-1, keepdims=True)
     flat = flat / np.where(big > 0, big, 1.0)  # no overflow in the norm for huge entries
@@ -53,6 +73,17 @@ def normalize_matrix(M: np.ndarray) -> np.ndarray:
     sign = np.sign(np.take_along_axis(flat, idx, axis=-1))
     sign = np.where(sign == 0, 1.0, sign)
     return (flat * (sign / norm)).reshape(M.shape)
+
+
+def _normalize_one(M: np.ndarray) -> np.ndarray:
+    """:func:`normalize_matrix` of one matrix (fewer numpy calls than the stacked form)."""
+    flat = M.ravel()
+    k = int(np.argmax(np.abs(flat)))
+    big = abs(float(flat[k]))
+    if not big > 0:
+        return M.copy()
+    flat = flat / big
+    return (flat * ((1.0 if flat[k] > 0 else -1.0) / np.sqrt(flat @ flat))).reshape(M.shape)
 
 
 def enforce_rank2(F: np.ndarray) -> np.ndarray:

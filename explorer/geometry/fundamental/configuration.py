@@ -21,9 +21,41 @@ def _spread(x: np.ndarray) -> tuple[float, float]:
     return float(s[0]), float(s[1]) if s.size > 1 else 0.0
 
 
-def configuration_problem(x1: np.ndarray, x2: np.ndarray) -> str | None:
-    """A reason string when the points alone rule out an estimate of F, else None."""
-    for name, x in (("image 1", x1), ("image 2", x2)):
+def _clearly_spread(x: np.ndarray, centred=None) -> bool:
+    """True when the (N, 2) points are certainly not coincident, collinear, or collinear but
+    for one, judged from their 2 x 2 scatter S (a few microseconds; the exact tests of
+    :func:`configuration_problem` run otherwise). det(S) / tr(S)^2 bounds the ratio of the
+    singular values squared from below, and removing point k leaves the scatter
+    S - n / (n - 1) d_k d_k^T (d_k its offset from the centroid), of determinant
+    det(S) - n / (n - 1) d_k^T adj(S) d_k: both above 1e-8 tr(S)^2 put every spread ratio
+    above 1e-4, far from the exact tests' 1e-9 and from the rounding of S. ``centred``:
+    (d (2, N), s) the points' offsets from their centroid times s (a Hartley normalization),
+    when known."""
+    n = x.shape[0]
+    if n < 4:
+        return False
+    if centred is None:
+        d, s = np.array(x.T, order="C"), 1.0  # (2, N): contiguous coordinate rows
+        d -= (d.sum(axis=1) / n)[:, None]
+    else:
+        d, s = centred
+    (a, b), (_, c) = d @ d.T  # the scatter of the offsets as given (s^2 times the pixels')
+    tr, det = a + c, a * c - b * b
+    scale = 1.0 + float(np.abs(x).max())
+    if not (tr > 1e-10 * (s * scale) ** 2 and det > 1e-8 * tr * tr):
+        return False
+    u, v = d
+    q = (c * u - (2.0 * b) * v) * u + (a * v) * v  # d_k^T adj(S) d_k
+    return bool(det - n / (n - 1.0) * float(q.max()) > 1e-8 * tr * tr)
+
+
+def configuration_problem(x1: np.ndarray, x2: np.ndarray, norm=None) -> str | None:
+    """A reason string when the points alone rule out an estimate of F, else None. ``norm``:
+    the :class:`~explorer.geometry.fundamental.design.Normalization` of (x1, x2) if known."""
+    centred = (None, None) if norm is None else ((norm.x1.T, norm.T1[0, 0]), (norm.x2.T, norm.T2[0, 0]))
+    for name, x, c in (("image 1", x1, centred[0]), ("image 2", x2, centred[1])):
+        if _clearly_spread(x, c):
+            continue
         big, small = _spread(x)
         scale = 1.0 + float(np.abs(x).max(initial=0.0))
         if big <= 1e-9 * scale:

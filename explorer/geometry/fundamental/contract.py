@@ -27,10 +27,10 @@ from explorer import _validate as v
 from explorer.failure import EstimationFailure
 from explorer.geometry.epipolar import symmetric_residuals
 from explorer.geometry.fundamental.configuration import configuration_problem, dominant_plane, planar_degeneracy
-from explorer.geometry.fundamental.design import Normalization
+from explorer.geometry.fundamental.design import Normalization, normalization, sharing_normalization
 from explorer.geometry.fundamental.options import boolean
 from explorer.geometry.fundamental.result import FundamentalResult
-from explorer.geometry.homogeneous import enforce_rank2, normalize_matrix
+from explorer.geometry.homogeneous import normalize_matrix
 from explorer.geometry.model_selection import select_model
 from explorer.progress import Cancelled, Control
 
@@ -39,6 +39,9 @@ RANK2_TOL = 1e-12
 #: s3 / s1 above this: F has rank 3. At or below, s3 is the rounding of a rank-2 solver and
 #: is zeroed (the closest rank-2 matrix, a change of at most this relative size).
 RANK3_TOL = 1e-6
+#: Methods that draw no random numbers: without the degeneracy check (which samples
+#: homographies) their ``rng`` is validated but no Generator is built (tens of microseconds).
+DETERMINISTIC = frozenset({"seven_point", "linear", "eigen", "normalized", "analytic_rank2", "iterative_linear"})
 #: Options every method takes, besides its own.
 COMMON_OPTIONS = ("degeneracy_check", "progress", "cancel")
 
@@ -75,16 +78,18 @@ def run_estimator(method: str, spec: MethodSpec, x1, x2, rng, options: dict):
     opts = check_options(method, spec.options, options)
     check = boolean(options.get("degeneracy_check", True), "degeneracy_check")
     control = Control(options.get("progress"), options.get("cancel"))
-    gen = v.as_rng(rng)
+    v.check_rng(rng)
+    gen = None if method in DETERMINISTIC and not check else v.as_rng(rng)
 
     def fail(reason, warnings=()):
         return EstimationFailure(method, reason, time.perf_counter() - t0, tuple(warnings))
 
-    problem = configuration_problem(x1, x2)
-    if problem:
-        return fail(problem)
     try:
-        with np.errstate(all="ignore"):  # the answer is checked for finiteness below
+        # the answer is checked for finiteness below; the matches are normalized once
+        with np.errstate(all="ignore"), sharing_normalization(x1, x2) as norm:
+            problem = configuration_problem(x1, x2, norm)
+            if problem:
+                return fail(problem)
             out = spec.run(x1, x2, gen, control, **opts)
             if isinstance(out, str):
                 return fail(out)
@@ -95,19 +100,27 @@ def run_estimator(method: str, spec: MethodSpec, x1, x2, rng, options: dict):
         return fail(f"the linear algebra failed on these data ({exc})")
 
 
-def _singular_values(F) -> np.ndarray:
+def _svd_of_scaled(F):
+    """(U, s, Vt) of F / max|F| (3, 3); zeros and identities for F = 0."""
     big = np.abs(F).max()
-    return np.linalg.svd(F / big, compute_uv=False) if big > 0 else np.zeros(3)
+    if not big > 0:
+        return np.eye(3), np.zeros(3), np.eye(3)
+    return np.linalg.svd(F / big)
 
 
-def rank_problem(F, *, allow_rank3: bool) -> str | None:
+def _singular_values(F) -> np.ndarray:
+    return _svd_of_scaled(F)[1]
+
+
+def rank_problem(F, *, allow_rank3: bool, s=None) -> str | None:
     """Why F (3, 3) cannot be a fundamental matrix (non-finite, zero, rank < 2, or rank 3
     unless ``allow_rank3``), or None. Judge F in a well-conditioned frame (the Hartley frame
-    of the matches), where the singular values mean the same at any image size."""
+    of the matches), where the singular values mean the same at any image size. ``s``: the
+    singular values of F / max|F| when already computed."""
     F = np.asarray(F, dtype=np.float64)
     if F.shape != (3, 3) or not np.all(np.isfinite(F)):
         return "the estimate is not finite: the matches do not determine F"
-    s = _singular_values(F)
+    s = _singular_values(F) if s is None else s
     if not s[0] > 0 or s[1] <= RANK2_TOL * s[0]:
         return "the estimate has rank below 2 (F = 0 or rank 1): the matches do not determine F"
     if s[2] > RANK3_TOL * s[0] and not allow_rank3:
@@ -120,13 +133,14 @@ def as_fundamental(F, norm: Normalization, *, allow_rank3: bool = False):
     judged in the Hartley frame ``norm`` of the matches; or (None, the reason F is not a
     fundamental matrix). Rank 2 is made exact there unless ``allow_rank3``."""
     F = np.asarray(F, dtype=np.float64)
-    Fn = norm.normalize(F) if F.shape == (3, 3) and np.all(np.isfinite(F)) else F
-    problem = rank_problem(Fn, allow_rank3=allow_rank3)
+    finite = F.shape == (3, 3) and bool(np.isfinite(F).all())
+    Fn = norm.normalize(F) if finite else F
+    U, s, Vt = _svd_of_scaled(Fn) if finite and np.isfinite(Fn).all() else (None, None, None)
+    problem = rank_problem(Fn, allow_rank3=allow_rank3, s=s)
     if problem:
         return None, problem
-    if not allow_rank3:
-        return normalize_matrix(norm.denormalize(enforce_rank2(Fn / np.abs(Fn).max()))), None
-    s = _singular_values(Fn)
+    if not allow_rank3:  # the closest rank-2 matrix (review 3.2.3), from the same SVD
+        return normalize_matrix(norm.denormalize((U[:, :2] * s[:2]) @ Vt[:2])), None
     return normalize_matrix(F), ("F is not of rank 2 (rank2=False)" if s[2] > 1e-9 * s[0] else None)
 
 
@@ -142,7 +156,7 @@ def check_fundamental(method, out, x1, x2, gen, check, opts, t0):
         return EstimationFailure(method, reason, time.perf_counter() - t0, tuple(warnings))
 
     allow_rank3 = opts.get("rank2") is False
-    norm = Normalization(x1, x2)
+    norm = normalization(x1, x2)
     F, problem = as_fundamental(out.get("F"), norm, allow_rank3=allow_rank3)
     if F is None:
         return fail(problem)
@@ -158,7 +172,7 @@ def check_fundamental(method, out, x1, x2, gen, check, opts, t0):
         if warning:
             warnings.append(warning)
         selection = select_model(x1, x2, F, inliers, gen, plane=plane[0], tolerance=plane[1] or None)
-    sols = [as_fundamental(G, norm, allow_rank3=allow_rank3)[0] for G in out.get("solutions", (F,))]
+    sols = [as_fundamental(G, norm, allow_rank3=allow_rank3)[0] for G in out["solutions"]] if "solutions" in out else ()
     return FundamentalResult(
         F=F,
         inliers=inliers,

@@ -5,23 +5,46 @@ With x2^T F x1 = 0 and f = F.ravel() (row-major), row i of U_n is kron(x2_i, x1_
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
+
 import numpy as np
 
-from explorer.geometry.homogeneous import apply_transform, hartley_transform
+from explorer.geometry.homogeneous import hartley_normalize, similarity_inverse
 
 
 def design_matrix(x1: np.ndarray, x2: np.ndarray) -> np.ndarray:
-    """U_n (N, 9) for (N, 2) points x1 (image 1) and x2 (image 2)."""
+    """U_n (N, 9) for (N, 2) points x1 (image 1) and x2 (image 2). Built as its (9, N)
+    transpose, whose rows are contiguous (a Fortran-ordered (N, 9) view is returned)."""
     n = x1.shape[0]
-    h1 = np.concatenate([x1, np.ones((n, 1))], axis=1)
-    h2 = np.concatenate([x2, np.ones((n, 1))], axis=1)
-    return (h2[:, :, None] * h1[:, None, :]).reshape(n, 9)
+    u1, v1, u2, v2 = x1[:, 0], x1[:, 1], x2[:, 0], x2[:, 1]
+    Ut = np.empty((9, n))
+    np.multiply(u2, u1, out=Ut[0])
+    np.multiply(u2, v1, out=Ut[1])
+    Ut[2] = u2
+    np.multiply(v2, u1, out=Ut[3])
+    np.multiply(v2, v1, out=Ut[4])
+    Ut[5] = v2
+    Ut[6] = u1
+    Ut[7] = v1
+    Ut[8] = 1.0
+    return Ut.T
+
+
+#: The least eigenvector of U^T U by ``eigh`` when the gap between its two least eigenvalues
+#: exceeds this share of the largest: its error (about 1e-16 times the largest over the gap)
+#: is then below 1e-12, as the SVD's. Smaller gaps (ill-conditioned data) take the SVD of U.
+EIGH_GAP = 1e-4
 
 
 def least_eigenvector(U: np.ndarray) -> np.ndarray:
-    """Unit f minimizing ||U f|| (review eq. 11): the least right singular vector of U."""
+    """Unit f minimizing ||U f|| (review eq. 11): the least right singular vector of U (N, 9),
+    from the 9 x 9 normal matrix when it is well conditioned (:data:`EIGH_GAP`), else the SVD."""
     if U.shape[0] < 9:
         U = np.vstack([U, np.zeros((9 - U.shape[0], 9))])
+    w, V = np.linalg.eigh(U.T @ U)
+    if w[1] - w[0] > EIGH_GAP * w[8]:
+        return V[:, 0]
     return np.linalg.svd(U, full_matrices=False)[2][-1]
 
 
@@ -34,10 +57,8 @@ class Normalization:
     """
 
     def __init__(self, x1: np.ndarray, x2: np.ndarray, enabled: bool = True):
-        self.T1 = hartley_transform(x1) if enabled else np.eye(3)
-        self.T2 = hartley_transform(x2) if enabled else np.eye(3)
-        self.x1 = apply_transform(self.T1, x1)
-        self.x2 = apply_transform(self.T2, x2)
+        self.T1, self.x1 = hartley_normalize(x1) if enabled else (np.eye(3), np.array(x1, dtype=np.float64))
+        self.T2, self.x2 = hartley_normalize(x2) if enabled else (np.eye(3), np.array(x2, dtype=np.float64))
 
     def denormalize(self, Fn: np.ndarray) -> np.ndarray:
         """Pixel F (..., 3, 3) from normalized Fn (..., 3, 3)."""
@@ -45,8 +66,33 @@ class Normalization:
 
     def normalize(self, F: np.ndarray) -> np.ndarray:
         """Normalized Fn from a pixel F."""
-        return np.linalg.inv(self.T2).T @ F @ np.linalg.inv(self.T1)
+        return similarity_inverse(self.T2).T @ F @ similarity_inverse(self.T1)
 
     def jacobian(self) -> np.ndarray:
         """d vec(F) / d vec(Fn), (9, 9), row-major vectorization."""
         return np.kron(self.T2.T, self.T1.T)
+
+
+_SHARED = contextvars.ContextVar("explorer_shared_normalization", default=None)
+
+
+@contextlib.contextmanager
+def sharing_normalization(x1: np.ndarray, x2: np.ndarray):
+    """Within the block, :func:`normalization` of these very arrays (x1, x2 (N, 2), the
+    same objects) returns one :class:`Normalization`: the result contract, the method and
+    its kernel normalize the matches once. Yields that Normalization."""
+    norm = Normalization(x1, x2)
+    token = _SHARED.set((x1, x2, norm))
+    try:
+        yield norm
+    finally:
+        _SHARED.reset(token)
+
+
+def normalization(x1: np.ndarray, x2: np.ndarray, enabled: bool = True) -> Normalization:
+    """``Normalization(x1, x2, enabled)``, the shared one inside :func:`sharing_normalization`
+    of the same arrays (treat it as read-only)."""
+    shared = _SHARED.get()
+    if enabled and shared is not None and shared[0] is x1 and shared[1] is x2:
+        return shared[2]
+    return Normalization(x1, x2, enabled)

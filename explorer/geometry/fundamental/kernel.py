@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from explorer.geometry.epipolar import batch_squared_distances
-from explorer.geometry.fundamental.design import Normalization, design_matrix
+from explorer.geometry.fundamental.design import design_matrix, normalization
 from explorer.geometry.fundamental.linear import eigen_solution
 from explorer.geometry.fundamental.residual_forms import EpipolarForms
 from explorer.geometry.fundamental.seven_point import seven_point_batch
@@ -24,7 +24,7 @@ class FundamentalKernel:
     n_params = 7
 
     def __init__(self, x1: np.ndarray, x2: np.ndarray, residual: str = "symmetric"):
-        self.norm = Normalization(x1, x2)
+        self.norm = normalization(x1, x2)
         self.U = design_matrix(self.norm.x1, self.norm.x2)
         self.x1h, self.x2h = to_homogeneous(self.norm.x1), to_homogeneous(self.norm.x2)
         # a pixel line (F x1) equals T2^T (Fn xn1): its gradient is s2 times the normalized one

@@ -15,7 +15,7 @@ from explorer._validate import MAX_SAMPLES
 from explorer.geometry.epipolar import sampson_residuals, symmetric_residuals
 from explorer.geometry.fundamental.analytic_rank2 import analytic_rank2_solution
 from explorer.geometry.fundamental.criteria import epipolar_criterion, gradient_criterion
-from explorer.geometry.fundamental.design import Normalization, design_matrix
+from explorer.geometry.fundamental.design import design_matrix, normalization
 from explorer.geometry.fundamental.kernel import FundamentalKernel
 from explorer.geometry.fundamental.linear import best_fixed_coefficient, eigen_solution
 from explorer.geometry.fundamental.nonlinear import refine
@@ -35,7 +35,7 @@ CRITERIA = {"epipolar": epipolar_criterion, "gradient": gradient_criterion, "rep
 
 def seven_point(x1, x2, rng, control, *, normalize=True):
     """Section 3.1. All real solutions of the cubic; F is the one of least RMS residual."""
-    norm = Normalization(x1, x2, normalize)
+    norm = normalization(x1, x2, normalize)
     sols = [norm.denormalize(F) for F in seven_point_solutions(norm.x1, norm.x2)]
     if not sols:
         return "the 7-point system is rank deficient: the matches do not determine F"
@@ -45,7 +45,7 @@ def seven_point(x1, x2, rng, control, *, normalize=True):
 
 def linear(x1, x2, rng, control, *, rank2=True, normalize=False):
     """Section 3.2.1: one coefficient set to -1, all nine tried, the best kept."""
-    norm = Normalization(x1, x2, normalize)
+    norm = normalization(x1, x2, normalize)
     F = best_fixed_coefficient(design_matrix(norm.x1, norm.x2), x1, x2, rank2=rank2, to_pixels=norm.denormalize)
     if F is None:
         return "every one of the nine least-squares systems is rank deficient"
@@ -54,7 +54,7 @@ def linear(x1, x2, rng, control, *, rank2=True, normalize=False):
 
 def eigen(x1, x2, rng, control, *, rank2=True, normalize=False):
     """Section 3.2.2 (with 3.2.3 when rank2): the least eigenvector of U_n^T U_n."""
-    norm = Normalization(x1, x2, normalize)
+    norm = normalization(x1, x2, normalize)
     return {"F": norm.denormalize(eigen_solution(design_matrix(norm.x1, norm.x2), rank2=rank2))}
 
 
@@ -65,7 +65,7 @@ def normalized(x1, x2, rng, control, *, rank2=True):
 
 def analytic_rank2(x1, x2, rng, control, *, normalize=True):
     """Section 3.3: rank 2 imposed inside the linear solution, 36 coefficient pairs."""
-    norm = Normalization(x1, x2, normalize)
+    norm = normalization(x1, x2, normalize)
     F, n_cand = analytic_rank2_solution(design_matrix(norm.x1, norm.x2))
     if F is None:
         return "no coefficient pair gives a rank-2 solution"
@@ -74,7 +74,7 @@ def analytic_rank2(x1, x2, rng, control, *, normalize=True):
 
 def iterative_linear(x1, x2, rng, control, *, normalize=True, max_iter=10, tol=1e-10, rank2=True):
     """Section 3.4.1: the 8-point algorithm reweighted by w_i of eq. (16) until F settles."""
-    norm = Normalization(x1, x2, normalize)
+    norm = normalization(x1, x2, normalize)
     U = design_matrix(norm.x1, norm.x2)
     Fn = eigen_solution(U, rank2=False)
     it = 0
@@ -112,7 +112,7 @@ def _minimize(x1, x2, rng, control, criterion, *, init, max_iter, sqrt_w=None, F
     F0 = _initial(x1, x2, rng, control, init) if F0 is None else F0
     if isinstance(F0, str):
         return F0
-    ref = refine(x1, x2, F0, CRITERIA[criterion], norm=Normalization(x1, x2), sqrt_w=sqrt_w, max_iter=max_iter)
+    ref = refine(x1, x2, F0, CRITERIA[criterion], norm=normalization(x1, x2), sqrt_w=sqrt_w, max_iter=max_iter)
     info = {"map": (ref.map.i0, ref.map.j0, ref.map.k), "map_switches": ref.lm.switches, "cost": ref.lm.cost}
     warnings = () if ref.lm.converged else (f"Levenberg-Marquardt stopped after {max_iter} iterations",)
     return {"F": ref.F, "iterations": ref.lm.iterations, "info": info, "warnings": warnings}
@@ -143,7 +143,7 @@ def m_estimator(x1, x2, rng, control, *, loss="tukey", c=None, init="normalized"
     F = _initial(x1, x2, rng, control, init)
     if isinstance(F, str):
         return F
-    norm = Normalization(x1, x2)
+    norm = normalization(x1, x2)
     sigma, w, it = 0.0, np.ones(len(x1)), 0
     for it in range(1, max_iter + 1):
         r = sampson_residuals(F, x1, x2)
