@@ -139,16 +139,14 @@ def local_optimization(kernel, score, model, cost, options: UsacOptions, rng):
 
 def _screen(kernel, score, cand, which, best_cost, options, rng):
     """Models of a batch that may beat ``best_cost``, by their cost on a random subset
-    (kept unless 3 standard deviations of a subset's cost above the best). Before any best
-    (``best_cost`` inf), the bound is the full cost of the batch's best model on the subset."""
+    (kept unless 3 standard deviations of a subset's cost above the best). The first batch
+    (no best yet) is scored in full: screening it against its own best on the subset was
+    measured worse on the short-baseline scenes and the development pairs."""
     n, m = kernel.n, options.preemption
-    if not len(cand) or not m or n <= 2 * m:
+    if not len(cand) or not m or n <= 2 * m or not np.isfinite(best_cost):
         return cand, which
     sub = rng.choice(n, m, replace=False)
-    c_sub = _cost(kernel, score, cand, sub) * (n / m)
-    if not np.isfinite(best_cost):
-        best_cost = float(_cost(kernel, score, cand[int(np.argmin(c_sub))][None])[0])
-    keep = c_sub <= best_cost + 3.0 * math.sqrt(0.25 * m) * (n / m)
+    keep = _cost(kernel, score, cand, sub) * (n / m) <= best_cost + 3.0 * math.sqrt(0.25 * m) * (n / m)
     return cand[keep], tuple(w[keep] for w in which)
 
 
