@@ -1,20 +1,25 @@
-"""Plane growing (Faugeras & Lustman section 9) side by side with a sequential-RANSAC
-baseline, in one run.
+"""Plane growing (Faugeras & Lustman section 9) on the 11 development scenes, side by side
+with sequential RANSAC on OpenCV's USAC_MAGSAC and (when its package installs) Progressive-X,
+in one run.
 
-    python benchmarks/planes.py [--seeds 5]
+    python benchmarks/planes.py [--seeds 5] [--data ../shared/datasets]
 
-Grouping mode on AdelaideRMF's unihouse and elderhalla (labels: 0 outlier, k plane k):
-misclassification error after the best one-to-one assignment of found to true planes,
-against sequential RANSAC on cv2.findHomography (fit, remove the inliers, repeat while a
-homography has at least 20 inliers; threshold 3 px). Matching mode on the rendered
-corridor: SIFT keypoints of both images (unmatched) and 40 seed matches; precision and
-recall of the matches found, and the error of the motion from the largest plane's
-decomposition. Writes docs/benchmarks/planes.md.
+Grouping mode on the 11 AdelaideRMF multi-homography development scenes -- unihouse and
+elderhalla (sample_pairs/) and the 9 of ``DATA/planes_dev`` (labels: 0 outlier, k plane
+k): the misclassification error after the best one-to-one assignment of found to true
+planes, per scene (mean [min, max] over the seeds) and overall (the mean of the scenes'
+means), and the time per scene. The baseline is sequential RANSAC: cv2.findHomography with
+USAC_MAGSAC (benchmarks/anchors.py, seeded), fit, remove the inliers, repeat while a
+homography has at least 20 inliers at 3 px. Matching mode on the rendered corridor: SIFT
+keypoints of both images (unmatched) and 40 seed matches; precision and recall of the
+matches found, and the error of the motion from the largest plane's decomposition. Writes
+docs/benchmarks/planes.md.
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import sys
 import time
 from pathlib import Path
@@ -22,50 +27,104 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from anchors import usac_params  # noqa: E402
 
 import explorer  # noqa: E402
+import explorer.io  # noqa: E402
 from explorer.matching import detect_segments, match_points, planar_truth, score_matches  # noqa: E402
 from explorer.matching.evaluate import misclassification, score_segment_matches, segment_homographies  # noqa: E402
 from explorer.matching.result import PointMatches, SegmentMatches  # noqa: E402
 
+BUNDLED = ("unihouse", "elderhalla")
+DEV = ("barrsmith", "bonython", "hartley", "johnssonb", "library", "napierb", "nese", "physics", "unionhouse")
+PROGRESSIVE_X = "pyprogressivex"
 
-def sequential_ransac(x1, x2, seed, threshold=3.0, min_inliers=20, max_planes=8):
-    cv2.setRNGSeed(seed)
+
+def load_scene(name, data):
+    """(x1 (N, 2), x2 (N, 2), labels (N,)) of a development scene: pixels, 0 = outlier."""
+    if name in BUNDLED:
+        p = explorer.load_pair(name)
+        return p.x1, p.x2, p.labels
+    rows = np.loadtxt(Path(data) / "planes_dev" / name / f"{name}_pts.txt")  # x1 y1 1 x2 y2 1 label
+    return rows[:, 0:2], rows[:, 3:5], rows[:, 6].astype(int)
+
+
+def sequential_magsac(x1, x2, seed, threshold=3.0, min_inliers=20, max_planes=8):
+    """Labels (N,) of sequential RANSAC on cv2.findHomography(USAC_MAGSAC), seeded."""
     labels = np.zeros(len(x1), int)
     for k in range(1, max_planes + 1):
         free = np.flatnonzero(labels == 0)
         if len(free) < min_inliers:
             break
-        H, mask = cv2.findHomography(x1[free], x2[free], cv2.RANSAC, threshold, maxIters=5000)
-        if H is None or mask.sum() < min_inliers:
+        params = usac_params("magsac", seed + 1000 * k, threshold)
+        H, mask = cv2.findHomography(x1[free].astype(np.float64), x2[free].astype(np.float64), params)
+        if H is None or mask is None or mask.sum() < min_inliers:
             break
         labels[free[mask.ravel().astype(bool)]] = k
     return labels
 
 
-def grouping_rows(seeds):
-    rows = []
-    for name in ("elderhalla", "unihouse"):
-        p = explorer.load_pair(name)
-        ours, base, t_ours, t_base, n_planes = [], [], [], [], []
-        for seed in range(seeds):
-            t = time.perf_counter()
-            g = explorer.grow_planes(p.x1, p.x2, sigma=1.0, rng=seed)
-            t_ours.append(time.perf_counter() - t)
-            ours.append(misclassification(g.labels, p.labels))
-            n_planes.append(len(g.planes))
-            t = time.perf_counter()
-            base.append(misclassification(sequential_ransac(p.x1, p.x2, seed), p.labels))
-            t_base.append(time.perf_counter() - t)
-        true_planes = len(set(p.labels.tolist()) - {0})
+def _timed(fn):
+    t = time.perf_counter()
+    out = fn()
+    return out, time.perf_counter() - t
+
+
+def scene_results(name, data, seeds):
+    """Per-seed errors, times and plane counts of ours and the baseline on one scene."""
+    x1, x2, truth = load_scene(name, data)
+    r = {"n": len(x1), "planes": len(set(truth.tolist()) - {0}), "outliers": float(np.mean(truth == 0))}
+    for key in ("ours", "t_ours", "found", "base", "t_base"):
+        r[key] = []
+    for seed in range(seeds):
+        g, dt = _timed(lambda seed=seed: explorer.grow_planes(x1, x2, sigma=1.0, rng=seed))
+        r["ours"].append(misclassification(g.labels, truth))
+        r["t_ours"].append(dt)
+        r["found"].append(len(g.planes))
+        labels, dt = _timed(lambda seed=seed: sequential_magsac(x1, x2, seed))
+        r["base"].append(misclassification(labels, truth))
+        r["t_base"].append(dt)
+    return r
+
+
+def _spread(errors):
+    e = 100 * np.asarray(errors)
+    return f"{e.mean():.1f} [{e.min():.1f}, {e.max():.1f}]"
+
+
+def grouping_rows(seeds, data):
+    """Markdown rows per scene, then the overall rows, and the results."""
+    results = {name: scene_results(name, data, seeds) for name in BUNDLED + DEV}
+    rows = [
+        f"| {name} | {r['n']} | {r['planes']} | {100 * r['outliers']:.0f} | {_spread(r['ours'])} | "
+        f"{np.mean(r['found']):.1f} | {1e3 * np.median(r['t_ours']):.0f} | {_spread(r['base'])} | "
+        f"{1e3 * np.median(r['t_base']):.0f} |"
+        for name, r in results.items()
+    ]
+    for label, names in (("**all 11**", BUNDLED + DEV), ("planes_dev (9)", DEV)):
+        ours = np.mean([np.mean(results[n]["ours"]) for n in names])
+        base = np.mean([np.mean(results[n]["base"]) for n in names])
+        t_ours = np.median([np.median(results[n]["t_ours"]) for n in names])
+        t_base = np.median([np.median(results[n]["t_base"]) for n in names])
         rows.append(
-            f"| {name} | {len(p.x1)} | {true_planes} | {100 * np.mean(ours):.1f} [{100 * min(ours):.1f}, "
-            f"{100 * max(ours):.1f}] | {np.mean(n_planes):.1f} | {1e3 * np.mean(t_ours):.0f} | "
-            f"{100 * np.mean(base):.1f} [{100 * min(base):.1f}, {100 * max(base):.1f}] | "
-            f"{1e3 * np.mean(t_base):.0f} |"
+            f"| {label} | | | | **{100 * ours:.1f}** | | {1e3 * t_ours:.0f} | **{100 * base:.1f}** | "
+            f"{1e3 * t_base:.0f} |"
         )
-    return rows
+    return rows, results
+
+
+def progressive_x_note():
+    """Whether Progressive-X can run here (its package is an optional anchor)."""
+    if importlib.util.find_spec(PROGRESSIVE_X) is None:
+        return (
+            f"Progressive-X: not run. `pip install {PROGRESSIVE_X}` finds no distribution in the package registry "
+            "these machines use (no wheel, no source), so the strong anchor is only the published figure: "
+            "6.4-6.7 % mean on AdelaideRMF-H (its public notebook; 0.08 s a scene in C++), not measured here."
+        )
+    return f"Progressive-X: `{PROGRESSIVE_X}` is importable but this benchmark has no runner for it yet."
 
 
 def matching_rows(seeds):
@@ -130,26 +189,34 @@ def matching_rows(seeds):
 def main(argv=None):
     ap = argparse.ArgumentParser()
     ap.add_argument("--seeds", type=int, default=5)
+    ap.add_argument("--data", default=str(ROOT.parent / "shared" / "datasets"), help="holds planes_dev/")
     a = ap.parse_args(argv)
-    g_rows = grouping_rows(a.seeds)
+    g_rows, _ = grouping_rows(a.seeds, a.data)
     m_rows, n1, n2 = matching_rows(a.seeds)
     text = "\n".join(
         [
             "# Growing planes, side by side",
             "",
-            f"Command: `python benchmarks/planes.py --seeds {a.seeds}`.",
+            f"Command: `python benchmarks/planes.py --seeds {a.seeds}` (one run: every row below comes from it).",
             "",
             "## Grouping mode: tentative matches split into planes",
             "",
-            "Misclassification error (%) after the best one-to-one assignment of found planes to true planes "
-            f"(outliers are label 0), mean [min, max] over seeds 0..{a.seeds - 1}. Ours: `grow_planes(sigma=1.0)` "
-            "(100 hypotheses per plane, 99 % Mahalanobis gate, at least 20 matches a plane). Baseline: sequential "
-            "RANSAC with cv2.findHomography (3 px, at least 20 inliers).",
+            "The 11 AdelaideRMF multi-homography development scenes: unihouse and elderhalla (sample_pairs/) and "
+            "the 9 of `../shared/datasets/planes_dev/`. Misclassification error (%) after the best one-to-one "
+            "assignment of found planes to true planes (outliers are label 0), mean [min, max] over seeds "
+            f"0..{a.seeds - 1}; time: the median over the seeds, in ms, on this machine's CPU (one process). "
+            "Overall rows: the mean of the scenes' mean errors and the median of their times. Ours: "
+            "`grow_planes(sigma=1.0)` with its defaults (100 hypotheses per plane, 99 % Mahalanobis gate, at "
+            "least 20 matches a plane, greedy extraction). Baseline: sequential RANSAC on "
+            "cv2.findHomography with USAC_MAGSAC (benchmarks/anchors.py: seeded, 3 px, confidence 0.999), fit, "
+            "remove the inliers, repeat while a homography has at least 20 inliers. Nothing is tuned to a scene.",
             "",
-            "| pair | matches | true planes | ours (%) | planes found | ours (ms) | sequential RANSAC (%) "
-            "| baseline (ms) |",
-            "|---|---:|---:|---:|---:|---:|---:|---:|",
+            "| scene | matches | true planes | outliers (%) | ours (%) | planes found | ours (ms) "
+            "| sequential MAGSAC (%) | baseline (ms) |",
+            "|---|---:|---:|---:|---:|---:|---:|---:|---:|",
             *g_rows,
+            "",
+            progressive_x_note(),
             "",
             "## Matching mode on the rendered corridor",
             "",
@@ -168,8 +235,7 @@ def main(argv=None):
             "",
         ]
     )
-    out = Path(__file__).resolve().parent.parent / "docs/benchmarks/planes.md"
-    out.write_text(text)
+    explorer.io.atomic_write_text(ROOT / "docs/benchmarks/planes.md", text)
     print(text)
 
 
