@@ -220,7 +220,7 @@ def test_growing_uses_the_kalman_equations_and_has_no_copy_of_them():
     from pathlib import Path
 
     root = Path(__file__).resolve().parent.parent / "explorer/planar"
-    files = [root / "growing.py", *sorted(set(root.glob("growth_*.py")) - {root / "growth_view.py"})]  # the view draws
+    files = [root / "growing.py", *sorted(root.glob("growth_*.py"))]
     defined, imported = set(), set()
     for f in files:
         for node in ast.walk(ast.parse(f.read_text())):

@@ -10,6 +10,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from explorer.kalman.batch_equations import point_jacobian_a
+from explorer.kalman.batch_filter import innovation_cov, mahalanobis
+
 
 def growth_context(growth, k):
     """The hypothesis event and the latest pass with rejected candidates of the hypothesis
@@ -37,18 +40,16 @@ def transfer(H, x):
 def _gate_covariances(H, x1, sigma, H_cov=None):
     """Predictions H x1 (K, 2) and the covariance (K, 2, 2) of x2 - H x1: pixel noise in both
     images, sigma^2 (I + J J^T), plus, with ``H_cov`` (9, 9) of H.ravel(), the state's own
-    uncertainty G H_cov G^T with G (2, 9) the derivative of H x1 in H (eq. 28 in pixels)."""
+    uncertainty G H_cov G^T with G = M / w (2, 9) the derivative of H x1 in H: eq. (17)'s
+    Jacobian M at x2 = H x1 (explorer.kalman's, with its a33 column) over w = h3 . m1 --
+    eq. 28 in pixels, the innovation covariance of the filter divided by w^2."""
     x1 = np.asarray(x1, float).reshape(-1, 2)
     p, J = transfer(H, x1)
     C = sigma**2 * (np.eye(2)[None] + J @ np.swapaxes(J, 1, 2))
     if H_cov is not None and len(x1):
-        xh = np.c_[x1, np.ones(len(x1))]
-        w = xh @ np.asarray(H, float)[2]
-        G = np.zeros((len(x1), 2, 9))
-        G[:, 0, 0:3] = xh / w[:, None]
-        G[:, 1, 3:6] = xh / w[:, None]
-        G[:, :, 6:9] = -p[:, :, None] * (xh / w[:, None])[:, None, :]
-        C = C + G @ np.asarray(H_cov, float) @ np.swapaxes(G, 1, 2)
+        w = np.c_[x1, np.ones(len(x1))] @ np.asarray(H, float)[2]
+        G = np.concatenate([point_jacobian_a(x1, p), -p[:, :, None]], axis=2) / w[:, None, None]
+        C = innovation_cov(G, C, np.asarray(H_cov, float))
     return p, C
 
 
@@ -86,10 +87,10 @@ def gate_polygons(H, x1, sigma: float, gate: float, n: int = 32, H_cov=None) -> 
 
 def mahalanobis_pixels(H, x1, x2, sigma: float, H_cov=None) -> np.ndarray:
     """(K,) squared Mahalanobis distances of the observed x2 (K, 2) from the predictions
-    H x1 with the gate covariance of :func:`gate_ellipses` (eq. 28 in pixels)."""
+    H x1 with the gate covariance of :func:`gate_ellipses` (eq. 28 in pixels; +inf where
+    that covariance is singular)."""
     p, C = _gate_covariances(H, x1, sigma, H_cov)
-    r = np.asarray(x2, float).reshape(-1, 2) - p
-    return np.einsum("ki,kij,kj->k", r, np.linalg.inv(C), r)
+    return mahalanobis(np.asarray(x2, float).reshape(-1, 2) - p, C)
 
 
 def current_homography(state, x1, x2) -> np.ndarray:
