@@ -22,8 +22,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from explorer.geometry.epipolar import sampson_residuals
+from explorer.geometry.fundamental.plane_search import plane_support
 from explorer.geometry.homogeneous import to_homogeneous
-from explorer.geometry.homography_dlt import homography_support, normalized_dlt
+from explorer.geometry.homography_dlt import normalized_dlt
 
 R_DIM = 4
 LAMBDA3 = 2.0
@@ -106,7 +107,7 @@ def select_model(x1, x2, F, inliers, rng, *, sigma=None, tolerance=None, plane=N
     H, share = None, 0.0
     if plane is None and idx.size >= 4:
         plane = np.zeros(len(x1), bool)
-        plane[idx[homography_support(x1[idx], x2[idx], tol, rng)]] = True
+        plane[idx[plane_support(x1[idx], x2[idx], tol, rng)]] = True
     plane = np.zeros(len(x1), bool) if plane is None else np.asarray(plane, bool)
     if plane.sum() >= 4:
         H = normalized_dlt(x1[plane], x2[plane])

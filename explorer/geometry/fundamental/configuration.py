@@ -7,7 +7,7 @@ import numpy as np
 from explorer.geometry.epipolar import symmetric_residuals
 from explorer.geometry.fundamental.design import Normalization, design_matrix
 from explorer.geometry.fundamental.linear import eigen_solution
-from explorer.geometry.homography_dlt import homography_support
+from explorer.geometry.fundamental.plane_search import plane_support
 
 # A homography explaining at least this share of the inliers makes F undetermined ...
 DEGENERATE_SHARE = 0.95
@@ -101,7 +101,7 @@ def dominant_plane(x1, x2, inliers, rng):
     if idx.size < 8:
         return plane, 0.0
     threshold = noise_threshold(x1[idx], x2[idx])
-    plane[idx[homography_support(x1[idx], x2[idx], threshold, rng)]] = True
+    plane[idx[plane_support(x1[idx], x2[idx], threshold, rng)]] = True
     return plane, threshold
 
 

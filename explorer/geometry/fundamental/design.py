@@ -64,6 +64,10 @@ class Normalization:
         """Pixel F (..., 3, 3) from normalized Fn (..., 3, 3)."""
         return self.T2.T @ Fn @ self.T1
 
+    def inverse_T2(self) -> np.ndarray:
+        """T2^-1 (3, 3): maps a normalized point of image 2 back to pixels."""
+        return similarity_inverse(self.T2)
+
     def normalize(self, F: np.ndarray) -> np.ndarray:
         """Normalized Fn from a pixel F."""
         return similarity_inverse(self.T2).T @ F @ similarity_inverse(self.T1)
