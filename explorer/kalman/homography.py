@@ -34,7 +34,7 @@ import numpy as np
 from explorer import _validate as v
 from explorer.failure import EstimationFailure, EstimationSuccess
 from explorer.geometry.homogeneous import hartley_transform, normalize_matrix, skew
-from explorer.kalman.batch_equations import params_to_matrix
+from explorer.kalman.batch_equations import params_to_matrix, point_jacobian_a, point_jacobian_x
 from explorer.kalman.implicit_ekf import (
     ImplicitEKF,
     Measurement,
@@ -121,29 +121,14 @@ def point_measurement(x1, x2, *, sigma: float = 1.0, cov=None) -> Measurement:
     """
     x = np.concatenate([as_vector(x1, "x1", 2), as_vector(x2, "x2", 2)])
 
-    def f(x, a):
-        A = params_to_matrix(a)
-        m1 = np.array([x[0], x[1], 1.0])
-        return A[:2] @ m1 - x[2:4] * (A[2] @ m1)
+    def jac_a(x, a):  # the batch's M (explorer.kalman.batch_equations), one row
+        return point_jacobian_a(x[None, :2], x[None, 2:])[0]
 
-    def jac_a(x, a):
-        m1 = np.array([x[0], x[1], 1.0])
-        J = np.zeros((2, 8))
-        J[0, 0:3] = m1
-        J[1, 3:6] = m1
-        J[0, 6:8] = -x[2] * m1[:2]
-        J[1, 6:8] = -x[3] * m1[:2]
-        return J
+    def f(x, a):  # affine in a: M a + c with c = -(x2, y2)
+        return jac_a(x, a) @ a - x[2:4]
 
     def jac_x(x, a):
-        A = params_to_matrix(a)
-        w = A[2, 0] * x[0] + A[2, 1] * x[1] + 1.0
-        return np.array(
-            [
-                [A[0, 0] - x[2] * A[2, 0], A[0, 1] - x[2] * A[2, 1], -w, 0.0],
-                [A[1, 0] - x[3] * A[2, 0], A[1, 1] - x[3] * A[2, 1], 0.0, -w],
-            ]
-        )
+        return point_jacobian_x(a, x[None, :2], x[None, 2:])[0]
 
     return Measurement(f, jac_x, jac_a, x, _point_cov(sigma, cov, 4), kind="point")
 
