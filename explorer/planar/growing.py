@@ -6,8 +6,8 @@ Two modes:
   included, are split into planes. A hypothesis takes four nearby matches (the paper's
   "n >= 4 primitives supposed coplanar"), A is estimated from them, and the Kalman filter
   of the appendix then predicts every other match: a match inside the Mahalanobis gate
-  (eq. 28-29, chi-square at ``confidence``) is accepted and refines A (eq. 23-25), nearest
-  first, pass after pass until none is added. A hypothesis that stops below
+  (eq. 28-29, chi-square at ``confidence``) is accepted and refines A (eq. 26, the
+  information form of 23-25), nearest first, pass after pass until none is added. A hypothesis that stops below
   ``min_support`` matches is abandoned; of ``hypotheses`` tries the best becomes a plane, its
   matches are removed, and the search goes on for the next plane.
 * ``matching``: detected but unmatched keypoints of both images. Hypotheses are formed
@@ -52,7 +52,7 @@ from explorer.progress import Cancelled, Control
 from explorer.reconstruction.cameras import as_intrinsics
 
 MODES = ("grouping", "matching")
-_Frames = Frames  # the name the tests and notebooks knew
+_Frames = Frames  # the name it had here (tests use it)
 
 __all__ = ["MODES", "Event", "Plane", "PlaneGrowth", "grow_planes", "information_update", "mahalanobis"]
 
