@@ -7,9 +7,10 @@ Two modes:
   "n >= 4 primitives supposed coplanar"), A is estimated from them, and the Kalman filter
   of the appendix then predicts every other match: a match inside the Mahalanobis gate
   (eq. 28-29, chi-square at ``confidence``) is accepted and refines A (eq. 26, the
-  information form of 23-25), nearest first, pass after pass until none is added. A hypothesis that stops below
-  ``min_support`` matches is abandoned; of ``hypotheses`` tries the best becomes a plane, its
-  matches are removed, and the search goes on for the next plane.
+  information form of 23-25), nearest first, pass after pass until none is added. A
+  hypothesis that stops below ``min_support`` matches is abandoned; of ``hypotheses`` tries
+  the best becomes a plane, its matches are removed, and the search goes on for the next
+  plane.
 * ``matching``: detected but unmatched keypoints of both images. Hypotheses are formed
   from a few seed matches (``seeds``); A predicts where each keypoint of image 1 must be in
   image 2 and the keypoint of image 2 inside the gate (the only one, or clearly the nearest)
