@@ -149,31 +149,3 @@ def test_normalized_needs_no_generator_but_validates_rng():
         explorer.estimate_fundamental(s.x1, s.x2, "normalized", rng=-1, degeneracy_check=False)
     with pytest.raises(ValueError, match="rng"):
         explorer.estimate_fundamental(s.x1, s.x2, "normalized", rng="seed", degeneracy_check=False)
-
-
-@pytest.mark.parametrize("outliers", [0.0, 0.3])
-@pytest.mark.parametrize("threshold", [0.5, 2.0, 20.0])
-def test_plane_support_is_homography_support_batched(outliers, threshold):
-    """The same subsamples, the same best homography and refits: the same mask."""
-    from explorer.geometry.fundamental.plane_search import plane_support
-    from explorer.geometry.homography_dlt import homography_support
-
-    s = random_scene(400, rng=np.random.default_rng(4), noise=0.5, outlier_fraction=outliers)
-    for seed in range(3):
-        want = homography_support(s.x1, s.x2, threshold, np.random.default_rng(seed))
-        got = plane_support(s.x1, s.x2, threshold, np.random.default_rng(seed))
-        assert np.array_equal(got, want)
-
-
-def test_plane_support_finds_a_dominant_plane():
-    from explorer.geometry.fundamental.plane_search import plane_support
-
-    rng = np.random.default_rng(5)
-    x1 = rng.uniform(0, 640, (300, 2))
-    H = np.array([[1.1, 0.05, 12.0], [-0.03, 0.95, -7.0], [1e-4, 2e-5, 1.0]])
-    y = to_homogeneous(x1) @ H.T
-    x2 = y[:, :2] / y[:, 2:] + rng.normal(0, 0.3, (300, 2))
-    x2[240:] = rng.uniform(0, 640, (60, 2))  # 20 % off the plane
-    mask = plane_support(x1, x2, 1.5, rng)
-    assert mask[:240].mean() > 0.95 and mask[240:].mean() < 0.1
-    assert not plane_support(x1[:3], x2[:3], 1.5, rng).any()

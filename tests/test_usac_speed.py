@@ -1,7 +1,7 @@
 """The fast pieces of the usac default (issue 11, item 4): each gives what the slower
 reference it replaced gives -- the vectorised final polish the review's gradient criterion
 by LM over the 36 maps, the plane search in the kernel's frame the pixel-frame
-homography_support, the cofactor cubic the determinants, the sort-based duplicate finder
+search, the cofactor cubic the determinants, the sort-based duplicate finder
 np.unique. No timings: equivalences and invariants only."""
 
 from __future__ import annotations
@@ -17,9 +17,9 @@ from explorer.geometry.fundamental.nonlinear import refine
 from explorer.geometry.fundamental.pencil import _cubic_coefficients, rank2_members
 from explorer.geometry.fundamental.usac import unique_matches
 from explorer.geometry.fundamental.usac_kernel import UsacFundamentalKernel
-from explorer.geometry.fundamental.usac_plane import dlt_normal, plane_support
 from explorer.geometry.fundamental.usac_polish import polish_sampson
-from explorer.geometry.homography_dlt import homography_support
+from explorer.geometry.homography_dlt import normalized_dlt
+from explorer.geometry.plane_search import plane_support
 from explorer.synthetic.scenes import make_scene, project, random_scene
 
 
@@ -90,22 +90,23 @@ def test_plane_support_finds_the_plane_in_the_kernels_frame(seed):
     rng = np.random.default_rng(seed)
     x1, x2, on = _two_planes(rng)
     k = UsacFundamentalKernel(x1, x2, 1.5)
-    mask, H = plane_support(k.h1, k.h2, k.h_t2 * k.scales[1] ** 2, rng)
+    tol = np.sqrt(k.h_t2)
+    mask, H, _ = plane_support(k.norm.x1, k.norm.x2, tol * k.scales[1], np.random.default_rng(seed))
     assert H is not None
-    ref = homography_support(x1, x2, np.sqrt(k.h_t2), np.random.default_rng(seed))  # the pixel-frame search
-    assert mask[on].mean() > 0.97 and ref[on].mean() > 0.97
-    assert np.mean(mask == ref) > 0.95 and mask[~on].mean() < 0.5
+    ref = plane_support(x1, x2, tol, np.random.default_rng(seed)).mask  # the pixel-frame search
+    assert mask[on].mean() > 0.97 and mask[~on].mean() < 0.5
+    assert np.array_equal(mask, ref)  # the search does not depend on the frame
     # the returned homography is the plane's, in the kernel's frame: its transfer in pixels
     assert np.median(np.sqrt(k.transfer_sq(H))[on]) < 1.0
 
 
 def test_plane_support_and_dlt_refuse_what_cannot_give_a_homography():
     rng = np.random.default_rng(5)
-    line = np.c_[np.linspace(0, 1, 10), np.linspace(0, 2, 10), np.ones(10)]
-    mask, H = plane_support(line, line, 1e-4, rng)
+    line = np.c_[np.linspace(0, 1, 10), np.linspace(0, 2, 10)]
+    mask, H, _ = plane_support(line, line, 1e-4, rng)
     assert H is None and not mask.any()
-    assert dlt_normal(line, line) is None
-    assert plane_support(line[:3], line[:3], 1.0, rng)[1] is None
+    assert normalized_dlt(line, line) is None
+    assert plane_support(line[:3], line[:3], 1.0, rng).H is None
 
 
 def test_cubic_from_cofactors_is_the_determinant():

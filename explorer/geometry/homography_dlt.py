@@ -1,16 +1,14 @@
 """The normalized direct linear transform for a homography x2 ~ H x1, vectorized.
 
-A minimal building block: the degeneracy check of the F estimators uses it, and the
-planar engine builds its estimators (points and lines, Kalman, robust) on it.
+A minimal building block: the dominant-plane search (:mod:`explorer.geometry.plane_search`)
+uses it, and the planar engine builds its estimators (points and lines, Kalman, robust) on it.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from explorer.geometry.fundamental.design import Normalization
-from explorer.geometry.homogeneous import to_homogeneous
-from explorer.robust.sampling import distinct_subsets
+from explorer.geometry.fundamental.design import EIGH_GAP, Normalization
 
 
 def homography_rows(x1: np.ndarray, x2: np.ndarray) -> np.ndarray:
@@ -58,60 +56,18 @@ def dlt_homographies(x1: np.ndarray, x2: np.ndarray):
 
 def normalized_dlt(x1: np.ndarray, x2: np.ndarray):
     """The normalized DLT homography (3, 3) in pixels of (N >= 4, 2) matches, or None when
-    the matches do not determine it."""
+    the matches do not determine it: the least eigenvector of the 9 x 9 normal matrix of
+    the Hartley-normalized system when its gap is wide
+    (:data:`~explorer.geometry.fundamental.design.EIGH_GAP`, errors below 1e-12 as the
+    SVD's), the SVD of the system otherwise."""
     norm = Normalization(x1, x2)
-    H, ok = dlt_homographies(norm.x1[None], norm.x2[None])
-    return np.linalg.inv(norm.T2) @ H[0] @ norm.T1 if ok[0] else None
-
-
-def transfer_errors_sq(Hs: np.ndarray, x1h: np.ndarray, x2: np.ndarray) -> np.ndarray:
-    """Squared transfer errors (M, N) in image 2, |x2 - H x1|^2, pixels^2."""
-    u, v, w = (Hs[:, k, :] @ x1h.T for k in range(3))  # (M, N) each
-    with np.errstate(divide="ignore", invalid="ignore"):
-        du = u / w - x2[:, 0]
-        dv = v / w - x2[:, 1]
-        out = du * du + dv * dv
-    out[~np.isfinite(out)] = np.inf
-    return out
-
-
-def _best_support(Hs, x1h, x2, t2, max_elements: int = 2**20) -> np.ndarray:
-    """Inlier mask (N,) of the homography of Hs (M, 3, 3) with the most transfer errors
-    within t2 (first on ties), in chunks of models: at most ``max_elements`` errors at once."""
-    chunk = max(1, max_elements // max(1, x1h.shape[0]))
-    counts = np.concatenate(
-        [
-            np.count_nonzero(transfer_errors_sq(Hs[k : k + chunk], x1h, x2) <= t2, axis=1)
-            for k in range(0, len(Hs), chunk)
-        ]
-    )
-    j = int(np.argmax(counts))
-    return transfer_errors_sq(Hs[j : j + 1], x1h, x2)[0] <= t2
-
-
-def homography_support(x1: np.ndarray, x2: np.ndarray, threshold: float, rng, n_samples: int = 100) -> np.ndarray:
-    """Mask (N,) of the matches explained by a homography (transfer error <= threshold px):
-    the best of ``n_samples`` 4-point homographies, refitted by the normalized DLT on its
-    inliers until its support stops growing. All False when none is valid."""
-    n = x1.shape[0]
-    if n < 4:
-        return np.zeros(n, bool)
-    norm = Normalization(x1, x2)
-    x1h = to_homogeneous(x1)
-    idx = distinct_subsets(rng, n, 4, n_samples)
-    Hs, valid = dlt_homographies(norm.x1[idx], norm.x2[idx])
-    if not np.any(valid):
-        return np.zeros(n, bool)
-    Hs = np.linalg.inv(norm.T2) @ Hs[valid] @ norm.T1
-    best = _best_support(Hs, x1h, x2, threshold**2)
-    for _ in range(5):
-        if best.sum() < 4:
-            break
-        H = normalized_dlt(x1[best], x2[best])
-        if H is None:
-            break
-        new = transfer_errors_sq(H[None], x1h, x2)[0] <= threshold**2
-        if new.sum() <= best.sum():
-            break
-        best = new
-    return best
+    A = homography_rows(norm.x1, norm.x2)
+    ev, vec = np.linalg.eigh(A.T @ A)
+    if ev[1] - ev[0] > EIGH_GAP * ev[-1]:
+        H = vec[:, 0].reshape(3, 3)
+    else:
+        Hs, ok = dlt_homographies(norm.x1[None], norm.x2[None])
+        if not ok[0]:
+            return None
+        H = Hs[0]
+    return norm.inverse_T2() @ H @ norm.T1

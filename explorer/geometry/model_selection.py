@@ -22,13 +22,16 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from explorer.geometry.epipolar import sampson_residuals
-from explorer.geometry.fundamental.plane_search import plane_support
 from explorer.geometry.homogeneous import to_homogeneous
 from explorer.geometry.homography_dlt import normalized_dlt
+from explorer.geometry.plane_search import plane_support
 
 R_DIM = 4
 LAMBDA3 = 2.0
 MODELS = {"F": (3, 7), "H": (2, 8)}  # (dimension d, parameters k)
+#: The smallest plane (share of the inliers) the search of :func:`select_model` must find
+#: (confidence 0.999): that of the degeneracy check's warning; H wins far above it.
+PLANE_SHARE = 0.6
 
 
 def gric(residuals_sq: np.ndarray, sigma: float, model: str) -> float:
@@ -107,7 +110,7 @@ def select_model(x1, x2, F, inliers, rng, *, sigma=None, tolerance=None, plane=N
     H, share = None, 0.0
     if plane is None and idx.size >= 4:
         plane = np.zeros(len(x1), bool)
-        plane[idx[plane_support(x1[idx], x2[idx], tol, rng)]] = True
+        plane[idx[plane_support(x1[idx], x2[idx], tol, rng, min_share=PLANE_SHARE).mask]] = True
     plane = np.zeros(len(x1), bool) if plane is None else np.asarray(plane, bool)
     if plane.sum() >= 4:
         H = normalized_dlt(x1[plane], x2[plane])

@@ -7,7 +7,7 @@ import numpy as np
 from explorer.geometry.epipolar import symmetric_residuals
 from explorer.geometry.fundamental.design import Normalization, design_matrix
 from explorer.geometry.fundamental.linear import eigen_solution
-from explorer.geometry.fundamental.plane_search import plane_support
+from explorer.geometry.plane_search import plane_support
 
 # A homography explaining at least this share of the inliers makes F undetermined ...
 DEGENERATE_SHARE = 0.95
@@ -95,13 +95,15 @@ def noise_threshold(x1, x2) -> float:
 def dominant_plane(x1, x2, inliers, rng):
     """(plane (N,) bool, threshold px): the inliers that the homography of the largest
     support among them transfers within :func:`noise_threshold`; all False (and threshold
-    0) with fewer than 8 inliers."""
+    0) with fewer than 8 inliers. The search (:func:`explorer.geometry.plane_search.plane_support`)
+    finds a plane of :data:`WARN_SHARE` of the inliers or more with confidence 0.999 and
+    stops as soon as its best plane makes more samples pointless."""
     idx = np.flatnonzero(inliers)
     plane = np.zeros(len(x1), bool)
     if idx.size < 8:
         return plane, 0.0
     threshold = noise_threshold(x1[idx], x2[idx])
-    plane[idx[plane_support(x1[idx], x2[idx], threshold, rng)]] = True
+    plane[idx[plane_support(x1[idx], x2[idx], threshold, rng, min_share=WARN_SHARE).mask]] = True
     return plane, threshold
 
 

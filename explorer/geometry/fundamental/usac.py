@@ -23,7 +23,7 @@ from __future__ import annotations
 import numpy as np
 
 from explorer.geometry.fundamental.usac_kernel import UsacFundamentalKernel
-from explorer.geometry.fundamental.usac_plane import plane_support
+from explorer.geometry.plane_search import plane_support
 from explorer.robust.scores import make_score
 from explorer.robust.usac import UsacOptions, local_optimization, usac_loop
 
@@ -51,7 +51,8 @@ def _dominant_plane(kernel, score, model, cost, options, rng):
     inl = np.flatnonzero(kernel.residuals_sq(model[None])[0] <= options.lo_threshold**2)
     if inl.size < 8:
         return model, cost, 0.0, None
-    support, H = plane_support(kernel.h1[inl], kernel.h2[inl], kernel.h_t2 * kernel.scales[1] ** 2, rng)
+    tol = np.sqrt(kernel.h_t2) * kernel.scales[1]  # the kernel's frame
+    support, H, _ = plane_support(kernel.norm.x1[inl], kernel.norm.x2[inl], tol, rng, min_share=DOMINANT_PLANE_SHARE)
     plane = np.zeros(kernel.n, bool)
     plane[inl[support]] = True
     share = float(support.mean())
