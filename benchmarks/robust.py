@@ -1,6 +1,6 @@
 """Robust F and H on data nobody tuned to, side by side with OpenCV, kornia, PoseLib and pycolmap.
 
-    python benchmarks/robust.py [--seeds 10] [--quick]
+    python benchmarks/robust.py [--seeds 10] [--scenes 10] [--quick]
 
 F, real pairs: the bundled corridor (its 93 tentative matches; score on the 13 hand-annotated
 correspondences) and the 8 pairs of ../shared/datasets/epipolar_dev/ (matched here with the
@@ -11,15 +11,18 @@ failures; reported as the mean (and range) over the seeds.
 
 F, synthetic: random scenes (640 x 480, focal 600) with 0.5-1 px noise and 30 / 50 / 70 %
 outliers, a dominant plane (80 % of the inliers on one plane, 30 % outliers), 30 %
-duplicated matches, a short baseline, each a new scene per seed, scored on 20 noise-free
-correspondences of the scene; and a pure rotation, where F does not exist: there the right
-answer is a failure or a model-selection verdict of H.
+duplicated matches, a short baseline: ``--scenes`` new scenes per seed and case (the
+median over them, like the median over the real pairs: one scene a seed is too noisy to
+rank methods), scored on 20 noise-free correspondences of each scene; and a pure rotation,
+where F does not exist: there the right answer is a failure or a model-selection verdict
+of H.
 
 H: the whiteboard pair (its tentative matches; the RMS transfer error of its hand-annotated
 correspondences) and synthetic planes with 30 / 50 / 70 % outliers (the RMS transfer error
 of the noise-free inliers); more than 5 px is a failure.
 
-Writes docs/benchmarks/robust.md. Speed, side by side with the same anchors, is
+A summary at the top says, case by case, whether the default is ahead of every anchor
+(no worse median and no more failures). Writes docs/benchmarks/robust.md. Speed, side by side with the same anchors, is
 benchmarks/speed.py (docs/benchmarks/speed.md).
 """
 
@@ -44,7 +47,7 @@ import explorer  # noqa: E402
 from explorer.geometry.epipolar import rms, symmetric_residuals  # noqa: E402
 from explorer.images import load_image  # noqa: E402
 from explorer.matching import match_points  # noqa: E402
-from explorer.synthetic.scenes import intrinsics, make_scene, project, random_scene, rotation  # noqa: E402
+from explorer.synthetic.scenes import intrinsics, make_scene, plane_scene, project, random_scene, rotation  # noqa: E402
 
 DEV = ROOT.parent / "shared" / "datasets" / "epipolar_dev"
 FAIL = 5.0
@@ -162,10 +165,10 @@ def _plane_points(K, R, t, n, rng, size=(640, 480)):
     return X[:n]
 
 
-def synthetic_f(case, seed, n=300):
-    """(x1, x2, g1, g2) of a synthetic case, a new scene per seed (g: noise-free
+def synthetic_f(case, seed, scene=0, n=300):
+    """(x1, x2, g1, g2) of a synthetic case: scene ``scene`` of seed ``seed`` (g: noise-free
     correspondences for the score; None for the pure rotation)."""
-    rng = np.random.default_rng(10_000 + seed)
+    rng = np.random.default_rng((10_000, seed, scene))
     noise = rng.uniform(0.5, 1.0)
     if case.startswith("outliers"):
         sc = random_scene(n, rng=rng, noise=noise, outlier_fraction=int(case[8:]) / 100)
@@ -197,20 +200,29 @@ F_CASES = ("outliers30", "outliers50", "outliers70", "dominant plane", "duplicat
 
 
 # --------------------------------------------------------------------- scoring
-def score_f(fn, data, seeds):
-    """errors (seeds, pairs) in px (inf for no F) and the median time per call (ms)."""
-    n_pairs = len(data(0)) if callable(data) else len(data)
-    err, times = np.full((seeds, n_pairs), np.inf), []
+def f_error(F, g1, g2):
+    """RMS symmetric epipolar distance (px) of the correspondences g under F; inf for no F."""
+    if F is None or np.shape(F) != (3, 3) or not np.all(np.isfinite(F)) or np.linalg.norm(F) == 0:
+        return np.inf
+    return rms(symmetric_residuals(F / np.linalg.norm(F), g1, g2))
+
+
+def score(fn, data, seeds, error=None):
+    """errors (seeds, items) in px (inf for no answer) and the median time per call (ms);
+    ``data(seed)`` lists the (name, x1, x2, g1, g2) of a seed, ``error(model, g1, g2)``
+    scores an answer (:func:`f_error` by default)."""
+    error = error or f_error
+    n_items = len(data(0))
+    err, times = np.full((seeds, n_items), np.inf), []
     for s in range(seeds):
-        for j, (_name, x1, x2, g1, g2) in enumerate(data(s) if callable(data) else data):
+        for j, (_name, x1, x2, g1, g2) in enumerate(data(s)):
             t0 = time.perf_counter()
             try:
-                F = fn(np.asarray(x1, float), np.asarray(x2, float), s)
+                model = fn(np.asarray(x1, float), np.asarray(x2, float), s)
             except Exception:  # an anchor's own error on hard data counts as no answer
-                F = None
+                model = None
             times.append(time.perf_counter() - t0)
-            if F is not None and np.shape(F) == (3, 3) and np.all(np.isfinite(F)) and np.linalg.norm(F) > 0:
-                err[s, j] = rms(symmetric_residuals(F / np.linalg.norm(F), g1, g2))
+            err[s, j] = error(model, g1, g2)
     return err, 1e3 * float(np.median(times))
 
 
@@ -232,19 +244,23 @@ def fmt_row(name, err, ms):
     return f"| {name} | {m:.3f} [{lo:.3f}, {hi:.3f}] | {f:.2f} [{flo:.0f}, {fhi:.0f}] | {ms:.1f} |"
 
 
-def rotation_verdicts(seeds):
-    """(share of seeds where the default says 'no F' or GRIC says H, for each of 'explorer default')."""
+def rotation_verdicts(seeds, scenes):
+    """The share of pure-rotation scenes where the default says 'no F' or GRIC says H."""
     ok = 0
     for s in range(seeds):
-        x1, x2, _, _ = synthetic_f("pure rotation", s)
-        r = explorer.estimate_fundamental(x1, x2, rng=s)
-        ms = getattr(r, "model_selection", None) if r else None
-        ok += (not r) or (ms is not None and ms.verdict == "H")
-    return ok / seeds
+        for k in range(scenes):
+            x1, x2, _, _ = synthetic_f("pure rotation", s, k)
+            r = explorer.estimate_fundamental(x1, x2, rng=s)
+            ms = getattr(r, "model_selection", None) if r else None
+            ok += (not r) or (ms is not None and ms.verdict == "H")
+    return ok / (seeds * scenes)
 
 
 # ---------------------------------------------------------------------------- H
 def transfer_rms(H, g1, g2):
+    """RMS transfer error (px) of the correspondences g under H; inf for no H."""
+    if H is None or np.shape(H) != (3, 3) or not np.all(np.isfinite(H)):
+        return np.inf
     y = np.c_[g1, np.ones(len(g1))] @ np.asarray(H, float).T
     with np.errstate(all="ignore"):
         e = np.sqrt(np.mean(np.sum((y[:, :2] / y[:, 2:3] - g2) ** 2, axis=1)))
@@ -304,73 +320,81 @@ def h_methods():
     return out
 
 
-def synthetic_h(eps, seed, n=400):
-    rng = np.random.default_rng(20_000 + seed)
-    K = intrinsics(600.0, (640, 480))
-    R, t = rotation(rng.normal(size=3), 0.2), rng.normal(size=3)
-    X = np.c_[rng.uniform(-2, 2, (n, 2)), np.full(n, 5.0)] @ rotation(rng.normal(size=3), 0.3).T + [0, 0, 3]
-    x1t, x2t = project(K, X), project(K, X @ R.T + t)
-    noise = rng.uniform(0.5, 1.0)
-    a, b = x1t + rng.normal(0, noise, x1t.shape), x2t + rng.normal(0, noise, x2t.shape)
-    k = int(eps * n)
-    b[:k] = rng.uniform(0, 640, (k, 2))
-    return a, b, x1t[k:], x2t[k:]
-
-
-def score_h(fn, cases, seeds):
-    err, times = np.full((seeds, len(cases)), np.inf), []
-    for s in range(seeds):
-        for j, case in enumerate(cases):
-            x1, x2, g1, g2 = case(s)
-            t0 = time.perf_counter()
-            try:
-                H = fn(np.asarray(x1, float), np.asarray(x2, float), s)
-            except Exception:
-                H = None
-            times.append(time.perf_counter() - t0)
-            if H is not None and np.shape(H) == (3, 3) and np.all(np.isfinite(H)):
-                err[s, j] = transfer_rms(H, g1, g2)
-    return err, 1e3 * float(np.median(times))
+def synthetic_h(eps, seed, scene=0, n=400):
+    """(x1, x2, g1, g2) of a plane with 0.5-1 px noise and ``eps`` outliers (g: the
+    noise-free inliers, for the score)."""
+    rng = np.random.default_rng((20_000, seed, scene))
+    sc = plane_scene(n, rng=rng, noise=rng.uniform(0.5, 1.0), outlier_fraction=eps)
+    return sc.x1, sc.x2, sc.x1_true[~sc.outliers], sc.x2_true[~sc.outliers]
 
 
 # ------------------------------------------------------------------------- main
+def _table(title, note=""):
+    return [
+        "",
+        f"## {title}",
+        "",
+        *([note, ""] if note else []),
+        "| method | median RMS (px) | failures per seed | ms |",
+        "| --- | --- | --- | --- |",
+    ]
+
+
+def _verdict(section, results, anchors):
+    """A row of the summary: the default against the best anchor of a section (by the mean
+    median, then failures) -- ahead only when no worse on both."""
+    m, *_, f, _, _ = summary(results["explorer default"])
+    rivals = {k: summary(v) for k, v in results.items() if k in anchors}
+    best = min(rivals, key=lambda k: (rivals[k][0], rivals[k][3]))
+    bm, bf = rivals[best][0], rivals[best][3]
+    most = min(rivals, key=lambda k: (rivals[k][3], rivals[k][0]))
+    ahead = all(m <= r[0] and f <= r[3] for r in rivals.values())
+    return (
+        f"| {section} | {m:.3f} / {f:.2f} | {best}: {bm:.3f} / {bf:.2f} | "
+        f"{most}: {rivals[most][0]:.3f} / {rivals[most][3]:.2f} | {'yes' if ahead else 'no'} |"
+    )
+
+
+def _run(methods, data, seeds, lines, error=None):
+    results = {}
+    for name, fn in methods.items():
+        err, ms = score(fn, data, seeds, error)
+        results[name] = err
+        lines.append(fmt_row(name, err, ms))
+        print(lines[-1], flush=True)
+    return results
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser()
     ap.add_argument("--seeds", type=int, default=10)
-    ap.add_argument("--quick", action="store_true", help="3 seeds, no anchors beyond OpenCV's USAC_MAGSAC")
+    ap.add_argument("--scenes", type=int, default=10, help="synthetic scenes per seed and case")
+    ap.add_argument("--quick", action="store_true", help="3 seeds, 5 scenes, no anchors beyond USAC_MAGSAC")
     ap.add_argument("--out", default=str(ROOT / "docs/benchmarks/robust.md"))
     a = ap.parse_args(argv)
-    seeds = 3 if a.quick else a.seeds
+    seeds, scenes = (3, 5) if a.quick else (a.seeds, a.scenes)
     from threadpoolctl import threadpool_limits
 
-    lines = [
+    cmd = f"python benchmarks/robust.py --seeds {seeds} --scenes {scenes}"
+    head = [
         "# Robust F and H on data nobody tuned to",
         "",
-        f"Command: `python benchmarks/robust.py --seeds {seeds}` ({os.cpu_count()} cores; anchors at "
-        f"{ANCHOR_THRESHOLD:g} px for F and 3 px for H). Each cell: the mean over the seeds of the median error "
-        f"over the pairs (pixels), [min, max] over the seeds; failures (> {FAIL:g} px or no answer) per seed, "
-        "mean [min, max]; median time per call.",
+        f"Command: `{cmd}` ({os.cpu_count()} cores; anchors at {ANCHOR_THRESHOLD:g} px for F and 3 px for H). "
+        "Each cell: the mean over the seeds of the median error over the pairs or scenes (pixels), [min, max] "
+        f"over the seeds; failures (> {FAIL:g} px or no answer) per seed, mean [min, max]; median time per call. "
+        f"Every synthetic case is {scenes} new scenes per seed.",
         "",
     ]
+    lines, verdicts = [], []
     methods = f_methods()
     if a.quick:
         methods = {k: methods[k] for k in ("explorer default", "explorer lmeds", "cv2 USAC_MAGSAC")}
+    anchors = [k for k in methods if not k.startswith("explorer")]
     with threadpool_limits(1):
         real = real_pairs()
-        lines += [
-            "## F on real pairs",
-            "",
-            "Pairs: " + ", ".join(f"{n} ({len(x1)} matches)" for n, x1, *_ in real) + ".",
-            "",
-            "| method | median RMS (px) | failures per seed | ms |",
-            "| --- | --- | --- | --- |",
-        ]
-        per_pair = {}
-        for name, fn in methods.items():
-            err, ms = score_f(fn, real, seeds)
-            per_pair[name] = np.median(err, axis=0)
-            lines.append(fmt_row(name, err, ms))
-            print(lines[-1], flush=True)
+        lines += _table("F on real pairs", "Pairs: " + ", ".join(f"{n} ({len(x1)} matches)" for n, x1, *_ in real))
+        res = _run(methods, lambda s: real, seeds, lines)
+        verdicts.append(_verdict("F, real pairs", res, anchors))
         lines += [
             "",
             "Per pair (median over the seeds, px):",
@@ -378,52 +402,47 @@ def main(argv=None):
             "| method | " + " | ".join(n for n, *_ in real) + " |",
             "| --- |" + " --- |" * len(real),
         ]
-        lines += [f"| {k} | " + " | ".join(f"{e:.2f}" for e in v) + " |" for k, v in per_pair.items()]
+        lines += [f"| {k} | " + " | ".join(f"{e:.2f}" for e in np.median(v, axis=0)) + " |" for k, v in res.items()]
         for case in F_CASES:
-            lines += [
-                "",
-                f"## F, synthetic: {case}",
-                "",
-                "| method | median RMS (px) | failures per seed | ms |",
-                "| --- | --- | --- | --- |",
-            ]
-            for name, fn in methods.items():
-                err, ms = score_f(fn, lambda s, c=case: [(c, *synthetic_f(c, s))], seeds)
-                lines.append(fmt_row(name, err, ms))
-            print("\n".join(lines[-len(methods) :]), flush=True)
-        share = rotation_verdicts(seeds)
+            data = [[(case, *synthetic_f(case, s, k)) for k in range(scenes)] for s in range(seeds)]
+            lines += _table(f"F, synthetic: {case}")
+            res = _run(methods, lambda s, d=data: d[s], seeds, lines)
+            verdicts.append(_verdict(f"F, {case}", res, anchors))
+        share = rotation_verdicts(seeds, scenes)
         lines += [
             "",
             "## F, synthetic: a pure rotation",
             "",
             f"The default returns a failure or GRIC's verdict H (no F exists) on {100 * share:.0f} % of "
-            f"{seeds} scenes.",
+            f"{seeds * scenes} scenes.",
         ]
         hm = h_methods()
         if a.quick:
             hm = {k: hm[k] for k in ("explorer default", "cv2 USAC_MAGSAC")}
+        h_anchors = [k for k in hm if not k.startswith("explorer")]
         wb = explorer.load_pair("whiteboard")
         w1, w2 = wb.tentative()
         v1, v2 = wb.validation
-        cases = [lambda s: (w1, w2, v1, v2)] + [lambda s, e=e: synthetic_h(e, s) for e in (0.3, 0.5, 0.7)]
-        lines += [
-            "",
-            "## H: whiteboard and synthetic planes (30 / 50 / 70 % outliers)",
-            "",
-            "| method | median RMS transfer (px) | failures per seed | whiteboard | 30 % | 50 % | 70 % | ms |",
-            "| --- | --- | --- | --- | --- | --- | --- | --- |",
-        ]
-        for name, fn in hm.items():
-            err, ms = score_h(fn, cases, seeds)
-            m, lo, hi, f, flo, fhi = summary(err)
-            per = np.median(err, axis=0)
-            lines.append(
-                f"| {name} | {m:.3f} [{lo:.3f}, {hi:.3f}] | {f:.2f} [{flo:.0f}, {fhi:.0f}] | "
-                + " | ".join(f"{e:.2f}" for e in per)
-                + f" | {ms:.1f} |"
-            )
-            print(lines[-1], flush=True)
-    Path(a.out).write_text("\n".join(lines) + "\n")
+        h_cases = {"whiteboard": lambda s: [("whiteboard", w1, w2, v1, v2)]}
+        for e in (0.3, 0.5, 0.7):
+            data = [[(e, *synthetic_h(e, s, k)) for k in range(scenes)] for s in range(seeds)]
+            h_cases[f"planes, {round(100 * e)} % outliers"] = lambda s, d=data: d[s]
+        for case, data in h_cases.items():
+            lines += _table(f"H: {case}", "RMS transfer error of the hand-annotated (whiteboard) or noise-free points.")
+            res = _run(hm, data, seeds, lines, error=transfer_rms)
+            verdicts.append(_verdict(f"H, {case}", res, h_anchors))
+    summary_lines = [
+        "## Summary: the default against every anchor",
+        "",
+        "Median (px) / failures per seed, means over the seeds; 'ahead': no worse than every anchor on both.",
+        "",
+        "| case | explorer default | best anchor by median | fewest failures | ahead |",
+        "| --- | --- | --- | --- | --- |",
+        *verdicts,
+    ]
+    text = "\n".join(head + summary_lines + lines) + "\n"
+    Path(a.out).write_text(text)
+    print("\n".join(summary_lines))
 
 
 if __name__ == "__main__":

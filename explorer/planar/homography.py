@@ -251,7 +251,8 @@ def estimate_homography(
     method : one of ``HOMOGRAPHY_METHODS`` (default ``usac``). threshold : inlier threshold
     in pixels (``usac``: its scoring threshold on the symmetric transfer error, default 3;
     ``ransac``: default 2). lo_threshold, mask_threshold, score, refine : ``usac``'s
-    refinement-inlier threshold, returned-mask threshold (both default ``threshold``),
+    refinement-inlier threshold (default sqrt(3) ``threshold``: ``REFINE_FACTOR``),
+    returned-mask threshold (default ``threshold``),
     'msac' or 'magsac', and its final refinement (:mod:`explorer.planar.usac_homography`).
     confidence : default 0.999 for ``usac``, 0.99 otherwise. max_iter : most subsamples of
     ``ransac`` (default 5000) and ``usac`` (10000); n_samples : subsamples of ``lmeds``

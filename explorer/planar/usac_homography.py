@@ -12,9 +12,14 @@ sqrt((|x2 - H x1|^2 + |x1 - H^-1 x2|^2) / 2) in pixels; of a line, the one of
   them turns the same way in both images, or every one the other way (a plane seen from
   one side; Hartley and Zisserman 2.3, "an oriented homography") — and no three may be
   collinear.
+* Three thresholds (pixels of the residual above): ``threshold`` scores the models and
+  counts the stopping rule's inliers; ``lo_threshold`` (default ``REFINE_FACTOR`` = sqrt(3)
+  times ``threshold``) selects the inliers that local optimisation and the final refinement
+  fit, with the score's weights at that threshold; ``mask_threshold`` (default
+  ``threshold``) sets the returned mask.
 * Final refinement: Levenberg-Marquardt (scipy) on the symmetric transfer errors of the
   refinement inliers, eight parameters (the largest entry of H held fixed), kept only when
-  the score on all primitives does not get worse.
+  the refinement's own cost (the score's loss at ``lo_threshold``) does not get worse.
 """
 
 from __future__ import annotations
@@ -30,6 +35,16 @@ from explorer.robust.scores import make_score
 from explorer.robust.usac import UsacOptions, usac_loop
 
 _TRIANGLES = np.array(list(combinations(range(4), 3)))
+#: The refinement threshold's default, in units of the scoring threshold: sqrt(3). A point's
+#: residual has two degrees of freedom, so at noise s P(r > t) = exp(-t^2 / (4 s^2)) (the
+#: symmetric transfer error of a match with noise s in both images is about s sqrt(2) per
+#: coordinate). Where the scoring threshold leaves out 10 % of the inliers (3 px at s = 1 px),
+#: sqrt(3) times it leaves out 0.1 %, i.e. the refinement covers the inliers with the
+#: confidence of the stopping rule (0.999). Refitting on the set cut at the scoring
+#: threshold drops the inliers whose transfer error H magnifies -- far out, where H
+#: stretches the image, those that fix it best -- and costs accuracy (measured in
+#: docs/benchmarks/robust.md: 0.31 -> 0.26 px at 70 % outliers).
+REFINE_FACTOR = 3.0**0.5
 
 
 def _det3(a, b, c):
@@ -104,7 +119,9 @@ class UsacHomographyKernel:
         return Vt[:, -1].reshape(-1, 3, 3)
 
     def irls_weights(self, H, r2, score) -> np.ndarray:
-        return score.weights(r2)
+        """IRLS weights of local optimisation: those of the score at the refinement
+        threshold (``refine_score``, set by :func:`usac_homography`), else of ``score``."""
+        return getattr(self, "refine_score", score).weights(r2)
 
     def degeneracy(self, H, sample, rng, score):
         return None
@@ -169,10 +186,11 @@ def usac_homography(
     with ``H`` (pixels), ``inliers`` (points then lines), ``iterations`` and ``info``, or
     None when no sample of four gave a homography (not projectively independent, or none
     keeps the orientation of its points)."""
-    lo_t = threshold if lo_threshold is None else lo_threshold
+    lo_t = REFINE_FACTOR * threshold if lo_threshold is None else lo_threshold
     mask_t = threshold if mask_threshold is None else mask_threshold
     sc = make_score(score, float(threshold))
     kernel = UsacHomographyKernel(prim)
+    kernel.refine_score = make_score(score, float(lo_t))
     opts = UsacOptions(
         lo_threshold=lo_t,
         confidence=confidence,
@@ -186,11 +204,13 @@ def usac_homography(
         return None
     model, cost, refined = out.model, out.cost, False
     if refine:
+        rs = kernel.refine_score
         r2 = kernel.residuals_sq(model[None])[0]
-        cand = kernel.polish(model, np.where(r2 <= lo_t**2, sc.weights(r2), 0.0))
-        c = float(sc.loss(kernel.residuals_sq(cand[None])).sum())
-        if c <= cost * (1.0 + 1e-9) + 1e-12:
-            model, cost, refined = cand, c, True
+        cand = kernel.polish(model, rs.weights(r2))
+        before = float(rs.loss(r2).sum())
+        r2c = kernel.residuals_sq(cand[None])
+        if float(rs.loss(r2c).sum()) <= before * (1.0 + 1e-9) + 1e-12:
+            model, cost, refined = cand, float(sc.loss(r2c).sum()), True
     inliers = kernel.residuals_sq(model[None])[0] <= mask_t**2
     info = {
         "thresholds": {"score": float(threshold), "refine": float(lo_t), "mask": float(mask_t)},
@@ -198,5 +218,6 @@ def usac_homography(
         "cost": float(cost),
         "local_optimizations": out.info["local_optimizations"],
         "refined": refined,
+        "refinement_inliers": int(np.count_nonzero(kernel.residuals_sq(model[None])[0] <= lo_t**2)),
     }
     return {"H": kernel.to_pixels(model), "inliers": inliers, "iterations": out.iterations, "info": info}

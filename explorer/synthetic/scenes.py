@@ -143,6 +143,22 @@ def random_scene(n: int = 100, *, rng, image_size=(640, 480), focal=600.0, noise
     )
 
 
+def plane_scene(n: int = 100, *, rng, image_size=(640, 480), focal=600.0, noise=0.0, outlier_fraction=0.0):
+    """Matches of ``n`` points of one plane (a 4 x 4 square 5 units ahead, tilted by up to
+    ~17 degrees, seen at depths near 8), camera 2 turned by ~11 degrees and moved by a
+    random vector of length ~1.7: a homography x2 ~ H x1 maps the exact projections.
+    ``noise`` px of Gaussian noise on every coordinate of both images; a share
+    ``outlier_fraction`` of false matches (a random pixel of image 2). A
+    :class:`TwoViewScene` (``X`` (n, 3) in camera 1's frame)."""
+    K = intrinsics(focal, image_size)
+    R, t = rotation(rng.normal(size=3), 0.2), rng.normal(size=3)
+    tilt = rotation(rng.normal(size=3), 0.3)
+    X = np.c_[rng.uniform(-2, 2, (n, 2)), np.full(n, 5.0)] @ tilt.T + [0.0, 0.0, 3.0]
+    a, b = project(K, X), project(K, X @ R.T + t)
+    x1, x2, out = perturb_matches(a, b, rng=rng, noise=noise, outlier_fraction=outlier_fraction, image_size=image_size)
+    return TwoViewScene(K, K, R, t, X, a, b, x1, x2, out, np.zeros(n, bool), tuple(image_size), float(noise))
+
+
 def zhang_like_scene(*, rng, n=241, noise=0.6, n_bad_location=5, bad_location_error=6.0) -> TwoViewScene:
     """A calibrated pair built like the review's section 4 example: 512 x 512 images, the
     two cameras almost in one plane so that both epipoles lie far outside the images
