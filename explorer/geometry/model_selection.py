@@ -22,7 +22,6 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from explorer.geometry.epipolar import sampson_residuals
-from explorer.geometry.homogeneous import to_homogeneous
 from explorer.geometry.homography_dlt import normalized_dlt
 from explorer.geometry.plane_search import plane_support
 
@@ -43,23 +42,23 @@ def gric(residuals_sq: np.ndarray, sigma: float, model: str) -> float:
     return float(rho.sum() + np.log(R_DIM) * d * n + np.log(R_DIM * n) * k)
 
 
-def homography_sampson_sq(H: np.ndarray, x1: np.ndarray, x2: np.ndarray) -> np.ndarray:
-    """Squared Sampson distances (N,) of matches to x2 ~ H x1 in the 4-dimensional joint
-    space (pixels^2): the algebraic error x2 x (H x1) (two rows) over its gradient."""
-    h1 = to_homogeneous(x1)
-    y = h1 @ H.T
+def homography_residuals_sq(H: np.ndarray, x1: np.ndarray, x2: np.ndarray):
+    """(Sampson (N,), transfer (N,)) squared residuals of matches to x2 ~ H x1, pixels^2:
+    the Sampson distance in the 4-dimensional joint space (the algebraic error
+    e = (y_1 - u y_3, y_2 - v y_3) for y = H x1, over its 2 x 4 Jacobian J: e^T (J J^T)^-1 e)
+    and the transfer error |x2 - H x1|^2 in image 2; inf where undefined."""
     u, v = x2[:, 0], x2[:, 1]
-    e = np.stack([y[:, 0] - u * y[:, 2], y[:, 1] - v * y[:, 2]], axis=1)  # (N, 2)
-    # gradients of e w.r.t. (x1, y1, x2, y2): J (N, 2, 4)
-    J = np.zeros((len(x1), 2, 4))
-    J[:, 0, :2] = H[0, :2] - u[:, None] * H[2, :2]
-    J[:, 1, :2] = H[1, :2] - v[:, None] * H[2, :2]
-    J[:, 0, 2] = -y[:, 2]
-    J[:, 1, 3] = -y[:, 2]
-    a, b, c = (J[:, 0] ** 2).sum(1), (J[:, 0] * J[:, 1]).sum(1), (J[:, 1] ** 2).sum(1)  # J J^T
+    y1, y2, y3 = H @ np.vstack([x1.T, np.ones(len(x1))])
+    e1, e2 = y1 - u * y3, y2 - v * y3
+    # J's rows: (H_11 - u H_31, H_12 - u H_32, -y_3, 0) and (H_21 - v H_31, H_22 - v H_32, 0, -y_3)
+    j11, j12 = H[0, 0] - u * H[2, 0], H[0, 1] - u * H[2, 1]
+    j21, j22 = H[1, 0] - v * H[2, 0], H[1, 1] - v * H[2, 1]
+    w = y3 * y3
+    a, b, c = j11 * j11 + j12 * j12 + w, j11 * j21 + j12 * j22, j21 * j21 + j22 * j22 + w
     with np.errstate(all="ignore"):
-        d2 = (c * e[:, 0] ** 2 - 2 * b * e[:, 0] * e[:, 1] + a * e[:, 1] ** 2) / (a * c - b * b)
-    return np.where(np.isfinite(d2) & (d2 >= 0), d2, np.inf)
+        d2 = (c * e1 * e1 - 2.0 * b * e1 * e2 + a * e2 * e2) / (a * c - b * b)
+        t2 = (e1 * e1 + e2 * e2) / w
+    return (np.where(np.isfinite(d2) & (d2 >= 0), d2, np.inf), np.where(np.isfinite(t2), t2, np.inf))
 
 
 @dataclass(frozen=True)
@@ -116,11 +115,8 @@ def select_model(x1, x2, F, inliers, rng, *, sigma=None, tolerance=None, plane=N
         H = normalized_dlt(x1[plane], x2[plane])
     if H is None:
         return ModelSelection("F", {"F": gric(rF, sigma, "F"), "H": float("inf")}, sigma, None, plane, 0.0)
-    rH = homography_sampson_sq(H, x1, x2)
-    y = to_homogeneous(x1) @ H.T
-    with np.errstate(all="ignore"):
-        transfer = np.hypot(*(y[:, :2] / y[:, 2:3] - x2).T)
-    plane = np.isfinite(transfer) & (transfer <= tol)
+    rH, transfer = homography_residuals_sq(H, x1, x2)
+    plane = transfer <= tol * tol
     share = float(plane[idx].mean()) if idx.size else 0.0
     g = {"F": gric(rF, sigma, "F"), "H": gric(rH, sigma, "H")}
     return ModelSelection("H" if g["H"] < g["F"] else "F", g, sigma, H / np.linalg.norm(H), plane, share)
