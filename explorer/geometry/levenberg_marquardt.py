@@ -12,6 +12,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.linalg import blas, lapack
 
 
 @dataclass
@@ -23,6 +24,24 @@ class LMResult:
     JtJ: np.ndarray  # Gauss-Newton Hessian / 2 at p (in the final parameterization)
     n_residuals: int
     switches: int = 0  # parameterization changes made by the hook
+
+
+def normal_matrix(J: np.ndarray) -> np.ndarray:
+    """J^T J (k, k) of J (M, k) by one symmetric rank-M update, without copying J in either
+    memory order."""
+    U = blas.dsyrk(1.0, J, trans=1) if J.flags.f_contiguous else blas.dsyrk(1.0, J.T)
+    A = U + U.T  # dsyrk fills the upper triangle only (the lower one is zero)
+    A.flat[:: A.shape[0] + 1] = U.diagonal()
+    return A
+
+
+def _damped_step(A, diag, lam, g):
+    """The solution of (A + lam diag(diag)) step = -g (LU, as numpy.linalg.solve); None when
+    the matrix is singular."""
+    M = A.copy()
+    M.flat[:: A.shape[0] + 1] += lam * diag
+    _, _, step, info = lapack.dgesv(M, -g)
+    return step if info == 0 else None
 
 
 def levenberg_marquardt(
@@ -49,13 +68,13 @@ def levenberg_marquardt(
     it = 0
     for it in range(1, max_iter + 1):
         g = J.T @ r
-        A = J.T @ J
-        diag = np.maximum(np.diag(A), 1e-12 * max(1.0, np.max(np.diag(A))))
+        A = normal_matrix(J)
+        d = A.diagonal()
+        diag = np.maximum(d, 1e-12 * max(1.0, d.max()))
         improved = False
         while lam < 1e16:
-            try:
-                step = np.linalg.solve(A + lam * np.diag(diag), -g)
-            except np.linalg.LinAlgError:
+            step = _damped_step(A, diag, lam, g)
+            if step is None:
                 lam *= 10.0
                 continue
             p_new = p + step
@@ -83,4 +102,4 @@ def levenberg_marquardt(
         if small_step or small_gain:
             converged = True
             break
-    return LMResult(p, cost, it, converged, J.T @ J, r.size, switches)
+    return LMResult(p, cost, it, converged, normal_matrix(J), r.size, switches)

@@ -17,38 +17,47 @@ from __future__ import annotations
 import numpy as np
 
 
-def _terms(F, x1h, x2h):
-    l2 = x1h @ F.T  # epipolar lines in image 2
-    l1 = x2h @ F  # epipolar lines in image 1
-    r = np.einsum("ij,ij->i", l2, x2h)
-    dr = (x2h[:, :, None] * x1h[:, None, :]).reshape(-1, 9)
-    n = x1h.shape[0]
-    dn2 = np.zeros((n, 3, 3))  # d(l2_0^2 + l2_1^2)/dF
-    dn2[:, :2, :] = 2.0 * l2[:, :2, None] * x1h[:, None, :]
-    dn1 = np.zeros((n, 3, 3))  # d(l1_0^2 + l1_1^2)/dF
-    dn1[:, :, :2] = 2.0 * x2h[:, :, None] * l1[:, None, :2]
-    n1 = l1[:, 0] ** 2 + l1[:, 1] ** 2
-    n2 = l2[:, 0] ** 2 + l2[:, 1] ** 2
-    return r, dr, n1, n2, dn1.reshape(n, 9), dn2.reshape(n, 9)
+def _scales(r, n):
+    """1 / sqrt(n) and r / n (like n), both zero where n = 0 (a point at the epipole)."""
+    ok = n > 0
+    if not ok.all():
+        n = np.where(ok, n, np.inf)
+    return 1.0 / np.sqrt(n), r / n
 
 
-def _ratio(r, dr, q, dq):
-    """r / sqrt(q) and its derivative; zero where q vanishes (a point at the epipole)."""
-    ok = q > 0
-    s = np.sqrt(np.where(ok, q, 1.0))
-    val = np.where(ok, r / s, 0.0)
-    der = dr / s[:, None] - (r / (2.0 * s**3))[:, None] * dq
-    return val, np.where(ok[:, None], der, 0.0)
+def _weights(X, L, c, inv_s):
+    """(X - c (L_0, L_1, 0)) / sqrt(n) for points X and lines L (..., 3, N), c and inv_s (..., N)."""
+    W = X * inv_s[..., None, :]
+    W[..., :2, :] -= L[..., :2, :] * (c * inv_s)[..., None, :]
+    return W
+
+
+# A distance d = r / sqrt(n) to the line L = F^T x2 of image 1 (n = L_0^2 + L_1^2) has
+# dd/dF = x2 w^T with w = _weights(x1, L, r / n, 1 / sqrt(n)); to the line L = F x1 of
+# image 2 it is w x1^T (w from x2): outer products, projected on dF by one product.
 
 
 def epipolar_criterion(F, dF, x1h, x2h):
-    r, dr, n1, n2, dn1, dn2 = _terms(F, x1h, x2h)
-    d1, j1 = _ratio(r, dr, n1, dn1)
-    d2, j2 = _ratio(r, dr, n2, dn2)
-    return np.concatenate([d1, d2]), np.concatenate([j1, j2]) @ dF
+    X = np.empty((2, 3, x1h.shape[0]))  # the point of each image, C order
+    X[0], X[1] = x1h.T, x2h.T
+    L = np.matmul(np.stack((F.T, F)), X[::-1])  # its epipolar line (from the other image)
+    r = np.einsum("in,in->n", L[1], X[1])
+    inv_s, c = _scales(r, L[:, 0] ** 2 + L[:, 1] ** 2)
+    A = X[::-1, :, None] * _weights(X, L, c, inv_s)[:, None]  # (2, 3, 3, N): other (x) w
+    # image 1: dd1/dF_ij = x2_i w_j = A[0, i, j]; image 2: dd2/dF_ij = w_i x1_j = A[1, j, i]
+    G = dF.reshape(3, 3, -1)
+    D = np.stack((G.transpose(2, 0, 1).reshape(-1, 9), G.transpose(2, 1, 0).reshape(-1, 9)))
+    n = r.size
+    Jt = np.empty((D.shape[1], 2, n))
+    np.matmul(D, A.reshape(2, 9, n), out=Jt.transpose(1, 0, 2))
+    return (r * inv_s).ravel(), Jt.reshape(-1, 2 * n).T
 
 
 def gradient_criterion(F, dF, x1h, x2h):
-    r, dr, n1, n2, dn1, dn2 = _terms(F, x1h, x2h)
-    s, js = _ratio(r, dr, n1 + n2, dn1 + dn2)
-    return s, js @ dF
+    X1, X2 = np.ascontiguousarray(x1h.T), np.ascontiguousarray(x2h.T)
+    L1, L2 = F.T @ X2, F @ X1  # the epipolar lines of image 1 and image 2
+    r = np.einsum("in,in->n", L2, X2)
+    inv_s, c = _scales(r, L1[0] ** 2 + L1[1] ** 2 + L2[0] ** 2 + L2[1] ** 2)
+    A = X2[:, None] * _weights(X1, L1, c, inv_s)[None]  # n = n1 + n2: both lines' terms
+    A[:2] -= (L2[:2] * (c * inv_s))[:, None] * X1[None]
+    return r * inv_s, (dF.T @ A.reshape(9, -1)).T

@@ -5,6 +5,9 @@ start by maximizing (ad - bc)^2 sqrt(x^2+y^2+1) sqrt(x'^2+y'^2+1) and re-chosen 
 accepted step, switching when another map is better by a factor ``SWITCH_FACTOR`` (the
 hysteresis avoids ping-pong at a tie). The parameters live in Hartley-normalized
 coordinates for conditioning; residuals are in pixels.
+
+The test for a switch after each step is in closed form from the parameters (see
+:func:`_switch_due`); the 36 criteria are evaluated only when it fires.
 """
 
 from __future__ import annotations
@@ -16,13 +19,11 @@ import numpy as np
 from explorer.geometry.fundamental.design import Normalization
 from explorer.geometry.fundamental.parameterization import (
     Map,
-    block,
+    chart,
     choose_map,
     from_params,
-    map_criterion,
     to_params,
 )
-from explorer.geometry.homogeneous import to_homogeneous
 from explorer.geometry.levenberg_marquardt import LMResult, levenberg_marquardt
 
 SWITCH_FACTOR = 2.0
@@ -36,13 +37,38 @@ class Refined:
     dF: np.ndarray  # d vec(F_pixel) / dp at the solution, (9, 7)
 
 
-def _should_switch(Fn: np.ndarray, current: Map) -> Map | None:
-    crit = map_criterion(Fn)
-    best = choose_map(Fn, crit)
-    entries = np.abs(block(Fn, current.i0, current.j0)).ravel()
-    worse_map = crit[best.i0, best.j0] > SWITCH_FACTOR * crit[current.i0, current.j0]
-    worse_k = entries.max() > SWITCH_FACTOR * entries[current.k]
-    return best if (worse_map or worse_k) and best != current else None
+def _switch_due(p: np.ndarray) -> bool:
+    """Whether another map beats the current one, whose parameters are p, by SWITCH_FACTOR.
+
+    For a rank-2 F the cofactor matrix is proportional to e2 e1^T, so the map criterion of
+    (i0, j0) is proportional to |e2[i0]| |e1[j0]| (unit epipoles): the best map's criterion
+    over the current one's is max(1, |x|, |y|) max(1, |x'|, |y'|), the epipoles having 1 at
+    the current j0 and i0. The current block is divided by its entry k, so a better k is a
+    free block entry above SWITCH_FACTOR in absolute value.
+    """
+    x, y, xp, yp, *free = np.abs(p).tolist()
+    return max(1.0, x, y) * max(1.0, xp, yp) > SWITCH_FACTOR or max(free) > SWITCH_FACTOR
+
+
+def _should_switch(p: np.ndarray, current: Map) -> tuple[Map, np.ndarray] | None:
+    """The better map and the normalized F of p (in map ``current``) when a switch is due."""
+    if not _switch_due(p):
+        return None
+    Fn = from_params(p, current)
+    best = choose_map(Fn)
+    return (best, Fn) if best != current else None
+
+
+def _columns(x: np.ndarray) -> np.ndarray:
+    """Homogeneous points (N, 3) as a view of contiguous (3, N) columns (the criteria's layout)."""
+    X = np.ones((3, x.shape[0]))
+    X[:2] = x.T
+    return X.T
+
+
+def _kron(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """np.kron of two (3, 3) matrices by one broadcast product, (9, 9)."""
+    return (A[:, None, :, None] * B[None, :, None, :]).reshape(9, 9)
 
 
 def refine(x1, x2, F0, criterion, *, norm: Normalization, sqrt_w=None, max_iter=100) -> Refined:
@@ -50,11 +76,12 @@ def refine(x1, x2, F0, criterion, *, norm: Normalization, sqrt_w=None, max_iter=
 
     ``sqrt_w`` (M,) multiplies the residuals (robust or inlier weights).
     """
-    x1h, x2h = to_homogeneous(x1), to_homogeneous(x2)
-    K = norm.jacobian()
+    x1h, x2h = _columns(x1), _columns(x2)
+    K = _kron(norm.T2.T, norm.T1.T)  # norm.jacobian(), d vec(F) / d vec(Fn)
     Fn0 = norm.normalize(F0)
     Fn0 = Fn0 / np.linalg.norm(Fn0)
-    state = {"map": choose_map(Fn0)}
+    m0, p0 = chart(Fn0)
+    state = {"map": m0}
 
     def make_fun(m: Map):
         def fun(p):
@@ -69,16 +96,14 @@ def refine(x1, x2, F0, criterion, *, norm: Normalization, sqrt_w=None, max_iter=
         return fun
 
     def on_accept(p):
-        m = state["map"]
-        Fn = from_params(p, m)
-        new = _should_switch(Fn, m)
-        if new is None:
+        switch = _should_switch(p, state["map"])
+        if switch is None:
             return None
+        new, Fn = switch
         state["map"] = new
         return to_params(Fn, new), make_fun(new)
 
-    m0 = state["map"]
-    lm = levenberg_marquardt(make_fun(m0), to_params(Fn0, m0), max_iter=max_iter, on_accept=on_accept)
+    lm = levenberg_marquardt(make_fun(m0), p0, max_iter=max_iter, on_accept=on_accept)
     m = state["map"]
     Fn, dFn = from_params(lm.p, m, jacobian=True)
     return Refined(norm.denormalize(Fn), lm, m, K @ dFn)

@@ -36,16 +36,17 @@ class Map:
         return tuple(m for m in range(4) if m != self.k)
 
 
-def map_criterion(F: np.ndarray) -> np.ndarray:
+def map_criterion(F: np.ndarray, poles: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
     """The map-choice criterion (ad - bc)^2 sqrt(x^2+y^2+1) sqrt(x'^2+y'^2+1), (3, 3).
 
     Entry [i0, j0] is the value for eliminating row i0 and column j0 of unit-norm F; the
     best map maximizes it (the norm of the 8x8 minors of the Jacobian, eq. 20). The 2x2
     minors ad - bc are the cofactors of F (rows of the cofactor matrix are cross products
-    of rows of F); sqrt(x^2+y^2+1) = |e1| / |e1[j0]| and likewise for e2.
+    of rows of F); sqrt(x^2+y^2+1) = |e1| / |e1[j0]| and likewise for e2. ``poles``: the
+    epipoles (e1, e2) of F when already computed.
     """
     F = F / np.linalg.norm(F)
-    e1, e2 = epipoles(F)
+    e1, e2 = epipoles(F) if poles is None else poles
     # cofactors: rows of F (cyclically shifted) crossed, written out for speed
     a, b = F[[1, 2, 0]], F[[2, 0, 1]]
     cof = a[:, [1, 2, 0]] * b[:, [2, 0, 1]] - a[:, [2, 0, 1]] * b[:, [1, 2, 0]]
@@ -66,9 +67,18 @@ def choose_map(F: np.ndarray, crit: np.ndarray | None = None) -> Map:
     return Map(int(i0), int(j0), int(np.argmax(np.abs(block(F, i0, j0)).ravel())))
 
 
-def to_params(F: np.ndarray, m: Map) -> np.ndarray:
-    """The 7 parameters of F in map m (F is made rank 2 through its epipoles)."""
-    e1, e2 = epipoles(F)
+def chart(F: np.ndarray) -> tuple[Map, np.ndarray]:
+    """The best map of F (rank 2 or nearly so) and the 7 parameters of F in it: choose_map
+    and to_params from one computation of the epipoles."""
+    poles = epipoles(F)
+    m = choose_map(F, map_criterion(F, poles))
+    return m, to_params(F, m, poles)
+
+
+def to_params(F: np.ndarray, m: Map, poles: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+    """The 7 parameters of F in map m (F is made rank 2 through its epipoles ``poles``,
+    computed when not given)."""
+    e1, e2 = epipoles(F) if poles is None else poles
     j1, j2 = _OTHERS[m.j0]
     i1, i2 = _OTHERS[m.i0]
     B = F[np.ix_((i1, i2), (j1, j2))].ravel()
@@ -78,31 +88,48 @@ def to_params(F: np.ndarray, m: Map) -> np.ndarray:
 
 
 def from_params(p: np.ndarray, m: Map, *, jacobian: bool = False):
-    """F (3, 3) of parameters p in map m, and optionally dvec(F)/dp (9, 7), row-major."""
-    x, y, xp, yp = p[:4]
-    b = np.ones(4)
-    b[list(m.free)] = p[4:]
-    B = b.reshape(2, 2)
-    L = np.array([[1.0, 0.0], [0.0, 1.0], [-xp, -yp]])
-    R = np.array([[1.0, 0.0, -x], [0.0, 1.0, -y]])
-    inv_r, inv_c = _inverse_order(m.i0), _inverse_order(m.j0)
-    F = (L @ B @ R)[inv_r][:, inv_c]
+    """F (3, 3) of parameters p in map m, and optionally dvec(F)/dp (9, 7), row-major.
+
+    Eq. (19) in closed form: with B = [[a, b], [c, d]], e = (x, y), e' = (x', y'), the
+    reordered F is [[B, -B e], [-e'^T B, e'^T B e]] (L B R, products grouped as (L B) R);
+    its derivatives are columns or rows of L B and B R, and outer products of the
+    columns of L and rows of R for the block entries (24 nonzeros).
+    """
+    x, y, xp, yp, *free = p.tolist()
+    blk = [1.0, 1.0, 1.0, 1.0]
+    for idx, val in zip(m.free, free):
+        blk[idx] = val
+    a, b, c, d = blk
+    u, v = -xp * a + -yp * c, -xp * b + -yp * d  # row i0 of L B
+    w0, w1 = a * -x + b * -y, c * -x + d * -y  # column j0 of B R
+    F = np.array([a, b, w0, c, d, w1, u, v, u * -x + v * -y])[_order(m.i0, m.j0)].reshape(3, 3)
     if not jacobian:
         return F
-    dR = np.zeros((2, 2, 3))
-    dR[0, 0, 2] = dR[1, 1, 2] = -1.0
-    dL = np.zeros((2, 3, 2))
-    dL[0, 2, 0] = dL[1, 2, 1] = -1.0
-    parts = [L @ B @ dR[0], L @ B @ dR[1], dL[0] @ B @ R, dL[1] @ B @ R]
+    vals = [-a, -c, -u, -b, -d, -v, -a, -b, -w0, -c, -d, -w1]
     for idx in m.free:
-        E = np.zeros(4)
-        E[idx] = 1.0
-        parts.append(L @ E.reshape(2, 2) @ R)
-    J = np.stack(parts)[:, inv_r][:, :, inv_c].reshape(7, 9).T
+        er, ec = (-xp, -yp)[idx // 2], (-x, -y)[idx % 2]
+        vals += [1.0, ec, er, er * ec]
+    J = np.zeros((9, 7))
+    J.flat[_jacobian_slots(m)] = vals
     return F, J
 
 
-@lru_cache(maxsize=3)
-def _inverse_order(i0: int) -> np.ndarray:
-    """Indices that undo the reordering (others of i0, then i0)."""
-    return np.argsort(list(_OTHERS[i0]) + [i0])
+@lru_cache(maxsize=9)
+def _order(i0: int, j0: int) -> np.ndarray:
+    """Flat indices into the reordered F (rows i1, i2, i0; columns j1, j2, j0) of each
+    entry of F in row-major order."""
+    inv_r, inv_c = np.argsort(list(_OTHERS[i0]) + [i0]), np.argsort(list(_OTHERS[j0]) + [j0])
+    return (3 * inv_r[:, None] + inv_c[None, :]).ravel()
+
+
+@lru_cache(maxsize=36)
+def _jacobian_slots(m: Map) -> np.ndarray:
+    """Flat indices into the (9, 7) Jacobian of the values listed by :func:`from_params`:
+    column 2 of the reordered F for x and y, row 2 for x' and y', and for each free block
+    entry (r, c) the places (r, c), (r, 2), (2, c), (2, 2)."""
+    where = np.argsort(_order(m.i0, m.j0))  # reordered flat index -> row-major index of F
+    cells = [(q, (i, 2)) for q in (0, 1) for i in range(3)] + [(q, (2, j)) for q in (2, 3) for j in range(3)]
+    for q, idx in enumerate(m.free, start=4):
+        r, c = divmod(idx, 2)
+        cells += [(q, (r, c)), (q, (r, 2)), (q, (2, c)), (q, (2, 2))]
+    return np.array([7 * where[3 * i + j] + q for q, (i, j) in cells])
