@@ -8,6 +8,7 @@ LMedS and RANSAC (a few 7x7 solves, no per-call set-up).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -80,14 +81,14 @@ def levenberg_marquardt(
             p_new = p + step
             r_new, J_new = fun(p_new)
             cost_new = float(r_new @ r_new)
-            if np.isfinite(cost_new) and cost_new <= cost:
+            if math.isfinite(cost_new) and cost_new <= cost:
                 improved = True
                 break
             lam *= 10.0
         if not improved:
             converged = True
             break
-        small_step = np.linalg.norm(step) <= xtol * (np.linalg.norm(p) + xtol)
+        small_step = math.sqrt(step @ step) <= xtol * (math.sqrt(p @ p) + xtol)  # numpy.linalg.norm's sums
         small_gain = cost - cost_new <= ftol * max(cost, 1e-300)
         p, r, J, cost = p_new, r_new, J_new, cost_new
         lam = max(lam / 10.0, 1e-12)

@@ -17,11 +17,13 @@ from __future__ import annotations
 import numpy as np
 
 
+_TRANSPOSED = [0, 3, 6, 1, 4, 7, 2, 5, 8]  # vec(F^T) from vec(F), row-major
+
+
 def _scales(r, n):
     """1 / sqrt(n) and r / n (like n), both zero where n = 0 (a point at the epipole)."""
-    ok = n > 0
-    if not ok.all():
-        n = np.where(ok, n, np.inf)
+    if not n.min() > 0:
+        n = np.where(n > 0, n, np.inf)
     return 1.0 / np.sqrt(n), r / n
 
 
@@ -45,8 +47,7 @@ def epipolar_criterion(F, dF, x1h, x2h):
     inv_s, c = _scales(r, L[:, 0] ** 2 + L[:, 1] ** 2)
     A = X[::-1, :, None] * _weights(X, L, c, inv_s)[:, None]  # (2, 3, 3, N): other (x) w
     # image 1: dd1/dF_ij = x2_i w_j = A[0, i, j]; image 2: dd2/dF_ij = w_i x1_j = A[1, j, i]
-    G = dF.reshape(3, 3, -1)
-    D = np.stack((G.transpose(2, 0, 1).reshape(-1, 9), G.transpose(2, 1, 0).reshape(-1, 9)))
+    D = np.stack((dF.T, dF[_TRANSPOSED].T))
     n = r.size
     Jt = np.empty((D.shape[1], 2, n))
     np.matmul(D, A.reshape(2, 9, n), out=Jt.transpose(1, 0, 2))
