@@ -122,10 +122,10 @@ def test_cubic_from_cofactors_is_the_determinant():
 
 
 @settings(max_examples=60, deadline=None)
-@given(st.integers(0, 2**32 - 1), st.integers(1, 40), st.integers(0, 40))
-def test_unique_matches_is_np_unique(seed, n, n_dup):
+@given(st.integers(0, 2**32 - 1), st.integers(1, 40), st.integers(0, 40), st.sampled_from([4, 10**6]))
+def test_unique_matches_is_np_unique(seed, n, n_dup, spread):
     rng = np.random.default_rng(seed)
-    x = rng.integers(0, 4, (n, 4)).astype(float)  # small integers: many exact repeats
+    x = rng.integers(0, spread, (n, 4)).astype(float)  # 4: many exact repeats; 10**6: few ties
     x = np.r_[x, x[rng.integers(0, n, n_dup)]]
     x[rng.random(len(x)) < 0.1, 0] = -0.0  # -0.0 equals 0.0
     first, inverse = unique_matches(x[:, :2], x[:, 2:])

@@ -68,12 +68,14 @@ class PlaneSupport(NamedTuple):
 
 def _counts(Hs: np.ndarray, p1T: np.ndarray, p2T: np.ndarray, t2: float) -> np.ndarray:
     """(K,) matches each of Hs (K, 3, 3) transfers within sqrt(t2), for (3, n) float32 rows
-    (x, y, 1) of both images, in blocks of :data:`MAX_ERRORS`; NaN compares false."""
+    (x, y, 1) of both images, in blocks of :data:`MAX_ERRORS`; NaN compares false. One
+    product per block gives u, v, w = H x1 of all its models as contiguous (k, n) blocks."""
     chunk = max(1, MAX_ERRORS // max(1, p1T.shape[1]))
+    rows, t2 = np.ascontiguousarray(Hs.transpose(1, 0, 2), dtype=np.float32), np.float32(t2)  # (3, K, 3)
     out = []
     for a in range(0, len(Hs), chunk):
-        y = (Hs[a : a + chunk].astype(np.float32).reshape(-1, 3) @ p1T).reshape(-1, 3, p1T.shape[1])
-        u, v, w = y[:, 0], y[:, 1], y[:, 2]
+        k = len(Hs[a : a + chunk])
+        u, v, w = (rows[:, a : a + chunk].reshape(3 * k, 3) @ p1T).reshape(3, k, -1)
         with np.errstate(invalid="ignore", over="ignore"):
             u -= p2T[0] * w
             v -= p2T[1] * w
@@ -81,7 +83,8 @@ def _counts(Hs: np.ndarray, p1T: np.ndarray, p2T: np.ndarray, t2: float) -> np.n
             v *= v
             u += v
             w *= w
-            out.append(np.count_nonzero(u <= np.float32(t2) * w, axis=1))
+            w *= t2
+            out.append(np.count_nonzero(u <= w, axis=1))
     return np.concatenate(out)
 
 

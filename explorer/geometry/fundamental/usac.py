@@ -27,13 +27,24 @@ from explorer.geometry.plane_search import plane_support
 from explorer.robust.scores import make_score
 from explorer.robust.usac import UsacOptions, local_optimization, usac_loop
 
-DOMINANT_PLANE_SHARE = 0.5
+#: The recovery runs on a plane of this share of the best model's inliers or more; the search
+#: finds such a plane with confidence DOMINANT_PLANE_CONFIDENCE (eq. 30: 72 samples), and one
+#: of the check's WARN_SHARE (0.6) with more than 0.999 (50 samples would do).
+DOMINANT_PLANE_SHARE, DOMINANT_PLANE_CONFIDENCE = 0.5, 0.99
 
 
 def unique_matches(x1: np.ndarray, x2: np.ndarray):
     """(first (M,), inverse (N,)): indices of the first of each set of identical rows of
     [x1 x2] (in the sorted order of the rows, as ``np.unique``), and for each row the index
-    of its unique row. One stable lexicographic sort (twice as fast as ``np.unique``)."""
+    of its unique row. One stable sort of x1's first coordinate when it has no ties (then
+    every row is unique and that order is the rows'), else one stable lexicographic sort
+    (twice as fast as ``np.unique``)."""
+    order = np.argsort(x1[:, 0], kind="stable")
+    key = x1[order, 0]
+    if np.all(key[1:] != key[:-1]):
+        inverse = np.empty(len(x1), np.intp)
+        inverse[order] = np.arange(len(x1))
+        return order, inverse
     x = np.hstack([x1, x2])
     order = np.lexsort(x.T[::-1])
     xs = x[order]
@@ -52,7 +63,14 @@ def _dominant_plane(kernel, score, model, cost, options, rng):
     if inl.size < 8:
         return model, cost, 0.0, None
     tol = np.sqrt(kernel.h_t2) * kernel.scales[1]  # the kernel's frame
-    support, H, _ = plane_support(kernel.norm.x1[inl], kernel.norm.x2[inl], tol, rng, min_share=DOMINANT_PLANE_SHARE)
+    support, H, _ = plane_support(
+        kernel.norm.x1[inl],
+        kernel.norm.x2[inl],
+        tol,
+        rng,
+        min_share=DOMINANT_PLANE_SHARE,
+        confidence=DOMINANT_PLANE_CONFIDENCE,
+    )
     plane = np.zeros(kernel.n, bool)
     plane[inl[support]] = True
     share = float(support.mean())
