@@ -39,12 +39,14 @@ from explorer import _validate as v
 from explorer.kalman.batch_filter import chi2_quantile
 from explorer.kalman.batch_filter import point_information_update as information_update
 from explorer.kalman.batch_filter import point_mahalanobis as mahalanobis
+from explorer.planar.growth_energy import LABEL_COST
 from explorer.planar.growth_events import Event
 from explorer.planar.growth_frames import Frames, prior_in_frames
 from explorer.planar.growth_grouping import group
 from explorer.planar.growth_hypothesis import GrowthRun
 from explorer.planar.growth_matching import match
 from explorer.planar.growth_motion import common_motion, decompose
+from explorer.planar.growth_pool import group_energy
 from explorer.planar.growth_result import Plane, PlaneGrowth
 from explorer.planar.growth_segments import line_point_matches, match_segments
 from explorer.planar.growth_store import MatchStore
@@ -53,6 +55,7 @@ from explorer.progress import Cancelled, Control
 from explorer.reconstruction.cameras import as_intrinsics
 
 MODES = ("grouping", "matching")
+GROUPINGS = ("greedy", "energy")
 _Frames = Frames  # the name it had here (tests use it)
 
 __all__ = ["MODES", "Event", "Plane", "PlaneGrowth", "grow_planes", "information_update", "mahalanobis"]
@@ -63,6 +66,8 @@ def grow_planes(
     x2=None,
     *,
     mode: str = "grouping",
+    grouping: str = "greedy",
+    label_cost: float = LABEL_COST,
     lines1=None,
     lines2=None,
     keypoints1=None,
@@ -114,9 +119,14 @@ def grow_planes(
     """
     t0 = time.perf_counter()
     K1, K2 = _check_options(mode, sigma, confidence, min_support, max_planes, hypotheses, max_passes, ambiguity, K1, K2)
+    v.choice(grouping, "grouping", GROUPINGS)
+    v.positive(label_cost, "label_cost")
+    energy = mode == "grouping" and grouping == "energy"
     gen = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
     control, gate = Control(progress, cancel, total=hypotheses * max_planes), chi2_quantile(confidence, 2)
-    run = GrowthRun(gate, min_support, max_planes, hypotheses, max_passes, ambiguity, record, gen, control, [])
+    support = max(4, int(np.ceil(label_cost))) if energy else min_support
+    run = GrowthRun(gate, support, max_planes, hypotheses, max_passes, ambiguity, record, gen, control, [])
+    run.regrow, run.label_cost = energy, (label_cost if energy else None)
     prim = as_primitives(x1, x2)
     try:
         with np.errstate(all="ignore"):
@@ -172,7 +182,11 @@ def _grouping(prim, x1, x2, lines1, lines2, sigma, prior, run):
     ends2 = prim.x2 if s2 is None else np.r_[prim.x2, s2[:, :2], s2[:, 2:]]
     frames = Frames(ends1, ends2, sigma)
     run.prior = None if prior is None else prior_in_frames(prior, frames)
-    all_labels, planes, nh = group(MatchStore(frames, prim.x1, prim.x2, s1, s2), frames, run)
+    st = MatchStore(frames, prim.x1, prim.x2, s1, s2)
+    if run.label_cost is None:
+        all_labels, planes, nh = group(st, frames, run)
+    else:
+        all_labels, planes, nh = group_energy(st, frames, run, run.label_cost)
     n = prim.n_points
     for pl in planes:
         pl.segment_members = pl.members[pl.members >= n] - n

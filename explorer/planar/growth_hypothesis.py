@@ -14,6 +14,7 @@ import numpy as np
 
 from explorer.kalman.batch_filter import information_update, innovation_cov, mahalanobis, state_covariance
 from explorer.planar.growth_events import Event
+from explorer.planar.growth_regrow import robust_state
 from explorer.planar.growth_seeds import by_distance, chunks, seed_indices, seed_state
 from explorer.progress import Control
 
@@ -24,8 +25,10 @@ class GrowthRun:
     chi-square threshold of eq. (29), ``min_support`` matches a plane needs, ``max_planes``,
     ``hypotheses`` tries per plane, ``max_passes`` per hypothesis, ``ambiguity`` (matching
     mode), ``record`` (keep rejected candidates), ``rng``, ``control`` (progress, cancel),
-    ``events``, the grown ``states`` (label, hypothesis, (a, P)) and the first plane's
-    ``prior`` (a, P) in the normalized frames."""
+    ``events``, the grown ``states`` (label, hypothesis, (a, P)), the first plane's
+    ``prior`` (a, P) in the normalized frames, and ``regrow``: re-estimate each grown
+    hypothesis robustly and grow it again before its verification, and ``label_cost`` of the
+    energy (both for grouping="energy"; None for the greedy extraction)."""
 
     gate: float
     min_support: int
@@ -39,6 +42,8 @@ class GrowthRun:
     events: list
     states: list = field(default_factory=list)
     prior: tuple | None = None
+    regrow: bool = False
+    label_cost: float | None = None
 
 
 def _accept_event(st, i, d, hyp, plane):
@@ -58,9 +63,29 @@ def grow(a, P, st, pool, run: GrowthRun, hyp, plane, centre):
     :class:`~explorer.planar.growth_store.MatchStore` ``st``), nearest to ``centre`` (2,)
     first: each chunk of candidates is gated with the current state (eqs. 28-29) and the
     accepted ones update it (eq. 26) before the next, farther chunk. Passes repeat over what
-    is left until one adds nothing; then :func:`verify`. Returns (a, P, support indices)."""
+    is left until one adds nothing. With ``run.regrow`` the accepted set is then re-estimated
+    robustly (:func:`explorer.planar.growth_regrow.robust_state`) and grown again from that
+    clean state (a ``regrow`` event). Then :func:`verify`. Returns (a, P, support indices)."""
     support = np.zeros(len(st), bool)
     order = by_distance(st.pos, pool, centre)  # a stable order: each pass keeps what is left of it
+    a, P = _passes(a, P, st, order, support, run, hyp, plane)
+    if run.regrow:
+        accepted = np.flatnonzero(support)
+        clean = robust_state(st, accepted, run.gate, run.rng)
+        if clean is not None:
+            a, P, inl = clean
+            support[:] = False
+            support[inl] = True
+            data = {"accepted": len(accepted), "inliers": len(inl), "dropped": np.setdiff1d(accepted, inl)}
+            run.events.append(Event("regrow", hyp, plane, {**data, "A": st.frames.pixel_H(a)}))
+            a, P = _passes(a, P, st, order, support, run, hyp, plane)
+    return verify(a, P, st, support, run, hyp, plane)
+
+
+def _passes(a, P, st, order, support, run: GrowthRun, hyp, plane):
+    """The prediction passes of :func:`grow` over ``order`` (candidates, nearest first) from
+    the state (a, P), marking the accepted matches in ``support`` (K,) bool in place, until a
+    pass adds nothing. Returns the final (a, P)."""
     for p in range(run.max_passes):
         cand = order[~support[order]]
         added, rej, rej_d = 0, [], []
@@ -85,7 +110,7 @@ def grow(a, P, st, pool, run: GrowthRun, hyp, plane, centre):
         run.events.append(Event("pass", hyp, plane, data))
         if added == 0:
             break
-    return verify(a, P, st, support, run, hyp, plane)
+    return a, P
 
 
 def verify(a, P, st, support, run: GrowthRun, hyp, plane, rounds=3):
@@ -105,15 +130,15 @@ def verify(a, P, st, support, run: GrowthRun, hyp, plane, rounds=3):
             for i, di in zip(sup[bad], d[bad], strict=True)
         )
         sup = sup[~bad]
-        for _ in range(2):  # refit, then relinearized at the refit
-            a, P = st.update(a, np.eye(8) * 1e-8, sup)
+        a, P = st.refit(a, sup)  # refit, then relinearized at the refit
     return a, P, sup
 
 
-def try_hypothesis(st, pool, run: GrowthRun, hyp, label):
-    """Form one hypothesis from four neighbouring point matches of the pool and grow it;
-    returns (a, P, support) or None (the events say why)."""
-    points = pool[st.kind[pool] == 0]
+def try_hypothesis(st, pool, run: GrowthRun, hyp, label, seed_pool=None):
+    """Form one hypothesis from four neighbouring point matches of ``seed_pool`` (the pool
+    when None) and grow it over the pool; returns (a, P, support) or None (the events say why)."""
+    seed_pool = pool if seed_pool is None else seed_pool
+    points = seed_pool[st.kind[seed_pool] == 0]
     seed = seed_indices(run.rng, st.pos[points])
     if seed is None:
         return None

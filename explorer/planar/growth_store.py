@@ -61,6 +61,22 @@ class MatchStore:
         f, M, W = self.linearized(a, idx)
         return mahalanobis(f, innovation_cov(M, W, self.covariance(P)))
 
+    def noise_distances(self, a, idx):
+        """Mahalanobis distances (K,) of the matches ``idx`` under the measurement noise alone,
+        f^T W^-1 f (the state taken as exact): chi-square with 2 dof for a match on the plane
+        of a, whatever the state's own covariance (a poorly determined state, whose wide
+        covariance would let every match through eq. 28's gate, is judged like a good one)."""
+        f, _, W = self.linearized(a, idx)
+        return mahalanobis(f, W)
+
+    def refit(self, a, idx, rounds=2):
+        """(a', P') of the matches ``idx`` alone: the information update (eq. 26) of a weak prior
+        (P = 1e-8 I) at a, relinearized ``rounds`` times (least squares on the matches)."""
+        P = np.eye(8) * 1e-8
+        for _ in range(rounds):
+            a, P = self.update(a, np.eye(8) * 1e-8, idx)
+        return a, P
+
     def update(self, a, P, idx):
         """The information update (eq. 26) of (a, P) with the matches ``idx``: (a', P')."""
         return information_update(a, P, *self.linearized(a, idx))

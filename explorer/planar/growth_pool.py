@@ -1,0 +1,162 @@
+"""Grouping by a proposal pool and a global energy (issue 12, findings 1-3).
+
+Rounds of ``hypotheses`` grown hypotheses, each seeded among the matches the current
+labelling leaves on no plane and grown over all the matches (with the robust re-growth of
+:mod:`explorer.planar.growth_regrow`), feed a pool of proposals; after each round the
+planes are the labelling of least energy (:mod:`explorer.planar.growth_energy`) over the
+whole pool, and the rounds stop when one lowers it no further. Then re-assignment and
+refit alternate: each chosen plane's filter is refitted on its matches (a new proposal)
+and the labelling minimised again, until it is stable. Every residual is the measurement
+noise's alone (finding 3), and a proposal whose information matrix is ill-conditioned is
+rejected (a ``degenerate`` event): a state fitted to outliers spread at random can be
+nearly singular, and then predicts nothing.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from explorer.planar.growth_energy import POTTS_WEIGHT, data_costs, minimise, neighbour_graph
+from explorer.planar.growth_events import Event
+from explorer.planar.growth_hypothesis import GrowthRun, try_hypothesis
+
+# A normal-equations matrix whose condition exceeds 1 / sqrt(machine epsilon) has lost half
+# the digits of its solution (its design matrix's condition being the square root): the
+# state is then fixed by rounding as much as by the data.
+MAX_CONDITION = 1.0 / np.sqrt(np.finfo(float).eps)
+_REFITS = 3
+
+
+@dataclass
+class Pool:
+    """The proposals: states (a, P), their hypotheses' ids and D (L, K), their data costs."""
+
+    k: int
+    states: list = field(default_factory=list)
+    ids: list = field(default_factory=list)
+    D: np.ndarray = None
+
+    def __post_init__(self):
+        self.D = np.zeros((0, self.k))
+
+    def add(self, st, a, P, hyp, gate):
+        self.states.append((a, P))
+        self.ids.append(hyp)
+        self.D = np.vstack([self.D, data_costs(st.noise_distances(a, np.arange(self.k)), gate)])
+        return len(self.states) - 1
+
+
+def well_conditioned(P) -> tuple:
+    """(ok, condition number) of an information matrix P (8, 8)."""
+    cond = float(np.linalg.cond(P))
+    return bool(np.isfinite(cond) and cond < MAX_CONDITION), cond
+
+
+def group_energy(st, frames, run: GrowthRun, label_cost: float, potts: float = POTTS_WEIGHT):
+    """Planes of the matches of the :class:`~explorer.planar.growth_store.MatchStore` ``st``
+    by the energy with label cost ``label_cost`` and Potts weight ``potts``. Returns
+    (labels (K,) over points then segments, 0 = no plane; planes; hypotheses tried)."""
+    k = len(st)
+    pool, graph, everything = Pool(k), neighbour_graph(st.pos), np.arange(k)
+    chosen, labels, best, hyp = [], np.zeros(k, int), (float(k), float(k), 0.0, 0.0), 0
+    for r in range(run.max_planes):
+        seeds = everything[labels == 0]
+        if np.count_nonzero(st.kind[seeds] == 0) < 4:
+            break
+        added = 0
+        for _ in range(run.hypotheses):
+            run.control.step(hyp)
+            hyp += 1
+            added += _propose(st, pool, run, hyp, r + 1, everything, seeds)
+        if added == 0:
+            break
+        out = minimise(pool.D, graph, potts, label_cost, run.max_planes)
+        _assignment_event(run, hyp, f"round {r + 1}", out, pool)
+        if out[2][0] >= best[0] - 1e-9:
+            break
+        chosen, labels, best = out
+    chosen, labels = _alternate(st, pool, graph, run, hyp, chosen, labels, potts, label_cost)
+    return (*_planes(frames, pool, run, chosen, labels), hyp)
+
+
+def _propose(st, pool, run, hyp, label, everything, seeds) -> int:
+    """Grow one hypothesis seeded in ``seeds`` over every match; 1 if it joined the pool."""
+    out = try_hypothesis(st, everything, run, hyp, label, seed_pool=seeds)
+    if out is None:
+        return 0
+    a, P, sup = out
+    ok, cond = well_conditioned(P)
+    if not ok:
+        run.events.append(Event("degenerate", hyp, 0, {"condition": cond, "support": len(sup)}))
+        return 0
+    pool.add(st, a, P, hyp, run.gate)
+    return 1
+
+
+def _alternate(st, pool, graph, run, hyp, chosen, labels, potts, label_cost):
+    """Refit each chosen plane on its matches and minimise again, until the labels settle."""
+    for it in range(_REFITS):
+        chosen = list(chosen)
+        for j, p in enumerate(chosen):
+            members = _members(pool, chosen, labels, j)
+            if np.count_nonzero(st.kind[members] == 0) < 4:
+                continue
+            a, P = st.refit(pool.states[p][0], members)
+            ok, cond = well_conditioned(P)
+            if not ok:
+                run.events.append(Event("degenerate", pool.ids[p], j + 1, {"condition": cond, "support": len(members)}))
+                continue
+            chosen[j] = pool.add(st, a, P, pool.ids[p], run.gate)
+            run.events.append(Event("refit", pool.ids[p], j + 1, {"members": members, "A": st.frames.pixel_H(a)}))
+        out = minimise(pool.D, graph, potts, label_cost, run.max_planes, chosen=chosen, labels=labels)
+        _assignment_event(run, hyp, f"refit {it + 1}", out, pool)
+        settled = np.array_equal(out[1], labels)
+        chosen, labels = out[0], out[1]
+        if settled:
+            break
+    return chosen, labels
+
+
+def _members(pool, chosen, labels, j):
+    """The matches labelled with column j + 1 that are inside the gate of its proposal (the
+    Potts term may label a match off every plane like its neighbours: the truncated cost
+    does not tell the labels apart there, and the verification keeps it on no plane)."""
+    return np.flatnonzero((labels == j + 1) & (pool.D[chosen[j]] < 1.0))
+
+
+def _assignment_event(run, hyp, stage, out, pool):
+    chosen, labels, (total, data, smooth, planes) = out
+    run.events.append(
+        Event(
+            "assignment",
+            hyp,
+            0,
+            {
+                "stage": stage,
+                "labels": labels.copy(),
+                "proposals": [pool.ids[c] for c in chosen],
+                "energy": total,
+                "data": data,
+                "smoothness": smooth,
+                "label_cost": planes,
+            },
+        )
+    )
+
+
+def _planes(frames, pool, run, chosen, labels):
+    """(labels, planes) with the chosen proposals as planes 1, 2, ... by size (their matches
+    inside the gate; a plane left with fewer than 4 is dropped)."""
+    kept = [_members(pool, chosen, labels, j) for j in range(len(chosen))]
+    sizes = [len(m) for m in kept]
+    order = [j for j in np.argsort(sizes, kind="stable")[::-1] if sizes[j] >= 4]
+    out, planes = np.zeros(len(labels), int), []
+    for new, j in enumerate(order, start=1):
+        members = kept[j]
+        out[members] = new
+        a, P = pool.states[chosen[j]]
+        planes.append(frames.plane(new, a, P, members))
+        run.events.append(Event("plane", pool.ids[chosen[j]], new, {"members": members, "A": planes[-1].H}))
+    return out, planes
