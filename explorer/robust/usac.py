@@ -86,6 +86,51 @@ def _cost(kernel, score, models, subset=None) -> np.ndarray:
     return score.loss(kernel.residuals_sq(models, subset)).sum(axis=1)
 
 
+#: Pruning of a batch: the best-on-half models whose full cost sets the bound, and the
+#: slack of the bound (float32 sums of N non-negative losses are exact to ~1e-6).
+PRUNE_PROBES, PRUNE_SLACK = 8, 1e-4
+#: Fewest matches in each half for the pruning.
+PRUNE_MIN = 100
+
+
+def _best_of(kernel, score, cand, bound: float, halves):
+    """(j, cost): the model of ``cand`` of least cost on all matches (the first on ties, the
+    same cost to the bit as :func:`_cost`), or None when none costs less than ``bound``.
+
+    Exact pruning: a cost is a sum of non-negative losses, so a model whose cost on the
+    first half of the matches already exceeds the bound cannot win. Without a bound (the
+    first batch), the full costs of the :data:`PRUNE_PROBES` best models on that half set
+    it. The survivors' losses on the two halves, side by side, are their losses on all
+    matches (the same float32 residuals, computed for at least 3 models at once as the full
+    scoring does). No random numbers are drawn."""
+    if len(cand) <= PRUNE_PROBES or halves is None:
+        c = _cost(kernel, score, cand)
+        j = int(np.argmin(c))
+        return (j, float(c[j])) if c[j] < bound else None
+    first, second = halves
+    loss_a = score.loss(kernel.residuals_sq(cand, first))
+    part = loss_a.sum(axis=1)
+    probes = np.sort(np.argpartition(part, PRUNE_PROBES - 1)[:PRUNE_PROBES])
+    full = np.concatenate([loss_a[probes], score.loss(kernel.residuals_sq(cand[probes], second))], axis=1).sum(axis=1)
+    limit = min(bound, float(full.min())) * (1.0 + PRUNE_SLACK)
+    rest = np.setdiff1d(np.flatnonzero(part <= limit), probes)
+    if len(rest):
+        extra = np.concatenate(
+            [loss_a[rest], score.loss(kernel.residuals_sq(cand[_at_least_3(rest, probes)], second))[: len(rest)]],
+            axis=1,
+        )
+        probes, full = np.r_[probes, rest], np.r_[full, extra.sum(axis=1)]
+    order = np.argsort(probes, kind="stable")
+    probes, full = probes[order], full[order]
+    j = int(np.argmin(full))
+    return (int(probes[j]), float(full[j])) if full[j] < bound else None
+
+
+def _at_least_3(rest, probes):
+    """``rest`` padded with probes to 3 indices (the kernel scores one or two models in float64)."""
+    return np.r_[rest, probes[: max(0, 3 - len(rest))]]
+
+
 def _lo_round(kernel, score, model, cost, options: UsacOptions, rng):
     """(model, cost) after one round: the inner RANSAC, then ``irls`` reweighted fits, cut
     short at a fixed point (weights equal to the previous ones give the same fit again)."""
@@ -174,6 +219,8 @@ def usac_loop(kernel, score, options: UsacOptions, rng: np.random.Generator, con
     control.total = options.max_iter
     best, best_cost, done, needed = None, np.inf, 0, options.max_iter
     counters = {"degenerate": 0, "local_optimizations": 0}
+    h = kernel.n // 2
+    halves = (np.arange(h), np.arange(h, kernel.n)) if kernel.n >= 2 * PRUNE_MIN else None
     while done < needed:
         idx = distinct_subsets(rng, kernel.n, kernel.sample_size, min(options.batch, needed - done))
         done += len(idx)
@@ -181,16 +228,15 @@ def usac_loop(kernel, score, options: UsacOptions, rng: np.random.Generator, con
         valid &= kernel.check_sample(models, idx)
         which = np.nonzero(valid)
         cand, which = _screen(kernel, score, models[valid], which, best_cost, options, rng)
-        if len(cand):
-            c = _cost(kernel, score, cand)
-            j = int(np.argmin(c))
-            if c[j] < best_cost:
-                got = _new_best(kernel, score, cand[j], float(c[j]), idx[which[0][j]], options, rng, counters)
-                if got is not None and got[1] < best_cost:
-                    best, best_cost = got
-                    n_in = int(np.count_nonzero(kernel.residuals_sq(best[None])[0] <= score.t2))
-                    k = trials_needed(1.0 - n_in / kernel.n, options.confidence, kernel.sample_size, kernel.n)
-                    needed = min(options.max_iter, max(options.min_iter, k))
+        found = _best_of(kernel, score, cand, best_cost, halves) if len(cand) else None
+        if found is not None:
+            j, c_j = found
+            got = _new_best(kernel, score, cand[j], c_j, idx[which[0][j]], options, rng, counters)
+            if got is not None and got[1] < best_cost:
+                best, best_cost = got
+                n_in = int(np.count_nonzero(kernel.residuals_sq(best[None])[0] <= score.t2))
+                k = trials_needed(1.0 - n_in / kernel.n, options.confidence, kernel.sample_size, kernel.n)
+                needed = min(options.max_iter, max(options.min_iter, k))
         control.total = needed
         control.step(min(done, needed))
     return UsacOutcome(best, best_cost, done, counters)
