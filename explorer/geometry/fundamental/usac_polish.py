@@ -26,13 +26,17 @@ _GENERATORS = np.array(
 )  # [e_k]x
 
 
+_EYE = np.eye(3)
+
+
 def _rotation(w: np.ndarray) -> np.ndarray:
     """exp([w]x) (3, 3) by Rodrigues' formula."""
-    th = float(np.linalg.norm(w))
-    K = np.tensordot(w, _GENERATORS, axes=1)
+    a, b, c = (float(x) for x in w)
+    th = float(np.sqrt(a * a + b * b + c * c))
+    K = np.array([[0.0, -c, b], [c, 0.0, -a], [-b, a, 0.0]])  # [w]x
     if th < 1e-12:
-        return np.eye(3) + K
-    return np.eye(3) + (np.sin(th) / th) * K + ((1.0 - np.cos(th)) / th**2) * (K @ K)
+        return _EYE + K
+    return _EYE + (np.sin(th) / th) * K + ((1.0 - np.cos(th)) / th**2) * (K @ K)
 
 
 def _orthonormal(F: np.ndarray):
@@ -55,10 +59,10 @@ def _residuals(F, h1, h2, scales):
 
 def _tangent(U, V, t) -> np.ndarray:
     """(7, 3, 3) derivatives of U diag(cos t, sin t, 0) V^T by (a, b, t)."""
-    D = np.diag([np.cos(t), np.sin(t), 0.0])
-    left = U @ _GENERATORS @ D @ V.T
-    right = U @ D @ np.swapaxes(_GENERATORS, 1, 2) @ V.T
-    dt = U @ np.diag([-np.sin(t), np.cos(t), 0.0]) @ V.T
+    d = np.array([np.cos(t), np.sin(t), 0.0])
+    left = ((U @ _GENERATORS) * d) @ V.T
+    right = (U * d) @ np.swapaxes(_GENERATORS, 1, 2) @ V.T
+    dt = (U * (-d[1], d[0], 0.0)) @ V.T
     return np.concatenate([left, right, dt[None]])
 
 
@@ -80,7 +84,8 @@ def _jacobian(h1, h2, scales, l2, l1, g, e, T) -> np.ndarray:
 
 
 def _compose(U, V, t):
-    return U @ np.diag([np.cos(t), np.sin(t), 0.0]) @ V.T
+    """U diag(cos t, sin t, 0) V^T (3, 3)."""
+    return (U[:, :2] * (np.cos(t), np.sin(t))) @ V[:, :2].T
 
 
 def polish_sampson(F, h1, h2, scales, weights=None, *, max_iter: int = 10, tol: float = 1e-5) -> np.ndarray:
@@ -98,10 +103,12 @@ def polish_sampson(F, h1, h2, scales, weights=None, *, max_iter: int = 10, tol: 
     for _ in range(max_iter):
         J = _jacobian(h1, h2, scales, l2, l1, g, e, _tangent(U, V, t)) * sw
         A, grad = J @ J.T, J @ (sw * r)
-        improved = False
+        improved, diag = False, np.diag_indices(7)
         for _ in range(6):
+            damped = A.copy()
+            damped[diag] += lam * (A[diag] + 1e-12)
             try:
-                d = np.linalg.solve(A + lam * np.diag(np.diag(A) + 1e-12), -grad)
+                d = np.linalg.solve(damped, -grad)
             except np.linalg.LinAlgError:
                 lam *= 10.0
                 continue
