@@ -16,8 +16,22 @@ import numpy as np
 @dataclass
 class Event:
     """One step: ``kind`` in {'hypothesis', 'pass', 'accept', 'reject', 'candidate', 'plane',
-    'abandon'}; ``hypothesis`` its id; ``plane`` the plane label when one is being grown or
-    accepted; ``data``: the step's numbers (indices, Mahalanobis distances, A, predictions ...)."""
+    'abandon'} and, with ``grouping="energy"``, 'regrow', 'degenerate', 'assignment' and
+    'refit'; ``hypothesis`` its id; ``plane`` the plane label when one is being grown or
+    accepted; ``data``: the step's numbers (indices, Mahalanobis distances, A, predictions ...).
+
+    The energy grouping's kinds (:mod:`explorer.planar.growth_pool`):
+
+    * ``regrow``: the hypothesis' accepted set re-estimated robustly before its verification
+      (``accepted`` and ``inliers`` counts, ``dropped`` indices, the clean ``A``); its growth
+      then goes on from that state (more ``pass`` and ``accept`` events).
+    * ``degenerate``: a grown state rejected for its ill-conditioned information matrix
+      (``condition``, ``support``).
+    * ``assignment``: a labelling of least energy over the proposals (``stage`` 'round k' or
+      'refit k', ``labels`` (K,) into ``proposals`` -- the hypotheses' ids, label 0 none --,
+      ``energy`` and its ``data``, ``smoothness`` and ``label_cost`` terms).
+    * ``refit``: a chosen plane's filter refitted on its ``members`` (its new ``A``).
+    """
 
     kind: str
     hypothesis: int
@@ -29,9 +43,10 @@ def replay(events, n_points: int, n_lines: int = 0) -> dict:
     """The state after ``events`` (a prefix of a run's history): current labels of the
     ``n_points`` point matches and the ``n_lines`` segment matches (indices in events run over
     the points, then the segments), the hypothesis being grown (id, support so far, its A)
-    and the planes accepted so far."""
+    and the planes accepted so far (after an ``assignment``, its labelling's columns; the
+    ``plane`` events that follow it number the planes afresh, by size)."""
     labels = np.zeros(n_points + n_lines, int)
-    support, hyp, A, planes = [], None, None, []
+    support, hyp, A, planes, assigned = [], None, None, [], False
     for ev in events:
         if ev.kind == "hypothesis":
             hyp, support, A = ev.hypothesis, [], ev.data["A"]
@@ -39,11 +54,19 @@ def replay(events, n_points: int, n_lines: int = 0) -> dict:
             support.append(ev.data["index"])
         elif ev.kind == "pass" and "A" in ev.data:
             A = ev.data["A"]
+        elif ev.kind == "assignment":
+            labels[:] = ev.data["labels"]
+            planes, support, hyp, assigned = list(range(1, len(ev.data["proposals"]) + 1)), [], None, True
         elif ev.kind == "plane":
+            if assigned:
+                labels[:], planes, assigned = 0, [], False
             labels[np.asarray(ev.data["members"], int)] = ev.plane
             planes.append(ev.plane)
             support, hyp = [], None
-        elif ev.kind == "abandon":
+        elif ev.kind == "regrow":
+            drop = set(np.asarray(ev.data["dropped"], int).tolist())
+            support, A = [i for i in support if i not in drop], ev.data["A"]
+        elif ev.kind in ("abandon", "degenerate"):
             support, hyp = [], None
         elif ev.kind == "reject" and ev.data.get("stage") == "verification" and ev.data["index"] in support:
             support.remove(ev.data["index"])
