@@ -15,7 +15,13 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from explorer.geometry.fundamental import nonlinear, parameterization
-from explorer.geometry.fundamental.criteria import epipolar_criterion, gradient_criterion
+from explorer.geometry.fundamental.criteria import (
+    epipolar_criterion,
+    epipolar_normal_equations,
+    gradient_criterion,
+    gradient_normal_equations,
+    stacked_points,
+)
 from explorer.geometry.fundamental.design import Normalization
 from explorer.geometry.fundamental.nonlinear import SWITCH_FACTOR, refine
 from explorer.geometry.fundamental.parameterization import (
@@ -89,9 +95,9 @@ def literal_criterion(F, dF, x1h, x2h, gradient):
     return np.concatenate(vals), np.concatenate(ders) @ dF
 
 
-def literal_refine(x1, x2, F0, criterion, norm, max_iter=100):
+def literal_refine(x1, x2, F0, criterion, norm, max_iter=100, sqrt_w=None):
     """refine driven by the literal pieces: the map chosen and switched from the 36 criteria
-    after every accepted step."""
+    after every accepted step, residuals and J in pixels."""
     x1h, x2h = to_homogeneous(x1), to_homogeneous(x2)
     K = norm.jacobian()
     Fn0 = norm.normalize(F0)
@@ -101,7 +107,8 @@ def literal_refine(x1, x2, F0, criterion, norm, max_iter=100):
     def make_fun(m):
         def fun(p):
             Fn, dFn = literal_from_params(p, m)
-            return literal_criterion(norm.denormalize(Fn), K @ dFn, x1h, x2h, criterion is gradient_criterion)
+            r, J = literal_criterion(norm.denormalize(Fn), K @ dFn, x1h, x2h, criterion is gradient_criterion)
+            return (r, J) if sqrt_w is None else (r * sqrt_w, J * sqrt_w[:, None])
 
         return fun
 
@@ -258,3 +265,61 @@ def test_map_criteria_evaluated_only_when_a_switch_is_due(rng, monkeypatch):
     ref = refine(s.x1, s.x2, F0, epipolar_criterion, norm=Normalization(s.x1, s.x2))
     assert ref.lm.switches == 0 and ref.lm.iterations >= 2
     assert len(calls) == 1
+
+
+@pytest.mark.parametrize(
+    "criterion, normal",
+    [(epipolar_criterion, epipolar_normal_equations), (gradient_criterion, gradient_normal_equations)],
+)
+@pytest.mark.parametrize("weighted", [False, True])
+def test_normal_equations_in_the_hartley_frame(criterion, normal, weighted, rng):
+    """(r, J^T r, J^T J) from the normalized F, its derivative and the scales of T1, T2 are
+    those of the pixel criterion (whose J is formed), weights included."""
+    s = random_scene(150, rng=rng, noise=0.5, outlier_fraction=0.2)
+    norm = Normalization(s.x1, s.x2)
+    Fn = norm.normalize(s.F)
+    m, p = chart(Fn / np.linalg.norm(Fn))
+    Fn, dFn = from_params(p + rng.normal(0, 1e-3, 7), m, jacobian=True)
+    x1h, x2h = to_homogeneous(s.x1), to_homogeneous(s.x2)
+    r, J = literal_criterion(norm.denormalize(Fn), norm.jacobian() @ dFn, x1h, x2h, criterion is gradient_criterion)
+    w = rng.uniform(0.0, 2.0, r.size) if weighted else None
+    if weighted:
+        r, J = r * w, J * w[:, None]
+    Xn = stacked_points(to_homogeneous(norm.x1), to_homogeneous(norm.x2))
+    rn, g, A = normal(Fn, dFn, Xn, (norm.T1[0, 0], norm.T2[0, 0]), w)
+    assert np.allclose(rn, r, rtol=1e-9, atol=1e-9 * np.abs(r).max())
+    assert np.allclose(g, J.T @ r, rtol=1e-8, atol=1e-9 * np.abs(J.T @ r).max())
+    assert np.allclose(A, J.T @ J, rtol=1e-8, atol=1e-9 * np.abs(J.T @ J).max())
+    assert np.array_equal(A, A.T)
+
+
+def test_weighted_refinement_is_the_literal_one(rng):
+    """The M-estimator's weighted gradient refinement (review 3.7.1) on the normal equations."""
+    s = random_scene(300, rng=rng, noise=0.5, outlier_fraction=0.2)
+    w = np.where(rng.uniform(size=300) < 0.2, 0.0, rng.uniform(0.5, 1.0, 300))
+    F0 = s.F * (1.0 + rng.normal(0, 1e-3, (3, 3)))
+    norm = Normalization(s.x1, s.x2)
+    ref = refine(s.x1, s.x2, F0, gradient_criterion, norm=norm, sqrt_w=np.sqrt(w), max_iter=20)
+    F_lit, lm_lit, m_lit = literal_refine(s.x1, s.x2, F0, gradient_criterion, norm, max_iter=20, sqrt_w=np.sqrt(w))
+    assert ref.lm.iterations == lm_lit.iterations and ref.map == m_lit
+    assert f_error(ref.F, F_lit) < 1e-8 and abs(ref.lm.cost - lm_lit.cost) <= 1e-10 * lm_lit.cost
+
+
+def test_lm_on_normal_equations_is_the_lm_on_jacobians(rng):
+    """The same iterates whether fun gives (r, J) or (r, J^T r, J^T J) (a curve fit)."""
+    t = np.linspace(0.0, 3.0, 40)
+    y = 2.0 * np.exp(-1.3 * t) + 0.5 + rng.normal(0, 0.01, t.size)
+
+    def fun(q):
+        e = np.exp(-q[1] * t)
+        return q[0] * e + q[2] - y, np.stack([e, -q[0] * t * e, np.ones_like(t)], 1)
+
+    def normal(q):
+        r, J = fun(q)
+        return r, J.T @ r, J.T @ J
+
+    a = levenberg_marquardt(fun, np.array([1.0, 0.5, 0.0]))
+    b = levenberg_marquardt(normal, np.array([1.0, 0.5, 0.0]), normal=True)
+    assert a.iterations == b.iterations and a.converged and b.converged
+    assert np.allclose(a.p, b.p, rtol=1e-10) and np.allclose(a.JtJ, b.JtJ, rtol=1e-10)
+    assert np.allclose(a.p, [2.0, 1.3, 0.5], atol=0.05)

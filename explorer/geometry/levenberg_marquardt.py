@@ -45,31 +45,43 @@ def _damped_step(A, diag, lam, g):
     return step if info == 0 else None
 
 
+def _with_normal_equations(fun):
+    """fun(p) -> (r, J) as fun(p) -> (r, J^T r, J^T J)."""
+
+    def evaluate(p):
+        r, J = fun(p)
+        return r, J.T @ r, normal_matrix(J)
+
+    return evaluate
+
+
 def levenberg_marquardt(
-    fun: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]],
+    fun: Callable[[np.ndarray], tuple],
     p0: np.ndarray,
     *,
     max_iter: int = 100,
     ftol: float = 1e-12,
     xtol: float = 1e-12,
     on_accept: Callable | None = None,
+    normal: bool = False,
 ) -> LMResult:
-    """Minimize ||r(p)||^2 where ``fun(p) -> (r, J)``.
+    """Minimize ||r(p)||^2 where ``fun(p) -> (r, J)``, or with ``normal=True``
+    ``fun(p) -> (r, J^T r, J^T J)`` (the normal equations, for residuals whose J need not
+    be formed).
 
     ``on_accept(p) -> (p_new, fun_new) | None`` may change the parameterization after an
     accepted step (it returns the same point in new coordinates and the new residual
-    function); the damping is then reset.
+    function, of the same kind); the damping is then reset.
     """
+    evaluate = fun if normal else _with_normal_equations(fun)
     p = np.asarray(p0, dtype=np.float64).copy()
-    r, J = fun(p)
+    r, g, A = evaluate(p)
     cost = float(r @ r)
     lam = 1e-3
     switches = 0
     converged = False
     it = 0
     for it in range(1, max_iter + 1):
-        g = J.T @ r
-        A = normal_matrix(J)
         d = A.diagonal()
         diag = np.maximum(d, 1e-12 * max(1.0, d.max()))
         improved = False
@@ -79,7 +91,7 @@ def levenberg_marquardt(
                 lam *= 10.0
                 continue
             p_new = p + step
-            r_new, J_new = fun(p_new)
+            r_new, g_new, A_new = evaluate(p_new)
             cost_new = float(r_new @ r_new)
             if math.isfinite(cost_new) and cost_new <= cost:
                 improved = True
@@ -90,17 +102,18 @@ def levenberg_marquardt(
             break
         small_step = math.sqrt(step @ step) <= xtol * (math.sqrt(p @ p) + xtol)  # numpy.linalg.norm's sums
         small_gain = cost - cost_new <= ftol * max(cost, 1e-300)
-        p, r, J, cost = p_new, r_new, J_new, cost_new
+        p, r, g, A, cost = p_new, r_new, g_new, A_new, cost_new
         lam = max(lam / 10.0, 1e-12)
         if on_accept is not None:
             switched = on_accept(p)
             if switched is not None:
                 p, fun = switched
-                r, J = fun(p)
+                evaluate = fun if normal else _with_normal_equations(fun)
+                r, g, A = evaluate(p)
                 cost = float(r @ r)
                 lam = 1e-3
                 switches += 1
         if small_step or small_gain:
             converged = True
             break
-    return LMResult(p, cost, it, converged, normal_matrix(J), r.size, switches)
+    return LMResult(p, cost, it, converged, A, r.size, switches)

@@ -10,14 +10,25 @@ derivatives.
 * ``gradient`` (review section 3.5, eq. 21): M = N, f_i / g_i with
   g_i = sqrt(l1^2 + l2^2 + l1'^2 + l2'^2) (the Sampson distance).
 * ``reprojection`` is in :mod:`explorer.geometry.fundamental.reprojection`.
+
+``epipolar`` and ``gradient`` also give the Gauss-Newton normal equations directly
+(``criterion.normal_equations``, see :func:`epipolar_normal_equations`), evaluated in the
+Hartley frame of the matches, where the pixel residuals are the same functions of the
+normalized F: with F = T2^T Fn T1, x2^T F x1 = xn2^T Fn xn1 and the first two components of
+a pixel epipolar line are those of the normalized one times the scale s of T.
+
+The derivatives by F are outer products: a distance d = r / (s sqrt(q)) to the line
+L = F^T x2 of image 1 (q = L_0^2 + L_1^2) has dd/dF = x2 w^T with
+w = (x1 - (r / q) (L_0, L_1, 0)) / (s sqrt(q)); to the line L = F x1 of image 2 it is
+w x1^T with w from x2 likewise.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-
 _TRANSPOSED = [0, 3, 6, 1, 4, 7, 2, 5, 8]  # vec(F^T) from vec(F), row-major
+_PIXELS = np.ones(2)
 
 
 def _scales(r, n):
@@ -28,37 +39,94 @@ def _scales(r, n):
 
 
 def _weights(X, L, c, inv_s):
-    """(X - c (L_0, L_1, 0)) / sqrt(n) for points X and lines L (..., 3, N), c and inv_s (..., N)."""
+    """(X - c (L_0, L_1, 0)) * inv_s for points X and lines L (..., 3, N), c and inv_s (..., N)."""
     W = X * inv_s[..., None, :]
     W[..., :2, :] -= L[..., :2, :] * (c * inv_s)[..., None, :]
     return W
 
 
-# A distance d = r / sqrt(n) to the line L = F^T x2 of image 1 (n = L_0^2 + L_1^2) has
-# dd/dF = x2 w^T with w = _weights(x1, L, r / n, 1 / sqrt(n)); to the line L = F x1 of
-# image 2 it is w x1^T (w from x2): outer products, projected on dF by one product.
+def stacked_points(x1h, x2h):
+    """The points of both images as one C-ordered (2, 3, N) array."""
+    X = np.empty((2, 3, x1h.shape[0]))
+    X[0], X[1] = x1h.T, x2h.T
+    return X
+
+
+def _lines(F, X):
+    """Epipolar lines (2, 3, N) of the points X (2, 3, N): F^T x2 in image 1, F x1 in image 2,
+    and r = x2^T F x1 (N,)."""
+    L = np.matmul(np.stack((F.T, F)), X[::-1])
+    return L, np.einsum("in,in->n", L[1], X[1])
+
+
+def _epipolar_terms(F, X, s):
+    """Distances d (2, N) (image 1, image 2; lines scaled by s (2,)) and their derivatives
+    by F, A (2, 9, N): A[0] by F_ij at 3 i + j, A[1] by F_ij at 3 j + i (transposed)."""
+    L, r = _lines(F, X)
+    inv_s, c = _scales(r, L[:, 0] ** 2 + L[:, 1] ** 2)
+    inv_s /= s[:, None]
+    # image 1: dd1/dF_ij = x2_i w_j; image 2: dd2/dF_ij = w_i x1_j, stored as x1_j w_i
+    A = X[::-1, :, None] * _weights(X, L, c, inv_s)[:, None]
+    return r * inv_s, A.reshape(2, 9, -1)
+
+
+def _gradient_terms(F, X, s):
+    """f / g (N,), g^2 = s1^2 q1 + s2^2 q2 summing both lines' squared gradients, and its
+    derivative by F, A (9, N) at 3 i + j."""
+    L, r = _lines(F, X)
+    s2 = s**2
+    inv_s, c = _scales(r, s2[0] * (L[0, 0] ** 2 + L[0, 1] ** 2) + s2[1] * (L[1, 0] ** 2 + L[1, 1] ** 2))
+    A = X[1, :, None] * _weights(X[0], L[0], c * s2[0], inv_s)[None]
+    A[:2] -= (L[1, :2] * (c * s2[1] * inv_s))[:, None] * X[0][None]
+    return r * inv_s, A.reshape(9, -1)
+
+
+def _derivative_maps(dF):
+    """(2, 7, 9): dF^T, and dF^T with its columns for F^T (image 2's transposed A)."""
+    return np.stack((dF.T, dF[_TRANSPOSED].T))
 
 
 def epipolar_criterion(F, dF, x1h, x2h):
-    X = np.empty((2, 3, x1h.shape[0]))  # the point of each image, C order
-    X[0], X[1] = x1h.T, x2h.T
-    L = np.matmul(np.stack((F.T, F)), X[::-1])  # its epipolar line (from the other image)
-    r = np.einsum("in,in->n", L[1], X[1])
-    inv_s, c = _scales(r, L[:, 0] ** 2 + L[:, 1] ** 2)
-    A = X[::-1, :, None] * _weights(X, L, c, inv_s)[:, None]  # (2, 3, 3, N): other (x) w
-    # image 1: dd1/dF_ij = x2_i w_j = A[0, i, j]; image 2: dd2/dF_ij = w_i x1_j = A[1, j, i]
-    D = np.stack((dF.T, dF[_TRANSPOSED].T))
-    n = r.size
-    Jt = np.empty((D.shape[1], 2, n))
-    np.matmul(D, A.reshape(2, 9, n), out=Jt.transpose(1, 0, 2))
-    return (r * inv_s).ravel(), Jt.reshape(-1, 2 * n).T
+    d, A = _epipolar_terms(F, stacked_points(x1h, x2h), _PIXELS)
+    n = d.shape[1]
+    Jt = np.empty((dF.shape[1], 2, n))
+    np.matmul(_derivative_maps(dF), A, out=Jt.transpose(1, 0, 2))
+    return d.ravel(), Jt.reshape(-1, 2 * n).T
 
 
 def gradient_criterion(F, dF, x1h, x2h):
-    X1, X2 = np.ascontiguousarray(x1h.T), np.ascontiguousarray(x2h.T)
-    L1, L2 = F.T @ X2, F @ X1  # the epipolar lines of image 1 and image 2
-    r = np.einsum("in,in->n", L2, X2)
-    inv_s, c = _scales(r, L1[0] ** 2 + L1[1] ** 2 + L2[0] ** 2 + L2[1] ** 2)
-    A = X2[:, None] * _weights(X1, L1, c, inv_s)[None]  # n = n1 + n2: both lines' terms
-    A[:2] -= (L2[:2] * (c * inv_s))[:, None] * X1[None]
-    return r * inv_s, (dF.T @ A.reshape(9, -1)).T
+    d, A = _gradient_terms(F, stacked_points(x1h, x2h), _PIXELS)
+    return d, (dF.T @ A).T
+
+
+def epipolar_normal_equations(F, dF, X, s, sqrt_w=None):
+    """(r, J^T r, J^T J) of :func:`epipolar_criterion` without forming J (M, 7): from the
+    9 x 9 products of the derivatives by F. F, dF: any frame whose points X (2, 3, N)
+    (:func:`stacked_points`) and line scales s (2,) give pixel distances (the Hartley frame:
+    s = the scales of T1, T2). ``sqrt_w`` (2N,) multiplies the residuals."""
+    d, A = _epipolar_terms(F, X, np.asarray(s, dtype=np.float64))
+    if sqrt_w is not None:
+        w = sqrt_w.reshape(2, -1)
+        d, A = d * w, A * w[:, None]
+    D = _derivative_maps(dF)
+    g = np.matmul(D, np.matmul(A, d[:, :, None])).sum(axis=0)[:, 0]
+    G = np.matmul(A, A.transpose(0, 2, 1))
+    return d.ravel(), g, _symmetric((D @ G @ D.transpose(0, 2, 1)).sum(axis=0))
+
+
+def gradient_normal_equations(F, dF, X, s, sqrt_w=None):
+    """(r, J^T r, J^T J) of :func:`gradient_criterion`, as :func:`epipolar_normal_equations`;
+    ``sqrt_w`` (N,)."""
+    d, A = _gradient_terms(F, X, np.asarray(s, dtype=np.float64))
+    if sqrt_w is not None:
+        d, A = d * sqrt_w, A * sqrt_w
+    return d, dF.T @ (A @ d), _symmetric(dF.T @ (A @ A.T) @ dF)
+
+
+def _symmetric(M):
+    """(M + M^T) / 2: D G D^T is symmetric only to rounding."""
+    return 0.5 * (M + M.T)
+
+
+epipolar_criterion.normal_equations = epipolar_normal_equations
+gradient_criterion.normal_equations = gradient_normal_equations

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from explorer.geometry.fundamental.criteria import stacked_points
 from explorer.geometry.fundamental.design import Normalization
 from explorer.geometry.fundamental.parameterization import (
     Map,
@@ -71,29 +72,52 @@ def _kron(A: np.ndarray, B: np.ndarray) -> np.ndarray:
     return (A[:, None, :, None] * B[None, :, None, :]).reshape(9, 9)
 
 
-def refine(x1, x2, F0, criterion, *, norm: Normalization, sqrt_w=None, max_iter=100) -> Refined:
-    """Minimize ``criterion`` from the initial pixel estimate F0 (rank 2 or nearly).
+def _residual_function(x1, x2, criterion, norm: Normalization, sqrt_w):
+    """``make(m)``: the LM's function of the parameters in map m, and whether it gives the
+    normal equations. Criteria that have them (``criterion.normal_equations``) are evaluated
+    in the Hartley frame of ``norm`` (the same pixel residuals, J never formed); the others
+    on the pixel F and its derivative K dFn."""
+    normal = getattr(criterion, "normal_equations", None)
+    if normal is not None:
+        X = stacked_points(_columns(x1), _columns(x2))
+        Xn = np.matmul(np.stack((norm.T1, norm.T2)), X)
+        scales = np.array([norm.T1[0, 0], norm.T2[0, 0]])
 
-    ``sqrt_w`` (M,) multiplies the residuals (robust or inlier weights).
-    """
+        def make(m: Map):
+            def fun(p):
+                Fn, dFn = from_params(p, m, jacobian=True)
+                return normal(Fn, dFn, Xn, scales, sqrt_w)
+
+            return fun
+
+        return make, True
     x1h, x2h = _columns(x1), _columns(x2)
     K = _kron(norm.T2.T, norm.T1.T)  # norm.jacobian(), d vec(F) / d vec(Fn)
-    Fn0 = norm.normalize(F0)
-    Fn0 = Fn0 / np.linalg.norm(Fn0)
-    m0, p0 = chart(Fn0)
-    state = {"map": m0}
 
-    def make_fun(m: Map):
+    def make(m: Map):
         def fun(p):
             Fn, dFn = from_params(p, m, jacobian=True)
-            F = norm.denormalize(Fn)
-            dF = K @ dFn
-            r, J = criterion(F, dF, x1h, x2h)
+            r, J = criterion(norm.denormalize(Fn), K @ dFn, x1h, x2h)
             if sqrt_w is not None:
                 r, J = r * sqrt_w, J * sqrt_w[:, None]
             return r, J
 
         return fun
+
+    return make, False
+
+
+def refine(x1, x2, F0, criterion, *, norm: Normalization, sqrt_w=None, max_iter=100) -> Refined:
+    """Minimize ``criterion`` from the initial pixel estimate F0 (rank 2 or nearly).
+
+    x1, x2 (N, 2) pixels, ``norm`` their Hartley normalization; ``sqrt_w`` (M,) multiplies
+    the residuals (robust or inlier weights).
+    """
+    make_fun, normal = _residual_function(x1, x2, criterion, norm, sqrt_w)
+    Fn0 = norm.normalize(F0)
+    Fn0 = Fn0 / np.linalg.norm(Fn0)
+    m0, p0 = chart(Fn0)
+    state = {"map": m0}
 
     def on_accept(p):
         switch = _should_switch(p, state["map"])
@@ -103,7 +127,7 @@ def refine(x1, x2, F0, criterion, *, norm: Normalization, sqrt_w=None, max_iter=
         state["map"] = new
         return to_params(Fn, new), make_fun(new)
 
-    lm = levenberg_marquardt(make_fun(m0), p0, max_iter=max_iter, on_accept=on_accept)
+    lm = levenberg_marquardt(make_fun(m0), p0, max_iter=max_iter, on_accept=on_accept, normal=normal)
     m = state["map"]
     Fn, dFn = from_params(lm.p, m, jacobian=True)
-    return Refined(norm.denormalize(Fn), lm, m, K @ dFn)
+    return Refined(norm.denormalize(Fn), lm, m, _kron(norm.T2.T, norm.T1.T) @ dFn)
