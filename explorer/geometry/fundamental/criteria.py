@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import numpy as np
 
-_TRANSPOSED = [0, 3, 6, 1, 4, 7, 2, 5, 8]  # vec(F^T) from vec(F), row-major
 _PIXELS = np.ones(2)
 
 
@@ -61,13 +60,15 @@ def _lines(F, X):
 
 def _epipolar_terms(F, X, s):
     """Distances d (2, N) (image 1, image 2; lines scaled by s (2,)) and their derivatives
-    by F, A (2, 9, N): A[0] by F_ij at 3 i + j, A[1] by F_ij at 3 j + i (transposed)."""
+    by F_ij at 3 i + j, A (9, 2N) (image 1's matches, then image 2's)."""
     L, r = _lines(F, X)
     inv_s, c = _scales(r, L[:, 0] ** 2 + L[:, 1] ** 2)
     inv_s /= s[:, None]
-    # image 1: dd1/dF_ij = x2_i w_j; image 2: dd2/dF_ij = w_i x1_j, stored as x1_j w_i
-    A = X[::-1, :, None] * _weights(X, L, c, inv_s)[:, None]
-    return r * inv_s, A.reshape(2, 9, -1)
+    W = _weights(X, L, c, inv_s)
+    A = np.empty((3, 3, 2, r.size))
+    np.multiply(X[1, :, None], W[0, None], out=A[:, :, 0])  # dd1/dF_ij = x2_i w_j
+    np.multiply(W[1, :, None], X[0, None], out=A[:, :, 1])  # dd2/dF_ij = w_i x1_j
+    return r * inv_s, A.reshape(9, -1)
 
 
 def _gradient_terms(F, X, s):
@@ -81,17 +82,9 @@ def _gradient_terms(F, X, s):
     return r * inv_s, A.reshape(9, -1)
 
 
-def _derivative_maps(dF):
-    """(2, 7, 9): dF^T, and dF^T with its columns for F^T (image 2's transposed A)."""
-    return np.stack((dF.T, dF[_TRANSPOSED].T))
-
-
 def epipolar_criterion(F, dF, x1h, x2h):
     d, A = _epipolar_terms(F, stacked_points(x1h, x2h), _PIXELS)
-    n = d.shape[1]
-    Jt = np.empty((dF.shape[1], 2, n))
-    np.matmul(_derivative_maps(dF), A, out=Jt.transpose(1, 0, 2))
-    return d.ravel(), Jt.reshape(-1, 2 * n).T
+    return d.ravel(), (dF.T @ A).T
 
 
 def gradient_criterion(F, dF, x1h, x2h):
@@ -105,26 +98,25 @@ def epipolar_normal_equations(F, dF, X, s, sqrt_w=None):
     (:func:`stacked_points`) and line scales s (2,) give pixel distances (the Hartley frame:
     s = the scales of T1, T2). ``sqrt_w`` (2N,) multiplies the residuals."""
     d, A = _epipolar_terms(F, X, np.asarray(s, dtype=np.float64))
-    if sqrt_w is not None:
-        w = sqrt_w.reshape(2, -1)
-        d, A = d * w, A * w[:, None]
-    D = _derivative_maps(dF)
-    g = np.matmul(D, np.matmul(A, d[:, :, None])).sum(axis=0)[:, 0]
-    G = np.matmul(A, A.transpose(0, 2, 1))
-    return d.ravel(), g, _symmetric((D @ G @ D.transpose(0, 2, 1)).sum(axis=0))
+    return _normal_equations(d.ravel(), A, dF, sqrt_w)
 
 
 def gradient_normal_equations(F, dF, X, s, sqrt_w=None):
     """(r, J^T r, J^T J) of :func:`gradient_criterion`, as :func:`epipolar_normal_equations`;
     ``sqrt_w`` (N,)."""
     d, A = _gradient_terms(F, X, np.asarray(s, dtype=np.float64))
+    return _normal_equations(d, A, dF, sqrt_w)
+
+
+def _normal_equations(d, A, dF, sqrt_w):
+    """(r, J^T r, J^T J) for residuals d (M,) whose derivatives by F are A (9, M): J = A^T dF."""
     if sqrt_w is not None:
         d, A = d * sqrt_w, A * sqrt_w
     return d, dF.T @ (A @ d), _symmetric(dF.T @ (A @ A.T) @ dF)
 
 
 def _symmetric(M):
-    """(M + M^T) / 2: D G D^T is symmetric only to rounding."""
+    """(M + M^T) / 2: dF^T G dF is symmetric only to rounding."""
     return 0.5 * (M + M.T)
 
 
