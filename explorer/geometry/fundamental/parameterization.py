@@ -14,7 +14,7 @@ R = [I, -(x, y)^T] -- eq. (19) of the review, transposed to our convention.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cached_property, lru_cache
 
 import numpy as np
 
@@ -31,7 +31,7 @@ class Map:
     j0: int
     k: int
 
-    @property
+    @cached_property
     def free(self) -> tuple[int, int, int]:
         return tuple(m for m in range(4) if m != self.k)
 
