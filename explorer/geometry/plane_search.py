@@ -25,8 +25,9 @@ recovery (:mod:`explorer.geometry.fundamental.usac`) call :func:`plane_support`.
    4-point homography transfer less than its plane: at 0.5 px noise and a 2 px tolerance
    the best of 16 samples of an 80 % plane transfers 57 %, its refit 80 %); that refit is
    run only for a sample whose own share is at least half of min_share (else the bound
-   stays k(min_share): a refit could only shorten the search). Samples come in batches
-   (:data:`FIRST_BATCH`, then the rest of the bound at once). Consequences: a plane of
+   stays k(min_share): a refit could only shorten the search). The bound's samples (at
+   most :data:`MAX_SAMPLES`) are drawn and solved at once and counted in a first batch of
+   :data:`FIRST_BATCH`, then the rest of the bound. Consequences: a plane of
    share >= min_share is found as before (confidence P); a general scene, whose best
    plane is below min_share, draws k(min_share) samples, so its reported share may be
    lower than with 100 samples -- only below min_share, where no verdict depends on it.
@@ -51,6 +52,9 @@ from explorer.robust.sampling import distinct_subsets, trials_needed
 
 #: Samples of the first batch (k(0.8) = 14 at P = 0.999: a plane of 80 % stops there).
 FIRST_BATCH = 16
+#: Samples at most (the bound grows without limit for a handful of matches: 2 of 4 matches
+#: on a plane are never all four of a sample).
+MAX_SAMPLES = 1000
 #: DLT refits of the best homography at most.
 REFITS = 5
 #: Transfer errors counted at once (models x matches): blocks that stay in the cache.
@@ -133,15 +137,18 @@ def plane_support(
     norm = normalization(x1, x2)
     rows = [np.vstack([p.T, np.ones(n)]).astype(np.float32) for p in (norm.x1, norm.x2)]
     t2 = threshold * threshold
-    needed = n_samples or trials_needed(1.0 - min_share, confidence, 4, n)
+    needed = n_samples or min(MAX_SAMPLES, trials_needed(1.0 - min_share, confidence, 4, n))
+    idx = distinct_subsets(rng, n, 4, needed)  # the bound's samples, drawn and solved at once
+    h, ok = null_vectors_8x9(homography_rows(norm.x1[idx], norm.x2[idx]))
+    Hs = norm.inverse_T2() @ h.reshape(-1, 3, 3) @ norm.T1  # in the frame of the points
     best, best_count, refit, done = None, 0, None, 0
-    while done < needed:
+    while done < needed:  # counted in a first batch, then the rest of the (shrinking) bound
         size = needed - done if n_samples or done else min(needed, FIRST_BATCH)
-        H, count = _best_of_batch(norm, rows, t2 * norm.T2[0, 0] ** 2, distinct_subsets(rng, n, 4, size))
+        j, count = _best_of_batch(h[done : done + size], ok[done : done + size], rows, t2 * norm.T2[0, 0] ** 2)
         done += size
         if count <= best_count:
             continue
-        best, best_count, refit = H, count, None
+        best, best_count, refit = Hs[done - size + j], count, None
         if not n_samples and count >= 0.5 * min_share * n:  # may stop early: its refitted share
             refit = _refitted(best, x1, x2, t2)
             needed = min(needed, max(done, trials_needed(1.0 - max(min_share, refit[0].mean()), confidence, 4, n)))
@@ -151,14 +158,13 @@ def plane_support(
     return PlaneSupport(support, H / np.linalg.norm(H), done)
 
 
-def _best_of_batch(norm, rows, t2: float, idx: np.ndarray):
-    """(H (3, 3) in the frame of the points given, count): the 4-point homography of the
-    samples idx (S, 4) of largest support (the first on ties) among the normalized points
-    of ``norm``, ``rows`` their float32 (3, n) rows; (None, -1) when none is valid."""
-    h, ok = null_vectors_8x9(homography_rows(norm.x1[idx], norm.x2[idx]))
+def _best_of_batch(h: np.ndarray, ok: np.ndarray, rows, t2: float):
+    """(j, count): the index among the 4-point homographies h (S, 9) of the normalized frame
+    (valid where ``ok``) of the one of largest support (the first on ties) and its support,
+    for ``rows`` the float32 (3, n) rows of both images; (0, -1) when none is valid."""
     if not ok.any():
-        return None, -1
-    Hs = h[ok].reshape(-1, 3, 3)
-    counts = _counts(Hs, rows[0], rows[1], t2)
+        return 0, -1
+    valid = np.flatnonzero(ok)
+    counts = _counts(h[valid].reshape(-1, 3, 3), rows[0], rows[1], t2)
     j = int(np.argmax(counts))
-    return norm.inverse_T2() @ Hs[j] @ norm.T1, int(counts[j])
+    return int(valid[j]), int(counts[j])
