@@ -41,6 +41,11 @@ from explorer.matching.result import PointMatches, SegmentMatches  # noqa: E402
 BUNDLED = ("unihouse", "elderhalla")
 DEV = ("barrsmith", "bonython", "hartley", "johnssonb", "library", "napierb", "nese", "physics", "unionhouse")
 PROGRESSIVE_X = "pyprogressivex"
+LABEL_COSTS = (5.0, 10.0, 20.0)  # the energy's label cost: the default (10) and half and twice it
+RUNS = {  # column key: grow_planes options
+    "greedy": {"grouping": "greedy"},
+    **{f"energy{c:g}": {"grouping": "energy", "label_cost": c} for c in LABEL_COSTS},
+}
 
 
 def load_scene(name, data):
@@ -77,13 +82,14 @@ def scene_results(name, data, seeds):
     """Per-seed errors, times and plane counts of ours and the baseline on one scene."""
     x1, x2, truth = load_scene(name, data)
     r = {"n": len(x1), "planes": len(set(truth.tolist()) - {0}), "outliers": float(np.mean(truth == 0))}
-    for key in ("ours", "t_ours", "found", "base", "t_base"):
+    for key in ("base", "t_base", *(f"{p}{k}" for k in RUNS for p in ("", "t_", "found_"))):
         r[key] = []
     for seed in range(seeds):
-        g, dt = _timed(lambda seed=seed: explorer.grow_planes(x1, x2, sigma=1.0, rng=seed))
-        r["ours"].append(misclassification(g.labels, truth))
-        r["t_ours"].append(dt)
-        r["found"].append(len(g.planes))
+        for key, opts in RUNS.items():
+            g, dt = _timed(lambda seed=seed, opts=opts: explorer.grow_planes(x1, x2, sigma=1.0, rng=seed, **opts))
+            r[key].append(misclassification(g.labels, truth))
+            r[f"t_{key}"].append(dt)
+            r[f"found_{key}"].append(len(g.planes))
         labels, dt = _timed(lambda seed=seed: sequential_magsac(x1, x2, seed))
         r["base"].append(misclassification(labels, truth))
         r["t_base"].append(dt)
@@ -95,25 +101,32 @@ def _spread(errors):
     return f"{e.mean():.1f} [{e.min():.1f}, {e.max():.1f}]"
 
 
+def _ours(r, key):
+    return f"{_spread(r[key])} | {np.mean(r['found_' + key]):.1f} | {1e3 * np.median(r['t_' + key]):.0f}"
+
+
 def grouping_rows(seeds, data):
-    """Markdown rows per scene, then the overall rows, and the results."""
+    """Markdown rows per scene, then the overall rows (greedy, energy and the baseline), the
+    label-cost rows, and the results."""
     results = {name: scene_results(name, data, seeds) for name in BUNDLED + DEV}
     rows = [
-        f"| {name} | {r['n']} | {r['planes']} | {100 * r['outliers']:.0f} | {_spread(r['ours'])} | "
-        f"{np.mean(r['found']):.1f} | {1e3 * np.median(r['t_ours']):.0f} | {_spread(r['base'])} | "
-        f"{1e3 * np.median(r['t_base']):.0f} |"
+        f"| {name} | {r['n']} | {r['planes']} | {100 * r['outliers']:.0f} | {_ours(r, 'greedy')} | "
+        f"{_ours(r, 'energy10')} | {_spread(r['base'])} | {1e3 * np.median(r['t_base']):.0f} |"
+        for name, r in results.items()
+    ]
+    cost_rows = [
+        f"| {name} | " + " | ".join(_spread(r[f"energy{c:g}"]) for c in LABEL_COSTS) + " |"
         for name, r in results.items()
     ]
     for label, names in (("**all 11**", BUNDLED + DEV), ("planes_dev (9)", DEV)):
-        ours = np.mean([np.mean(results[n]["ours"]) for n in names])
-        base = np.mean([np.mean(results[n]["base"]) for n in names])
-        t_ours = np.median([np.median(results[n]["t_ours"]) for n in names])
-        t_base = np.median([np.median(results[n]["t_base"]) for n in names])
+        mean = {k: 100 * np.mean([np.mean(results[n][k]) for n in names]) for k in (*RUNS, "base")}
+        t = {k: 1e3 * np.median([np.median(results[n][f"t_{k}"]) for n in names]) for k in (*RUNS, "base")}
         rows.append(
-            f"| {label} | | | | **{100 * ours:.1f}** | | {1e3 * t_ours:.0f} | **{100 * base:.1f}** | "
-            f"{1e3 * t_base:.0f} |"
+            f"| {label} | | | | **{mean['greedy']:.1f}** | | {t['greedy']:.0f} | **{mean['energy10']:.1f}** | | "
+            f"{t['energy10']:.0f} | **{mean['base']:.1f}** | {t['base']:.0f} |"
         )
-    return rows, results
+        cost_rows.append(f"| {label} | " + " | ".join(f"**{mean[f'energy{c:g}']:.1f}**" for c in LABEL_COSTS) + " |")
+    return rows, cost_rows, results
 
 
 def progressive_x_note():
@@ -191,7 +204,7 @@ def main(argv=None):
     ap.add_argument("--seeds", type=int, default=5)
     ap.add_argument("--data", default=str(ROOT.parent / "shared" / "datasets"), help="holds planes_dev/")
     a = ap.parse_args(argv)
-    g_rows, _ = grouping_rows(a.seeds, a.data)
+    g_rows, cost_rows, _ = grouping_rows(a.seeds, a.data)
     m_rows, n1, n2 = matching_rows(a.seeds)
     text = "\n".join(
         [
@@ -206,15 +219,28 @@ def main(argv=None):
             "assignment of found planes to true planes (outliers are label 0), mean [min, max] over seeds "
             f"0..{a.seeds - 1}; time: the median over the seeds, in ms, on this machine's CPU (one process). "
             "Overall rows: the mean of the scenes' mean errors and the median of their times. Ours: "
-            "`grow_planes(sigma=1.0)` with its defaults (100 hypotheses per plane, 99 % Mahalanobis gate, at "
-            "least 20 matches a plane, greedy extraction). Baseline: sequential RANSAC on "
+            "`grow_planes(sigma=1.0)` with 100 hypotheses per plane (a round) and the 99 % Mahalanobis gate; "
+            'greedy: `grouping="greedy"` (the largest of each plane\'s hypotheses extracted, at least 20 matches '
+            'a plane); energy: `grouping="energy"` (robust re-growth, a proposal pool, the planes chosen by '
+            "a truncated noise-only cost, a Potts term over the Delaunay graph and a label cost of 10, refit "
+            "and re-assignment; docs/planar.md). Baseline: sequential RANSAC on "
             "cv2.findHomography with USAC_MAGSAC (benchmarks/anchors.py: seeded, 3 px, confidence 0.999), fit, "
             "remove the inliers, repeat while a homography has at least 20 inliers. Nothing is tuned to a scene.",
             "",
-            "| scene | matches | true planes | outliers (%) | ours (%) | planes found | ours (ms) "
-            "| sequential MAGSAC (%) | baseline (ms) |",
-            "|---|---:|---:|---:|---:|---:|---:|---:|---:|",
+            "| scene | matches | true planes | outliers (%) | greedy (%) | planes | greedy (ms) | energy (%) "
+            "| planes | energy (ms) | sequential MAGSAC (%) | baseline (ms) |",
+            "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
             *g_rows,
+            "",
+            "### The energy's label cost",
+            "",
+            'The same run, `grouping="energy"` with the label cost at half, once and twice its default '
+            "(the cost of a plane, in matches' worth of the truncation: the model selection). Not chosen by "
+            "these numbers: 10 was fixed before the run.",
+            "",
+            "| scene | " + " | ".join(f"label cost {c:g} (%)" for c in LABEL_COSTS) + " |",
+            "|---|" + "---:|" * len(LABEL_COSTS),
+            *cost_rows,
             "",
             progressive_x_note(),
             "",
