@@ -323,3 +323,16 @@ def test_lm_on_normal_equations_is_the_lm_on_jacobians(rng):
     assert a.iterations == b.iterations and a.converged and b.converged
     assert np.allclose(a.p, b.p, rtol=1e-10) and np.allclose(a.JtJ, b.JtJ, rtol=1e-10)
     assert np.allclose(a.p, [2.0, 1.3, 0.5], atol=0.05)
+
+
+def test_anisotropic_frame_falls_back_to_pixel_residuals(rng):
+    """A frame whose scales differ along x and y has no single line scale: the criterion is
+    then evaluated on the pixel F, with the same answer as the literal refinement."""
+    s = random_scene(200, rng=rng, noise=0.5)
+    norm = Normalization(s.x1, s.x2)
+    norm.T1 = np.diag([1.0, 1.7, 1.0]) @ norm.T1
+    F0 = s.F * (1.0 + rng.normal(0, 1e-3, (3, 3)))
+    ref = refine(s.x1, s.x2, F0, epipolar_criterion, norm=norm)
+    F_lit, lm_lit, m_lit = literal_refine(s.x1, s.x2, F0, epipolar_criterion, norm)
+    assert ref.lm.iterations == lm_lit.iterations and ref.map == m_lit
+    assert f_error(ref.F, F_lit) < 1e-8 and f_error(ref.F, s.F) < 1e-2

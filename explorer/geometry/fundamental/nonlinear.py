@@ -7,7 +7,9 @@ hysteresis avoids ping-pong at a tie). The parameters live in Hartley-normalized
 coordinates for conditioning; residuals are in pixels.
 
 The test for a switch after each step is in closed form from the parameters (see
-:func:`_switch_due`); the 36 criteria are evaluated only when it fires.
+:func:`_switch_due`); the 36 criteria are evaluated only when it fires. The epipolar and
+gradient criteria are evaluated in the Hartley frame too, as the Gauss-Newton normal
+equations of the pixel residuals (``criterion.normal_equations``).
 """
 
 from __future__ import annotations
@@ -75,10 +77,11 @@ def _kron(A: np.ndarray, B: np.ndarray) -> np.ndarray:
 def _residual_function(x1, x2, criterion, norm: Normalization, sqrt_w):
     """``make(m)``: the LM's function of the parameters in map m, and whether it gives the
     normal equations. Criteria that have them (``criterion.normal_equations``) are evaluated
-    in the Hartley frame of ``norm`` (the same pixel residuals, J never formed); the others
-    on the pixel F and its derivative K dFn."""
+    in the (isotropic) Hartley frame of ``norm`` (the same pixel residuals, J never formed);
+    the others on the pixel F and its derivative K dFn."""
     normal = getattr(criterion, "normal_equations", None)
-    if normal is not None:
+    isotropic = norm.T1[0, 0] == norm.T1[1, 1] and norm.T2[0, 0] == norm.T2[1, 1]  # line scales s1, s2
+    if normal is not None and isotropic:
         X = stacked_points(_columns(x1), _columns(x2))
         Xn = np.matmul(np.stack((norm.T1, norm.T2)), X)
         scales = np.array([norm.T1[0, 0], norm.T2[0, 0]])
