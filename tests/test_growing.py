@@ -228,7 +228,9 @@ def test_a_prior_from_physical_parameters_guides_the_first_plane(corridor):
     x1 = p.x1 + rng.normal(0, 0.3, p.x1.shape)
     x2 = p.x2 + rng.normal(0, 0.3, p.x2.shape)
     runs = {
-        k: grow_planes(x1, x2, sigma=0.3, rng=0, min_support=15, prior=pr, max_planes=1, hypotheses=20)
+        k: grow_planes(
+            x1, x2, sigma=0.3, rng=0, min_support=15, prior=pr, max_planes=1, hypotheses=20, grouping="greedy"
+        )
         for k, pr in (("without", None), ("with", prior))
     }
     share = {k: np.mean(p.labels[g.planes[0].members] == 1) for k, g in runs.items()}
@@ -265,7 +267,7 @@ def test_recorded_pass_states_give_the_filters_own_gates_in_pixels():
     from explorer.planar.growth_view import gate_polygons, mahalanobis_pixels
 
     p = explorer.load_pair("unihouse")
-    g = explorer.grow_planes(p.x1, p.x2, sigma=1.0, rng=0, record=True)
+    g = explorer.grow_planes(p.x1, p.x2, sigma=1.0, rng=0, record=True, grouping="greedy")
     rel, start = [], 0
     for k, e in enumerate(g.events):
         if e.kind == "hypothesis":

@@ -3,14 +3,17 @@
 Two modes:
 
 * ``grouping``: tentative point (and segment) matches from a feature matcher, outliers
-  included, are split into planes. A hypothesis takes four nearby matches (the paper's
-  "n >= 4 primitives supposed coplanar"), A is estimated from them, and the Kalman filter
-  of the appendix then predicts every other match: a match inside the Mahalanobis gate
-  (eq. 28-29, chi-square at ``confidence``) is accepted and refines A (eq. 26, the
+  included, are split into planes. As the paper writes it (``grouping="greedy"``): a
+  hypothesis takes four nearby matches (the paper's "n >= 4 primitives supposed
+  coplanar"), A is estimated from them, and the Kalman filter of the appendix then
+  predicts every other match: a match inside the Mahalanobis gate (eq. 28-29,
+  chi-square at ``confidence``) is accepted and refines A (eq. 26, the
   information form of 23-25), nearest first, pass after pass until none is added. A
   hypothesis that stops below ``min_support`` matches is abandoned; of ``hypotheses`` tries
   the best becomes a plane, its matches are removed, and the search goes on for the next
-  plane.
+  plane. The default, ``grouping="energy"`` (issue 12), re-estimates each grown hypothesis
+  robustly and grows it again, keeps every one as a proposal and chooses the planes by a
+  global energy (``growth_pool``, ``growth_energy``, ``growth_regrow``).
 * ``matching``: detected but unmatched keypoints of both images. Hypotheses are formed
   from a few seed matches (``seeds``); A predicts where each keypoint of image 1 must be in
   image 2 and the keypoint of image 2 inside the gate (the only one, or clearly the nearest)
@@ -66,7 +69,7 @@ def grow_planes(
     x2=None,
     *,
     mode: str = "grouping",
-    grouping: str = "greedy",
+    grouping: str = "energy",
     label_cost: float = LABEL_COST,
     lines1=None,
     lines2=None,
@@ -101,6 +104,13 @@ def grow_planes(
         image 1, segment of image 2, plane)); with K1, K2 each segment match then gives two
         point matches through the epipolar lines of the common motion (section 9;
         ``info['line_point_matches']``).
+    grouping : how grouping mode chooses the planes among the grown hypotheses: "energy"
+        (default; :mod:`explorer.planar.growth_pool`: robust re-growth, every hypothesis a
+        proposal, the planes the labelling of least truncated cost + Potts term + ``label_cost``
+        per plane, refit and re-assignment) or "greedy" (section 9 as written: of each plane's
+        ``hypotheses`` the largest is extracted, its matches leave the pool).
+    label_cost : the cost of a plane in "energy", in matches' worth of an outlier's cost (the
+        model selection: it replaces ``min_support``, which only "greedy" uses).
     sigma : pixel noise (std) of every coordinate. confidence : of the Mahalanobis gate
         (chi-square, 2 dof). min_support : matches a hypothesis needs to become a plane.
     hypotheses : tries per plane (the best is kept). ambiguity : in matching mode, the

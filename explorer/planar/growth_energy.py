@@ -35,11 +35,17 @@ _SWEEPS = 20
 class Graph:
     """The neighbourhood graph of K matches: ``edges`` (E, 2) of the Delaunay triangulation
     of their positions in image 1, the sparse adjacency ``A`` (K, K) and ``colours`` (K,) a
-    proper colouring (no edge joins two matches of one colour)."""
+    proper colouring (no edge joins two matches of one colour); per colour, its matches
+    (``classes``) and their rows of A (``rows``); ``degree`` (K,)."""
 
     edges: np.ndarray
     A: sparse.csr_matrix
     colours: np.ndarray
+
+    def __post_init__(self):
+        self.classes = [np.flatnonzero(self.colours == c) for c in range(self.colours.max(initial=-1) + 1)]
+        self.rows = [self.A[idx] for idx in self.classes]
+        self.degree = np.diff(self.A.indptr)
 
 
 def neighbour_graph(pos) -> Graph:
@@ -87,19 +93,20 @@ def icm(labels, C, graph: Graph, w) -> np.ndarray:
     """Iterated conditional modes from ``labels`` (K,) over the columns of C (K, m + 1): each
     colour class at once takes its best label given its neighbours', until nothing moves."""
     labels = labels.copy()
-    m = C.shape[1]
-    classes = [np.flatnonzero(graph.colours == c) for c in range(graph.colours.max(initial=-1) + 1)]
-    deg = np.diff(graph.A.indptr)
+    onehot = np.zeros(C.shape)
+    onehot[np.arange(len(labels)), labels] = 1.0
     for _ in range(_SWEEPS):
         moved = 0
-        for idx in classes:
-            onehot = sparse.csr_matrix((np.ones(len(labels)), (np.arange(len(labels)), labels)), shape=(len(labels), m))
-            same = (graph.A[idx] @ onehot).toarray()
-            cost = C[idx] + w * (deg[idx, None] - same)
+        for idx, A in zip(graph.classes, graph.rows, strict=True):
+            cost = C[idx] + w * (graph.degree[idx, None] - A @ onehot)
             best = np.argmin(cost, axis=1)
-            better = cost[np.arange(len(idx)), best] < cost[np.arange(len(idx)), labels[idx]] - 1e-12
-            moved += int(better.sum())
-            labels[idx[better]] = best[better]
+            rows = np.arange(len(idx))
+            better = cost[rows, best] < cost[rows, labels[idx]] - 1e-12
+            if np.any(better):
+                moved += int(better.sum())
+                onehot[idx[better], labels[idx[better]]] = 0.0
+                labels[idx[better]] = best[better]
+                onehot[idx[better], best[better]] = 1.0
         if moved == 0:
             break
     return labels
