@@ -9,14 +9,14 @@ from __future__ import annotations
 
 import numpy as np
 
-_NEXT, _PREV = [1, 2, 0], [2, 0, 1]
+_NEXT, _PREV = np.array([1, 2, 0]), np.array([2, 0, 1])
 
 
 def _cofactors(A):
     """Cofactor matrices (B, 3, 3) of a stack A (B, 3, 3): rows A1 x A2, A2 x A0, A0 x A1,
-    the three cross products at once."""
-    a, b = A[:, _NEXT], A[:, _PREV]
-    return a[:, :, _NEXT] * b[:, :, _PREV] - a[:, :, _PREV] * b[:, :, _NEXT]
+    the three cross products at once (``take``: the entries of fancy indexing, faster)."""
+    a, b = A.take(_NEXT, axis=1), A.take(_PREV, axis=1)
+    return a.take(_NEXT, axis=2) * b.take(_PREV, axis=2) - a.take(_PREV, axis=2) * b.take(_NEXT, axis=2)
 
 
 def _cubic_coefficients(F1, F2):
@@ -44,18 +44,30 @@ def _real_roots_monic(a):
     three = disc < 0
     with np.errstate(all="ignore"):
         m = 2.0 * np.sqrt(-p / 3.0)
-        th = np.arccos(np.clip(3.0 * q / (p * m), -1.0, 1.0)) / 3.0
-        z3 = m * np.cos(th - 2.0 * np.pi * np.arange(3) / 3.0)
-        sq = np.sqrt(disc)
-        u, w = np.cbrt(-q / 2.0 + sq), np.cbrt(-q / 2.0 - sq)
-        s, d = u + w, (u - w) * (np.sqrt(3.0) / 2.0)
-        re = np.where(three, z3, np.concatenate([s, -s / 2.0, -s / 2.0], axis=1)) - a2 / 3.0
+        th = np.arccos(np.minimum(np.maximum(3.0 * q / (p * m), -1.0), 1.0)) / 3.0  # np.clip's values
+        z3 = m * np.cos(th - _THIRDS)
+        sq, half_q = np.sqrt(disc), -q / 2.0
+        u, w = np.cbrt(half_q + sq), np.cbrt(half_q - sq)
+        s, d = u + w, (u - w) * _SQRT3_2
+        half_s = -s / 2.0
+        re = np.where(three, z3, np.concatenate([s, half_s, half_s], axis=1)) - a2 / 3.0
         im = np.where(three, 0.0, np.concatenate([np.zeros_like(d), d, -d], axis=1))
         f = a0 + re * (a1 + re * (a2 + re))
         df = a1 + re * (2.0 * a2 + 3.0 * re)
         step = np.where(np.abs(df) > 0, f / np.where(df == 0, 1.0, df), 0.0)
         polished = np.where(np.isfinite(step) & (im == 0), re - step, re)
     return np.where(np.isfinite(polished), polished, re), im
+
+
+_THIRDS = 2.0 * np.pi * np.arange(3) / 3.0  # the three trigonometric branches
+_SQRT3_2 = np.sqrt(3.0) / 2.0
+_BACKWARD = np.array([3, 2, 1])  # u^3 p(1/u)'s coefficients c3, c2, c1 over c0
+
+
+def frobenius(M: np.ndarray, axis: int, keepdims: bool = False) -> np.ndarray:
+    """numpy.linalg.norm(M, axis=axis, keepdims=keepdims) for real M (its own sum), without
+    its call's overhead (which dominates for the small stacks of the robust loops)."""
+    return np.sqrt(np.add.reduce(M * M, axis=axis, keepdims=keepdims))
 
 
 def rank2_members(F1: np.ndarray, F2: np.ndarray, *, imag_tol: float = 1e-7):
@@ -75,14 +87,14 @@ def rank2_members(F1: np.ndarray, F2: np.ndarray, *, imag_tol: float = 1e-7):
     lead = np.where(forward, coef[:, 3], coef[:, 0])
     lead = np.where(lead == 0, 1.0, lead)
     mon_f = coef[:, :3] / lead[:, None]
-    mon_b = coef[:, [3, 2, 1]] / lead[:, None]
+    mon_b = coef.take(_BACKWARD, axis=1) / lead[:, None]
     t, im = _real_roots_monic(np.where(forward[:, None], mon_f, mon_b))
     with np.errstate(invalid="ignore"):
         real = np.abs(im) <= imag_tol * (1.0 + np.hypot(t, im))
     alpha = np.where(forward[:, None], 1.0, t)[:, :, None, None]
     beta = np.where(forward[:, None], t, 1.0)[:, :, None, None]
     Fs = alpha * F2[:, None] + beta * D[:, None]
-    norms = np.linalg.norm(Fs.reshape(Fs.shape[0], 3, 9), axis=2)
+    norms = frobenius(Fs.reshape(Fs.shape[0], 3, 9), 2)
     valid = real & (norms > 1e-12) & ~degenerate[:, None]
     Fs = Fs / np.where(norms > 0, norms, 1.0)[:, :, None, None]
     return Fs, valid

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from explorer.geometry.fundamental.design import design_matrix
-from explorer.geometry.fundamental.pencil import rank2_members
+from explorer.geometry.fundamental.pencil import frobenius, rank2_members
 
 _LU_LIMIT = 1e6  # |A^-1 b| beyond this: the LU solve is left to the SVD
 
@@ -34,9 +34,9 @@ def _null_space_lu(U: np.ndarray):
     N[:, 0, 7] = N[:, 1, 8] = 1.0
     # an orthonormal basis of the null space (Gram-Schmidt): the pencil is then as well
     # conditioned as the SVD's, and so are the roots of its cubic
-    a = N[:, 0] / np.linalg.norm(N[:, 0], axis=1, keepdims=True)
+    a = N[:, 0] / frobenius(N[:, 0], 1, keepdims=True)
     b = N[:, 1] - np.einsum("bi,bi->b", N[:, 1], a)[:, None] * a
-    b /= np.linalg.norm(b, axis=1, keepdims=True)
+    b /= frobenius(b, 1, keepdims=True)
     return a.reshape(-1, 3, 3), b.reshape(-1, 3, 3), ok
 
 
