@@ -22,15 +22,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from explorer.geometry.epipolar import sampson_residuals
+from explorer.geometry.fundamental.configuration import WARN_SHARE
 from explorer.geometry.homography_dlt import normalized_dlt
 from explorer.geometry.plane_search import plane_support
 
 R_DIM = 4
 LAMBDA3 = 2.0
 MODELS = {"F": (3, 7), "H": (2, 8)}  # (dimension d, parameters k)
-#: The smallest plane (share of the inliers) the search of :func:`select_model` must find
-#: (confidence 0.999): that of the degeneracy check's warning; H wins far above it.
-PLANE_SHARE = 0.6
 
 
 def gric(residuals_sq: np.ndarray, sigma: float, model: str) -> float:
@@ -96,7 +94,8 @@ def select_model(x1, x2, F, inliers, rng, *, sigma=None, tolerance=None, plane=N
     absolute Sampson residual of the inliers (at least 0.1 px). tolerance : the transfer
     error (pixels) within which a match is on the plane; by default 3.5 sigma (the 95 %
     quantile of a transfer error). plane : (N,) bool, the dominant plane's matches when
-    already found (e.g. by :func:`explorer.geometry.fundamental.configuration.dominant_plane`);
+    already found (e.g. by :func:`explorer.geometry.fundamental.configuration.dominant_plane`;
+    else it is searched for, down to the check's WARN_SHARE of the inliers: H wins far above);
     its homography is then fitted to them. Returns a :class:`ModelSelection`.
     """
     inliers = np.asarray(inliers, bool)
@@ -109,7 +108,7 @@ def select_model(x1, x2, F, inliers, rng, *, sigma=None, tolerance=None, plane=N
     H, share = None, 0.0
     if plane is None and idx.size >= 4:
         plane = np.zeros(len(x1), bool)
-        plane[idx[plane_support(x1[idx], x2[idx], tol, rng, min_share=PLANE_SHARE).mask]] = True
+        plane[idx[plane_support(x1[idx], x2[idx], tol, rng, min_share=WARN_SHARE).mask]] = True
     plane = np.zeros(len(x1), bool) if plane is None else np.asarray(plane, bool)
     if plane.sum() >= 4:
         H = normalized_dlt(x1[plane], x2[plane])
