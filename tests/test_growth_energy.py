@@ -28,7 +28,9 @@ def _plane_points(rng, n, normal, d, box, R, t):
 def multi_plane_scene(rng, sizes=(300, 100, 10), tilt=20.0, outlier_fraction=0.5, noise=0.5):
     """x1, x2 (N, 2) pixels and labels (N,) (0 outlier): a fronto-parallel plane at 4 m over
     x in [60, 320], the next plane adjacent to it along x = 320 at ``tilt`` degrees, a small
-    patch in a corner; ``noise`` px on every coordinate, then outliers uniform in both images."""
+    patch in a corner; ``noise`` px on every coordinate, then the outliers: half of them
+    uniform in both images, half local mismatches (a feature near a plane's match in image 1
+    matched 5-30 px away from its true position in image 2, as repeated texture does)."""
     c, s = np.cos(0.05), np.sin(0.05)
     R, t = np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]]), np.array([-1.0, 0.05, 0.05])
     seam = 4.0 * np.linalg.inv(K) @ np.array([320.0, 240, 1])
@@ -43,8 +45,11 @@ def multi_plane_scene(rng, sizes=(300, 100, 10), tilt=20.0, outlier_fraction=0.5
     labels = np.concatenate([np.full(m, k + 1) for k, m in enumerate(sizes)])
     x1, x2 = x1 + rng.normal(0, noise, x1.shape), x2 + rng.normal(0, noise, x2.shape)
     n_out = int(round(len(x1) * outlier_fraction / (1 - outlier_fraction)))
-    out = [np.c_[rng.uniform(0, 640, n_out), rng.uniform(0, 480, n_out)] for _ in range(2)]
-    return np.r_[x1, out[0]], np.r_[x2, out[1]], np.r_[labels, np.zeros(n_out, int)]
+    far = [np.c_[rng.uniform(0, 640, n_out - n_out // 2), rng.uniform(0, 480, n_out - n_out // 2)] for _ in range(2)]
+    src = rng.integers(0, len(x1), n_out // 2)
+    off = rng.uniform(5, 30, (len(src), 2)) * rng.choice([-1, 1], (len(src), 2))
+    o1, o2 = np.r_[far[0], x1[src] + rng.normal(0, 3, (len(src), 2))], np.r_[far[1], x2[src] + off]
+    return np.r_[x1, o1], np.r_[x2, o2], np.r_[labels, np.zeros(n_out, int)]
 
 
 @pytest.fixture(scope="module")
@@ -76,6 +81,34 @@ def test_the_label_cost_is_the_model_selection(scene):
     assert np.mean(truth[g.planes[0].members] == 1) > 0.9
     none = explorer.grow_planes(x1, x2, sigma=0.5, grouping="energy", rng=0, label_cost=1000.0, hypotheses=10)
     assert len(none.planes) == 0 and not none.labels.any()
+
+
+def _hypotheses_reaching_a_plane(x1, x2, truth, regrow, n=100):
+    """Of ``n`` hypotheses drawn as the run draws them (a random match and 3 of its 6 nearest,
+    grown over every match), how many end with 20 matches of one true plane making 90 % of
+    their support, with or without the robust re-growth."""
+    from explorer.kalman.batch_filter import chi2_quantile
+    from explorer.planar.growth_hypothesis import GrowthRun, try_hypothesis
+    from explorer.progress import Control
+
+    st = MatchStore(Frames(x1, x2, 0.5), x1, x2)
+    run = GrowthRun(chi2_quantile(0.99, 2), 4, 8, 1, 20, 0.25, False, np.random.default_rng(7), Control(), [])
+    run.regrow, good = regrow, 0
+    for h in range(n):
+        out = try_hypothesis(st, np.arange(len(st)), run, h, 1)
+        if out is not None:
+            lab = truth[out[2]]
+            top = np.bincount(lab[lab > 0], minlength=2).max()
+            good += top >= 20 and top >= 0.9 * len(lab)
+    return good
+
+
+def test_the_robust_regrowth_takes_hypotheses_to_a_plane_that_the_plain_growth_loses(scene):
+    """The issue's finding 1: the first passes accept local mismatches under the seed's wide
+    covariance, the update leaves the plane and the verification drops the true matches too."""
+    plain = _hypotheses_reaching_a_plane(*scene, regrow=False)
+    robust = _hypotheses_reaching_a_plane(*scene, regrow=True)
+    assert robust >= plain + 5 and robust >= 2 * plain
 
 
 def test_robust_state_recovers_the_plane_of_an_accepted_set_with_gross_mismatches(scene):

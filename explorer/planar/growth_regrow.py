@@ -47,7 +47,8 @@ def _msac_best(st, pts, gate, rng):
     f = np.einsum("nij,sj->sni", M, states) + c[None]
     w = X1 @ states[:, 6:8].T + 1.0  # (n, S)
     lam = st.frames.lam
-    d = (f**2).sum(axis=2) / (w.T**2 * (lam[0] + lam[2]))
+    with np.errstate(divide="ignore", invalid="ignore"):  # a match on a state's line at infinity: inf, truncated
+        d = (f**2).sum(axis=2) / (w.T**2 * (lam[0] + lam[2]))
     cost = np.minimum(np.nan_to_num(d, nan=gate, posinf=gate), gate).sum(axis=1)
     return states[int(np.argmin(cost))]
 
