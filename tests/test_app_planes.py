@@ -413,3 +413,23 @@ def test_segment_matches_are_grouped_with_the_planes_and_drawn_in_their_colours(
     assert np.allclose(thick[:, 5:8], ov.plane_rgb([wall_plane])[0])
     c.add_segment(np.r_[pair.x1[0], pair.x1[1]], np.r_[pair.x2[0], pair.x2[1]])
     assert pl.stale  # the segments changed: the growth's indices no longer apply
+
+
+def test_the_energy_groupings_steps_play_in_the_view(corridor):
+    """The app's growth (grow_planes' default, grouping="energy") plays its new kinds of event:
+    each is described, drawn, and after an assignment the discs are that labelling's."""
+    c, pl, _ = corridor
+    g = pl.growth
+    kinds = ("regrow", "assignment", "refit", "degenerate")
+    found = {kind: next((i + 1 for i, e in enumerate(g.events) if e.kind == kind), None) for kind in kinds}
+    assert found["regrow"] and found["assignment"] and found["refit"], found
+    pl.step_by = "event"
+    for kind, k in found.items():
+        if k is None:
+            continue
+        pl.seek(k)
+        assert pl.describe(k).startswith(f"event {k} of {pl.n_events}: {kind}")
+        dots = ov.unpack(ov.build_overlay(c)["dots"], ov.DOT_COLS)
+        if kind == "assignment":
+            lab = g.events[k - 1].data["labels"][: len(g.labels)]
+            assert np.count_nonzero(dots[:, 3] == ov.DISC) == 2 * np.count_nonzero(lab > 0)
