@@ -119,9 +119,8 @@ class UsacHomographyKernel:
         return Vt[:, -1].reshape(-1, 3, 3)
 
     def irls_weights(self, H, r2, score) -> np.ndarray:
-        """IRLS weights of local optimisation: those of the score at the refinement
-        threshold (``refine_score``, set by :func:`usac_homography`), else of ``score``."""
-        return getattr(self, "refine_score", score).weights(r2)
+        """IRLS weights of local optimisation (``score``: the loop's, at the refinement threshold)."""
+        return score.weights(r2)
 
     def degeneracy(self, H, sample, rng, score):
         return None
@@ -190,7 +189,6 @@ def usac_homography(
     mask_t = threshold if mask_threshold is None else mask_threshold
     sc = make_score(score, float(threshold))
     kernel = UsacHomographyKernel(prim)
-    kernel.refine_score = make_score(score, float(lo_t))
     opts = UsacOptions(
         lo_threshold=lo_t,
         confidence=confidence,
@@ -204,7 +202,7 @@ def usac_homography(
         return None
     model, cost, refined = out.model, out.cost, False
     if refine:
-        rs = kernel.refine_score
+        rs = make_score(score, float(lo_t))
         r2 = kernel.residuals_sq(model[None])[0]
         cand = kernel.polish(model, rs.weights(r2))
         before = float(rs.loss(r2).sum())
