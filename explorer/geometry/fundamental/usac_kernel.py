@@ -32,6 +32,8 @@ from explorer.robust.sampling import distinct_subsets
 # the triplets of DEGENSAC: five points of seven on one plane contain one of them
 _TRIPLETS = np.array([[0, 1, 2], [3, 4, 5], [0, 1, 6], [3, 4, 6], [2, 5, 6]])
 _PARALLAX_SAMPLES = 64
+#: Models whose residuals on all matches the kernel remembers.
+_MEMO = 16
 
 
 def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -97,6 +99,7 @@ class UsacFundamentalKernel:
         self.q2T = self.h2T[:2] / self.scales[1]  # x2's coordinates over s2 (residuals_sq)
         self.q2T32 = self.q2T.astype(np.float32)
         self.h_t2 = (homography_factor * lo_threshold) ** 2
+        self._memo = {}
 
     # ------------------------------------------------------------ the loop's needs
     def fit_minimal(self, idx: np.ndarray):
@@ -114,7 +117,30 @@ class UsacFundamentalKernel:
 
     def residuals_sq(self, F: np.ndarray, subset=None) -> np.ndarray:
         """Squared Sampson distances in pixels (K, N) of normalized models F (K, 3, 3);
-        float32 when ranking many models, inf where undefined.
+        float32 when ranking many models, inf where undefined. Those of one model on all
+        matches are remembered (read-only, with their gradients for :meth:`irls_weights`):
+        the loop, the recovery, the polish and the mask ask again for the same models."""
+        if subset is None and F.shape[0] == 1:
+            return self._single(F)[0]
+        return self._sampson(F, subset)[0]
+
+    def _single(self, F: np.ndarray):
+        """(r2 (1, N), den (1, N)) of :meth:`_sampson` for one model (1, 3, 3), memoized on
+        its bytes (the last :data:`_MEMO` models)."""
+        key = F.tobytes()
+        hit = self._memo.get(key)
+        if hit is None:
+            hit = self._sampson(F, None)
+            for a in hit:
+                a.flags.writeable = False
+            if len(self._memo) >= _MEMO:
+                del self._memo[next(iter(self._memo))]
+            self._memo[key] = hit
+        return hit
+
+    def _sampson(self, F: np.ndarray, subset):
+        """(r2, den) (K, N): squared Sampson distances in pixels and the squared norms of
+        their gradients in pixels (the denominators).
 
         r = x2^T F x1 over the gradient's norm in pixels, sqrt(s2^2 |(F x1)_xy|^2 + s1^2
         |(F^T x2)_xy|^2): the rows of F x1 and F^T x2 that the gradient uses are computed
@@ -142,19 +168,17 @@ class UsacFundamentalKernel:
         with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
             r *= r
             r /= den
-        return np.fmin(r, np.inf, out=r)  # 0 / 0 (NaN) as inf
+        return np.fmin(r, np.inf, out=r), den  # 0 / 0 (NaN) as inf
 
     def fit_weighted(self, idx: np.ndarray, w) -> np.ndarray:
         return rank2_least_squares(self.U[idx], None if w is None else w / w.max(axis=1, keepdims=True))
 
     def irls_weights(self, F: np.ndarray, r2: np.ndarray, score) -> np.ndarray:
         """The score's weights divided by the squared Sampson gradient: the weighted
-        algebraic fit then minimises the weighted Sampson distances (review 3.5)."""
+        algebraic fit then minimises the weighted Sampson distances (review 3.5). The
+        gradients are those that :meth:`residuals_sq` computed for F (remembered)."""
         w = score.weights(r2)
-        l2 = F @ self.h1T
-        l1 = F.T @ self.h2T
-        s1, s2 = self.scales
-        g2 = (l1[0] ** 2 + l1[1] ** 2) * s1 * s1 + (l2[0] ** 2 + l2[1] ** 2) * s2 * s2
+        g2 = self._single(F[None])[1][0]
         return np.where(g2 > 0, w / np.where(g2 > 0, g2, 1.0), 0.0)
 
     # ------------------------------------------------------------- degeneracy
