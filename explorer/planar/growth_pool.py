@@ -4,7 +4,7 @@ Rounds of ``hypotheses`` grown hypotheses, each seeded among the matches the cur
 labelling leaves on no plane and grown over all the matches (with the robust re-growth of
 :mod:`explorer.planar.growth_regrow`), feed a pool of proposals; after each round the
 planes are the labelling of least energy (:mod:`explorer.planar.growth_energy`) over the
-whole pool, and the rounds stop when one lowers it no further. Then re-assignment and
+whole pool, and the rounds stop when two in a row lower it no further. Then re-assignment and
 refit alternate: each chosen plane's filter is refitted on its matches (a new proposal)
 and the labelling minimised again, until it is stable. Every residual is the measurement
 noise's alone (finding 3), and a proposal whose information matrix is ill-conditioned is
@@ -27,6 +27,10 @@ from explorer.planar.growth_hypothesis import GrowthRun, try_hypothesis
 # state is then fixed by rounding as much as by the data.
 MAX_CONDITION = 1.0 / np.sqrt(np.finfo(float).eps)
 _REFITS = 3
+# Rounds in a row that lower the energy no further before the search stops: a round of
+# ``hypotheses`` can miss a small plane seeded among many outliers (the issue's finding 5: a
+# fixed budget), and the next round draws again from what is left unexplained.
+_PATIENCE = 2
 
 
 @dataclass
@@ -60,23 +64,25 @@ def group_energy(st, frames, run: GrowthRun, label_cost: float, potts: float = P
     (labels (K,) over points then segments, 0 = no plane; planes; hypotheses tried)."""
     k = len(st)
     pool, graph, everything = Pool(k), neighbour_graph(st.pos), np.arange(k)
-    chosen, labels, best, hyp = [], np.zeros(k, int), (float(k), float(k), 0.0, 0.0), 0
-    for r in range(run.max_planes):
+    chosen, labels, best, hyp, idle = [], np.zeros(k, int), (float(k), float(k), 0.0, 0.0), 0, 0
+    for r in range(run.max_planes + _PATIENCE - 1):
         seeds = everything[labels == 0]
         if np.count_nonzero(st.kind[seeds] == 0) < 4:
             break
         added = 0
         for _ in range(run.hypotheses):
-            run.control.step(hyp)
+            run.control.step(min(hyp, run.control.total))
             hyp += 1
             added += _propose(st, pool, run, hyp, r + 1, everything, seeds)
-        if added == 0:
-            break
-        out = minimise(pool.D, graph, potts, label_cost, run.max_planes)
-        _assignment_event(run, hyp, f"round {r + 1}", out, pool)
-        if out[2][0] >= best[0] - 1e-9:
-            break
-        chosen, labels, best = out
+        out = minimise(pool.D, graph, potts, label_cost, run.max_planes) if added else None
+        if out is not None:
+            _assignment_event(run, hyp, f"round {r + 1}", out, pool)
+        if out is None or out[2][0] >= best[0] - 1e-9:
+            idle += 1
+            if idle == _PATIENCE:
+                break
+            continue
+        chosen, labels, best, idle = *out, 0
     chosen, labels = _alternate(st, pool, graph, run, hyp, chosen, labels, potts, label_cost)
     return (*_planes(frames, pool, run, chosen, labels), hyp)
 
