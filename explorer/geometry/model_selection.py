@@ -59,6 +59,25 @@ def homography_residuals_sq(H: np.ndarray, x1: np.ndarray, x2: np.ndarray):
     return (np.where(np.isfinite(d2) & (d2 >= 0), d2, np.inf), np.where(np.isfinite(t2), t2, np.inf))
 
 
+def sampson_sq(F: np.ndarray, x1: np.ndarray, x2: np.ndarray) -> np.ndarray:
+    """Squared Sampson residuals (N,) of (N, 2) matches to F (pixels, x2^T F x1 = 0), pixels^2:
+    :func:`~explorer.geometry.epipolar.sampson_residuals` squared, from the epipolar lines
+    as contiguous (3, N) rows; its guarded form (0 for a point at the epipole) when some
+    gradient vanishes next to its lines or a ratio is not finite."""
+    x1t, x2t = x1.T, x2.T
+    l2 = F[:, :2] @ x1t + F[:, 2:]  # (3, N) lines F x1 in image 2
+    l1 = F[:2, :].T @ x2t + F[2:, :].T  # (3, N) lines F^T x2 in image 1
+    r = l2[0] * x2t[0] + l2[1] * x2t[1] + l2[2]
+    g = l1[0] * l1[0] + l1[1] * l1[1] + l2[0] * l2[0] + l2[1] * l2[1]
+    big = max(float(np.abs(l1).max(initial=0.0)), float(np.abs(l2).max(initial=0.0)))
+    if g.size and float(g.min()) > (1e-12 * big) ** 2:
+        with np.errstate(over="ignore"):
+            out = r * r / g
+        if np.isfinite(out).all():
+            return out
+    return sampson_residuals(F, x1, x2) ** 2
+
+
 @dataclass(frozen=True)
 class ModelSelection:
     """The verdict of GRIC between F and H on the matches.
@@ -99,7 +118,7 @@ def select_model(x1, x2, F, inliers, rng, *, sigma=None, tolerance=None, plane=N
     its homography is then fitted to them. Returns a :class:`ModelSelection`.
     """
     inliers = np.asarray(inliers, bool)
-    rF = sampson_residuals(F, x1, x2) ** 2
+    rF = sampson_sq(F, x1, x2)
     if sigma is None:
         base = np.sqrt(rF[inliers]) if inliers.any() else np.sqrt(rF)
         sigma = max(1.4826 * float(np.median(base)) if base.size else 1.0, 0.1)

@@ -57,13 +57,26 @@ def _skew_stack(e: np.ndarray) -> np.ndarray:
 def rank2_least_squares(U: np.ndarray, w=None) -> np.ndarray:
     """Unit rank-2 F (S, 3, 3) closest (Frobenius) to the least eigenvector of each of the
     stacked systems U (S, n >= 8, 9), rows weighted by w (S, n) when given: the eigenvector
-    of the 9 x 9 normal matrix U^T diag(w) U (well conditioned in the Hartley frame)."""
+    of the 9 x 9 normal matrix U^T diag(w) U (well conditioned in the Hartley frame). One
+    system (the reweighted fits) by 2-d products and decompositions (the same values, less
+    overhead)."""
+    if len(U) == 1:
+        return _rank2_one(U[0], None if w is None else w[0])[None]
     Uw = U if w is None else U * w[..., None]
     _, vec = np.linalg.eigh(np.swapaxes(Uw, 1, 2) @ U)
     u, s, vt = np.linalg.svd(vec[:, :, 0].reshape(-1, 3, 3))
     s[:, 2] = 0.0
     F = (u * s[:, None, :]) @ vt
     return F / np.linalg.norm(F, axis=(1, 2), keepdims=True)
+
+
+def _rank2_one(U: np.ndarray, w) -> np.ndarray:
+    """:func:`rank2_least_squares` of one system U (n, 9), weights w (n,) or None: F (3, 3)."""
+    _, vec = np.linalg.eigh((U if w is None else U * w[:, None]).T @ U)
+    u, s, vt = np.linalg.svd(vec[:, 0].reshape(3, 3))
+    s[2] = 0.0
+    F = (u * s) @ vt
+    return F / np.sqrt(np.sum(F * F))
 
 
 def _solve_each(A: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -195,7 +208,7 @@ class UsacFundamentalKernel:
         five solved at once."""
         e2 = cross(F[:, 0], F[:, 1])
         e2 = e2 / np.linalg.norm(e2)
-        A = np.cross(e2, F.T).T  # [e2]x F
+        A = cross(e2, F.T).T  # [e2]x F
         p1, p2 = self.h1[sample], self.h2[sample]
         q1, q2 = p1[_TRIPLETS], p2[_TRIPLETS]  # (5, 3, 3)
         c = cross(q2, e2)
