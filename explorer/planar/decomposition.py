@@ -150,11 +150,13 @@ def compose_pixel_homography(R, t, n, d, K1, K2) -> np.ndarray:
 
 def decompose_pixel_homography(H, K1, K2, *, rtol: float = 1e-6):
     """:func:`decompose_homography` of A = K2^-1 H K1, for H (3, 3) in pixels (x2 ~ H x1)
-    and the intrinsics K1, K2 (3, 3) of cameras 1 and 2."""
+    and the intrinsics K1, K2 (3, 3) of cameras 1 and 2. H is scaled to a largest entry
+    of 1 first (it is defined up to scale; entries near 1e300 would overflow the product)."""
     H = as_matrix3(H, "H")
     K1 = as_matrix3(K1, "K1")
     K2 = as_matrix3(K2, "K2")
-    return decompose_homography(np.linalg.inv(K2) @ H @ K1, rtol=rtol)
+    big = np.abs(H).max()
+    return decompose_homography(np.linalg.inv(K2) @ (H / big if big > 0 else H) @ K1, rtol=rtol)
 
 
 def decompose_homography(A, *, rtol: float = 1e-6):
