@@ -82,8 +82,32 @@ class UsacOutcome:
     info: dict = field(default_factory=dict)
 
 
-def _cost(kernel, score, models, subset=None) -> np.ndarray:
-    return score.loss(kernel.residuals_sq(models, subset)).sum(axis=1)
+#: Models scored at once: their (models x matches) residual arrays stay in the cache (a
+#: batch of 300 F on 500 matches scores 2.5 times faster in blocks of 64, the same values).
+BLOCK = 64
+
+
+def _blocks(k: int):
+    """[(start, stop)]: ``k`` models in ceil(k / BLOCK) near-equal blocks (each of at least
+    BLOCK / 2 models when there are several: a kernel may score one or two models in
+    another precision than three or more)."""
+    nb = max(1, -(-k // BLOCK))
+    return [(k * i // nb, k * (i + 1) // nb) for i in range(nb)]
+
+
+def losses(kernel, score, models, subset=None, *, summed: bool = False) -> np.ndarray:
+    """score.loss of kernel.residuals_sq(models, subset) (K, n), computed in :func:`_blocks`;
+    their sums (K,) when ``summed``."""
+    parts = []
+    for a, b in _blocks(len(models)):
+        loss = score.loss(kernel.residuals_sq(models[a:b], subset))
+        parts.append(loss.sum(axis=1) if summed else loss)
+    return parts[0] if len(parts) == 1 else np.concatenate(parts)
+
+
+def model_costs(kernel, score, models, subset=None) -> np.ndarray:
+    """(K,) costs (sums of the losses) of ``models`` on the matches (or ``subset``)."""
+    return losses(kernel, score, models, subset, summed=True)
 
 
 #: Pruning of a batch: the best-on-half models whose full cost sets the bound, and the
@@ -95,7 +119,7 @@ PRUNE_MIN = 100
 
 def _best_of(kernel, score, cand, bound: float, halves):
     """(j, cost): the model of ``cand`` of least cost on all matches (the first on ties, the
-    same cost to the bit as :func:`_cost`), or None when none costs less than ``bound``.
+    same cost to the bit as :func:`model_costs`), or None when none costs less than ``bound``.
 
     Exact pruning: a cost is a sum of non-negative losses, so a model whose cost on the
     first half of the matches already exceeds the bound cannot win. Without a bound (the
@@ -104,11 +128,11 @@ def _best_of(kernel, score, cand, bound: float, halves):
     matches (the same float32 residuals, computed for at least 3 models at once as the full
     scoring does). No random numbers are drawn."""
     if len(cand) <= PRUNE_PROBES or halves is None:
-        c = _cost(kernel, score, cand)
+        c = model_costs(kernel, score, cand)
         j = int(np.argmin(c))
         return (j, float(c[j])) if c[j] < bound else None
     first, second = halves
-    loss_a = score.loss(kernel.residuals_sq(cand, first))
+    loss_a = losses(kernel, score, cand, first)
     part = loss_a.sum(axis=1)
     probes = np.sort(np.argpartition(part, PRUNE_PROBES - 1)[:PRUNE_PROBES])
     full = np.concatenate([loss_a[probes], score.loss(kernel.residuals_sq(cand[probes], second))], axis=1).sum(axis=1)
@@ -116,7 +140,7 @@ def _best_of(kernel, score, cand, bound: float, halves):
     rest = np.setdiff1d(np.flatnonzero(part <= limit), probes)
     if len(rest):
         extra = np.concatenate(
-            [loss_a[rest], score.loss(kernel.residuals_sq(cand[_at_least_3(rest, probes)], second))[: len(rest)]],
+            [loss_a[rest], losses(kernel, score, cand[_at_least_3(rest, probes)], second)[: len(rest)]],
             axis=1,
         )
         probes, full = np.r_[probes, rest], np.r_[full, extra.sum(axis=1)]
@@ -141,7 +165,7 @@ def _lo_round(kernel, score, model, cost, options: UsacOptions, rng):
         return best, best_cost
     if inl.size > options.lo_sample:
         cands = kernel.fit_weighted(inl[distinct_subsets(rng, inl.size, options.lo_sample, options.lo_inner)], None)
-        c = _cost(kernel, score, cands)
+        c = model_costs(kernel, score, cands)
         j = int(np.argmin(c))
         if c[j] < best_cost:
             best, best_cost = cands[j], float(c[j])
@@ -191,7 +215,7 @@ def _screen(kernel, score, cand, which, best_cost, options, rng):
     if not len(cand) or not m or n <= 2 * m or not np.isfinite(best_cost):
         return cand, which
     sub = rng.choice(n, m, replace=False)
-    keep = _cost(kernel, score, cand, sub) * (n / m) <= best_cost + 3.0 * math.sqrt(0.25 * m) * (n / m)
+    keep = model_costs(kernel, score, cand, sub) * (n / m) <= best_cost + 3.0 * math.sqrt(0.25 * m) * (n / m)
     return cand[keep], tuple(w[keep] for w in which)
 
 
@@ -203,7 +227,7 @@ def _new_best(kernel, score, model, cost, sample, options, rng, counters):
             counters["degenerate"] += 1
             if not len(repl):
                 return None
-            c = _cost(kernel, score, repl)
+            c = model_costs(kernel, score, repl)
             j = int(np.argmin(c))
             model, cost = repl[j], float(c[j])
     if options.local_optimization:

@@ -25,7 +25,7 @@ import numpy as np
 from explorer.geometry.fundamental.usac_kernel import UsacFundamentalKernel
 from explorer.geometry.plane_search import plane_support
 from explorer.robust.scores import make_score
-from explorer.robust.usac import UsacOptions, local_optimization, usac_loop
+from explorer.robust.usac import UsacOptions, local_optimization, model_costs, usac_loop
 
 #: The recovery runs on a plane of this share of the best model's inliers or more; the search
 #: finds such a plane with the estimator's ``confidence`` (eq. 30: 107 samples at 0.999).
@@ -80,7 +80,7 @@ def _dominant_plane(kernel, score, model, cost, options, rng):
     cands = kernel.plane_and_parallax(kernel.refit_homography(H), rng, 4 * 64)
     if not len(cands):
         return model, cost, share, plane
-    c = score.loss(kernel.residuals_sq(cands)).sum(axis=1)
+    c = model_costs(kernel, score, cands)
     j = int(np.argmin(c))
     cand, c_j = local_optimization(kernel, score, cands[j], float(c[j]), options, rng)
     return (cand, c_j, share, plane) if c_j < cost else (model, cost, share, plane)

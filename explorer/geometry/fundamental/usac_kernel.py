@@ -21,6 +21,7 @@ distances in pixels (the first-order geometric distance of a match to F, review 
 from __future__ import annotations
 
 import numpy as np
+from scipy.linalg import lapack
 
 from explorer.geometry.fundamental.design import Normalization, design_matrix
 from explorer.geometry.fundamental.seven_point import seven_point_batch
@@ -71,9 +72,17 @@ def rank2_least_squares(U: np.ndarray, w=None) -> np.ndarray:
 
 
 def _rank2_one(U: np.ndarray, w) -> np.ndarray:
-    """:func:`rank2_least_squares` of one system U (n, 9), weights w (n,) or None: F (3, 3)."""
-    _, vec = np.linalg.eigh((U if w is None else U * w[:, None]).T @ U)
-    u, s, vt = np.linalg.svd(vec[:, 0].reshape(3, 3))
+    """:func:`rank2_least_squares` of one system U (n, 9), weights w (n,) or None: F (3, 3).
+    LAPACK's dsyevd and dgesdd called directly (numpy's eigh and svd call the same routines,
+    with several microseconds of overhead each; tested bitwise); numpy's own calls where the
+    normal matrix is not finite or a routine reports an error (numpy raises as before)."""
+    N = (U if w is None else U * w[:, None]).T @ U
+    _, vec, info = lapack.dsyevd(N, compute_v=1, lower=1) if np.isfinite(N).all() else (None, None, 1)
+    if info:
+        _, vec = np.linalg.eigh(N)
+    u, s, vt, info = lapack.dgesdd(vec[:, 0].reshape(3, 3))
+    if info:
+        u, s, vt = np.linalg.svd(vec[:, 0].reshape(3, 3))
     s[2] = 0.0
     F = (u * s) @ vt
     return F / np.sqrt(np.sum(F * F))
@@ -121,7 +130,8 @@ class UsacFundamentalKernel:
     def check_sample(self, F: np.ndarray, idx: np.ndarray) -> np.ndarray:
         """The oriented epipolar constraint on the 7 points of each sample, (B, m) bool."""
         e = cross(F[..., :, 0], F[..., :, 1])  # (B, m, 3), F^T e = 0 for a rank-2 F
-        lines = F @ np.swapaxes(self.h1[idx], 1, 2)[:, None]  # (B, m, 3, 7): F x1
+        B, m = F.shape[:2]  # F x1 (B, m, 3, 7): one (3 m, 3) by (3, 7) product per sample
+        lines = (F.reshape(B, 3 * m, 3) @ np.swapaxes(self.h1[idx], 1, 2)).reshape(B, m, 3, -1)
         p2 = self.h2[idx]
         x, y = p2[:, None, :, 0], p2[:, None, :, 1]
         ex, ey, ez = e[..., 0, None], e[..., 1, None], e[..., 2, None]
