@@ -20,7 +20,9 @@ def test_sampson_sq_is_the_squared_sampson_residual(seed, n, outliers):
     sc = random_scene(n, rng=rng, noise=0.5, outlier_fraction=outliers)
     F = sc.F + 1e-3 * rng.normal(size=(3, 3)) * np.abs(sc.F).max()  # rank 3 too
     for G in (sc.F, F):
-        np.testing.assert_allclose(sampson_sq(G, sc.x1, sc.x2), sampson_residuals(G, sc.x1, sc.x2) ** 2, rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(
+            sampson_sq(G, sc.x1, sc.x2), sampson_residuals(G, sc.x1, sc.x2) ** 2, rtol=1e-9, atol=1e-12
+        )
 
 
 def test_a_point_at_both_epipoles_gets_the_guarded_zero():

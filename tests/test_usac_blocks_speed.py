@@ -40,3 +40,18 @@ def test_blocked_scores_are_the_whole_batchs_bit_for_bit(name, count):
         got = losses(k, score, cand, subset)
         assert got.dtype == whole.dtype and np.array_equal(got, whole)
         assert np.array_equal(model_costs(k, score, cand, subset), whole.sum(axis=1))
+
+
+def test_a_batchs_float32_residuals_are_each_models_own():
+    rng = np.random.default_rng(5)
+    s = random_scene(250, rng=rng, noise=0.5, outlier_fraction=0.4)
+    k = UsacFundamentalKernel(s.x1, s.x2, 1.5)
+    models, valid = k.fit_minimal(distinct_subsets(rng, k.n, 7, 40))
+    cand = models[valid]
+    batch = k.residuals_sq(cand)
+    sub = k.residuals_sq(cand, np.arange(50, 200))
+    assert batch.dtype == np.float32 and batch.shape == (len(cand), k.n)
+    for j, F in enumerate(cand):  # each row is that model's (the float64 path of one model)
+        one = k.residuals_sq(F[None])[0]
+        np.testing.assert_allclose(batch[j], one, rtol=1e-3, atol=1e-4)
+        np.testing.assert_array_equal(sub[j], batch[j, 50:200])

@@ -10,9 +10,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from explorer.geometry.fundamental.usac_kernel import UsacFundamentalKernel
+from explorer.robust.sampling import distinct_subsets
 from explorer.robust.scores import make_score
 from explorer.robust.usac import _best_of
-from explorer.robust.sampling import distinct_subsets
 from explorer.synthetic.scenes import random_scene
 
 

@@ -176,18 +176,18 @@ class UsacFundamentalKernel:
         if subset is not None:
             h1, h2, q2 = h1[:, subset], h2[:, subset], q2[:, subset]
         s1, s2 = self.scales
-        G = F.astype(dt) * np.array([s2, s2, 1.0], dt)[:, None]
-        H = np.swapaxes(F[:, :, :2], 1, 2).astype(dt) * dt(s1)
-        a = (G.reshape(3 * K, 3) @ h1).reshape(K, 3, -1)  # s2 (F x1)_x, s2 (F x1)_y, (F x1)_w
-        b = (H.reshape(2 * K, 3) @ h2).reshape(K, 2, -1)  # s1 (F^T x2)_x, s1 (F^T x2)_y
-        r = a[:, 0] * q2[0]
-        r += a[:, 1] * q2[1]
-        r += a[:, 2]
-        a *= a
-        b *= b
-        den = a[:, 0] + a[:, 1]
-        den += b[:, 0]
-        den += b[:, 1]
+        # the models' rows grouped by row index, so that each product's (K, n) blocks are contiguous
+        G = (F.astype(dt) * np.array([s2, s2, 1.0], dt)[:, None]).transpose(1, 0, 2)
+        H = (np.swapaxes(F[:, :, :2], 1, 2).astype(dt) * dt(s1)).transpose(1, 0, 2)
+        a = (np.ascontiguousarray(G).reshape(3 * K, 3) @ h1).reshape(3, K, -1)  # s2 (F x1)_xy, (F x1)_w
+        b = (np.ascontiguousarray(H).reshape(2 * K, 3) @ h2).reshape(2, K, -1)  # s1 (F^T x2)_xy
+        r = a[0] * q2[0]
+        r += a[1] * q2[1]
+        r += a[2]
+        den = np.multiply(a[0], a[0], out=a[0])
+        den += np.multiply(a[1], a[1], out=a[1])
+        den += np.multiply(b[0], b[0], out=b[0])
+        den += np.multiply(b[1], b[1], out=b[1])
         with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
             r *= r
             r /= den
