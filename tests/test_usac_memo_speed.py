@@ -1,7 +1,8 @@
 """The usac kernel remembers the residuals of single models (issue 11, item 4: the loop,
 the recovery, the polish and the mask ask again for the same models): what it returns is
 what a fresh computation gives, keyed by the model's values, read-only, and the IRLS
-weights it derives from the remembered gradients are the review's (3.5). No timings."""
+weights it derives from the remembered gradients are the review's (3.5); the polish's Jacobian
+(its derivatives without the zero column of x2 q^T) is the derivative of its residuals. No timings."""
 
 from __future__ import annotations
 
@@ -72,3 +73,23 @@ def test_irls_weights_are_the_score_over_the_squared_gradient(score):
         s1, s2 = k.scales
         g2 = (l1[0] ** 2 + l1[1] ** 2) * s1 * s1 + (l2[0] ** 2 + l2[1] ** 2) * s2 * s2
         np.testing.assert_allclose(k.irls_weights(F, r2, sc), sc.weights(r2) / g2, rtol=1e-12)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_polish_jacobian_is_the_derivative_of_the_sampson_distances(seed):
+    from explorer.geometry.fundamental import usac_polish as P
+
+    rng = np.random.default_rng(seed)
+    k, sc = _kernel(seed)
+    F = _models(k, rng, 1)[0]
+    h1, h2 = k.h1T, k.h2T
+    U, V, t = P._orthonormal(F)
+    r, l2, l1, g, e = P._residuals(P._compose(U, V, t), h1, h2, k.scales)
+    J = P._jacobian(h1, h2, k.scales, l2, l1, g, e, P._tangent(U, V, t))
+    eps = 1e-6
+    for i in range(7):  # central differences along each of the seven parameters
+        d = np.zeros(7)
+        d[i] = eps
+        moved = [P._compose(U @ P._rotation(s * d[:3]), V @ P._rotation(s * d[3:6]), t + s * d[6]) for s in (1, -1)]
+        rp, rm = (P._residuals(G, h1, h2, k.scales)[0] for G in moved)
+        np.testing.assert_allclose(J[i], (rp - rm) / (2 * eps), rtol=1e-4, atol=1e-6 * np.abs(J).max())

@@ -281,4 +281,5 @@ class UsacFundamentalKernel:
         if np.count_nonzero(mask) < self.min_fit:
             return F
         w = None if weights is None else weights[mask]
-        return polish_sampson(F, self.h1[mask], self.h2[mask], self.scales, w, max_iter=max_iter)
+        h1, h2 = self.h1T[:, mask].T, self.h2T[:, mask].T  # (n, 3) views of contiguous (3, n) rows
+        return polish_sampson(F, h1, h2, self.scales, w, max_iter=max_iter)

@@ -15,6 +15,7 @@ product with the seven 3 x 3 directions of the tangent space.
 from __future__ import annotations
 
 import numpy as np
+from scipy.linalg import lapack
 
 _GENERATORS = np.array(
     [
@@ -41,7 +42,9 @@ def _rotation(w: np.ndarray) -> np.ndarray:
 
 def _orthonormal(F: np.ndarray):
     """(U, V, t): rotations and angle with F / |F| = U diag(cos t, sin t, 0) V^T (F rank 2)."""
-    U, s, Vt = np.linalg.svd(F)
+    U, s, Vt, info = lapack.dgesdd(F)  # numpy's svd calls it too (bitwise), with more overhead
+    if info:
+        U, s, Vt = np.linalg.svd(F)
     U, V = U * np.linalg.det(U), Vt.T * np.linalg.det(Vt)  # proper rotations; the signs cancel
     return U, V, float(np.arctan2(s[1], s[0]))
 
@@ -75,12 +78,10 @@ def _jacobian(h1, h2, scales, l2, l1, g, e, T) -> np.ndarray:
     k = e / (g * sg)
     p = h2 / sg
     p[:2] -= (k * s2 * s2) * l2[:2]
-    q = np.zeros_like(l1)
-    q[:2] = (k * s1 * s1) * l1[:2]
-    n = h1.shape[1]
-    J9 = (p[:, None, :] * h1[None, :, :]).reshape(9, n)
-    J9 -= (h2[:, None, :] * q[None, :, :]).reshape(9, n)
-    return T.reshape(7, 9) @ J9
+    q = (k * s1 * s1) * l1[:2]  # q's third entry is 0: x2 q^T has no third column
+    J9 = p[:, None, :] * h1[None, :, :]  # (3, 3, n): p x1^T
+    J9[:, :2] -= h2[:, None, :] * q[None, :, :]
+    return T.reshape(7, 9) @ J9.reshape(9, -1)
 
 
 def _compose(U, V, t):
