@@ -95,3 +95,34 @@ def test_uniform_sampler_draws_distinct_uniform_subsets():
     assert all(len(set(row)) == 7 for row in idx)
     freq = np.bincount(idx.ravel(), minlength=10) / idx.size
     assert np.allclose(freq, 0.1, atol=0.01)
+
+
+@pytest.mark.parametrize("variant", ["ransac", "msac", "lo"])
+def test_ransac_inliers_are_the_returned_models(variant):
+    from explorer.robust.ransac import ransac
+
+    s = random_scene(400, rng=np.random.default_rng(8), noise=0.5, outlier_fraction=0.4)
+    k = FundamentalKernel(s.x1, s.x2, "sampson")
+    out = ransac(
+        k,
+        UniformSampler(k.n, 7),
+        threshold=1.0,
+        confidence=0.99,
+        max_iter=500,
+        rng=np.random.default_rng(1),
+        variant=variant,
+    )
+    assert np.array_equal(out.inliers, k.residuals_sq(out.model[None])[0] <= 1.0)
+    assert 0.35 * k.n < out.inliers.sum() <= 0.6 * k.n  # 60 % inliers, most within 1 px
+
+
+@pytest.mark.parametrize("adaptive", [None, (0.99, 2000)])
+def test_lmeds_inliers_are_the_returned_models_at_its_sigma(adaptive):
+    from explorer.robust.lmeds import lmeds
+
+    s = random_scene(400, rng=np.random.default_rng(9), noise=0.5, outlier_fraction=0.3)
+    k = FundamentalKernel(s.x1, s.x2, "symmetric")
+    out = lmeds(k, UniformSampler(k.n, 7), n_samples=163, rng=np.random.default_rng(2), adaptive=adaptive)
+    r2 = k.residuals_sq(out.model[None])[0]
+    assert np.array_equal(out.inliers, r2 <= (2.5 * out.info["sigma"]) ** 2)
+    assert out.info["median_sq"] == float(np.partition(k.forms.symmetric_sq(out.model[None]), k.n // 2)[0, k.n // 2])

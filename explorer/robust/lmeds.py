@@ -62,7 +62,7 @@ def lmeds(kernel, sampler, *, n_samples: int, rng, control: Control | None = Non
     ``adaptive``: None (exactly ``n_samples``) or (confidence, cap) (module docstring)."""
     control = control or Control(total=n_samples)
     control.total = n_samples
-    best_med, best_model = np.inf, None
+    best_med, best_model, best_r2 = np.inf, None, None
     done = 0
     samples = ScoredSamples(kernel, sampler, rng, _median_cost(kernel))
     while done < n_samples:
@@ -70,10 +70,11 @@ def lmeds(kernel, sampler, *, n_samples: int, rng, control: Control | None = Non
         med, model = samples.take(b, n_samples - done)
         done += b
         if med < best_med:
-            best_med, best_model = med, model
+            best_med, best_model, best_r2 = med, model, None
             if adaptive is not None:
                 limit = (2.5 * _sigma(kernel, best_med)) ** 2
-                ratio = np.count_nonzero(kernel.residuals_sq(best_model[None])[0] <= limit) / kernel.n
+                best_r2 = kernel.residuals_sq(best_model[None])[0]  # the best's: its inliers at the end
+                ratio = np.count_nonzero(best_r2 <= limit) / kernel.n
                 need = trials_needed(1.0 - ratio, adaptive[0], kernel.sample_size)
                 n_samples = max(n_samples, min(adaptive[1], need))
                 control.total = n_samples
@@ -81,7 +82,7 @@ def lmeds(kernel, sampler, *, n_samples: int, rng, control: Control | None = Non
     if best_model is None:
         return None
     sigma = _sigma(kernel, best_med)
-    r2 = kernel.residuals_sq(best_model[None])[0]
+    r2 = kernel.residuals_sq(best_model[None])[0] if best_r2 is None else best_r2
     inliers = r2 <= (2.5 * sigma) ** 2
     return RobustOutcome(best_model, inliers, done, {"median_sq": best_med, "sigma": float(sigma)})
 

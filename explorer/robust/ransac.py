@@ -81,11 +81,11 @@ def ransac(
             if variant == "lo":
                 best_model, best_cost = _local_optimization(kernel, best_model, t2, score_variant)
                 lo_runs += 1
-            n_in = np.count_nonzero(kernel.residuals_sq(best_model[None])[0] <= t2)
+            inliers = kernel.residuals_sq(best_model[None])[0] <= t2  # the best's: returned at the end
+            n_in = np.count_nonzero(inliers)
             needed = min(max_iter, max(done, trials_needed(1.0 - n_in / kernel.n, confidence, kernel.sample_size)))
         control.total = needed
         control.step(done)
     if best_model is None:
         return None
-    inliers = kernel.residuals_sq(best_model[None])[0] <= t2
     return RobustOutcome(best_model, inliers, done, {"local_optimizations": lo_runs, "threshold": threshold})
