@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from explorer._validate import MAX_SAMPLES
 from explorer.geometry.fundamental.usac_kernel import UsacFundamentalKernel
 from explorer.geometry.plane_search import plane_support
 from explorer.robust.scores import make_score
@@ -110,7 +111,7 @@ def usac(
     score="msac",
     confidence=0.999,
     min_iter=50,
-    max_iter=10000,
+    max_iter=MAX_SAMPLES,
     local_optimization=True,
     degeneracy=True,
     oriented=True,
