@@ -37,14 +37,18 @@ import explorer.io  # noqa: E402
 from explorer.matching import detect_segments, match_points, planar_truth, score_matches  # noqa: E402
 from explorer.matching.evaluate import misclassification, score_segment_matches, segment_homographies  # noqa: E402
 from explorer.matching.result import PointMatches, SegmentMatches  # noqa: E402
+from explorer.planar import growth_noise  # noqa: E402
 
 BUNDLED = ("unihouse", "elderhalla")
 DEV = ("barrsmith", "bonython", "hartley", "johnssonb", "library", "napierb", "nese", "physics", "unionhouse")
 PROGRESSIVE_X = "pyprogressivex"
 LABEL_COSTS = (5.0, 10.0, 20.0)  # the energy's label cost: the default (10) and half and twice it
-RUNS = {  # column key: grow_planes options
-    "greedy": {"grouping": "greedy"},
+SIGMA_MAXES = (2.0, 4.0)  # the marginalisation's upper noise beside its default (3 px): a sensitivity, not a choice
+RUNS = {  # column key: grow_planes options (sigma_max: growth_noise.SIGMA_MAX for that run)
+    "greedy": {"grouping": "greedy", "sigma": 1.0},
+    "fixed": {"grouping": "energy", "sigma": 1.0},
     **{f"energy{c:g}": {"grouping": "energy", "label_cost": c} for c in LABEL_COSTS},
+    **{f"smax{m:g}": {"grouping": "energy", "sigma_max": m} for m in SIGMA_MAXES},
 }
 
 
@@ -72,6 +76,18 @@ def sequential_magsac(x1, x2, seed, threshold=3.0, min_inliers=20, max_planes=8)
     return labels
 
 
+def _grow(x1, x2, seed, opts):
+    """grow_planes with ``opts``; a ``sigma_max`` among them sets the marginalisation's upper
+    noise (explorer.planar.growth_noise.SIGMA_MAX) for this call only."""
+    opts = dict(opts)
+    smax, saved = opts.pop("sigma_max", None), growth_noise.SIGMA_MAX
+    growth_noise.SIGMA_MAX = saved if smax is None else smax
+    try:
+        return explorer.grow_planes(x1, x2, rng=seed, **opts)
+    finally:
+        growth_noise.SIGMA_MAX = saved
+
+
 def _timed(fn):
     t = time.perf_counter()
     out = fn()
@@ -86,7 +102,7 @@ def scene_results(name, data, seeds):
         r[key] = []
     for seed in range(seeds):
         for key, opts in RUNS.items():
-            g, dt = _timed(lambda seed=seed, opts=opts: explorer.grow_planes(x1, x2, sigma=1.0, rng=seed, **opts))
+            g, dt = _timed(lambda seed=seed, opts=opts: _grow(x1, x2, seed, opts))
             r[key].append(misclassification(g.labels, truth))
             r[f"t_{key}"].append(dt)
             r[f"found_{key}"].append(len(g.planes))
@@ -111,22 +127,20 @@ def grouping_rows(seeds, data):
     results = {name: scene_results(name, data, seeds) for name in BUNDLED + DEV}
     rows = [
         f"| {name} | {r['n']} | {r['planes']} | {100 * r['outliers']:.0f} | {_ours(r, 'greedy')} | "
-        f"{_ours(r, 'energy10')} | {_spread(r['base'])} | {1e3 * np.median(r['t_base']):.0f} |"
+        f"{_ours(r, 'fixed')} | {_ours(r, 'energy10')} | {_spread(r['base'])} | {1e3 * np.median(r['t_base']):.0f} |"
         for name, r in results.items()
     ]
-    cost_rows = [
-        f"| {name} | " + " | ".join(_spread(r[f"energy{c:g}"]) for c in LABEL_COSTS) + " |"
-        for name, r in results.items()
-    ]
+    cost_rows = [f"| {name} | " + " | ".join(_spread(r[k]) for k in SIDE) + " |" for name, r in results.items()]
     for label, names in (("**all 11**", BUNDLED + DEV), ("planes_dev (9)", DEV)):
         mean = {k: 100 * np.mean([np.mean(results[n][k]) for n in names]) for k in (*RUNS, "base")}
         t = {k: 1e3 * np.median([np.median(results[n][f"t_{k}"]) for n in names]) for k in (*RUNS, "base")}
-        rows.append(
-            f"| {label} | | | | **{mean['greedy']:.1f}** | | {t['greedy']:.0f} | **{mean['energy10']:.1f}** | | "
-            f"{t['energy10']:.0f} | **{mean['base']:.1f}** | {t['base']:.0f} |"
-        )
-        cost_rows.append(f"| {label} | " + " | ".join(f"**{mean[f'energy{c:g}']:.1f}**" for c in LABEL_COSTS) + " |")
+        ours = " | ".join(f"**{mean[k]:.1f}** | | {t[k]:.0f}" for k in ("greedy", "fixed", "energy10"))
+        rows.append(f"| {label} | | | | {ours} | **{mean['base']:.1f}** | {t['base']:.0f} |")
+        cost_rows.append(f"| {label} | " + " | ".join(f"**{mean[k]:.1f}**" for k in SIDE) + " |")
     return rows, cost_rows, results
+
+
+SIDE = (*(f"energy{c:g}" for c in LABEL_COSTS), "smax2", "energy10", "smax4")  # the side table's columns
 
 
 def progressive_x_note():
@@ -219,27 +233,32 @@ def main(argv=None):
             "assignment of found planes to true planes (outliers are label 0), mean [min, max] over seeds "
             f"0..{a.seeds - 1}; time: the median over the seeds, in ms, on this machine's CPU (one process). "
             "Overall rows: the mean of the scenes' mean errors and the median of their times. Ours: "
-            "`grow_planes(sigma=1.0)` with 100 hypotheses per plane (a round) and the 99 % Mahalanobis gate; "
-            'greedy: `grouping="greedy"` (the largest of each plane\'s hypotheses extracted, at least 20 matches '
-            'a plane); energy: `grouping="energy"` (robust re-growth, a proposal pool, the planes chosen by '
-            "a truncated noise-only cost, a Potts term over the Delaunay graph and a label cost of 10, refit "
-            "and re-assignment; docs/planar.md). Baseline: sequential RANSAC on "
+            "`grow_planes` with 100 hypotheses per plane (a round) and the 99 % Mahalanobis gate; "
+            'greedy: `grouping="greedy", sigma=1.0` (the largest of each plane\'s hypotheses extracted, at least 20 '
+            'matches a plane); energy, 1 px: `grouping="energy", sigma=1.0` (the previous default: robust re-growth, '
+            "a proposal pool, the planes chosen by a data cost truncated at the 1 px gate, a Potts term over the "
+            "Delaunay graph and a label cost of 10, refit and re-assignment; docs/planar.md); energy, marginalised: "
+            "the defaults (`sigma=None`: the data cost MAGSAC++'s loss of the noise-only residual with sigma "
+            "uniform on [0, 3 px], the filter at 1 px, and a round after one that lowered the energy no further "
+            "grown at 3 px; explorer/planar/growth_noise.py). Baseline: sequential RANSAC on "
             "cv2.findHomography with USAC_MAGSAC (benchmarks/anchors.py: seeded, 3 px, confidence 0.999), fit, "
             "remove the inliers, repeat while a homography has at least 20 inliers. Nothing is tuned to a scene.",
             "",
-            "| scene | matches | true planes | outliers (%) | greedy (%) | planes | greedy (ms) | energy (%) "
-            "| planes | energy (ms) | sequential MAGSAC (%) | baseline (ms) |",
-            "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+            "| scene | matches | true planes | outliers (%) | greedy (%) | planes | greedy (ms) | energy, 1 px (%) "
+            "| planes | ms | energy, marginalised (%) | planes | ms | sequential MAGSAC (%) | baseline (ms) |",
+            "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
             *g_rows,
             "",
-            "### The energy's label cost",
+            "### The marginalised energy's label cost and upper noise",
             "",
-            'The same run, `grouping="energy"` with the label cost at half, once and twice its default '
-            "(the cost of a plane, in matches' worth of the truncation: the model selection). Not chosen by "
-            "these numbers: 10 was fixed before the run.",
+            "The same run, the defaults with the label cost at half, once and twice its default (the cost of a "
+            "plane, in matches' worth of an outlier's cost: the model selection), and with sigma_max at 2 and "
+            "4 px beside its 3 px. Not chosen by these numbers: 10 and 3 px were fixed before the run.",
             "",
-            "| scene | " + " | ".join(f"label cost {c:g} (%)" for c in LABEL_COSTS) + " |",
-            "|---|" + "---:|" * len(LABEL_COSTS),
+            "| scene | "
+            + " | ".join(f"label cost {c:g} (%)" for c in LABEL_COSTS)
+            + " | sigma_max 2 px (%) | sigma_max 3 px (%) | sigma_max 4 px (%) |",
+            "|---|" + "---:|" * len(SIDE),
             *cost_rows,
             "",
             progressive_x_note(),

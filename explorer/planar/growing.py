@@ -49,6 +49,7 @@ from explorer.planar.growth_grouping import group
 from explorer.planar.growth_hypothesis import GrowthRun
 from explorer.planar.growth_matching import match
 from explorer.planar.growth_motion import common_motion, decompose
+from explorer.planar.growth_noise import noise_model
 from explorer.planar.growth_pool import group_energy
 from explorer.planar.growth_result import Plane, PlaneGrowth
 from explorer.planar.growth_segments import line_point_matches, match_segments
@@ -77,7 +78,7 @@ def grow_planes(
     keypoints2=None,
     segments1=None,
     segments2=None,
-    sigma: float = 1.0,
+    sigma: float | None = None,
     confidence: float = 0.99,
     min_support: int = 20,
     max_planes: int = 8,
@@ -111,7 +112,10 @@ def grow_planes(
         ``hypotheses`` the largest is extracted, its matches leave the pool).
     label_cost : the cost of a plane in "energy", in matches' worth of an outlier's cost (the
         model selection: it replaces ``min_support``, which only "greedy" uses).
-    sigma : pixel noise (std) of every coordinate. confidence : of the Mahalanobis gate
+    sigma : pixel noise (std) of every coordinate. None (default): in the energy grouping
+        marginalised over sigma uniform on [0, ``SIGMA_MAX``] = [0, 3 px] (MAGSAC++'s loss as
+        the data cost, sigma_max's gate for the growth; :mod:`explorer.planar.growth_noise`),
+        elsewhere 1 px; a number forces that sigma everywhere. confidence : of the Mahalanobis gate
         (chi-square, 2 dof). min_support : matches a hypothesis needs to become a plane.
     hypotheses : tries per plane (the best is kept). ambiguity : in matching mode, the
         nearest candidate must be below this fraction of the second's distance.
@@ -137,6 +141,8 @@ def grow_planes(
     support = max(4, int(np.ceil(label_cost))) if energy else min_support
     run = GrowthRun(gate, support, max_planes, hypotheses, max_passes, ambiguity, record, gen, control, [])
     run.regrow, run.label_cost = energy, (label_cost if energy else None)
+    run.noise = noise_model(sigma, energy, gate)
+    sigma = run.noise.sigma
     prim = as_primitives(x1, x2)
     try:
         with np.errstate(all="ignore"):
@@ -149,7 +155,8 @@ def grow_planes(
 
         return EstimationFailure("grow_planes", str(exc), time.perf_counter() - t0)
     labels, planes, matches, line_labels, pts, info, segments = out
-    info = {"hypotheses": info.pop("hypotheses"), "gate": gate, **info}
+    info = {"hypotheses": info.pop("hypotheses"), "gate": gate, "sigma": sigma, **info}
+    info["sigma_marginalised"] = run.noise.marginalised
     if K1 is not None and planes:
         decompose(planes, K1, K2, *zip(*pts))
         info["motion"] = common_motion(planes)
@@ -162,7 +169,8 @@ def grow_planes(
 def _check_options(mode, sigma, confidence, min_support, max_planes, hypotheses, max_passes, ambiguity, K1, K2):
     """ValueError naming the first bad option of :func:`grow_planes`; returns K1, K2 checked."""
     v.choice(mode, "mode", MODES)
-    v.positive(sigma, "sigma")
+    if sigma is not None:
+        v.positive(sigma, "sigma")
     v.probability(confidence, "confidence")
     for name, val in (
         ("min_support", min_support),
@@ -196,7 +204,10 @@ def _grouping(prim, x1, x2, lines1, lines2, sigma, prior, run):
     if run.label_cost is None:
         all_labels, planes, nh = group(st, frames, run)
     else:
-        all_labels, planes, nh = group_energy(st, frames, run, run.label_cost)
+        wide = None
+        if run.noise.marginalised:  # the same matches at sigma_max, for the rounds that grow wide
+            wide = MatchStore(Frames(ends1, ends2, run.noise.sigma_max), prim.x1, prim.x2, s1, s2)
+        all_labels, planes, nh = group_energy(st, frames, run, run.label_cost, wide=wide)
     n = prim.n_points
     for pl in planes:
         pl.segment_members = pl.members[pl.members >= n] - n

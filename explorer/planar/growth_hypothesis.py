@@ -28,7 +28,8 @@ class GrowthRun:
     ``events``, the grown ``states`` (label, hypothesis, (a, P)), the first plane's
     ``prior`` (a, P) in the normalized frames, and ``regrow``: re-estimate each grown
     hypothesis robustly and grow it again before its verification, and ``label_cost`` of the
-    energy (both for grouping="energy"; None for the greedy extraction)."""
+    energy (both for grouping="energy"; None for the greedy extraction), and ``noise`` the
+    :class:`~explorer.planar.growth_noise.NoiseModel` of the energy's data costs."""
 
     gate: float
     min_support: int
@@ -44,6 +45,7 @@ class GrowthRun:
     prior: tuple | None = None
     regrow: bool = False
     label_cost: float | None = None
+    noise: object = None
 
 
 def _accept_event(st, i, d, hyp, plane):

@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from explorer.planar.growth_energy import POTTS_WEIGHT, data_costs, minimise, neighbour_graph
+from explorer.planar.growth_energy import POTTS_WEIGHT, minimise, neighbour_graph
 from explorer.planar.growth_events import Event
 from explorer.planar.growth_hypothesis import GrowthRun, try_hypothesis
 
@@ -45,10 +45,12 @@ class Pool:
     def __post_init__(self):
         self.D = np.zeros((0, self.k))
 
-    def add(self, st, a, P, hyp, gate):
+    def add(self, st, a, P, hyp, noise):
+        """Add the proposal (a, P) of hypothesis ``hyp``, its data costs by the
+        :class:`~explorer.planar.growth_noise.NoiseModel` ``noise``; returns its index."""
         self.states.append((a, P))
         self.ids.append(hyp)
-        self.D = np.vstack([self.D, data_costs(st.noise_distances(a, np.arange(self.k)), gate)])
+        self.D = np.vstack([self.D, noise.costs(st.noise_distances(a, np.arange(self.k)))])
         return len(self.states) - 1
 
 
@@ -58,22 +60,28 @@ def well_conditioned(P) -> tuple:
     return bool(np.isfinite(cond) and cond < MAX_CONDITION), cond
 
 
-def group_energy(st, frames, run: GrowthRun, label_cost: float, potts: float = POTTS_WEIGHT):
+def group_energy(st, frames, run: GrowthRun, label_cost: float, potts: float = POTTS_WEIGHT, wide=None):
     """Planes of the matches of the :class:`~explorer.planar.growth_store.MatchStore` ``st``
-    by the energy with label cost ``label_cost`` and Potts weight ``potts``. Returns
-    (labels (K,) over points then segments, 0 = no plane; planes; hypotheses tried)."""
+    by the energy with label cost ``label_cost`` and Potts weight ``potts``. ``wide``: the
+    same matches at the noise sigma_max (a marginalised run), which grows the hypotheses of
+    a round that follows one that lowered the energy no further (a plane noisier than the
+    filter's sigma cannot grow under its gate). Returns (labels (K,) over points then
+    segments, 0 = no plane; planes; hypotheses tried)."""
     k = len(st)
     pool, graph, everything = Pool(k), neighbour_graph(st.pos), np.arange(k)
     chosen, labels, best, hyp, idle = [], np.zeros(k, int), (float(k), float(k), 0.0, 0.0), 0, 0
+    grower = st
     for r in range(run.max_planes + _PATIENCE - 1):
         seeds = everything[labels == 0]
         if np.count_nonzero(st.kind[seeds] == 0) < 4:
             break
         added = 0
+        if idle and wide is not None:  # the other noise after a round that lowered nothing
+            grower = wide if grower is st else st
         for _ in range(run.hypotheses):
             run.control.step(min(hyp, run.control.total))
             hyp += 1
-            added += _propose(st, pool, run, hyp, r + 1, everything, seeds)
+            added += _propose(st, grower, pool, run, hyp, r + 1, seeds)
         out = minimise(pool.D, graph, potts, label_cost, run.max_planes) if added else None
         if out is not None:
             _assignment_event(run, hyp, f"round {r + 1}", out, pool)
@@ -87,9 +95,10 @@ def group_energy(st, frames, run: GrowthRun, label_cost: float, potts: float = P
     return (*_planes(frames, pool, run, chosen, labels), hyp)
 
 
-def _propose(st, pool, run, hyp, label, everything, seeds) -> int:
-    """Grow one hypothesis seeded in ``seeds`` over every match; 1 if it joined the pool."""
-    out = try_hypothesis(st, everything, run, hyp, label, seed_pool=seeds)
+def _propose(st, grower, pool, run, hyp, label, seeds) -> int:
+    """Grow one hypothesis seeded in ``seeds`` over every match of the store ``grower`` (``st``
+    or its copy at another noise); 1 if it joined the pool (its costs from ``st``)."""
+    out = try_hypothesis(grower, np.arange(len(st)), run, hyp, label, seed_pool=seeds)
     if out is None:
         return 0
     a, P, sup = out
@@ -97,7 +106,7 @@ def _propose(st, pool, run, hyp, label, everything, seeds) -> int:
     if not ok:
         run.events.append(Event("degenerate", hyp, 0, {"condition": cond, "support": len(sup)}))
         return 0
-    pool.add(st, a, P, hyp, run.gate)
+    pool.add(st, a, P, hyp, run.noise)
     return 1
 
 
@@ -114,7 +123,7 @@ def _alternate(st, pool, graph, run, hyp, chosen, labels, potts, label_cost):
             if not ok:
                 run.events.append(Event("degenerate", pool.ids[p], j + 1, {"condition": cond, "support": len(members)}))
                 continue
-            chosen[j] = pool.add(st, a, P, pool.ids[p], run.gate)
+            chosen[j] = pool.add(st, a, P, pool.ids[p], run.noise)
             run.events.append(Event("refit", pool.ids[p], j + 1, {"members": members, "A": st.frames.pixel_H(a)}))
         out = minimise(pool.D, graph, potts, label_cost, run.max_planes, chosen=chosen, labels=labels)
         _assignment_event(run, hyp, f"refit {it + 1}", out, pool)
