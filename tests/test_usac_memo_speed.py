@@ -12,7 +12,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from explorer.geometry.epipolar import sampson_residuals
-from explorer.geometry.fundamental.usac_kernel import _MEMO, UsacFundamentalKernel
+from explorer.geometry.fundamental.usac_kernel import _MEMO, _MEMO_VALUES, UsacFundamentalKernel
 from explorer.robust.scores import make_score
 from explorer.synthetic.scenes import random_scene
 
@@ -52,7 +52,7 @@ def test_memory_is_bounded_and_subsets_and_batches_are_not_remembered():
     models = _models(k, rng, 3 * _MEMO)
     for F in models:
         k.residuals_sq(F[None])
-    assert len(k._memo) == _MEMO
+    assert k.memo_size == _MEMO and len(k._memo) == _MEMO
     first = k.residuals_sq(models[0][None])  # forgotten, then computed again: the same values
     np.testing.assert_allclose(first[0], sampson_residuals(k.to_pixels(models[0]), k.x1, k.x2) ** 2, rtol=1e-9)
     before = len(k._memo)
@@ -93,3 +93,15 @@ def test_polish_jacobian_is_the_derivative_of_the_sampson_distances(seed):
         moved = [P._compose(U @ P._rotation(s * d[:3]), V @ P._rotation(s * d[3:6]), t + s * d[6]) for s in (1, -1)]
         rp, rm = (P._residuals(G, h1, h2, k.scales)[0] for G in moved)
         np.testing.assert_allclose(J[i], (rp - rm) / (2 * eps), rtol=1e-4, atol=1e-6 * np.abs(J).max())
+
+
+def test_memory_of_many_matches_is_bounded():
+    rng = np.random.default_rng(3)
+    n = _MEMO_VALUES // 16  # 8 models' worth of the bound (two arrays of n float64 each)
+    x1 = rng.uniform(0, 640, (n, 2))
+    k = UsacFundamentalKernel(x1, x1 + rng.normal(0, 1, (n, 2)), 1.5)
+    assert k.memo_size == 8
+    for F in _models(k, rng, 12):
+        k.residuals_sq(F[None])
+    assert len(k._memo) == 8
+    assert sum(a.nbytes for hit in k._memo.values() for a in hit) <= 8 * _MEMO_VALUES

@@ -33,8 +33,9 @@ from explorer.robust.sampling import distinct_subsets
 # the triplets of DEGENSAC: five points of seven on one plane contain one of them
 _TRIPLETS = np.array([[0, 1, 2], [3, 4, 5], [0, 1, 6], [3, 4, 6], [2, 5, 6]])
 _PARALLAX_SAMPLES = 64
-#: Models whose residuals on all matches the kernel remembers.
-_MEMO = 16
+#: Models whose residuals on all matches the kernel remembers, at most, and the values it
+#: holds at most (two float64 per match and model: 8 MB; at least 4 models).
+_MEMO, _MEMO_VALUES = 16, 2**20
 
 
 def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -122,6 +123,7 @@ class UsacFundamentalKernel:
         self.q2T32 = self.q2T.astype(np.float32)
         self.h_t2 = (homography_factor * lo_threshold) ** 2
         self._memo = {}
+        self.memo_size = max(4, min(_MEMO, _MEMO_VALUES // (2 * max(1, self.n))))
 
     # ------------------------------------------------------------ the loop's needs
     def fit_minimal(self, idx: np.ndarray):
@@ -149,14 +151,14 @@ class UsacFundamentalKernel:
 
     def _single(self, F: np.ndarray):
         """(r2 (1, N), den (1, N)) of :meth:`_sampson` for one model (1, 3, 3), memoized on
-        its bytes (the last :data:`_MEMO` models)."""
+        its bytes (the last ``memo_size`` models)."""
         key = F.tobytes()
         hit = self._memo.get(key)
         if hit is None:
             hit = self._sampson(F, None)
             for a in hit:
                 a.flags.writeable = False
-            if len(self._memo) >= _MEMO:
+            if len(self._memo) >= self.memo_size:
                 del self._memo[next(iter(self._memo))]
             self._memo[key] = hit
         return hit
