@@ -72,6 +72,7 @@ def grow_planes(
     mode: str = "grouping",
     grouping: str = "energy",
     label_cost: float = LABEL_COST,
+    epipolar: bool = False,
     lines1=None,
     lines2=None,
     keypoints1=None,
@@ -110,6 +111,9 @@ def grow_planes(
         proposal, the planes the labelling of least truncated cost + Potts term + ``label_cost``
         per plane, refit and re-assignment) or "greedy" (section 9 as written: of each plane's
         ``hypotheses`` the largest is extracted, its matches leave the pool).
+    epipolar : in "energy", once two planes are chosen, further rounds of 3-match proposals
+        under their shared epipole, H = H1 + e' v^T (section 9; ``growth_epipolar``). Off by
+        default: it measured no better over the 11 development scenes.
     label_cost : the cost of a plane in "energy", in matches' worth of an outlier's cost (the
         model selection: it replaces ``min_support``, which only "greedy" uses).
     sigma : pixel noise (std) of every coordinate. None (default): in the energy grouping
@@ -141,7 +145,7 @@ def grow_planes(
     support = max(4, int(np.ceil(label_cost))) if energy else min_support
     run = GrowthRun(gate, support, max_planes, hypotheses, max_passes, ambiguity, record, gen, control, [])
     run.regrow, run.label_cost = energy, (label_cost if energy else None)
-    run.noise = noise_model(sigma, energy, gate)
+    run.noise, run.epipolar = noise_model(sigma, energy, gate), bool(epipolar)
     sigma = run.noise.sigma
     prim = as_primitives(x1, x2)
     try:

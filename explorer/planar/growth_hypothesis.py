@@ -29,7 +29,8 @@ class GrowthRun:
     ``prior`` (a, P) in the normalized frames, and ``regrow``: re-estimate each grown
     hypothesis robustly and grow it again before its verification, and ``label_cost`` of the
     energy (both for grouping="energy"; None for the greedy extraction), and ``noise`` the
-    :class:`~explorer.planar.growth_noise.NoiseModel` of the energy's data costs."""
+    :class:`~explorer.planar.growth_noise.NoiseModel` of the energy's data costs, and
+    ``epipolar``: the energy's rounds under the first two planes' epipole."""
 
     gate: float
     min_support: int
@@ -46,6 +47,7 @@ class GrowthRun:
     regrow: bool = False
     label_cost: float | None = None
     noise: object = None
+    epipolar: bool = False
 
 
 def _accept_event(st, i, d, hyp, plane):

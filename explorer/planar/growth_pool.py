@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from explorer.planar.growth_energy import POTTS_WEIGHT, minimise, neighbour_graph
+from explorer.planar.growth_epipolar import epipolar_proposal, epipole
 from explorer.planar.growth_events import Event
 from explorer.planar.growth_hypothesis import GrowthRun, try_hypothesis
 
@@ -91,6 +92,8 @@ def group_energy(st, frames, run: GrowthRun, label_cost: float, potts: float = P
                 break
             continue
         chosen, labels, best, idle = *out, 0
+    if run.epipolar:
+        chosen, labels, best, hyp = _epipolar_rounds(st, pool, graph, run, hyp, chosen, labels, best, potts, label_cost)
     chosen, labels = _alternate(st, pool, graph, run, hyp, chosen, labels, potts, label_cost)
     return (*_planes(frames, pool, run, chosen, labels), hyp)
 
@@ -108,6 +111,33 @@ def _propose(st, grower, pool, run, hyp, label, seeds) -> int:
         return 0
     pool.add(st, a, P, hyp, run.noise)
     return 1
+
+
+def _epipolar_rounds(st, pool, graph, run, hyp, chosen, labels, best, potts, label_cost):
+    """Rounds of ``hypotheses`` 3-match proposals under the epipole of the two largest planes
+    (:mod:`explorer.planar.growth_epipolar`), seeded among the matches on no plane, while a
+    round lowers the energy. Returns (chosen, labels, energy terms, hypotheses tried)."""
+    while len(chosen) >= 2:
+        sizes = np.bincount(labels, minlength=len(chosen) + 1)[1:]
+        j1, j2 = np.argsort(sizes, kind="stable")[::-1][:2]
+        a1 = pool.states[chosen[j1]][0]
+        e2 = epipole(a1, pool.states[chosen[j2]][0])
+        seeds = np.flatnonzero(labels == 0)
+        if e2 is None or np.count_nonzero(st.kind[seeds] == 0) < 3:
+            break
+        added = 0
+        for _ in range(run.hypotheses):
+            hyp += 1
+            out = epipolar_proposal(st, a1, e2, seeds, run.gate, run.rng)
+            if out is not None and well_conditioned(out[1])[0]:
+                pool.add(st, out[0], out[1], hyp, run.noise)
+                added += 1
+        out = minimise(pool.D, graph, potts, label_cost, run.max_planes) if added else None
+        if out is None or out[2][0] >= best[0] - 1e-9:
+            break
+        _assignment_event(run, hyp, "epipolar", out, pool)
+        chosen, labels, best = out
+    return chosen, labels, best, hyp
 
 
 def _alternate(st, pool, graph, run, hyp, chosen, labels, potts, label_cost):

@@ -65,6 +65,13 @@ def robust_state(st, accepted, gate, rng):
     a = _msac_best(st, pts, gate, rng)
     if a is None:
         return None
+    return local_optimisation(st, a, accepted, gate)
+
+
+def local_optimisation(st, a, accepted, gate):
+    """LO rounds from the state a (8,): the matches of ``accepted`` within ``gate`` under the
+    noise alone, the filter refitted on them, until the set is stable. Returns (a, P,
+    inliers) or None when fewer than 4 point matches are within the gate."""
     inl, fitted = accepted[st.noise_distances(a, accepted) < gate], None
     for _ in range(_LO_ROUNDS):
         if np.count_nonzero(st.kind[inl] == 0) < 4:
