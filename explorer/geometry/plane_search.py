@@ -140,7 +140,7 @@ def plane_support(
     needed = n_samples or min(MAX_SAMPLES, trials_needed(1.0 - min_share, confidence, 4, n))
     idx = distinct_subsets(rng, n, 4, needed)  # the bound's samples, drawn and solved at once
     h, ok = null_vectors_8x9(homography_rows(norm.x1[idx], norm.x2[idx]))
-    Hs = norm.inverse_T2() @ h.reshape(-1, 3, 3) @ norm.T1  # in the frame of the points
+    Ti2, T1 = norm.inverse_T2(), norm.T1  # back to the frame of the points, for each new best only
     best, best_count, refit, done = None, 0, None, 0
     while done < needed:  # counted in a first batch, then the rest of the (shrinking) bound
         size = needed - done if n_samples or done else min(needed, FIRST_BATCH)
@@ -148,7 +148,7 @@ def plane_support(
         done += size
         if count <= best_count:
             continue
-        best, best_count, refit = Hs[done - size + j], count, None
+        best, best_count, refit = Ti2 @ h[done - size + j].reshape(3, 3) @ T1, count, None
         if not n_samples and count >= 0.5 * min_share * n:  # may stop early: its refitted share
             refit = _refitted(best, x1, x2, t2)
             needed = min(needed, max(done, trials_needed(1.0 - max(min_share, refit[0].mean()), confidence, 4, n)))
