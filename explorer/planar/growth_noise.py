@@ -12,14 +12,17 @@ matches are those inside sigma_max's gate.
 
 The growth itself (the Kalman filter's gate of eqs. 28-29 and the robust re-growth) keeps
 the filter's fixed noise ``FIXED_SIGMA``: it only proposes planes, and the energy then
-recovers each plane's noisier matches. Growing under sigma_max's gate instead was measured
-worse (6.4 % against 3.4 % over the 11 scenes, 3 seeds) and slower (docs/benchmarks/planes.md).
+recovers each plane's noisier matches. Grown under sigma_max's gate throughout, the grouping
+measured worse (6.4 % against 3.4-4.0 % over the 11 scenes, 3 seeds) and slower. But a plane
+whose noise is well above 1 px cannot grow under the 1 px gate at all, so a round that
+follows one that lowered the energy no further grows at sigma_max (the noise toggles on each
+such round; :func:`explorer.planar.growth_pool.group_energy`).
 
 ``SIGMA_MAX`` = 3 px, fixed before any measurement: the reprojection threshold that
 OpenCV's findHomography defaults to and the sequential MAGSAC anchor uses
-(benchmarks/anchors.py), i.e. the largest noise a feature matcher's inliers are commonly
-granted; its 99 % transfer gate is 12.9 px. Not tuned: 2 and 4 px were measured after it
-(docs/benchmarks/planes.md) and are both worse on the mean.
+(benchmarks/anchors.py), the largest noise a feature matcher's inliers are commonly
+granted; its 99 % transfer gate is 12.9 px. 2 and 4 px are measured beside it
+(docs/benchmarks/planes.md), not to choose it.
 """
 
 from __future__ import annotations
