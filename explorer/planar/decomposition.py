@@ -27,6 +27,7 @@ import numpy as np
 from explorer._validate import as_matches, as_matrix3, as_points, positive
 from explorer.failure import EstimationFailure
 from explorer.geometry.homogeneous import normalize_matrix, to_homogeneous
+from explorer.reconstruction.cameras import as_intrinsics
 
 _SIGNS = ((1, 1), (1, -1), (-1, 1), (-1, -1))
 
@@ -142,19 +143,19 @@ def compose_homography(R, t, n, d) -> np.ndarray:
 
 def compose_pixel_homography(R, t, n, d, K1, K2) -> np.ndarray:
     """H = K2 (d R + t n^T) K1^-1 (3, 3) in pixels, x2 ~ H x1, unit Frobenius norm with the
-    sign rule of docs/conventions.md."""
-    K1 = as_matrix3(K1, "K1")
-    K2 = as_matrix3(K2, "K2")
+    sign rule of docs/conventions.md. K1, K2 must be intrinsics (upper triangular and
+    invertible: :func:`explorer.reconstruction.cameras.as_intrinsics`), else ``ValueError``."""
+    K1, K2 = as_intrinsics(K1, "K1"), as_intrinsics(K2, "K2")
     return normalize_matrix(K2 @ compose_homography(R, t, n, d) @ np.linalg.inv(K1))
 
 
 def decompose_pixel_homography(H, K1, K2, *, rtol: float = 1e-6):
     """:func:`decompose_homography` of A = K2^-1 H K1, for H (3, 3) in pixels (x2 ~ H x1)
     and the intrinsics K1, K2 (3, 3) of cameras 1 and 2. H is scaled to a largest entry
-    of 1 first (it is defined up to scale; entries near 1e300 would overflow the product)."""
+    of 1 first (it is defined up to scale; entries near 1e300 would overflow the product).
+    K1, K2 must be intrinsics (upper triangular and invertible), else ``ValueError``."""
     H = as_matrix3(H, "H")
-    K1 = as_matrix3(K1, "K1")
-    K2 = as_matrix3(K2, "K2")
+    K1, K2 = as_intrinsics(K1, "K1"), as_intrinsics(K2, "K2")
     big = np.abs(H).max()
     return decompose_homography(np.linalg.inv(K2) @ (H / big if big > 0 else H) @ K1, rtol=rtol)
 
