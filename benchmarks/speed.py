@@ -31,11 +31,15 @@ from kornia.geometry.epipolar import find_fundamental  # noqa: E402
 import explorer  # noqa: E402
 from explorer.synthetic import random_scene  # noqa: E402
 
+#: Untimed calls of each before a timing (about 30 are needed here after importing cv2).
+WARMUP = 30
+
 
 def paired_ms(ours, anchor, repeats):
     """Medians (ms) of ``ours`` and ``anchor``, called alternately so both see the same
     machine state (this machine is shared: only such paired ratios are meaningful)."""
-    ours(), anchor()
+    for _ in range(WARMUP):  # the first calls after importing cv2 run slower (caches, page faults)
+        ours(), anchor()
     a, b = [], []
     for _ in range(repeats):
         for fn, acc in ((ours, a), (anchor, b)):
