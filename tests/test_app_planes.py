@@ -20,6 +20,7 @@ from explorer.synthetic import random_scene
 
 
 def _planes(pair, **traits):
+    traits.setdefault("marginalise", "sigma" not in traits)  # a sigma given is forced
     c = Controller(autosave=False)
     assert c.load_pair(pair)
     changes = []
@@ -433,3 +434,16 @@ def test_the_energy_groupings_steps_play_in_the_view(corridor):
         if kind == "assignment":
             lab = g.events[k - 1].data["labels"][: len(g.labels)]
             assert np.count_nonzero(dots[:, 3] == ov.DISC) == 2 * np.count_nonzero(lab > 0)
+
+
+def test_the_app_grows_with_the_noise_marginalised_unless_a_sigma_is_forced():
+    c, pl, _ = _grown("elderhalla", hypotheses=20)
+    assert pl.marginalise and pl.growth.info["sigma_marginalised"]
+    pl.k = pl.n_events
+    assert pl.layer()  # the gates drawn at the growth's own sigma
+    pl.marginalise, pl.sigma = False, 0.7
+    assert pl.grow(), pl.status
+    pl.jobs.wait(120)
+    assert not pl.growth.info["sigma_marginalised"] and pl.growth.info["sigma"] == 0.7
+    pl.k = pl.n_events
+    assert pl.layer()

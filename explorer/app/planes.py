@@ -58,7 +58,8 @@ class PlanesController(traitlets.HasTraits):
     Traits: ``growth`` (the last :class:`~explorer.planar.growing.PlaneGrowth`, or None),
     ``k`` (events replayed, 0..``n_events``), ``playing``, ``speed`` (steps per second),
     ``step_by`` (one of :data:`STEP_KINDS`), ``show`` (draw on the canvas), the run's
-    ``sigma``, ``min_support``, ``hypotheses``, the prior's ``use_prior``, ``prior_eps``
+    ``marginalise`` (grow_planes' default: the noise marginalised over sigma; off: ``sigma``
+    forces it), ``sigma``, ``min_support``, ``hypotheses``, the prior's ``use_prior``, ``prior_eps``
     (variance of the horizontal part of the rotation vector, rad^2) and ``prior_angle_var``
     (variance of the angle about the vertical, rad^2), and ``status``.
 
@@ -72,6 +73,7 @@ class PlanesController(traitlets.HasTraits):
     speed = traitlets.Float(20.0)
     step_by = traitlets.Enum(STEP_KINDS, default_value="event")
     show = traitlets.Bool(True)
+    marginalise = traitlets.Bool(True)
     sigma = traitlets.Float(1.0)
     min_support = traitlets.Int(20)
     hypotheses = traitlets.Int(100)
@@ -149,7 +151,7 @@ class PlanesController(traitlets.HasTraits):
             self.status = f"no prior: {exc}"
             return False
         self.pause()
-        x1, x2, sigma = st.x1, st.x2, float(self.sigma)
+        x1, x2, sigma = st.x1, st.x2, (None if self.marginalise else float(self.sigma))
         kw = {"sigma": sigma, "min_support": int(self.min_support), "hypotheses": int(self.hypotheses)}
         if self.has_intrinsics:
             kw.update(K1=st.K1, K2=st.K2)
@@ -382,6 +384,7 @@ class PlanesController(traitlets.HasTraits):
     def _draw(self) -> dict:
         g, k = self.growth, self.k
         x1, x2, sigma = self._inputs
+        sigma = float(g.info["sigma"]) if sigma is None else sigma  # marginalised: the growth's own
         n = len(x1)
         state = g.replay(k)
         lab = state["labels"]

@@ -61,6 +61,10 @@ class PlanesPanel(w.VBox):
         self.hypotheses = with_class(
             w.BoundedIntText(value=pl.hypotheses, min=1, max=10000, description="hypotheses"), "ex-grow-hypotheses"
         )
+        self.marginalise = with_class(
+            w.Checkbox(value=pl.marginalise, description="noise marginalised", indent=False), "ex-grow-marginalise"
+        )
+        self.marginalise.layout.width = "150px"
         for box in (self.sigma, self.min_support, self.hypotheses):
             box.layout.width = "190px"
         grow = button("Grow planes", "ex-grow", self._grow, "explorer.grow_planes on the current matches")
@@ -128,7 +132,10 @@ class PlanesPanel(w.VBox):
             row.layout.flex_flow = "row wrap"
         super().__init__(
             [
-                w.HBox([grow, self.sigma, self.min_support, self.hypotheses], layout=w.Layout(flex_flow="row wrap")),
+                w.HBox(
+                    [grow, self.marginalise, self.sigma, self.min_support, self.hypotheses],
+                    layout=w.Layout(flex_flow="row wrap"),
+                ),
                 w.HBox([self.use_prior, self.prior_eps, self.prior_angle], layout=w.Layout(flex_flow="row wrap")),
                 self.prior_note,
                 w.HBox(
@@ -145,6 +152,7 @@ class PlanesPanel(w.VBox):
         self.add_class("ex-planes-panel")
         self._syncing = False
         for widget, name in (
+            (self.marginalise, "marginalise"),
             (self.sigma, "sigma"),
             (self.min_support, "min_support"),
             (self.hypotheses, "hypotheses"),
@@ -156,6 +164,8 @@ class PlanesPanel(w.VBox):
             (self.show, "show"),
         ):
             widget.observe(lambda ch, name=name: setattr(pl, name, ch.new), "value")
+        self.sigma.disabled = pl.marginalise  # a forced sigma only when not marginalised
+        self.marginalise.observe(lambda ch: setattr(self.sigma, "disabled", ch.new), "value")
         self.slider.observe(self._slider, "value")
         pl.observe(self._show_step, ["k", "n_events", "growth"])
         pl.observe(self._show_status, "status")
