@@ -99,7 +99,7 @@ def symmetric_residuals(F: np.ndarray, x1: np.ndarray, x2: np.ndarray) -> np.nda
     The RMS column of the review's Table 1 is sqrt(mean(residual^2)) of these.
     """
     d1, d2 = epipolar_distances(F, x1, x2)
-    return np.sqrt(0.5 * (d1 * d1 + d2 * d2))
+    return np.hypot(d1, d2) * np.sqrt(0.5)  # hypot: no overflow for distances near 1e154
 
 
 def sampson_residuals(F: np.ndarray, x1: np.ndarray, x2: np.ndarray) -> np.ndarray:
@@ -110,8 +110,14 @@ def sampson_residuals(F: np.ndarray, x1: np.ndarray, x2: np.ndarray) -> np.ndarr
 
 
 def rms(residuals: np.ndarray) -> float:
-    """Root mean square of a residual vector (0.0 for an empty one)."""
-    return float(np.sqrt(np.mean(residuals**2))) if residuals.size else 0.0
+    """Root mean square of a residual vector (0.0 for an empty one), scaled by its largest
+    entry so that residuals near 1e154 do not overflow their squares (inf if one is inf)."""
+    if not residuals.size:
+        return 0.0
+    big = float(np.max(np.abs(residuals)))
+    if not 0.0 < big < np.inf:
+        return big
+    return big * float(np.sqrt(np.mean((residuals / big) ** 2)))
 
 
 def batch_squared_distances(
