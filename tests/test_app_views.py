@@ -312,3 +312,12 @@ def test_no_empty_image_is_shown_before_anything_is_drawn(tmp_path_factory):
     app = make_app("corridor", tmp_path_factory)
     panel = app.view3d_panel
     assert panel.gallery_image.layout.display == "none" and panel.image.layout.display == "none"
+
+
+def test_the_3d_iframe_page_tells_vtk_js_to_resize():
+    from explorer.app.scene3d import RESIZE_SCRIPT, iframe_html
+
+    out = iframe_html("<html><body><div id='v'></div></body></html>", 300)
+    assert "ResizeObserver" in RESIZE_SCRIPT and "dispatchEvent" in RESIZE_SCRIPT
+    page = __import__("html").unescape(out.split('srcdoc="', 1)[1].split('" style=', 1)[0])
+    assert page.endswith(RESIZE_SCRIPT + "</body></html>")  # inside the body, after the scene

@@ -48,8 +48,23 @@ def _png(img: np.ndarray) -> bytes:
     return buf.getvalue()
 
 
+#: Appended to the vtk.js page: a resize event whenever the page's size changes, and a few
+#: after it loads. vtk.js sizes its canvas on window resize events; a page that laid out at
+#: 0 x 0 (its iframe shown while the notebook was still laying it out) kept a 0 x 0 canvas
+#: and drew nothing (seen in the browser tests under load).
+RESIZE_SCRIPT = (
+    "<script>(function(){var n=function(){window.dispatchEvent(new Event('resize'));};"
+    "if(window.ResizeObserver){new ResizeObserver(n).observe(document.documentElement);}"
+    "window.addEventListener('load',function(){[50,250,1000,3000].forEach(function(t){setTimeout(n,t);});});"
+    "})();</script>"
+)
+
+
 def iframe_html(page: str, height: int) -> str:
-    """An iframe showing ``page`` (its ``srcdoc``, html-escaped): no server, works in Voila."""
+    """An iframe showing ``page`` (its ``srcdoc``, html-escaped, with :data:`RESIZE_SCRIPT`):
+    no server, works in Voila."""
+    end = page.rfind("</body>")
+    page = page[:end] + RESIZE_SCRIPT + page[end:] if end >= 0 else page + RESIZE_SCRIPT
     return (
         f'<iframe class="ex-3d-iframe" srcdoc="{_html.escape(page, quote=True)}" '
         f'style="width:100%;height:{height}px;border:1px solid #ccc" sandbox="allow-scripts"></iframe>'
