@@ -69,11 +69,6 @@ def _columns(x: np.ndarray) -> np.ndarray:
     return X.T
 
 
-def _kron(A: np.ndarray, B: np.ndarray) -> np.ndarray:
-    """np.kron of two (3, 3) matrices by one broadcast product, (9, 9)."""
-    return (A[:, None, :, None] * B[None, :, None, :]).reshape(9, 9)
-
-
 def _residual_function(x1, x2, criterion, norm: Normalization, sqrt_w):
     """``make(m)``: the LM's function of the parameters in map m, and whether it gives the
     normal equations. Criteria that have them (``criterion.normal_equations``) are evaluated
@@ -95,7 +90,7 @@ def _residual_function(x1, x2, criterion, norm: Normalization, sqrt_w):
 
         return make, True
     x1h, x2h = _columns(x1), _columns(x2)
-    K = _kron(norm.T2.T, norm.T1.T)  # norm.jacobian(), d vec(F) / d vec(Fn)
+    K = norm.jacobian()  # d vec(F) / d vec(Fn)
 
     def make(m: Map):
         def fun(p):
@@ -133,4 +128,4 @@ def refine(x1, x2, F0, criterion, *, norm: Normalization, sqrt_w=None, max_iter=
     lm = levenberg_marquardt(make_fun(m0), p0, max_iter=max_iter, on_accept=on_accept, normal=normal)
     m = state["map"]
     Fn, dFn = from_params(lm.p, m, jacobian=True)
-    return Refined(norm.denormalize(Fn), lm, m, _kron(norm.T2.T, norm.T1.T) @ dFn)
+    return Refined(norm.denormalize(Fn), lm, m, norm.jacobian() @ dFn)
