@@ -209,13 +209,14 @@ def usac_homography(
         r2c = kernel.residuals_sq(cand[None])
         if float(rs.loss(r2c).sum()) <= before * (1.0 + 1e-9) + 1e-12:
             model, cost, refined = cand, float(sc.loss(r2c).sum()), True
-    inliers = kernel.residuals_sq(model[None])[0] <= mask_t**2
+    r2 = kernel.residuals_sq(model[None])[0]  # of the returned model
+    inliers = r2 <= mask_t**2
     info = {
         "thresholds": {"score": float(threshold), "refine": float(lo_t), "mask": float(mask_t)},
         "score": score,
         "cost": float(cost),
         "local_optimizations": out.info["local_optimizations"],
         "refined": refined,
-        "refinement_inliers": int(np.count_nonzero(kernel.residuals_sq(model[None])[0] <= lo_t**2)),
+        "refinement_inliers": int(np.count_nonzero(r2 <= lo_t**2)),
     }
     return {"H": kernel.to_pixels(model), "inliers": inliers, "iterations": out.iterations, "info": info}
