@@ -15,9 +15,21 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import blas, lapack
 
+#: A stall counts as convergence only where the gradient is this small: the largest cosine
+#: between the residual vector and a column of J (MINPACK's gtol test, scale-free).
+GTOL = 1e-6
+
 
 @dataclass
 class LMResult:
+    """The end of :func:`levenberg_marquardt`.
+
+    ``converged``: a step or a gain below ``xtol``/``ftol``, or a stall at a point whose
+    gradient passes the :data:`GTOL` test (first-order optimal). ``stalled``: the damping
+    reached 1e16 without a step that lowered the cost; with ``converged`` False that is a
+    stop away from a minimum (an ill-conditioned or wrong Jacobian), which callers report.
+    """
+
     p: np.ndarray
     cost: float  # sum of squared residuals at p
     iterations: int
@@ -25,6 +37,7 @@ class LMResult:
     JtJ: np.ndarray  # Gauss-Newton Hessian / 2 at p (in the final parameterization)
     n_residuals: int
     switches: int = 0  # parameterization changes made by the hook
+    stalled: bool = False
 
 
 def normal_matrix(J: np.ndarray) -> np.ndarray:
@@ -43,6 +56,14 @@ def _damped_step(A, diag, lam, g):
     M.flat[:: A.shape[0] + 1] += lam * diag
     _, _, step, info = lapack.dgesv(M, -g)
     return step if info == 0 else None
+
+
+def gradient_cosine(g: np.ndarray, A: np.ndarray, cost: float) -> float:
+    """The largest |J_i . r| / (||J_i|| ||r||) over the columns i of J, from g = J^T r and
+    A = J^T J (its diagonal holds ||J_i||^2); 0 at a zero residual."""
+    norms = np.sqrt(np.maximum(A.diagonal(), 0.0)) * math.sqrt(max(cost, 0.0))
+    ok = norms > 0
+    return float(np.max(np.abs(g[ok]) / norms[ok])) if np.any(ok) else 0.0
 
 
 def _with_normal_equations(fun):
@@ -79,7 +100,7 @@ def levenberg_marquardt(
     cost = float(r @ r)
     lam = 1e-3
     switches = 0
-    converged = False
+    converged = stalled = False
     it = 0
     for it in range(1, max_iter + 1):
         d = A.diagonal()
@@ -98,7 +119,8 @@ def levenberg_marquardt(
                 break
             lam *= 10.0
         if not improved:
-            converged = True
+            stalled = True
+            converged = gradient_cosine(g, A, cost) <= GTOL
             break
         small_step = math.sqrt(step @ step) <= xtol * (math.sqrt(p @ p) + xtol)  # numpy.linalg.norm's sums
         small_gain = cost - cost_new <= ftol * max(cost, 1e-300)
@@ -113,7 +135,7 @@ def levenberg_marquardt(
                 cost = float(r @ r)
                 lam = 1e-3
                 switches += 1
-        if small_step or small_gain:
-            converged = True
+        if (small_step or small_gain) and gradient_cosine(g, A, cost) <= GTOL:
+            converged = True  # a damped step can be small far from a minimum: the gradient decides
             break
-    return LMResult(p, cost, it, converged, A, r.size, switches)
+    return LMResult(p, cost, it, converged, A, r.size, switches, stalled)
