@@ -23,9 +23,9 @@ import numpy as np
 
 from explorer._validate import positive
 from explorer.geometry.homogeneous import normalize_matrix
+from explorer.geometry.rotations import rotation
 from explorer.planar.calibration import calibrate_from_grid
 from explorer.planar.decomposition import compose_homography, decompose_homography, prune, rotation_angle_deg
-from explorer.synthetic.scenes import rotation
 
 ANGLE_DEG = 30.0
 T_NORM = 0.5

@@ -13,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from explorer import _validate as v
+from explorer.geometry.rotations import rotation_vector
 from explorer.reconstruction.cameras import as_intrinsics, motions_from_essential
 
 
@@ -80,13 +81,6 @@ def ellipsoid_axes(cov, *, confidence: float = 0.95) -> tuple[np.ndarray, np.nda
     return lengths, dirs
 
 
-def _rotation_vector(R) -> np.ndarray:
-    """The axis-angle vector (3,) of a rotation (3, 3) (angle in radians, scipy's log map)."""
-    from scipy.spatial.transform import Rotation
-
-    return Rotation.from_matrix(R).as_rotvec()
-
-
 def _nearest_motion(E, R0, t0):
     motions = motions_from_essential(E)
     R, t = min(motions, key=lambda m: np.linalg.norm(m[0] - R0) + np.linalg.norm(m[1] - t0))
@@ -113,7 +107,7 @@ def motion_covariance(F, F_cov, K1, K2, R, t, *, step: float = 1e-6) -> np.ndarr
         E = K2.T @ Fk @ K1
         U, _, Vt = np.linalg.svd(E)
         Rk, tk = _nearest_motion(U @ np.diag([1.0, 1.0, 0.0]) @ Vt, R0, t0)
-        return np.r_[_rotation_vector(R0.T @ Rk), tk]
+        return np.r_[rotation_vector(R0.T @ Rk), tk]
 
     J = np.empty((6, 9))
     for k in range(9):

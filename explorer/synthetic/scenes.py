@@ -11,6 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from explorer.geometry.homogeneous import normalize_matrix, skew
+from explorer.geometry.rotations import rotation
 
 
 @dataclass
@@ -43,14 +44,6 @@ def intrinsics(focal: float, image_size) -> np.ndarray:
     """Square pixels, principal point at the image centre (origin at the top-left pixel)."""
     w, h = image_size
     return np.array([[focal, 0.0, (w - 1) / 2.0], [0.0, focal, (h - 1) / 2.0], [0.0, 0.0, 1.0]])
-
-
-def rotation(axis, angle: float) -> np.ndarray:
-    """Rotation matrix by Rodrigues' formula (axis normalized, angle in radians)."""
-    a = np.asarray(axis, float)
-    a = a / np.linalg.norm(a)
-    A = skew(a)
-    return np.eye(3) + np.sin(angle) * A + (1.0 - np.cos(angle)) * (A @ A)
 
 
 def fundamental_from_motion(K1, K2, R, t) -> np.ndarray:
