@@ -21,50 +21,21 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from explorer.comparison import compare_methods, table1_markdown, table2_markdown  # noqa: E402
+from explorer.comparison import (  # noqa: E402
+    PAPER,
+    compare_methods,
+    mean_distances,
+    ordering_checks,
+    table1_markdown,
+    table2_markdown,
+)
 from explorer.synthetic import zhang_like_scene  # noqa: E402
 
-# the review's rows, in its order, with its names; then ours and the anchors
-PAPER = {
-    "eigen": "linear (eigen)",
-    "normalized": "normal.",
-    "nonlinear": "nonlinear",
-    "gradient": "gradient",
-    "m_estimator": "M-estim.",
-    "reprojection": "reproj.",
-    "lmeds": "LMedS",
-}
 LABELS = {"linear": "linear (f_k = -1)"}
 EXTRA = ["linear", "analytic_rank2", "iterative_linear", "ransac", "msac", "lo_ransac"]
 ANCHORS = ["opencv_8point", "opencv_lmeds", "opencv_ransac", "opencv_magsac", "kornia_ransac"]
 # the robust anchors' thresholds in pixels, as for ours
 OPTIONS = {m: {"threshold": 1.5} for m in ["ransac", "msac", "lo_ransac", *ANCHORS[1:]]}
-
-
-NON_ROBUST = ("eigen", "normalized", "nonlinear", "gradient", "reprojection")
-
-
-def ordering_checks(d):
-    """The review's conclusions (4.1) as checks on mean distances to Calib. d[name]."""
-    return {
-        "linear far worst (> 3x normal.)": d["eigen"] > 3 * d["normalized"],
-        "normal. better than linear": d["normalized"] < d["eigen"],
-        "nonlinear ~ gradient ~ reproj. (within 10 %)": max(d["nonlinear"], d["gradient"], d["reprojection"])
-        < 1.1 * min(d["nonlinear"], d["gradient"], d["reprojection"]),
-        "M-estim. best of the non-robust and normal.": d["m_estimator"] < min(d[m] for m in NON_ROBUST),
-        "LMedS best of the non-robust and normal.": d["lmeds"] < min(d[m] for m in NON_ROBUST),
-    }
-
-
-def mean_distances(seeds, samples):
-    """Mean Laveau distance to Calib. of every method over ``seeds`` synthetic pairs."""
-    acc = {}
-    for seed in range(seeds):
-        s = zhang_like_scene(rng=np.random.default_rng(seed))
-        c = compare_methods(s.x1, s.x2, list(PAPER), s.image_size, reference=s.F, n_samples=samples, rng=seed)
-        for m in PAPER:
-            acc.setdefault(m, []).append(c.distance("Calib.", m))
-    return {m: float(np.mean(v)) for m, v in acc.items()}
 
 
 def main(argv=None):

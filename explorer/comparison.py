@@ -139,3 +139,46 @@ def table2_markdown(c: Comparison) -> str:
         cells = ["" if j <= i else f"{c.distances[i, j]:.2f}" for j in range(1, len(n))]
         lines.append(f"| {n[i]} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
+
+
+# ------------------------------------------------ the review's section 4.1 (Tables 1 and 2)
+#: The review's rows of Tables 1 and 2, in its order, with its names.
+PAPER = {
+    "eigen": "linear (eigen)",
+    "normalized": "normal.",
+    "nonlinear": "nonlinear",
+    "gradient": "gradient",
+    "m_estimator": "M-estim.",
+    "reprojection": "reproj.",
+    "lmeds": "LMedS",
+}
+
+NON_ROBUST = ("eigen", "normalized", "nonlinear", "gradient", "reprojection")
+
+
+def ordering_checks(d):
+    """The review's conclusions (section 4.1) as {check: bool} on the mean distances to Calib.
+    ``d`` ({method of :data:`PAPER`: distance}, from :func:`mean_distances`)."""
+    return {
+        "linear far worst (> 3x normal.)": d["eigen"] > 3 * d["normalized"],
+        "normal. better than linear": d["normalized"] < d["eigen"],
+        "nonlinear ~ gradient ~ reproj. (within 10 %)": max(d["nonlinear"], d["gradient"], d["reprojection"])
+        < 1.1 * min(d["nonlinear"], d["gradient"], d["reprojection"]),
+        "M-estim. best of the non-robust and normal.": d["m_estimator"] < min(d[m] for m in NON_ROBUST),
+        "LMedS best of the non-robust and normal.": d["lmeds"] < min(d[m] for m in NON_ROBUST),
+    }
+
+
+def mean_distances(seeds: int, samples: int) -> dict:
+    """Mean Laveau distance to Calib. (the true F) of every method of :data:`PAPER` over
+    ``seeds`` pairs built like the review's (``explorer.synthetic.zhang_like_scene``, seeds
+    0..seeds-1), each distance from ``samples`` points (review section 4.1)."""
+    from explorer.synthetic import zhang_like_scene
+
+    acc = {}
+    for seed in range(seeds):
+        s = zhang_like_scene(rng=np.random.default_rng(seed))
+        c = compare_methods(s.x1, s.x2, list(PAPER), s.image_size, reference=s.F, n_samples=samples, rng=seed)
+        for m in PAPER:
+            acc.setdefault(m, []).append(c.distance("Calib.", m))
+    return {m: float(np.mean(v)) for m, v in acc.items()}

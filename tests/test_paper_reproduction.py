@@ -1,7 +1,8 @@
 """The conclusions of the review's section 4.1 (Tables 1 and 2), asserted on the synthetic
-pair built like the paper's (benchmarks/zhang_tables.py gives the full tables)."""
+pair built like the paper's (benchmarks/zhang_tables.py gives the full tables; the checks live in
+explorer.comparison)."""
 
-from benchmarks.zhang_tables import mean_distances, ordering_checks
+from explorer.comparison import mean_distances, ordering_checks
 
 
 def test_review_ordering_holds():
