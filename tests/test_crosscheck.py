@@ -1,13 +1,14 @@
 """Cross-checks against OpenCV and kornia, which implement some of the same methods."""
 
+import cv2
+import kornia
 import numpy as np
 import pytest
+import torch
 
 import explorer
 from explorer.synthetic import random_scene
 from tests.conftest import f_error
-
-cv2 = pytest.importorskip("cv2")
 
 
 def test_normalized_eight_point_equals_opencv(scene):
@@ -58,8 +59,6 @@ def test_epipolar_lines_equal_opencv(scene):
 
 
 def test_normalized_eight_point_equals_kornia(scene):
-    torch = pytest.importorskip("torch")
-    kornia = pytest.importorskip("kornia")
     F = explorer.estimate_fundamental(scene.x1, scene.x2, "normalized", degeneracy_check=False).F
     G = kornia.geometry.epipolar.find_fundamental(
         torch.from_numpy(scene.x1)[None], torch.from_numpy(scene.x2)[None], method="8POINT"

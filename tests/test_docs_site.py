@@ -6,8 +6,6 @@ import subprocess
 import sys
 from pathlib import Path
 
-import pytest
-
 ROOT = Path(__file__).resolve().parent.parent
 
 
@@ -20,7 +18,8 @@ def test_every_docs_page_is_in_the_nav():
 
 
 def test_site_builds_strict(tmp_path):
-    pytest.importorskip("mkdocstrings")
+    import mkdocstrings  # noqa: F401  (a dev extra: a missing one fails here, never skips)
+
     out = subprocess.run(
         [sys.executable, "-m", "mkdocs", "build", "--strict", "-d", str(tmp_path / "site")],
         cwd=ROOT,

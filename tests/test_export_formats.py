@@ -251,7 +251,8 @@ def browser_executable():
     """Playwright's own Chromium when installed, else a system one, else None."""
     import shutil
 
-    sync_api = pytest.importorskip("playwright.sync_api")
+    from playwright import sync_api
+
     with sync_api.sync_playwright() as p:
         own = p.chromium.executable_path
     if os.path.exists(own):
@@ -400,7 +401,8 @@ def test_colmap_pixel_origin_moves_by_half(metric, tmp_path):
 
 
 def test_colmap_model_read_by_pycolmap(metric, colmap_model):
-    pycolmap = pytest.importorskip("pycolmap")
+    import pycolmap
+
     rec = pycolmap.Reconstruction(str(colmap_model))
     assert rec.num_images() == 2 and rec.num_points3D() == int(metric.valid.sum())
     cam = rec.cameras[1]

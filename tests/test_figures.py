@@ -1,5 +1,6 @@
 """The notebooks' matplotlib figures (explorer/figures.py) build from real data and save."""
 
+import matplotlib
 import numpy as np
 import pytest
 
@@ -8,8 +9,6 @@ from explorer import figures
 from explorer.geometry.homogeneous import apply_transform
 from explorer.planar.stability import fig5_sweep
 from explorer.synthetic.planar import grid_corners, grid_world
-
-matplotlib = pytest.importorskip("matplotlib")
 
 
 def _scatters(ax):

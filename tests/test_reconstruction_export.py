@@ -5,6 +5,7 @@ import os
 
 import numpy as np
 import pytest
+import pyvista as pv
 
 import explorer
 from explorer.export import export
@@ -31,7 +32,6 @@ def test_metric_reconstruction_matches_the_scene_up_to_scale(recon):
 
 
 def test_ply_round_trip_with_pyvista(recon, tmp_path):
-    pv = pytest.importorskip("pyvista")
     _, r = recon
     path = export(r, tmp_path / "cloud.ply")
     mesh = pv.read(path)

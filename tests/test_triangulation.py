@@ -1,5 +1,6 @@
 """Two-view triangulation (review appendix A.3 and Hartley & Sturm's optimal method)."""
 
+import cv2
 import numpy as np
 import pytest
 
@@ -88,7 +89,6 @@ def test_noise_ordering_of_methods(seed):
 
 
 def test_optimal_agrees_with_correct_matches_and_opencv():
-    cv2 = pytest.importorskip("cv2")
     P1, P2, X, x1, x2, rng = _scene(6, n=200)
     n1 = x1 + rng.normal(0, 0.5, x1.shape)
     n2 = x2 + rng.normal(0, 0.5, x2.shape)
@@ -194,7 +194,6 @@ def test_bad_input_names_the_parameter():
 
 
 def test_optimal_is_never_worse_than_opencv_at_high_noise():
-    cv2 = pytest.importorskip("cv2")
     P1, P2, X, x1, x2, rng = _scene(15, n=200)
     n1 = x1 + rng.normal(0, 30.0, x1.shape)
     n2 = x2 + rng.normal(0, 30.0, x2.shape)

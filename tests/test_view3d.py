@@ -14,8 +14,7 @@ from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
-
-pv = pytest.importorskip("pyvista")
+import pyvista as pv  # noqa: E402
 
 import explorer  # noqa: E402
 from explorer import view3d  # noqa: E402
