@@ -11,8 +11,12 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 
-class FailedEstimationError(RuntimeError):
-    """Raised when a caller reads a model (F, H, ...) from a failed estimation."""
+class FailedEstimationError(RuntimeError, AttributeError):
+    """Raised when a caller reads a model (F, H, ...) from a failed estimation.
+
+    Also an ``AttributeError``: a failure has no model, so ``hasattr(failure, "F")`` is False
+    and ``getattr(failure, "F", None)`` gives the default, while reading ``failure.F``
+    directly still raises with the reason."""
 
 
 @dataclass(frozen=True)
@@ -21,7 +25,8 @@ class EstimationFailure:
 
     Attributes: ``method`` (the estimator asked for), ``reason`` (a sentence for the user),
     ``elapsed`` (seconds spent), ``warnings`` (tuple of str). Reading ``F`` or ``H`` raises
-    :class:`FailedEstimationError` with the reason.
+    :class:`FailedEstimationError` with the reason (an ``AttributeError`` as well, so that
+    ``hasattr`` and ``getattr`` with a default work).
     """
 
     method: str

@@ -77,6 +77,15 @@ def test_identical_points_fail_with_reason(method):
         _ = r.F
 
 
+def test_a_failure_behaves_under_hasattr_and_getattr():
+    x = np.tile([[10.0, 20.0]], (30, 1))
+    r = explorer.estimate_fundamental(x, x + 1)
+    assert not hasattr(r, "F") and not hasattr(r, "H")
+    assert getattr(r, "F", None) is None and getattr(r, "H", "none") == "none"
+    with pytest.raises(RuntimeError, match="coincide"):  # as before: reading the model says why
+        _ = r.H
+
+
 @pytest.mark.parametrize("method", explorer.FUNDAMENTAL_METHODS)
 def test_collinear_points_fail(method, rng):
     t = rng.uniform(0, 100, 30)
