@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from explorer._validate import positive
+from explorer._validate import as_rng, positive
 from explorer.geometry.homogeneous import normalize_matrix
 from explorer.geometry.rotations import rotation
 from explorer.planar.calibration import calibrate_from_grid
@@ -135,7 +135,7 @@ def fig5_sweep(phis_deg=None, *, noise: float = 1e-3, draws: int = 200, rng=None
         raise ValueError("phis_deg must hold at least 3 finite angles in degrees")
     noise = positive(noise, "noise", allow_zero=True)
     draws = positive(draws, "draws", integer=True)
-    gen = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
+    gen = as_rng(rng)
     m1 = gen.uniform(-0.3, 0.3, (6, 2))
     err = np.array([fig5_errors_at(phi, noise=noise, draws=draws, rng=gen, m1=m1) for phi in phis])
     peaks, pred = find_peaks(phis, err[:, 0]), fig5_predicted_peaks()
@@ -185,7 +185,7 @@ def calibration_noise_sweep(corners, grid_points, K, R, t, sigmas, *, draws: int
     if sig.size == 0 or not np.all(np.isfinite(sig)) or np.any(sig < 0):
         raise ValueError("sigmas must be a nonempty list of finite noise levels >= 0 (pixels)")
     draws = positive(draws, "draws", integer=True)
-    gen = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
+    gen = as_rng(rng)
     corners = [np.asarray(c, float) for c in corners]
     return [_calibration_row(corners, grid_points, K, R, t, s, draws, square, gen) for s in sig]
 
