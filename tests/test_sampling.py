@@ -44,11 +44,17 @@ def test_bucketing_evens_out_the_chance_of_each_match(rng):
     assert cv < 0.6 * cv_u
 
 
-def test_bucketing_falls_back_when_too_few_buckets(rng):
-    x = rng.uniform(0, 1, (40, 2))
-    x[:, 1] = 0  # all in one row of buckets... still 8 columns
-    assert BucketSampler(x, 7, 8).bucketed
-    assert not BucketSampler(x[:, [0, 0]] * 0 + 1, 7, 8).bucketed
+def test_bucketing_needs_k_occupied_buckets_and_falls_back_to_uniform_otherwise(rng):
+    # points on one row of the 8 x 8 grid occupy 8 buckets: enough for 7-subsets, not for 9
+    x = np.c_[np.arange(40) / 39.0, np.zeros(40)]
+    assert BucketSampler(x, 7, 8).bucketed and not BucketSampler(x, 9, 8).bucketed
+    # six clusters occupy six buckets: a 7-subset of mutually different buckets cannot exist
+    six = np.repeat(np.c_[np.arange(6) / 5.0, np.arange(6) / 5.0], 5, axis=0)
+    fallback = BucketSampler(six, 7, 8)
+    assert not fallback.bucketed
+    subsets = fallback.sample(rng, 2000)  # uniform 7-subsets of the 30 points instead
+    assert subsets.shape == (2000, 7) and all(len(set(r)) == 7 for r in subsets)
+    assert set(np.unique(subsets)) == set(range(30))
 
 
 @pytest.mark.parametrize("name", list(LOSSES))
