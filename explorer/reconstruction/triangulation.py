@@ -272,41 +272,44 @@ def optimal_correction(F, x1, x2):
     if F.shape != (3, 3) or not np.all(np.isfinite(F)):
         raise ValueError(f"F must be a finite (3, 3) matrix, got shape {F.shape}")
     x1, x2 = as_matches(x1, x2)
-    N = len(x1)
-    if N == 0:
+    if len(x1) == 0:
         return x1.copy(), x2.copy(), np.zeros(0)
     F = F / np.linalg.norm(F)
     U, _, Vt = np.linalg.svd(F)
-    e1g, e2g = Vt[2], U[:, 2]  # F e1 = 0, e2^T F = 0
-    # translated epipoles: T e with T = [[1, 0, -x], [0, 1, -y], [0, 0, 1]]
-    e1 = np.stack([e1g[0] - x1[:, 0] * e1g[2], e1g[1] - x1[:, 1] * e1g[2], np.full(N, e1g[2])], axis=1)
-    e2 = np.stack([e2g[0] - x2[:, 0] * e2g[2], e2g[1] - x2[:, 1] * e2g[2], np.full(N, e2g[2])], axis=1)
-    n1 = np.hypot(e1[:, 0], e1[:, 1])
-    n2 = np.hypot(e2[:, 0], e2[:, 1])
-    degenerate = (n1 <= 1e-14 * np.abs(e1[:, 2])) | (n2 <= 1e-14 * np.abs(e2[:, 2]))  # a point on its epipole
-    n1 = np.where(degenerate, 1.0, n1)
-    n2 = np.where(degenerate, 1.0, n2)
-    e1 = e1 / n1[:, None]
-    e2 = e2 / n2[:, None]
-
-    def rot(e):
-        R = np.zeros((N, 3, 3))
-        R[:, 0, 0], R[:, 0, 1], R[:, 1, 0], R[:, 1, 1], R[:, 2, 2] = e[:, 0], e[:, 1], -e[:, 1], e[:, 0], 1.0
-        return R
-
-    def trans(x):
-        T = np.tile(np.eye(3), (N, 1, 1))
-        T[:, 0, 2], T[:, 1, 2] = -x[:, 0], -x[:, 1]
-        return T
-
-    T1, T2, R1, R2 = trans(x1), trans(x2), rot(e1), rot(e2)
+    (T1, R1, f1, degenerate1), (T2, R2, f2, degenerate2) = _epipole_frame(Vt[2], x1), _epipole_frame(U[:, 2], x2)
     # F in the new frames: x2_new = R2 T2 x2, x1_new = R1 T1 x1.
-    Tinv1 = np.linalg.inv(T1)
-    Tinv2 = np.linalg.inv(T2)
-    G = R2 @ Tinv2.transpose(0, 2, 1) @ F[None] @ Tinv1 @ R1.transpose(0, 2, 1)
-    f1, f2 = e1[:, 2], e2[:, 2]
-    a, b, c, d = G[:, 1, 1], G[:, 1, 2], G[:, 2, 1], G[:, 2, 2]
-    # g(t) = t ((a t + b)^2 + f2^2 (c t + d)^2)^2 - (a d - b c) (1 + f1^2 t^2)^2 (a t + b)(c t + d)
+    G = R2 @ np.linalg.inv(T2).transpose(0, 2, 1) @ F[None] @ np.linalg.inv(T1) @ R1.transpose(0, 2, 1)
+    pencil = (G[:, 1, 1], G[:, 1, 2], G[:, 2, 1], G[:, 2, 2], f1, f2)
+    l1, l2 = _best_lines(pencil, _polished_roots(_pencil_polynomial(*pencil)))
+    x1c, ok1 = _foot(l1, R1, T1)
+    x2c, ok2 = _foot(l2, R2, T2)
+    keep = degenerate1 | degenerate2 | ~ok1 | ~ok2
+    x1c[keep], x2c[keep] = x1[keep], x2[keep]
+    total = np.sum((x1c - x1) ** 2, axis=1) + np.sum((x2c - x2) ** 2, axis=1)
+    return x1c, x2c, total
+
+
+def _epipole_frame(e, x):
+    """The translation T (N, 3, 3) of each point x (N, 2) to the origin, the rotation R (N, 3, 3)
+    putting its translated epipole e (3,) on the x-axis at (1, 0, f), f (N,), and where the
+    point lies on its epipole (N,) bool (no frame: the match is kept as it is)."""
+    N = len(x)
+    et = np.stack([e[0] - x[:, 0] * e[2], e[1] - x[:, 1] * e[2], np.full(N, e[2])], axis=1)  # T e
+    n = np.hypot(et[:, 0], et[:, 1])
+    degenerate = n <= 1e-14 * np.abs(et[:, 2])
+    et = et / np.where(degenerate, 1.0, n)[:, None]
+    R = np.zeros((N, 3, 3))
+    R[:, 0, 0], R[:, 0, 1], R[:, 1, 0], R[:, 1, 1], R[:, 2, 2] = et[:, 0], et[:, 1], -et[:, 1], et[:, 0], 1.0
+    T = np.tile(np.eye(3), (N, 1, 1))
+    T[:, 0, 2], T[:, 1, 2] = -x[:, 0], -x[:, 1]
+    return T, R, et[:, 2], degenerate
+
+
+def _pencil_polynomial(a, b, c, d, f1, f2):
+    """The (N, 7) coefficients, lowest degree first and scaled to a largest of 1, of
+    g(t) = t ((a t + b)^2 + f2^2 (c t + d)^2)^2 - (a d - b c) (1 + f1^2 t^2)^2 (a t + b)(c t + d),
+    whose roots are the stationary points of the cost along the pencil (Hartley & Sturm)."""
+    N = len(a)
     p = np.stack([b, a], axis=1)
     q = np.stack([d, c], axis=1)
     s2 = _polymul(p, p) + (f2**2)[:, None] * _polymul(q, q)
@@ -316,39 +319,45 @@ def optimal_correction(F, x1, x2):
     coef = np.zeros((N, 7))
     coef[:, :6] += term1
     coef += term2 * -1.0
-    # move the highest significant coefficient to degree 6 (multiplying by t^k only adds t = 0 candidates)
     scale = np.max(np.abs(coef), axis=1, keepdims=True)
-    coef = coef / np.where(scale > 0, scale, 1.0)
+    return coef / np.where(scale > 0, scale, 1.0)
+
+
+def _polished_roots(coef):
+    """(N, 6) candidates t: the real parts of the roots of each polynomial (companion
+    eigenvalues, clipped to +-1e40: beyond is the t = infinity candidate), polished by three
+    Newton steps kept only where |g| decreases."""
+    N = len(coef)
+    # move the highest significant coefficient to degree 6 (multiplying by t^k only adds t = 0 candidates)
     sig = np.abs(coef) > 1e-13
     deg = np.where(sig.any(axis=1), 6 - np.argmax(sig[:, ::-1], axis=1), 0)
-    shift = 6 - deg
-    cols = np.arange(7)[None, :] - shift[:, None]
+    cols = np.arange(7)[None, :] - (6 - deg)[:, None]
     shifted = np.where(cols >= 0, np.take_along_axis(coef, np.clip(cols, 0, 6), axis=1), 0.0)
     lead = shifted[:, 6]
-    monic = shifted[:, :6] / np.where(lead != 0, lead, 1.0)[:, None]
     C = np.zeros((N, 6, 6))
     C[:, np.arange(1, 6), np.arange(5)] = 1.0
-    C[:, :, 5] = -monic
+    C[:, :, 5] = -shifted[:, :6] / np.where(lead != 0, lead, 1.0)[:, None]
     C[lead == 0] = 0.0
-    roots = np.clip(np.real(np.linalg.eigvals(C)), -1e40, 1e40)  # (N, 6); beyond: the t = inf candidate
-    # polish the candidates by Newton steps on g (kept only where |g| decreases)
+    roots = np.clip(np.real(np.linalg.eigvals(C)), -1e40, 1e40)
     dcoef = coef[:, 1:] * np.arange(1, 7)[None, :]
     for _ in range(3):
         gv = _polyval(coef, roots)
         dv = _polyval(dcoef, roots)
         ok = np.abs(dv) > 1e-300
-        cand = roots - np.where(ok, gv / np.where(ok, dv, 1.0), 0.0)
-        cand = np.clip(cand, -1e40, 1e40)
+        cand = np.clip(roots - np.where(ok, gv / np.where(ok, dv, 1.0), 0.0), -1e40, 1e40)
         roots = np.where(np.abs(_polyval(coef, cand)) < np.abs(gv), cand, roots)
+    return roots
 
-    def cost(t):
-        num2 = (c[:, None] * t + d[:, None]) ** 2
-        den2 = (a[:, None] * t + b[:, None]) ** 2 + (f2**2)[:, None] * num2
-        term_a = t**2 / (1.0 + (f1**2)[:, None] * t**2)
-        term_b = np.where(den2 > 0, num2 / np.where(den2 > 0, den2, 1.0), np.inf)
-        return term_a + term_b
 
-    costs = cost(roots)
+def _best_lines(pencil, roots):
+    """The epipolar lines (N, 3) in both new frames at the candidate of least cost, the roots
+    (N, 6) or t = infinity: l1 = (t f1, 1, -t), l2 = (-f2 (c t + d), a t + b, c t + d)."""
+    a, b, c, d, f1, f2 = pencil
+    N = len(a)
+    num2 = (c[:, None] * roots + d[:, None]) ** 2
+    den2 = (a[:, None] * roots + b[:, None]) ** 2 + (f2**2)[:, None] * num2
+    term_b = np.where(den2 > 0, num2 / np.where(den2 > 0, den2, 1.0), np.inf)
+    costs = roots**2 / (1.0 + (f1**2)[:, None] * roots**2) + term_b
     with np.errstate(divide="ignore"):
         den_inf = a**2 + f2**2 * c**2
         cost_inf = np.where(f1 != 0, 1.0 / np.where(f1 != 0, f1**2, 1.0), np.inf) + np.where(
@@ -356,27 +365,21 @@ def optimal_correction(F, x1, x2):
         )
     best = np.argmin(costs, axis=1)
     tb = np.take_along_axis(roots, best[:, None], axis=1)[:, 0]
-    cb = np.take_along_axis(costs, best[:, None], axis=1)[:, 0]
-    use_inf = cost_inf < cb
-    # epipolar lines through the best t: l1 = (t f1, 1, -t), l2 = (-f2 (c t + d), a t + b, c t + d)
+    use_inf = cost_inf < np.take_along_axis(costs, best[:, None], axis=1)[:, 0]
     l1 = np.stack([tb * f1, np.ones(N), -tb], axis=1)
     l2 = np.stack([-f2 * (c * tb + d), a * tb + b, c * tb + d], axis=1)
     l1[use_inf] = np.stack([f1, np.zeros(N), -np.ones(N)], axis=1)[use_inf]
     l2[use_inf] = np.stack([-f2 * c, a, c], axis=1)[use_inf]
+    return l1, l2
 
-    def foot(line, R, T):
-        # closest point of the line (in the new frame) to the origin, mapped back to pixels
-        m = np.stack([-line[:, 0] * line[:, 2], -line[:, 1] * line[:, 2], line[:, 0] ** 2 + line[:, 1] ** 2], axis=1)
-        h = np.einsum("nij,nj->ni", np.linalg.inv(T) @ R.transpose(0, 2, 1), m)
-        okh = np.abs(h[:, 2]) > 0
-        return h[:, :2] / np.where(okh, h[:, 2], 1.0)[:, None], okh
 
-    x1c, ok1 = foot(l1, R1, T1)
-    x2c, ok2 = foot(l2, R2, T2)
-    keep = degenerate | ~ok1 | ~ok2
-    x1c[keep], x2c[keep] = x1[keep], x2[keep]
-    total = np.sum((x1c - x1) ** 2, axis=1) + np.sum((x2c - x2) ** 2, axis=1)
-    return x1c, x2c, total
+def _foot(line, R, T):
+    """The point of each line (N, 3) of the new frame closest to its origin, in pixels (N, 2),
+    and where it is finite (N,) bool."""
+    m = np.stack([-line[:, 0] * line[:, 2], -line[:, 1] * line[:, 2], line[:, 0] ** 2 + line[:, 1] ** 2], axis=1)
+    h = np.einsum("nij,nj->ni", np.linalg.inv(T) @ R.transpose(0, 2, 1), m)
+    okh = np.abs(h[:, 2]) > 0
+    return h[:, :2] / np.where(okh, h[:, 2], 1.0)[:, None], okh
 
 
 def _polyval(coef, t):
