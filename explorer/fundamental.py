@@ -31,25 +31,100 @@ estimate_fundamental.__doc__ = (
 
 
 def epipolar_lines(F, x, *, from_image: int = 1):
-    """Epipolar lines (N, 3), a x + b y + c = 0 with a^2 + b^2 = 1, of (N, 2) pixel points:
-    in image 2 of points of image 1 (F x1) when ``from_image=1``, in image 1 of points of
-    image 2 (F^T x2) when 2."""
+    """Epipolar lines of pixel points, normalized so that a^2 + b^2 = 1.
+
+    Parameters
+    ----------
+    F : (3, 3) fundamental matrix, x2^T F x1 = 0 (docs/conventions.md).
+    x : (N, 2) pixels of image ``from_image`` (origin at the top-left pixel).
+    from_image : 1 for the lines F x1 in image 2 of points of image 1; 2 for the lines
+        F^T x2 in image 1 of points of image 2.
+
+    Returns
+    -------
+    (N, 3) lines (a, b, c), a x + b y + c = 0 in the other image's pixels; then a x + b y + c
+    is the signed distance in pixels of a point (x, y) to the line.
+
+    Examples
+    --------
+    A pure sideways translation: the epipolar line of a point is its own row.
+
+    >>> import numpy as np, explorer
+    >>> F = np.array([[0.0, 0, 0], [0, 0, -1], [0, 1, 0]])
+    >>> explorer.epipolar_lines(F, np.array([[100.0, 40.0]])).round(6).tolist()
+    [[0.0, -1.0, 40.0]]
+    """
     v.choice(from_image, "from_image", (1, 2))
     return _epi.epipolar_lines(v.as_matrix3(F, "F"), v.as_points(x, "x"), from_image=from_image)
 
 
 def epipoles(F):
-    """Homogeneous unit epipoles (e1, e2), each (3,): F e1 = 0 (image 1), F^T e2 = 0 (image 2)."""
+    """The epipoles of F, homogeneous and of unit norm.
+
+    Parameters
+    ----------
+    F : (3, 3) fundamental matrix of rank 2, x2^T F x1 = 0.
+
+    Returns
+    -------
+    (e1, e2), each (3,): F e1 = 0 (e1 in image 1), F^T e2 = 0 (e2 in image 2). An epipole at
+    infinity has a third coordinate of 0; ``FundamentalResult.epipole_pixels`` gives pixels.
+
+    Examples
+    --------
+    >>> import numpy as np, explorer
+    >>> F = np.array([[0.0, 0, 0], [0, 0, -1], [0, 1, 0]])
+    >>> e1, e2 = explorer.epipoles(F)
+    >>> np.abs(e1).round(6).tolist(), np.abs(e2).round(6).tolist()  # at infinity along x
+    ([1.0, 0.0, 0.0], [1.0, 0.0, 0.0])
+    """
     return _epi.epipoles(v.as_matrix3(F, "F"))
 
 
 def symmetric_residuals(F, x1, x2):
-    """(N,) per-match RMS of the two point-to-epipolar-line distances, pixels."""
+    """Per-match RMS of the two point-to-epipolar-line distances (the review's Table 1 RMS).
+
+    Parameters
+    ----------
+    F : (3, 3) fundamental matrix, x2^T F x1 = 0.
+    x1, x2 : (N, 2) matched pixels in image 1 and image 2.
+
+    Returns
+    -------
+    (N,) sqrt((d(x2, F x1)^2 + d(x1, F^T x2)^2) / 2), pixels.
+
+    Examples
+    --------
+    >>> import numpy as np, explorer
+    >>> F = np.array([[0.0, 0, 0], [0, 0, -1], [0, 1, 0]])
+    >>> x1 = np.array([[100.0, 40.0], [10.0, 10.0]])
+    >>> x2 = np.array([[150.0, 40.0], [60.0, 13.0]])  # the second one 3 px off its row
+    >>> explorer.symmetric_residuals(F, x1, x2).round(6).tolist()
+    [0.0, 3.0]
+    """
     x1, x2 = v.as_matches(x1, x2)
     return _epi.symmetric_residuals(v.as_matrix3(F, "F"), x1, x2)
 
 
 def sampson_residuals(F, x1, x2):
-    """(N,) signed gradient-weighted (Sampson) residuals, pixels (review section 3.5)."""
+    """Signed gradient-weighted (Sampson) residuals (review section 3.5, eq. 14).
+
+    Parameters
+    ----------
+    F : (3, 3) fundamental matrix, x2^T F x1 = 0.
+    x1, x2 : (N, 2) matched pixels in image 1 and image 2.
+
+    Returns
+    -------
+    (N,) x2^T F x1 / sqrt((F x1)_1^2 + (F x1)_2^2 + (F^T x2)_1^2 + (F^T x2)_2^2), pixels: to
+    first order, the distance of the match (x1, x2) in R^4 to the variety x2^T F x1 = 0.
+
+    Examples
+    --------
+    >>> import numpy as np, explorer
+    >>> F = np.array([[0.0, 0, 0], [0, 0, -1], [0, 1, 0]])
+    >>> float(explorer.sampson_residuals(F, [[10.0, 10.0]], [[60.0, 13.0]])[0].round(6))
+    -2.12132
+    """
     x1, x2 = v.as_matches(x1, x2)
     return _epi.sampson_residuals(v.as_matrix3(F, "F"), x1, x2)

@@ -88,14 +88,35 @@ def _refuse_size(p: Path, w: int, h: int) -> ValueError:
 
 
 def load_image(path, *, max_size: int | None = None, max_pixels: int = DEFAULT_MAX_PIXELS) -> LoadedImage:
-    """Read an image file.
+    """Read an image file, turned upright by its EXIF orientation.
 
-    path : the file. max_size : if given, downscale so that the longer side is at most
-    this many pixels (never upscale). max_pixels : refuse (ValueError) an image with more
-    pixels when no ``max_size`` is given, rather than fill the memory of a notebook. An
-    image beyond Pillow's decompression-bomb limit (``2 * PIL.Image.MAX_IMAGE_PIXELS``, about
-    179 Mpixel) is always refused, before it is decoded.
-    Raises ``ValueError`` naming the file when it is missing, unreadable or too large.
+    Parameters
+    ----------
+    path : the file (any format Pillow reads: PNG, JPEG, TIFF, ...).
+    max_size : if given, downscale so that the longer side is at most this many pixels
+        (never upscale); ``scale`` then says by how much, to map pixels back.
+    max_pixels : refuse an image with more pixels when no ``max_size`` is given, rather than
+        fill the memory of a notebook. An image beyond Pillow's decompression-bomb limit
+        (``2 * PIL.Image.MAX_IMAGE_PIXELS``, about 179 Mpixel) is always refused, from its
+        header, before it is decoded.
+
+    Returns
+    -------
+    :class:`LoadedImage`: ``pixels`` (H, W) or (H, W, 3) uint8 or uint16, RGB, row 0 the
+    top of the image; ``original_size`` (width, height); ``scale`` (sx, sy).
+
+    Raises
+    ------
+    ValueError
+        Naming the file when it is missing, unreadable or too large.
+
+    Examples
+    --------
+    >>> import explorer
+    >>> pair = explorer.load_pair("corridor")
+    >>> img = explorer.load_image(pair.images[0], max_size=256)
+    >>> img.pixels.shape[:2], img.original_size, img.scale
+    ((256, 256), (512, 512), (0.5, 0.5))
     """
     from PIL import Image
 

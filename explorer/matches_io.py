@@ -65,7 +65,36 @@ def _column(values, name: str, n: int) -> np.ndarray:
 def save_matches(
     path, *, x1=None, x2=None, labels=None, scores=None, s1=None, s2=None, segment_scores=None, meta=None
 ) -> Path:
-    """Write matches to ``path`` (.csv, .npz or .json) atomically; returns the path."""
+    """Write point and segment matches to a file, atomically (explorer.io).
+
+    Parameters
+    ----------
+    path : the file; its suffix (.csv, .npz or .json) chooses the format (module docstring).
+    x1, x2 : (N, 2) matched pixels of image 1 and image 2, finite; both or neither.
+    labels : optional (N,) integers; scores : optional (N,) numbers.
+    s1, s2 : (M, 4) matched segments (x_a, y_a, x_b, y_b) in pixels; both or neither.
+    segment_scores : optional (M,) numbers.
+    meta : optional JSON-able dict (which pair, which matcher, ...).
+
+    Returns
+    -------
+    Path of the file written; :func:`load_matches` reads it back exactly.
+
+    Raises
+    ------
+    ValueError
+        Naming the argument for a wrong suffix, shape, length or a non-finite value;
+        ``OSError`` when the file cannot be written (the previous file is then kept).
+
+    Examples
+    --------
+    >>> import tempfile, numpy as np, explorer
+    >>> x1, x2 = np.array([[10.0, 20.0], [30.5, 40.25]]), np.array([[12.0, 21.0], [33.0, 41.0]])
+    >>> path = explorer.save_matches(tempfile.mkdtemp() + "/m.csv", x1=x1, x2=x2, meta={"pair": "mine"})
+    >>> back = explorer.load_matches(path)
+    >>> bool(np.array_equal(back["x1"], x1)), back["meta"]
+    (True, {'pair': 'mine'})
+    """
     path = Path(path)
     v.choice(path.suffix.lower(), "path suffix", SUFFIXES)
     data = _check(x1, x2, labels, scores, s1, s2, segment_scores)

@@ -184,7 +184,18 @@ class Pair:
 
 
 def list_pairs() -> list[str]:
-    """Names of the bundled sample pairs."""
+    """Names of the bundled sample pairs (the folders of ``sample_pairs/`` with a manifest).
+
+    Returns
+    -------
+    list of str, sorted; each is a name :func:`load_pair` takes.
+
+    Examples
+    --------
+    >>> import explorer
+    >>> "corridor" in explorer.list_pairs()
+    True
+    """
     if not SAMPLE_DIR.is_dir():
         return []
     return sorted(p.name for p in SAMPLE_DIR.iterdir() if (p / "manifest.json").is_file())
@@ -276,10 +287,36 @@ def _from_images(paths) -> Pair:
 
 
 def load_pair(name_or_folder_or_two_paths) -> Pair:
-    """Load a bundled pair by name (see :func:`list_pairs`), a pair folder with a
-    manifest.json, or a (path1, path2) tuple of two image files (a pair with no matches).
-    Raises ``ValueError`` naming what is missing or malformed (the file and the key); the
-    manifest's schema is checked by :func:`explorer.manifest.check_manifest`."""
+    """Load a pair of images with its matches, intrinsics and ground truth where it has them.
+
+    Parameters
+    ----------
+    name_or_folder_or_two_paths : a bundled pair's name (see :func:`list_pairs`), a pair
+        folder with a ``manifest.json`` (docs/data.md), or a (path1, path2) tuple of two image
+        files (a pair with no matches).
+
+    Returns
+    -------
+    :class:`Pair`: ``x1``, ``x2`` (N, 2) pixels of images 1 and 2 (origin at the top-left
+    pixel), ``labels`` (N,) with the roles the manifest gives them (``tentative()`` selects
+    the matches to estimate from, ``ground_truth_matches()`` those to score on), ``K1``, ``K2``
+    (3, 3) or None, ``image_sizes`` ((w1, h1), (w2, h2)); images are read on demand
+    (``load_images()``).
+
+    Raises
+    ------
+    ValueError
+        Naming what is missing or malformed (the file and the key); the manifest's schema is
+        checked by :func:`explorer.manifest.check_manifest`, and no path may leave the folder.
+
+    Examples
+    --------
+    >>> import explorer
+    >>> pair = explorer.load_pair("corridor")
+    >>> x1, x2 = pair.tentative()  # what a matcher proposed, outliers included
+    >>> x1.shape, pair.image_sizes
+    ((93, 2), ((512, 512), (512, 512)))
+    """
     arg = name_or_folder_or_two_paths
     if isinstance(arg, (list, tuple)):
         if len(arg) != 2:

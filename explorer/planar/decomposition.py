@@ -177,6 +177,22 @@ def decompose_homography(A, *, rtol: float = 1e-6):
     t = U t', n = V n', d = s d'. Proposition 3: 8 candidates for distinct singular values
     (d' = +-d2, eps1, eps3 = +-1, eqs. 12-16), 4 for a double one, and for a triple one the
     pure rotation (d' > 0) and the transparent-plane family (d' < 0).
+
+    Examples
+    --------
+    The plane Z1 = 5 seen by a camera turned 10 degrees and moved: eight candidates, the
+    truth among them (A at any scale).
+
+    >>> import numpy as np, explorer
+    >>> from explorer.geometry.rotations import rotation
+    >>> from explorer.planar.decomposition import compose_homography
+    >>> R, t, n = rotation([0, 1, 0], np.deg2rad(10)), np.array([0.5, 0.0, 0.1]), np.array([0.0, 0.0, -1.0])
+    >>> A = 3.7 * compose_homography(R, t, n, -5.0)
+    >>> dec = explorer.decompose_homography(A)
+    >>> dec.case, len(dec.candidates)
+    ('distinct', 8)
+    >>> any(np.allclose(c.R, R) and np.allclose(c.t_over_d, t / -5.0) for c in dec.candidates)
+    True
     """
     A = as_matrix3(A, "A")
     rtol = positive(rtol, "rtol")
@@ -352,6 +368,27 @@ def prune(decomposition: Decomposition, x1, x2=None) -> Pruning:
        double singular value);
     3. Proposition 5 (Longuet-Higgins) with every point: Z1 > 0 and Z2 > 0, leaving 1 when
        the points are not all closer to one camera than to the other.
+
+    Returns
+    -------
+    :class:`Pruning`: ``verdicts`` (one per candidate, with its reason), ``remaining``,
+    ``ambiguous`` (more than one left: section 6 decides, see
+    :mod:`explorer.planar.disambiguation`), ``reason``.
+
+    Examples
+    --------
+    Four points of the plane of :func:`decompose_homography`'s example, all closer to camera
+    1 than to camera 2: the paper's two physical solutions remain.
+
+    >>> import numpy as np, explorer
+    >>> from explorer.geometry.rotations import rotation
+    >>> from explorer.planar.decomposition import compose_homography
+    >>> R, t, n = rotation([0, 1, 0], np.deg2rad(10)), np.array([0.5, 0.0, 0.1]), np.array([0.0, 0.0, -1.0])
+    >>> dec = explorer.decompose_homography(compose_homography(R, t, n, -5.0))
+    >>> X1 = np.array([[0.0, 0.0, 5.0], [1.0, 0.5, 5.0], [-1.0, 1.0, 5.0], [0.5, -1.0, 5.0]])
+    >>> pruning = explorer.prune(dec, X1[:, :2] / X1[:, 2:])
+    >>> len(pruning.remaining), pruning.ambiguous
+    (2, True)
     """
     if not isinstance(decomposition, Decomposition):
         raise ValueError(f"decomposition must be a Decomposition, got {type(decomposition).__name__}")

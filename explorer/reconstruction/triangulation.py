@@ -413,7 +413,22 @@ def triangulate(P1, P2, x1, x2, method: str = "optimal", *, max_iter: int = 10, 
 
     Returns
     -------
-    Triangulation
+    :class:`Triangulation`: ``X`` (N, 4) homogeneous, ``points`` (N, 3) in the frame of the
+    cameras (camera 1's for P1 = [I | 0]), ``in_front`` (N, 2), ``reprojection_errors``
+    (N, 2) pixels, ``at_infinity`` (N,).
+
+    Examples
+    --------
+    Two normalized cameras one unit apart along x (x ~ P X, X2 = X1 - (1, 0, 0)):
+
+    >>> import numpy as np, explorer
+    >>> P1 = np.hstack([np.eye(3), np.zeros((3, 1))])
+    >>> P2 = np.hstack([np.eye(3), [[-1.0], [0.0], [0.0]]])
+    >>> X = np.array([[0.0, 0.0, 5.0], [1.0, -0.5, 4.0]])
+    >>> x1, x2 = X[:, :2] / X[:, 2:], (X - [1.0, 0.0, 0.0])[:, :2] / X[:, 2:]
+    >>> tri = explorer.triangulate(P1, P2, x1, x2)
+    >>> tri.points.round(6).tolist(), bool(tri.in_front.all())
+    ([[0.0, 0.0, 5.0], [1.0, -0.5, 4.0]], True)
     """
     P1 = _as_camera(P1, "P1")
     P2 = _as_camera(P2, "P2")
