@@ -111,8 +111,7 @@ def sampson_residuals(F, x1, x2):
 
     Parameters
     ----------
-    F : (3, 3) fundamental matrix, x2^T F x1 = 0.
-    x1, x2 : (N, 2) matched pixels in image 1 and image 2.
+    F, x1, x2 : as for :func:`symmetric_residuals`.
 
     Returns
     -------
