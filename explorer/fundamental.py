@@ -14,7 +14,7 @@ ALL_METHODS = FUNDAMENTAL_METHODS + ANCHOR_METHODS
 
 
 @one_blas_thread
-def estimate_fundamental(x1, x2, method: str = "usac", *, rng=None, **options):
+def estimate_fundamental(x1, x2, method: str = "usac", *, rng=None, **options):  # noqa: D103 (set below)
     if method in ANCHOR_METHODS:
         return estimate_fundamental_anchor(x1, x2, method, rng=rng, **options)
     return _core_estimate(x1, x2, method, rng=rng, **options)
@@ -35,9 +35,12 @@ def epipolar_lines(F, x, *, from_image: int = 1):
 
     Parameters
     ----------
-    F : (3, 3) fundamental matrix, x2^T F x1 = 0 (docs/conventions.md).
-    x : (N, 2) pixels of image ``from_image`` (origin at the top-left pixel).
-    from_image : 1 for the lines F x1 in image 2 of points of image 1; 2 for the lines
+    F : (3, 3) array
+        Fundamental matrix, x2^T F x1 = 0 (docs/conventions.md).
+    x : (N, 2) array
+        Pixels of image ``from_image`` (origin at the top-left pixel).
+    from_image
+        1 for the lines F x1 in image 2 of points of image 1; 2 for the lines
         F^T x2 in image 1 of points of image 2.
 
     Returns
@@ -63,7 +66,8 @@ def epipoles(F):
 
     Parameters
     ----------
-    F : (3, 3) fundamental matrix of rank 2, x2^T F x1 = 0.
+    F : (3, 3) array
+        Fundamental matrix of rank 2, x2^T F x1 = 0.
 
     Returns
     -------
@@ -86,8 +90,10 @@ def symmetric_residuals(F, x1, x2):
 
     Parameters
     ----------
-    F : (3, 3) fundamental matrix, x2^T F x1 = 0.
-    x1, x2 : (N, 2) matched pixels in image 1 and image 2.
+    F : (3, 3) array
+        Fundamental matrix, x2^T F x1 = 0.
+    x1, x2 : (N, 2) array
+        Matched pixels in image 1 and image 2.
 
     Returns
     -------
@@ -111,7 +117,8 @@ def sampson_residuals(F, x1, x2):
 
     Parameters
     ----------
-    F, x1, x2 : as for :func:`symmetric_residuals`.
+    F, x1, x2
+        As for :func:`symmetric_residuals`.
 
     Returns
     -------

@@ -92,10 +92,13 @@ def load_image(path, *, max_size: int | None = None, max_pixels: int = DEFAULT_M
 
     Parameters
     ----------
-    path : the file (any format Pillow reads: PNG, JPEG, TIFF, ...).
-    max_size : if given, downscale so that the longer side is at most this many pixels
+    path
+        The file (any format Pillow reads: PNG, JPEG, TIFF, ...).
+    max_size
+        If given, downscale so that the longer side is at most this many pixels
         (never upscale); ``scale`` then says by how much, to map pixels back.
-    max_pixels : refuse an image with more pixels when no ``max_size`` is given, rather than
+    max_pixels
+        Refuse an image with more pixels when no ``max_size`` is given, rather than
         fill the memory of a notebook. An image beyond Pillow's decompression-bomb limit
         (``2 * PIL.Image.MAX_IMAGE_PIXELS``, about 179 Mpixel) is always refused, from its
         header, before it is decoded.

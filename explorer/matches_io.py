@@ -69,12 +69,20 @@ def save_matches(
 
     Parameters
     ----------
-    path : the file; its suffix (.csv, .npz or .json) chooses the format (module docstring).
-    x1, x2 : (N, 2) matched pixels of image 1 and image 2, finite; both or neither.
-    labels : optional (N,) integers; scores : optional (N,) numbers.
-    s1, s2 : (M, 4) matched segments (x_a, y_a, x_b, y_b) in pixels; both or neither.
-    segment_scores : optional (M,) numbers.
-    meta : optional JSON-able dict (which pair, which matcher, ...).
+    path
+        The file; its suffix (.csv, .npz or .json) chooses the format (module docstring).
+    x1, x2 : (N, 2) array
+        Matched pixels of image 1 and image 2, finite; both or neither.
+    labels : (N,) array, optional
+        Integer labels (a pair's manifest gives them roles).
+    scores : (N,) array, optional
+        The matcher's scores.
+    s1, s2 : (M, 4) array
+        Matched segments (x_a, y_a, x_b, y_b) in pixels; both or neither.
+    segment_scores : (M,) array, optional
+        The segment matcher's scores.
+    meta : dict, optional
+        JSON-able (which pair, which matcher, ...).
 
     Returns
     -------

@@ -291,7 +291,8 @@ def load_pair(name_or_folder_or_two_paths) -> Pair:
 
     Parameters
     ----------
-    name_or_folder_or_two_paths : a bundled pair's name (see :func:`list_pairs`), a pair
+    name_or_folder_or_two_paths
+        A bundled pair's name (see :func:`list_pairs`), a pair
         folder with a ``manifest.json`` (docs/data.md), or a (path1, path2) tuple of two image
         files (a pair with no matches).
 

@@ -165,8 +165,10 @@ def decompose_homography(A, *, rtol: float = 1e-6):
 
     Parameters
     ----------
-    A : (3, 3) collineation m2 ~ A m1 in normalized camera coordinates, any scale and sign.
-    rtol : relative tolerance on the singular values: d_i and d_j count as equal when
+    A : (3, 3) array
+        Collineation m2 ~ A m1 in normalized camera coordinates, any scale and sign.
+    rtol
+        Relative tolerance on the singular values: d_i and d_j count as equal when
         |d_i - d_j| <= rtol * d1.
 
     Returns
@@ -352,9 +354,12 @@ def prune(decomposition: Decomposition, x1, x2=None) -> Pruning:
 
     Parameters
     ----------
-    decomposition : from :func:`decompose_homography`.
-    x1 : (N >= 1, 2) normalized camera coordinates (image 1) of matched points on the plane.
-    x2 : optional (N, 2) normalized coordinates of their matches in image 2; when given, the
+    decomposition
+        From :func:`decompose_homography`.
+    x1 : (N >= 1, 2) array
+        Normalized camera coordinates (image 1) of matched points on the plane.
+    x2 : (N, 2) array, optional
+        Normalized coordinates of their matches in image 2; when given, the
         depth Z2 of each point is measured along its observed ray m2 (Z2 = m2 . X2 / |m2|^2),
         otherwise along A m1 (the same for exact data).
 

@@ -398,18 +398,23 @@ def triangulate(P1, P2, x1, x2, method: str = "optimal", *, max_iter: int = 10, 
 
     Parameters
     ----------
-    P1, P2 : (3, 4) projection matrices, x ~ P X, eqs. (43) and (44).
-    x1, x2 : (N, 2) matched pixels in image 1 and image 2, within ``MAX_COORDINATE`` (1e8 px).
-    method : one of ``TRIANGULATION_METHODS``:
+    P1, P2 : (3, 4) array
+        Projection matrices, x ~ P X, eqs. (43) and (44).
+    x1, x2 : (N, 2) array
+        Matched pixels in image 1 and image 2, within ``MAX_COORDINATE`` (1e8 px).
+    method
+        One of ``TRIANGULATION_METHODS``:
         ``linear_eigen`` least eigenvector of A^T A with A of eq. (45); ``linear_ls`` t = 1 and
         linear least squares (ill-conditioned systems are flagged at infinity and given the
         eigen solution); ``iterative_linear`` eq. (45) reweighted by 1 / p3^T X (A.3.2);
         ``nonlinear`` Levenberg-Marquardt on the image error (A.3.3) from ``iterative_linear``;
         ``optimal`` Hartley & Sturm's polynomial correction, then linear triangulation.
-    max_iter : reweightings of ``iterative_linear`` (also the start of ``nonlinear``); the
+    max_iter
+        Reweightings of ``iterative_linear`` (also the start of ``nonlinear``); the
         Levenberg-Marquardt stage of ``nonlinear`` runs at most 5 * max_iter steps; a whole
         number in [1, MAX_ITERATIONS].
-    tol : relative change in the solution or the weights (or the cost) that stops iterating.
+    tol
+        Relative change in the solution or the weights (or the cost) that stops iterating.
 
     Returns
     -------
