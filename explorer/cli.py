@@ -292,20 +292,47 @@ def parser() -> argparse.ArgumentParser:
     )
     rec.add_argument("--seed", type=SEED, default=0)
     sub.add_parser("pairs", help="list the bundled sample pairs")
-    lab = sub.add_parser("lab", help="start JupyterLab (127.0.0.1, token on) with the app on the corridor pair")
-    lab.add_argument("--port", type=_integer(1, 65535), default=None, help="default: a free port")
-    lab.add_argument("--no-browser", action="store_true", help="print the URL, open no browser")
+    lab = sub.add_parser("lab", help="JupyterLab (127.0.0.1, token on) in your workspace, the app shown on a pair")
+    _server_arguments(lab)
+    app = sub.add_parser("app", help="the app alone in a browser window (Voila; 127.0.0.1, token on)")
+    _server_arguments(app)
     return top
+
+
+def _server_arguments(p) -> None:
+    """The arguments of ``explorer lab`` and ``explorer app``."""
+    p.add_argument(
+        "pair",
+        nargs="*",
+        help="a bundled pair (default corridor), a pair folder, a folder of two images, or two image files",
+    )
+    p.add_argument("--port", type=_integer(1, 65535), default=None, help="default: a free port")
+    p.add_argument("--no-browser", action="store_true", help="print the URL, open no browser")
+    p.add_argument(
+        "--workspace",
+        default=None,
+        help="the folder of your notebooks and exports (default: ./explorer-workspace, else ~/explorer)",
+    )
+
+
+def _serve(args) -> int:
+    """``explorer lab`` or ``explorer app``: the pair checked first, then the server."""
+    from explorer.app import launch
+    from explorer.app.pair_args import checked_pair_spec
+
+    spec = checked_pair_spec(args.pair)
+    kw = {"open_browser": not args.no_browser, "workspace": args.workspace}
+    if args.command == "app":
+        return int(launch.app(spec, args.port, **kw) or 0)
+    return int(launch.lab(args.port, pair=spec, **kw) or 0)
 
 
 def _run(args) -> int:
     if args.command == "pairs":
         print("\n".join(list_pairs()))
         return 0
-    if args.command == "lab":
-        from explorer.app.launch import lab as start_lab
-
-        return int(start_lab(args.port, open_browser=not args.no_browser) or 0)
+    if args.command in ("lab", "app"):
+        return _serve(args)
     pair = load_pair((args.pair, args.image2) if getattr(args, "image2", None) else args.pair)
     if args.command == "match":
         return _match(pair, args.method, args.lines, args.out, args.max_size)

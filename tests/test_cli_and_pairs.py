@@ -180,9 +180,11 @@ def _wait_until_up(base: str, token: str, proc, deadline_s: float = 120.0) -> No
 
 
 @pytest.mark.skipif(not Path("/proc/self/cmdline").exists(), reason="needs /proc")
-def test_the_running_lab_has_no_token_on_its_command_line_and_demands_it():
+def test_the_running_lab_has_no_token_on_its_command_line_and_demands_it(tmp_path, monkeypatch):
     from explorer.app.launch import lab
 
+    monkeypatch.chdir(tmp_path)  # the lab's workspace: ./explorer-workspace
+    monkeypatch.setenv("EXPLORER_SESSION_DIR", str(tmp_path / "sessions"))
     proc, url = lab(open_browser=False, wait=False)
     try:
         token = url.split("token=")[1]

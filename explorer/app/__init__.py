@@ -11,6 +11,7 @@ from __future__ import annotations
 import ipywidgets as w
 
 from explorer.app.controller import Controller
+from explorer.app.drop import DropZone
 from explorer.app.job_bar import JobBar
 from explorer.app.jobs import JobRunner
 from explorer.app.panels import CanvasPanel, EditPanel, EstimatorPanel, MatchPanel, StatusLine
@@ -61,7 +62,9 @@ class ExplorerApp(w.VBox):
         for i, (title, _) in enumerate(views):
             self.views.set_title(i, title)
         self.views.add_class("ex-views")
-        super().__init__([self.canvas_panel, self.status_line, panels, self.job_bar, self.views])
+        super().__init__(
+            [self.canvas_panel, self.status_line, DropZone(self.controller), panels, self.job_bar, self.views]
+        )
         self.add_class("ex-app")
 
     def _geometry_views(self) -> list:

@@ -28,8 +28,14 @@ DESCRIPTIONS = {
 
 
 def default_folder() -> Path:
-    """``exports/`` in the working directory (the notebook's folder in JupyterLab)."""
-    return Path.cwd() / "exports"
+    """``exports/`` in the working directory (the notebook's folder in JupyterLab: the user's
+    workspace under ``explorer lab`` and ``explorer app``), never in the installed package:
+    there (a notebook opened from the package's own folder), ``exports/`` of the user's
+    workspace (:func:`explorer.app.workspace.default_workspace`)."""
+    from explorer.app.workspace import default_workspace, inside_package
+
+    cwd = Path.cwd()
+    return (default_workspace(cwd) if inside_package(cwd) else cwd) / "exports"
 
 
 class ExportPanel(w.VBox):

@@ -1,4 +1,6 @@
-"""``lab()``: start JupyterLab on 127.0.0.1 (token on) with the app's notebook open.
+"""``lab()``: JupyterLab on 127.0.0.1 (token on) with the app shown in a notebook of the user's
+workspace; ``app()``: the app alone in a browser window through Voilà (the same binding and
+token).
 
 The token never appears on the server's command line (``/proc/<pid>/cmdline`` is readable by
 every user of the machine): it is passed in the server's environment as ``JUPYTER_TOKEN``,
@@ -8,14 +10,18 @@ readable only by its owner.
 
 from __future__ import annotations
 
+import html
 import os
 import secrets
 import socket
 import subprocess
 import sys
+import tempfile
+import webbrowser
 from pathlib import Path
 
 NOTEBOOK_DIR = Path(__file__).resolve().parent.parent.parent / "notebooks"
+#: The package's app notebook: the template of the user's copies (never served itself).
 DEFAULT_NOTEBOOK = NOTEBOOK_DIR / "01_explorer.ipynb"
 
 
@@ -56,23 +62,150 @@ def lab_environment(token: str, base: dict | None = None) -> dict:
     return env
 
 
-def lab(port: int | None = None, notebook=None, open_browser: bool = True, *, wait: bool = True):
-    """Start JupyterLab on 127.0.0.1:``port`` (a free one when None) with a random token and
-    open ``notebook`` (default: notebooks/01_explorer.ipynb). Prints the URL. With ``wait``
-    (the default) it runs until JupyterLab stops (Ctrl-C) and returns its exit status;
-    otherwise it returns ``(process, url)``."""
-    notebook = Path(notebook) if notebook is not None else DEFAULT_NOTEBOOK
-    if not notebook.is_file():
-        raise ValueError(f"notebook: no such notebook {notebook}")
-    port = free_port() if port is None else int(port)
-    token = secrets.token_hex(24)
-    url = f"http://127.0.0.1:{port}/lab/tree/{notebook.name}?token={token}"
-    proc = subprocess.Popen(lab_command(port, notebook, open_browser=open_browser), env=lab_environment(token))
-    print(f"explorer lab: {url}", flush=True)
-    if not wait:
-        return proc, url
+def wait_for_port(port: int, proc, timeout: float = 120.0) -> None:
+    """Wait until ``127.0.0.1:port`` accepts a connection (see
+    :func:`explorer.app.kernel_run.wait_for`)."""
+    from explorer.app.kernel_run import wait_for
+
+    def ready():
+        socket.create_connection(("127.0.0.1", port), timeout=1).close()
+
+    wait_for(ready, proc, timeout, f"the server did not open port {port}")
+
+
+def open_in_browser(url: str) -> Path:
+    """Open ``url`` in the user's browser through a redirect page readable only by the user
+    (the token stays off the browser's command line, as jupyter_server does); the page's path."""
+    from jupyter_core.paths import jupyter_runtime_dir
+
+    folder = Path(jupyter_runtime_dir())
+    folder.mkdir(parents=True, exist_ok=True)
+    fd, path = tempfile.mkstemp(prefix="explorer-open-", suffix=".html", dir=folder)  # mode 0600
+    with os.fdopen(fd, "w", encoding="utf-8") as f:
+        target = html.escape(url, quote=True)
+        f.write(f'<!DOCTYPE html><meta http-equiv="refresh" content="0;url={target}"><a href="{target}">explorer</a>')
+    webbrowser.open(Path(path).as_uri())
+    return Path(path)
+
+
+def _wait(proc) -> int:
+    """Wait for the server to stop (Ctrl-C stops it); its exit status."""
     try:
         return proc.wait()
     except KeyboardInterrupt:
         proc.terminate()
         return proc.wait()
+
+
+def _stop(proc) -> None:
+    proc.terminate()
+    try:
+        proc.wait(timeout=15)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()
+
+
+def _started(proc, url: str, what: str, open_browser: bool, wait: bool):
+    print(f"{what}: {url}", flush=True)
+    if open_browser:
+        open_in_browser(url)
+    return _wait(proc) if wait else (proc, url)
+
+
+def _run_app_cell(base: str, token: str, notebook: Path, spec) -> None:
+    """Run the app cell of ``notebook`` in the kernel session the server starts for it and
+    write its outputs into the notebook (signed: trusted, so its widget is shown live)."""
+    from jupyter_core.paths import jupyter_runtime_dir
+
+    from explorer.app.kernel_run import error_of, run_cell, start_session
+    from explorer.app.workspace import app_notebook, app_source, write_notebook
+
+    kernel = start_session(base, token, notebook.name)
+    outputs, count = run_cell(Path(jupyter_runtime_dir()) / f"kernel-{kernel}.json", app_source(spec))
+    write_notebook(notebook, app_notebook(spec, outputs, count), sign=True)
+    failed = error_of(outputs)
+    if failed:
+        print(f"explorer lab: the app cell failed ({failed}); the notebook shows why", file=sys.stderr, flush=True)
+
+
+def _lab_on_workspace(port: int, spec, workspace, open_browser: bool, wait: bool):
+    """``explorer lab`` in the user's workspace with the app cell run (see :func:`lab`)."""
+    from explorer.app.kernel_run import wait_until_up
+    from explorer.app.workspace import APP_NOTEBOOK, app_notebook, copy_notebooks, default_workspace, write_notebook
+
+    ws = Path(workspace).expanduser() if workspace is not None else default_workspace()
+    copy_notebooks(ws)
+    notebook = write_notebook(ws / APP_NOTEBOOK, app_notebook(spec))
+    token = secrets.token_hex(24)
+    base = f"http://127.0.0.1:{port}"
+    proc = subprocess.Popen(lab_command(port, notebook, open_browser=False), env=lab_environment(token), cwd=ws)
+    try:
+        print(f"explorer lab: workspace {ws}; starting the app on {spec!r} ...", flush=True)
+        wait_until_up(base, token, proc)
+        _run_app_cell(base, token, notebook, spec)
+    except BaseException:
+        _stop(proc)
+        raise
+    return _started(proc, f"{base}/lab/tree/{notebook.name}?token={token}", "explorer lab", open_browser, wait)
+
+
+def lab(
+    port: int | None = None, notebook=None, open_browser: bool = True, *, wait: bool = True, pair=None, workspace=None
+):
+    """Start JupyterLab on 127.0.0.1:``port`` (a free one when None) with a random token.
+
+    Without ``notebook``: in the user's ``workspace`` (default
+    :func:`explorer.app.workspace.default_workspace`), which gets copies of the notebooks and
+    ``explorer_app.ipynb``, whose app cell on ``pair`` (default "corridor"; a name, a folder
+    or two image paths) is run in the notebook's kernel before the page opens, so the page
+    shows the app. With ``notebook``: that notebook's folder is served and the notebook
+    opened, nothing run. Prints the URL. With ``wait`` (the default) it runs until JupyterLab
+    stops (Ctrl-C) and returns its exit status; otherwise it returns ``(process, url)``."""
+    port = free_port() if port is None else int(port)
+    if notebook is None:
+        return _lab_on_workspace(port, pair or "corridor", workspace, open_browser, wait)
+    notebook = Path(notebook)
+    if not notebook.is_file():
+        raise ValueError(f"notebook: no such notebook {notebook}")
+    token = secrets.token_hex(24)
+    url = f"http://127.0.0.1:{port}/lab/tree/{notebook.name}?token={token}"
+    proc = subprocess.Popen(lab_command(port, notebook, open_browser=False), env=lab_environment(token))
+    return _started(proc, url, "explorer lab", open_browser, wait)
+
+
+# ------------------------------------------------------------------ the standalone window (Voilà)
+#: Lab extensions Voilà would load for nothing (its requests to them are refused there).
+VOILA_DENIED = ("@voila-dashboards/jupyterlab-preview", "@jupyterhub/jupyter-server-proxy", "trame-jupyter-extension")
+WINDOW_NOTEBOOK = "explorer_window.ipynb"
+
+
+def voila_command(port: int, notebook: Path) -> list[str]:
+    """The ``voila`` command line serving ``notebook`` alone on 127.0.0.1:``port``, token on
+    (``Voila.auto_token``: the identity provider reads ``JUPYTER_TOKEN`` from the environment,
+    :func:`lab_environment`); it holds no token and opens no browser."""
+    cmd = [sys.executable, "-m", "voila", "--no-browser", f"--port={port}", "--Voila.port_retries=0"]
+    cmd += ["--Voila.ip=127.0.0.1", "--Voila.auto_token=True"]
+    cmd += [f"--VoilaConfiguration.extension_denylist={name}" for name in VOILA_DENIED]
+    return [*cmd, str(Path(notebook).resolve())]
+
+
+def app(pair="corridor", port: int | None = None, open_browser: bool = True, *, wait: bool = True, workspace=None):
+    """The app alone in a browser window: Voilà on 127.0.0.1:``port`` (a free one when None)
+    serving ``explorer_window.ipynb`` of the user's ``workspace``, whose one cell opens the
+    app on ``pair``; no notebook, no code on the page. A random token, through the
+    environment. Prints the URL; ``wait`` as for :func:`lab`."""
+    from explorer.app.workspace import app_notebook, default_workspace, write_notebook
+
+    ws = Path(workspace).expanduser() if workspace is not None else default_workspace()
+    ws.mkdir(parents=True, exist_ok=True)
+    notebook = write_notebook(ws / WINDOW_NOTEBOOK, app_notebook(pair, intro=False))
+    port = free_port() if port is None else int(port)
+    token = secrets.token_hex(24)
+    proc = subprocess.Popen(voila_command(port, notebook), env=lab_environment(token), cwd=ws)
+    try:
+        wait_for_port(port, proc)
+    except BaseException:
+        _stop(proc)
+        raise
+    return _started(proc, f"http://127.0.0.1:{port}/?token={token}", "explorer app", open_browser, wait)

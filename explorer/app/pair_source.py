@@ -82,18 +82,43 @@ def _two_images(paths, store, name, sources) -> PairSource:
     stored, identity = _keep(blobs, [p.name for p in paths], store)
     name = name or " + ".join(p.name for p in paths)
     pair = dataclasses.replace(pair, name=name, images=tuple(Path(p) for p in stored))
-    return PairSource(pair, identity, "images", name, images=stored, sources=tuple(sources or map(str, paths)))
+    sources = tuple(sources or map(str, paths))
+    return _remembered(PairSource(pair, identity, "images", name, images=stored, sources=sources), store)
+
+
+def _remembered(src: PairSource, store) -> PairSource:
+    """``src``, its record written to the store: the pair picker lists it from now on."""
+    store.remember_pair(src.identity, src.record())
+    return src
+
+
+def _known(identity: str, store) -> PairSource:
+    """The own pair the store knows as ``identity`` (its pair record), from its stored images
+    or, when they are gone, its originals."""
+    record = store.pair_record(identity)
+    if record is None or "name" not in record:
+        raise ValueError(f"pair: no own pair {identity[:80]!r} in the store")
+    why = "they are no longer in the store nor where they came from"
+    for spec, name in candidates(record, store.root / "images"):
+        try:
+            return open_pair(spec, store, name=name)
+        except (ValueError, OSError) as exc:
+            why = str(exc)
+    raise ValueError(f"pair: the images of {record['name']!r} cannot be opened: {why}")
 
 
 def open_pair(spec, store, *, name: str | None = None, sources=None) -> PairSource:
-    """Load ``spec`` (a bundled pair's name, a pair folder, or two image paths) with
-    ``explorer.load_pair``; an own pair's images are copied into ``store`` (a
-    :class:`~explorer.app.session_store.SessionStore`). ``name``: the name to show instead of
-    the files'. Raises ``ValueError`` or ``OSError``."""
+    """Load ``spec`` (a bundled pair's name, a pair folder, two image paths, or an own pair's
+    identity "sha256-...") with ``explorer.load_pair``; an own pair's images are copied into
+    ``store`` (a :class:`~explorer.app.session_store.SessionStore`) and its record written
+    there (the pair picker lists it). ``name``: the name to show instead of the files'.
+    Raises ``ValueError`` or ``OSError``."""
     if isinstance(spec, (list, tuple)):
         if len(spec) != 2:
             raise ValueError(f"name_or_paths: give two image paths, got {len(spec)}")
         return _two_images(spec, store, name, sources)
+    if isinstance(spec, str) and spec.startswith("sha256-"):
+        return _known(spec, store)
     pair = explorer.load_pair(spec)
     bundled = _bundled_name(pair)
     if bundled is not None:
@@ -101,7 +126,7 @@ def open_pair(spec, store, *, name: str | None = None, sources=None) -> PairSour
     blobs = [read_image_bytes(p) for p in pair.images]
     stored, identity = _keep(blobs, [Path(p).name for p in pair.images], store)
     name = name or pair.name
-    return PairSource(
+    src = PairSource(
         dataclasses.replace(pair, name=name),
         identity,
         "folder",
@@ -110,6 +135,7 @@ def open_pair(spec, store, *, name: str | None = None, sources=None) -> PairSour
         images=stored,
         sources=tuple(str(p) for p in pair.images),
     )
+    return _remembered(src, store)
 
 
 def upload_pair(files, store) -> PairSource:

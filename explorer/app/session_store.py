@@ -132,16 +132,31 @@ class SessionStore:
         return sorted(out, key=lambda v: v.saved_ns, reverse=True)
 
     def own_pairs(self) -> list[tuple[str, str]]:
-        """(identity, name) of the own pairs (not bundled) with an autosave, by name."""
+        """(identity, name) of the own pairs (not bundled) the store knows (opened once: their
+        pair record), by name."""
         out = []
         for pair_file in self.root.glob("sha256-*/pair.json"):
-            try:
-                name = json.loads(read_limited(pair_file, MAX_RECORD_BYTES, "pair record"))["name"]
-            except (ValueError, KeyError, TypeError, RecursionError):
-                continue  # unreadable: its session can still be opened as a file
-            if isinstance(name, str) and IDENTITY_RE.match(pair_file.parent.name):
+            record = self.pair_record(pair_file.parent.name)
+            name = record.get("name") if record else None
+            if isinstance(name, str):
                 out.append((pair_file.parent.name, name[:MAX_NAME_CHARS]))
         return sorted(out, key=lambda t: (t[1], t[0]))
+
+    def pair_record(self, identity: str) -> dict | None:
+        """The pair record (``pair.json``) of ``identity``; None when missing or unreadable
+        (its session can still be opened as a file)."""
+        try:
+            record = json.loads(read_limited(self.folder(identity) / "pair.json", MAX_RECORD_BYTES, "pair record"))
+        except (ValueError, OSError, TypeError, RecursionError):
+            return None
+        return record if isinstance(record, dict) else None
+
+    def remember_pair(self, identity: str, record: dict) -> None:
+        """Write the pair record of ``identity`` (the pair picker's entry) unless it has one."""
+        folder = self.folder(identity)
+        if not (folder / "pair.json").is_file():
+            folder.mkdir(parents=True, exist_ok=True)
+            atomic_write_text(folder / "pair.json", json.dumps(record))
 
     def read_version(self, identity: str, version_id: str) -> SessionContent:
         if not _VERSION_RE.match(f"{version_id}.json"):
@@ -157,8 +172,7 @@ class SessionStore:
         folder.mkdir(parents=True, exist_ok=True)
         clean_stale_temp_files(folder)
         atomic_write_text(folder / "current.json", session_text(data))
-        if not (folder / "pair.json").is_file():
-            atomic_write_text(folder / "pair.json", json.dumps(data["pair"]))
+        self.remember_pair(identity, data["pair"])
         newest = self.versions(identity)[:1]
         if newest and time.time_ns() - newest[0].saved_ns < self.version_interval * 1e9:
             return False
