@@ -13,6 +13,7 @@ from __future__ import annotations
 import html
 import os
 import secrets
+import signal
 import socket
 import subprocess
 import sys
@@ -88,13 +89,28 @@ def open_in_browser(url: str) -> Path:
     return Path(path)
 
 
+class _Terminated(Exception):
+    """SIGTERM reached the launcher while it waited for its server."""
+
+
+def _terminated(_signum, _frame):
+    raise _Terminated
+
+
 def _wait(proc) -> int:
-    """Wait for the server to stop (Ctrl-C stops it); its exit status."""
+    """Wait for the server to stop (Ctrl-C or SIGTERM stops it too); its exit status."""
+    try:
+        previous = signal.signal(signal.SIGTERM, _terminated)
+    except ValueError:  # not the main thread: signals stay as they are
+        previous = None
     try:
         return proc.wait()
-    except KeyboardInterrupt:
-        proc.terminate()
-        return proc.wait()
+    except (KeyboardInterrupt, _Terminated):
+        _stop(proc)
+        return proc.returncode
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
 
 
 def _stop(proc) -> None:
