@@ -62,6 +62,23 @@ def start_session(base: str, token: str, notebook: str, kernel: str = "python3")
     return api(base, token, "/api/sessions", body)["kernel"]["id"]
 
 
+def ready(kc, timeout: float = 120.0) -> None:
+    """Wait until the kernel of client ``kc`` answers ``kernel_info`` on its shell channel and
+    its iopub channel delivers (the status messages of that request). Unlike
+    ``wait_for_ready``, a heartbeat missed on a loaded machine is no death."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        kc.kernel_info()
+        try:
+            if kc.get_shell_msg(timeout=2)["msg_type"] != "kernel_info_reply":
+                continue
+            kc.get_iopub_msg(timeout=1)
+            return
+        except queue.Empty:
+            continue
+    raise TimeoutError(f"the kernel did not answer within {timeout:g} s")
+
+
 def run_cell(connection_file: Path, source: str, timeout: float = CELL_TIMEOUT) -> tuple[list, int | None]:
     """Run ``source`` in the kernel of ``connection_file`` as a notebook cell would (history
     on); its outputs as nbformat output nodes and its execution count."""
@@ -72,7 +89,7 @@ def run_cell(connection_file: Path, source: str, timeout: float = CELL_TIMEOUT) 
     kc.load_connection_file()
     kc.start_channels()
     try:
-        kc.wait_for_ready(timeout=60)
+        ready(kc)
         msg_id = kc.execute(source, store_history=True)
         outputs, count, end = [], None, time.monotonic() + timeout
         while True:
