@@ -319,8 +319,11 @@ def _serve(args) -> int:
     """``explorer lab`` or ``explorer app``: the pair checked first, then the server."""
     from explorer.app import launch
     from explorer.app.pair_args import checked_pair_spec
+    from explorer.app.workspace import check_workspace
 
     spec = checked_pair_spec(args.pair)
+    if args.workspace is not None:
+        check_workspace(args.workspace)
     kw = {"open_browser": not args.no_browser, "workspace": args.workspace}
     if args.command == "app":
         return int(launch.app(spec, args.port, **kw) or 0)

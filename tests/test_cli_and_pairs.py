@@ -1,3 +1,4 @@
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -184,7 +185,8 @@ def test_the_running_lab_has_no_token_on_its_command_line_and_demands_it(tmp_pat
     from explorer.app.launch import lab
 
     monkeypatch.chdir(tmp_path)  # the lab's workspace: ./explorer-workspace
-    monkeypatch.setenv("EXPLORER_SESSION_DIR", str(tmp_path / "sessions"))
+    for key in ("EXPLORER_SESSION_DIR", "JUPYTER_DATA_DIR", "JUPYTER_RUNTIME_DIR", "IPYTHONDIR"):
+        monkeypatch.setenv(key, str(tmp_path / key.lower()))
     proc, url = lab(open_browser=False, wait=False)
     try:
         token = url.split("token=")[1]
@@ -192,6 +194,10 @@ def test_the_running_lab_has_no_token_on_its_command_line_and_demands_it(tmp_pat
         _wait_until_up(base, token, proc)  # first: right after the fork, before exec, cmdline is empty
         cmdline = Path(f"/proc/{proc.pid}/cmdline").read_bytes()
         assert token.encode() not in cmdline and b"jupyterlab" in cmdline
+        ws = (tmp_path / "explorer-workspace").resolve()  # served: the user's workspace, not notebooks/
+        assert f"--ServerApp.root_dir={ws}".encode() in cmdline
+        app_cell = json.loads((ws / "explorer_app.ipynb").read_text())["cells"][1]
+        assert any("application/vnd.jupyter.widget-view+json" in o.get("data", {}) for o in app_cell["outputs"])
         assert _get(f"{base}/api/status") == 403
         assert _get(f"{base}/api/status", "not-the-token") == 403
         assert _get(f"{base}/api/status", token) == 200

@@ -69,6 +69,7 @@ MISTAKES = [
     (["{two}/im0.png", "{two}/im1.png", "{one}/im0.png"], 1, "got 3 arguments"),
     (["nowhere"], 1, "no pair 'nowhere'"),
     (["--port", "0"], 2, "--port"),
+    (["--workspace", str(ROOT / "notebooks")], 1, "inside the installed package"),
 ]
 
 

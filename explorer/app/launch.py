@@ -148,9 +148,9 @@ def _run_app_cell(base: str, token: str, notebook: Path, spec) -> None:
 def _lab_on_workspace(port: int, spec, workspace, open_browser: bool, wait: bool):
     """``explorer lab`` in the user's workspace with the app cell run (see :func:`lab`)."""
     from explorer.app.kernel_run import wait_until_up
-    from explorer.app.workspace import APP_NOTEBOOK, app_notebook, copy_notebooks, default_workspace, write_notebook
+    from explorer.app.workspace import APP_NOTEBOOK, app_notebook, copy_notebooks, workspace_folder, write_notebook
 
-    ws = Path(workspace).expanduser() if workspace is not None else default_workspace()
+    ws = workspace_folder(workspace)
     copy_notebooks(ws)
     notebook = write_notebook(ws / APP_NOTEBOOK, app_notebook(spec))
     token = secrets.token_hex(24)
@@ -211,10 +211,9 @@ def app(pair="corridor", port: int | None = None, open_browser: bool = True, *, 
     serving ``explorer_window.ipynb`` of the user's ``workspace``, whose one cell opens the
     app on ``pair``; no notebook, no code on the page. A random token, through the
     environment. Prints the URL; ``wait`` as for :func:`lab`."""
-    from explorer.app.workspace import app_notebook, default_workspace, write_notebook
+    from explorer.app.workspace import app_notebook, workspace_folder, write_notebook
 
-    ws = Path(workspace).expanduser() if workspace is not None else default_workspace()
-    ws.mkdir(parents=True, exist_ok=True)
+    ws = workspace_folder(workspace)
     notebook = write_notebook(ws / WINDOW_NOTEBOOK, app_notebook(pair, intro=False))
     port = free_port() if port is None else int(port)
     token = secrets.token_hex(24)

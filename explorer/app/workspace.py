@@ -38,6 +38,23 @@ def default_workspace(cwd=None) -> Path:
     return HOME_WORKSPACE.expanduser()
 
 
+def check_workspace(workspace) -> Path:
+    """``workspace`` (``~`` expanded); ``ValueError`` naming it when it lies inside the
+    installed package."""
+    ws = Path(workspace).expanduser()
+    if inside_package(ws):
+        raise ValueError(f"workspace: {ws} is inside the installed package; choose a folder of your own")
+    return ws
+
+
+def workspace_folder(workspace=None) -> Path:
+    """``workspace`` (``~`` expanded), or :func:`default_workspace` when None; made if missing.
+    ``ValueError`` naming ``workspace`` when it lies inside the installed package."""
+    ws = check_workspace(workspace) if workspace is not None else default_workspace()
+    ws.mkdir(parents=True, exist_ok=True)
+    return ws
+
+
 def copy_notebooks(workspace: Path) -> list[Path]:
     """Copy the package's notebooks into ``workspace`` (made if missing); a notebook already
     there is left as it is. The copies made."""
