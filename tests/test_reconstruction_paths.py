@@ -191,14 +191,15 @@ def test_motion_covariance_matches_sampling_of_F(rng):
     C = motion_covariance(F, cov, s.K1, s.K2, cams.R, cams.t)
     w, V = np.linalg.eigh(cov)
     draws = rng.normal(size=(3000, 9)) * np.sqrt(np.clip(w, 0, None)) @ V.T
-    from explorer.reconstruction.uncertainty import _nearest_motion, _rotation_vector
+    from explorer.geometry.rotations import rotation_vector
+    from explorer.reconstruction.uncertainty import _nearest_motion
 
     samples = []
     for d in draws:
         E = s.K2.T @ (F + d.reshape(3, 3)) @ s.K1
         U, _, Vt = np.linalg.svd(E)
         R, t = _nearest_motion(U @ np.diag([1.0, 1.0, 0.0]) @ Vt, cams.R, cams.t)
-        samples.append(np.r_[_rotation_vector(cams.R.T @ R), t])
+        samples.append(np.r_[rotation_vector(cams.R.T @ R), t])
     emp = np.cov(np.array(samples).T)
     assert np.allclose(np.diag(emp), np.diag(C), rtol=0.2, atol=1e-3 * np.diag(C).max())
     assert np.linalg.norm(C[3:, 3:] @ cams.t) < 1e-4 * np.linalg.norm(C[3:, 3:])  # |t| = 1: none along t
