@@ -3,17 +3,21 @@ an :class:`explorer.app.state.AppState`. No geometry is computed here: estimatio
 lines, epipoles, matching and image loading are the package's own functions.
 
 A caller's mistake made through the UI (too few matches for a method, a bad option, an
-unreadable file) never raises out of an action: the message goes to ``state.status``.
+unreadable file) never raises out of an action: the message goes to ``state.status``. Any
+other exception (a bug, a library that failed) is shown as an error: its message in the status
+line, its traceback in the app's error log (:mod:`explorer.app.errors`, ``controller.log``).
 """
 
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 from pathlib import Path
 
 import numpy as np
 
 import explorer
+from explorer.app import errors
 from explorer.app import jobs as jobs_module
 from explorer.app.options_text import parse_options
 from explorer.app.session import session_dir
@@ -21,6 +25,8 @@ from explorer.app.session_actions import SessionActions, result_summary
 from explorer.app.session_store import SessionStore
 from explorer.app.state import AppState
 from explorer.failure import EstimationFailure
+from explorer.geometry.epipolar import rms, symmetric_residuals
+from explorer.progress import Cancelled
 
 DEFAULT_MAX_SIZE = 1024
 AUTOSAVE_DELAY = 0.25  # s after the last edit (in a kernel; at once elsewhere)
@@ -72,6 +78,7 @@ class Controller(SessionActions):
         self._version_listeners: list = []
         self._scheduled: dict = {}
         self.defer = False  # see deferring()
+        self.log = errors.log_of(self.state)  # the errors shown under the status line
         self.jobs = None  # a JobRunner: robust estimates run as jobs there (see _background_estimate)
         self._rerun = False
         self.state.observe(self._on_revision, "revision")
@@ -114,10 +121,7 @@ class Controller(SessionActions):
 
         def run():
             self._scheduled.pop(key, None)
-            try:
-                fn()
-            except Exception as exc:  # a failure here must reach the user, not the kernel's log
-                self.state.status = f"{key} failed: {exc}"
+            errors.guarded(fn, key, self.state)()  # a failure here must reach the user, not the kernel's log
 
         self._scheduled[key] = loop.call_later(delay, run)
 
@@ -125,10 +129,14 @@ class Controller(SessionActions):
     def deferring(self):
         """Within it (the canvas's event handlers), an edit's re-estimate and autosave run just
         after the handler, on the kernel's event loop, so that the redraw leaves first. Outside
-        it, they run before an action returns (a script sees the new result at once)."""
+        it, they run before an action returns (a script sees the new result at once). An
+        exception raised inside is reported (status line and error log), never lost in the
+        canvas's event dispatch."""
         old, self.defer = self.defer, True
         try:
             yield self
+        except Exception as exc:
+            self.report("canvas event", exc)
         finally:
             self.defer = old
 
@@ -139,6 +147,23 @@ class Controller(SessionActions):
             if h is not None:
                 h.cancel()
                 fn()
+
+    @property
+    def jobs(self):
+        """The :class:`~explorer.app.jobs.JobRunner` of long work (None: all runs here); a
+        job's exception is reported to this controller's error log."""
+        return self._jobs
+
+    @jobs.setter
+    def jobs(self, runner) -> None:
+        self._jobs = runner
+        if runner is not None:
+            runner.report = self.report
+
+    def report(self, where: str, exc: BaseException) -> str:
+        """Show an unexpected exception: its message in the status line, its traceback in
+        ``self.log``; returns the status sentence."""
+        return self.log.report(where, exc)
 
     def _fail(self, exc: Exception) -> None:
         self.state.status = str(exc)
@@ -358,8 +383,12 @@ class Controller(SessionActions):
                 return explorer.estimate_homography(x1, x2, method=st.method, rng=0, **kw, **st.options)
             extra = {} if progress is None else {"progress": progress, "cancel": cancel}
             return explorer.estimate_fundamental(st.x1, st.x2, st.method, rng=0, **st.options, **extra)
-        except (ValueError, TypeError) as exc:
+        except ValueError as exc:  # the caller's mistake: the estimators validate their options
             return EstimationFailure(st.method, str(exc))
+        except Cancelled:
+            raise  # the job runner says how far it got
+        except Exception as exc:  # a bug: shown as an error with its traceback, not as quiet text
+            return EstimationFailure(st.method, self.report(f"estimate ({st.method})", exc))
 
     def _apply(self, result):
         st = self.state
@@ -436,6 +465,43 @@ class Controller(SessionActions):
             return None, None
         return np.asarray(res), np.asarray(inl, bool)
 
+    def _solutions(self) -> tuple:
+        r = self.state.result
+        sols = tuple(getattr(r, "solutions", ())) if r and hasattr(r, "F") else ()
+        return sols if len(r.residuals) == self.state.n_matches else ()
+
+    def solution_rms(self) -> list:
+        """The RMS over all matches (px) of each candidate F of the current estimate (the
+        7-point method's 1 to 3 solutions; one for the other methods; [] without an F)."""
+        st = self.state
+        return [float(rms(symmetric_residuals(G, st.x1, st.x2))) for G in self._solutions()]
+
+    def solution_index(self) -> int | None:
+        """Which of the current estimate's ``solutions`` its F is (None without an F)."""
+        sols = self._solutions()
+        if not sols:
+            return None
+        F = self.state.result.F
+        return int(np.argmin([min(np.linalg.norm(F - G), np.linalg.norm(F + G)) for G in sols]))
+
+    def choose_solution(self, index: int) -> bool:
+        """Make solution ``index`` of the current estimate's ``solutions`` its F (the 7-point
+        method returns up to 3; the estimate picks the one of least RMS): the result's F,
+        residuals and epipoles become that solution's (its model selection is dropped: it
+        was made for the other F). Lasts until the next estimate; False (and a status) for
+        an index out of range."""
+        st, sols = self.state, self._solutions()
+        if not 0 <= int(index) < len(sols):
+            self._fail(ValueError(f"solution: no solution {index}; the estimate has {len(sols)}"))
+            return False
+        r, G = st.result, sols[int(index)]
+        residuals = symmetric_residuals(G, st.x1, st.x2)
+        info = {**r.info, "solution": int(index)}
+        chosen = dataclasses.replace(r, F=G, residuals=residuals, model_selection=None, info=info)
+        self._apply(chosen)
+        self._notify()
+        return True
+
     def epipolar_line(self, side: int, x: float, y: float):
         """The epipolar line (3,) in the other image of pixel (x, y) of image ``side``, by
         the current F (None without one)."""
@@ -455,10 +521,14 @@ class Controller(SessionActions):
     def auto_match(self, method: str | None = None, *, replace: bool = True, **options) -> bool:
         """Match the points of the two shown images with a matcher of
         ``explorer.matching.POINT_MATCHERS``; replaces (or appends to) the matches in one edit."""
-        from explorer.matching import match_points
+        from explorer.matching import available_matchers, match_points
 
         method = method or self.matcher
         self.matcher, self.matcher_options = method, dict(options)
+        ok, why = available_matchers().get(method, (True, ""))
+        if not ok:  # a classic matcher whose detector could not be built, weights not on disk
+            self.state.status = why
+            return False
         return self._matched("match", method, lambda a, b: match_points(a, b, method, **options), replace)
 
     def auto_match_segments(self, *, replace: bool = True, **options) -> bool:
@@ -473,6 +543,9 @@ class Controller(SessionActions):
             m = run(st.image1, st.image2)
         except (ValueError, FileNotFoundError, ImportError) as exc:
             self._fail(exc)
+            return False
+        except Exception as exc:  # a matcher that fails at run time is reported, never silent
+            self.report(f"matching ({what})", exc)
             return False
         n1, n2, _cols, pend_name = _KINDS[kind]
         found = (m.x1, m.x2) if kind == "match" else (m.s1, m.s2)

@@ -7,7 +7,9 @@ thread, passes it the package's ``progress(done, total)`` and ``cancel`` (a
 ``threading.Event``) conventions (:mod:`explorer.progress`), and hands the result to
 ``on_done`` on the kernel's event loop (in scripts and tests: in the worker, and
 :meth:`JobRunner.wait` joins it). A panel shows the evented traits as a progress bar with a
-Cancel button (:class:`explorer.app.job_bar.JobBar`).
+Cancel button (:class:`explorer.app.job_bar.JobBar`). A job that raises, and an ``on_done``
+that raises, are reported with their traceback (:attr:`JobRunner.report`: the app's error log,
+:mod:`explorer.app.errors`), never lost in the worker thread or the event loop.
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ import traceback
 
 import traitlets
 
+from explorer.app import errors
 from explorer.failure import EstimationFailure
 from explorer.progress import Cancelled
 
@@ -55,6 +58,7 @@ class JobRunner(traitlets.HasTraits):
         self._cancel = threading.Event()
         self._thread: threading.Thread | None = None
         self._last = 0.0
+        self.report = None  # callable(where, exc): where exceptions are shown (the controller sets it)
 
     def start(self, name: str, work, on_done=None) -> bool:
         """Run ``work(progress, cancel)`` in a worker thread; ``on_done(result)`` gets its
@@ -67,13 +71,18 @@ class JobRunner(traitlets.HasTraits):
         self._cancel = threading.Event()
         self.name, self.done, self.total, self.running, self.message = name, 0, 0, True, f"{name} ..."
 
-        def finish(result):
+        def finish(result, error=None):
             self.running, self.name = False, ""
+            if error is not None:
+                self._report(name, error)
             if on_done is not None:
-                on_done(result)
+                try:
+                    on_done(result)
+                except Exception as exc:  # the view of a result must not fail silently either
+                    self._report(f"{name} (showing its result)", exc)
 
         def run():
-            t0 = time.perf_counter()
+            t0, error = time.perf_counter(), None
             try:
                 result = work(self._progress, self._cancel)
                 if self._cancel.is_set() and not isinstance(result, EstimationFailure):
@@ -84,17 +93,24 @@ class JobRunner(traitlets.HasTraits):
                 result = EstimationFailure(name, str(exc))
                 self.message = f"{name}: {exc}"
             except Exception as exc:  # shown to the user, not lost in a thread
-                result = EstimationFailure(name, f"{type(exc).__name__}: {exc}")
-                self.message = f"{name} failed: {exc}"
-                traceback.print_exc()
+                result, error = EstimationFailure(name, f"{type(exc).__name__}: {exc}"), exc
+                self.message = f"{name} failed: {type(exc).__name__}: {exc}"
             if loop is not None:
-                loop.call_soon_threadsafe(finish, result)
+                loop.call_soon_threadsafe(finish, result, error)
             else:
-                finish(result)
+                finish(result, error)
 
         self._thread = threading.Thread(target=run, name=f"explorer-{name}", daemon=True)
         self._thread.start()
         return True
+
+    def _report(self, where: str, exc: BaseException) -> None:
+        """Show ``exc`` through :attr:`report`, else in every live app's error log, else on
+        stderr (a script without an app)."""
+        if self.report is not None:
+            self.report(where, exc)
+        elif errors.report(where, exc) is None:
+            traceback.print_exception(type(exc), exc, exc.__traceback__)
 
     def _progress(self, done: int, total: int) -> None:
         now = time.perf_counter()

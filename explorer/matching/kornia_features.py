@@ -72,6 +72,14 @@ def _sift_features(sift, gray: np.ndarray):
     return KF.get_laf_center(lafs)[0][filled].double().numpy(), descs[0][filled]
 
 
+def kornia_sift_detector(num_features: int):
+    """kornia's DoG + RootSIFT feature module (``SIFTFeatureScaleSpace``) keeping the
+    ``num_features`` strongest keypoints, in eval mode."""
+    import kornia.feature as KF
+
+    return KF.SIFTFeatureScaleSpace(int(num_features), upright=False, rootsift=True).eval()
+
+
 def match_kornia_sift(
     image1, image2, *, num_features: int = 2000, ratio: float = 0.8, mutual: bool = True
 ) -> PointMatches:
@@ -110,7 +118,7 @@ def match_kornia_sift(
 
     t0 = time.perf_counter()
     with torch.inference_mode():
-        sift = KF.SIFTFeatureScaleSpace(int(num_features), upright=False, rootsift=True).eval()
+        sift = kornia_sift_detector(num_features)
         k1, d1 = _sift_features(sift, g1)
         k2, d2 = _sift_features(sift, g2)
         ratios, idx = (KF.match_smnn if mutual else KF.match_snn)(d1, d2, ratio)

@@ -9,6 +9,8 @@ only when their weights are already on disk (see
 
 from __future__ import annotations
 
+import functools
+
 from explorer import _validate as v
 
 CLASSIC = ("sift", "orb", "akaze", "kornia_sift", "harris_zncc")
@@ -46,11 +48,67 @@ def match_points(image1, image2, method: str = "sift", **options):
         raise ValueError(f"bad option for {method!r}: {exc}") from None
 
 
-def available_matchers() -> dict:
-    """{method: (available, message)}: the classic matchers always; learned ones only
-    where their weights are on disk."""
+# why a classic matcher may be missing, said with the probe's error
+_HINTS = {
+    "sift": "an OpenCV without cv2.SIFT_create",
+    "orb": "an OpenCV without cv2.ORB_create",
+    "akaze": "an OpenCV without AKAZE (cv2.AKAZE_create, or cv2.xfeatures2d's in a contrib build)",
+    "kornia_sift": "kornia (and torch) missing or too old for SIFTFeatureScaleSpace",
+    "harris_zncc": "an OpenCV without cv2.goodFeaturesToTrack or cv2.matchTemplate",
+}
+
+
+def _probe_image():
+    """A (48, 48) uint8 texture and the same shifted by (2, 3) px: enough corners for a probe."""
+    import numpy as np
+
+    rng = np.random.default_rng(0)
+    a = (rng.random((12, 12)) * 255).astype(np.uint8).repeat(4, 0).repeat(4, 1)
+    return a, np.roll(a, (3, 2), (0, 1))
+
+
+def _build(method: str) -> None:
+    """Build the detector of a classic matcher (and run OpenCV's on a small texture); raises
+    what the library raises when it is missing."""
+    if method in ("sift", "orb", "akaze"):
+        from explorer.matching.points_opencv import _detector
+
+        detector, _norm = _detector(method, 16)
+        detector.detectAndCompute(_probe_image()[0], None)
+    elif method == "kornia_sift":
+        from explorer.matching.kornia_features import kornia_sift_detector
+
+        kornia_sift_detector(16)
+    else:
+        from explorer.matching.harris import match_harris
+
+        match_harris(*_probe_image(), max_corners=16)
+
+
+@functools.cache
+def probe_matcher(method: str) -> tuple[bool, str]:
+    """(available, message) of a classic matcher (one of ``CLASSIC``), found by building its
+    detector once per process (cached; ``available_matchers(refresh=True)`` probes again).
+    The message says why it cannot run: the library's error and what it means."""
+    v.choice(method, "method", CLASSIC)
+    try:
+        _build(method)
+    except Exception as exc:  # noqa: BLE001 (whatever the library raises means: not usable here)
+        return False, f"{method} cannot run here ({_HINTS[method]}): {type(exc).__name__}: {exc}"
+    return True, ""
+
+
+def available_matchers(*, refresh: bool = False) -> dict:
+    """{method: (available, message)} for every name of :data:`POINT_MATCHERS`.
+
+    A classic matcher is available when its detector could be built (:func:`probe_matcher`,
+    cached; ``refresh=True`` probes again); a learned one when its weights are on disk
+    (:func:`explorer.matching.kornia_features.learned_matcher_status`, looked up each call).
+    The message of an unavailable one says why."""
     from explorer.matching.kornia_features import learned_matcher_status
 
-    out = {m: (True, "") for m in CLASSIC}
+    if refresh:
+        probe_matcher.cache_clear()
+    out = {m: probe_matcher(m) for m in CLASSIC}
     out.update({m: learned_matcher_status(m) for m in LEARNED})
     return out
