@@ -6,6 +6,12 @@ and ``explorer.ANCHOR_METHODS``) on the app's current matches through its
 cancel), with :func:`explorer.comparison.compare_methods`, and keeps the review's Table 1 and
 Table 2 as Markdown. When the pair has a reference F (ground truth, in the shown images' pixel
 frame), its row comes first ("ground truth"): Delta F and the distances to it.
+
+Table 1's RMS is over *all* the matches, outliers included (its column says so): for a
+robust method it is far larger than the RMS over the method's inliers that the estimator
+panel gives first (LMedS on the corridor: 0.2 px over its inliers, tens of pixels over all);
+the estimator panel gives the RMS over all too, and the two agree (same matches, ``rng=0``,
+the methods' default options).
 """
 
 from __future__ import annotations
@@ -19,6 +25,7 @@ from explorer.failure import EstimationFailure
 DEFAULT_METHODS = ("normalized", "nonlinear", "lmeds", "usac", "opencv_lmeds")
 DEFAULT_SAMPLES = 50000
 REFERENCE_NAME = "ground truth"
+RMS_COLUMN = "RMS, all matches"  # Table 1's RMS column: over every match, outliers included
 
 
 def comparable_methods() -> tuple:
@@ -36,6 +43,12 @@ def start_job(owner, name: str, work, on_done, running: str, wait: bool) -> bool
     elif wait:
         owner.jobs.wait()
     return ok
+
+
+def rms_labelled(table1: str) -> str:
+    """Table 1 (Markdown) with its RMS column named for the set it is over (:data:`RMS_COLUMN`)."""
+    head, sep, rest = table1.partition("\n")
+    return head.replace("| RMS |", f"| {RMS_COLUMN} |") + sep + rest
 
 
 class MethodComparison(traitlets.HasTraits):
@@ -106,7 +119,7 @@ class MethodComparison(traitlets.HasTraits):
             return
         with self.hold_trait_notifications():
             self.result = result
-            self.table1, self.table2 = table1_markdown(result), table2_markdown(result)
+            self.table1, self.table2 = rms_labelled(table1_markdown(result)), table2_markdown(result)
         failed = [r.name for r in result.rows if r.F is None]
         gt = "against the pair's ground truth F" if result.reference else "no ground truth F for this pair"
         self.status = f"{len(result.rows)} rows ({gt}), Laveau's distance with {self.n_samples} samples" + (

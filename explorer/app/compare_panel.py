@@ -13,7 +13,7 @@ import html
 import ipywidgets as w
 
 from explorer.app.compare import comparable_methods
-from explorer.app.panels import button, with_class
+from explorer.app.panels import button, observe, with_class
 
 TABLE_STYLE = "border-collapse:collapse;font-size:12px;font-family:monospace"
 
@@ -62,7 +62,8 @@ class ComparePanel(w.VBox):
             "ex-compare-samples",
         )
         w.link((self.samples, "value"), (comparison, "n_samples"))
-        run = button("Compare", "ex-compare-run", self._run, "run the chosen methods on the current matches")
+        state = comparison.controller.state
+        run = button("Compare", "ex-compare-run", self._run, "run the chosen methods on the current matches", state)
         run.layout.width, run.button_style = "130px", "primary"
         self.status = with_class(w.HTML(), "ex-compare-status")
         self.table1 = with_class(w.HTML(), "ex-table1-box")
@@ -71,14 +72,18 @@ class ComparePanel(w.VBox):
             [
                 w.HBox([self.methods, w.VBox([self.samples, run])]),
                 self.status,
-                w.HTML("<b>Table 1</b>: each method's F (ΔF against the ground truth when the pair has one)"),
+                w.HTML(
+                    "<b>Table 1</b>: each method's F (ΔF against the ground truth when the pair has one); its RMS is"
+                    " over all the matches, outliers included (the estimator panel gives it after the RMS over the"
+                    " method's inliers)"
+                ),
                 self.table1,
                 w.HTML("<b>Table 2</b>: Laveau's distances between the methods' F, pixels"),
                 self.table2,
             ]
         )
         with_class(self, "ex-compare-panel")
-        comparison.observe(self._show, ["status", "table1", "table2"])
+        observe(comparison, self._show, ["status", "table1", "table2"], "the comparison view", state)
         self._show()
 
     def _run(self):

@@ -467,8 +467,9 @@ class Controller(SessionActions):
 
     def _solutions(self) -> tuple:
         r = self.state.result
-        sols = tuple(getattr(r, "solutions", ())) if r and hasattr(r, "F") else ()
-        return sols if len(r.residuals) == self.state.n_matches else ()
+        if not r or not hasattr(r, "F") or len(r.residuals) != self.state.n_matches:
+            return ()  # no F, or one that no longer fits the matches
+        return tuple(r.solutions)
 
     def solution_rms(self) -> list:
         """The RMS over all matches (px) of each candidate F of the current estimate (the

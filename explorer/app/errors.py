@@ -26,7 +26,7 @@ import weakref
 import traitlets
 
 MAX_ENTRIES = 50  # the log keeps the newest ones
-_saying = threading.local()  # set while a report changes a status line
+_saying = threading.local()  # set while a report updates a log and a status line
 
 
 class ErrorLog(traitlets.HasTraits):
@@ -47,15 +47,21 @@ class ErrorLog(traitlets.HasTraits):
         message = f"{where} failed: {type(exc).__name__}: {exc} (traceback in the error log)"
         text = "".join(traceback.format_exception(type(exc), exc, exc.__traceback__))
         entry = {"time": _dt.datetime.now().strftime("%H:%M:%S"), "where": where, "message": message, "traceback": text}
+        if getattr(_saying, "busy", False):
+            # a view of the log or the status line failed while showing a report: reporting it
+            # there again would loop, so this one goes to stderr, the last resort
+            traceback.print_exception(type(exc), exc, exc.__traceback__)
+            return message
         with self._lock:
-            self.entries = [*self.entries, entry][-MAX_ENTRIES:]
+            entries = [*self.entries, entry][-MAX_ENTRIES:]
         state = self._state() if self._state is not None else None
-        if state is not None and not getattr(_saying, "busy", False):
-            _saying.busy = True  # a view of the status that fails is logged, not reported again
-            try:
+        _saying.busy = True
+        try:
+            self.entries = entries  # observers run outside the lock
+            if state is not None:
                 state.status = message
-            finally:
-                _saying.busy = False
+        finally:
+            _saying.busy = False
         return message
 
     @property
