@@ -116,3 +116,72 @@ def test_segments_on_hostile_images_answer_or_refuse(a, b):
     except ValueError:
         return
     assert np.all(np.isfinite(r.s1)) and np.all(np.isfinite(r.scores))
+
+
+# ------------------------------------------------------------ issue 13: what is listed runs
+SMALL_OPTIONS = {"sift": {"max_features": 500}, "orb": {"max_features": 500}, "akaze": {}, "kornia_sift": {}}
+
+
+def test_every_listed_matcher_runs_on_a_bundled_pair():
+    """Issue 13: AKAZE was listed by an OpenCV that could not build it. Every matcher that
+    available_matchers() lists as available runs on the corridor (shown at 256 px)."""
+    a, b = (im.pixels for im in explorer.load_pair("corridor").load_images(max_size=256))
+    listed = [m for m, (ok, _msg) in available_matchers().items() if ok]
+    assert set(CLASSIC) <= set(listed)  # this install has all of them
+    for m in listed:
+        r = match_points(a, b, m, **SMALL_OPTIONS.get(m, {}))
+        assert r.method == m and len(r) >= 20, (m, len(r))
+        assert np.all(np.isfinite(r.x1)) and np.all((r.x1 >= -0.5) & (r.x1 <= 255.5)), m
+
+
+@pytest.fixture
+def reprobe():
+    yield
+    available_matchers(refresh=True)  # the next tests see the real install again
+
+
+@pytest.mark.parametrize(
+    "method, module, factory",
+    [
+        ("akaze", "cv2", "AKAZE_create"),
+        ("sift", "cv2", "SIFT_create"),
+        ("orb", "cv2", "ORB_create"),
+        ("kornia_sift", "kornia.feature", "SIFTFeatureScaleSpace"),
+    ],
+)
+def test_a_matcher_whose_detector_cannot_be_built_is_not_available_and_says_why(
+    monkeypatch, reprobe, method, module, factory
+):
+    import importlib
+
+    mod = importlib.import_module(module)
+    monkeypatch.delattr(mod, factory, raising=method != "akaze")
+    if method == "akaze":  # OpenCV 5 has it in the contrib module only
+        monkeypatch.delattr(mod, "xfeatures2d", raising=False)
+    status = available_matchers(refresh=True)
+    ok, why = status[method]
+    assert not ok and f"{method} cannot run here" in why and "AttributeError" in why and factory[:4] in why
+    assert all(status[m][0] for m in CLASSIC if m != method)
+
+
+def test_probes_are_cached_and_refreshed(monkeypatch, reprobe):
+    import explorer.matching.points as points
+
+    calls = []
+    monkeypatch.setattr(points, "_build", calls.append)
+    available_matchers(refresh=True)
+    available_matchers()
+    assert sorted(calls) == sorted(CLASSIC)  # built once each, then cached
+
+
+def test_a_type_error_inside_a_matcher_is_not_called_a_bad_option(monkeypatch, rendered):
+    import explorer.matching.points_opencv as po
+
+    def broken(*_a, **_k):
+        raise TypeError("a bug inside the matcher")
+
+    monkeypatch.setattr(po, "_ratio_best", broken)
+    with pytest.raises(TypeError, match="a bug inside"):
+        match_points(rendered[0], rendered[1], "orb")
+    with pytest.raises(ValueError, match="bad option for 'orb'.*bogus"):
+        match_points(rendered[0], rendered[1], "orb", bogus=1)

@@ -4,12 +4,15 @@ Matchers: OpenCV's ``sift``, ``orb``, ``akaze`` (ratio test, mutual check); ``ko
 (DoG + SIFT descriptor on the torch CPU path, no weights); ``harris_zncc`` (Harris corners
 and correlation, Zhang et al. 1995); and the learned ``loftr``, ``disk``, ``lightglue_disk``
 only when their weights are already on disk (see
-:func:`explorer.matching.kornia_features.learned_matcher_status`).
+:func:`explorer.matching.kornia_features.learned_matcher_status`). :func:`available_matchers`
+says which can run here: a classic one when its detector could be built (an OpenCV without
+AKAZE, a torch without kornia), a learned one when its weights are on disk.
 """
 
 from __future__ import annotations
 
 import functools
+import inspect
 
 from explorer import _validate as v
 
@@ -28,24 +31,31 @@ def match_points(image1, image2, method: str = "sift", **options):
     file is missing and where it was looked for (nothing is ever downloaded).
     """
     v.choice(method, "method", POINT_MATCHERS)
-    try:
-        if method in ("sift", "orb", "akaze"):
-            from explorer.matching.points_opencv import match_opencv
-
-            return match_opencv(image1, image2, method, **options)
-        if method == "kornia_sift":
-            from explorer.matching.kornia_features import match_kornia_sift
-
-            return match_kornia_sift(image1, image2, **options)
-        if method == "harris_zncc":
-            from explorer.matching.harris import match_harris
-
-            return match_harris(image1, image2, **options)
-        from explorer.matching.kornia_features import match_learned
-
-        return match_learned(image1, image2, method, **options)
-    except TypeError as exc:  # an unknown keyword is a caller's mistake
+    run, args = _runner(method)
+    try:  # an unknown keyword is a caller's mistake; a TypeError inside a matcher is a bug
+        inspect.signature(run).bind(image1, image2, *args, **options)
+    except TypeError as exc:
         raise ValueError(f"bad option for {method!r}: {exc}") from None
+    return run(image1, image2, *args, **options)
+
+
+def _runner(method: str):
+    """(the function that runs ``method``, its arguments after the two images)."""
+    if method in ("sift", "orb", "akaze"):
+        from explorer.matching.points_opencv import match_opencv
+
+        return match_opencv, (method,)
+    if method == "kornia_sift":
+        from explorer.matching.kornia_features import match_kornia_sift
+
+        return match_kornia_sift, ()
+    if method == "harris_zncc":
+        from explorer.matching.harris import match_harris
+
+        return match_harris, ()
+    from explorer.matching.kornia_features import match_learned
+
+    return match_learned, (method,)
 
 
 # why a classic matcher may be missing, said with the probe's error
