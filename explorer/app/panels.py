@@ -440,6 +440,7 @@ class StatusLine(w.VBox):
         )
         self.errors.value = (
             f'<details class="ex-log"><summary style="cursor:pointer;color:#b00020">error log: {len(entries)} '
-            f"error{'s' if len(entries) != 1 else ''} (click for the tracebacks)</summary>{items}</details>"
+            f"error{'s' if len(entries) != 1 else ''} (click for the tracebacks)</summary>"
+            f'<div style="max-height:320px;overflow:auto">{items}</div></details>'
         )
         self._show()
