@@ -2,6 +2,7 @@
 returns a falsy failure with a reason."""
 
 import threading
+import warnings
 
 import numpy as np
 import pytest
@@ -203,3 +204,14 @@ def test_covariance_refuses_what_is_no_fundamental_matrix(pts):
         explorer.covariance_analytic(np.zeros((3, 3)), *pts)
     with pytest.raises(ValueError, match="estimator must be callable"):
         explorer.covariance_monte_carlo(explorer.estimate_fundamental(*pts, "normalized").F, *pts, "normalized")
+
+
+@pytest.mark.parametrize("method", ["usac", "lmeds", "normalized", *explorer.ANCHOR_METHODS])
+def test_read_only_arrays_are_taken_without_a_warning(method):
+    # the app holds its matches read-only; torch.from_numpy warned on them (kornia_ransac)
+    x1, x2 = explorer.load_pair("corridor").tentative()
+    x1, x2 = x1.copy(), x2.copy()
+    x1.flags.writeable = x2.flags.writeable = False
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert explorer.estimate_fundamental(x1, x2, method, rng=0)

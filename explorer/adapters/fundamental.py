@@ -64,7 +64,8 @@ def _kornia_ransac(x1, x2, rng, control, *, threshold=1.0, confidence=0.99, max_
     est = RANSAC("fundamental", inl_th=threshold, max_iter=max_iter, confidence=confidence, seed=_seed(rng))
     try:
         with torch.no_grad():
-            F, inl = est(torch.from_numpy(x1), torch.from_numpy(x2))
+            # torch.tensor copies: from_numpy warns on the read-only arrays the app holds
+            F, inl = est(torch.tensor(x1), torch.tensor(x2))
     except (RuntimeError, ValueError, IndexError) as exc:  # torch's errors on degenerate data
         return _library_failure("kornia", exc)
     return {"F": F.double().numpy(), "inliers": inl.numpy().astype(bool)}
