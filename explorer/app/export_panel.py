@@ -11,7 +11,7 @@ from pathlib import Path
 
 import ipywidgets as w
 
-from explorer.app.panels import button, with_class
+from explorer.app.panels import button, observe, with_class
 from explorer.export import FORMATS
 
 DESCRIPTIONS = {
@@ -48,7 +48,8 @@ class ExportPanel(w.VBox):
             "ex-export-folder",
         )
         self.buttons = {
-            fmt: button(fmt, f"ex-export-{fmt}", lambda f=fmt: self.export(f), DESCRIPTIONS[fmt]) for fmt in FORMATS
+            fmt: button(fmt, f"ex-export-{fmt}", lambda f=fmt: self.export(f), DESCRIPTIONS[fmt], scene.state)
+            for fmt in FORMATS
         }
         self.status = with_class(w.HTML(), "ex-export-status")
         super().__init__(
@@ -60,7 +61,7 @@ class ExportPanel(w.VBox):
             ]
         )
         with_class(self, "ex-export-panel")
-        scene.observe(self._show, "export_status")
+        observe(scene, self._show, "export_status", "Export status", scene.state)
         self._show()
 
     def export(self, fmt: str) -> Path | None:

@@ -8,6 +8,7 @@ import ipywidgets as w
 
 import explorer
 from explorer.app.panels import button as _button
+from explorer.app.panels import observe as _observe
 from explorer.app.panels import with_class as _with_class
 
 
@@ -18,16 +19,23 @@ class SessionBox(w.VBox):
 
     def __init__(self, controller):
         self.controller = c = controller
+        st = c.state  # errors of the callbacks go to this app's log
         self.pairs = _with_class(w.Dropdown(options=self._pair_options(), description="pair"), "ex-pair")
-        load = _button("Load pair", "ex-load", lambda: c.load_pair(self.pairs.value))
+        load = _button("Load pair", "ex-load", lambda: c.load_pair(self.pairs.value), state=st)
         self.upload = _with_class(w.FileUpload(accept="image/*", multiple=True, description="Two images"), "ex-upload")
-        self.upload.observe(self._uploaded, "value")
-        empty = _button("Start empty", "ex-start-empty", c.start_empty, "no matches nor segments (undoable)")
+        _observe(self.upload, self._uploaded, "value", "Upload", st)
+        empty = _button("Start empty", "ex-start-empty", c.start_empty, "no matches nor segments (undoable)", state=st)
         own = _button(
-            "Pair's matches", "ex-start-pair", lambda: c.start_empty(with_pair_matches=True), "start again from them"
+            "Pair's matches",
+            "ex-start-pair",
+            lambda: c.start_empty(with_pair_matches=True),
+            "start again from them",
+            state=st,
         )
         self.versions = _with_class(w.Dropdown(options=[], description="version"), "ex-versions")
-        self.restore = _button("Restore", "ex-restore-version", self._restore, "make it the session (undoable)")
+        self.restore = _button(
+            "Restore", "ex-restore-version", self._restore, "make it the session (undoable)", state=st
+        )
         self.path = _with_class(
             w.Text(
                 description="file",
@@ -39,8 +47,8 @@ class SessionBox(w.VBox):
         self.overwrite = _with_class(
             w.Checkbox(description="replace", indent=False, layout=w.Layout(width="90px")), "ex-overwrite"
         )
-        save = _button("Save as", "ex-save", self._save, "write a copy (the autosave goes on as before)")
-        open_ = _button("Open", "ex-open", lambda: c.open_session_from(self.path.value))
+        save = _button("Save as", "ex-save", self._save, "write a copy (the autosave goes on as before)", state=st)
+        open_ = _button("Open", "ex-open", lambda: c.open_session_from(self.path.value), state=st)
         super().__init__(
             [
                 w.HBox([self.pairs, load]),
@@ -55,7 +63,7 @@ class SessionBox(w.VBox):
         if c.session_path is not None:
             self.path.value = str(c.session_path)
         c.on_versions(self._show_versions)
-        c.state.observe(self._show_pair, "pair_name")
+        _observe(c.state, self._show_pair, "pair_name", "Pair list", st)
         self._show_pair()
         self._show_versions()
 

@@ -15,7 +15,7 @@ import html
 
 import ipywidgets as w
 
-from explorer.app.panels import button, with_class
+from explorer.app.panels import button, observe, with_class
 from explorer.app.scene3d import DISPLAYS, MODES, SIDE_WINDOW, WINDOW, iframe_html
 
 VERDICT_COLOURS = {"chosen": "#b8860b", "kept": "#23a050", "rejected": "#888"}
@@ -38,7 +38,8 @@ class View3DPanel(w.VBox):
 
     def __init__(self, scene):
         self.scene = scene
-        go = button("Reconstruct", "ex-reconstruct", scene.reconstruct, "triangulate the inliers of the current F")
+        st = scene.state  # errors of the callbacks go to this app's log
+        go = button("Reconstruct", "ex-reconstruct", scene.reconstruct, "triangulate the inliers of the current F", st)
         go.layout.width, go.button_style = "130px", "primary"
         self.mode = with_class(w.ToggleButtons(options=MODES, value=scene.mode), "ex-3d-mode")
         self.display = with_class(w.ToggleButtons(options=DISPLAYS, value=scene.display), "ex-3d-display")
@@ -57,7 +58,7 @@ class View3DPanel(w.VBox):
         self.view = with_class(w.HTML(), "ex-3d-view")
         self.image = with_class(w.Image(format="png", layout=w.Layout(max_width="100%")), "ex-3d-image")
         self.plane = with_class(w.Dropdown(description="plane", options=[]), "ex-plane")
-        show = button("Show candidates", "ex-gallery-show", self._gallery)
+        show = button("Show candidates", "ex-gallery-show", self._gallery, "", st)
         self.angle = with_class(
             w.Text(
                 placeholder="e.g. 90",
@@ -66,7 +67,7 @@ class View3DPanel(w.VBox):
             ),
             "ex-known-angle",
         )
-        self.angle.observe(self._angle_changed, "value")
+        observe(self.angle, self._angle_changed, "value", "Known angle", st)
         self.gallery_status = with_class(w.HTML(), "ex-gallery-status")
         self.gallery_image = with_class(w.Image(format="png", layout=w.Layout(max_width="100%")), "ex-gallery-image")
         self.verdicts = with_class(w.HTML(), "ex-gallery-verdicts")
@@ -85,11 +86,11 @@ class View3DPanel(w.VBox):
             ]
         )
         with_class(self, "ex-3d-panel")
-        scene.observe(self._show_status, "status")
-        scene.observe(self._show_view, ["html", "png"])
-        scene.observe(self._show_gallery, ["gallery_png", "verdicts", "gallery_status"])
-        scene.observe(self._choices, "recon")
-        scene.state.observe(self._choices, ["result", "model"])
+        observe(scene, self._show_status, "status", "3D status", st)
+        observe(scene, self._show_view, ["html", "png"], "3D view", st)
+        observe(scene, self._show_gallery, ["gallery_png", "verdicts", "gallery_status"], "Candidates", st)
+        observe(scene, self._choices, "recon", "Plane list", st)
+        observe(st, self._choices, ["result", "model"], "Plane list", st)
         self._show_status()
         self._show_view()
         self._show_gallery()  # hides the empty image (a broken-image icon otherwise)
