@@ -49,7 +49,7 @@ def synthetic():
 def test_growth_runs_in_the_job_runner_with_the_pairs_intrinsics(synthetic):
     c, pl, _ = synthetic
     g = pl.growth
-    assert pl.n_events == len(g.events) > 0 and pl.k == 0
+    assert pl.n_events == len(g.events) > 0 and pl.k == pl.n_events  # the view shows the result: the end
     assert len(g.planes) >= 2 and "planes" in pl.status and "events" in pl.status
     assert pl.jobs.message.startswith("grow planes: done")
     rows = pl.planes_table()

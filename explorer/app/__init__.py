@@ -11,11 +11,22 @@ from __future__ import annotations
 import ipywidgets as w
 
 from explorer.app.controller import Controller
+from explorer.app.inspector_panel import InspectorPanel
 from explorer.app.job_bar import JobBar
 from explorer.app.jobs import JobRunner
-from explorer.app.panels import CanvasPanel, EditPanel, EstimatorPanel, MatchPanel, StatusLine
+from explorer.app.panels import CanvasPanel, EditPanel, EstimatorPanel, MatchPanel, StatusLine, with_class
 from explorer.app.planes_panel import PlanesPanel
 from explorer.app.state import AppState
+
+CONTROLS_HEIGHT = "calc(100vh - 150px)"  # the controls' column scrolls on its own below this
+
+
+def collapsible(title: str, panel, *, open_: bool = True) -> w.Accordion:
+    """``panel`` in an Accordion of its own titled ``title`` (open unless ``open_`` is False),
+    so that each panel opens and closes independently."""
+    acc = w.Accordion(children=[panel], titles=(title,), selected_index=0 if open_ else None)
+    panel.layout.margin = "0"
+    return with_class(acc, "ex-collapsible")
 
 
 class ExplorerApp(w.VBox):
@@ -46,23 +57,44 @@ class ExplorerApp(w.VBox):
         self.jobs = JobRunner()  # long work (estimates, plane growing, reconstruction, comparisons): progress + cancel
         self.controller.jobs = self.jobs
         self.job_bar = JobBar(self.jobs)
-        box = w.Layout(border="1px solid #ddd", padding="6px", margin="2px")
-        for p in (self.edit_panel, self.estimator_panel, self.match_panel):
-            p.layout = box
-        self.estimator_panel.layout.width = "440px"
-        panels = w.HBox(
-            [self.edit_panel, self.estimator_panel, self.match_panel], layout=w.Layout(flex_flow="row wrap")
-        )
         # the views of the later steps, one tab each: (title, panel) pairs
         views = []
-        views.append(("Planes", PlanesPanel(self)))  # plane growing replayed, epipolar bands
+        self.planes_panel = PlanesPanel(self)
+        views.append(("Planes", self.planes_panel))  # plane growing replayed, epipolar bands
         views += self._geometry_views()  # 3D, Compare, Export (explorer.app.scene3d, compare)
         self.views = w.Tab(children=[p for _, p in views])
         for i, (title, _) in enumerate(views):
             self.views.set_title(i, title)
         self.views.add_class("ex-views")
-        super().__init__([self.canvas_panel, self.status_line, panels, self.job_bar, self.views])
+        self.inspector_panel = InspectorPanel(self.controller, self.canvas)
+        super().__init__(self._layout())
         self.add_class("ex-app")
+
+    def _layout(self) -> list:
+        """The images, the planes playback, the status and the job bar in one column, the
+        controls in collapsible panels in a column beside it that scrolls on its own (at most
+        the window's height), so the images stay in view while the controls are worked; the
+        views (Planes, 3D, Compare, Export) below."""
+        images = w.VBox(
+            [self.canvas_panel, self.planes_panel.player, self.status_line, self.job_bar],
+            layout=w.Layout(flex="1 1 62%", min_width="0"),
+        )
+        self.match_panel.replace.value = False  # auto-matching adds to the matches unless asked to replace
+        self.controls = with_class(
+            w.VBox(
+                [
+                    collapsible("Edit", self.edit_panel),
+                    collapsible("Estimator", self.estimator_panel),
+                    collapsible("Auto-match", self.match_panel),
+                    collapsible("Match inspector", self.inspector_panel),
+                ],
+                layout=w.Layout(flex="0 1 38%", min_width="360px", max_height=CONTROLS_HEIGHT, overflow="auto"),
+            ),
+            "ex-controls",
+        )
+        with_class(images, "ex-images")
+        top = with_class(w.HBox([images, self.controls], layout=w.Layout(align_items="flex-start")), "ex-workspace")
+        return [top, self.views]
 
     def _geometry_views(self) -> list:
         """The 3D, comparison and export views: ``scene3d`` and ``comparison`` (controllers)."""

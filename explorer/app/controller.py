@@ -15,6 +15,7 @@ import numpy as np
 
 import explorer
 from explorer.app import jobs as jobs_module
+from explorer.app.match_rows import appended, kept_rows
 from explorer.app.options_text import parse_options
 from explorer.app.session import session_dir
 from explorer.app.session_actions import SessionActions, result_summary
@@ -27,6 +28,7 @@ AUTOSAVE_DELAY = 0.25  # s after the last edit (in a kernel; at once elsewhere)
 ESTIMATE_DELAY = 0.005  # s: lets the redraw of an edit leave the kernel before the estimate
 BACKGROUND_METHODS = frozenset({"lmeds", "ransac", "msac", "lo_ransac", "usac", "reprojection", "m_estimator"})
 _FIT_KEYS = ("x1", "x2", "s1", "s2", "model", "method", "options")
+_ROWS = {"match": "matches", "segment": "segment matches"}
 _KINDS = {"match": ("x1", "x2", 2, "pending"), "segment": ("s1", "s2", 4, "pending_segment")}
 
 
@@ -452,16 +454,17 @@ class Controller(SessionActions):
         return r.epipole_pixels
 
     # ---------------------------------------------------------------- matching
-    def auto_match(self, method: str | None = None, *, replace: bool = True, **options) -> bool:
+    def auto_match(self, method: str | None = None, *, replace: bool = False, **options) -> bool:
         """Match the points of the two shown images with a matcher of
-        ``explorer.matching.POINT_MATCHERS``; replaces (or appends to) the matches in one edit."""
+        ``explorer.matching.POINT_MATCHERS``; adds to the matches (those already there are not added
+        twice) or, with ``replace=True``, replaces them; one undoable edit."""
         from explorer.matching import match_points
 
         method = method or self.matcher
         self.matcher, self.matcher_options = method, dict(options)
         return self._matched("match", method, lambda a, b: match_points(a, b, method, **options), replace)
 
-    def auto_match_segments(self, *, replace: bool = True, **options) -> bool:
+    def auto_match_segments(self, *, replace: bool = False, **options) -> bool:
         """Detect and match line segments (``explorer.matching.match_segments``), one edit."""
         from explorer.matching import match_segments
 
@@ -476,13 +479,15 @@ class Controller(SessionActions):
             return False
         n1, n2, _cols, pend_name = _KINDS[kind]
         found = (m.x1, m.x2) if kind == "match" else (m.s1, m.s2)
-        if not replace:
-            found = (np.vstack([getattr(st, n1), found[0]]), np.vstack([getattr(st, n2), found[1]]))
+        old = len(getattr(st, n1))
+        if not replace:  # added to the hand-picked ones, never silently replacing them
+            found = appended(getattr(st, n1), getattr(st, n2), *found)
         st.edit(**{n1: found[0], n2: found[1], pend_name: None}, selection=None)
-        self._say(f"{what}: {len(m)} matches in {m.elapsed * 1e3:.0f} ms")
+        how = f"{old} replaced" if replace else f"{len(found[0]) - old} new added to the {old} there"
+        self._say(f"{what}: {len(m)} matches in {m.elapsed * 1e3:.0f} ms, {how}")
         return True
 
-    def auto_match_text(self, method: str, text: str = "", *, replace: bool = True) -> bool:
+    def auto_match_text(self, method: str, text: str = "", *, replace: bool = False) -> bool:
         try:
             options = parse_options(text)
         except ValueError as exc:
@@ -490,13 +495,67 @@ class Controller(SessionActions):
             return False
         return self.auto_match(method, replace=replace, **options)
 
-    def auto_match_segments_text(self, text: str = "", *, replace: bool = True) -> bool:
+    def auto_match_segments_text(self, text: str = "", *, replace: bool = False) -> bool:
         try:
             options = parse_options(text)
         except ValueError as exc:
             self._fail(exc)
             return False
         return self.auto_match_segments(replace=replace, **options)
+
+    # ------------------------------------------------ the match inspector (issue 13)
+    def row_residuals(self, kind: str = "match"):
+        """(residuals px, inlier flags) of the matches (kind "match", as :meth:`point_residuals`)
+        or of the segment matches ("segment": a homography's line residuals), or (None, None)
+        when the current result gives none that fit them."""
+        if kind == "match":
+            return self.point_residuals()
+        r = self.state.result
+        res = getattr(r, "residuals_lines", None) if r else None
+        if res is None or len(res) != self.state.n_segments:
+            return None, None
+        return np.asarray(res), np.asarray(r.inliers_lines, bool)
+
+    def delete_rows(self, kind: str, keep, what: str) -> int:
+        """Keep the matches (or segment matches) where ``keep`` (bool, one per row) is True and
+        delete the others, as ONE undoable edit; returns how many were deleted."""
+        st = self.state
+        n1, n2 = _KINDS[kind][:2]
+        keep = np.asarray(keep, bool)
+        gone = int((~keep).sum())
+        if gone:
+            st.edit(**{n1: getattr(st, n1)[keep], n2: getattr(st, n2)[keep]}, selection=None)
+            self._say(f"{gone} {_ROWS[kind]} deleted ({what}; undo brings them back)")
+        else:
+            st.status = f"no {_ROWS[kind]} to delete ({what})"
+        return gone
+
+    def delete_outliers(self, kind: str = "match") -> int:
+        """Delete the outliers of the current estimate (one edit); 0 and a status without one."""
+        return self._delete_by_residual(kind, "the outliers", outliers=True)
+
+    def delete_residual_above(self, threshold: float, kind: str = "match") -> int:
+        """Delete the rows of residual > ``threshold`` px under the current estimate (one edit)."""
+        try:
+            threshold = float(threshold)
+        except (TypeError, ValueError):
+            threshold = float("nan")
+        if not np.isfinite(threshold) or threshold < 0:
+            self._fail(ValueError(f"threshold: a residual in px >= 0, not {threshold!r}"))
+            return 0
+        return self._delete_by_residual(kind, f"residual > {threshold:g} px", above=threshold)
+
+    def _delete_by_residual(self, kind: str, what: str, **test) -> int:
+        if kind not in _KINDS:
+            self._fail(ValueError(f"kind: 'match' or 'segment', not {kind!r}"))
+            return 0
+        res, inl = self.row_residuals(kind)
+        if res is None:
+            self.state.status = f"cannot delete {what}: no estimate of the current {_ROWS[kind]}" + (
+                "" if kind == "match" else " (segments have residuals under a homography only)"
+            )
+            return 0
+        return self.delete_rows(kind, kept_rows(res, inl, **test), what)
 
 
 __all__ = ["Controller", "methods", "parse_options", "result_summary"]

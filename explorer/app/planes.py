@@ -179,8 +179,8 @@ class PlanesController(traitlets.HasTraits):
             return
         self._inputs, self._cache = inputs, None
         self.n_events = len(result.events)
-        self.k = 0
         self.growth = result
+        self.k = self.n_events  # the view shows the result: the end of the history
         sizes = ", ".join(str(len(p.members)) for p in result.planes) or "none"
         prior = " with the vertical axis prior" if with_prior else ""
         lines = result.line_labels
@@ -189,7 +189,7 @@ class PlanesController(traitlets.HasTraits):
         self.status = (
             f"{len(result.planes)} plane{'' if len(result.planes) == 1 else 's'} ({sizes} matches){prior} in "
             f"{result.elapsed:.2f} s, "
-            f"{self.n_events} events: Play or Step to watch them grow"
+            f"{self.n_events} events, shown at the end: |< and Play, or the plane marks, to watch them grow"
         )
 
     @property
@@ -291,6 +291,42 @@ class PlanesController(traitlets.HasTraits):
         if self._timer is not None:
             self._timer.cancel()
             self._timer = None
+
+    # ------------------------------------------------------- play by plane
+    def plane_marks(self) -> list[dict]:
+        """Where each plane of the history grew, in steps, sorted by ``start``: one dict per
+        "plane" event with ``label``, ``rgb``, ``start`` (just after the event that began its
+        hypothesis; 0 when none was recorded), ``grown`` (just after the hypothesis ended as
+        a candidate, or = ``accepted`` when it was not one) and ``accepted`` (just after the
+        plane's acceptance: in the energy grouping the planes are chosen at the end); []
+        without a growth."""
+        g = self.growth
+        if g is None:
+            return []
+        began, ended, marks = {}, {}, []
+        for i, ev in enumerate(g.events):
+            if ev.kind == "hypothesis":
+                began[ev.hypothesis] = i + 1
+            elif ev.kind == "candidate":
+                ended[ev.hypothesis] = i + 1
+            elif ev.kind == "plane":
+                rgb = tuple(float(c) for c in ov.plane_rgb([ev.plane])[0])
+                start = began.get(ev.hypothesis, 0)
+                grown = ended.get(ev.hypothesis, i + 1)
+                marks.append({"label": int(ev.plane), "rgb": rgb, "start": start, "grown": grown, "accepted": i + 1})
+        return sorted(marks, key=lambda m: m["start"])
+
+    def next_plane(self) -> None:
+        """Seek to the start of the next plane (after ``k``), or the end when none is left."""
+        starts = [m["start"] for m in self.plane_marks() if m["start"] > self.k]
+        self.pause()
+        self.seek(starts[0] if starts else self.n_events)
+
+    def previous_plane(self) -> None:
+        """Seek to the start of the previous plane (before ``k``), or the start."""
+        starts = [m["start"] for m in self.plane_marks() if m["start"] < self.k]
+        self.pause()
+        self.seek(starts[-1] if starts else 0)
 
     # ------------------------------------------------------------ what it shows
     def replayed(self) -> dict | None:

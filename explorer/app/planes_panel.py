@@ -1,6 +1,7 @@
 """The planes view (thin ipywidgets over :mod:`explorer.app.planes`): Grow planes, the
-playback of the Kalman hypothesize-and-verify, the list of found planes, the prior; and
-the epipolar-band checkbox and its covariance (analytic or Monte Carlo, with its trials),
+playback of the Kalman hypothesize-and-verify (``player``: its buttons, the timeline marked
+by plane and the event text, which the app places under the images), the list of found
+planes, the prior; and the epipolar-band checkbox and its covariance (analytic or Monte Carlo, with its trials),
 placed beside the canvas's own options."""
 
 from __future__ import annotations
@@ -38,6 +39,35 @@ def planes_html(rows) -> str:
     return (
         f'<table class="ex-planes-table" data-planes="{n}" style="font-size:12px">'
         f"<tr><th>plane</th><th>matches</th><th>pruning (section 5) / motion (section 6)</th></tr>{body}</table>"
+    )
+
+
+def timeline_html(marks, k: int, n: int) -> str:
+    """The history as a bar (``.ex-timeline[data-k][data-n][data-marks]``): each plane's growth
+    as a span in its colour (``.ex-mark[data-label][data-start]``, from its hypothesis to its
+    candidate), a tick where it was accepted, and the cursor at step ``k`` of ``n``."""
+    scale = 100.0 / max(n, 1)
+    parts = []
+    for m in marks:
+        r, g, b = (int(255 * c) for c in m["rgb"])
+        left, width = m["start"] * scale, max((m["grown"] - m["start"]) * scale, 0.4)
+        tip = f"plane {m['label']}: grown from step {m['start']} to {m['grown']}, accepted at {m['accepted']}"
+        parts.append(
+            f'<span class="ex-mark" data-label="{m["label"]}" data-start="{m["start"]}" title="{tip}" '
+            f'style="position:absolute;top:0;bottom:0;left:{left:.3f}%;width:{width:.3f}%;background:rgb({r},{g},{b})">'
+            "</span>"
+            f'<span style="position:absolute;top:0;bottom:0;left:{m["accepted"] * scale:.3f}%;width:2px;'
+            f'background:rgb({r},{g},{b});border-left:1px solid #333"></span>'
+        )
+    parts.append(
+        f'<span class="ex-cursor" style="position:absolute;top:-2px;bottom:-2px;left:{k * scale:.3f}%;width:2px;'
+        'background:#d03050"></span>'
+    )
+    return (
+        f'<div class="ex-timeline" data-k="{k}" data-n="{n}" data-marks="{len(marks)}" title="planes along the history"'
+        ' style="position:relative;height:12px;margin:2px 0 4px 0;background:#e8e8e8;border-radius:2px">'
+        + "".join(parts)
+        + "</div>"
     )
 
 
@@ -80,6 +110,8 @@ class PlanesPanel(w.VBox):
         )
         self.play.observe(self._play, "value")
         start = button("|<", "ex-start", pl.to_start, "the start")
+        prev_plane = button("< plane", "ex-prev-plane", pl.previous_plane, "the start of the previous plane")
+        next_plane = button("plane >", "ex-next-plane", pl.next_plane, "the start of the next plane")
         back = button("< Back", "ex-back", pl.back, "one step back")
         step = button("Step >", "ex-step", pl.step, "one step forward")
         end = button(">|", "ex-end", pl.to_end, "the end")
@@ -97,6 +129,22 @@ class PlanesPanel(w.VBox):
             "ex-event-slider",
         )
         self.event = with_class(w.HTML(), "ex-event")
+        self.timeline = with_class(w.HTML(timeline_html([], 0, 0), layout=w.Layout(width="95%")), "ex-timeline-box")
+        # the playback, beside the images (the app's layout places it under the canvas)
+        self.player = with_class(
+            w.VBox(
+                [
+                    w.HBox(
+                        [grow, start, prev_plane, back, self.play, step, next_plane, end, self.step_by, self.speed],
+                        layout=w.Layout(flex_flow="row wrap"),
+                    ),
+                    self.slider,
+                    self.timeline,
+                    self.event,
+                ]
+            ),
+            "ex-player",
+        )
         self.table = with_class(w.HTML(planes_html([])), "ex-planes-list")
         self.message = with_class(w.HTML(), "ex-planes-status")
         legend = w.HTML(
@@ -133,17 +181,11 @@ class PlanesPanel(w.VBox):
         super().__init__(
             [
                 w.HBox(
-                    [grow, self.marginalise, self.sigma, self.min_support, self.hypotheses],
+                    [self.marginalise, self.sigma, self.min_support, self.hypotheses, self.show],
                     layout=w.Layout(flex_flow="row wrap"),
                 ),
                 w.HBox([self.use_prior, self.prior_eps, self.prior_angle], layout=w.Layout(flex_flow="row wrap")),
                 self.prior_note,
-                w.HBox(
-                    [start, back, self.play, step, end, self.step_by, self.speed, self.show],
-                    layout=w.Layout(flex_flow="row wrap"),
-                ),
-                self.slider,
-                self.event,
                 legend,
                 self.message,
                 self.table,
@@ -213,6 +255,7 @@ class PlanesPanel(w.VBox):
         self.event.value = (
             f'<div class="ex-event-text" data-k="{pl.k}" data-n="{pl.n_events}">{html.escape(pl.describe())}</div>'
         )
+        self.timeline.value = timeline_html(pl.plane_marks(), pl.k, pl.n_events)
 
     def _show_status(self, _change=None):
         self.message.value = f'<span class="ex-planes-message">{html.escape(self.planes.status)}</span>'

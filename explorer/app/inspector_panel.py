@@ -1,0 +1,102 @@
+"""The match inspector's panel (thin ipywidgets over :class:`explorer.app.inspector.MatchInspector`):
+points or segments, the residual filter, "Delete outliers", "Delete residual > x", the pages
+and the table (:class:`explorer.app.inspector_table.InspectorTable`)."""
+
+from __future__ import annotations
+
+import html
+
+import ipywidgets as w
+import numpy as np
+
+from explorer.app.inspector import MatchInspector
+from explorer.app.inspector_table import InspectorTable, json_rows
+from explorer.app.panels import button, with_class
+
+KIND_OPTIONS = [("points", "match"), ("segments", "segment")]
+
+
+def canvas_focus(canvas):
+    """``focus(x1, y1, x2, y2)`` centring both images of ``canvas`` on a point pair, when the
+    canvas has its own ``focus(x1, y1, x2, y2)`` (else nothing: the row is only selected;
+    ipywidgets' ``DOMWidget.focus()``, the keyboard focus, is not that one)."""
+
+    def focus(x1, y1, x2, y2):
+        f = getattr(canvas, "focus", None)
+        if callable(f) and getattr(f, "__func__", None) is not w.DOMWidget.focus:
+            f(x1, y1, x2, y2)
+
+    return focus
+
+
+class InspectorPanel(w.VBox):
+    """The inspector of an app's matches: ``inspector`` (:class:`MatchInspector`), ``table``."""
+
+    def __init__(self, controller, canvas=None):
+        self.controller = controller
+        self.inspector = ins = MatchInspector(controller, focus=None if canvas is None else canvas_focus(canvas))
+        self.kind = with_class(w.ToggleButtons(options=KIND_OPTIONS, value=ins.kind), "ex-inspector-kind")
+        self.kind.style.button_width = "80px"
+        self.low = with_class(w.FloatText(value=0.0, description="residual ≥", layout=_width(150)), "ex-filter-min")
+        self.high = with_class(w.Text(placeholder="any", description="≤", layout=_width(120)), "ex-filter-max")
+        for box in (self.low, self.high):
+            box.style.description_width = "initial"
+        self.low.observe(self._filter, "value")
+        self.high.observe(self._filter, "value")
+        self.threshold = with_class(
+            w.BoundedFloatText(value=ins.threshold, min=0, max=1e6, step=0.5, description="x (px)"),
+            "ex-inspector-threshold",
+        )
+        self.threshold.layout.width, self.threshold.style.description_width = "130px", "initial"
+        self.threshold.observe(lambda ch: setattr(ins, "threshold", float(ch.new)), "value")
+        outliers = button("Delete outliers", "ex-delete-outliers", ins.delete_outliers, "one edit: Undo restores")
+        above = button("Delete residual > x", "ex-delete-above", ins.delete_above, "one edit: Undo restores")
+        prev = button("<", "ex-page-prev", lambda: ins.goto(ins.page - 1), "previous page")
+        nxt = button(">", "ex-page-next", lambda: ins.goto(ins.page + 1), "next page")
+        self.pages = with_class(w.HTML(), "ex-inspector-pages")
+        self.table = InspectorTable()
+        self.table.on_event(self._event)
+        self.kind.observe(lambda ch: setattr(ins, "kind", ch.new), "value")
+        super().__init__(
+            [
+                w.HBox([self.kind, self.low, self.high], layout=w.Layout(flex_flow="row wrap")),
+                w.HBox([outliers, self.threshold, above], layout=w.Layout(flex_flow="row wrap")),
+                w.HBox([prev, self.pages, nxt]),
+                self.table,
+            ]
+        )
+        with_class(self, "ex-inspector-panel")
+        ins.observe(self._show, "version")
+        self._show()
+
+    def _filter(self, _change=None):
+        text = self.high.value.strip()
+        try:
+            high = float(text) if text else np.inf
+            self.inspector.set_filter(float(self.low.value), high)
+        except ValueError as exc:
+            self.controller.state.status = f"residual filter: {exc}"
+
+    def _event(self, ev: dict):
+        if ev["type"] == "row":
+            self.inspector.click(int(ev["index"]))
+        elif ev.get("column") in self.inspector.columns:
+            self.inspector.sort(ev["column"])
+
+    def _show(self, _change=None):
+        ins, t = self.inspector, self.table
+        with t.hold_sync():
+            t.columns = list(ins.columns)
+            t.rows = json_rows(ins.page_rows())
+            t.selected = ins.selected()
+            t.sort_by, t.descending = ins.sort_by, ins.descending
+        n = len(self.controller.state.x1 if ins.kind == "match" else self.controller.state.s1)
+        self.pages.value = (
+            f'<span class="ex-page" data-page="{ins.page}" data-pages="{ins.n_pages}" data-shown="{ins.n_shown}"'
+            f' data-total="{n}">page {ins.page + 1} of {ins.n_pages} &middot; {ins.n_shown} of {n} '
+            f"{html.escape('matches' if ins.kind == 'match' else 'segment matches')} shown</span>"
+        )
+
+
+def _width(px: int) -> w.Layout:
+    return w.Layout(width=f"{px}px")
