@@ -18,7 +18,7 @@ from explorer.app.panels import CanvasPanel, EditPanel, EstimatorPanel, MatchPan
 from explorer.app.planes_panel import PlanesPanel
 from explorer.app.state import AppState
 
-CONTROLS_HEIGHT = "calc(100vh - 150px)"  # the controls' column scrolls on its own below this
+CONTROLS_HEIGHT = "calc(100vh - 200px)"  # the controls' column scrolls on its own below this
 
 
 def collapsible(title: str, panel, *, open_: bool = True) -> w.Accordion:

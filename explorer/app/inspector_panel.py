@@ -36,7 +36,7 @@ class InspectorPanel(w.VBox):
         self.controller = controller
         self.inspector = ins = MatchInspector(controller, focus=None if canvas is None else canvas_focus(canvas))
         self.kind = with_class(w.ToggleButtons(options=KIND_OPTIONS, value=ins.kind), "ex-inspector-kind")
-        self.kind.style.button_width = "80px"
+        self.kind.style.button_width = "90px"
         self.low = with_class(w.FloatText(value=0.0, description="residual ≥", layout=_width(150)), "ex-filter-min")
         self.high = with_class(w.Text(placeholder="any", description="≤", layout=_width(120)), "ex-filter-max")
         for box in (self.low, self.high):
@@ -53,6 +53,8 @@ class InspectorPanel(w.VBox):
         above = button("Delete residual > x", "ex-delete-above", ins.delete_above, "one edit: Undo restores")
         prev = button("<", "ex-page-prev", lambda: ins.goto(ins.page - 1), "previous page")
         nxt = button(">", "ex-page-next", lambda: ins.goto(ins.page + 1), "next page")
+        for b in (prev, nxt):
+            b.layout = w.Layout(width="36px", min_width="36px")
         self.pages = with_class(w.HTML(), "ex-inspector-pages")
         self.table = InspectorTable()
         self.table.on_event(self._event)

@@ -14,7 +14,7 @@ import traitlets
 _HERE = Path(__file__).resolve().parent
 
 CSS = """
-.ex-inspector-scroll { max-height: 340px; overflow-y: auto; border: 1px solid #ddd; }
+.ex-inspector-scroll { max-height: 340px; overflow: auto; border: 1px solid #ddd; }
 .ex-inspector-table { border-collapse: collapse; font: 12px monospace; width: 100%; }
 .ex-inspector-table th { position: sticky; top: 0; background: #eee; cursor: pointer; padding: 2px 6px;
   text-align: right; user-select: none; }

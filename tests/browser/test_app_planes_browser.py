@@ -60,8 +60,13 @@ def test_grow_planes_and_step_through_the_history(app_page, shots):
     page.locator(".ex-grow").first.click()
     page.wait_for_function("() => Number(document.querySelector('.ex-event-text').dataset.n) > 0", timeout=60_000)
     n = k.py("panel.planes.n_events")
-    assert n > 0 and k.py("panel.planes.k") == 0 and k.py("len(panel.planes.growth.planes)") >= 1
+    assert n > 0 and k.py("len(panel.planes.growth.planes)") >= 1
+    # after Grow the view shows the result: the end of the history
+    page.wait_for_function(f"() => document.querySelector('.ex-event-text').dataset.k === '{n}'")
+    assert k.py("panel.planes.k") == n
     shot(shots, page, "planes_grown")
+    page.locator(".ex-start").first.click()
+    page.wait_for_function("() => document.querySelector('.ex-event-text').dataset.k === '0'")
     for i in range(1, 4):  # one event per click
         page.locator(".ex-step").first.click()
         page.wait_for_function(f"() => document.querySelector('.ex-event-text').dataset.k === '{i}'")
