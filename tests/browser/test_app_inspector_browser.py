@@ -39,6 +39,11 @@ def in_view(page, selector: str, min_height: float = 10) -> bool:
     return r["height"] >= min_height and r["top"] >= r["view_top"] - 0.5 and r["bottom"] <= r["view_bottom"] + 0.5
 
 
+def wait_selected(page, index: int) -> None:
+    """Wait until the inspector's table shows row ``index`` selected."""
+    page.wait_for_function(f"() => {NODE}.querySelector('table.ex-inspector-table').dataset.selected === '{index}'")
+
+
 def element_shot(shots, page, selector: str, name: str):
     shots.n += 1
     path = shots.folder / f"{shots.n:02d}_{name}.png"
@@ -56,9 +61,7 @@ def test_click_a_row_and_the_selection_moves(app_page, shots):
         row.scroll_into_view_if_needed()
         row.click()
         until(lambda i=index: k.py("app.state.selection") == ("match", i), f"match {index} selected")
-        page.wait_for_function(
-            f"() => {NODE}.querySelector('table.ex-inspector-table').dataset.selected === '{index}'"
-        )
+        wait_selected(page, index)
         assert "ex-selected-row" in (row.get_attribute("class") or "")
         page.wait_for_function(f"() => {NODE}.querySelector('.ex-status').textContent.includes('match {index}:')")
     # sort by residual, descending: the first row is the largest residual
@@ -140,9 +143,7 @@ def test_inspector_redraw_with_many_matches(app_page, shots):
         index = int(row.get_attribute("data-index"))
         t = time.perf_counter()
         row.click()
-        page.wait_for_function(
-            f"() => {NODE}.querySelector('table.ex-inspector-table').dataset.selected === '{index}'"
-        )
+        wait_selected(page, index)
         clicks.append((time.perf_counter() - t) * 1e3)
     for _ in range(4):
         order = f"{NODE}.querySelector('table.ex-inspector-table').dataset"
