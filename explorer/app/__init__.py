@@ -19,6 +19,9 @@ from explorer.app.planes_panel import PlanesPanel
 from explorer.app.state import AppState
 
 CONTROLS_HEIGHT = "calc(100vh - 200px)"  # the controls' column scrolls on its own below this
+# side by side when the images get at least IMAGES_WIDTH and the controls CONTROLS_WIDTH (the
+# images take most of the rest); in a narrower notebook the controls wrap below the images
+IMAGES_WIDTH, CONTROLS_WIDTH = "720px", "400px"
 
 
 def collapsible(title: str, panel, *, open_: bool = True) -> w.Accordion:
@@ -73,11 +76,12 @@ class ExplorerApp(w.VBox):
     def _layout(self) -> list:
         """The images, the planes playback, the status and the job bar in one column, the
         controls in collapsible panels in a column beside it that scrolls on its own (at most
-        the window's height), so the images stay in view while the controls are worked; the
-        views (Planes, 3D, Compare, Export) below."""
+        the window's height), so the images stay in view while the controls are worked (in a
+        notebook too narrow for both, the controls wrap below the images); the views (Planes,
+        3D, Compare, Export) below."""
         images = w.VBox(
             [self.canvas_panel, self.planes_panel.player, self.status_line, self.job_bar],
-            layout=w.Layout(flex="1 1 62%", min_width="0"),
+            layout=w.Layout(flex=f"3 1 {IMAGES_WIDTH}", min_width="0"),
         )
         self.match_panel.replace.value = False  # auto-matching adds to the matches unless asked to replace
         self.controls = with_class(
@@ -88,12 +92,13 @@ class ExplorerApp(w.VBox):
                     collapsible("Auto-match", self.match_panel),
                     collapsible("Match inspector", self.inspector_panel),
                 ],
-                layout=w.Layout(flex="0 1 38%", min_width="360px", max_height=CONTROLS_HEIGHT, overflow="auto"),
+                layout=w.Layout(flex=f"1 0 {CONTROLS_WIDTH}", max_height=CONTROLS_HEIGHT, overflow="auto"),
             ),
             "ex-controls",
         )
         with_class(images, "ex-images")
-        top = with_class(w.HBox([images, self.controls], layout=w.Layout(align_items="flex-start")), "ex-workspace")
+        row = w.Layout(align_items="flex-start", flex_flow="row wrap")
+        top = with_class(w.HBox([images, self.controls], layout=row), "ex-workspace")
         return [top, self.views]
 
     def _geometry_views(self) -> list:

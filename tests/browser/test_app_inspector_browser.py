@@ -52,8 +52,12 @@ def element_shot(shots, page, selector: str, name: str):
     return path
 
 
+WIDE = {"width": 1900, "height": 1300}  # a notebook wide enough for the controls beside the images
+
+
 def test_click_a_row_and_the_selection_moves(app_page, shots):
     page, k = app_page
+    page.set_viewport_size(WIDE)  # this module's page only (the fixtures are per module)
     k.run("app.controller.start_empty(with_pair_matches=True); app.controller.flush()")
     page.wait_for_function(f"() => {NODE}.querySelectorAll('tr.ex-inspector-row').length > 10")
     for index in (5, 12):
@@ -92,6 +96,12 @@ def test_delete_outliers_then_undo(app_page, shots):
 def test_the_images_stay_in_view_while_the_controls_scroll(app_page, shots):
     page, k = app_page
     page.locator(".ex-root").first.scroll_into_view_if_needed()
+    beside = page.evaluate(
+        f"""() => {{ const a = {NODE}.querySelector('.ex-images').getBoundingClientRect(),
+                     b = {NODE}.querySelector('.ex-controls').getBoundingClientRect();
+                     return [a.right, b.left, a.width]; }}"""
+    )
+    assert beside[0] <= beside[1] + 1 and beside[2] >= 720, beside  # the controls beside the images
     for sel in ("button.ex-delete-above", ".ex-match-panel .ex-matcher", "button.ex-undo", ".ex-page-next"):
         page.locator(sel).first.scroll_into_view_if_needed()
         assert in_view(page, sel), sel
