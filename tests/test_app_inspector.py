@@ -160,6 +160,9 @@ def test_a_rows_click_selects_it_and_centres_both_images():
     assert "match 7" in c.state.status and "residual" in c.state.status
     ins.click(10_000)
     assert c.state.selection == ("match", 7) and "no match 10000" in c.state.status
+    ins.page_size = 10
+    c.select("match", 57)  # selected elsewhere (in the images): the table turns to its page
+    assert ins.page == 5 and 57 in ins.page_rows()[:, 0]
 
 
 def test_delete_outliers_is_one_edit_and_undo_restores_it():

@@ -52,9 +52,17 @@ class MatchInspector(traitlets.HasTraits):
 
     def _changed(self, change=None) -> None:
         self._cache = None
-        if change is not None and change.name not in ("selection", "page"):
+        if change is not None and change.name == "selection":
+            self._show_selected()
+        elif change is not None:
             self.page = min(self.page, max(self.n_pages - 1, 0))
         self._bump()
+
+    def _show_selected(self) -> None:
+        """Turn to the page of the selected row (selected in the images, say) when it is shown."""
+        at = np.flatnonzero(self.order() == self.selected())
+        if len(at):
+            self.page = int(at[0]) // max(self.page_size, 1)
 
     def _bump(self) -> None:
         self.version += 1
