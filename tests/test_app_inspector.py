@@ -31,21 +31,12 @@ def _corridor():
 
 
 @pytest.fixture(scope="module")
-def app():
-    import os
-    import tempfile
-
+def app(tmp_path_factory):
     from explorer.app import ExplorerApp
 
-    old = os.environ.get("EXPLORER_SESSION_DIR")
-    os.environ["EXPLORER_SESSION_DIR"] = tempfile.mkdtemp()
-    try:
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("EXPLORER_SESSION_DIR", str(tmp_path_factory.mktemp("sessions")))
         a = ExplorerApp("corridor", autosave=False)
-    finally:
-        if old is None:
-            os.environ.pop("EXPLORER_SESSION_DIR")
-        else:
-            os.environ["EXPLORER_SESSION_DIR"] = old
     a.controller.flush()
     return a
 

@@ -52,6 +52,22 @@ def _same(a, b) -> bool:
     return a is b or (a is not None and b is not None and a.shape == b.shape and np.array_equal(a, b))
 
 
+def _plane_marks(g) -> list[dict]:
+    """:meth:`PlanesController.plane_marks` of the growth ``g``."""
+    began, ended, marks = {}, {}, []
+    for i, ev in enumerate(g.events):
+        if ev.kind == "hypothesis":
+            began[ev.hypothesis] = i + 1
+        elif ev.kind == "candidate":
+            ended[ev.hypothesis] = i + 1
+        elif ev.kind == "plane":
+            rgb = tuple(float(c) for c in ov.plane_rgb([ev.plane])[0])
+            start = began.get(ev.hypothesis, 0)
+            grown = ended.get(ev.hypothesis, i + 1)
+            marks.append({"label": int(ev.plane), "rgb": rgb, "start": start, "grown": grown, "accepted": i + 1})
+    return sorted(marks, key=lambda m: m["start"])
+
+
 class PlanesController(traitlets.HasTraits):
     """Plane growing on the app's matches, replayed step by step.
 
@@ -91,6 +107,7 @@ class PlanesController(traitlets.HasTraits):
         self._cache: tuple | None = None
         self._timer = None
         self._loop = None
+        self._marks = None  # (growth, its plane_marks())
         attach_layer(controller, self.layer)
         self.observe(self._changed, ["k", "show", "growth"])
 
@@ -303,18 +320,9 @@ class PlanesController(traitlets.HasTraits):
         g = self.growth
         if g is None:
             return []
-        began, ended, marks = {}, {}, []
-        for i, ev in enumerate(g.events):
-            if ev.kind == "hypothesis":
-                began[ev.hypothesis] = i + 1
-            elif ev.kind == "candidate":
-                ended[ev.hypothesis] = i + 1
-            elif ev.kind == "plane":
-                rgb = tuple(float(c) for c in ov.plane_rgb([ev.plane])[0])
-                start = began.get(ev.hypothesis, 0)
-                grown = ended.get(ev.hypothesis, i + 1)
-                marks.append({"label": int(ev.plane), "rgb": rgb, "start": start, "grown": grown, "accepted": i + 1})
-        return sorted(marks, key=lambda m: m["start"])
+        if self._marks is None or self._marks[0] is not g:  # once per growth (55,000 events, say)
+            self._marks = (g, _plane_marks(g))
+        return self._marks[1]
 
     def next_plane(self) -> None:
         """Seek to the start of the next plane (after ``k``), or the end when none is left."""
