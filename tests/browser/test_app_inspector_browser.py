@@ -9,8 +9,6 @@ client and saves screenshots (their paths are printed with ``pytest -s``).
 
 from __future__ import annotations
 
-import time
-
 from jupyter_harness import report_timing, until
 
 NODE = "window.jupyterapp.shell.currentWidget.node"
@@ -42,6 +40,25 @@ def in_view(page, selector: str, min_height: float = 10) -> bool:
 def wait_selected(page, index: int) -> None:
     """Wait until the inspector's table shows row ``index`` selected."""
     page.wait_for_function(f"() => {NODE}.querySelector('table.ex-inspector-table').dataset.selected === '{index}'")
+
+
+TABLE = f"{NODE}.querySelector('table.ex-inspector-table')"
+
+
+def in_page_ms(page, selector: str, done: str) -> float:
+    """ms from a click on ``selector`` in the inspector's table (dispatched in the page, so no
+    Playwright overhead) to the frame where ``done`` (a JS expression of ``t``, the table's
+    dataset) holds: the message to Python, its answer, and the table drawn again."""
+    return page.evaluate(
+        f"""async () => {{
+          const table = {TABLE}, t = table.dataset, t0 = performance.now();
+          table.querySelector('{selector}').click();
+          await new Promise((ok, fail) => {{
+            const late = () => performance.now() - t0 > 20000;
+            const check = () => ({done}) ? ok() : late() ? fail(new Error('late')) : requestAnimationFrame(check);
+            check(); }});
+          return performance.now() - t0; }}"""
+    )
 
 
 def element_shot(shots, page, selector: str, name: str):
@@ -149,24 +166,15 @@ def test_inspector_redraw_with_many_matches(app_page, shots):
     page.wait_for_function(f"() => {NODE}.querySelector('.ex-count').dataset.matches === '2000'")
     clicks, sorts = [], []
     for i in range(8):
-        row = page.locator("tr.ex-inspector-row").nth(2 + i)
-        index = int(row.get_attribute("data-index"))
-        t = time.perf_counter()
-        row.click()
-        wait_selected(page, index)
-        clicks.append((time.perf_counter() - t) * 1e3)
+        index = int(page.locator("tr.ex-inspector-row").nth(2 + i).get_attribute("data-index"))
+        clicks.append(in_page_ms(page, f'tr.ex-inspector-row[data-index="{index}"]', f"t.selected === '{index}'"))
     for _ in range(4):
-        order = f"{NODE}.querySelector('table.ex-inspector-table').dataset"
-        order = f"({order}.sortBy + {order}.descending)"
-        before = page.evaluate(f"() => {order}")
-        t = time.perf_counter()
-        page.locator('table.ex-inspector-table th[data-column="residual"]').first.click()
-        page.wait_for_function(f"() => {order} !== '{before}'")
-        sorts.append((time.perf_counter() - t) * 1e3)
+        before = page.evaluate(f"() => {{ const t = {TABLE}.dataset; return t.sortBy + t.descending; }}")
+        sorts.append(in_page_ms(page, 'th[data-column="residual"]', f"t.sortBy + t.descending !== '{before}'"))
     clicks.sort()
     sorts.sort()
     report_timing(
-        f"inspector, 2000 matches (pages of 100 rows): row click -> selected row drawn median "
+        f"inspector, 2000 matches (pages of 100 rows), in the page: row click -> selected row drawn median "
         f"{clicks[len(clicks) // 2]:.0f} ms, max {clicks[-1]:.0f} ms; sort by residual -> table drawn median "
         f"{sorts[len(sorts) // 2]:.0f} ms, max {sorts[-1]:.0f} ms"
     )
