@@ -12,11 +12,25 @@ import ipywidgets as w
 
 from explorer.app.controller import Controller
 from explorer.app.drop import DropZone
+from explorer.app.inspector_panel import InspectorPanel
 from explorer.app.job_bar import JobBar
 from explorer.app.jobs import JobRunner
-from explorer.app.panels import CanvasPanel, EditPanel, EstimatorPanel, MatchPanel, StatusLine
+from explorer.app.panels import CanvasPanel, EditPanel, EstimatorPanel, MatchPanel, StatusLine, with_class
 from explorer.app.planes_panel import PlanesPanel
 from explorer.app.state import AppState
+
+CONTROLS_HEIGHT = "calc(100vh - 200px)"  # the controls' column scrolls on its own below this
+# side by side when the images get at least IMAGES_WIDTH and the controls CONTROLS_WIDTH (the
+# images take most of the rest); in a narrower notebook the controls wrap below the images
+IMAGES_WIDTH, CONTROLS_WIDTH = "720px", "400px"
+
+
+def collapsible(title: str, panel, *, open_: bool = True) -> w.Accordion:
+    """``panel`` in an Accordion of its own titled ``title`` (open unless ``open_`` is False),
+    so that each panel opens and closes independently."""
+    acc = w.Accordion(children=[panel], titles=(title,), selected_index=0 if open_ else None)
+    panel.layout.margin = "0"
+    return with_class(acc, "ex-collapsible")
 
 
 class ExplorerApp(w.VBox):
@@ -47,25 +61,47 @@ class ExplorerApp(w.VBox):
         self.jobs = JobRunner()  # long work (estimates, plane growing, reconstruction, comparisons): progress + cancel
         self.controller.jobs = self.jobs
         self.job_bar = JobBar(self.jobs)
-        box = w.Layout(border="1px solid #ddd", padding="6px", margin="2px")
-        for p in (self.edit_panel, self.estimator_panel, self.match_panel):
-            p.layout = box
-        self.estimator_panel.layout.width = "440px"
-        panels = w.HBox(
-            [self.edit_panel, self.estimator_panel, self.match_panel], layout=w.Layout(flex_flow="row wrap")
-        )
         # the views of the later steps, one tab each: (title, panel) pairs
         views = []
-        views.append(("Planes", PlanesPanel(self)))  # plane growing replayed, epipolar bands
+        self.planes_panel = PlanesPanel(self)
+        views.append(("Planes", self.planes_panel))  # plane growing replayed, epipolar bands
         views += self._geometry_views()  # 3D, Compare, Export (explorer.app.scene3d, compare)
         self.views = w.Tab(children=[p for _, p in views])
         for i, (title, _) in enumerate(views):
             self.views.set_title(i, title)
         self.views.add_class("ex-views")
-        super().__init__(
-            [self.canvas_panel, self.status_line, DropZone(self.controller), panels, self.job_bar, self.views]
-        )
+        self.inspector_panel = InspectorPanel(self.controller, self.canvas)
+        self.drop_zone = DropZone(self.controller)  # two images dropped here open as an own pair
+        super().__init__(self._layout())
         self.add_class("ex-app")
+
+    def _layout(self) -> list:
+        """The images, the planes playback, the status and the job bar in one column, the
+        controls in collapsible panels in a column beside it that scrolls on its own (at most
+        the window's height), so the images stay in view while the controls are worked (in a
+        notebook too narrow for both, the controls wrap below the images); the views (Planes,
+        3D, Compare, Export) below."""
+        images = w.VBox(
+            [self.canvas_panel, self.planes_panel.player, self.status_line, self.job_bar, self.drop_zone],
+            layout=w.Layout(flex=f"3 1 {IMAGES_WIDTH}", min_width="0"),
+        )
+        self.match_panel.replace.value = False  # auto-matching adds to the matches unless asked to replace
+        self.controls = with_class(
+            w.VBox(
+                [
+                    collapsible("Edit", self.edit_panel),
+                    collapsible("Estimator", self.estimator_panel),
+                    collapsible("Auto-match", self.match_panel),
+                    collapsible("Match inspector", self.inspector_panel),
+                ],
+                layout=w.Layout(flex=f"1 0 {CONTROLS_WIDTH}", max_height=CONTROLS_HEIGHT, overflow="auto"),
+            ),
+            "ex-controls",
+        )
+        with_class(images, "ex-images")
+        row = w.Layout(align_items="flex-start", flex_flow="row wrap")
+        top = with_class(w.HBox([images, self.controls], layout=row), "ex-workspace")
+        return [top, self.views]
 
     def _geometry_views(self) -> list:
         """The 3D, comparison and export views: ``scene3d`` and ``comparison`` (controllers)."""
