@@ -85,7 +85,6 @@ class ExplorerApp(w.VBox):
             [self.canvas_panel, self.planes_panel.player, self.status_line, self.job_bar, self.drop_zone],
             layout=w.Layout(flex=f"3 1 {IMAGES_WIDTH}", min_width="0"),
         )
-        self.match_panel.replace.value = False  # auto-matching adds to the matches unless asked to replace
         self.controls = with_class(
             w.VBox(
                 [

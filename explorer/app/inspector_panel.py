@@ -9,9 +9,10 @@ import html
 import ipywidgets as w
 import numpy as np
 
+from explorer.app import errors
 from explorer.app.inspector import MatchInspector
 from explorer.app.inspector_table import InspectorTable, json_rows
-from explorer.app.panels import button, with_class
+from explorer.app.panels import button, observe, with_class
 
 KIND_OPTIONS = [("points", "match"), ("segments", "segment")]
 
@@ -35,30 +36,31 @@ class InspectorPanel(w.VBox):
     def __init__(self, controller, canvas=None):
         self.controller = controller
         self.inspector = ins = MatchInspector(controller, focus=None if canvas is None else canvas_focus(canvas))
+        st = controller.state  # errors of the callbacks go to this app's log
         self.kind = with_class(w.ToggleButtons(options=KIND_OPTIONS, value=ins.kind), "ex-inspector-kind")
         self.kind.style.button_width = "90px"
         self.low = with_class(w.FloatText(value=0.0, description="residual ≥", layout=_width(150)), "ex-filter-min")
         self.high = with_class(w.Text(placeholder="any", description="≤", layout=_width(120)), "ex-filter-max")
         for box in (self.low, self.high):
             box.style.description_width = "initial"
-        self.low.observe(self._filter, "value")
-        self.high.observe(self._filter, "value")
+        observe(self.low, self._filter, "value", "Residual filter", st)
+        observe(self.high, self._filter, "value", "Residual filter", st)
         self.threshold = with_class(
             w.BoundedFloatText(value=ins.threshold, min=0, max=1e6, step=0.5, description="x (px)"),
             "ex-inspector-threshold",
         )
         self.threshold.layout.width, self.threshold.style.description_width = "130px", "initial"
-        self.threshold.observe(lambda ch: setattr(ins, "threshold", float(ch.new)), "value")
-        outliers = button("Delete outliers", "ex-delete-outliers", ins.delete_outliers, "one edit: Undo restores")
-        above = button("Delete residual > x", "ex-delete-above", ins.delete_above, "one edit: Undo restores")
-        prev = button("<", "ex-page-prev", lambda: ins.goto(ins.page - 1), "previous page")
-        nxt = button(">", "ex-page-next", lambda: ins.goto(ins.page + 1), "next page")
+        observe(self.threshold, lambda ch: setattr(ins, "threshold", float(ch.new)), "value", "Threshold", st)
+        outliers = button("Delete outliers", "ex-delete-outliers", ins.delete_outliers, "one edit: Undo restores", st)
+        above = button("Delete residual > x", "ex-delete-above", ins.delete_above, "one edit: Undo restores", st)
+        prev = button("<", "ex-page-prev", lambda: ins.goto(ins.page - 1), "previous page", st)
+        nxt = button(">", "ex-page-next", lambda: ins.goto(ins.page + 1), "next page", st)
         for b in (prev, nxt):
             b.layout = w.Layout(width="36px", min_width="36px")
         self.pages = with_class(w.HTML(), "ex-inspector-pages")
         self.table = InspectorTable()
-        self.table.on_event(self._event)
-        self.kind.observe(lambda ch: setattr(ins, "kind", ch.new), "value")
+        self.table.on_event(errors.guarded(self._event, "Match inspector", st))
+        observe(self.kind, lambda ch: setattr(ins, "kind", ch.new), "value", "Match inspector", st)
         super().__init__(
             [
                 w.HBox([self.kind, self.low, self.high], layout=w.Layout(flex_flow="row wrap")),
@@ -68,7 +70,7 @@ class InspectorPanel(w.VBox):
             ]
         )
         with_class(self, "ex-inspector-panel")
-        ins.observe(self._show, "version")
+        observe(ins, self._show, "version", "Match inspector", st)
         self._show()
 
     def _filter(self, _change=None):

@@ -324,7 +324,9 @@ class MatchPanel(w.VBox):
         self.matcher = with_class(w.Dropdown(options=opts, value="sift", description="matcher"), "ex-matcher")
         self.note = with_class(w.HTML(), "ex-matcher-note")  # why the chosen matcher cannot run
         self.options = with_class(w.Text(placeholder="matcher options, e.g. ratio=0.8"), "ex-matcher-options")
-        self.replace = with_class(w.Checkbox(value=True, description="replace the matches", indent=False), "ex-replace")
+        self.replace = with_class(
+            w.Checkbox(value=False, description="replace the matches", indent=False), "ex-replace"
+        )
         st = controller.state
         points = button("Match points", "ex-match-points", self._points, state=st)
         segments = button("Match segments", "ex-match-segments", self._segments, state=st)
