@@ -6,30 +6,36 @@
 // coordinates are mapped with clientLeft / clientWidth (the padding box), not the
 // bounding rectangle, so a CSS-scaled canvas still gives exact image pixels.
 //
-// Python -> JS: left_png / right_png (PNG bytes), sizes [w1, h1, w2, h2], and overlays as
-// packed little-endian float32 (see explorer/app/overlay.py): markers (x1 y1 x2 y2 flag residual),
-// segs (9 floats), lines and bg_lines (side xa ya xb yb r g b), marks (side x y kind), shapes
-// and band_lines (side xa ya xb yb r g b style: polylines as segments), dots (side x y shape
-// r g b), caption (text over image 1), fade_markers (faint match crosses); sent
-// together inside hold_sync() with overlay_seq bumped, and ack = id of the last JS event
-// Python handled. JS -> Python: model.send({type, ...}) events with an increasing id.
+// Python -> JS: left_png / right_png (PNG bytes), sizes [w1, h1, w2, h2] and spec (the row
+// width of every layer, colours: explorer/app/overlay.py canvas_spec) as synced traits; the
+// overlays as custom messages of explorer/app/overlay_diff.py: per changed layer a splice of
+// packed little-endian float32 rows (markers x1 y1 x2 y2 flag residual, segs 9 floats, lines
+// and bg_lines side xa ya xb yb r g b, marks side x y kind, shapes and band_lines side xa ya
+// xb yb r g b style, dots side x y shape r g b, epi side x y r g b) and the values that
+// changed (F, all_lines, caption, fade_markers, selected, selected_kind), with seq, base and
+// ack = the id of the last JS event Python handled. A view that is not at a diff's base says
+// hello and gets a full message. With F the epipolar lines (of every match, of epi's points,
+// of the pointer) are computed and clipped here. Redraws are coalesced into one animation
+// frame; each view keeps its still layers in a cached canvas, so a hover frame is one
+// drawImage and a line. JS -> Python: model.send({type, ...}) events with an increasing id.
 
-const MARKER_COLS = 6, SEGMENT_COLS = 9, LINE_COLS = 8, MARK_COLS = 4, SHAPE_COLS = 9, DOT_COLS = 7;
+let COLS = null; // the row widths, from the model's spec (one source: overlay.COLUMNS)
+// the cached layers of a view, bottom to top, and what each shows (a message changing one of
+// these redraws it; a zoom or pan redraws all)
+const LAYERS = {
+  lines: ["bg_lines", "F", "all_lines", "markers"],
+  marks: ["band_lines", "markers", "fade_markers", "shapes", "dots"],
+  top: ["lines", "epi", "F", "segs", "selected", "selected_kind", "marks", "caption"],
+};
 const FLAG_COLOURS = ["#ffd21f", "#23d160", "#ff3860"]; // not estimated, inlier, outlier
-const PICK_CSS_PX = 7, CLICK_CSS_PX = 4, HOVER_MS = 30;
-
-function floats(dv) {
-  if (!dv || !dv.byteLength) return new Float32Array(0);
-  if (dv.byteOffset % 4 === 0) return new Float32Array(dv.buffer, dv.byteOffset, dv.byteLength / 4);
-  return new Float32Array(dv.buffer.slice(dv.byteOffset, dv.byteOffset + dv.byteLength));
-}
+const PICK_CSS_PX = 7, CLICK_CSS_PX = 4, HOVER_MS = 30, LOUPE_CSS_PX = 170, FRAME_FALLBACK_MS = 60;
 
 // lines (side xa ya xb yb r g b) of one side, one path per run of equal colour
 function strokeLines(ctx, L, side) {
   if (!L || !L.length) return;
   let colour = "";
   ctx.beginPath();
-  for (let i = 0; i < L.length; i += LINE_COLS) {
+  for (let i = 0; i < L.length; i += COLS.lines) {
     if (L[i] !== side) continue;
     const col = `rgb(${(L[i + 5] * 255) | 0},${(L[i + 6] * 255) | 0},${(L[i + 7] * 255) | 0})`;
     if (col !== colour) {
@@ -53,7 +59,7 @@ function strokeShapes(ctx, L, side, px) {
   const flush = () => {
     if (key) ctx.stroke();
   };
-  for (let i = 0; i < L.length; i += SHAPE_COLS) {
+  for (let i = 0; i < L.length; i += COLS.shapes) {
     if (L[i] !== side) continue;
     const style = L[i + 8];
     const k = `${L[i + 5]},${L[i + 6]},${L[i + 7]},${style}`;
@@ -94,7 +100,7 @@ function drawDots(ctx, D, side, px) {
       ctx.stroke();
     }
   };
-  for (let i = 0; i < D.length; i += DOT_COLS) {
+  for (let i = 0; i < D.length; i += COLS.dots) {
     if (D[i] !== side) continue;
     const k = `${D[i + 3]},${D[i + 4]},${D[i + 5]},${D[i + 6]}`;
     if (k !== key) {
@@ -140,11 +146,131 @@ function drawDots(ctx, D, side, px) {
   flush();
 }
 
+// thin line rows (side xa ya xb yb r g b) of one side rasterised into `img` (an ImageData of
+// the view's backing size, view transform s, ox, oy): one backing pixel wide, not antialiased.
+// In software Chromium this is ~5-10x faster than stroking the same lines as Skia hairlines
+// (1,000 lines: 2-3 ms against 13-40 ms), and ~50x faster than a stroke a hair wider.
+function rasterLines(img, rows, cols, side, s, ox, oy) {
+  const W = img.width, H = img.height, u32 = new Uint32Array(img.data.buffer);
+  for (let i = 0; i < rows.length; i += cols) {
+    if (rows[i] !== side) continue;
+    const col = ((255 << 24) | (((rows[i + 7] * 255) & 255) << 16) | (((rows[i + 6] * 255) & 255) << 8) | ((rows[i + 5] * 255) & 255)) >>> 0;
+    let x0 = (rows[i + 1] + 0.5) * s + ox, y0 = (rows[i + 2] + 0.5) * s + oy;
+    let x1 = (rows[i + 3] + 0.5) * s + ox, y1 = (rows[i + 4] + 0.5) * s + oy;
+    // Liang-Barsky: the part inside the backing store
+    const dx = x1 - x0, dy = y1 - y0;
+    let t0 = 0, t1 = 1, ok = true;
+    for (const [p, q] of [[-dx, x0], [dx, W - x0], [-dy, y0], [dy, H - y0]]) {
+      if (p === 0) { if (q < 0) ok = false; continue; }
+      const t = q / p;
+      if (p < 0) t0 = Math.max(t0, t);
+      else t1 = Math.min(t1, t);
+    }
+    if (!ok || t0 > t1) continue;
+    [x0, y0, x1, y1] = [x0 + t0 * dx, y0 + t0 * dy, x0 + t1 * dx, y0 + t1 * dy];
+    const n = Math.max(1, Math.ceil(Math.max(Math.abs(x1 - x0), Math.abs(y1 - y0))));
+    const sx = (x1 - x0) / n, sy = (y1 - y0) / n;
+    let x = x0, y = y0;
+    for (let k = 0; k <= n; k++, x += sx, y += sy) {
+      const xi = Math.floor(x), yi = Math.floor(y);
+      if (xi >= 0 && xi < W && yi >= 0 && yi < H) u32[yi * W + xi] = col;
+    }
+  }
+}
+
+// small shapes drawn once into a sprite and stamped with drawImage at whole backing pixels:
+// ~10x faster than stroking hundreds of small paths in software Chromium
+const SPRITES = new Map();
+function sprite(key, size, paint) {
+  let sp = SPRITES.get(key);
+  if (!sp) {
+    sp = document.createElement("canvas");
+    sp.width = sp.height = size;
+    paint(sp.getContext("2d"), size / 2);
+    SPRITES.set(key, sp);
+    if (SPRITES.size > 500) SPRITES.delete(SPRITES.keys().next().value);
+  }
+  return sp;
+}
+
+// dots (side x y shape r g b) of one side stamped as sprites (k: backing pixels per CSS pixel)
+function stampDots(ctx, D, side, k, s, ox, oy) {
+  if (!D || !D.length) return;
+  const size = 2 * Math.ceil(12 * k), dc = COLS.dots;
+  for (let i = 0; i < D.length; i += dc) {
+    if (D[i] !== side) continue;
+    const key = `dot ${D[i + 3]} ${D[i + 4]} ${D[i + 5]} ${D[i + 6]} ${size} ${k}`;
+    const sp = sprite(key, size, (c, m) => drawDots(c, Float32Array.of(side, m, m, D[i + 3], D[i + 4], D[i + 5], D[i + 6]), side, k));
+    ctx.drawImage(sp, Math.round((D[i + 1] + 0.5) * s + ox) - size / 2, Math.round((D[i + 2] + 0.5) * s + oy) - size / 2);
+  }
+}
+
+// endpoints [xa, ya, xb, yb] of the line a x + b y + c = 0 clipped to an image w x h spanning
+// [-0.5, w - 0.5] x [-0.5, h - 0.5], or null when it misses it (overlay.clip_lines in Python)
+function clipLine(a, b, c, w, h) {
+  const x0 = -0.5, x1 = w - 0.5, y0 = -0.5, y1 = h - 0.5, eps = 1e-6 * Math.max(w, h, 1);
+  const cand = [[x0, -(a * x0 + c) / b], [x1, -(a * x1 + c) / b], [-(b * y0 + c) / a, y0], [-(b * y1 + c) / a, y1]];
+  let lo = null, hi = null, tlo = Infinity, thi = -Infinity, n = 0;
+  for (const [x, y] of cand) {
+    if (!Number.isFinite(x) || !Number.isFinite(y)) continue;
+    if (x < x0 - eps || x > x1 + eps || y < y0 - eps || y > y1 + eps) continue;
+    const t = -b * x + a * y; // position along the line
+    n++;
+    if (t < tlo) { tlo = t; lo = [x, y]; }
+    if (t > thi) { thi = t; hi = [x, y]; }
+  }
+  if (n < 2 || !(Math.hypot(hi[0] - lo[0], hi[1] - lo[1]) > 0)) return null;
+  return [lo[0], lo[1], hi[0], hi[1]];
+}
+
+// the epipolar line (a, b, c) in the other image of point (x, y) of image `side`:
+// F x1 in image 2, F^T x2 in image 1 (x2^T F x1 = 0; F row-major)
+function epipolarLine(F, side, x, y) {
+  if (side === 1) return [F[0] * x + F[1] * y + F[2], F[3] * x + F[4] * y + F[5], F[6] * x + F[7] * y + F[8]];
+  return [F[0] * x + F[3] * y + F[6], F[1] * x + F[4] * y + F[7], F[2] * x + F[5] * y + F[8]];
+}
+
+// line rows (side xa ya xb yb r g b) of points `pts` (k-th point at pts[k*stride + off]) of
+// image `side`, drawn in the other image of size sizes, in colour rgbOf(k) (null: skipped)
+function epipolarRows(F, side, pts, stride, off, sizes, rgbOf) {
+  const other = 3 - side, w = sizes[2 * other - 2], h = sizes[2 * other - 1];
+  const out = [];
+  for (let i = 0, k = 0; i < pts.length; i += stride, k++) {
+    const col = rgbOf(k);
+    if (!col) continue;
+    const [a, b, c] = epipolarLine(F, side, pts[i + off], pts[i + off + 1]);
+    const e = clipLine(a, b, c, w, h);
+    if (e) out.push(other, e[0], e[1], e[2], e[3], col[0], col[1], col[2]);
+  }
+  return out;
+}
+
+// a layer after a splice: old[:start] + inserted + old[start + deleted:], in rows of cols
+function applySplice(old, start, deleted, inserted, cols) {
+  const n = old.length / cols;
+  if (start < 0 || deleted < 0 || start + deleted > n || inserted.length % cols) return null;
+  const out = new Float32Array(old.length - deleted * cols + inserted.length);
+  out.set(old.subarray(0, start * cols), 0);
+  out.set(inserted, start * cols);
+  out.set(old.subarray((start + deleted) * cols), start * cols + inserted.length);
+  return out;
+}
+
+function bufferFloats(b) {
+  if (!b) return new Float32Array(0);
+  if (b instanceof ArrayBuffer) return new Float32Array(b.slice(0));
+  return new Float32Array(b.buffer.slice(b.byteOffset, b.byteOffset + b.byteLength));
+}
+
 function render({ model, el }) {
+  const spec = model.get("spec");
+  COLS = spec.columns;
   const root = document.createElement("div");
   root.className = "ex-root";
   root.tabIndex = 0;
-  const stats = { roundtrip: [], draw: [], sent: new Map(), nextId: 1 };
+  // roundtrip: {type, ms} per event answered and drawn (hover: pointer -> its line drawn);
+  // draw: ms per full view redraw; frame: ms per animation frame
+  const stats = { roundtrip: [], draw: [], frame: [], sent: new Map(), nextId: 1, messages: 0, resyncs: 0 };
   root.explorerStats = stats;
   el.appendChild(root);
 
@@ -159,106 +285,183 @@ function render({ model, el }) {
     const label = document.createElement("div");
     label.className = "ex-coords";
     label.textContent = `image ${side}`;
+    const loupe = document.createElement("canvas");
+    loupe.className = "ex-loupe";
+    loupe.width = loupe.height = LOUPE_CSS_PX;
+    loupe.style.width = loupe.style.height = `${LOUPE_CSS_PX}px`;
     wrap.appendChild(c);
     wrap.appendChild(label);
+    wrap.appendChild(loupe);
     root.appendChild(wrap);
-    return { side, c, label, ctx: c.getContext("2d"), bitmap: null, s: 1, ox: 0, oy: 0 };
+    // the still layers, each redrawn only when what it shows changes (LAYERS)
+    const layers = {};
+    for (const name of Object.keys(LAYERS)) {
+      const canvas = document.createElement("canvas");
+      canvas.width = canvas.height = 1;
+      layers[name] = { canvas, ctx: canvas.getContext("2d"), ok: false };
+    }
+    return { side, wrap, c, label, loupe, ctx: c.getContext("2d"), layers, bitmap: null, s: 1, ox: 0, oy: 0 };
   });
 
-  let data = {};
+  const EMPTY = new Float32Array(0);
+  const data = {};
+  const values = { F: null, all_lines: false, caption: "", fade_markers: false, selected: -1, selected_kind: "" };
+  let seq = 0, waitingFull = true, helloAt = 0, imagesReady = false;
+  let fAll = [], fEpi = []; // epipolar line rows computed here from F
+  let hover = null; // the pointer's point {side, x, y}: its epipolar line is drawn here when F is known
+  let pointer = null; // {view, bx, by, cx, cy}: where the loupe looks
   let drag = null; // {view, mode, x0, y0, cx0, cy0, index, moved}
+  let dirty = [false, false], frameReq = 0, frameTimer = 0, ackPending = null, hoverPending = null;
+  for (const name of Object.keys(COLS)) data[name] = EMPTY;
 
-  function readOverlays() {
-    data = {
-      markers: floats(model.get("markers")),
-      segs: floats(model.get("segs")),
-      lines: floats(model.get("lines")),
-      bgLines: floats(model.get("bg_lines")),
-      marks: floats(model.get("marks")),
-      shapes: floats(model.get("shapes")),
-      bandLines: floats(model.get("band_lines")),
-      dots: floats(model.get("dots")),
-      caption: model.get("caption") || "",
-      fade: !!model.get("fade_markers"),
-      selected: model.get("selected"),
-      selectedKind: model.get("selected_kind"),
-    };
-    root.dataset.nMatches = String(data.markers.length / MARKER_COLS);
-    root.dataset.nSegments = String(data.segs.length / SEGMENT_COLS);
-    root.dataset.nLines = String((data.lines.length + data.bgLines.length) / LINE_COLS);
-    root.dataset.nShapes = String(data.shapes.length / SHAPE_COLS);
-    root.dataset.nBandLines = String(data.bandLines.length / SHAPE_COLS);
-    root.dataset.nDots = String(data.dots.length / DOT_COLS);
-    root.dataset.caption = data.caption;
+  const sizes = () => model.get("sizes") || [0, 0, 0, 0];
+  const F = () => values.F;
+
+  // ------------------------------------------------------------------ overlays
+  function derive() {
+    const f = F();
+    fAll = [];
+    fEpi = [];
+    if (!f) return;
+    const M = data.markers, mc = COLS.markers, sz = sizes();
+    if (values.all_lines && M.length) {
+      const flagOf = (k) => spec.flag_rgb[M[k * mc + 4]] || spec.flag_rgb[0];
+      fAll = epipolarRows(f, 1, M, mc, 0, sz, flagOf).concat(epipolarRows(f, 2, M, mc, 2, sz, flagOf));
+    }
+    const E = data.epi, ec = COLS.epi;
+    for (let i = 0; i < E.length; i += ec) {
+      const col = [E[i + 3], E[i + 4], E[i + 5]];
+      fEpi = fEpi.concat(epipolarRows(f, E[i], E.subarray(i + 1, i + 3), 2, 0, sz, () => col));
+    }
   }
 
+  function hoverRow() {
+    const f = F();
+    if (!f || !hover) return null;
+    const row = epipolarRows(f, hover.side, [hover.x, hover.y], 2, 0, sizes(), () => spec.hover_rgb);
+    return row.length ? row : null;
+  }
+
+  function counts() {
+    const d = root.dataset;
+    d.nMatches = String(data.markers.length / COLS.markers);
+    d.nSegments = String(data.segs.length / COLS.segs);
+    d.nLines = String(
+      (data.lines.length + data.bg_lines.length + fAll.length + fEpi.length) / COLS.lines + (hoverRow() ? 1 : 0),
+    );
+    d.nShapes = String(data.shapes.length / COLS.shapes);
+    d.nBandLines = String(data.band_lines.length / COLS.band_lines);
+    d.nDots = String(data.dots.length / COLS.dots);
+    d.caption = values.caption || "";
+  }
+
+  function hello() {
+    waitingFull = true;
+    helloAt = performance.now();
+    send({ type: "hello" });
+  }
+
+  function applyMessage(content, buffers) {
+    const full = content.base === -1;
+    if (!full && (waitingFull || content.base !== seq)) {
+      if (!waitingFull || performance.now() - helloAt > 2000) {
+        stats.resyncs++;
+        hello();
+      }
+      return;
+    }
+    for (const [name, [start, deleted, k]] of Object.entries(content.layers)) {
+      const next = applySplice(full ? EMPTY : data[name], start, deleted, bufferFloats(buffers[k]), COLS[name]);
+      if (!next) return hello();
+      data[name] = next;
+    }
+    if (full) for (const name of Object.keys(COLS)) if (!(name in content.layers)) data[name] = EMPTY;
+    Object.assign(values, content.values);
+    seq = content.seq;
+    waitingFull = false;
+    stats.messages++;
+    derive();
+    counts();
+    const changed = new Set([...Object.keys(content.layers), ...Object.keys(content.values)]);
+    views.forEach((v) => {
+      for (const [name, deps] of Object.entries(LAYERS)) if (full || deps.some((d) => changed.has(d))) v.layers[name].ok = false;
+    });
+    ackPending = { ack: content.ack, seq };
+    schedule();
+  }
+
+  // ------------------------------------------------------------------ drawing
   // backing pixels per CSS pixel of a view
   const density = (v) => v.c.width / Math.max(1, v.c.clientWidth);
 
   function toImage(v, e) {
-    const k = density(v);
-    const bx = (e.clientX - v.c.getBoundingClientRect().left - v.c.clientLeft) * k;
-    const by = (e.clientY - v.c.getBoundingClientRect().top - v.c.clientTop) * k;
+    const k = density(v), r = v.c.getBoundingClientRect();
+    const bx = (e.clientX - r.left - v.c.clientLeft) * k;
+    const by = (e.clientY - r.top - v.c.clientTop) * k;
     return { x: (bx - v.ox) / v.s - 0.5, y: (by - v.oy) / v.s - 0.5, bx, by };
   }
 
-  function drawView(v) {
-    const ctx = v.ctx;
-    ctx.setTransform(1, 0, 0, 1, 0, 0);
-    ctx.fillStyle = "#202020";
-    ctx.fillRect(0, 0, v.c.width, v.c.height);
+  function imageTransform(v, ctx) {
     ctx.setTransform(v.s, 0, 0, v.s, v.ox, v.oy);
-    ctx.imageSmoothingEnabled = v.s < 4;
-    if (v.bitmap) ctx.drawImage(v.bitmap, 0, 0);
     ctx.translate(0.5, 0.5); // image coordinates: origin at the centre of the top-left pixel
-    const px = density(v) / v.s; // one CSS pixel in image pixels
-    const side = v.side;
-    // epipolar lines of every match, then those of the hovered, selected and pending points
-    ctx.lineWidth = 1.3 * px;
-    strokeLines(ctx, data.bgLines, side);
-    ctx.lineWidth = 1.8 * px;
-    strokeLines(ctx, data.lines, side);
-    strokeShapes(ctx, data.bandLines, side, px); // the uncertainty bands of those lines
-    // segments
-    const S = data.segs || new Float32Array(0);
-    const o = side === 1 ? 0 : 4;
-    for (let f = 0; f < 3; f++) {
+  }
+
+  function drawSegments(ctx, side, px) {
+    const S = data.segs, sc = COLS.segs, o = side === 1 ? 0 : 4, pal = spec.pair_rgb;
+    ctx.font = `${11 * px}px sans-serif`;
+    ctx.lineJoin = "round";
+    for (let i = 0, k = 0; i < S.length; i += sc, k++) {
+      const col = pal[k % pal.length], flag = S[i + 8];
+      const ax = S[i + o], ay = S[i + o + 1], bx = S[i + o + 2], by = S[i + o + 3];
       ctx.beginPath();
-      ctx.strokeStyle = f === 0 ? "#3ec1ff" : FLAG_COLOURS[f];
+      ctx.moveTo(ax, ay);
+      ctx.lineTo(bx, by);
+      ctx.setLineDash(flag === 2 ? [5 * px, 4 * px] : []); // an outlier of the homography: dashed
+      ctx.lineWidth = 4 * px;
+      ctx.strokeStyle = "rgba(0,0,0,0.6)";
+      ctx.stroke();
       ctx.lineWidth = 2 * px;
-      for (let i = 0; i < S.length; i += SEGMENT_COLS) {
-        if (S[i + 8] !== f) continue;
-        ctx.moveTo(S[i + o], S[i + o + 1]);
-        ctx.lineTo(S[i + o + 2], S[i + o + 3]);
-      }
+      ctx.strokeStyle = rgb(col[0], col[1], col[2]);
       ctx.stroke();
+      // its pair's number at the middle, the same in both images
+      const mx = (ax + bx) / 2 + 4 * px, my = (ay + by) / 2 - 4 * px;
+      ctx.setLineDash([]);
+      ctx.lineWidth = 3 * px;
+      ctx.strokeStyle = "rgba(0,0,0,0.85)";
+      ctx.strokeText(String(k), mx, my);
+      ctx.fillStyle = flag === 2 ? "#ff3860" : rgb(col[0], col[1], col[2]);
+      ctx.fillText(String(k), mx, my);
     }
-    // match markers: a cross per match, coloured by its inlier flag
-    const M = data.markers || new Float32Array(0);
-    const mo = side === 1 ? 0 : 2;
-    const r = 4 * px;
-    ctx.lineWidth = 1.5 * px;
-    ctx.globalAlpha = data.fade ? 0.35 : 1;
-    for (let f = 0; f < 3; f++) {
-      ctx.beginPath();
-      ctx.strokeStyle = FLAG_COLOURS[f];
-      for (let i = 0; i < M.length; i += MARKER_COLS) {
-        if (M[i + 4] !== f) continue;
-        const x = M[i + mo], y = M[i + mo + 1];
-        ctx.moveTo(x - r, y);
-        ctx.lineTo(x + r, y);
-        ctx.moveTo(x, y - r);
-        ctx.lineTo(x, y + r);
-      }
-      ctx.stroke();
+    ctx.setLineDash([]);
+  }
+
+  // match markers: a cross per match, coloured by its inlier flag (sprites, see stampDots)
+  function stampMarkers(v, ctx) {
+    const M = data.markers, mc = COLS.markers, mo = v.side === 1 ? 0 : 2, k = density(v);
+    const size = 2 * Math.ceil(6 * k), r = 4 * k;
+    ctx.globalAlpha = values.fade_markers ? 0.35 : 1;
+    for (let i = 0; i < M.length; i += mc) {
+      const f = M[i + 4];
+      const sp = sprite(`cross ${f} ${size} ${k}`, size, (c, m) => {
+        c.lineWidth = 1.5 * k;
+        c.strokeStyle = FLAG_COLOURS[f] || FLAG_COLOURS[0];
+        c.beginPath();
+        c.moveTo(m - r, m);
+        c.lineTo(m + r, m);
+        c.moveTo(m, m - r);
+        c.lineTo(m, m + r);
+        c.stroke();
+      });
+      ctx.drawImage(sp, Math.round((M[i + mo] + 0.5) * v.s + v.ox) - size / 2, Math.round((M[i + mo + 1] + 0.5) * v.s + v.oy) - size / 2);
     }
     ctx.globalAlpha = 1;
-    // the planes view: gates and prediction links, then plane members, seeds, candidates
-    strokeShapes(ctx, data.shapes, side, px);
-    drawDots(ctx, data.dots, side, px);
-    const sel = data.selected;
-    if (sel >= 0 && data.selectedKind === "match" && sel * MARKER_COLS < M.length) {
-      const i = sel * MARKER_COLS;
+  }
+
+  function drawSelection(ctx, side, px) {
+    const sel = values.selected, M = data.markers, mc = COLS.markers, mo = side === 1 ? 0 : 2;
+    const S = data.segs, sc = COLS.segs, o = side === 1 ? 0 : 4;
+    if (sel >= 0 && values.selected_kind === "match" && sel * mc < M.length) {
+      const i = sel * mc;
       ctx.beginPath();
       ctx.arc(M[i + mo], M[i + mo + 1], 7 * px, 0, 2 * Math.PI);
       ctx.lineWidth = 4 * px; // a dark halo under the white ring: visible on white and black
@@ -268,18 +471,20 @@ function render({ model, el }) {
       ctx.strokeStyle = "#ffffff";
       ctx.stroke();
     }
-    if (sel >= 0 && data.selectedKind === "segment" && sel * SEGMENT_COLS < S.length) {
-      const i = sel * SEGMENT_COLS;
+    if (sel >= 0 && values.selected_kind === "segment" && sel * sc < S.length) {
+      const i = sel * sc;
       ctx.beginPath();
-      ctx.lineWidth = 4 * px;
+      ctx.lineWidth = 5 * px;
       ctx.strokeStyle = "rgba(255,255,255,0.8)";
       ctx.moveTo(S[i + o], S[i + o + 1]);
       ctx.lineTo(S[i + o + 2], S[i + o + 3]);
       ctx.stroke();
     }
-    // marks: 0 pending point, 1 epipole, 2 transferred point
-    const K = data.marks || new Float32Array(0);
-    for (let i = 0; i < K.length; i += MARK_COLS) {
+  }
+
+  function drawMarks(ctx, side, px) {
+    const K = data.marks, kc = COLS.marks; // 0 pending point, 1 epipole, 2 transferred point
+    for (let i = 0; i < K.length; i += kc) {
       if (K[i] !== side) continue;
       const x = K[i + 1], y = K[i + 2], kind = K[i + 3];
       ctx.beginPath();
@@ -304,9 +509,93 @@ function render({ model, el }) {
       }
       ctx.stroke();
     }
-    // the segment being drawn
+  }
+
+  function drawCaption(v, ctx) {
+    // the caption (what the planes view shows), fixed on screen whatever the zoom
+    ctx.setTransform(1, 0, 0, 1, 0, 0);
+    const k = density(v), fs = Math.round(12 * k), text = values.caption;
+    ctx.font = `${fs}px sans-serif`;
+    const tw = Math.min(v.c.width - 8 * k, ctx.measureText(text).width + 10 * k);
+    ctx.fillStyle = "rgba(0,0,0,0.7)";
+    ctx.fillRect(4 * k, 4 * k, tw, fs + 8 * k);
+    ctx.fillStyle = "#ffffff";
+    ctx.fillText(text, 9 * k, 4 * k + fs + 1 * k, tw - 10 * k);
+  }
+
+  function clearLayer(v, L) {
+    L.ctx.setTransform(1, 0, 0, 1, 0, 0);
+    L.ctx.clearRect(0, 0, L.canvas.width, L.canvas.height);
+    imageTransform(v, L.ctx);
+  }
+
+  // the still layers of a view, bottom to top (each on a transparent canvas of the view's size)
+  const PAINT = {
+    lines(v, ctx, side) {
+      // epipolar lines of every match, one backing pixel wide (rasterLines)
+      const L = v.layers.lines;
+      if (!L.img || L.img.width !== L.canvas.width || L.img.height !== L.canvas.height)
+        L.img = new ImageData(L.canvas.width, L.canvas.height);
+      else new Uint32Array(L.img.data.buffer).fill(0);
+      rasterLines(L.img, data.bg_lines, COLS.lines, side, v.s, v.ox, v.oy);
+      rasterLines(L.img, fAll, COLS.lines, side, v.s, v.ox, v.oy);
+      ctx.putImageData(L.img, 0, 0);
+    },
+    marks(v, ctx, side, px) {
+      strokeShapes(ctx, data.band_lines, side, px); // the uncertainty bands of the lines
+      ctx.setTransform(1, 0, 0, 1, 0, 0);
+      stampMarkers(v, ctx);
+      imageTransform(v, ctx);
+      strokeShapes(ctx, data.shapes, side, px); // the planes view: gates and prediction links
+      ctx.setTransform(1, 0, 0, 1, 0, 0);
+      stampDots(ctx, data.dots, side, density(v), v.s, v.ox, v.oy); // plane members, seeds, candidates
+    },
+    top(v, ctx, side, px) {
+      ctx.lineWidth = 1.8 * px; // the lines of the selected and pending points
+      strokeLines(ctx, data.lines, side);
+      strokeLines(ctx, fEpi, side);
+      drawSegments(ctx, side, px);
+      drawSelection(ctx, side, px);
+      drawMarks(ctx, side, px);
+      if (side === 1 && values.caption) drawCaption(v, ctx);
+    },
+  };
+
+  function renderLayers(v) {
+    const px = density(v) / v.s; // one CSS pixel in image pixels
+    for (const name of Object.keys(LAYERS)) {
+      const L = v.layers[name];
+      if (L.ok) continue;
+      clearLayer(v, L);
+      PAINT[name](v, L.ctx, v.side, px);
+      L.ok = true;
+    }
+  }
+
+  function invalidate(v) {
+    for (const L of Object.values(v.layers)) L.ok = false;
+  }
+
+  function drawView(v) {
+    const t0 = performance.now();
+    renderLayers(v);
+    const ctx = v.ctx, px = density(v) / v.s;
+    ctx.setTransform(1, 0, 0, 1, 0, 0);
+    ctx.fillStyle = "#202020";
+    ctx.fillRect(0, 0, v.c.width, v.c.height);
+    ctx.setTransform(v.s, 0, 0, v.s, v.ox, v.oy);
+    ctx.imageSmoothingEnabled = v.s < 4;
+    if (v.bitmap) ctx.drawImage(v.bitmap, 0, 0);
+    ctx.setTransform(1, 0, 0, 1, 0, 0);
+    for (const L of Object.values(v.layers)) ctx.drawImage(L.canvas, 0, 0);
+    imageTransform(v, ctx);
+    const h = hover && hover.side !== v.side ? hoverRow() : null;
+    if (h) {
+      ctx.lineWidth = 1.8 * px;
+      strokeLines(ctx, h, v.side);
+    }
     if (drag && drag.view === v && drag.mode === "draw" && drag.moved) {
-      ctx.beginPath();
+      ctx.beginPath(); // the segment being drawn
       ctx.setLineDash([6 * px, 4 * px]);
       ctx.strokeStyle = "#3ec1ff";
       ctx.lineWidth = 2 * px;
@@ -315,33 +604,106 @@ function render({ model, el }) {
       ctx.stroke();
       ctx.setLineDash([]);
     }
-    if (side === 1 && data.caption) {
-      // the caption (what the planes view shows), fixed on screen whatever the zoom
-      ctx.setTransform(1, 0, 0, 1, 0, 0);
-      const k = density(v), fs = Math.round(12 * k);
-      ctx.font = `${fs}px sans-serif`;
-      const tw = Math.min(v.c.width - 8 * k, ctx.measureText(data.caption).width + 10 * k);
-      ctx.fillStyle = "rgba(0,0,0,0.7)";
-      ctx.fillRect(4 * k, 4 * k, tw, fs + 8 * k);
-      ctx.fillStyle = "#ffffff";
-      ctx.fillText(data.caption, 9 * k, 4 * k + fs + 1 * k, tw - 10 * k);
-    }
+    return performance.now() - t0;
   }
 
-  function draw(side) {
+  function updateLoupe() {
+    const on = !!model.get("loupe");
+    views.forEach((v) => {
+      const show = on && pointer && pointer.view === v;
+      v.loupe.style.display = show ? "block" : "none";
+      if (!show) return;
+      const L = v.loupe, lc = L.getContext("2d"), z = model.get("loupe_zoom") || 4;
+      const sw = (LOUPE_CSS_PX * density(v)) / z; // backing pixels of the view under the loupe
+      lc.imageSmoothingEnabled = false;
+      lc.fillStyle = "#202020";
+      lc.fillRect(0, 0, L.width, L.height);
+      lc.drawImage(v.c, pointer.bx - sw / 2, pointer.by - sw / 2, sw, sw, 0, 0, L.width, L.height);
+      const m = L.width / 2;
+      lc.strokeStyle = "rgba(0,0,0,0.8)";
+      lc.lineWidth = 3;
+      lc.beginPath();
+      for (const [a, b, c, d] of [[m - 14, m, m - 4, m], [m + 4, m, m + 14, m], [m, m - 14, m, m - 4], [m, m + 4, m, m + 14]]) {
+        lc.moveTo(a, b);
+        lc.lineTo(c, d);
+      }
+      lc.stroke();
+      lc.strokeStyle = "#ffd21f";
+      lc.lineWidth = 1;
+      lc.stroke();
+      // beside the pointer (up and right), kept inside the view
+      const W = v.wrap.clientWidth, gap = 24;
+      let left = pointer.cx + gap, top = pointer.cy - LOUPE_CSS_PX - gap;
+      if (left + LOUPE_CSS_PX > W) left = pointer.cx - LOUPE_CSS_PX - gap;
+      if (top < 0) top = pointer.cy + gap;
+      L.style.left = `${Math.max(0, left)}px`;
+      L.style.top = `${top}px`;
+    });
+    root.dataset.loupe = on && pointer ? String(pointer.view.side) : "";
+  }
+
+  // redraws are coalesced into the next animation frame (a timer too, for a hidden page)
+  function schedule(i) {
+    if (i === undefined) dirty = [true, true];
+    else if (i >= 0) dirty[i] = true;
+    if (frameReq) return;
+    frameReq = requestAnimationFrame(frame);
+    frameTimer = setTimeout(frame, FRAME_FALLBACK_MS);
+  }
+
+  function frame() {
+    cancelAnimationFrame(frameReq);
+    clearTimeout(frameTimer);
+    frameReq = 0;
+    if (!imagesReady) return; // loadImages draws when they are there
     const t0 = performance.now();
-    if (side === 1 || side === 2) drawView(views[side - 1]);
-    else views.forEach(drawView);
-    const ms = performance.now() - t0;
-    stats.draw.push(ms);
-    if (stats.draw.length > 1000) stats.draw.shift();
-    return ms;
+    views.forEach((v, i) => {
+      if (dirty[i]) stats.draw.push(drawView(v));
+      dirty[i] = false;
+    });
+    updateLoupe();
+    const t1 = performance.now();
+    stats.frame.push(t1 - t0);
+    for (const a of [stats.draw, stats.frame]) if (a.length > 1000) a.shift();
+    if (ackPending) {
+      for (const [id, ev] of stats.sent) {
+        if (id > ackPending.ack) continue;
+        stats.roundtrip.push({ type: ev.type, ms: t1 - ev.t });
+        stats.sent.delete(id);
+      }
+      root.dataset.overlaySeq = String(ackPending.seq);
+      root.dataset.ack = String(ackPending.ack);
+      ackPending = null;
+      root.dataset.ready = "1";
+    }
+    if (hoverPending !== null) {
+      stats.roundtrip.push({ type: "hover", ms: t1 - hoverPending, local: true });
+      hoverPending = null;
+    }
+    if (stats.roundtrip.length > 2000) stats.roundtrip.splice(0, 1000);
+    counts();
   }
-  root.explorerRedraw = draw; // for tests and benchmarks: redraw (one side, or both), returns ms
 
-  function send(msg) {
+  // for tests and benchmarks: redraw (one side, or both; every layer or one) now and read a
+  // pixel back, so that the time includes the raster; returns ms
+  root.explorerRedraw = (side, layer) => {
+    const t0 = performance.now();
+    views.forEach((v) => {
+      if (side !== undefined && side !== null && v.side !== side) return;
+      if (layer) v.layers[layer].ok = false;
+      else invalidate(v);
+      drawView(v);
+      v.ctx.getImageData(0, 0, 1, 1);
+    });
+    return performance.now() - t0;
+  };
+  root.explorerView = () => views.map((v) => ({ side: v.side, s: v.s, ox: v.ox, oy: v.oy, w: v.c.width, h: v.c.height }));
+  root.explorerLines = () => ({ all: Array.from(fAll), epi: Array.from(fEpi), hover: hoverRow() });
+  root.explorerEpipolar = (side, x, y) => (F() ? epipolarRows(F(), side, [x, y], 2, 0, sizes(), () => [1, 1, 1]) : null);
+
+  function send(msg, label = msg.type) {
     const id = stats.nextId++;
-    stats.sent.set(id, { t: performance.now(), type: msg.type });
+    stats.sent.set(id, { t: performance.now(), type: label });
     if (stats.sent.size > 200) stats.sent.delete(stats.sent.keys().next().value);
     model.send({ ...msg, id });
     return id;
@@ -354,24 +716,31 @@ function render({ model, el }) {
     v.bitmap = await createImageBitmap(blob);
     v.c.width = w || v.bitmap.width;
     v.c.height = h || v.bitmap.height;
+    for (const L of Object.values(v.layers)) {
+      L.canvas.width = v.c.width;
+      L.canvas.height = v.c.height;
+    }
     v.s = 1;
     v.ox = v.oy = 0;
+    invalidate(v);
   }
 
   async function loadImages() {
-    const sz = model.get("sizes") || [0, 0, 0, 0];
+    const sz = sizes();
+    imagesReady = false;
     root.dataset.ready = "0";
     await Promise.all([loadImage(views[0], "left_png", sz[0], sz[1]), loadImage(views[1], "right_png", sz[2], sz[3])]);
-    root.dataset.ready = "1";
-    draw();
+    imagesReady = true;
+    derive();
+    if (seq > 0) root.dataset.ready = "1";
+    schedule();
   }
 
   function nearestMarker(v, x, y) {
-    const M = data.markers;
-    const mo = v.side === 1 ? 0 : 2;
+    const M = data.markers, mc = COLS.markers, mo = v.side === 1 ? 0 : 2;
     const lim = (PICK_CSS_PX * density(v)) / v.s;
     let best = -1, bd = lim * lim;
-    for (let i = 0, k = 0; i < M.length; i += MARKER_COLS, k++) {
+    for (let i = 0, k = 0; i < M.length; i += mc, k++) {
       const dx = M[i + mo] - x, dy = M[i + mo + 1] - y, d = dx * dx + dy * dy;
       if (d <= bd) {
         bd = d;
@@ -382,11 +751,10 @@ function render({ model, el }) {
   }
 
   function nearestSegment(v, x, y) {
-    const S = data.segs;
-    const o = v.side === 1 ? 0 : 4;
+    const S = data.segs, sc = COLS.segs, o = v.side === 1 ? 0 : 4;
     const lim = (PICK_CSS_PX * density(v)) / v.s;
     let best = -1, bd = lim;
-    for (let i = 0, k = 0; i < S.length; i += SEGMENT_COLS, k++) {
+    for (let i = 0, k = 0; i < S.length; i += sc, k++) {
       const ax = S[i + o], ay = S[i + o + 1], bx = S[i + o + 2], by = S[i + o + 3];
       const dx = bx - ax, dy = by - ay, L2 = dx * dx + dy * dy || 1;
       const t = Math.max(0, Math.min(1, ((x - ax) * dx + (y - ay) * dy) / L2));
@@ -405,10 +773,18 @@ function render({ model, el }) {
     if (hoverTimer) return;
     hoverTimer = setTimeout(() => {
       hoverTimer = null;
-      if (hoverMsg) send(hoverMsg);
+      // with F its line is drawn here already: the kernel's answer is timed apart
+      if (hoverMsg) send(hoverMsg, F() && hoverMsg.type === "hover" ? "hover-kernel" : hoverMsg.type);
       hoverMsg = null;
     }, HOVER_MS);
   }
+
+  function setPointer(v, e, p) {
+    const r = v.wrap.getBoundingClientRect();
+    pointer = { view: v, bx: p.bx, by: p.by, cx: e.clientX - r.left, cy: e.clientY - r.top };
+  }
+
+  const adding = (e) => !!model.get("add_mode") || e.shiftKey;
 
   views.forEach((v) => {
     const c = v.c;
@@ -417,51 +793,54 @@ function render({ model, el }) {
       root.focus({ preventScroll: true });
       c.setPointerCapture(e.pointerId);
       const p = toImage(v, e);
-      const d = { view: v, x0: p.x, y0: p.y, x1: p.x, y1: p.y, cx0: e.clientX, cy0: e.clientY, moved: false };
-      if (e.shiftKey || e.button === 1) {
-        d.mode = "pan";
-        d.ox0 = v.ox;
-        d.oy0 = v.oy;
-      } else if (e.button === 0) {
-        const m = nearestMarker(v, p.x, p.y);
-        if (m >= 0) {
-          d.mode = "point";
-          d.index = m;
-        } else {
-          d.mode = "draw";
-        }
-      } else {
-        return;
-      }
+      const d = { view: v, x0: p.x, y0: p.y, x1: p.x, y1: p.y, cx0: e.clientX, cy0: e.clientY, moved: false,
+                  ox0: v.ox, oy0: v.oy, adding: adding(e) };
+      if (e.button === 1) d.mode = "pan";
+      else if (e.button === 0 && e.shiftKey) d.mode = "shift"; // a click adds a point, a drag pans
+      else if (e.button === 0) {
+        const m = d.adding ? -1 : nearestMarker(v, p.x, p.y);
+        d.mode = m >= 0 ? "point" : "draw";
+        d.index = m;
+      } else return;
       drag = d;
       e.preventDefault();
     });
     c.addEventListener("pointermove", (e) => {
       const p = toImage(v, e);
+      setPointer(v, e, p);
       let text = `image ${v.side}: (${p.x.toFixed(1)}, ${p.y.toFixed(1)})  zoom ${v.s.toFixed(2)}`;
       const m = drag ? -1 : nearestMarker(v, p.x, p.y);
       if (m >= 0) {
-        const r = data.markers[m * MARKER_COLS + 5], f = data.markers[m * MARKER_COLS + 4];
+        const mc = COLS.markers, r = data.markers[m * mc + 5], f = data.markers[m * mc + 4];
         text += `  |  match ${m}: ` + (r >= 0 ? `residual ${r.toFixed(2)} px, ${f === 1 ? "inlier" : "outlier"}` : "not estimated");
       }
       v.label.textContent = text;
       if (!drag || drag.view !== v) {
+        hover = { side: v.side, x: p.x, y: p.y };
+        if (F()) {
+          hoverPending = hoverPending === null ? e.timeStamp || performance.now() : hoverPending;
+          schedule(2 - v.side); // the other view: the pointer's epipolar line
+        } else schedule(-1); // the loupe only
         queueHover({ type: "hover", side: v.side, x: p.x, y: p.y });
         return;
       }
       if (Math.hypot(e.clientX - drag.cx0, e.clientY - drag.cy0) >= CLICK_CSS_PX) drag.moved = true;
       drag.x1 = p.x;
       drag.y1 = p.y;
-      if (drag.mode === "pan") {
+      if ((drag.mode === "pan" || drag.mode === "shift") && drag.moved) {
         const k = density(v);
         v.ox = drag.ox0 + (e.clientX - drag.cx0) * k;
         v.oy = drag.oy0 + (e.clientY - drag.cy0) * k;
+        invalidate(v);
       } else if (drag.mode === "point" && drag.moved) {
-        const M = data.markers, mo = v.side === 1 ? 0 : 2, i = drag.index * MARKER_COLS;
+        const M = data.markers, mo = v.side === 1 ? 0 : 2, i = drag.index * COLS.markers;
         M[i + mo] = p.x;
         M[i + mo + 1] = p.y;
+        derive();
+        views.forEach(invalidate);
+        schedule();
       }
-      if (drag.moved) drawView(v);
+      if (drag.moved) schedule(v.side - 1);
     });
     c.addEventListener("pointerup", (e) => {
       if (!drag || drag.view !== v) return;
@@ -469,22 +848,30 @@ function render({ model, el }) {
       drag = null;
       const p = toImage(v, e);
       if (d.mode === "pan") return;
+      if (d.mode === "shift") {
+        if (!d.moved) send({ type: "click", side: v.side, x: d.x0, y: d.y0 }); // Shift-click always adds
+        return;
+      }
       if (d.mode === "point") {
         if (d.moved) send({ type: "move", side: v.side, index: d.index, x: p.x, y: p.y });
         else send({ type: "select", kind: "match", index: d.index });
         return;
       }
       if (!d.moved) {
-        const s = nearestSegment(v, d.x0, d.y0);
+        const s = d.adding ? -1 : nearestSegment(v, d.x0, d.y0);
         if (s >= 0) send({ type: "select", kind: "segment", index: s });
         else send({ type: "click", side: v.side, x: d.x0, y: d.y0 });
       } else {
         send({ type: "segment", side: v.side, xa: d.x0, ya: d.y0, xb: p.x, yb: p.y });
       }
-      drawView(v);
+      schedule(v.side - 1);
     });
     c.addEventListener("pointerleave", () => {
-      if (!drag) queueHover({ type: "leave" });
+      pointer = null;
+      if (drag) return schedule(-1);
+      hover = null;
+      schedule(2 - v.side);
+      queueHover({ type: "leave" });
     });
     c.addEventListener(
       "wheel",
@@ -498,16 +885,42 @@ function render({ model, el }) {
         v.oy = p.by - (p.by - v.oy) * g;
         v.s = s;
         if (s === 1) v.ox = v.oy = 0;
-        drawView(v);
+        invalidate(v);
+        schedule(v.side - 1);
       },
       { passive: false },
     );
     c.addEventListener("dblclick", () => {
       v.s = 1;
       v.ox = v.oy = 0;
-      drawView(v);
+      invalidate(v);
+      schedule(v.side - 1);
     });
   });
+
+  // focus(x1, y1, x2, y2) from Python: centre each view on its point, zoomed in when at fit
+  function applyFocus(v, x, y, zoom) {
+    const s = zoom > 0 ? zoom : v.s <= 1 + 1e-9 ? spec.focus_zoom : v.s;
+    v.s = Math.min(40, Math.max(1, s));
+    v.ox = v.c.width / 2 - (x + 0.5) * v.s;
+    v.oy = v.c.height / 2 - (y + 0.5) * v.s;
+    invalidate(v);
+  }
+  model.on("change:focus_target", () => {
+    const t = model.get("focus_target") || [];
+    if (t.length < 6) return;
+    applyFocus(views[0], t[1], t[2], t[5]);
+    applyFocus(views[1], t[3], t[4], t[5]);
+    root.dataset.focus = String(t[0]);
+    schedule();
+  });
+  const showMode = () => {
+    root.dataset.addMode = model.get("add_mode") ? "1" : "0";
+    root.classList.toggle("ex-adding", !!model.get("add_mode"));
+  };
+  model.on("change:add_mode", showMode);
+  model.on("change:loupe", () => schedule(-1));
+  showMode();
 
   root.addEventListener("keydown", (e) => {
     const k = e.key;
@@ -522,24 +935,22 @@ function render({ model, el }) {
     send({ type: "key", key });
   });
 
-  model.on("change:overlay_seq", () => {
-    readOverlays();
-    draw();
-    const ack = model.get("ack");
-    const ev = stats.sent.get(ack);
-    if (ev !== undefined) {
-      stats.roundtrip.push({ type: ev.type, ms: performance.now() - ev.t });
-      stats.sent.delete(ack);
-    }
-    root.dataset.overlaySeq = String(model.get("overlay_seq"));
-    root.dataset.ack = String(ack);
-  });
+  const onMessage = (content, buffers) => {
+    if (content && content.type === "overlay") applyMessage(content, buffers || []);
+  };
+  model.on("msg:custom", onMessage);
   model.on("change:left_png", loadImages);
   model.on("change:right_png", loadImages);
-  readOverlays();
+  counts();
+  hello();
   loadImages();
   return () => {
     if (hoverTimer) clearTimeout(hoverTimer);
+    cancelAnimationFrame(frameReq);
+    clearTimeout(frameTimer);
+    model.off("msg:custom", onMessage);
+    model.off("change:left_png", loadImages);
+    model.off("change:right_png", loadImages);
   };
 }
 

@@ -15,7 +15,16 @@ Layouts, one row per item, little-endian float32:
 - dots: ``side, x, y, shape, r, g, b`` (:data:`DOT_COLS`), markers with a shape
   (:data:`DISC`, :data:`RING`, :data:`STAR`, :data:`XCROSS`, :data:`SQUARE`,
   :data:`DIAMOND`) and a colour: plane members, seeds, support, rejected candidates,
-  predictions.
+  predictions;
+- epi: ``side, x, y, r, g, b`` (:data:`EPI_COLS`), a point of image ``side`` whose epipolar
+  line the canvas draws (from ``F``) in the other image: the selected match's, the pending
+  point's (:func:`build_overlay` with ``lines_in_canvas``).
+
+With ``lines_in_canvas`` the canvas gets F (``F``, 9 floats row-major, or None) and draws the
+epipolar lines itself, clipped to the image (canvas.js ``clipLine``, the same as
+:func:`clip_lines`): those of ``epi``, those of every match when ``all_lines`` (from the
+markers, coloured by flag), and the pointer's own on hover. :data:`COLUMNS` is the one source
+of the row widths; :func:`canvas_spec` sends them and the colours to the canvas.
 
 Layers beyond the matches (the planes view, the epipolar bands) are callables in
 ``controller.overlay_layers``: ``layer(controller) -> dict`` of rows per overlay name
@@ -30,7 +39,20 @@ from __future__ import annotations
 
 import numpy as np
 
-LINE_COLS, MARKER_COLS, SEGMENT_COLS, MARK_COLS, SHAPE_COLS, DOT_COLS = 8, 6, 9, 4, 9, 7
+LINE_COLS, MARKER_COLS, SEGMENT_COLS, MARK_COLS, SHAPE_COLS, DOT_COLS, EPI_COLS = 8, 6, 9, 4, 9, 7, 6
+# every layer of the canvas and its row width: the one source of the widths (canvas.js gets them
+# through PairCanvas.spec)
+COLUMNS = {
+    "markers": MARKER_COLS,
+    "segs": SEGMENT_COLS,
+    "lines": LINE_COLS,
+    "bg_lines": LINE_COLS,
+    "marks": MARK_COLS,
+    "shapes": SHAPE_COLS,
+    "band_lines": SHAPE_COLS,
+    "dots": DOT_COLS,
+    "epi": EPI_COLS,
+}
 UNKNOWN, INLIER, OUTLIER = 0, 1, 2
 SOLID, DASHED, THICK = 0, 1, 2
 DISC, RING, STAR, XCROSS, SQUARE, DIAMOND = 0, 1, 2, 3, 4, 5
@@ -154,12 +176,28 @@ DOMINANT_PLANE_RGB = (0.75, 0.25, 0.63)  # the dominant plane of F's model selec
 ALL_RGB = {UNKNOWN: (0.85, 0.75, 0.2), INLIER: (0.15, 0.65, 0.3), OUTLIER: (0.8, 0.2, 0.3)}
 
 
-def build_overlay(controller, *, all_lines: bool = False) -> dict:
+def canvas_spec() -> dict:
+    """What canvas.js reads once: the row width of every layer (:data:`COLUMNS`) and the
+    colours of the epipolar lines it draws (by match flag, hovered, selected, pending) and of
+    the segment pairs (the tab10 cycle: pair i in ``pair_rgb[i % 10]`` in both images)."""
+    return {
+        "columns": dict(COLUMNS),
+        "flag_rgb": [list(ALL_RGB[f]) for f in (UNKNOWN, INLIER, OUTLIER)],
+        "hover_rgb": list(HOVER_RGB),
+        "pair_rgb": PLANE_RGB.tolist(),
+    }
+
+
+def build_overlay(controller, *, all_lines: bool = False, lines_in_canvas: bool = False) -> dict:
     """Keyword arguments of :meth:`explorer.app.canvas.PairCanvas.set_overlay` for the state
     of ``controller``: match markers coloured by the current estimate, segments, the
     epipolar lines of the hovered, selected and pending points (``lines``), those of every
     match when ``all_lines`` (``bg_lines``, apart so that a hover does not resend them), the
-    epipoles, and for a homography the transferred hovered point."""
+    epipoles, and for a homography the transferred hovered point.
+
+    With ``lines_in_canvas`` no epipolar line is computed here: ``F`` goes to the canvas with
+    ``all_lines``, the selected and pending points go to ``epi``, and the hovered point's line
+    is the canvas's own (drawn at the pointer, without a round trip)."""
     from explorer import epipolar_lines
 
     st = controller.state
@@ -175,13 +213,15 @@ def build_overlay(controller, *, all_lines: bool = False) -> dict:
         seg_flags = np.where(result.inliers_lines, INLIER, OUTLIER)
     segs = np.c_[st.s1, st.s2, seg_flags]
 
-    rows, marks, bg = [], [], []
+    rows, marks, bg, epi_rows = [], [], [], []
 
     def epi(side, pts, rgb, out=rows):
-        if F is not None and len(pts):
+        if F is not None and len(pts) and lines_in_canvas:
+            epi_rows.append(np.c_[np.full(len(pts), side), pts, np.tile(rgb, (len(pts), 1))])
+        elif F is not None and len(pts):
             out.append(line_rows(3 - side, epipolar_lines(F, pts, from_image=side), size[3 - side], rgb))
 
-    if all_lines and F is not None and st.n_matches:
+    if all_lines and F is not None and st.n_matches and not lines_in_canvas:
         for flag, rgb in ALL_RGB.items():
             m = flags == flag
             epi(1, st.x1[m], rgb, bg)
@@ -199,7 +239,8 @@ def build_overlay(controller, *, all_lines: bool = False) -> dict:
         rows.append(np.r_[side, seg, PENDING_RGB][None])
     if st.hover is not None:
         side, x, y = st.hover
-        epi(side, np.array([[x, y]]), HOVER_RGB)
+        if not lines_in_canvas:
+            epi(side, np.array([[x, y]]), HOVER_RGB)
         if H is not None:
             T = H if side == 1 else np.linalg.inv(H)
             h = T @ np.array([x, y, 1.0])  # x2 ~ H x1
@@ -240,4 +281,7 @@ def build_overlay(controller, *, all_lines: bool = False) -> dict:
         "marks": pack(np.asarray(marks, float).reshape(-1, MARK_COLS), MARK_COLS),
         "selected": selected,
         "selected_kind": kind,
+        "epi": pack(np.vstack(epi_rows) if epi_rows else np.zeros((0, EPI_COLS)), EPI_COLS),
+        "F": np.asarray(F, float).reshape(-1).tolist() if F is not None and lines_in_canvas else None,
+        "all_lines": bool(all_lines and lines_in_canvas),
     }

@@ -110,7 +110,8 @@ def model_selection_html(selection) -> str:
 
 
 class CanvasPanel(w.VBox):
-    """The canvas, its options, and the wiring of its events to the controller."""
+    """The canvas, its options (every epipolar line, add mode, loupe), and the wiring of its
+    events to the controller. :meth:`focus` and :meth:`focus_match` centre both images."""
 
     def __init__(self, controller):
         self.controller = controller
@@ -119,13 +120,16 @@ class CanvasPanel(w.VBox):
             w.Checkbox(description="epipolar lines of every match", indent=False), "ex-all-lines"
         )
         self.all_lines.observe(lambda _c: self.refresh(), "value")
+        self.add_mode = self._toggle("add mode", "ex-add-mode", "add_mode", "a click always adds (or Shift-click)")
+        self.loupe = self._toggle("loupe", "ex-loupe-toggle", "loupe", "a magnifier around the pointer")
         help_text = w.HTML(
             '<span class="ex-help" style="color:#666;font-size:12px">click: a point, then its match in the other '
-            "image &middot; drag: a segment, then its match &middot; drag a marker: move it &middot; "
-            "wheel: zoom &middot; shift-drag / middle button: pan &middot; double-click: fit &middot; "
-            "Delete, Ctrl-Z, Ctrl-Shift-Z, Esc</span>"
+            "image &middot; Shift-click: always a new point &middot; drag: a segment, then its match &middot; "
+            "drag a marker: move it &middot; wheel: zoom &middot; shift-drag / middle button: pan &middot; "
+            "double-click: fit &middot; Delete, Ctrl-Z, Ctrl-Shift-Z, Esc</span>"
         )
-        self.options_row = w.HBox([self.all_lines, help_text])  # other views add their options here
+        # other views add their options here
+        self.options_row = w.HBox([self.all_lines, self.add_mode, self.loupe, help_text])
         super().__init__([self.canvas, self.options_row])
         with_class(self, "ex-canvas-panel")
         self._refreshes = 0
@@ -133,6 +137,12 @@ class CanvasPanel(w.VBox):
         controller.on_update(self.refresh)
         controller.state.observe(self._images, ["image1", "image2"])
         self._images()
+
+    def _toggle(self, text, cls, trait, tooltip):
+        """A toggle button of CSS class ``cls`` linked to the canvas's bool ``trait``."""
+        b = with_class(w.ToggleButton(description=text, tooltip=tooltip, layout=w.Layout(width="auto")), cls)
+        w.link((b, "value"), (self.canvas, trait))
+        return b
 
     def _images(self, _change=None):
         st = self.controller.state
@@ -142,7 +152,27 @@ class CanvasPanel(w.VBox):
 
     def refresh(self):
         self._refreshes += 1
-        self.canvas.set_overlay(**overlay.build_overlay(self.controller, all_lines=self.all_lines.value))
+        ov = overlay.build_overlay(self.controller, all_lines=self.all_lines.value, lines_in_canvas=True)
+        self.canvas.set_overlay(**ov)
+
+    def focus(self, x1: float, y1: float, x2: float, y2: float, *, frame: str = "shown") -> None:
+        """Centre image 1 on (x1, y1) and image 2 on (x2, y2) (:meth:`PairCanvas.focus`):
+        ``frame`` "shown" is the frame of ``state.x1``, ``x2`` (pixels of the shown images),
+        "file" pixels of the image files (converted with ``state.scales``)."""
+        if frame not in ("shown", "file"):
+            raise ValueError(f"frame: 'shown' or 'file', got {frame!r}")
+        if frame == "file":
+            (a1, b1), (a2, b2) = self.controller.state.scales
+            x1, y1, x2, y2 = ((v + 0.5) * s - 0.5 for v, s in ((x1, a1), (y1, b1), (x2, a2), (y2, b2)))
+        self.canvas.focus(x1, y1, x2, y2)
+
+    def focus_match(self, index: int) -> None:
+        """Centre both images on match ``index`` and select it; ValueError when there is none."""
+        st = self.controller.state
+        if not 0 <= int(index) < st.n_matches:
+            raise ValueError(f"index: no match {index} (there are {st.n_matches})")
+        self.canvas.focus(*st.x1[int(index)], *st.x2[int(index)])
+        self.controller.select("match", int(index))
 
     def _event(self, ev: dict):
         with self.controller.deferring():

@@ -188,8 +188,34 @@ def test_switching_the_estimator_changes_the_displayed_result(app_page, shots):
     page.wait_for_selector(".ex-result-body[data-success='1']", state="attached")
 
 
+def _roundtrips(page, kind: str) -> list:
+    """The measured round trips of one kind since the last call (then forgotten)."""
+    got = js(page, "const r = root.explorerStats.roundtrip.slice(); root.explorerStats.roundtrip.length = 0; return r;")
+    return [r["ms"] for r in got if r["type"] == kind]
+
+
+def _clicks(page, spots, *, rapid: bool = False) -> None:
+    """Click the spots (image 1, 2, 1, ...): each answered before the next, or all at once."""
+    for i, s in enumerate(spots):
+        page.mouse.click(*client_xy(box(page, 1 + i % 2), *s))
+        if not rapid:
+            wait_ack(page)
+    wait_ack(page)
+
+
+def _hovers(page, n: int) -> None:
+    b = box(page, 2)
+    for i in range(n):  # the epipolar line of the pointer's point, drawn in the other image
+        hover_to(page, client_xy(b, 30 + 22 * i, 100 + 9 * i))
+
+
+def _stats(ms: list) -> str:
+    return f"median {statistics.median(ms):.1f} ms, max {max(ms):.1f} ms ({len(ms)})" if ms else "none"
+
+
 def test_timings_with_1000_matches(app_page, shots):
-    """Measured, not asserted: click -> Python -> redrawn overlay, and the JS redraw time."""
+    """Measured, not asserted: click -> Python -> redrawn overlay (one at a time, and rapid),
+    hover -> its line, with the lines of every match on and off; the JS redraw time."""
     page, k = app_page
     k.run(
         "import numpy as _np\n"
@@ -203,33 +229,48 @@ def test_timings_with_1000_matches(app_page, shots):
     page.check(".ex-all-lines input")
     page.wait_for_function(f"() => Number({ROOT_JS}.dataset.nLines) >= 1900")
     n_lines = int(js(page, "return Number(root.dataset.nLines);"))
-    js(page, "root.explorerStats.roundtrip.length = 0; return 0;")
-    spots = empty_spots(np.zeros((0, 2)), (512, 512), 20, region=(20, 380, 490, 500), clearance=15)
-    for i, s in enumerate(spots):
-        click_image(page, 1 + i % 2, *s)
-    estimated = "len(getattr(app.state.result, 'inliers', ())) == app.state.n_matches == 1010"
-    until(lambda: k.py(estimated), "the last estimate did not cover the 1010 matches")  # then measure alone
+    spots = empty_spots(np.zeros((0, 2)), (512, 512), 60, region=(20, 380, 490, 500), clearance=12)
+    _roundtrips(page, "click")
+    sent0 = k.py("app.canvas.bytes_sent")
+    _clicks(page, spots[:20])
+    estimated = "len(getattr(app.state.result, 'inliers', ())) == app.state.n_matches == {}"
+    until(lambda: k.py(estimated.format(1010)), "the last estimate did not cover the 1010 matches")
+    sent = (k.py("app.canvas.bytes_sent") - sent0) / 20
     shots(page, "1000_matches_all_lines")
-    clicks = [r["ms"] for r in js(page, "return root.explorerStats.roundtrip;") if r["type"] == "click"]
-    js(page, "root.explorerStats.roundtrip.length = 0; return 0;")
-    b = box(page, 2)
-    for i in range(20):  # hover alone: the epipolar line of the pointer's point, drawn in the other image
-        hover_to(page, client_xy(b, 30 + 22 * i, 100 + 9 * i))
-    hovers = [r["ms"] for r in js(page, "return root.explorerStats.roundtrip;") if r["type"] == "hover"]
+    clicks = _roundtrips(page, "click")
+    _clicks(page, spots[20:40], rapid=True)
+    until(lambda: k.py(estimated.format(1020)), "the last estimate did not cover the 1020 matches")
+    rapid = _roundtrips(page, "click")
+    _hovers(page, 20)
+    hovers, hovers_kernel = _roundtrips(page, "hover"), None
     draws = js(page, "const t = []; for (let i = 0; i < 40; i++) t.push(root.explorerRedraw()); return t;")
     draws2 = js(page, "const t = []; for (let i = 0; i < 40; i++) t.push(root.explorerRedraw(2)); return t;")
-    n2 = k.py("int((__import__('explorer.app.overlay').app.overlay.unpack(app.canvas.bg_lines, 8)[:, 0] == 2).sum())")
-    py_n = k.py("app.state.n_matches")
-    assert py_n == 1010 and len(clicks) >= 15
-    report_timing(
-        f"{py_n} matches, {n_lines} epipolar lines on screen: click -> Python -> redrawn overlay "
-        f"median {statistics.median(clicks):.1f} ms, max {max(clicks):.1f} ms ({len(clicks)} clicks); "
-        + (f"hover -> its epipolar line drawn median {statistics.median(hovers):.1f} ms; " if hovers else "")
-        + f"JS redraw of both images ({n_lines} lines + {2 * py_n} markers) median {statistics.median(draws):.2f} ms, "
-        f"max {max(draws):.2f} ms; of image 2 alone ({n2} epipolar lines + {py_n} markers) median "
-        f"{statistics.median(draws2):.2f} ms, max {max(draws2):.2f} ms"
-    )
+    frames = js(page, "return root.explorerStats.frame.slice(-200);")
     page.uncheck(".ex-all-lines input")
+    page.wait_for_function(f"() => Number({ROOT_JS}.dataset.nLines) < 10")
+    _roundtrips(page, "click")
+    _clicks(page, spots[40:60])
+    until(lambda: k.py(estimated.format(1030)), "the last estimate did not cover the 1030 matches")
+    clicks_off = _roundtrips(page, "click")
+    _hovers(page, 20)
+    hovers_off = _roundtrips(page, "hover")
+    hovers_kernel = _roundtrips(page, "hover-kernel")
+    assert k.py("app.state.n_matches") == 1030 and len(clicks) >= 15 and len(rapid) >= 15
+    report_timing(
+        f"1010-1030 matches, lines of every match on ({n_lines} epipolar lines on screen): click -> Python -> "
+        f"redrawn overlay {_stats(clicks)}; rapid clicks {_stats(rapid)}; hover -> its epipolar line drawn "
+        f"{_stats(hovers)}; overlay bytes sent per click (edit + estimate) {sent:.0f}"
+    )
+    report_timing(
+        f"lines of every match off: click {_stats(clicks_off)}; hover {_stats(hovers_off)}; the kernel's answer "
+        f"to a hover (band, transfer) {_stats(hovers_kernel)}"
+    )
+    report_timing(
+        f"JS redraw of every layer of both images ({n_lines} lines + 2020 markers) median "
+        f"{statistics.median(draws):.2f} ms, max {max(draws):.2f} ms; of image 2 alone median "
+        f"{statistics.median(draws2):.2f} ms, max {max(draws2):.2f} ms; animation frames of the run median "
+        f"{statistics.median(frames):.2f} ms, max {max(frames):.2f} ms"
+    )
 
 
 def test_session_save_reload_and_open(app_page, lab, shots, tmp_path_factory):
