@@ -698,7 +698,12 @@ function render({ model, el }) {
     return performance.now() - t0;
   };
   root.explorerView = () => views.map((v) => ({ side: v.side, s: v.s, ox: v.ox, oy: v.oy, w: v.c.width, h: v.c.height }));
-  root.explorerLines = () => ({ all: Array.from(fAll), epi: Array.from(fEpi), hover: hoverRow() });
+  root.explorerLines = () => ({
+    all: Array.from(fAll),
+    epi: Array.from(fEpi),
+    hover: hoverRow(),
+    point: hover && [hover.side, hover.x, hover.y],
+  });
   root.explorerEpipolar = (side, x, y) => (F() ? epipolarRows(F(), side, [x, y], 2, 0, sizes(), () => [1, 1, 1]) : null);
 
   function send(msg, label = msg.type) {
