@@ -188,6 +188,43 @@ def test_switching_the_estimator_changes_the_displayed_result(app_page, shots):
     page.wait_for_selector(".ex-result-body[data-success='1']", state="attached")
 
 
+def test_add_mode_shift_click_and_focus_in_the_lab(app_page, shots):
+    """The canvas's toggles and focus through JupyterLab's widget manager (issue 13; the
+    details are in test_canvas_page.py): next to a marker a click selects it, Shift-click
+    and the add-mode button add; focus_match centres both images on a match."""
+    page, k = app_page
+    x1 = np.array(k.py("app.state.x1.tolist()"))
+    i = int(np.argmin(np.hypot(*(x1 - [256, 256]).T)))  # a marker near the centre
+    p = (x1[i, 0] + 2.0, x1[i, 1] + 1.0)
+    click_image(page, 1, *p)
+    assert k.py("app.state.selection") == ("match", i)
+    page.keyboard.down("Shift")
+    click_image(page, 1, *p)
+    page.keyboard.up("Shift")
+    assert k.py("app.state.pending")[0] == 1
+    page.locator(".ex-add-mode").first.click()  # the toggle
+    until(lambda: k.py("app.canvas.add_mode"), "the add-mode button did not reach the kernel")
+    page.wait_for_function(f"() => {ROOT_JS}.dataset.addMode === '1'")
+    n = k.py("app.state.n_matches")
+    q = tuple(np.array(k.py(f"app.state.x2[{i}].tolist()")) + [1.5, -1.0])
+    click_image(page, 2, *q)
+    assert k.py("app.state.n_matches") == n + 1
+    page.locator(".ex-add-mode").first.click()
+    until(lambda: not k.py("app.canvas.add_mode"), "the add-mode button did not turn off")
+    k.run(f"app.canvas_panel.focus_match({i})")
+    page.wait_for_function(f"() => {ROOT_JS}.dataset.focus === '1'")
+    views = js(page, "return root.explorerView();")
+    for v, side in zip(views, (1, 2), strict=True):
+        x, y = k.py(f"app.state.x{side}[{i}].tolist()")
+        assert v["s"] > 1
+        np.testing.assert_allclose([(x + 0.5) * v["s"] + v["ox"], (y + 0.5) * v["s"] + v["oy"]],
+                                   [v["w"] / 2, v["h"] / 2], atol=1e-6)  # fmt: skip
+    shots(page, "focused_on_a_match")
+    for sel in (".ex-left", ".ex-right"):
+        page.locator(f".ex-root {sel}").first.dblclick()  # back to fit (selects nothing: a double click)
+    wait_ack(page)
+
+
 def _roundtrips(page, kind: str) -> list:
     """The measured round trips of one kind since the last call (then forgotten)."""
     got = js(page, "const r = root.explorerStats.roundtrip.slice(); root.explorerStats.roundtrip.length = 0; return r;")
@@ -223,6 +260,7 @@ def test_timings_with_1000_matches(app_page, shots):
         "_s = _scene(1000, rng=_np.random.default_rng(0), image_size=(512, 340), noise=0.5, outlier_fraction=0.1)\n"
         "_x1, _x2 = _s.x1, _s.x2\n"
         "app.controller.set_method('normalized')\n"
+        "app.state.edit(s1=_np.zeros((0, 4)), s2=_np.zeros((0, 4)))\n"  # no segment to select instead
         "app.controller.set_matches(_x1, _x2)"
     )
     count_is(page, 1000)
@@ -234,12 +272,20 @@ def test_timings_with_1000_matches(app_page, shots):
     sent0 = k.py("app.canvas.bytes_sent")
     _clicks(page, spots[:20])
     estimated = "len(getattr(app.state.result, 'inliers', ())) == app.state.n_matches == {}"
-    until(lambda: k.py(estimated.format(1010)), "the last estimate did not cover the 1010 matches")
+
+    def until_estimated(n):
+        try:
+            until(lambda: k.py(estimated.format(n)), f"the last estimate did not cover the {n} matches")
+        except AssertionError as exc:
+            got = k.py("(app.state.n_matches, app.state.pending, app.state.status)")
+            raise AssertionError(f"{exc}: matches, pending, status {got}") from None
+
+    until_estimated(1010)
     sent = (k.py("app.canvas.bytes_sent") - sent0) / 20
     shots(page, "1000_matches_all_lines")
     clicks = _roundtrips(page, "click")
     _clicks(page, spots[20:40], rapid=True)
-    until(lambda: k.py(estimated.format(1020)), "the last estimate did not cover the 1020 matches")
+    until_estimated(1020)
     rapid = _roundtrips(page, "click")
     _hovers(page, 20)
     hovers, hovers_kernel = _roundtrips(page, "hover"), None
@@ -250,7 +296,7 @@ def test_timings_with_1000_matches(app_page, shots):
     page.wait_for_function(f"() => Number({ROOT_JS}.dataset.nLines) < 10")
     _roundtrips(page, "click")
     _clicks(page, spots[40:60])
-    until(lambda: k.py(estimated.format(1030)), "the last estimate did not cover the 1030 matches")
+    until_estimated(1030)
     clicks_off = _roundtrips(page, "click")
     _hovers(page, 20)
     hovers_off = _roundtrips(page, "hover")
