@@ -309,6 +309,9 @@ function render({ model, el }) {
   let seq = 0, waitingFull = true, helloAt = 0, imagesReady = false;
   let fAll = [], fEpi = []; // epipolar line rows computed here from F
   let hover = null; // the pointer's point {side, x, y}: its epipolar line is drawn here when F is known
+  // clicks sent and not yet answered, drawn at once (a yellow ring and its epipolar line, or the
+  // match they complete) until the kernel's overlay, the record of what is drawn, replaces them
+  let previews = [], previewPending = [];
   let pointer = null; // {view, bx, by, cx, cy}: where the loupe looks
   let drag = null; // {view, mode, x0, y0, cx0, cy0, index, moved}
   let dirty = [false, false], frameReq = 0, frameTimer = 0, ackPending = null, hoverPending = null;
@@ -387,6 +390,7 @@ function render({ model, el }) {
       for (const [name, deps] of Object.entries(LAYERS)) if (full || deps.some((d) => changed.has(d))) v.layers[name].ok = false;
     });
     ackPending = { ack: content.ack, seq };
+    previews = previews.filter((p) => p.id > content.ack);
     schedule();
   }
 
@@ -576,6 +580,40 @@ function render({ model, el }) {
     for (const L of Object.values(v.layers)) L.ok = false;
   }
 
+  // the unanswered clicks: a point waiting for its match (ring, its line in the other image)
+  // or, after a point of the other image, the match they make (both crosses)
+  function drawPreviews(v, ctx, px) {
+    const K = data.marks, kc = COLS.marks;
+    let pending = null;
+    for (let i = 0; i < K.length; i += kc) if (K[i + 3] === 0) pending = [K[i], K[i + 1], K[i + 2]];
+    for (const p of previews) {
+      const pairs = pending && pending[0] !== p.side;
+      if (pairs) {
+        const q = v.side === p.side ? [p.x, p.y] : [pending[1], pending[2]];
+        ctx.beginPath();
+        ctx.lineWidth = 1.5 * px;
+        ctx.strokeStyle = FLAG_COLOURS[0];
+        ctx.moveTo(q[0] - 4 * px, q[1]);
+        ctx.lineTo(q[0] + 4 * px, q[1]);
+        ctx.moveTo(q[0], q[1] - 4 * px);
+        ctx.lineTo(q[0], q[1] + 4 * px);
+        ctx.stroke();
+        pending = null;
+      } else if (v.side === p.side) {
+        ctx.beginPath();
+        ctx.arc(p.x, p.y, 6 * px, 0, 2 * Math.PI);
+        ctx.lineWidth = 2 * px;
+        ctx.strokeStyle = "#ffff00";
+        ctx.stroke();
+        pending = [p.side, p.x, p.y];
+      } else if (F()) {
+        ctx.lineWidth = 1.8 * px;
+        strokeLines(ctx, epipolarRows(F(), p.side, [p.x, p.y], 2, 0, sizes(), () => [1, 1, 0]), v.side);
+        pending = [p.side, p.x, p.y];
+      }
+    }
+  }
+
   function drawView(v) {
     const t0 = performance.now();
     renderLayers(v);
@@ -594,6 +632,7 @@ function render({ model, el }) {
       ctx.lineWidth = 1.8 * px;
       strokeLines(ctx, h, v.side);
     }
+    drawPreviews(v, ctx, px);
     if (drag && drag.view === v && drag.mode === "draw" && drag.moved) {
       ctx.beginPath(); // the segment being drawn
       ctx.setLineDash([6 * px, 4 * px]);
@@ -676,6 +715,8 @@ function render({ model, el }) {
       ackPending = null;
       root.dataset.ready = "1";
     }
+    for (const t of previewPending) stats.roundtrip.push({ type: "click-drawn", ms: t1 - t, local: true });
+    previewPending = [];
     if (hoverPending !== null) {
       stats.roundtrip.push({ type: "hover", ms: t1 - hoverPending, local: true });
       hoverPending = null;
@@ -697,6 +738,7 @@ function render({ model, el }) {
     });
     return performance.now() - t0;
   };
+  root.explorerPreviews = () => previews.map((p) => [p.side, p.x, p.y]);
   root.explorerView = () => views.map((v) => ({ side: v.side, s: v.s, ox: v.ox, oy: v.oy, w: v.c.width, h: v.c.height }));
   root.explorerLines = () => ({
     all: Array.from(fAll),
@@ -791,6 +833,13 @@ function render({ model, el }) {
 
   const adding = (e) => !!model.get("add_mode") || e.shiftKey;
 
+  function click(v, d, e) {
+    const id = send({ type: "click", side: v.side, x: d.x0, y: d.y0 });
+    previews.push({ id, side: v.side, x: d.x0, y: d.y0 });
+    previewPending.push(e.timeStamp || performance.now());
+    schedule();
+  }
+
   views.forEach((v) => {
     const c = v.c;
     c.addEventListener("contextmenu", (e) => e.preventDefault());
@@ -854,7 +903,7 @@ function render({ model, el }) {
       const p = toImage(v, e);
       if (d.mode === "pan") return;
       if (d.mode === "shift") {
-        if (!d.moved) send({ type: "click", side: v.side, x: d.x0, y: d.y0 }); // Shift-click always adds
+        if (!d.moved) click(v, d, e); // Shift-click always adds
         return;
       }
       if (d.mode === "point") {
@@ -865,7 +914,7 @@ function render({ model, el }) {
       if (!d.moved) {
         const s = d.adding ? -1 : nearestSegment(v, d.x0, d.y0);
         if (s >= 0) send({ type: "select", kind: "segment", index: s });
-        else send({ type: "click", side: v.side, x: d.x0, y: d.y0 });
+        else click(v, d, e);
       } else {
         send({ type: "segment", side: v.side, xa: d.x0, ya: d.y0, xb: p.x, yb: p.y });
       }

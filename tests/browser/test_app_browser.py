@@ -225,10 +225,14 @@ def test_add_mode_shift_click_and_focus_in_the_lab(app_page, shots):
     wait_ack(page)
 
 
-def _roundtrips(page, kind: str) -> list:
-    """The measured round trips of one kind since the last call (then forgotten)."""
+def _roundtrips(page) -> dict:
+    """The measured round trips by kind since the last call (then forgotten): "click" (to the
+    kernel's overlay drawn), "click-drawn" (to the click drawn at once), "hover" (to the line)..."""
     got = js(page, "const r = root.explorerStats.roundtrip.slice(); root.explorerStats.roundtrip.length = 0; return r;")
-    return [r["ms"] for r in got if r["type"] == kind]
+    out: dict = {}
+    for r in got:
+        out.setdefault(r["type"], []).append(r["ms"])
+    return out
 
 
 def _clicks(page, spots, *, rapid: bool = False) -> None:
@@ -268,7 +272,7 @@ def test_timings_with_1000_matches(app_page, shots):
     page.wait_for_function(f"() => Number({ROOT_JS}.dataset.nLines) >= 1900")
     n_lines = int(js(page, "return Number(root.dataset.nLines);"))
     spots = empty_spots(np.zeros((0, 2)), (512, 512), 60, region=(20, 380, 490, 500), clearance=12)
-    _roundtrips(page, "click")
+    _roundtrips(page)
     sent0 = k.py("app.canvas.bytes_sent")
     _clicks(page, spots[:20])
     estimated = "len(getattr(app.state.result, 'inliers', ())) == app.state.n_matches == {}"
@@ -283,33 +287,36 @@ def test_timings_with_1000_matches(app_page, shots):
     until_estimated(1010)
     sent = (k.py("app.canvas.bytes_sent") - sent0) / 20
     shots(page, "1000_matches_all_lines")
-    clicks = _roundtrips(page, "click")
+    clicks = _roundtrips(page)
     _clicks(page, spots[20:40], rapid=True)
     until_estimated(1020)
-    rapid = _roundtrips(page, "click")
+    rapid = _roundtrips(page)
     _hovers(page, 20)
-    hovers, hovers_kernel = _roundtrips(page, "hover"), None
+    hovers = _roundtrips(page)
     draws = js(page, "const t = []; for (let i = 0; i < 40; i++) t.push(root.explorerRedraw()); return t;")
     draws2 = js(page, "const t = []; for (let i = 0; i < 40; i++) t.push(root.explorerRedraw(2)); return t;")
     frames = js(page, "return root.explorerStats.frame.slice(-200);")
     page.uncheck(".ex-all-lines input")
     page.wait_for_function(f"() => Number({ROOT_JS}.dataset.nLines) < 10")
-    _roundtrips(page, "click")
+    _roundtrips(page)
     _clicks(page, spots[40:60])
     until_estimated(1030)
-    clicks_off = _roundtrips(page, "click")
+    clicks_off = _roundtrips(page)
     _hovers(page, 20)
-    hovers_off = _roundtrips(page, "hover")
-    hovers_kernel = _roundtrips(page, "hover-kernel")
-    assert k.py("app.state.n_matches") == 1030 and len(clicks) >= 15 and len(rapid) >= 15
+    hovers_off = _roundtrips(page)
+    assert k.py("app.state.n_matches") == 1030 and len(clicks["click"]) >= 15 and len(rapid["click"]) >= 15
     report_timing(
         f"1010-1030 matches, lines of every match on ({n_lines} epipolar lines on screen): click -> Python -> "
-        f"redrawn overlay {_stats(clicks)}; rapid clicks {_stats(rapid)}; hover -> its epipolar line drawn "
-        f"{_stats(hovers)}; overlay bytes sent per click (edit + estimate) {sent:.0f}"
+        f"redrawn overlay {_stats(clicks['click'])}, click -> drawn at once {_stats(clicks.get('click-drawn'))}; "
+        f"rapid clicks {_stats(rapid['click'])}, drawn at once {_stats(rapid.get('click-drawn'))}; hover -> its "
+        f"epipolar line drawn {_stats(hovers.get('hover'))}, the kernel's answer to it "
+        f"{_stats(hovers.get('hover-kernel'))}; "
+        f"overlay bytes sent per click (edit + estimate) {sent:.0f}"
     )
     report_timing(
-        f"lines of every match off: click {_stats(clicks_off)}; hover {_stats(hovers_off)}; the kernel's answer "
-        f"to a hover (band, transfer) {_stats(hovers_kernel)}"
+        f"lines of every match off: click -> Python -> redrawn overlay {_stats(clicks_off['click'])}, drawn at once "
+        f"{_stats(clicks_off.get('click-drawn'))}; hover {_stats(hovers_off.get('hover'))}, the kernel's answer "
+        f"{_stats(hovers_off.get('hover-kernel'))}"
     )
     report_timing(
         f"JS redraw of every layer of both images ({n_lines} lines + 2020 markers) median "

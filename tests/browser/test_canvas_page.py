@@ -125,6 +125,29 @@ def test_add_mode_and_shift_click_add_in_a_dense_set(setup):
     panel.add_mode.value = False
 
 
+def test_a_click_is_drawn_at_once_then_the_kernel_answers(setup):
+    cp, panel = setup
+    st = panel.controller.state
+    panel.controller.cancel()
+    cp.pump()
+    x, y = 300.0, 420.0
+    cp.page.mouse.click(*cp.client_xy(1, x, y))  # not pumped yet: the kernel has not seen it
+    cp.page.wait_for_function("() => root.explorerPreviews().length === 1")
+    side, px, py = cp.js("return root.explorerPreviews()[0];")
+    assert side == 1 and abs(px - x) < 1 and abs(py - y) < 1 and st.pending is None
+    ring = cp.js(  # the ring is drawn, 6 CSS px around the point
+        """const c = root.querySelector('.ex-left'), v = root.explorerView()[0], k = c.width / c.clientWidth;
+        const d = c.getContext('2d').getImageData(Math.floor((arg[0] + 0.5) * v.s + v.ox + 6 * k),
+          Math.floor((arg[1] + 0.5) * v.s + v.oy), 1, 1).data; return [d[0], d[1], d[2]];""",
+        [px, py],
+    )
+    assert ring[0] > 180 and ring[1] > 180 and ring[2] < 120, ring  # yellow
+    cp.pump()
+    assert st.pending is not None and cp.js("return root.explorerPreviews().length;") == 0
+    panel.controller.cancel()
+    cp.pump()
+
+
 def test_the_loupe_magnifies_around_the_pointer(setup, shots):
     cp, panel = setup
     panel.loupe.value = True
