@@ -17,6 +17,8 @@ Coordinates are image pixels of the shown images, origin at the centre of the to
 from __future__ import annotations
 
 import io
+import time
+from collections import deque
 from pathlib import Path
 
 import anywidget
@@ -91,6 +93,7 @@ class PairCanvas(anywidget.AnyWidget):
         self._sent: dict | None = None  # what the views have (None: nothing yet)
         self.last_event_id = 0
         self.bytes_sent = 0  # overlay bytes sent so far (benchmarks)
+        self.handled_ms: deque = deque(maxlen=500)  # (type, ms) of the kernel's handling of each event
         self.on_msg(self._on_custom_msg)
         self.add_class("ex-canvas")
 
@@ -159,5 +162,7 @@ class PairCanvas(anywidget.AnyWidget):
             self.ack = self.last_event_id
             self._send_overlay(full=True)
             return
+        t0 = time.perf_counter()
         for cb in list(self._callbacks):
             cb(content)
+        self.handled_ms.append((str(content["type"]), (time.perf_counter() - t0) * 1e3))

@@ -274,6 +274,7 @@ def test_timings_with_1000_matches(app_page, shots):
     spots = empty_spots(np.zeros((0, 2)), (512, 512), 60, region=(20, 380, 490, 500), clearance=12)
     _roundtrips(page)
     sent0 = k.py("app.canvas.bytes_sent")
+    k.run("app.canvas.handled_ms.clear()")
     _clicks(page, spots[:20])
     estimated = "len(getattr(app.state.result, 'inliers', ())) == app.state.n_matches == {}"
 
@@ -286,6 +287,7 @@ def test_timings_with_1000_matches(app_page, shots):
 
     until_estimated(1010)
     sent = (k.py("app.canvas.bytes_sent") - sent0) / 20
+    handled = k.py("[ms for t, ms in app.canvas.handled_ms if t == 'click']")  # the kernel's part of a click
     shots(page, "1000_matches_all_lines")
     clicks = _roundtrips(page)
     _clicks(page, spots[20:40], rapid=True)
@@ -311,7 +313,8 @@ def test_timings_with_1000_matches(app_page, shots):
         f"rapid clicks {_stats(rapid['click'])}, drawn at once {_stats(rapid.get('click-drawn'))}; hover -> its "
         f"epipolar line drawn {_stats(hovers.get('hover'))}, the kernel's answer to it "
         f"{_stats(hovers.get('hover-kernel'))}; "
-        f"overlay bytes sent per click (edit + estimate) {sent:.0f}"
+        f"overlay bytes sent per click (edit + estimate) {sent:.0f}; the kernel's handling of a click (to its "
+        f"overlay sent) {_stats(handled)}"
     )
     report_timing(
         f"lines of every match off: click -> Python -> redrawn overlay {_stats(clicks_off['click'])}, drawn at once "
