@@ -27,6 +27,8 @@ const LAYERS = {
   marks: ["band_lines", "markers", "fade_markers", "shapes", "dots"],
   top: ["lines", "epi", "F", "segs", "selected", "selected_kind", "marks", "caption"],
 };
+// events whose answer the user waits for (drawn at once, outside the frame coalescing)
+const ANSWERED = new Set(["click", "select", "move", "segment", "key"]);
 const FLAG_COLOURS = ["#ffd21f", "#23d160", "#ff3860"]; // not estimated, inlier, outlier
 const PICK_CSS_PX = 7, CLICK_CSS_PX = 4, HOVER_MS = 30, LOUPE_CSS_PX = 170, FRAME_FALLBACK_MS = 60;
 
@@ -389,9 +391,13 @@ function render({ model, el }) {
     views.forEach((v) => {
       for (const [name, deps] of Object.entries(LAYERS)) if (full || deps.some((d) => changed.has(d))) v.layers[name].ok = false;
     });
+    const answers = [...stats.sent].some(([id, ev]) => id <= content.ack && ANSWERED.has(ev.type));
     ackPending = { ack: content.ack, seq };
+    const now = performance.now(); // when the answer arrived (the frame that draws it comes after)
+    for (const [id, ev] of stats.sent) if (id <= content.ack && ev.arrived === undefined) ev.arrived = now;
     previews = previews.filter((p) => p.id > content.ack);
     schedule();
+    if (answers) frame(); // an answer the user waits for is drawn now, not at the next frame
   }
 
   // ------------------------------------------------------------------ drawing
@@ -707,7 +713,7 @@ function render({ model, el }) {
     if (ackPending) {
       for (const [id, ev] of stats.sent) {
         if (id > ackPending.ack) continue;
-        stats.roundtrip.push({ type: ev.type, ms: t1 - ev.t });
+        stats.roundtrip.push({ type: ev.type, ms: t1 - ev.t, arrived: (ev.arrived ?? t1) - ev.t });
         stats.sent.delete(id);
       }
       root.dataset.overlaySeq = String(ackPending.seq);

@@ -232,6 +232,8 @@ def _roundtrips(page) -> dict:
     out: dict = {}
     for r in got:
         out.setdefault(r["type"], []).append(r["ms"])
+        if "arrived" in r:  # when the kernel's answer reached the page, before the frame drawing it
+            out.setdefault(r["type"] + "-arrived", []).append(r["arrived"])
     return out
 
 
@@ -309,7 +311,8 @@ def test_timings_with_1000_matches(app_page, shots):
     assert k.py("app.state.n_matches") == 1030 and len(clicks["click"]) >= 15 and len(rapid["click"]) >= 15
     report_timing(
         f"1010-1030 matches, lines of every match on ({n_lines} epipolar lines on screen): click -> Python -> "
-        f"redrawn overlay {_stats(clicks['click'])}, click -> drawn at once {_stats(clicks.get('click-drawn'))}; "
+        f"redrawn overlay {_stats(clicks['click'])} (the answer reached the page after "
+        f"{_stats(clicks.get('click-arrived'))}), click -> drawn at once {_stats(clicks.get('click-drawn'))}; "
         f"rapid clicks {_stats(rapid['click'])}, drawn at once {_stats(rapid.get('click-drawn'))}; hover -> its "
         f"epipolar line drawn {_stats(hovers.get('hover'))}, the kernel's answer to it "
         f"{_stats(hovers.get('hover-kernel'))}; "
