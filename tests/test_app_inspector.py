@@ -248,8 +248,10 @@ def test_the_panel_drives_the_inspector(app):
         assert c.state.selection == ("match", 4) and panel.table.selected == 4 and len(focused) == 1
     finally:
         del app.canvas.focus
-    panel.table._on_custom_msg(panel.table, {"type": "row", "index": 5}, [])  # no focus: selected only
+    panel.table._on_custom_msg(panel.table, {"type": "row", "index": 5}, [])  # the canvas's own focus
     assert c.state.selection == ("match", 5)
+    x1, x2 = c.state.x1[5], c.state.x2[5]  # both images centred on match 5, in the shown images' pixels
+    assert app.canvas.focus_target[1:5] == [float(x1[0]), float(x1[1]), float(x2[0]), float(x2[1])]
     panel.table._on_custom_msg(panel.table, {"type": "sort", "column": "residual"}, [])
     panel.table._on_custom_msg(panel.table, {"type": "sort", "column": "residual"}, [])
     res, inl = c.point_residuals()

@@ -188,8 +188,77 @@ def test_switching_the_estimator_changes_the_displayed_result(app_page, shots):
     page.wait_for_selector(".ex-result-body[data-success='1']", state="attached")
 
 
+def test_add_mode_shift_click_and_focus_in_the_lab(app_page, shots):
+    """The canvas's toggles and focus through JupyterLab's widget manager (issue 13; the
+    details are in test_canvas_page.py): next to a marker a click selects it, Shift-click
+    and the add-mode button add; focus_match centres both images on a match."""
+    page, k = app_page
+    x1 = np.array(k.py("app.state.x1.tolist()"))
+    i = int(np.argmin(np.hypot(*(x1 - [256, 256]).T)))  # a marker near the centre
+    p = (x1[i, 0] + 2.0, x1[i, 1] + 1.0)
+    click_image(page, 1, *p)
+    assert k.py("app.state.selection") == ("match", i)
+    page.keyboard.down("Shift")
+    click_image(page, 1, *p)
+    page.keyboard.up("Shift")
+    assert k.py("app.state.pending")[0] == 1
+    page.locator(".ex-add-mode").first.click()  # the toggle
+    until(lambda: k.py("app.canvas.add_mode"), "the add-mode button did not reach the kernel")
+    page.wait_for_function(f"() => {ROOT_JS}.dataset.addMode === '1'")
+    n = k.py("app.state.n_matches")
+    q = tuple(np.array(k.py(f"app.state.x2[{i}].tolist()")) + [1.5, -1.0])
+    click_image(page, 2, *q)
+    assert k.py("app.state.n_matches") == n + 1
+    page.locator(".ex-add-mode").first.click()
+    until(lambda: not k.py("app.canvas.add_mode"), "the add-mode button did not turn off")
+    k.run(f"app.canvas_panel.focus_match({i})")
+    page.wait_for_function(f"() => {ROOT_JS}.dataset.focus === '1'")
+    views = js(page, "return root.explorerView();")
+    for v, side in zip(views, (1, 2), strict=True):
+        x, y = k.py(f"app.state.x{side}[{i}].tolist()")
+        assert v["s"] > 1
+        np.testing.assert_allclose([(x + 0.5) * v["s"] + v["ox"], (y + 0.5) * v["s"] + v["oy"]],
+                                   [v["w"] / 2, v["h"] / 2], atol=1e-6)  # fmt: skip
+    shots(page, "focused_on_a_match")
+    for sel in (".ex-left", ".ex-right"):
+        page.locator(f".ex-root {sel}").first.dblclick()  # back to fit (selects nothing: a double click)
+    wait_ack(page)
+
+
+def _roundtrips(page) -> dict:
+    """The measured round trips by kind since the last call (then forgotten): "click" (to the
+    kernel's overlay drawn), "click-drawn" (to the click drawn at once), "hover" (to the line)..."""
+    got = js(page, "const r = root.explorerStats.roundtrip.slice(); root.explorerStats.roundtrip.length = 0; return r;")
+    out: dict = {}
+    for r in got:
+        out.setdefault(r["type"], []).append(r["ms"])
+        if "arrived" in r:  # when the kernel's answer reached the page, before the frame drawing it
+            out.setdefault(r["type"] + "-arrived", []).append(r["arrived"])
+    return out
+
+
+def _clicks(page, spots, *, rapid: bool = False) -> None:
+    """Click the spots (image 1, 2, 1, ...): each answered before the next, or all at once."""
+    for i, s in enumerate(spots):
+        page.mouse.click(*client_xy(box(page, 1 + i % 2), *s))
+        if not rapid:
+            wait_ack(page)
+    wait_ack(page)
+
+
+def _hovers(page, n: int) -> None:
+    b = box(page, 2)
+    for i in range(n):  # the epipolar line of the pointer's point, drawn in the other image
+        hover_to(page, client_xy(b, 30 + 22 * i, 100 + 9 * i))
+
+
+def _stats(ms: list) -> str:
+    return f"median {statistics.median(ms):.1f} ms, max {max(ms):.1f} ms ({len(ms)})" if ms else "none"
+
+
 def test_timings_with_1000_matches(app_page, shots):
-    """Measured, not asserted: click -> Python -> redrawn overlay, and the JS redraw time."""
+    """Measured, not asserted: click -> Python -> redrawn overlay (one at a time, and rapid),
+    hover -> its line, with the lines of every match on and off; the JS redraw time."""
     page, k = app_page
     k.run(
         "import numpy as _np\n"
@@ -197,39 +266,70 @@ def test_timings_with_1000_matches(app_page, shots):
         "_s = _scene(1000, rng=_np.random.default_rng(0), image_size=(512, 340), noise=0.5, outlier_fraction=0.1)\n"
         "_x1, _x2 = _s.x1, _s.x2\n"
         "app.controller.set_method('normalized')\n"
+        "app.state.edit(s1=_np.zeros((0, 4)), s2=_np.zeros((0, 4)))\n"  # no segment to select instead
         "app.controller.set_matches(_x1, _x2)"
     )
     count_is(page, 1000)
     page.check(".ex-all-lines input")
     page.wait_for_function(f"() => Number({ROOT_JS}.dataset.nLines) >= 1900")
     n_lines = int(js(page, "return Number(root.dataset.nLines);"))
-    js(page, "root.explorerStats.roundtrip.length = 0; return 0;")
-    spots = empty_spots(np.zeros((0, 2)), (512, 512), 20, region=(20, 380, 490, 500), clearance=15)
-    for i, s in enumerate(spots):
-        click_image(page, 1 + i % 2, *s)
-    estimated = "len(getattr(app.state.result, 'inliers', ())) == app.state.n_matches == 1010"
-    until(lambda: k.py(estimated), "the last estimate did not cover the 1010 matches")  # then measure alone
+    spots = empty_spots(np.zeros((0, 2)), (512, 512), 60, region=(20, 380, 490, 500), clearance=12)
+    _roundtrips(page)
+    sent0 = k.py("app.canvas.bytes_sent")
+    k.run("app.canvas.handled_ms.clear()")
+    _clicks(page, spots[:20])
+    estimated = "len(getattr(app.state.result, 'inliers', ())) == app.state.n_matches == {}"
+
+    def until_estimated(n):
+        try:
+            until(lambda: k.py(estimated.format(n)), f"the last estimate did not cover the {n} matches")
+        except AssertionError as exc:
+            got = k.py("(app.state.n_matches, app.state.pending, app.state.status)")
+            raise AssertionError(f"{exc}: matches, pending, status {got}") from None
+
+    until_estimated(1010)
+    sent = (k.py("app.canvas.bytes_sent") - sent0) / 20
+    handled = k.py("[ms for t, ms in app.canvas.handled_ms if t == 'click']")  # the kernel's part of a click
     shots(page, "1000_matches_all_lines")
-    clicks = [r["ms"] for r in js(page, "return root.explorerStats.roundtrip;") if r["type"] == "click"]
-    js(page, "root.explorerStats.roundtrip.length = 0; return 0;")
-    b = box(page, 2)
-    for i in range(20):  # hover alone: the epipolar line of the pointer's point, drawn in the other image
-        hover_to(page, client_xy(b, 30 + 22 * i, 100 + 9 * i))
-    hovers = [r["ms"] for r in js(page, "return root.explorerStats.roundtrip;") if r["type"] == "hover"]
+    clicks = _roundtrips(page)
+    _clicks(page, spots[20:40], rapid=True)
+    until_estimated(1020)
+    rapid = _roundtrips(page)
+    _hovers(page, 20)
+    hovers = _roundtrips(page)
     draws = js(page, "const t = []; for (let i = 0; i < 40; i++) t.push(root.explorerRedraw()); return t;")
     draws2 = js(page, "const t = []; for (let i = 0; i < 40; i++) t.push(root.explorerRedraw(2)); return t;")
-    n2 = k.py("int((__import__('explorer.app.overlay').app.overlay.unpack(app.canvas.bg_lines, 8)[:, 0] == 2).sum())")
-    py_n = k.py("app.state.n_matches")
-    assert py_n == 1010 and len(clicks) >= 15
-    report_timing(
-        f"{py_n} matches, {n_lines} epipolar lines on screen: click -> Python -> redrawn overlay "
-        f"median {statistics.median(clicks):.1f} ms, max {max(clicks):.1f} ms ({len(clicks)} clicks); "
-        + (f"hover -> its epipolar line drawn median {statistics.median(hovers):.1f} ms; " if hovers else "")
-        + f"JS redraw of both images ({n_lines} lines + {2 * py_n} markers) median {statistics.median(draws):.2f} ms, "
-        f"max {max(draws):.2f} ms; of image 2 alone ({n2} epipolar lines + {py_n} markers) median "
-        f"{statistics.median(draws2):.2f} ms, max {max(draws2):.2f} ms"
-    )
+    frames = js(page, "return root.explorerStats.frame.slice(-200);")
     page.uncheck(".ex-all-lines input")
+    page.wait_for_function(f"() => Number({ROOT_JS}.dataset.nLines) < 10")
+    _roundtrips(page)
+    _clicks(page, spots[40:60])
+    until_estimated(1030)
+    clicks_off = _roundtrips(page)
+    _hovers(page, 20)
+    hovers_off = _roundtrips(page)
+    assert k.py("app.state.n_matches") == 1030 and len(clicks["click"]) >= 15 and len(rapid["click"]) >= 15
+    report_timing(
+        f"1010-1030 matches, lines of every match on ({n_lines} epipolar lines on screen): click -> Python -> "
+        f"redrawn overlay {_stats(clicks['click'])} (the answer reached the page after "
+        f"{_stats(clicks.get('click-arrived'))}), click -> drawn at once {_stats(clicks.get('click-drawn'))}; "
+        f"rapid clicks {_stats(rapid['click'])}, drawn at once {_stats(rapid.get('click-drawn'))}; hover -> its "
+        f"epipolar line drawn {_stats(hovers.get('hover'))}, the kernel's answer to it "
+        f"{_stats(hovers.get('hover-kernel'))}; "
+        f"overlay bytes sent per click (edit + estimate) {sent:.0f}; the kernel's handling of a click (to its "
+        f"overlay sent) {_stats(handled)}"
+    )
+    report_timing(
+        f"lines of every match off: click -> Python -> redrawn overlay {_stats(clicks_off['click'])}, drawn at once "
+        f"{_stats(clicks_off.get('click-drawn'))}; hover {_stats(hovers_off.get('hover'))}, the kernel's answer "
+        f"{_stats(hovers_off.get('hover-kernel'))}"
+    )
+    report_timing(
+        f"JS redraw of every layer of both images ({n_lines} lines + 2020 markers) median "
+        f"{statistics.median(draws):.2f} ms, max {max(draws):.2f} ms; of image 2 alone median "
+        f"{statistics.median(draws2):.2f} ms, max {max(draws2):.2f} ms; animation frames of the run median "
+        f"{statistics.median(frames):.2f} ms, max {max(frames):.2f} ms"
+    )
 
 
 def test_session_save_reload_and_open(app_page, lab, shots, tmp_path_factory):
