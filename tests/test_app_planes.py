@@ -12,9 +12,10 @@ import pytest
 
 import explorer
 from explorer.app import overlay as ov
+from explorer.app.bands import Bands
 from explorer.app.controller import Controller
 from explorer.app.jobs import JobRunner
-from explorer.app.planes import MAX_GATES, Bands, PlanesController
+from explorer.app.planes import MAX_GATES, PlanesController
 from explorer.planar.growth_view import growth_context, transfer
 from explorer.synthetic import random_scene
 

@@ -433,3 +433,18 @@ def test_the_model_selection_is_shown_and_its_plane_highlighted(ctl):
     assert len(dots) == 2 * plane.sum() and np.allclose(dots[:, 4:], overlay.DOMINANT_PLANE_RGB)
     panel.show_plane.value = False
     assert not ctl.show_plane and len(overlay.unpack(overlay.build_overlay(ctl)["dots"], overlay.DOT_COLS)) == 0
+
+
+def test_layers_are_declared_on_the_controller_attached_and_detached():
+    c = Controller(autosave=False)
+    redraws = []
+    c.on_update(lambda: redraws.append(1))
+    layer = lambda _c: {"caption": "a layer of mine"}  # noqa: E731
+    c.attach_layer(layer)
+    c.attach_layer(layer)  # once only
+    assert c.overlay_layers == [layer] and redraws
+    assert "a layer of mine" in overlay.build_overlay(c)["caption"]
+    c.detach_layer(layer)
+    assert c.overlay_layers == [] and "a layer of mine" not in overlay.build_overlay(c)["caption"]
+    with pytest.raises(ValueError, match="layer"):
+        c.attach_layer("not callable")

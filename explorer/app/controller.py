@@ -82,10 +82,28 @@ class Controller(SessionActions):
         self.defer = False  # see deferring()
         self.log = errors.log_of(self.state)  # the errors shown under the status line
         self.jobs = None  # a JobRunner: robust estimates run as jobs there (see _background_estimate)
+        self.overlay_layers: list = []  # extra layers of the canvas overlay: attach_layer, detach_layer
         self._rerun = False
         self.state.observe(self._on_revision, "revision")
 
     # ----------------------------------------------------------------- events
+    def attach_layer(self, layer) -> None:
+        """Draw ``layer`` on the canvas too: a callable ``layer(controller) -> dict`` of overlay
+        rows by name (``lines``, ``shapes``, ``band_lines``, ``dots`` as in
+        :mod:`explorer.app.overlay`, and ``caption``, ``fade_markers``), called on every
+        redraw; the canvas is redrawn now."""
+        if not callable(layer):
+            raise ValueError(f"layer: a callable layer(controller) -> dict expected, got {type(layer).__name__}")
+        if layer not in self.overlay_layers:
+            self.overlay_layers.append(layer)
+        self._notify()
+
+    def detach_layer(self, layer) -> None:
+        """Stop drawing ``layer`` (attached by :meth:`attach_layer`); the canvas is redrawn."""
+        if layer in self.overlay_layers:
+            self.overlay_layers.remove(layer)
+            self._notify()
+
     def on_update(self, callback) -> None:
         """Call ``callback()`` after every edit, undo, redo, estimate or hover (views redraw)."""
         self._listeners.append(callback)

@@ -155,7 +155,7 @@ def dot_rows(side: int, points, shape: int, rgb) -> np.ndarray:
 def _layers(controller) -> dict:
     """The rows of every extra layer of ``controller.overlay_layers``, concatenated."""
     out = {"lines": [], "shapes": [], "band_lines": [], "dots": [], "caption": [], "fade_markers": False}
-    for layer in getattr(controller, "overlay_layers", ()):
+    for layer in getattr(controller, "overlay_layers", ()):  # Controller.attach_layer
         got = layer(controller) or {}
         for key, val in got.items():
             if key == "fade_markers":

@@ -10,8 +10,9 @@ import html
 
 import ipywidgets as w
 
+from explorer.app.bands import Bands
 from explorer.app.panels import button, with_class
-from explorer.app.planes import STEP_KINDS, Bands, PlanesController
+from explorer.app.planes import STEP_KINDS, PlanesController
 
 SPEEDS = [("1 step/s", 1.0), ("5 steps/s", 5.0), ("20 steps/s", 20.0), ("100 steps/s", 100.0), ("500 steps/s", 500.0)]
 SPEEDS += [("2000 steps/s", 2000.0)]
