@@ -59,8 +59,9 @@ class PointBatch:
         return len(self.X1)
 
     def residuals(self, a, idx=None) -> np.ndarray:
-        """f (K, 2) at a (eq. 17), of the matches ``idx`` (all when None)."""
-        return _select(self.M, idx) @ a + _select(self.c, idx)
+        """f (K, 2) at a (eq. 17), of the matches ``idx`` (all when None): (A m1)_{1:2} - m2
+        (A m1)_3, from the points (M a + c without gathering M)."""
+        return point_residuals(a, _select(self.X1, idx), _select(self.X2, idx))
 
     def jacobian_x(self, a, idx=None) -> np.ndarray:
         """df/dx (K, 2, 4) at a, with x = (x1, y1, x2, y2)."""
@@ -69,6 +70,62 @@ class PointBatch:
     def noise_cov(self, a, idx=None) -> np.ndarray:
         """W = df/dx Λ df/dx^T (K, 2, 2) in closed form (appendix, A.2)."""
         return point_noise_cov(a, _select(self.X1, idx), _select(self.X2, idx), self.lam)
+
+    def predicted(self, a, S, idx=None):
+        """(f (K, 2), W (K, 2, 2), Q (K, 2, 2)) of the matches ``idx`` at the state (a, S):
+        the residuals (eq. 17), the measurement-noise covariances and the innovation
+        covariances Q = W + M S M^T (eq. 24), from one gather of each match's coordinates
+        and without forming M: each entry of M S M^T is a quadratic form of the rows
+        (x1, y1, 1, 0, 0, 0, -x2 x1, -x2 y1) and (0, 0, 0, x1, y1, 1, -y2 x1, -y2 y1), a
+        polynomial of degree 2 in (x1, y1) whose six coefficients come from S's blocks,
+        weighted by 1, x2, y2 and their products."""
+        if self._rows is None:
+            x, y = self.X1[:, 0], self.X1[:, 1]
+            self._rows = np.c_[self.X1, self.X2, x * x, x * y, y * y, x, y, np.ones(len(x))]
+        R = _select(self._rows, idx)
+        X1, X2, x2, y2 = R[:, 0:2], R[:, 2:4], R[:, 2], R[:, 3]
+        f, W = point_residuals(a, X1, X2), point_noise_cov(a, X1, X2, self.lam)
+        G = R[:, 4:] @ _quadratic_coefficients(S)  # (K, 6)
+        Q = W.copy()
+        Q[:, 0, 0] += G[:, 0] - 2 * x2 * G[:, 3] + x2 * x2 * G[:, 5]
+        Q[:, 1, 1] += G[:, 1] - 2 * y2 * G[:, 4] + y2 * y2 * G[:, 5]
+        q = G[:, 2] - y2 * G[:, 3] - x2 * G[:, 4] + x2 * y2 * G[:, 5]
+        Q[:, 0, 1] += q
+        Q[:, 1, 0] += q
+        return f, W, Q
+
+    _rows = None
+
+
+def _coefficient_map() -> np.ndarray:
+    """(36, 64): vec((6, 6) coefficients) = map @ vec(S) for :func:`_quadratic_coefficients`."""
+    out = np.zeros((6, 6, 8, 8))
+    u = ((0, 0), (0, 1), (1, 1), (0, 2), (1, 2), (2, 2))  # feature f: the pair (i, j) with u_i u_j = f
+    for col, (r, c, nc) in enumerate(((0, 0, 3), (3, 3, 3), (0, 3, 3), (0, 6, 2), (3, 6, 2), (6, 6, 2))):
+        nr = 2 if r == 6 else 3
+        for f, (i, j) in enumerate(u):
+            for p, q in {(i, j), (j, i)}:  # S_pq u_p u_q (u_2 = 1 where the block has that row or column)
+                if p < nr and q < nc:
+                    out[f, col, r + p, c + q] += 1.0
+    return out.reshape(36, 64)
+
+
+_COEFFICIENTS = _coefficient_map()
+
+
+def _quadratic_coefficients(S) -> np.ndarray:
+    """(6, 6): column j the coefficients on (x^2, xy, y^2, x, y, 1) of u^T S11 u, u^T S22 u,
+    u^T S12 u, u^T S13 v, u^T S23 v and v^T S33 v, with u = (x, y, 1), v = (x, y) and S's
+    blocks S11 = S[0:3, 0:3], S22 = S[3:6, 3:6], S12 = S[0:3, 3:6], S13 = S[0:3, 6:8],
+    S23 = S[3:6, 6:8], S33 = S[6:8, 6:8] (a linear map of S)."""
+    return (_COEFFICIENTS @ np.asarray(S, float).reshape(64)).reshape(6, 6)
+
+
+def point_residuals(a, X1, X2) -> np.ndarray:
+    """f (K, 2) of eq. (17) at a for points X1, X2 (K, 2): (A m1)_{1:2} - m2 (A m1)_3 (M a + c
+    without forming M)."""
+    w = X1 @ a[6:8] + 1.0
+    return X1 @ np.array([[a[0], a[3]], [a[1], a[4]]]) + a[[2, 5]] - X2 * w[:, None]
 
 
 def point_jacobian_a(X1, X2) -> np.ndarray:

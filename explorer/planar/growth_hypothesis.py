@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from explorer.kalman.batch_filter import information_update, innovation_cov, mahalanobis, state_covariance
+from explorer.kalman.batch_filter import information_update, state_covariance
 from explorer.planar.growth_events import Event
 from explorer.planar.growth_regrow import robust_state
 from explorer.planar.growth_seeds import by_distance, chunks, seed_indices, seed_state
@@ -96,8 +96,7 @@ def _passes(a, P, st, order, support, run: GrowthRun, hyp, plane):
         start = _pixel_state(st, a, P) if run.record else {}
         for sl in chunks(len(cand)):
             c = cand[sl]
-            f, M, W = st.linearized(a, c)  # at the state that gates the chunk, reused by its update
-            d = mahalanobis(f, innovation_cov(M, W, st.covariance(P)))
+            f, W, d = st.predicted(a, P, c)  # at the state that gates the chunk, reused by its update
             ok = d < run.gate
             run.events.extend(_accept_event(st, i, di, hyp, plane) for i, di in zip(c[ok], d[ok], strict=True))
             if run.record:
@@ -107,7 +106,7 @@ def _passes(a, P, st, order, support, run: GrowthRun, hyp, plane):
             if np.any(ok):
                 support[c[ok]] = True
                 added += int(ok.sum())
-                a, P = information_update(a, P, f[ok], M[ok], W[ok])
+                a, P = information_update(a, P, f[ok], st.jacobian(c[ok]), W[ok])
         data = {"candidates": len(cand), "accepted": added, "gate": run.gate, "pass": p, **start}
         if run.record and rej:
             data.update(rejected=np.concatenate(rej), rejected_distance=np.concatenate(rej_d))

@@ -36,23 +36,32 @@ _PATIENCE = 2
 
 @dataclass
 class Pool:
-    """The proposals: states (a, P), their hypotheses' ids and D (L, K), their data costs."""
+    """The proposals: states (a, P), their hypotheses' ids and D (L, K), their data costs
+    (rows of a buffer that doubles when full: adding a proposal does not copy the others)."""
 
     k: int
     states: list = field(default_factory=list)
     ids: list = field(default_factory=list)
-    D: np.ndarray = None
+    _buf: np.ndarray = None
 
     def __post_init__(self):
-        self.D = np.zeros((0, self.k))
+        self._buf = np.zeros((16, self.k))
+
+    @property
+    def D(self) -> np.ndarray:
+        """(L, K) the data costs of the L proposals (a view)."""
+        return self._buf[: len(self.states)]
 
     def add(self, st, a, P, hyp, noise):
         """Add the proposal (a, P) of hypothesis ``hyp``, its data costs by the
         :class:`~explorer.planar.growth_noise.NoiseModel` ``noise``; returns its index."""
+        row = len(self.states)
+        if row == len(self._buf):
+            self._buf = np.concatenate([self._buf, np.zeros_like(self._buf)])
+        self._buf[row] = noise.costs(st.noise_distances(a, np.arange(self.k)))
         self.states.append((a, P))
         self.ids.append(hyp)
-        self.D = np.vstack([self.D, noise.costs(st.noise_distances(a, np.arange(self.k)))])
-        return len(self.states) - 1
+        return row
 
 
 def well_conditioned(P) -> tuple:

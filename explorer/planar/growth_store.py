@@ -42,7 +42,7 @@ class MatchStore:
 
     def linearized(self, a, idx):
         """(f (K, 2), M (K, 2, 8), W (K, 2, 2)) of the matches ``idx`` at the state a."""
-        if self.segments is None or np.all(idx < self.n_points):
+        if self._points_only(idx):
             return _gathered(self.points, a, idx)
         f, M, W = np.zeros((len(idx), 2)), np.zeros((len(idx), 2, 8)), np.zeros((len(idx), 2, 2))
         pt = idx < self.n_points
@@ -56,16 +56,39 @@ class MatchStore:
             self._P, self._S = P, state_covariance(P)
         return self._S
 
+    def _points_only(self, idx):
+        return self.segments is None or np.all(idx < self.n_points)
+
+    def jacobian(self, idx):
+        """M = df/da (K, 2, 8) of the matches ``idx`` (it does not depend on the state)."""
+        if self._points_only(idx):
+            return self.points.M[idx]
+        M, pt = np.zeros((len(idx), 2, 8)), idx < self.n_points
+        M[pt], M[~pt] = self.points.M[idx[pt]], self.segments.M[idx[~pt] - self.n_points]
+        return M
+
+    def predicted(self, a, P, idx):
+        """(f (K, 2), W (K, 2, 2), d (K,)) of the matches ``idx`` under (a, P^-1): residuals,
+        measurement-noise covariances and Mahalanobis distances of eq. (28), with the
+        innovation covariance W + M S M^T in closed form for point matches."""
+        if self._points_only(idx):
+            f, W, Q = self.points.predicted(a, self.covariance(P), idx)
+        else:
+            f, M, W = self.linearized(a, idx)
+            Q = innovation_cov(M, W, self.covariance(P))
+        return f, W, mahalanobis(f, Q)
+
     def distances(self, a, P, idx):
         """Mahalanobis distances (K,) of eq. (28) of the matches ``idx`` under (a, P^-1)."""
-        f, M, W = self.linearized(a, idx)
-        return mahalanobis(f, innovation_cov(M, W, self.covariance(P)))
+        return self.predicted(a, P, idx)[2]
 
     def noise_distances(self, a, idx):
         """Mahalanobis distances (K,) of the matches ``idx`` under the measurement noise alone,
         f^T W^-1 f (the state taken as exact): chi-square with 2 dof for a match on the plane
         of a, whatever the state's own covariance (a poorly determined state, whose wide
         covariance would let every match through eq. 28's gate, is judged like a good one)."""
+        if self._points_only(idx):
+            return mahalanobis(self.points.residuals(a, idx), self.points.noise_cov(a, idx))
         f, _, W = self.linearized(a, idx)
         return mahalanobis(f, W)
 
