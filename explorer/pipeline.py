@@ -45,6 +45,7 @@ def reconstruct_pair(
     estimator: str = "usac",
     triangulation: str = "optimal",
     planes: bool = True,
+    plane_sigma: float | None = None,
     metric: bool = True,
     rng=0,
     progress=None,
@@ -56,8 +57,9 @@ def reconstruct_pair(
     (pixels, image 1's top-left pixel centre at (0, 0)) in camera 1's metric frame when the
     pair has K1, K2 and ``metric`` (|t| = 1), else in the canonical projective frame; or the
     estimator's :class:`~explorer.failure.EstimationFailure` when F cannot be estimated.
-    ``progress(done, total)`` is told of the four stages; ``cancel`` stops between them
-    (the result is then a failure saying so)."""
+    ``plane_sigma``: the pixel noise the planes are grown with (None: ``grow_planes``'s
+    defaults; see :func:`reconstruct_matches`). ``progress(done, total)`` is told of the four
+    stages; ``cancel`` stops between them (the result is then a failure saying so)."""
     pair = pair if isinstance(pair, Pair) else load_pair(pair)
     use_k = metric and pair.K1 is not None and pair.K2 is not None
     images = pair.load_images() if all(p.exists() for p in pair.images) else None
@@ -73,6 +75,7 @@ def reconstruct_pair(
         image_paths=tuple(str(p) for p in pair.images) if images else None,
         triangulation=triangulation,
         planes=planes,
+        plane_sigma=plane_sigma,
         rng=rng,
         source={"pair": pair.name},
         progress=progress,
@@ -92,6 +95,7 @@ def reconstruct_matches(
     image_paths=None,
     triangulation: str = "optimal",
     planes=True,
+    plane_sigma: float | None = None,
     rng=0,
     source=None,
     progress=None,
@@ -104,9 +108,12 @@ def reconstruct_matches(
     given (in the matches' pixel frame), else projective. ``image1``: the pixels colouring the
     points; ``image_sizes``, ``image_paths``: stored on the result (frusta, textures).
     ``planes``: True (grow them on the inliers), False, or a ``PlaneGrowth`` of these N
-    matches (its labels are used). Returns the ``Reconstruction`` or an ``EstimationFailure``
+    matches (its labels are used). ``plane_sigma``: the pixel noise ``grow_planes`` forces (None:
+    its defaults, the noise marginalised). Returns the ``Reconstruction`` or an ``EstimationFailure``
     (also when cancelled)."""
     control = Control(progress, cancel, total=4)
+    if plane_sigma is not None:
+        v.positive(plane_sigma, "plane_sigma")
     try:
         x1, x2 = v.as_matches(x1, x2)
         est = estimate_fundamental(x1, x2, estimate, rng=rng) if isinstance(estimate, str) else estimate
@@ -141,9 +148,7 @@ def reconstruct_matches(
         control.step(3)
         g = planes
         if planes is True:
-            g = grow_planes(
-                recon.x1, recon.x2, sigma=max(sigma, 0.3), K1=recon.cameras.K1, K2=recon.cameras.K2, rng=rng
-            )
+            g = grow_planes(recon.x1, recon.x2, sigma=plane_sigma, K1=recon.cameras.K1, K2=recon.cameras.K2, rng=rng)
         if g is not False and g is not None and g:
             labels = np.asarray(g.labels)[keep] if planes is not True else np.asarray(g.labels)
             recon.planes = plane_patches(

@@ -202,3 +202,21 @@ def test_motion_covariance_matches_sampling_of_F(rng):
     emp = np.cov(np.array(samples).T)
     assert np.allclose(np.diag(emp), np.diag(C), rtol=0.2, atol=1e-3 * np.diag(C).max())
     assert np.linalg.norm(C[3:, 3:] @ cams.t) < 1e-4 * np.linalg.norm(C[3:, 3:])  # |t| = 1: none along t
+
+
+def test_pipeline_grows_planes_with_the_defaults_unless_a_sigma_is_forced():
+    """reconstruct_matches grows the planes with grow_planes's defaults (the noise marginalised),
+    not with a sigma of its own; ``plane_sigma`` forces one (and is checked)."""
+    from explorer.pipeline import reconstruct_matches
+
+    p = explorer.load_pair("synthetic_corridor")
+    x1, x2 = p.tentative()
+    est = explorer.estimate_fundamental(x1, x2, rng=0)
+    keep = np.asarray(est.inliers, bool)
+    for forced, opts in ((None, {}), (0.5, {"sigma": 0.5})):
+        r = reconstruct_matches(x1, x2, est, K1=p.K1, K2=p.K2, plane_sigma=forced)
+        g = explorer.grow_planes(x1[keep], x2[keep], K1=p.K1, K2=p.K2, rng=0, **opts)
+        assert g.info["sigma_marginalised"] is (forced is None)
+        assert r.source["plane_labels"] == g.labels.tolist()
+    with pytest.raises(ValueError, match="plane_sigma"):
+        reconstruct_matches(x1, x2, est, K1=p.K1, K2=p.K2, plane_sigma=-1.0)
