@@ -92,21 +92,26 @@ def _passes(a, P, st, order, support, run: GrowthRun, hyp, plane):
     pass adds nothing. Returns the final (a, P)."""
     for p in range(run.max_passes):
         cand = order[~support[order]]
-        added, rej, rej_d = 0, [], []
+        added, rej, rej_d, end, moved = 0, [], [], 0, True
         start = _pixel_state(st, a, P) if run.record else {}
         for sl in chunks(len(cand)):
             c = cand[sl]
-            f, W, d = st.predicted(a, P, c)  # at the state that gates the chunk, reused by its update
+            if sl.stop > end:  # at the state that gates the chunk (reused by its update) ...
+                at, end = sl.start, (sl.stop if moved else len(cand))  # ... which holds for the rest until one accepts
+                lin = st.predicted(a, P, cand[at:end])
+            f, W, d = (x[sl.start - at : sl.stop - at] for x in lin)
             ok = d < run.gate
+            moved = bool(np.any(ok))
             run.events.extend(_accept_event(st, i, di, hyp, plane) for i, di in zip(c[ok], d[ok], strict=True))
             if run.record:
                 near = ~ok & (d < 4 * run.gate)
                 rej.append(c[near])
                 rej_d.append(d[near])
-            if np.any(ok):
+            if moved:
                 support[c[ok]] = True
                 added += int(ok.sum())
                 a, P = information_update(a, P, f[ok], st.jacobian(c[ok]), W[ok])
+                end = 0
         data = {"candidates": len(cand), "accepted": added, "gate": run.gate, "pass": p, **start}
         if run.record and rej:
             data.update(rejected=np.concatenate(rej), rejected_distance=np.concatenate(rej_d))

@@ -34,6 +34,9 @@ from explorer.robust.scores import MagsacScore
 
 SIGMA_MAX = 3.0  # px: the upper noise marginalised over (module docstring)
 FIXED_SIGMA = 1.0  # px: the filter's noise where sigma is not given (the growth; greedy and matching mode)
+# Rounds grown at sigma_max only while no plane is chosen (False: after every round that lowered
+# the energy no further, the rule before; kept for the benchmark's comparison).
+RESCUE_WITHOUT_PLANES_ONLY = True
 _DOF = 2  # a point match's residual of eq. (17): two equations
 
 

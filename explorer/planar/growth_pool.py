@@ -18,10 +18,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from explorer.planar import growth_noise
 from explorer.planar.growth_energy import POTTS_WEIGHT, minimise, neighbour_graph
 from explorer.planar.growth_epipolar import epipolar_proposal, epipole
 from explorer.planar.growth_events import Event
 from explorer.planar.growth_hypothesis import GrowthRun, try_hypothesis
+from explorer.planar.growth_stopping import SeedingOdds, trials_needed
 
 # A normal-equations matrix whose condition exceeds 1 / sqrt(machine epsilon) has lost half
 # the digits of its solution (its design matrix's condition being the square root): the
@@ -80,18 +82,14 @@ def group_energy(st, frames, run: GrowthRun, label_cost: float, potts: float = P
     k = len(st)
     pool, graph, everything = Pool(k), neighbour_graph(st.pos), np.arange(k)
     chosen, labels, best, hyp, idle = [], np.zeros(k, int), (float(k), float(k), 0.0, 0.0), 0, 0
-    grower = st
+    grower, purity = st, (0.0, 0)
     for r in range(run.max_planes + _PATIENCE - 1):
         seeds = everything[labels == 0]
         if np.count_nonzero(st.kind[seeds] == 0) < 4:
             break
-        added = 0
-        if idle and wide is not None:  # the other noise after a round that lowered nothing
-            grower = wide if grower is st else st
-        for _ in range(run.hypotheses):
-            run.control.step(min(hyp, run.control.total))
-            hyp += 1
-            added += _propose(st, grower, pool, run, hyp, r + 1, seeds)
+        if idle and wide is not None and not (chosen and growth_noise.RESCUE_WITHOUT_PLANES_ONLY):
+            grower = wide if grower is st else st  # the other noise after a round that lowered nothing
+        added, hyp, purity = _round(st, grower, pool, run, hyp, r + 1, seeds, purity)
         out = minimise(pool.D, graph, potts, label_cost, run.max_planes) if added else None
         if out is not None:
             _assignment_event(run, hyp, f"round {r + 1}", out, pool)
@@ -107,19 +105,48 @@ def group_energy(st, frames, run: GrowthRun, label_cost: float, potts: float = P
     return (*_planes(frames, pool, run, chosen, labels), hyp)
 
 
-def _propose(st, grower, pool, run, hyp, label, seeds) -> int:
+def _round(st, grower, pool, run, hyp, label, seeds, purity):
+    """One round: hypotheses seeded in ``seeds`` until a plane of ``run.min_support`` matches
+    not yet found would have been seeded with probability ``STOP_CONFIDENCE``, at most
+    ``run.hypotheses`` (:mod:`explorer.planar.growth_stopping`: the local purity of the round's
+    supports, ``purity`` the previous round's, (sum, count)); a ``stop`` event says when and
+    why. Returns (proposals added to the pool, hypotheses tried so far, the round's purity)."""
+    points = seeds[st.kind[seeds] == 0]
+    odds, measured = SeedingOdds(st.pos[points], points, len(st)), (0.0, 0)
+    added, p, needed = 0, 0.0, float("inf")
+    for t in range(run.hypotheses):
+        run.control.step(min(hyp, run.control.total))
+        hyp += 1
+        sup = _propose(st, grower, pool, run, hyp, label, seeds)
+        if sup is not None:
+            added += 1
+            measured = tuple(np.add(measured, odds.purity(sup)))
+        ways, count = measured if measured[1] else purity
+        if count:
+            p = min(1.0, run.min_support / max(odds.n, 1) * ways / count)
+            needed = trials_needed(p)
+        if t + 1 >= needed:
+            break
+    data = {"round": label, "tried": t + 1, "cap": run.hypotheses, "probability": p, "needed": needed}
+    data["purity"] = measured[0] / measured[1] if measured[1] else None
+    run.events.append(Event("stop", hyp, 0, data))
+    return added, hyp, (measured if measured[1] else purity)
+
+
+def _propose(st, grower, pool, run, hyp, label, seeds):
     """Grow one hypothesis seeded in ``seeds`` over every match of the store ``grower`` (``st``
-    or its copy at another noise); 1 if it joined the pool (its costs from ``st``)."""
+    or its copy at another noise); its support (indices) if it joined the pool (its costs from
+    ``st``), else None."""
     out = try_hypothesis(grower, np.arange(len(st)), run, hyp, label, seed_pool=seeds)
     if out is None:
-        return 0
+        return None
     a, P, sup = out
     ok, cond = well_conditioned(P)
     if not ok:
         run.events.append(Event("degenerate", hyp, 0, {"condition": cond, "support": len(sup)}))
-        return 0
+        return None
     pool.add(st, a, P, hyp, run.noise)
-    return 1
+    return sup
 
 
 def _epipolar_rounds(st, pool, graph, run, hyp, chosen, labels, best, potts, label_cost):

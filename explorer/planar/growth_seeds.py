@@ -9,8 +9,10 @@ from explorer.kalman.batch_filter import point_information_update
 from explorer.planar.homography import linear_homography
 from explorer.planar.primitives import Primitives
 
+SEED_SIZE, SPREAD = 4, 6  # a hypothesis: a random match and 3 of its 6 nearest neighbours
 
-def seed_indices(rng, pool_pts, k=4, spread=6):
+
+def seed_indices(rng, pool_pts, k=SEED_SIZE, spread=SPREAD):
     """A random match of the pool (positions ``pool_pts`` (N, 2)) and k - 1 of its
     ``spread`` nearest neighbours in image 1: indices (k,) into the pool, or None."""
     i = rng.integers(len(pool_pts))
