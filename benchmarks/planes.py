@@ -37,18 +37,22 @@ import explorer.io  # noqa: E402
 from explorer.matching import detect_segments, match_points, planar_truth, score_matches  # noqa: E402
 from explorer.matching.evaluate import misclassification, score_segment_matches, segment_homographies  # noqa: E402
 from explorer.matching.result import PointMatches, SegmentMatches  # noqa: E402
-from explorer.planar import growth_noise  # noqa: E402
+from explorer.planar import growth_noise, growth_stopping  # noqa: E402
 
 BUNDLED = ("unihouse", "elderhalla")
 DEV = ("barrsmith", "bonython", "hartley", "johnssonb", "library", "napierb", "nese", "physics", "unionhouse")
 PROGRESSIVE_X = "pyprogressivex"
 LABEL_COSTS = (5.0, 10.0, 20.0)  # the energy's label cost: the default (10) and half and twice it
 SIGMA_MAXES = (2.0, 4.0)  # the marginalisation's upper noise beside its default (3 px): a sensitivity, not a choice
-RUNS = {  # column key: grow_planes options (sigma_max: growth_noise.SIGMA_MAX for that run)
+RUNS = {  # column key: grow_planes options ("patch": module constants set for that run only)
     "greedy": {"grouping": "greedy", "sigma": 1.0},
     "fixed": {"grouping": "energy", "sigma": 1.0},
     **{f"energy{c:g}": {"grouping": "energy", "label_cost": c} for c in LABEL_COSTS},
-    **{f"smax{m:g}": {"grouping": "energy", "sigma_max": m} for m in SIGMA_MAXES},
+    **{f"smax{m:g}": {"grouping": "energy", "patch": {(growth_noise, "SIGMA_MAX"): m}} for m in SIGMA_MAXES},
+    # the fixed budget of 100 hypotheses a round (no adaptive stop), and the 3 px rescue rounds after
+    # every round that lowered the energy no further (the rule before: not only while no plane is chosen)
+    "budget": {"grouping": "energy", "patch": {(growth_stopping, "STOP_CONFIDENCE"): 1.0}},
+    "rescue": {"grouping": "energy", "patch": {(growth_noise, "RESCUE_WITHOUT_PLANES_ONLY"): False}},
 }
 
 
@@ -77,15 +81,18 @@ def sequential_magsac(x1, x2, seed, threshold=3.0, min_inliers=20, max_planes=8)
 
 
 def _grow(x1, x2, seed, opts):
-    """grow_planes with ``opts``; a ``sigma_max`` among them sets the marginalisation's upper
-    noise (explorer.planar.growth_noise.SIGMA_MAX) for this call only."""
+    """grow_planes with ``opts``; a ``patch`` among them, {(module, name): value}, sets those
+    module constants (explorer.planar.growth_noise.SIGMA_MAX, ...) for this call only."""
     opts = dict(opts)
-    smax, saved = opts.pop("sigma_max", None), growth_noise.SIGMA_MAX
-    growth_noise.SIGMA_MAX = saved if smax is None else smax
+    patch = opts.pop("patch", {})
+    saved = {key: getattr(*key) for key in patch}
+    for (module, name), value in patch.items():
+        setattr(module, name, value)
     try:
         return explorer.grow_planes(x1, x2, rng=seed, **opts)
     finally:
-        growth_noise.SIGMA_MAX = saved
+        for (module, name), value in saved.items():
+            setattr(module, name, value)
 
 
 def _timed(fn):
@@ -98,7 +105,7 @@ def scene_results(name, data, seeds):
     """Per-seed errors, times and plane counts of ours and the baseline on one scene."""
     x1, x2, truth = load_scene(name, data)
     r = {"n": len(x1), "planes": len(set(truth.tolist()) - {0}), "outliers": float(np.mean(truth == 0))}
-    for key in ("base", "t_base", *(f"{p}{k}" for k in RUNS for p in ("", "t_", "found_"))):
+    for key in ("base", "t_base", *(f"{p}{k}" for k in RUNS for p in ("", "t_", "found_", "hyp_"))):
         r[key] = []
     for seed in range(seeds):
         for key, opts in RUNS.items():
@@ -106,6 +113,7 @@ def scene_results(name, data, seeds):
             r[key].append(misclassification(g.labels, truth))
             r[f"t_{key}"].append(dt)
             r[f"found_{key}"].append(len(g.planes))
+            r[f"hyp_{key}"].append(g.info["hypotheses"])
         labels, dt = _timed(lambda seed=seed: sequential_magsac(x1, x2, seed))
         r["base"].append(misclassification(labels, truth))
         r["t_base"].append(dt)
@@ -131,16 +139,26 @@ def grouping_rows(seeds, data):
         for name, r in results.items()
     ]
     cost_rows = [f"| {name} | " + " | ".join(_spread(r[k]) for k in SIDE) + " |" for name, r in results.items()]
+    round_rows = [f"| {name} | " + " | ".join(_rounds(r, k) for k in ROUNDS) + " |" for name, r in results.items()]
     for label, names in (("**all 11**", BUNDLED + DEV), ("planes_dev (9)", DEV)):
         mean = {k: 100 * np.mean([np.mean(results[n][k]) for n in names]) for k in (*RUNS, "base")}
         t = {k: 1e3 * np.median([np.median(results[n][f"t_{k}"]) for n in names]) for k in (*RUNS, "base")}
         ours = " | ".join(f"**{mean[k]:.1f}** | | {t[k]:.0f}" for k in ("greedy", "fixed", "energy10"))
         rows.append(f"| {label} | | | | {ours} | **{mean['base']:.1f}** | {t['base']:.0f} |")
         cost_rows.append(f"| {label} | " + " | ".join(f"**{mean[k]:.1f}**" for k in SIDE) + " |")
-    return rows, cost_rows, results
+        hyp = {k: np.mean([np.mean(results[n][f"hyp_{k}"]) for n in names]) for k in ROUNDS}
+        round_rows.append(
+            f"| {label} | " + " | ".join(f"**{mean[k]:.1f}** | {hyp[k]:.0f} | {t[k]:.0f}" for k in ROUNDS) + " |"
+        )
+    return rows, cost_rows, round_rows, results
 
 
 SIDE = (*(f"energy{c:g}" for c in LABEL_COSTS), "smax2", "energy10", "smax4")  # the side table's columns
+ROUNDS = ("energy10", "budget", "rescue")  # the table of the stopping rule and the 3 px rounds
+
+
+def _rounds(r, key):
+    return f"{_spread(r[key])} | {np.mean(r['hyp_' + key]):.0f} | {1e3 * np.median(r['t_' + key]):.0f}"
 
 
 def progressive_x_note():
@@ -218,7 +236,7 @@ def main(argv=None):
     ap.add_argument("--seeds", type=int, default=5)
     ap.add_argument("--data", default=str(ROOT.parent / "shared" / "datasets"), help="holds planes_dev/")
     a = ap.parse_args(argv)
-    g_rows, cost_rows, _ = grouping_rows(a.seeds, a.data)
+    g_rows, cost_rows, round_rows, _ = grouping_rows(a.seeds, a.data)
     m_rows, n1, n2 = matching_rows(a.seeds)
     text = "\n".join(
         [
@@ -233,16 +251,19 @@ def main(argv=None):
             "assignment of found planes to true planes (outliers are label 0), mean [min, max] over seeds "
             f"0..{a.seeds - 1}; time: the median over the seeds, in ms, on this machine's CPU (one process). "
             "Overall rows: the mean of the scenes' mean errors and the median of their times. Ours: "
-            "`grow_planes` with 100 hypotheses per plane (a round) and the 99 % Mahalanobis gate; "
+            "`grow_planes` with rounds of at most 100 hypotheses, each stopped once a plane of the label cost's "
+            "10 matches would have been seeded with 99 % probability (explorer/planar/growth_stopping.py), and the "
+            "99 % Mahalanobis gate; "
             'greedy: `grouping="greedy", sigma=1.0` (the largest of each plane\'s hypotheses extracted, at least 20 '
             'matches a plane); energy, 1 px: `grouping="energy", sigma=1.0` (the previous default: robust re-growth, '
             "a proposal pool, the planes chosen by a data cost truncated at the 1 px gate, a Potts term over the "
             "Delaunay graph and a label cost of 10, refit and re-assignment; docs/planar.md); energy, marginalised: "
             "the defaults (`sigma=None`: the data cost MAGSAC++'s loss of the noise-only residual with sigma "
-            "uniform on [0, 3 px], the filter at 1 px, and a round after one that lowered the energy no further "
-            "grown at 3 px; explorer/planar/growth_noise.py). Baseline: sequential RANSAC on "
-            "cv2.findHomography with USAC_MAGSAC (benchmarks/anchors.py: seeded, 3 px, confidence 0.999), fit, "
-            "remove the inliers, repeat while a homography has at least 20 inliers. Nothing is tuned to a scene.",
+            "uniform on [0, 3 px], the filter at 1 px, and, while no plane is chosen, a round after one that "
+            "lowered the energy no further grown at 3 px; explorer/planar/growth_noise.py). Baseline: sequential "
+            "RANSAC on cv2.findHomography with USAC_MAGSAC (benchmarks/anchors.py: seeded, 3 px, confidence "
+            "0.999), fit, remove the inliers, repeat while a homography has at least 20 inliers. Nothing is tuned "
+            "to a scene.",
             "",
             "| scene | matches | true planes | outliers (%) | greedy (%) | planes | greedy (ms) | energy, 1 px (%) "
             "| planes | ms | energy, marginalised (%) | planes | ms | sequential MAGSAC (%) | baseline (ms) |",
@@ -260,6 +281,18 @@ def main(argv=None):
             + " | sigma_max 2 px (%) | sigma_max 3 px (%) | sigma_max 4 px (%) |",
             "|---|" + "---:|" * len(SIDE),
             *cost_rows,
+            "",
+            "### The adaptive stop and the 3 px rounds",
+            "",
+            "The same run: the defaults; the fixed budget (every round 100 hypotheses, no adaptive stop: "
+            "`growth_stopping.STOP_CONFIDENCE = 1`); and the 3 px rounds of the rule before (a round after every "
+            "round that lowered the energy no further grown at 3 px, not only while no plane is chosen: "
+            "`growth_noise.RESCUE_WITHOUT_PLANES_ONLY = False`). Hypotheses: the mean number grown per run.",
+            "",
+            "| scene | default (%) | hypotheses | ms | fixed budget (%) | hypotheses | ms "
+            "| 3 px rounds always (%) | hypotheses | ms |",
+            "|---|" + "---:|" * 9,
+            *round_rows,
             "",
             progressive_x_note(),
             "",
