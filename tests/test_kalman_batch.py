@@ -232,3 +232,23 @@ def test_growing_uses_the_kalman_equations_and_has_no_copy_of_them():
     copies = defined & (old | {"mahalanobis", "mahalanobis_any", "information_update"})
     assert not copies, copies
     assert {"PointBatch", "SegmentBatch", "information_update", "mahalanobis", "innovation_cov"} <= imported
+
+
+@given(st.integers(0, 2**32 - 1), st.integers(1, 40))
+@settings(max_examples=60, deadline=None)
+def test_the_closed_form_point_prediction_is_the_generic_innovation(seed, k):
+    """PointBatch.predicted (the gate's residuals, noise and innovation covariances from one
+    gather, M S M^T without forming M) against the generic path: M a + c, noise_cov and
+    innovation_cov(M, W, S), on any state, any covariance and any subset (repeats allowed)."""
+    rng = np.random.default_rng(seed)
+    b = PointBatch(rng.normal(0, 2, (50, 2)), rng.normal(0, 2, (50, 2)), rng.uniform(0.01, 1, 4))
+    a, L = rng.normal(0, 0.5, 8), rng.normal(size=(8, 8))
+    S, idx = L @ L.T, rng.integers(0, 50, k)
+    f, W, Q = b.predicted(a, S, idx)
+    M = b.M[idx]
+    scale = np.abs(innovation_cov(M, b.noise_cov(a, idx), S)).max()
+    assert np.allclose(f, M @ a + b.c[idx], rtol=0, atol=1e-12 * (1 + np.abs(f).max()))
+    assert np.array_equal(W, b.noise_cov(a, idx))
+    assert np.allclose(Q, innovation_cov(M, W, S), rtol=0, atol=1e-12 * scale)
+    assert np.array_equal(Q, np.swapaxes(Q, 1, 2))
+    assert np.allclose(b.residuals(a), b.M @ a + b.c, atol=1e-12 * (1 + np.abs(f).max()))
