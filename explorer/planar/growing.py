@@ -121,8 +121,11 @@ def grow_planes(
         the data cost, sigma_max's gate for the growth; :mod:`explorer.planar.growth_noise`),
         elsewhere 1 px; a number forces that sigma everywhere. confidence : of the Mahalanobis gate
         (chi-square, 2 dof). min_support : matches a hypothesis needs to become a plane.
-    hypotheses : tries per plane (the best is kept). ambiguity : in matching mode, the
-        nearest candidate must be below this fraction of the second's distance.
+    hypotheses : tries per plane (the best is kept; "greedy" and matching mode), or the most a
+        round of "energy" grows (each round stops once a plane of ``label_cost`` matches would
+        have been seeded with 99 % probability; :mod:`explorer.planar.growth_stopping`).
+    ambiguity : in matching mode, the nearest candidate must be below this fraction of the
+        second's distance.
     K1, K2 : intrinsics (3, 3), upper triangular and invertible (else ValueError); when
         given, each plane carries its decomposition into the eight candidates and their
         pruning, and ``info['motion']`` the motion on which the two largest planes agree

@@ -14,9 +14,12 @@ The growth itself (the Kalman filter's gate of eqs. 28-29 and the robust re-grow
 the filter's fixed noise ``FIXED_SIGMA``: it only proposes planes, and the energy then
 recovers each plane's noisier matches. Grown under sigma_max's gate throughout, the grouping
 measured worse (6.4 % against 3.4-4.0 % over the 11 scenes, 3 seeds) and slower. But a plane
-whose noise is well above 1 px cannot grow under the 1 px gate at all, so a round that
-follows one that lowered the energy no further grows at sigma_max (the noise toggles on each
-such round; :func:`explorer.planar.growth_pool.group_energy`).
+whose noise is well above 1 px cannot grow under the 1 px gate at all, so while no plane is
+chosen, a round that follows one that lowered the energy no further grows at sigma_max (the
+noise toggles on each such round; :func:`explorer.planar.growth_pool.group_energy`). After
+every such round, planes chosen or not (the rule before), these rounds cost accuracy and time
+on the 11 development scenes (docs/benchmarks/planes.md): they rescue a noisy scene from
+losing every plane, not a scene whose planes the 1 px rounds have found.
 
 ``SIGMA_MAX`` = 3 px, fixed before any measurement: the reprojection threshold that
 OpenCV's findHomography defaults to and the sequential MAGSAC anchor uses
