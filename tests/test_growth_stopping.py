@@ -68,3 +68,18 @@ def test_a_round_stops_early_on_an_easy_scene_and_keeps_going_on_a_hard_one(seed
     assert first["needed"] > 100 and first["tried"] > 100
     assert all(s["tried"] <= 300 for s in _stops(hard))
     assert hard.info["hypotheses"] == sum(s["tried"] for s in _stops(hard))
+
+
+def test_a_stop_ends_the_round_in_the_replay_and_the_view():
+    """After a round's ``stop`` event no hypothesis is alive: the replay and the view's
+    context show none (the labels are those of the last assignment)."""
+    from explorer.planar.growth_events import replay
+    from explorer.planar.growth_view import growth_context
+
+    x1, x2, _ = multi_plane_scene(np.random.default_rng(0), sizes=(60,), outlier_fraction=0.1)
+    g = explorer.grow_planes(x1, x2, rng=0)
+    k = next(i for i, e in enumerate(g.events) if e.kind == "stop") + 1
+    assert g.events[k - 2].kind != "stop"
+    state = replay(g.events[:k], len(x1))
+    assert state["hypothesis"] is None and len(state["support"]) == 0
+    assert growth_context(g, k) == (None, None)

@@ -17,7 +17,7 @@ import numpy as np
 class Event:
     """One step: ``kind`` in {'hypothesis', 'pass', 'accept', 'reject', 'candidate', 'plane',
     'abandon'} and, with ``grouping="energy"``, 'regrow', 'degenerate', 'assignment' and
-    'refit'; ``hypothesis`` its id; ``plane`` the plane label when one is being grown or
+    'refit', 'stop'; ``hypothesis`` its id; ``plane`` the plane label when one is being grown or
     accepted; ``data``: the step's numbers (indices, Mahalanobis distances, A, predictions ...).
 
     The energy grouping's kinds (:mod:`explorer.planar.growth_pool`):
@@ -31,6 +31,9 @@ class Event:
       'refit k', ``labels`` (K,) into ``proposals`` -- the hypotheses' ids, label 0 none --,
       ``energy`` and its ``data``, ``smoothness`` and ``label_cost`` terms).
     * ``refit``: a chosen plane's filter refitted on its ``members`` (its new ``A``).
+    * ``stop``: the end of a round of hypotheses (:mod:`explorer.planar.growth_stopping`):
+      ``round``, hypotheses ``tried`` of the ``cap``, the ``probability`` that one seeds a plane
+      of the label cost's matches, the count ``needed`` for 99 % and the ``purity`` measured.
     """
 
     kind: str
@@ -66,7 +69,7 @@ def replay(events, n_points: int, n_lines: int = 0) -> dict:
         elif ev.kind == "regrow":
             drop = set(np.asarray(ev.data["dropped"], int).tolist())
             support, A = [i for i in support if i not in drop], ev.data["A"]
-        elif ev.kind in ("abandon", "degenerate"):
+        elif ev.kind in ("abandon", "degenerate", "stop"):
             support, hyp = [], None
         elif ev.kind == "reject" and ev.data.get("stage") == "verification" and ev.data["index"] in support:
             support.remove(ev.data["index"])

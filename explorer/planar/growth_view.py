@@ -21,7 +21,7 @@ def growth_context(growth, k):
     for ev in growth.events[:k]:
         if ev.kind == "hypothesis":
             hyp_event, last_pass = ev, None
-        elif ev.kind in ("plane", "abandon", "degenerate", "assignment"):
+        elif ev.kind in ("plane", "abandon", "degenerate", "assignment", "stop"):
             hyp_event, last_pass = None, None
         elif ev.kind == "pass" and "rejected" in ev.data and hyp_event is not None:
             last_pass = ev
