@@ -15,14 +15,14 @@ and the 3 neighbours drawn from i's 6 nearest are in S too: with k_i of those 6 
 
     p(S) = (1 / n) sum_{i in S} C(k_i, 3) / C(6, 3) = (|S| / n) pi(S),
 
-exact for the sampler; pi(S), the mean of C(k_i, 3) / C(6, 3) over S, is the set's local
-purity (1 for a compact plane away from its borders, about (|S| / n)^3 for one scattered at
-random: then p(S) is about (|S| / n)^4, 4 independent draws). An unseen plane cannot be measured, so a round measures the purity of the
-supports it has grown (the verified matches of each proposal that lie in the pool, pooled over
-the round's proposals, weighted by size; the previous round's when the round has none yet) and
-takes it for the unseen plane: p(m) = (m / n) pi. After T hypotheses such a plane has been
-missed with probability (1 - p(m))^T, and the round stops at the first T with
-(1 - p(m))^T < 1 - confidence,
+exact for the sampler; pi(S), the mean of C(k_i, 3) / C(6, 3) over S, is the set's local purity
+(1 for a compact plane away from its borders, about (|S| / n)^3 for one scattered at random:
+then p(S) is about (|S| / n)^4, 4 independent draws). An unseen plane cannot be measured, so a
+round measures the purity of the supports it has grown (the verified matches of each proposal
+that lie in the pool, pooled over the round's proposals, weighted by size; the previous round's
+when the round has none yet) and takes it for the unseen plane: p(m) = (m / n) pi. After T
+hypotheses such a plane has been missed with probability (1 - p(m))^T, and the round stops at
+the first T with (1 - p(m))^T < 1 - confidence,
 
     T = ceil(log(1 - confidence) / log(1 - p(m))),
 
