@@ -9,6 +9,7 @@ from hypothesis import strategies as st
 from explorer.geometry.epipolar import batch_squared_distances
 from explorer.geometry.fundamental.kernel import FundamentalKernel
 from explorer.geometry.fundamental.residual_forms import row_counts
+from explorer.robust import sampling
 from explorer.robust.scored_samples import ScoredSamples
 from explorer.robust.uniform_sampler import UniformSampler
 from explorer.synthetic import random_scene
@@ -126,3 +127,27 @@ def test_lmeds_inliers_are_the_returned_models_at_its_sigma(adaptive):
     r2 = k.residuals_sq(out.model[None])[0]
     assert np.array_equal(out.inliers, r2 <= (2.5 * out.info["sigma"]) ** 2)
     assert out.info["median_sq"] == float(np.partition(k.forms.symmetric_sq(out.model[None]), k.n // 2)[0, k.n // 2])
+
+
+def _has_repeat_pairwise(rows):
+    """The repeat test before the sort-based one: every pair of entries of a row compared."""
+    k = rows.shape[1]
+    return ((rows[:, :, None] == rows[:, None, :]) & ~np.eye(k, dtype=bool)).any(axis=(1, 2))
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(1, 40), st.integers(1, 16), st.integers(1, 30), st.integers(0, 2**32 - 1))
+def test_sorted_repeat_test_flags_the_rows_the_pairwise_test_flags(size, k, n, seed):
+    rows = np.random.default_rng(seed).integers(0, n, (size, k))
+    assert np.array_equal(sampling._has_repeat(rows), _has_repeat_pairwise(rows))
+
+
+@pytest.mark.parametrize(("n", "k", "size"), [(1000, 7, 128), (60, 14, 10), (9, 7, 200), (300, 2, 256)])
+def test_distinct_subsets_draw_what_the_pairwise_redraws_drew(n, k, size, monkeypatch):
+    """The same random stream and rows as with the pairwise test (the subsets of every
+    estimator stay those of the same seed)."""
+    fast = [sampling.distinct_subsets(np.random.default_rng(s), n, k, size) for s in range(20)]
+    monkeypatch.setattr(sampling, "_has_repeat", _has_repeat_pairwise)
+    slow = [sampling.distinct_subsets(np.random.default_rng(s), n, k, size) for s in range(20)]
+    assert all(np.array_equal(a, b) for a, b in zip(fast, slow))
+    assert all(len(set(r)) == k for a in fast for r in a.tolist())

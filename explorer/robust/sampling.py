@@ -102,13 +102,19 @@ def distinct_subsets(rng: np.random.Generator, n: int, k: int, size: int) -> np.
     and the rows with a repeat drawn again; rows still repeating after a few rounds (k near
     n) are drawn by random keys instead, so every row is a uniform k-subset."""
     out = rng.integers(0, n, (size, k))
-    off_diagonal = ~np.eye(k, dtype=bool)
     for _ in range(8):
-        bad = ((out[:, :, None] == out[:, None, :]) & off_diagonal).any(axis=(1, 2))
+        bad = _has_repeat(out)
         if not bad.any():
             return out
         out[bad] = rng.integers(0, n, (int(bad.sum()), k))
-    bad = ((out[:, :, None] == out[:, None, :]) & off_diagonal).any(axis=(1, 2))
+    bad = _has_repeat(out)
     if bad.any():
         out[bad] = np.argpartition(rng.random((int(bad.sum()), n)), k - 1, axis=1)[:, :k]
     return out
+
+
+def _has_repeat(rows: np.ndarray) -> np.ndarray:
+    """(size,) bool: the rows of ``rows`` (size, k) with a repeated entry, from each row
+    sorted (k log k comparisons a row, against k^2 for all pairs: the same mask)."""
+    s = np.sort(rows, axis=1)
+    return (s[:, 1:] == s[:, :-1]).any(axis=1)
