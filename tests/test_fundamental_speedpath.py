@@ -149,3 +149,22 @@ def test_normalized_needs_no_generator_but_validates_rng():
         explorer.estimate_fundamental(s.x1, s.x2, "normalized", rng=-1, degeneracy_check=False)
     with pytest.raises(ValueError, match="rng"):
         explorer.estimate_fundamental(s.x1, s.x2, "normalized", rng="seed", degeneracy_check=False)
+
+
+@pytest.mark.parametrize("method", ["ransac", "lmeds", "msac"])
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_final_fits_to_the_looser_tolerance_give_the_tight_tolerances_answer(method, seed, monkeypatch):
+    """LMedS's and RANSAC's final refinement stops at methods.REFINE_FTOL: the same inliers
+    and iterations as at the review methods' 1e-12, F equal to well below its noise."""
+    from explorer.geometry.fundamental import methods
+    from explorer.geometry.fundamental.nonlinear import FTOL
+
+    s = random_scene(400, rng=np.random.default_rng(seed), noise=0.5, outlier_fraction=0.3)
+    assert methods.REFINE_FTOL > FTOL
+    fast = explorer.estimate_fundamental(s.x1, s.x2, method, rng=seed)
+    monkeypatch.setattr(methods, "REFINE_FTOL", FTOL)
+    tight = explorer.estimate_fundamental(s.x1, s.x2, method, rng=seed)
+    assert fast and tight
+    assert np.array_equal(fast.inliers, tight.inliers) and fast.iterations == tight.iterations
+    assert min(np.abs(fast.F - tight.F).max(), np.abs(fast.F + tight.F).max()) < 1e-5
+    assert abs(fast.rms - tight.rms) <= 1e-6 * tight.rms

@@ -18,7 +18,7 @@ from explorer.geometry.fundamental.criteria import epipolar_criterion, gradient_
 from explorer.geometry.fundamental.design import design_matrix, normalization
 from explorer.geometry.fundamental.kernel import FundamentalKernel
 from explorer.geometry.fundamental.linear import best_fixed_coefficient, eigen_solution
-from explorer.geometry.fundamental.nonlinear import refine
+from explorer.geometry.fundamental.nonlinear import FTOL, refine
 from explorer.geometry.fundamental.reprojection import reprojection_criterion
 from explorer.geometry.fundamental.seven_point import seven_point_solutions
 from explorer.geometry.fundamental.usac import usac
@@ -108,11 +108,12 @@ def _initial(x1, x2, rng, control, init):
     return enforce_rank2(start["F"])
 
 
-def _minimize(x1, x2, rng, control, criterion, *, init, max_iter, sqrt_w=None, F0=None):
+def _minimize(x1, x2, rng, control, criterion, *, init, max_iter, sqrt_w=None, F0=None, ftol=FTOL):
     F0 = _initial(x1, x2, rng, control, init) if F0 is None else F0
     if isinstance(F0, str):
         return F0
-    ref = refine(x1, x2, F0, CRITERIA[criterion], norm=normalization(x1, x2), sqrt_w=sqrt_w, max_iter=max_iter)
+    norm = normalization(x1, x2)
+    ref = refine(x1, x2, F0, CRITERIA[criterion], norm=norm, sqrt_w=sqrt_w, max_iter=max_iter, ftol=ftol)
     info = {"map": (ref.map.i0, ref.map.j0, ref.map.k), "map_switches": ref.lm.switches, "cost": ref.lm.cost}
     warnings = () if ref.lm.converged else (f"Levenberg-Marquardt stopped after {max_iter} iterations",)
     return {"F": ref.F, "iterations": ref.lm.iterations, "info": info, "warnings": warnings}
@@ -175,15 +176,26 @@ def _sampler(x1, bucketing, buckets):
     return UniformSampler(len(x1), 7), warnings
 
 
+#: The LM tolerance of the final fits of LMedS and RANSAC (:func:`_refine_inliers`). The
+#: epipolar criterion's LM converges linearly there (each step lowers the cost ~100 times
+#: less than the one before), so 1e-12 takes 6-8 steps a round where 1e-8 takes 4-5; the
+#: cost left above the minimum is then ~1e-10 of it (~2N sigma^2 for N inliers), which puts
+#: F within ~1e-3 standard errors of the minimum (one standard error costs ~sigma^2).
+REFINE_FTOL = 1e-8
+
+
 def _refine_inliers(x1, x2, kernel, outcome, rng, control, refine_f, limit_sq, rounds=3):
     """Step 5 of LMedS / the final fit of RANSAC: the nonlinear method (eq. 15) on the
     inliers, the inliers recomputed under the refined F (squared residual <= limit_sq),
-    repeated until the inlier set stops changing (at most ``rounds`` times)."""
+    repeated until the inlier set stops changing (at most ``rounds`` times); each fit to
+    :data:`REFINE_FTOL`."""
     F, inliers = kernel.to_pixels(outcome.model), outcome.inliers
     for _ in range(rounds if refine_f else 0):
         if np.count_nonzero(inliers) < 8:
             break
-        out = _minimize(x1[inliers], x2[inliers], rng, control, "epipolar", init=None, max_iter=50, F0=F)
+        out = _minimize(
+            x1[inliers], x2[inliers], rng, control, "epipolar", init=None, max_iter=50, F0=F, ftol=REFINE_FTOL
+        )
         if isinstance(out, str):
             break
         F = out["F"]

@@ -30,6 +30,9 @@ from explorer.geometry.fundamental.parameterization import (
 from explorer.geometry.levenberg_marquardt import LMResult, levenberg_marquardt
 
 SWITCH_FACTOR = 2.0
+#: The LM's relative cost decrease at which the review's nonlinear methods stop (the
+#: default of :func:`explorer.geometry.levenberg_marquardt.levenberg_marquardt`).
+FTOL = 1e-12
 
 
 @dataclass
@@ -105,11 +108,12 @@ def _residual_function(x1, x2, criterion, norm: Normalization, sqrt_w):
     return make, False
 
 
-def refine(x1, x2, F0, criterion, *, norm: Normalization, sqrt_w=None, max_iter=100) -> Refined:
+def refine(x1, x2, F0, criterion, *, norm: Normalization, sqrt_w=None, max_iter=100, ftol=FTOL) -> Refined:
     """Minimize ``criterion`` from the initial pixel estimate F0 (rank 2 or nearly).
 
     x1, x2 (N, 2) pixels, ``norm`` their Hartley normalization; ``sqrt_w`` (M,) multiplies
-    the residuals (robust or inlier weights).
+    the residuals (robust or inlier weights); ``ftol``: the LM stops when a step lowers the
+    cost by at most this share of it.
     """
     make_fun, normal = _residual_function(x1, x2, criterion, norm, sqrt_w)
     Fn0 = norm.normalize(F0)
@@ -125,7 +129,7 @@ def refine(x1, x2, F0, criterion, *, norm: Normalization, sqrt_w=None, max_iter=
         state["map"] = new
         return to_params(Fn, new), make_fun(new)
 
-    lm = levenberg_marquardt(make_fun(m0), p0, max_iter=max_iter, on_accept=on_accept, normal=normal)
+    lm = levenberg_marquardt(make_fun(m0), p0, max_iter=max_iter, ftol=ftol, on_accept=on_accept, normal=normal)
     m = state["map"]
     Fn, dFn = from_params(lm.p, m, jacobian=True)
     return Refined(norm.denormalize(Fn), lm, m, norm.jacobian() @ dFn)
