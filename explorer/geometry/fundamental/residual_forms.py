@@ -93,12 +93,14 @@ class EpipolarForms:
         self.basis = monomial_basis(x1n, x2n)
         self.w1, self.w2 = float(scales[0]) ** 2, float(scales[1]) ** 2
 
-    def _residuals(self, Fs) -> np.ndarray:
-        return residual_coefficients(Fs).astype(np.float32) @ self.basis[_R]
+    def _residuals(self, Fs, subset=None) -> np.ndarray:
+        basis = self.basis[_R] if subset is None else self.basis[_R][:, subset]
+        return residual_coefficients(Fs).astype(np.float32) @ basis
 
-    def _gradients(self, *coefficients) -> list[np.ndarray]:
+    def _gradients(self, *coefficients, subset=None) -> list[np.ndarray]:
         C = np.concatenate(coefficients).astype(np.float32)
-        return np.split(C @ self.basis[_G], len(coefficients))
+        basis = self.basis[_G] if subset is None else self.basis[_G][:, subset]
+        return np.split(C @ basis, len(coefficients))
 
     def sampson_counts(self, Fs: np.ndarray, t2: float) -> np.ndarray:
         """(M,) number of matches with squared Sampson distance <= t2 (px^2), float32:
@@ -109,10 +111,11 @@ class EpipolarForms:
         np.multiply(r, r, out=r)
         return row_counts(np.less_equal, r, g)
 
-    def sampson_sq(self, Fs: np.ndarray) -> np.ndarray:
-        """(M, N) squared Sampson distances, px^2, float32 (inf or NaN at an epipole)."""
-        r = self._residuals(Fs)
-        (g,) = self._gradients(gradient_coefficients(Fs, self.w1, self.w2))
+    def sampson_sq(self, Fs: np.ndarray, subset=None) -> np.ndarray:
+        """(M, N) squared Sampson distances, px^2, float32 (inf or NaN at an epipole); those
+        of the matches ``subset`` (an index array) only, (M, len(subset)), when given."""
+        r = self._residuals(Fs, subset)
+        (g,) = self._gradients(gradient_coefficients(Fs, self.w1, self.w2), subset=subset)
         np.multiply(r, r, out=r)
         with np.errstate(divide="ignore", invalid="ignore"):
             return np.divide(r, g, out=r)

@@ -24,6 +24,7 @@ import numpy as np
 from scipy.linalg import lapack
 
 from explorer.geometry.fundamental.design import Normalization, design_matrix
+from explorer.geometry.fundamental.residual_forms import EpipolarForms
 from explorer.geometry.fundamental.seven_point import seven_point_batch
 from explorer.geometry.fundamental.usac_polish import polish_sampson
 from explorer.geometry.homogeneous import to_homogeneous
@@ -121,6 +122,7 @@ class UsacFundamentalKernel:
         self.scales = (float(self.norm.T1[0, 0]), float(self.norm.T2[0, 0]))
         self.q2T = self.h2T[:2] / self.scales[1]  # x2's coordinates over s2 (residuals_sq)
         self.q2T32 = self.q2T.astype(np.float32)
+        self.forms = EpipolarForms(self.norm.x1, self.norm.x2, self.scales)
         self.h_t2 = (homography_factor * lo_threshold) ** 2
         self._memo = {}
         self.memo_size = max(4, min(_MEMO, _MEMO_VALUES // (2 * max(1, self.n))))
@@ -142,11 +144,16 @@ class UsacFundamentalKernel:
 
     def residuals_sq(self, F: np.ndarray, subset=None) -> np.ndarray:
         """Squared Sampson distances in pixels (K, N) of normalized models F (K, 3, 3);
-        float32 when ranking many models, inf where undefined. Those of one model on all
+        float32 when ranking three or more models (from the linear forms of
+        :class:`~explorer.geometry.fundamental.residual_forms.EpipolarForms`: a residual
+        and a gradient product, a third of the passes of the lines' formula), inf where
+        undefined. Those of one model on all
         matches are remembered (read-only, with their gradients for :meth:`irls_weights`):
         the loop, the recovery, the polish and the mask ask again for the same models."""
         if subset is None and F.shape[0] == 1:
             return self._single(F)[0]
+        if F.shape[0] > 2:  # many models: the float32 linear forms (two products, no lines)
+            return np.fmin(self.forms.sampson_sq(F, subset), np.inf)  # 0 / 0 (NaN) as inf
         return self._sampson(F, subset)[0]
 
     def _single(self, F: np.ndarray):
