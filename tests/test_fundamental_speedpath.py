@@ -168,3 +168,21 @@ def test_final_fits_to_the_looser_tolerance_give_the_tight_tolerances_answer(met
     assert np.array_equal(fast.inliers, tight.inliers) and fast.iterations == tight.iterations
     assert min(np.abs(fast.F - tight.F).max(), np.abs(fast.F + tight.F).max()) < 1e-5
     assert abs(fast.rms - tight.rms) <= 1e-6 * tight.rms
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.floats(1e-6, 1e6))
+def test_direct_lapack_calls_give_numpys_bits(seed, scale):
+    from explorer.geometry.fundamental.design import rank2_projection, svd3, symmetric_eigh
+    from explorer.geometry.homogeneous import enforce_rank2
+
+    rng = np.random.default_rng(seed)
+    U = scale * rng.normal(size=(20, 9))
+    for got, ref in ((symmetric_eigh(U.T @ U), np.linalg.eigh(U.T @ U)), (svd3(U[:3, :3]), np.linalg.svd(U[:3, :3]))):
+        assert all(np.array_equal(a, b) for a, b in zip(got, ref))
+    assert np.array_equal(rank2_projection(U[:3, :3]), enforce_rank2(U[:3, :3]))
+    bad = U[:3, :3].copy()
+    bad[0, 0] = np.nan  # not finite: numpy's own calls, which raise as before
+    for fn, arg in ((rank2_projection, bad), (enforce_rank2, bad), (symmetric_eigh, np.full((3, 3), np.inf))):
+        with pytest.raises(np.linalg.LinAlgError):
+            fn(arg)

@@ -27,7 +27,7 @@ from explorer import _validate as v
 from explorer.failure import EstimationFailure
 from explorer.geometry.epipolar import symmetric_residuals
 from explorer.geometry.fundamental.configuration import configuration_problem, dominant_plane, planar_degeneracy
-from explorer.geometry.fundamental.design import Normalization, normalization, sharing_normalization
+from explorer.geometry.fundamental.design import Normalization, normalization, sharing_normalization, svd3
 from explorer.geometry.fundamental.options import boolean
 from explorer.geometry.fundamental.result import FundamentalResult
 from explorer.geometry.homogeneous import normalize_matrix
@@ -105,7 +105,7 @@ def _svd_of_scaled(F):
     big = np.abs(F).max()
     if not big > 0:
         return np.eye(3), np.zeros(3), np.eye(3)
-    return np.linalg.svd(F / big)
+    return svd3(F / big) if np.isfinite(big) else np.linalg.svd(F / big)
 
 
 def _singular_values(F) -> np.ndarray:

@@ -9,8 +9,9 @@ import contextlib
 import contextvars
 
 import numpy as np
+from scipy.linalg import lapack
 
-from explorer.geometry.homogeneous import hartley_normalize, similarity_inverse
+from explorer.geometry.homogeneous import enforce_rank2, hartley_normalize, similarity_inverse
 
 
 def design_matrix(x1: np.ndarray, x2: np.ndarray) -> np.ndarray:
@@ -37,12 +38,41 @@ def design_matrix(x1: np.ndarray, x2: np.ndarray) -> np.ndarray:
 EIGH_GAP = 1e-4
 
 
+def symmetric_eigh(N: np.ndarray):
+    """(eigenvalues ascending, eigenvectors as columns) of one symmetric matrix N (k, k):
+    LAPACK's dsyevd called directly (numpy's eigh calls the same routine, with several
+    microseconds of overhead: the same bits), numpy's eigh where N is not finite or the
+    routine reports an error (numpy raises as before)."""
+    if np.isfinite(N).all():
+        w, V, info = lapack.dsyevd(N, compute_v=1, lower=1)
+        if not info:
+            return w, V
+    return np.linalg.eigh(N)
+
+
+def svd3(M: np.ndarray):
+    """(U, s, Vt) of one matrix M (3, 3) by LAPACK's dgesdd (numpy's svd: the same routine
+    and bits, less overhead); numpy's svd where the routine reports an error."""
+    U, s, Vt, info = lapack.dgesdd(M)
+    return (U, s, Vt) if not info else np.linalg.svd(M)
+
+
+def rank2_projection(F: np.ndarray) -> np.ndarray:
+    """The closest rank-2 matrix (3, 3) to F (Frobenius; review 3.2.3), by :func:`svd3`:
+    :func:`explorer.geometry.homogeneous.enforce_rank2` of one finite matrix, the same bits."""
+    if not np.isfinite(F).all():
+        return enforce_rank2(F)
+    U, s, Vt = svd3(F)
+    s[-1] = 0.0
+    return (U * s) @ Vt
+
+
 def least_eigenvector(U: np.ndarray) -> np.ndarray:
     """Unit f minimizing ||U f|| (review eq. 11): the least right singular vector of U (N, 9),
     from the 9 x 9 normal matrix when it is well conditioned (:data:`EIGH_GAP`), else the SVD."""
     if U.shape[0] < 9:
         U = np.vstack([U, np.zeros((9 - U.shape[0], 9))])
-    w, V = np.linalg.eigh(U.T @ U)
+    w, V = symmetric_eigh(U.T @ U)
     if w[1] - w[0] > EIGH_GAP * w[8]:
         return V[:, 0]
     return np.linalg.svd(U, full_matrices=False)[2][-1]

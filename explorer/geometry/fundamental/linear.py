@@ -14,14 +14,14 @@ from __future__ import annotations
 import numpy as np
 
 from explorer.geometry.epipolar import symmetric_residuals
-from explorer.geometry.fundamental.design import least_eigenvector
+from explorer.geometry.fundamental.design import least_eigenvector, rank2_projection
 from explorer.geometry.homogeneous import enforce_rank2
 
 
 def eigen_solution(U: np.ndarray, *, rank2: bool = True) -> np.ndarray:
     """F from the least eigenvector of U^T U (computed by SVD of U for accuracy)."""
     F = least_eigenvector(U).reshape(3, 3)
-    return enforce_rank2(F) if rank2 else F
+    return rank2_projection(F) if rank2 else F
 
 
 def fixed_coefficient_solutions(U: np.ndarray) -> np.ndarray:

@@ -21,9 +21,8 @@ distances in pixels (the first-order geometric distance of a match to F, review 
 from __future__ import annotations
 
 import numpy as np
-from scipy.linalg import lapack
 
-from explorer.geometry.fundamental.design import Normalization, design_matrix
+from explorer.geometry.fundamental.design import Normalization, design_matrix, svd3, symmetric_eigh
 from explorer.geometry.fundamental.residual_forms import EpipolarForms
 from explorer.geometry.fundamental.seven_point import seven_point_batch
 from explorer.geometry.fundamental.usac_polish import polish_sampson
@@ -75,16 +74,11 @@ def rank2_least_squares(U: np.ndarray, w=None) -> np.ndarray:
 
 def _rank2_one(U: np.ndarray, w) -> np.ndarray:
     """:func:`rank2_least_squares` of one system U (n, 9), weights w (n,) or None: F (3, 3).
-    LAPACK's dsyevd and dgesdd called directly (numpy's eigh and svd call the same routines,
-    with several microseconds of overhead each; tested bitwise); numpy's own calls where the
-    normal matrix is not finite or a routine reports an error (numpy raises as before)."""
-    N = (U if w is None else U * w[:, None]).T @ U
-    _, vec, info = lapack.dsyevd(N, compute_v=1, lower=1) if np.isfinite(N).all() else (None, None, 1)
-    if info:
-        _, vec = np.linalg.eigh(N)
-    u, s, vt, info = lapack.dgesdd(vec[:, 0].reshape(3, 3))
-    if info:
-        u, s, vt = np.linalg.svd(vec[:, 0].reshape(3, 3))
+    By :func:`~explorer.geometry.fundamental.design.symmetric_eigh` and
+    :func:`~explorer.geometry.fundamental.design.svd3` (LAPACK called directly: numpy's
+    bits, less overhead)."""
+    _, vec = symmetric_eigh((U if w is None else U * w[:, None]).T @ U)
+    u, s, vt = svd3(vec[:, 0].reshape(3, 3))
     s[2] = 0.0
     F = (u * s) @ vt
     return F / np.sqrt(np.sum(F * F))
