@@ -47,6 +47,7 @@ from typing import NamedTuple
 import numpy as np
 
 from explorer.geometry.fundamental.design import normalization
+from explorer.geometry.fundamental.residual_forms import row_counts
 from explorer.geometry.homography_dlt import homography_rows, normalized_dlt, null_vectors_8x9
 from explorer.robust.sampling import distinct_subsets, trials_needed
 
@@ -73,22 +74,24 @@ class PlaneSupport(NamedTuple):
 def _counts(Hs: np.ndarray, p1T: np.ndarray, p2T: np.ndarray, t2: float) -> np.ndarray:
     """(K,) matches each of Hs (K, 3, 3) transfers within sqrt(t2), for (3, n) float32 rows
     (x, y, 1) of both images, in blocks of :data:`MAX_ERRORS`; NaN compares false. One
-    product per block gives u, v, w = H x1 of all its models as contiguous (k, n) blocks."""
+    product per block gives u, v, w = H x1 of all its models as contiguous (k, n) blocks;
+    the counts by :func:`~explorer.geometry.fundamental.residual_forms.row_counts`."""
     chunk = max(1, MAX_ERRORS // max(1, p1T.shape[1]))
     rows, t2 = np.ascontiguousarray(Hs.transpose(1, 0, 2), dtype=np.float32), np.float32(t2)  # (3, K, 3)
     out = []
     for a in range(0, len(Hs), chunk):
         k = len(Hs[a : a + chunk])
         u, v, w = (rows[:, a : a + chunk].reshape(3 * k, 3) @ p1T).reshape(3, k, -1)
+        tmp = np.empty_like(u)
         with np.errstate(invalid="ignore", over="ignore"):
-            u -= p2T[0] * w
-            v -= p2T[1] * w
+            u -= np.multiply(p2T[0], w, out=tmp)
+            v -= np.multiply(p2T[1], w, out=tmp)
             u *= u
             v *= v
             u += v
             w *= w
             w *= t2
-            out.append(np.count_nonzero(u <= w, axis=1))
+            out.append(row_counts(np.less_equal, u, w))
     return np.concatenate(out)
 
 
