@@ -62,6 +62,14 @@ def gradient_coefficients(Fs: np.ndarray, w1: float, w2: float) -> np.ndarray:
     return (f[:, :, None] * f[:, None, :]).reshape(len(Fs), 81) @ (w1 * _T1 + w2 * _T2)
 
 
+def split_gradient_coefficients(Fs: np.ndarray, w1: float, w2: float):
+    """((M, 11), (M, 11)): the coefficients of w1 n1 and of w2 n2 for models Fs (M, 3, 3),
+    from one product (:func:`gradient_coefficients` of each, to rounding)."""
+    f = Fs.reshape(len(Fs), 9)
+    C = (f[:, :, None] * f[:, None, :]).reshape(len(Fs), 81) @ np.hstack([w1 * _T1, w2 * _T2])
+    return C[:, :11], C[:, 11:]
+
+
 def residual_coefficients(Fs: np.ndarray) -> np.ndarray:
     """(M, 9) coefficients (basis rows 0-8) of the algebraic residual x2^T F x1."""
     out = np.empty((len(Fs), 9))
@@ -124,7 +132,7 @@ class EpipolarForms:
         """(M, N) d1^2 + d2^2 = r^2 (n1 + n2) / (n1 n2), px^2, float32 (inf or NaN at an
         epipole): the LMedS residual of review 3.7.2."""
         r = self._residuals(Fs)
-        n1, n2 = self._gradients(gradient_coefficients(Fs, self.w1, 0.0), gradient_coefficients(Fs, 0.0, self.w2))
+        n1, n2 = self._gradients(*split_gradient_coefficients(Fs, self.w1, self.w2))
         np.multiply(r, r, out=r)
         s = n1 + n2
         r *= s
