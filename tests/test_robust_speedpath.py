@@ -151,3 +151,15 @@ def test_distinct_subsets_draw_what_the_pairwise_redraws_drew(n, k, size, monkey
     slow = [sampling.distinct_subsets(np.random.default_rng(s), n, k, size) for s in range(20)]
     assert all(np.array_equal(a, b) for a, b in zip(fast, slow))
     assert all(len(set(r)) == k for a in fast for r in a.tolist())
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(1, 130), st.integers(0, 2**32 - 1))
+def test_split_gradient_coefficients_are_each_images_own(m, seed):
+    from explorer.geometry.fundamental.residual_forms import gradient_coefficients, split_gradient_coefficients
+
+    rng = np.random.default_rng(seed)
+    Fs, (w1, w2) = rng.normal(size=(m, 3, 3)), rng.uniform(0.01, 100.0, 2)
+    c1, c2 = split_gradient_coefficients(Fs, w1, w2)
+    np.testing.assert_allclose(c1, gradient_coefficients(Fs, w1, 0.0), rtol=1e-12, atol=1e-12 * w1)
+    np.testing.assert_allclose(c2, gradient_coefficients(Fs, 0.0, w2), rtol=1e-12, atol=1e-12 * w2)
