@@ -14,6 +14,7 @@ meaningful. Writes docs/benchmarks/speed.md.
 from __future__ import annotations
 
 import argparse
+import os
 import platform
 import sys
 import time
@@ -134,13 +135,17 @@ def main(argv=None):
             lambda: cv2.findFundamentalMat(c1[:500], c2[:500], cv2.USAC_MAGSAC, 1.0, 0.99, 1000),
         ),
     ]
+    load = os.getloadavg()[0]
     rows = [(n, *paired_ms(f, g, a.repeats), an) for n, f, an, g in cases]
+    load = f"{load:.1f} at the start, {os.getloadavg()[0]:.1f} at the end"
     lines = [
         "# Speed, side by side",
         "",
         f"Command: `python benchmarks/speed.py --repeats {a.repeats}`; {platform.processor() or platform.machine()}, "
-        f"numpy {np.__version__}, OpenCV {cv2.__version__}, torch {torch.__version__} (1 thread). Median of "
-        f"{a.repeats} runs, ours and the anchor called alternately; ratio = ours / anchor (below 1: we are faster).",
+        f"{os.cpu_count()} cores, load average {load} (other processes' too: only a quiet machine's ratios "
+        f"compare with other runs), numpy {np.__version__}, OpenCV {cv2.__version__}, torch {torch.__version__} "
+        f"(1 thread). Median of {a.repeats} runs, ours and the anchor called alternately; ratio = ours / anchor "
+        "(below 1: we are faster).",
         "",
         "| ours | ms | anchor | ms | ratio |",
         "|---|---:|---|---:|---:|",

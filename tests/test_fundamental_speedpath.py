@@ -186,3 +186,23 @@ def test_direct_lapack_calls_give_numpys_bits(seed, scale):
     for fn, arg in ((rank2_projection, bad), (enforce_rank2, bad), (symmetric_eigh, np.full((3, 3), np.inf))):
         with pytest.raises(np.linalg.LinAlgError):
             fn(arg)
+
+
+@pytest.mark.parametrize("case", [(0, 0.3), (1, 0.5), (2, 0.7)])
+def test_usac_scores_by_the_linear_forms_as_by_the_lines(case, monkeypatch):
+    """usac ranks three or more models by the float32 linear forms (EpipolarForms); scored by
+    the lines' formula (the kernel's _sampson, the path before) it gives the same answer."""
+    from explorer.geometry.fundamental.usac_kernel import UsacFundamentalKernel
+
+    seed, eps = case
+    s = random_scene(500, rng=np.random.default_rng(seed), noise=0.7, outlier_fraction=eps)
+    fast = explorer.estimate_fundamental(s.x1, s.x2, rng=seed)
+    forms = UsacFundamentalKernel.residuals_sq
+
+    def by_lines(self, F, subset=None):
+        return self._sampson(F, subset)[0] if F.shape[0] > 2 else forms(self, F, subset)
+
+    monkeypatch.setattr(UsacFundamentalKernel, "residuals_sq", by_lines)
+    slow = explorer.estimate_fundamental(s.x1, s.x2, rng=seed)
+    assert fast and slow and np.array_equal(fast.F, slow.F) and np.array_equal(fast.inliers, slow.inliers)
+    assert fast.iterations == slow.iterations and fast.info == slow.info
