@@ -163,3 +163,41 @@ def test_split_gradient_coefficients_are_each_images_own(m, seed):
     c1, c2 = split_gradient_coefficients(Fs, w1, w2)
     np.testing.assert_allclose(c1, gradient_coefficients(Fs, w1, 0.0), rtol=1e-12, atol=1e-12 * w1)
     np.testing.assert_allclose(c2, gradient_coefficients(Fs, 0.0, w2), rtol=1e-12, atol=1e-12 * w2)
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(1, 30), st.integers(1, 300), st.integers(0, 2**32 - 1), st.floats(0.0, 1.5))
+def test_bounded_order_statistic_is_the_partitions_where_it_can_win(m, n, seed, q):
+    from explorer.robust.lmeds import order_statistic
+
+    rng = np.random.default_rng(seed)
+    r2 = rng.exponential(size=(m, n)).astype(np.float32)
+    r2[rng.random((m, n)) < 0.05] = np.inf
+    h, bound = n // 2, float(np.float32(q))
+    ref = np.partition(r2, h, axis=1)[:, h]
+    got = order_statistic(r2, h, bound)
+    win = ref < bound
+    assert np.array_equal(got[win], ref[win]) and np.all(got[~win] == np.inf)
+    assert np.array_equal(order_statistic(r2, h), ref)
+
+
+@pytest.mark.parametrize(("seed", "eps"), [(0, 0.3), (1, 0.45), (2, 0.5)])
+def test_lmeds_with_the_bound_answers_as_without(seed, eps, monkeypatch):
+    """Models that cannot beat the least median are not partitioned: the same answer (or
+    the same failure) as partitioning every model."""
+    import explorer
+    from explorer.robust import lmeds
+
+    s = random_scene(600, rng=np.random.default_rng(seed), noise=0.5, outlier_fraction=eps)
+    fast = explorer.estimate_fundamental(s.x1, s.x2, "lmeds", rng=seed)
+    monkeypatch.setattr(lmeds, "order_statistic", lambda r2, h, bound=np.inf: np.partition(r2, h, axis=1)[:, h])
+    import explorer.geometry.fundamental.kernel as fk
+
+    monkeypatch.setattr(fk, "order_statistic", lmeds.order_statistic)
+    slow = explorer.estimate_fundamental(s.x1, s.x2, "lmeds", rng=seed)
+    assert bool(fast) == bool(slow)
+    if fast:
+        assert np.array_equal(fast.F, slow.F) and np.array_equal(fast.inliers, slow.inliers)
+        assert fast.info == slow.info and fast.iterations == slow.iterations
+    else:
+        assert fast.reason == slow.reason

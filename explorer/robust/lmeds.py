@@ -47,14 +47,34 @@ def _sigma(kernel, median_sq):
     return 1.4826 * (1.0 + 5.0 / max(n - p, 1)) * np.sqrt(median_sq)
 
 
-def _median_cost(kernel):
+def order_statistic(r2: np.ndarray, h: int, bound: float = np.inf) -> np.ndarray:
+    """(M,) order statistic h of each row of r2 (M, N); +inf, without that row's partition,
+    for the rows with at most h entries below ``bound`` (their statistic is at least
+    ``bound``: the least median so far cannot be beaten by them). One comparison pass
+    instead of a selection for every model that cannot win."""
+    if not np.isfinite(bound):
+        return np.partition(r2, h, axis=1)[:, h]
+    out = np.full(len(r2), np.inf, r2.dtype)
+    win = np.count_nonzero(r2 < bound, axis=1) > h
+    if win.any():
+        out[win] = np.partition(r2[win], h, axis=1)[:, h]
+    return out
+
+
+class _MedianCost:
     """``cost(models) -> (M,)``: the median order statistic (the upper one for even n) of
-    each model's squared residuals; the kernel's own ``median_sq`` when it has one."""
-    h = kernel.n // 2
-    fast = getattr(kernel, "median_sq", None)
-    if fast is not None:
-        return lambda models: fast(models, h)
-    return lambda models: np.partition(kernel.residuals_sq(models), h, axis=1)[:, h]
+    each model's squared residuals (the kernel's own ``median_sq`` when it has one), +inf
+    for the models that cannot beat ``bound`` (the loop's least median when the models are
+    scored: a model set to inf there would not have become the best either)."""
+
+    def __init__(self, kernel):
+        self.kernel, self.h, self.bound = kernel, kernel.n // 2, np.inf
+        self.fast = getattr(kernel, "median_sq", None)
+
+    def __call__(self, models):
+        if self.fast is not None:
+            return self.fast(models, self.h, self.bound)
+        return order_statistic(self.kernel.residuals_sq(models), self.h, self.bound)
 
 
 def lmeds(kernel, sampler, *, n_samples: int, rng, control: Control | None = None, batch: int = 128, adaptive=None):
@@ -64,13 +84,15 @@ def lmeds(kernel, sampler, *, n_samples: int, rng, control: Control | None = Non
     control.total = n_samples
     best_med, best_model, best_r2 = np.inf, None, None
     done = 0
-    samples = ScoredSamples(kernel, sampler, rng, _median_cost(kernel))
+    cost = _MedianCost(kernel)
+    samples = ScoredSamples(kernel, sampler, rng, cost)
     while done < n_samples:
         b = min(batch_size(batch, kernel.n), n_samples - done)
         med, model = samples.take(b, n_samples - done)
         done += b
         if med < best_med:
             best_med, best_model, best_r2 = med, model, None
+            cost.bound = best_med
             if adaptive is not None:
                 limit = (2.5 * _sigma(kernel, best_med)) ** 2
                 best_r2 = kernel.residuals_sq(best_model[None])[0]  # the best's: its inliers at the end

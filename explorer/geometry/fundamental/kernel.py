@@ -15,6 +15,7 @@ from explorer.geometry.fundamental.linear import eigen_solution
 from explorer.geometry.fundamental.residual_forms import EpipolarForms
 from explorer.geometry.fundamental.seven_point import seven_point_batch
 from explorer.geometry.homogeneous import to_homogeneous
+from explorer.robust.lmeds import order_statistic
 
 
 class FundamentalKernel:
@@ -47,10 +48,12 @@ class FundamentalKernel:
             return np.fmin(self.forms.sampson_sq(models), np.float32(t2)).sum(axis=1)
         return -self.forms.sampson_counts(models, t2).astype(float)
 
-    def median_sq(self, models: np.ndarray, h: int) -> np.ndarray:
-        """(M,) order statistic h of each model's squared residuals (this kernel's kind)."""
+    def median_sq(self, models: np.ndarray, h: int, bound: float = np.inf) -> np.ndarray:
+        """(M,) order statistic h of each model's squared residuals (this kernel's kind); +inf
+        for the models with at most h residuals below ``bound``
+        (:func:`explorer.robust.lmeds.order_statistic`)."""
         r2 = self.forms.symmetric_sq(models) if self.residual == "symmetric" else self.forms.sampson_sq(models)
-        return np.partition(r2, h, axis=1)[:, h]
+        return order_statistic(r2, h, bound)
 
     def fit(self, mask: np.ndarray):
         if np.count_nonzero(mask) < 8:
