@@ -201,3 +201,30 @@ def test_lmeds_with_the_bound_answers_as_without(seed, eps, monkeypatch):
         assert fast.info == slow.info and fast.iterations == slow.iterations
     else:
         assert fast.reason == slow.reason
+
+
+@pytest.mark.parametrize("best", [0, 1, 40, 150, 250, 300])
+def test_counts_told_the_best_are_exact_for_every_model_that_can_beat_it(kernel, best):
+    models = _models(kernel, np.random.default_rng(2), 80)
+    full = kernel.ransac_costs(models, 1.0, "ransac")
+    got = kernel.ransac_costs(models, 1.0, "ransac", best)
+    win = full < -best
+    assert np.array_equal(got[win], full[win])
+    assert np.all((got[~win] == full[~win]) | (got[~win] == -best)) and np.all(got[~win] >= -best)
+
+
+@pytest.mark.parametrize(("method", "seed", "eps"), [("ransac", 0, 0.3), ("ransac", 1, 0.5), ("lo_ransac", 2, 0.4)])
+def test_ransac_told_its_best_count_answers_as_without(method, seed, eps, monkeypatch):
+    import explorer
+    from explorer.robust.ransac import BatchCost
+
+    s = random_scene(700, rng=np.random.default_rng(seed), noise=0.5, outlier_fraction=eps)
+    fast = explorer.estimate_fundamental(s.x1, s.x2, method, rng=seed)
+
+    def never_told(self, name, value):  # the best count stays 0: every model counted in full
+        object.__setattr__(self, name, 0 if name == "best" else value)
+
+    monkeypatch.setattr(BatchCost, "__setattr__", never_told)
+    slow = explorer.estimate_fundamental(s.x1, s.x2, method, rng=seed)
+    assert fast and slow and np.array_equal(fast.F, slow.F) and np.array_equal(fast.inliers, slow.inliers)
+    assert fast.iterations == slow.iterations and fast.info == slow.info

@@ -29,13 +29,27 @@ def _cost(r2, t2, variant):
     return -np.count_nonzero(r2 <= t2, axis=-1).astype(float)
 
 
-def batch_cost(kernel, t2, variant):
+class BatchCost:
     """``cost(models) -> (M,)`` of ``variant`` for many models: the kernel's own batched
-    scoring when it has one (``ransac_costs``), else from its squared residuals."""
-    fast = getattr(kernel, "ransac_costs", None)
-    if fast is not None:
-        return lambda models: fast(models, t2, variant)
-    return lambda models: _cost(kernel.residuals_sq(models), t2, variant)
+    scoring when it has one (``ransac_costs``, told the best inlier count so far,
+    ``best``: models that cannot beat it may cost minus that count), else from its squared
+    residuals."""
+
+    def __init__(self, kernel, t2, variant):
+        self.kernel, self.t2, self.variant, self.best = kernel, t2, variant, 0
+        self.fast = getattr(kernel, "ransac_costs", None)
+
+    def __call__(self, models):
+        if self.fast is None:
+            return _cost(self.kernel.residuals_sq(models), self.t2, self.variant)
+        if self.variant == "ransac":
+            return self.fast(models, self.t2, self.variant, self.best)
+        return self.fast(models, self.t2, self.variant)
+
+
+def batch_cost(kernel, t2, variant):
+    """The :class:`BatchCost` of ``variant`` for ``kernel``."""
+    return BatchCost(kernel, t2, variant)
 
 
 def _local_optimization(kernel, model, t2, variant):
@@ -71,7 +85,8 @@ def ransac(
     needed, done = max_iter, 0
     best_cost, best_model, lo_runs = np.inf, None, 0
     score_variant = "ransac" if variant == "lo" else variant
-    samples = ScoredSamples(kernel, sampler, rng, batch_cost(kernel, t2, score_variant))
+    cost_of = batch_cost(kernel, t2, score_variant)
+    samples = ScoredSamples(kernel, sampler, rng, cost_of)
     while done < needed:
         b = min(batch_size(batch, kernel.n), needed - done)
         cost, model = samples.take(b, needed - done)
@@ -83,6 +98,8 @@ def ransac(
                 lo_runs += 1
             inliers = kernel.residuals_sq(best_model[None])[0] <= t2  # the best's: returned at the end
             n_in = np.count_nonzero(inliers)
+            if score_variant == "ransac":  # a model needs more inliers than the best's count to win
+                cost_of.best = int(round(-best_cost))
             needed = min(max_iter, max(done, trials_needed(1.0 - n_in / kernel.n, confidence, kernel.sample_size)))
         control.total = needed
         control.step(done)

@@ -41,12 +41,26 @@ class FundamentalKernel:
         dtype = np.float32 if models.shape[0] > 2 else np.float64
         return batch_squared_distances(models, self.x1h, self.x2h, self.residual, scales=self.scales, dtype=dtype)
 
-    def ransac_costs(self, models: np.ndarray, t2: float, variant: str) -> np.ndarray:
+    def ransac_costs(self, models: np.ndarray, t2: float, variant: str, best: int = 0) -> np.ndarray:
         """(M,) costs of many models on the Sampson distance, float32 ranking: minus the
-        number of matches within t2 (px^2) ('ransac'), or sum min(d^2, t2) ('msac')."""
+        number of matches within t2 (px^2) ('ransac'), or sum min(d^2, t2) ('msac').
+
+        ``best`` ('ransac'): the largest count so far. A model cannot beat it when its
+        count among the first N - 3 best / 4 matches plus the 3 best / 4 others is at most
+        ``best``; such models cost -best (no better than the best) without being counted
+        on the others. The others' counts are the per-match tests of the full count."""
         if variant == "msac":
             return np.fmin(self.forms.sampson_sq(models), np.float32(t2)).sum(axis=1)
-        return -self.forms.sampson_counts(models, t2).astype(float)
+        rest = (3 * best) // 4
+        if rest < 1:
+            return -self.forms.sampson_counts(models, t2).astype(float)
+        head = slice(0, self.n - rest)
+        count = self.forms.sampson_counts(models, t2, head)
+        win = count + rest > best
+        if win.any():
+            count[win] += self.forms.sampson_counts(models[win], t2, slice(self.n - rest, self.n))
+        count[~win] = best
+        return -count.astype(float)
 
     def median_sq(self, models: np.ndarray, h: int, bound: float = np.inf) -> np.ndarray:
         """(M,) order statistic h of each model's squared residuals (this kernel's kind); +inf

@@ -110,12 +110,13 @@ class EpipolarForms:
         basis = self.basis[_G] if subset is None else self.basis[_G][:, subset]
         return np.split(C @ basis, len(coefficients))
 
-    def sampson_counts(self, Fs: np.ndarray, t2: float) -> np.ndarray:
+    def sampson_counts(self, Fs: np.ndarray, t2: float, subset=None) -> np.ndarray:
         """(M,) number of matches with squared Sampson distance <= t2 (px^2), float32:
         r^2 <= t2 (n1 + n2) in pixels (no division; a match at both epipoles, where the
-        distance is undefined, counts only with r = 0)."""
-        r = self._residuals(Fs)
-        (g,) = self._gradients(gradient_coefficients(Fs, t2 * self.w1, t2 * self.w2))
+        distance is undefined, counts only with r = 0); among the matches ``subset`` (an
+        index array or a slice) only, when given (the same per-match tests)."""
+        r = self._residuals(Fs, subset)
+        (g,) = self._gradients(gradient_coefficients(Fs, t2 * self.w1, t2 * self.w2), subset=subset)
         np.multiply(r, r, out=r)
         return row_counts(np.less_equal, r, g)
 
