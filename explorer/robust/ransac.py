@@ -47,11 +47,6 @@ class BatchCost:
         return self.fast(models, self.t2, self.variant)
 
 
-def batch_cost(kernel, t2, variant):
-    """The :class:`BatchCost` of ``variant`` for ``kernel``."""
-    return BatchCost(kernel, t2, variant)
-
-
 def _local_optimization(kernel, model, t2, variant):
     best_model, best_cost = model, _cost(kernel.residuals_sq(model[None])[0], t2, variant)
     current = model
@@ -85,7 +80,7 @@ def ransac(
     needed, done = max_iter, 0
     best_cost, best_model, lo_runs = np.inf, None, 0
     score_variant = "ransac" if variant == "lo" else variant
-    cost_of = batch_cost(kernel, t2, score_variant)
+    cost_of = BatchCost(kernel, t2, score_variant)
     samples = ScoredSamples(kernel, sampler, rng, cost_of)
     while done < needed:
         b = min(batch_size(batch, kernel.n), needed - done)

@@ -140,10 +140,10 @@ class UsacFundamentalKernel:
         """Squared Sampson distances in pixels (K, N) of normalized models F (K, 3, 3);
         float32 when ranking three or more models (from the linear forms of
         :class:`~explorer.geometry.fundamental.residual_forms.EpipolarForms`: a residual
-        and a gradient product, a third of the passes of the lines' formula), inf where
-        undefined. Those of one model on all
-        matches are remembered (read-only, with their gradients for :meth:`irls_weights`):
-        the loop, the recovery, the polish and the mask ask again for the same models."""
+        and a gradient product, a third of the passes of :meth:`_sampson`'s lines), inf
+        where undefined. Those of one model on all matches are remembered (read-only, with
+        their gradients for :meth:`irls_weights`): the loop, the recovery, the polish and
+        the mask ask again for the same models."""
         if subset is None and F.shape[0] == 1:
             return self._single(F)[0]
         if F.shape[0] > 2:  # many models: the float32 linear forms (two products, no lines)
