@@ -149,3 +149,60 @@ def test_normalized_needs_no_generator_but_validates_rng():
         explorer.estimate_fundamental(s.x1, s.x2, "normalized", rng=-1, degeneracy_check=False)
     with pytest.raises(ValueError, match="rng"):
         explorer.estimate_fundamental(s.x1, s.x2, "normalized", rng="seed", degeneracy_check=False)
+
+
+@pytest.mark.parametrize("method", ["ransac", "lmeds", "msac"])
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_final_fits_to_the_looser_tolerance_give_the_tight_tolerances_answer(method, seed, monkeypatch):
+    """LMedS's and RANSAC's final refinement stops at methods.REFINE_FTOL: the same inliers
+    and iterations as at the review methods' 1e-12, F equal to well below its noise."""
+    from explorer.geometry.fundamental import methods
+    from explorer.geometry.fundamental.nonlinear import FTOL
+
+    s = random_scene(400, rng=np.random.default_rng(seed), noise=0.5, outlier_fraction=0.3)
+    assert methods.REFINE_FTOL > FTOL
+    fast = explorer.estimate_fundamental(s.x1, s.x2, method, rng=seed)
+    monkeypatch.setattr(methods, "REFINE_FTOL", FTOL)
+    tight = explorer.estimate_fundamental(s.x1, s.x2, method, rng=seed)
+    assert fast and tight
+    assert np.array_equal(fast.inliers, tight.inliers) and fast.iterations == tight.iterations
+    assert min(np.abs(fast.F - tight.F).max(), np.abs(fast.F + tight.F).max()) < 1e-5
+    assert abs(fast.rms - tight.rms) <= 1e-6 * tight.rms
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.floats(1e-6, 1e6))
+def test_direct_lapack_calls_give_numpys_bits(seed, scale):
+    from explorer.geometry.fundamental.design import rank2_projection, svd3, symmetric_eigh
+    from explorer.geometry.homogeneous import enforce_rank2
+
+    rng = np.random.default_rng(seed)
+    U = scale * rng.normal(size=(20, 9))
+    for got, ref in ((symmetric_eigh(U.T @ U), np.linalg.eigh(U.T @ U)), (svd3(U[:3, :3]), np.linalg.svd(U[:3, :3]))):
+        assert all(np.array_equal(a, b) for a, b in zip(got, ref))
+    assert np.array_equal(rank2_projection(U[:3, :3]), enforce_rank2(U[:3, :3]))
+    bad = U[:3, :3].copy()
+    bad[0, 0] = np.nan  # not finite: numpy's own calls, which raise as before
+    for fn, arg in ((rank2_projection, bad), (enforce_rank2, bad), (symmetric_eigh, np.full((3, 3), np.inf))):
+        with pytest.raises(np.linalg.LinAlgError):
+            fn(arg)
+
+
+@pytest.mark.parametrize("case", [(0, 0.3), (1, 0.5), (2, 0.7)])
+def test_usac_scores_by_the_linear_forms_as_by_the_lines(case, monkeypatch):
+    """usac ranks three or more models by the float32 linear forms (EpipolarForms); scored by
+    the lines' formula (the kernel's _sampson, the path before) it gives the same answer."""
+    from explorer.geometry.fundamental.usac_kernel import UsacFundamentalKernel
+
+    seed, eps = case
+    s = random_scene(500, rng=np.random.default_rng(seed), noise=0.7, outlier_fraction=eps)
+    fast = explorer.estimate_fundamental(s.x1, s.x2, rng=seed)
+    forms = UsacFundamentalKernel.residuals_sq
+
+    def by_lines(self, F, subset=None):
+        return self._sampson(F, subset)[0] if F.shape[0] > 2 else forms(self, F, subset)
+
+    monkeypatch.setattr(UsacFundamentalKernel, "residuals_sq", by_lines)
+    slow = explorer.estimate_fundamental(s.x1, s.x2, rng=seed)
+    assert fast and slow and np.array_equal(fast.F, slow.F) and np.array_equal(fast.inliers, slow.inliers)
+    assert fast.iterations == slow.iterations and fast.info == slow.info

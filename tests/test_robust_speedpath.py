@@ -9,6 +9,7 @@ from hypothesis import strategies as st
 from explorer.geometry.epipolar import batch_squared_distances
 from explorer.geometry.fundamental.kernel import FundamentalKernel
 from explorer.geometry.fundamental.residual_forms import row_counts
+from explorer.robust import sampling
 from explorer.robust.scored_samples import ScoredSamples
 from explorer.robust.uniform_sampler import UniformSampler
 from explorer.synthetic import random_scene
@@ -126,3 +127,104 @@ def test_lmeds_inliers_are_the_returned_models_at_its_sigma(adaptive):
     r2 = k.residuals_sq(out.model[None])[0]
     assert np.array_equal(out.inliers, r2 <= (2.5 * out.info["sigma"]) ** 2)
     assert out.info["median_sq"] == float(np.partition(k.forms.symmetric_sq(out.model[None]), k.n // 2)[0, k.n // 2])
+
+
+def _has_repeat_pairwise(rows):
+    """The repeat test before the sort-based one: every pair of entries of a row compared."""
+    k = rows.shape[1]
+    return ((rows[:, :, None] == rows[:, None, :]) & ~np.eye(k, dtype=bool)).any(axis=(1, 2))
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(1, 40), st.integers(1, 16), st.integers(1, 30), st.integers(0, 2**32 - 1))
+def test_sorted_repeat_test_flags_the_rows_the_pairwise_test_flags(size, k, n, seed):
+    rows = np.random.default_rng(seed).integers(0, n, (size, k))
+    assert np.array_equal(sampling._has_repeat(rows), _has_repeat_pairwise(rows))
+
+
+@pytest.mark.parametrize(("n", "k", "size"), [(1000, 7, 128), (60, 14, 10), (9, 7, 200), (300, 2, 256)])
+def test_distinct_subsets_draw_what_the_pairwise_redraws_drew(n, k, size, monkeypatch):
+    """The same random stream and rows as with the pairwise test (the subsets of every
+    estimator stay those of the same seed)."""
+    fast = [sampling.distinct_subsets(np.random.default_rng(s), n, k, size) for s in range(20)]
+    monkeypatch.setattr(sampling, "_has_repeat", _has_repeat_pairwise)
+    slow = [sampling.distinct_subsets(np.random.default_rng(s), n, k, size) for s in range(20)]
+    assert all(np.array_equal(a, b) for a, b in zip(fast, slow))
+    assert all(len(set(r)) == k for a in fast for r in a.tolist())
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(1, 130), st.integers(0, 2**32 - 1))
+def test_split_gradient_coefficients_are_each_images_own(m, seed):
+    from explorer.geometry.fundamental.residual_forms import gradient_coefficients, split_gradient_coefficients
+
+    rng = np.random.default_rng(seed)
+    Fs, (w1, w2) = rng.normal(size=(m, 3, 3)), rng.uniform(0.01, 100.0, 2)
+    c1, c2 = split_gradient_coefficients(Fs, w1, w2)
+    np.testing.assert_allclose(c1, gradient_coefficients(Fs, w1, 0.0), rtol=1e-12, atol=1e-12 * w1)
+    np.testing.assert_allclose(c2, gradient_coefficients(Fs, 0.0, w2), rtol=1e-12, atol=1e-12 * w2)
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(1, 30), st.integers(1, 300), st.integers(0, 2**32 - 1), st.floats(0.0, 1.5))
+def test_bounded_order_statistic_is_the_partitions_where_it_can_win(m, n, seed, q):
+    from explorer.robust.lmeds import order_statistic
+
+    rng = np.random.default_rng(seed)
+    r2 = rng.exponential(size=(m, n)).astype(np.float32)
+    r2[rng.random((m, n)) < 0.05] = np.inf
+    h, bound = n // 2, float(np.float32(q))
+    ref = np.partition(r2, h, axis=1)[:, h]
+    got = order_statistic(r2, h, bound)
+    win = ref < bound
+    assert np.array_equal(got[win], ref[win]) and np.all(got[~win] == np.inf)
+    assert np.array_equal(order_statistic(r2, h), ref)
+
+
+@pytest.mark.parametrize(("seed", "eps"), [(0, 0.3), (1, 0.45), (2, 0.5)])
+def test_lmeds_with_the_bound_answers_as_without(seed, eps, monkeypatch):
+    """Models that cannot beat the least median are not partitioned: the same answer (or
+    the same failure) as partitioning every model."""
+    import explorer
+    from explorer.robust import lmeds
+
+    s = random_scene(600, rng=np.random.default_rng(seed), noise=0.5, outlier_fraction=eps)
+    fast = explorer.estimate_fundamental(s.x1, s.x2, "lmeds", rng=seed)
+    monkeypatch.setattr(lmeds, "order_statistic", lambda r2, h, bound=np.inf: np.partition(r2, h, axis=1)[:, h])
+    import explorer.geometry.fundamental.kernel as fk
+
+    monkeypatch.setattr(fk, "order_statistic", lmeds.order_statistic)
+    slow = explorer.estimate_fundamental(s.x1, s.x2, "lmeds", rng=seed)
+    assert bool(fast) == bool(slow)
+    if fast:
+        assert np.array_equal(fast.F, slow.F) and np.array_equal(fast.inliers, slow.inliers)
+        assert fast.info == slow.info and fast.iterations == slow.iterations
+    else:
+        assert fast.reason == slow.reason
+
+
+@pytest.mark.parametrize("best", [0, 1, 40, 150, 250, 300])
+def test_counts_told_the_best_are_exact_for_every_model_that_can_beat_it(kernel, best):
+    models = _models(kernel, np.random.default_rng(2), 80)
+    full = kernel.ransac_costs(models, 1.0, "ransac")
+    got = kernel.ransac_costs(models, 1.0, "ransac", best)
+    win = full < -best
+    assert np.array_equal(got[win], full[win])
+    assert np.all((got[~win] == full[~win]) | (got[~win] == -best)) and np.all(got[~win] >= -best)
+
+
+@pytest.mark.parametrize(("method", "seed", "eps"), [("ransac", 0, 0.3), ("ransac", 1, 0.5), ("lo_ransac", 2, 0.4)])
+def test_ransac_told_its_best_count_answers_as_without(method, seed, eps, monkeypatch):
+    import explorer
+    from explorer.robust.ransac import BatchCost
+
+    s = random_scene(700, rng=np.random.default_rng(seed), noise=0.5, outlier_fraction=eps)
+    fast = explorer.estimate_fundamental(s.x1, s.x2, method, rng=seed)
+
+    def never_told(self, name, value):  # the best count stays 0: every model counted in full
+        object.__setattr__(self, name, 0 if name == "best" else value)
+
+    monkeypatch.setattr(BatchCost, "__setattr__", never_told)
+    slow = explorer.estimate_fundamental(s.x1, s.x2, method, rng=seed)
+    assert fast and slow and np.array_equal(fast.F, slow.F) and np.array_equal(fast.inliers, slow.inliers)
+    assert fast.iterations == slow.iterations and fast.info == slow.info

@@ -62,6 +62,14 @@ def gradient_coefficients(Fs: np.ndarray, w1: float, w2: float) -> np.ndarray:
     return (f[:, :, None] * f[:, None, :]).reshape(len(Fs), 81) @ (w1 * _T1 + w2 * _T2)
 
 
+def split_gradient_coefficients(Fs: np.ndarray, w1: float, w2: float):
+    """((M, 11), (M, 11)): the coefficients of w1 n1 and of w2 n2 for models Fs (M, 3, 3),
+    from one product (:func:`gradient_coefficients` of each, to rounding)."""
+    f = Fs.reshape(len(Fs), 9)
+    C = (f[:, :, None] * f[:, None, :]).reshape(len(Fs), 81) @ np.hstack([w1 * _T1, w2 * _T2])
+    return C[:, :11], C[:, 11:]
+
+
 def residual_coefficients(Fs: np.ndarray) -> np.ndarray:
     """(M, 9) coefficients (basis rows 0-8) of the algebraic residual x2^T F x1."""
     out = np.empty((len(Fs), 9))
@@ -93,26 +101,30 @@ class EpipolarForms:
         self.basis = monomial_basis(x1n, x2n)
         self.w1, self.w2 = float(scales[0]) ** 2, float(scales[1]) ** 2
 
-    def _residuals(self, Fs) -> np.ndarray:
-        return residual_coefficients(Fs).astype(np.float32) @ self.basis[_R]
+    def _residuals(self, Fs, subset=None) -> np.ndarray:
+        basis = self.basis[_R] if subset is None else self.basis[_R][:, subset]
+        return residual_coefficients(Fs).astype(np.float32) @ basis
 
-    def _gradients(self, *coefficients) -> list[np.ndarray]:
+    def _gradients(self, *coefficients, subset=None) -> list[np.ndarray]:
         C = np.concatenate(coefficients).astype(np.float32)
-        return np.split(C @ self.basis[_G], len(coefficients))
+        basis = self.basis[_G] if subset is None else self.basis[_G][:, subset]
+        return np.split(C @ basis, len(coefficients))
 
-    def sampson_counts(self, Fs: np.ndarray, t2: float) -> np.ndarray:
+    def sampson_counts(self, Fs: np.ndarray, t2: float, subset=None) -> np.ndarray:
         """(M,) number of matches with squared Sampson distance <= t2 (px^2), float32:
         r^2 <= t2 (n1 + n2) in pixels (no division; a match at both epipoles, where the
-        distance is undefined, counts only with r = 0)."""
-        r = self._residuals(Fs)
-        (g,) = self._gradients(gradient_coefficients(Fs, t2 * self.w1, t2 * self.w2))
+        distance is undefined, counts only with r = 0); among the matches ``subset`` (an
+        index array or a slice) only, when given (the same per-match tests)."""
+        r = self._residuals(Fs, subset)
+        (g,) = self._gradients(gradient_coefficients(Fs, t2 * self.w1, t2 * self.w2), subset=subset)
         np.multiply(r, r, out=r)
         return row_counts(np.less_equal, r, g)
 
-    def sampson_sq(self, Fs: np.ndarray) -> np.ndarray:
-        """(M, N) squared Sampson distances, px^2, float32 (inf or NaN at an epipole)."""
-        r = self._residuals(Fs)
-        (g,) = self._gradients(gradient_coefficients(Fs, self.w1, self.w2))
+    def sampson_sq(self, Fs: np.ndarray, subset=None) -> np.ndarray:
+        """(M, N) squared Sampson distances, px^2, float32 (inf or NaN at an epipole); those
+        of the matches ``subset`` (an index array) only, (M, len(subset)), when given."""
+        r = self._residuals(Fs, subset)
+        (g,) = self._gradients(gradient_coefficients(Fs, self.w1, self.w2), subset=subset)
         np.multiply(r, r, out=r)
         with np.errstate(divide="ignore", invalid="ignore"):
             return np.divide(r, g, out=r)
@@ -121,7 +133,7 @@ class EpipolarForms:
         """(M, N) d1^2 + d2^2 = r^2 (n1 + n2) / (n1 n2), px^2, float32 (inf or NaN at an
         epipole): the LMedS residual of review 3.7.2."""
         r = self._residuals(Fs)
-        n1, n2 = self._gradients(gradient_coefficients(Fs, self.w1, 0.0), gradient_coefficients(Fs, 0.0, self.w2))
+        n1, n2 = self._gradients(*split_gradient_coefficients(Fs, self.w1, self.w2))
         np.multiply(r, r, out=r)
         s = n1 + n2
         r *= s

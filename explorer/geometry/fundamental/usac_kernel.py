@@ -21,9 +21,9 @@ distances in pixels (the first-order geometric distance of a match to F, review 
 from __future__ import annotations
 
 import numpy as np
-from scipy.linalg import lapack
 
-from explorer.geometry.fundamental.design import Normalization, design_matrix
+from explorer.geometry.fundamental.design import Normalization, design_matrix, svd3, symmetric_eigh
+from explorer.geometry.fundamental.residual_forms import EpipolarForms
 from explorer.geometry.fundamental.seven_point import seven_point_batch
 from explorer.geometry.fundamental.usac_polish import polish_sampson
 from explorer.geometry.homogeneous import to_homogeneous
@@ -74,16 +74,11 @@ def rank2_least_squares(U: np.ndarray, w=None) -> np.ndarray:
 
 def _rank2_one(U: np.ndarray, w) -> np.ndarray:
     """:func:`rank2_least_squares` of one system U (n, 9), weights w (n,) or None: F (3, 3).
-    LAPACK's dsyevd and dgesdd called directly (numpy's eigh and svd call the same routines,
-    with several microseconds of overhead each; tested bitwise); numpy's own calls where the
-    normal matrix is not finite or a routine reports an error (numpy raises as before)."""
-    N = (U if w is None else U * w[:, None]).T @ U
-    _, vec, info = lapack.dsyevd(N, compute_v=1, lower=1) if np.isfinite(N).all() else (None, None, 1)
-    if info:
-        _, vec = np.linalg.eigh(N)
-    u, s, vt, info = lapack.dgesdd(vec[:, 0].reshape(3, 3))
-    if info:
-        u, s, vt = np.linalg.svd(vec[:, 0].reshape(3, 3))
+    By :func:`~explorer.geometry.fundamental.design.symmetric_eigh` and
+    :func:`~explorer.geometry.fundamental.design.svd3` (LAPACK called directly: numpy's
+    bits, less overhead)."""
+    _, vec = symmetric_eigh((U if w is None else U * w[:, None]).T @ U)
+    u, s, vt = svd3(vec[:, 0].reshape(3, 3))
     s[2] = 0.0
     F = (u * s) @ vt
     return F / np.sqrt(np.sum(F * F))
@@ -121,6 +116,7 @@ class UsacFundamentalKernel:
         self.scales = (float(self.norm.T1[0, 0]), float(self.norm.T2[0, 0]))
         self.q2T = self.h2T[:2] / self.scales[1]  # x2's coordinates over s2 (residuals_sq)
         self.q2T32 = self.q2T.astype(np.float32)
+        self.forms = EpipolarForms(self.norm.x1, self.norm.x2, self.scales)
         self.h_t2 = (homography_factor * lo_threshold) ** 2
         self._memo = {}
         self.memo_size = max(4, min(_MEMO, _MEMO_VALUES // (2 * max(1, self.n))))
@@ -142,11 +138,16 @@ class UsacFundamentalKernel:
 
     def residuals_sq(self, F: np.ndarray, subset=None) -> np.ndarray:
         """Squared Sampson distances in pixels (K, N) of normalized models F (K, 3, 3);
-        float32 when ranking many models, inf where undefined. Those of one model on all
-        matches are remembered (read-only, with their gradients for :meth:`irls_weights`):
-        the loop, the recovery, the polish and the mask ask again for the same models."""
+        float32 when ranking three or more models (from the linear forms of
+        :class:`~explorer.geometry.fundamental.residual_forms.EpipolarForms`: a residual
+        and a gradient product, a third of the passes of :meth:`_sampson`'s lines), inf
+        where undefined. Those of one model on all matches are remembered (read-only, with
+        their gradients for :meth:`irls_weights`): the loop, the recovery, the polish and
+        the mask ask again for the same models."""
         if subset is None and F.shape[0] == 1:
             return self._single(F)[0]
+        if F.shape[0] > 2:  # many models: the float32 linear forms (two products, no lines)
+            return np.fmin(self.forms.sampson_sq(F, subset), np.inf)  # 0 / 0 (NaN) as inf
         return self._sampson(F, subset)[0]
 
     def _single(self, F: np.ndarray):
