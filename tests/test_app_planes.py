@@ -422,15 +422,22 @@ def test_the_energy_groupings_steps_play_in_the_view(corridor):
     each is described, drawn, and after an assignment the discs are that labelling's."""
     c, pl, _ = corridor
     g = pl.growth
-    kinds = ("regrow", "assignment", "refit", "degenerate")
+    said = {
+        "regrow": "re-estimated robustly",
+        "assignment": "chosen by the energy",
+        "refit": "refitted on its",
+        "degenerate": "ill-conditioned",
+        "stop": "hypotheses (",
+    }
+    kinds = tuple(said)
     found = {kind: next((i + 1 for i, e in enumerate(g.events) if e.kind == kind), None) for kind in kinds}
-    assert found["regrow"] and found["assignment"] and found["refit"], found
+    assert found["regrow"] and found["assignment"] and found["refit"] and found["stop"], found
     pl.step_by = "event"
     for kind, k in found.items():
         if k is None:
             continue
         pl.seek(k)
-        assert pl.describe(k).startswith(f"event {k} of {pl.n_events}: {kind}")
+        assert pl.describe(k).startswith(f"event {k} of {pl.n_events}: ") and said[kind] in pl.describe(k)
         dots = ov.unpack(ov.build_overlay(c)["dots"], ov.DOT_COLS)
         if kind == "assignment":
             lab = g.events[k - 1].data["labels"][: len(g.labels)]

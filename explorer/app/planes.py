@@ -354,7 +354,7 @@ class PlanesController(traitlets.HasTraits):
         elif ev.kind == "abandon":
             text = f"hypothesis {h} abandoned: {d['reason']}"
         else:
-            text = f"{ev.kind} (hypothesis {h})"
+            text = _describe_energy_step(ev.kind, d, h)
         return f"{head}: {text}"
 
     def planes_table(self) -> list[dict]:
@@ -460,3 +460,30 @@ class PlanesController(traitlets.HasTraits):
             "caption": self.describe(k),
             "fade_markers": True,
         }
+
+
+def _describe_energy_step(kind: str, d: dict, h) -> str:
+    """A sentence on a step of the robust re-growth, the proposal pool and the energy
+    (docs/planar.md): regrow, degenerate, stop, assignment, refit."""
+    if kind == "regrow":
+        return (
+            f"hypothesis {h} re-estimated robustly: {d['inliers']} of its {d['accepted']} accepted matches kept, "
+            f"{len(d['dropped'])} dropped, then grown again from that state"
+        )
+    if kind == "degenerate":
+        return f"hypothesis {h} rejected: its state is ill-conditioned (condition number {d['condition']:.1e})"
+    if kind == "stop":
+        cap, needed = d["cap"], d["needed"]
+        at_cap = d["tried"] >= cap and needed > d["tried"]
+        why = "the cap" if at_cap else "an unseen plane would have been seeded by now"
+        return (
+            f"round {d['round']} stops after {d['tried']} of at most {cap} hypotheses ({why}; {needed} needed for 99 %)"
+        )
+    if kind == "assignment":
+        return (
+            f"{d['stage']}: {len(d['proposals'])} planes chosen by the energy {d['energy']:.1f} "
+            f"(data {d['data']:.1f}, smoothness {d['smoothness']:.1f}, label cost {d['label_cost']:.1f})"
+        )
+    if kind == "refit":
+        return f"plane refitted on its {len(d['members'])} assigned matches (hypothesis {h})"
+    return f"{kind} (hypothesis {h})"
