@@ -34,6 +34,7 @@ import numpy as np
 from explorer import _validate as v
 from explorer.failure import EstimationFailure, EstimationSuccess
 from explorer.geometry.homogeneous import hartley_transform, normalize_matrix, skew
+from explorer.geometry.rotations import rotation_vector
 from explorer.kalman.batch_equations import params_to_matrix, point_jacobian_a, point_jacobian_x
 from explorer.kalman.implicit_ekf import (
     ImplicitEKF,
@@ -629,12 +630,6 @@ def _run_filter(ekf, meas, confidence, linearize, n_points, n_lines, T1, T2, t0)
 # ----------------------------------------------------------------------------- a priori knowledge
 
 
-def _rotation_vector(R: np.ndarray) -> np.ndarray:
-    from scipy.spatial.transform import Rotation
-
-    return Rotation.from_matrix(R).as_rotvec()
-
-
 def _finite_number(x, name) -> float:
     try:
         val = float(x)
@@ -713,7 +708,7 @@ def prior_from_motion(
             np.array([[float(v.positive(cov_d, "cov_d", allow_zero=True))]]),
         ]
     )
-    dR = rotation_derivatives(_rotation_vector(R))
+    dR = rotation_derivatives(rotation_vector(R))
     cols = [d * dR[i].ravel() for i in range(3)]
     cols += [np.outer(e, n).ravel() for e in np.eye(3)]
     cols += [np.outer(t, e).ravel() for e in np.eye(3)]

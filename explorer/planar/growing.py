@@ -143,7 +143,7 @@ def grow_planes(
     v.choice(grouping, "grouping", GROUPINGS)
     v.positive(label_cost, "label_cost")
     energy = mode == "grouping" and grouping == "energy"
-    gen = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
+    gen = v.as_rng(rng)
     control, gate = Control(progress, cancel, total=hypotheses * max_planes), chi2_quantile(confidence, 2)
     support = max(4, int(np.ceil(label_cost))) if energy else min_support
     run = GrowthRun(gate, support, max_planes, hypotheses, max_passes, ambiguity, record, gen, control, [])

@@ -118,7 +118,7 @@ def covariance_monte_carlo(
         sigma = float(np.sqrt(s @ s / (len(x1) - 7)))
     else:
         sigma = float(v.positive(sigma, "sigma"))
-    gen = np.random.default_rng(rng)
+    gen = v.as_rng(rng)
     c1, c2 = correct_matches(Fref, x1, x2)
     control = Control(progress, cancel, total=n_trials)
     fs, ps = [], []
