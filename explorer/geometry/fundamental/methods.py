@@ -108,6 +108,13 @@ def _initial(x1, x2, rng, control, init):
     return enforce_rank2(start["F"])
 
 
+def _lm_warning(lm, max_iter: int) -> str:
+    """Why the Levenberg-Marquardt refinement stopped before a first-order optimum."""
+    if lm.stalled:
+        return "Levenberg-Marquardt stalled: no step lowered the cost, away from a minimum (ill-conditioned)"
+    return f"Levenberg-Marquardt stopped after {max_iter} iterations"
+
+
 def _minimize(x1, x2, rng, control, criterion, *, init, max_iter, sqrt_w=None, F0=None, ftol=FTOL):
     F0 = _initial(x1, x2, rng, control, init) if F0 is None else F0
     if isinstance(F0, str):
@@ -115,7 +122,7 @@ def _minimize(x1, x2, rng, control, criterion, *, init, max_iter, sqrt_w=None, F
     norm = normalization(x1, x2)
     ref = refine(x1, x2, F0, CRITERIA[criterion], norm=norm, sqrt_w=sqrt_w, max_iter=max_iter, ftol=ftol)
     info = {"map": (ref.map.i0, ref.map.j0, ref.map.k), "map_switches": ref.lm.switches, "cost": ref.lm.cost}
-    warnings = () if ref.lm.converged else (f"Levenberg-Marquardt stopped after {max_iter} iterations",)
+    warnings = () if ref.lm.converged else (_lm_warning(ref.lm, max_iter),)
     return {"F": ref.F, "iterations": ref.lm.iterations, "info": info, "warnings": warnings}
 
 
