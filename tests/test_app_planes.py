@@ -47,6 +47,7 @@ def synthetic():
     return _grown("synthetic_corridor", sigma=0.3, min_support=15, hypotheses=10)
 
 
+@pytest.mark.slow
 def test_growth_runs_in_the_job_runner_with_the_pairs_intrinsics(synthetic):
     c, pl, _ = synthetic
     g = pl.growth
@@ -61,6 +62,7 @@ def test_growth_runs_in_the_job_runner_with_the_pairs_intrinsics(synthetic):
     np.testing.assert_allclose(np.array(rows[0]["rgb"]), ov.PLANE_RGB[0])
 
 
+@pytest.mark.slow
 def test_step_back_slider_and_jumps_follow_replay(corridor):
     c, pl, changes = corridor
     g = pl.growth
@@ -147,6 +149,7 @@ def test_overlay_bytes_show_planes_seed_support_and_gates(corridor):
     assert "pass" in d["caption"] and "near misses" in d["caption"]
 
 
+@pytest.mark.slow
 def test_changed_matches_make_the_growth_stale_and_play_runs_on_a_loop():
     c, pl, _ = _grown("corridor", hypotheses=5)
     pl.speed = 100.0
@@ -200,6 +203,7 @@ def test_cancel_mid_growth_leaves_a_clear_status_and_no_half_state():
     assert ov.build_overlay(c)["caption"] == ""
 
 
+@pytest.mark.slow
 def test_priors_need_intrinsics(corridor, synthetic):
     c, pl, _ = _planes("corridor")
     pl.use_prior = True
@@ -221,6 +225,7 @@ def test_priors_need_intrinsics(corridor, synthetic):
     assert pl2.growth is not None and "with the vertical axis prior" in pl2.status
 
 
+@pytest.mark.slow
 def test_the_panel_is_wired_to_the_planes_controller(tmp_path, monkeypatch):
     monkeypatch.setenv("EXPLORER_SESSION_DIR", str(tmp_path))
     from explorer.app import ExplorerApp
@@ -342,6 +347,7 @@ def _band_width(bands, x1) -> float:
     return float(np.median(np.abs(np.c_[q, np.ones(len(q))] @ line)))
 
 
+@pytest.mark.slow
 def test_monte_carlo_bands_run_as_a_job_and_hold_the_noise_free_matches(noisy_scene):
     c, scene = noisy_scene
     bands = Bands(c, JobRunner(), n_trials=60)
@@ -444,6 +450,7 @@ def test_the_energy_groupings_steps_play_in_the_view(corridor):
             assert np.count_nonzero(dots[:, 3] == ov.DISC) == 2 * np.count_nonzero(lab > 0)
 
 
+@pytest.mark.slow
 def test_the_app_grows_with_the_noise_marginalised_unless_a_sigma_is_forced():
     c, pl, _ = _grown("elderhalla", hypotheses=20)
     assert pl.marginalise and pl.growth.info["sigma_marginalised"]

@@ -67,6 +67,7 @@ def write_pngs(folder: Path, names, rng) -> list[Path]:
 
 
 # ------------------------------------------------------------ the three losses
+@pytest.mark.slow
 def test_loading_a_pair_restores_its_autosave_and_two_clicks_keep_it(store):
     """Loss 1: Load pair > corridor then two clicks wiped a session of 1,107 matches."""
     c = loaded()
@@ -88,6 +89,7 @@ def test_loading_a_pair_restores_its_autosave_and_two_clicks_keep_it(store):
     assert "restored autosave of corridor" in fresh.state.status
 
 
+@pytest.mark.slow
 def test_open_and_save_as_never_redirect_the_autosave_of_another_pair(store, tmp_path):
     """Loss 2: after Open or Save, loading whiteboard and clicking once wrote into corridor.json."""
     c = loaded()
@@ -113,6 +115,7 @@ def test_open_and_save_as_never_redirect_the_autosave_of_another_pair(store, tmp
     assert c.state.pair_name == "a.png + b.png"
 
 
+@pytest.mark.slow
 def test_open_of_a_smaller_file_keeps_the_autosave_restorable_and_the_file_untouched(store, tmp_path):
     """Loss 3: opening a 50-match file copied it over corridor's autosave of 109."""
     c = loaded()
@@ -191,6 +194,7 @@ def test_a_moved_store_still_finds_its_images_and_long_names_stay_readable(store
     assert other.state.n_matches == 1 and other.source.images[0].startswith(str(moved))
 
 
+@pytest.mark.slow
 def test_opening_the_autosave_file_itself_restores_it(store):
     c = loaded()
     add_matches(c, 2)
@@ -200,6 +204,7 @@ def test_opening_the_autosave_file_itself_restores_it(store):
     assert "restored autosave of corridor" in other.state.status and path.read_bytes() == before
 
 
+@pytest.mark.slow
 def test_versions_rotate_and_every_one_is_a_complete_session(store):
     """Loss 5a: the .bak was a non-atomic copy; now a history of atomically written versions."""
     c = loaded()
@@ -261,6 +266,7 @@ def test_a_pending_autosave_is_written_before_another_pair_loads(store, monkeypa
         loop.close()
 
 
+@pytest.mark.slow
 def test_open_loads_the_pair_of_the_file_and_refuses_one_that_cannot_be_found(store, tmp_path):
     c = loaded("whiteboard")
     add_matches(c, 1)
@@ -315,6 +321,7 @@ def test_a_version_1_file_of_the_old_layout_opens(store, tmp_path):
         (lambda d: d["pair"].update(identity="../../etc"), "pair.identity"),
     ],
 )
+@pytest.mark.slow
 def test_a_bad_session_file_changes_nothing_and_names_the_key(store, tmp_path, change, key):
     c = loaded()
     add_matches(c, 1)
@@ -346,6 +353,7 @@ def good_session() -> dict:
     return c.session_dict()
 
 
+@pytest.mark.slow
 @settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(path=st.lists(st.sampled_from(["pair", "matches", "segments", "settings", "x1", "s2", "options",
                                       "method", "model", "version", "name", "identity", "kind", "images", 0]),
@@ -473,6 +481,7 @@ def widget_of(box, cls: str):
     return None
 
 
+@pytest.mark.slow
 def test_the_session_widgets_drive_the_controller(store, tmp_path):
     from explorer.app.session_panel import SessionBox
 
@@ -555,6 +564,7 @@ def _run_until_killed(env, delay: float, deadline: float) -> list[str]:
     return lines
 
 
+@pytest.mark.slow
 def test_sigkill_during_autosave_never_loses_an_acknowledged_edit(store):
     rng = np.random.default_rng(2024)
     env = dict(os.environ, EXPLORER_SESSION_DIR=str(store))

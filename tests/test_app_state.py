@@ -69,6 +69,7 @@ def test_two_clicks_add_a_match(ctl):
     np.testing.assert_allclose(st.x2[-1], [5.0, 6.0])
 
 
+@pytest.mark.slow
 def test_undo_redo_move_delete(ctl):
     st = ctl.state
     n = st.n_matches
@@ -293,6 +294,7 @@ def test_overlay_bytes_decode_to_the_expected_lines(ctl):
     assert [2, 50, 60, 0] in marks.tolist()
 
 
+@pytest.mark.slow
 def test_the_widget_tree_and_its_events(sessions):
     from explorer.app import ExplorerApp
 
@@ -349,6 +351,7 @@ def _run_in_a_loop_of_its_own(scenario, *, timeout: float) -> None:
         raise errors[0]
 
 
+@pytest.mark.slow
 def test_canvas_events_defer_the_estimate_and_autosave_in_a_kernel_loop(tmp_path, monkeypatch):
     import asyncio
 

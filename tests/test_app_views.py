@@ -54,6 +54,7 @@ def srcdoc(panel) -> str:
     return html.unescape(m.group(1))
 
 
+@pytest.mark.slow
 def test_views_are_tabs_of_the_app(corridor):
     titles = [corridor.views.get_title(i) for i in range(len(corridor.views.children))]
     assert {"3D", "Compare", "Export"} <= set(titles)
@@ -71,6 +72,7 @@ def test_corridor_is_projective_through_the_runner(corridor):
     print(f"\ncorridor: reconstruct job {corridor.seconds:.2f} s, page {len(page) / 1e6:.2f} MB")
 
 
+@pytest.mark.slow
 def test_static_image_is_not_blank_and_toggles_switch_the_plotter(synthetic):
     s, panel = synthetic.scene3d, synthetic.view3d_panel
     assert s.recon.cameras.kind == "metric" and len(s.recon.planes) >= 2
@@ -97,6 +99,7 @@ def test_static_image_is_not_blank_and_toggles_switch_the_plotter(synthetic):
     assert "vtk" in srcdoc(panel).lower() and s.png == b""
 
 
+@pytest.mark.slow
 def test_gallery_of_a_plane_has_eight_subplots_with_verdicts(synthetic):
     s, panel = synthetic.scene3d, synthetic.view3d_panel
     assert len(panel.plane.options) >= 2
@@ -115,6 +118,7 @@ def test_gallery_without_intrinsics_says_candidates_need_k(corridor):
     assert "need K" in corridor.scene3d.gallery_status
 
 
+@pytest.mark.slow
 def test_gallery_of_the_current_homography(synthetic):
     s, c = synthetic.scene3d, synthetic.controller
     c.set_method("ransac", "homography")
@@ -126,6 +130,7 @@ def test_gallery_of_the_current_homography(synthetic):
         c.set_method("lmeds", "fundamental")
 
 
+@pytest.mark.slow
 def test_gallery_chooses_by_a_known_angle_without_a_second_plane(tmp_path_factory):
     """Section 6, known angle: two segments on the floor at 90 degrees in space choose the
     candidate whose rotation is the true one (no second plane in the app)."""
@@ -178,6 +183,7 @@ def read_back(fmt, path):
     raise AssertionError(fmt)
 
 
+@pytest.mark.slow
 def test_every_export_button_writes_a_file_its_reader_opens(synthetic, tmp_path):
     panel = synthetic.export_panel
     panel.folder.value = str(tmp_path / "exports")
@@ -205,6 +211,7 @@ def test_colmap_of_a_projective_reconstruction_is_a_clear_status(corridor, tmp_p
     assert "wrote" in corridor.scene3d.export_status
 
 
+@pytest.mark.slow
 def test_export_before_any_reconstruction_says_so(tmp_path_factory):
     app = make_app("corridor", tmp_path_factory)
     app.export_panel.buttons["json"].click()
@@ -224,6 +231,7 @@ def noisy(tmp_path_factory):
     return app
 
 
+@pytest.mark.slow
 def test_comparison_gives_table1_rows_and_a_symmetric_table2(noisy):
     methods = ["normalized", "lmeds", "ransac", "opencv_lmeds"]
     c, panel = noisy.comparison, noisy.compare_panel
@@ -242,6 +250,7 @@ def test_comparison_gives_table1_rows_and_a_symmetric_table2(noisy):
     assert 'data-name="opencv_lmeds"' in panel.table1.value
 
 
+@pytest.mark.slow
 def test_cancel_mid_comparison_gives_a_clear_status(noisy):
     c = noisy.comparison
     before = c.result
@@ -258,6 +267,7 @@ def test_cancel_mid_comparison_gives_a_clear_status(noisy):
     assert c.result is before
 
 
+@pytest.mark.slow
 def test_comparison_refuses_unknown_methods_and_few_matches(tmp_path_factory):
     app = make_app("corridor", tmp_path_factory)
     assert not app.comparison.run(["nope"])
@@ -269,6 +279,7 @@ def test_comparison_refuses_unknown_methods_and_few_matches(tmp_path_factory):
     assert "at least 8" in app.scene3d.status
 
 
+@pytest.mark.slow
 def test_reconstruction_uses_the_planes_view_growth(tmp_path_factory):
     from explorer.app.scene3d import planes_growth
 
@@ -298,6 +309,7 @@ def test_cancelled_reconstruction_keeps_the_last_one(corridor):
     assert s.recon is before and "reconstruction failed: cancelled" in s.status, s.status
 
 
+@pytest.mark.slow
 def test_loading_another_pair_forgets_the_reconstruction(tmp_path_factory):
     app = make_app("corridor", tmp_path_factory)
     app.scene3d.reconstruct(wait=True)
@@ -308,6 +320,7 @@ def test_loading_another_pair_forgets_the_reconstruction(tmp_path_factory):
     assert "nothing to export yet" in app.scene3d.export_status
 
 
+@pytest.mark.slow
 def test_no_empty_image_is_shown_before_anything_is_drawn(tmp_path_factory):
     app = make_app("corridor", tmp_path_factory)
     panel = app.view3d_panel

@@ -50,6 +50,7 @@ def test_exact_grid(grid, third):
         assert rotation_angle_deg(cal.R3.T @ c3.R) < 1e-6 and np.linalg.norm(cal.t3 - c3.t) < 1e-10
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("third", [False, True])
 def test_noisy_grid(grid, third):
     """Pixel noise sigma = 0.5 px on 80 corners (f = 700 px, the grid spans about 330 x 250 px,

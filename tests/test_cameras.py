@@ -63,6 +63,7 @@ def test_bad_input():
         cameras_from_fundamental(np.zeros((2, 3)))
 
 
+@pytest.mark.slow
 def test_projective_reconstruction_is_the_truth_up_to_a_4x4_homography(rng):
     """A.1, Proposition 2: triangulating with the canonical pair of F gives the true
     points up to one projective transformation; fit it (DLT on the 15 parameters) and

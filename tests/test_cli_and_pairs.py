@@ -38,6 +38,7 @@ def test_cli_estimate_scores_on_hand_annotated_matches(capsys):
     assert float(line.split()[-2]) < 0.5  # LMedS on the corridor: ~0.2 px on the ground truth
 
 
+@pytest.mark.slow
 def test_cli_all_methods_table(capsys):
     assert main(["estimate", "corridor", "--all"]) == 0
     out = capsys.readouterr().out
@@ -45,11 +46,13 @@ def test_cli_all_methods_table(capsys):
         assert m in out
 
 
+@pytest.mark.slow
 def test_console_script_runs():
     out = subprocess.run([sys.executable, "-m", "explorer.cli", "pairs"], capture_output=True, text=True, check=True)
     assert "corridor" in out.stdout
 
 
+@pytest.mark.slow
 def test_cli_uncertainty(capsys):
     assert main(["uncertainty", "corridor", "--method", "nonlinear", "--trials", "20"]) == 0
     out = capsys.readouterr().out
@@ -180,6 +183,7 @@ def _wait_until_up(base: str, token: str, proc, deadline_s: float = 120.0) -> No
     raise AssertionError(f"JupyterLab did not answer within {deadline_s} s (exit status {proc.poll()})")
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not Path("/proc/self/cmdline").exists(), reason="needs /proc")
 def test_the_running_lab_has_no_token_on_its_command_line_and_demands_it(tmp_path, monkeypatch):
     from explorer.app.launch import lab

@@ -73,6 +73,7 @@ def test_pairs_lists_every_pair(capsys):
     assert code == 0 and out.split() == PAIRS
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", PAIRS)
 def test_estimate(capsys, name):
     pair, est, score = rows(name)
@@ -92,6 +93,7 @@ def test_estimate(capsys, name):
     assert gt == f"{rms(symmetric_residuals(r.F, *score)):.3f}"
 
 
+@pytest.mark.slow
 def test_unihouse_is_fitted_on_all_its_matches_not_its_outliers(capsys):
     """unihouse's label 0 means outlier: F comes from all 2,084 matches and fits its planes."""
     code, out = run(capsys, ["estimate", "unihouse", "--method", "lmeds"])
@@ -100,6 +102,7 @@ def test_unihouse_is_fitted_on_all_its_matches_not_its_outliers(capsys):
     assert float(gt) < 1.0
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", PAIRS)
 def test_estimate_all(capsys, monkeypatch, name):
     monkeypatch.setattr(cli, "ALL_METHODS", FAST)
@@ -122,6 +125,7 @@ def test_estimate_all(capsys, monkeypatch, name):
     assert code == (0 if succeeded else 1)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", PAIRS)
 def test_uncertainty(capsys, name):
     pair, est, _ = rows(name)
@@ -137,6 +141,7 @@ def test_uncertainty(capsys, name):
         assert (x, y) == (f"{e[0]:.1f}", f"{e[1]:.1f}") and 2 <= int(trials) <= 3
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", PAIRS)
 def test_match(capsys, name, tmp_path):
     from explorer.matching import match_points
@@ -155,6 +160,7 @@ def test_match(capsys, name, tmp_path):
         assert (int(k), e) == (r.n_inliers, f"{r.rms:.3f}")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", PAIRS)
 def test_reconstruct(capsys, name, tmp_path):
     from explorer.pipeline import reconstruct_pair
@@ -172,6 +178,7 @@ def test_reconstruct(capsys, name, tmp_path):
     assert ply.is_file() and f"wrote {ply}" in out
 
 
+@pytest.mark.slow
 def test_reconstruct_with_planes_prints_the_library_planes(capsys):
     from explorer.pipeline import reconstruct_pair
 

@@ -46,6 +46,7 @@ def images(tmp_path) -> dict:
     return {k: str(tmp_path / k) for k in ("two", "three", "one")} | {"text": str(tmp_path / "text.png")}
 
 
+@pytest.mark.slow
 def test_lab_and_app_open_a_pair_two_images_or_a_folder(launched, images):
     a, b = str(CORRIDOR / "corrA.png"), str(CORRIDOR / "corrB.png")
     assert run_cli(["lab", a, b, "--no-browser", "--port", "8899"]) == 0
@@ -109,6 +110,7 @@ def _children(pid: int) -> list[int]:
     return out
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not Path("/proc/self/cmdline").exists(), reason="needs /proc")
 def test_explorer_app_serves_the_app_on_two_images_with_its_token_demanded(tmp_path):
     try:

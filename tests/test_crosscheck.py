@@ -66,6 +66,7 @@ def test_normalized_eight_point_equals_kornia(scene):
     assert f_error(F, G) < 1e-6
 
 
+@pytest.mark.slow
 def test_anchor_adapters_return_our_result_type(scene):
     for m in explorer.ANCHOR_METHODS:
         r = explorer.estimate_fundamental(scene.x1, scene.x2, m, rng=0)

@@ -6,6 +6,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parent.parent
 
 
@@ -17,6 +19,7 @@ def test_every_docs_page_is_in_the_nav():
     assert listed - pages == set(), f"nav entries without a page: {sorted(listed - pages)}"
 
 
+@pytest.mark.slow
 def test_site_builds_strict(tmp_path):
     import mkdocstrings  # noqa: F401  (a dev extra: a missing one fails here, never skips)
 

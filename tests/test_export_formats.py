@@ -86,6 +86,7 @@ def glb(metric, tmp_path_factory):
     return path, g, g.binary_blob()
 
 
+@pytest.mark.slow
 def test_glb_nodes_points_and_colours_read_by_pygltflib(metric, glb):
     _, g, blob = glb
     nodes = by_name(g)
@@ -163,6 +164,7 @@ def test_projective_gltf_has_points_but_no_camera(projective, tmp_path):
 # --- OBJ, VTP, VTK --------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_obj_read_by_meshio_and_pyvista(metric, tmp_path):
     import meshio
     import pyvista as pv
@@ -285,6 +287,7 @@ LOSE_AND_RESTORE = """() => {
 }"""
 
 
+@pytest.mark.slow
 def test_html_page_draws_offline_in_a_headless_browser(metric, tmp_path):
     executable, sync_api = browser_executable()
     path = export(metric, tmp_path / "scene.html")
@@ -400,6 +403,7 @@ def test_colmap_pixel_origin_moves_by_half(metric, tmp_path):
     assert images[1]["name"] == "image1.png" and images[2]["name"] == "image2.png"
 
 
+@pytest.mark.slow
 def test_colmap_model_read_by_pycolmap(metric, colmap_model):
     import pycolmap
 
@@ -482,6 +486,7 @@ def fail_renames(monkeypatch):
         monkeypatch.setattr(target, name, fail)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", [f"scene{s}" for s in SUFFIXES] + ["model_colmap"])
 def test_a_failed_write_leaves_the_previous_file(metric, projective, tmp_path, monkeypatch, name):
     good = export(metric, tmp_path / name)
@@ -493,6 +498,7 @@ def test_a_failed_write_leaves_the_previous_file(metric, projective, tmp_path, m
     assert after == before and sorted(p.name for p in tmp_path.iterdir()) == [name]  # no temporaries left
 
 
+@pytest.mark.slow
 def test_a_colmap_model_keeps_the_folders_other_files_and_fails_whole(metric, tmp_path, monkeypatch):
     folder = export(metric, tmp_path / "model", format="colmap")
     (folder / "notes.txt").write_text("mine")

@@ -80,6 +80,7 @@ def others(folder, name):
 # --- full disks -----------------------------------------------------------------------
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("lie", [False, True], ids=["ENOSPC", "dropped bytes"])
 @pytest.mark.parametrize("name", NAMES)
 def test_a_full_disk_or_dropped_bytes_keep_every_formats_previous_file(small_and_big, tmp_path, monkeypatch, name, lie):
@@ -133,6 +134,7 @@ def export_in_child(recon, path, tmp_path, limit=0):
     return subprocess.run([sys.executable, "-c", CHILD, str(pickled), str(path), str(limit)], capture_output=True)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("disk", ["tmpfs", "file size limit"])
 @pytest.mark.parametrize("name", NAMES)
 def test_a_real_full_disk_raises_in_every_format_and_keeps_the_previous_file(
@@ -151,6 +153,7 @@ def test_a_real_full_disk_raises_in_every_format_and_keeps_the_previous_file(
         eio._remove(path)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("suffix", SUFFIXES)
 def test_exactly_duplicated_points_export_in_every_format(metric, tmp_path, suffix):
     import pyvista as pv
@@ -238,6 +241,7 @@ def turns(metric):
     return rows(metric, ok[:50]), rows(metric, ok[:120])
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("mode", ["exchange", "two renames"])
 def test_a_colmap_model_killed_while_written_is_the_old_or_the_new_never_a_mix(turns, tmp_path, mode, tmp_path_factory):
     if mode == "exchange" and not exchange_works(tmp_path_factory.mktemp("exchange")):
@@ -289,6 +293,7 @@ DIE_BETWEEN_RENAMES = textwrap.dedent(
 )
 
 
+@pytest.mark.slow
 def test_a_colmap_writer_killed_between_its_renames_is_finished_by_the_next_write(turns, tmp_path):
     folder = tmp_path / "model_colmap"
     new, old = eio._generations(folder)
@@ -318,6 +323,7 @@ def glb_count(path):
     return g.accessors[g.meshes[0].primitives[0].attributes.POSITION].count
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("suffix, count", [(".ply", ply_count), (".glb", glb_count)])
 def test_a_file_killed_while_written_is_the_old_or_the_new_and_its_temporaries_go_later(turns, tmp_path, suffix, count):
     path = tmp_path / f"scene{suffix}"

@@ -57,6 +57,7 @@ def test_pair_figure_rejects_mismatched_labels(corridor):
         figures.pair_figure(im1, im2, p.x1, p.x2[:-1])
 
 
+@pytest.mark.slow
 def test_growth_step_figure_mid_hypothesis(corridor, growth, tmp_path):
     p, (im1, im2) = corridor
     k = next(i for i, e in enumerate(growth.events) if e.kind == "pass" and len(e.data.get("rejected", ())))
@@ -111,6 +112,7 @@ def grid():
     return world, noisy, cal
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("views", [1, 2])
 def test_calibration_figure(grid, views, tmp_path):
     world, noisy, cal = grid

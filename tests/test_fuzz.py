@@ -120,6 +120,7 @@ ROBUST = ("ransac", "msac", "lo_ransac")
 OPENCV = [m for m in explorer.ANCHOR_METHODS if m.startswith("opencv_")]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("method", FAST)
 @fuzz(25)
 @given(data=matches())
@@ -129,6 +130,7 @@ def test_estimators_never_give_garbage(method, data):
     check_fundamental(r, len(x1))
 
 
+@pytest.mark.slow
 @fuzz(10)
 @given(data=matches(n_max=15))
 def test_reprojection_never_gives_garbage(data):
@@ -143,6 +145,7 @@ def test_anchors_keep_the_result_contract(method, data):
     check_fundamental(explorer.estimate_fundamental(x1, x2, method, rng=0), len(x1))
 
 
+@pytest.mark.slow
 @fuzz(6)
 @given(data=matches(n_max=25))
 def test_kornia_ransac_keeps_the_result_contract(data):
@@ -186,6 +189,7 @@ def test_anchor_options_are_checked(method, data, options):
     _check_options(method, data, options)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("method", ROBUST)
 @fuzz(15)
 @given(data=matches(n_max=20), options=hostile_options)

@@ -11,6 +11,7 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
+import pytest
 from fuzz_strategies import assert_finite, fuzz, reads
 from hypothesis import assume, example, given
 from hypothesis import strategies as st
@@ -55,6 +56,7 @@ def match_content(draw):
     return out
 
 
+@pytest.mark.slow
 @fuzz(40)
 @given(content=match_content(), suffix=st.sampled_from(explorer.matches_io.SUFFIXES))
 def test_matches_round_trip_exactly_and_atomically(content, suffix):
@@ -94,6 +96,7 @@ def damaged_matches_file(draw):
     return suffix, raw[:i] + bytes([draw(st.integers(0, 255))]) + raw[i + 1 :]
 
 
+@pytest.mark.slow
 @fuzz(150)
 @given(data=damaged_matches_file())
 def test_load_matches_on_damaged_files(data):
@@ -178,6 +181,7 @@ def mutated(draw, base):
     return data
 
 
+@pytest.mark.slow
 @fuzz(120)
 @given(manifest=mutated(PAIR_MANIFEST))
 @example(manifest={**PAIR_MANIFEST, "matches": {**PAIR_MANIFEST["matches"], "format": []}})  # was a TypeError

@@ -69,6 +69,7 @@ def test_point_matchers_on_small_images(method, a, b):
     _check_point_matcher(method, a, b)
 
 
+@pytest.mark.slow
 @pytest.mark.skipif("kornia_sift" not in AVAILABLE, reason="kornia is not installed")
 @fuzz(2)  # about 5 s a call whatever the image size on this CPU
 @given(a=images(), b=images())

@@ -51,6 +51,7 @@ def primitives(draw):
     return x1, x2, s1, s2
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("method", explorer.HOMOGRAPHY_METHODS)
 @fuzz(25)
 @given(data=primitives())

@@ -215,6 +215,7 @@ def test_reconstruction_entry_points_reject_or_answer(a, b, K, F):
         refuses(call)
 
 
+@pytest.mark.slow
 @fuzz(12)
 @given(data=matches(n_min=9, n_max=20), method=st.sampled_from(["normalized", "lmeds"]))
 def test_monte_carlo_covariance_is_finite_or_refused(data, method):

@@ -61,6 +61,7 @@ def test_grouping_splits_the_rendered_corridor_into_its_planes(corridor):
         assert np.isclose(np.linalg.norm(pl.H), 1) and pl.cov.shape == (8, 8)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name, bound", [("elderhalla", 0.1), ("unihouse", 0.12)])
 def test_grouping_on_adelaide_pairs(name, bound):
     """Measured over seeds 0-3: elderhalla 1.4-6 %, unihouse 2.5-6 % misclassified."""
@@ -82,6 +83,7 @@ def test_events_replay_to_the_final_labels(corridor):
     assert any("rejected" in e.data for e in g.events if e.kind == "pass")
 
 
+@pytest.mark.slow
 def test_matching_mode_finds_matches_among_unmatched_keypoints(corridor, matched):
     from explorer.matching import planar_truth, score_matches
     from explorer.matching.result import PointMatches
@@ -152,6 +154,7 @@ def test_bad_input():
         grow_planes(x, x, sigma=0)
 
 
+@pytest.mark.slow
 def test_grouping_with_segment_matches(corridor):
     """Segments whose endpoints slide along their lines join the plane they lie on."""
     rng = np.random.default_rng(5)
@@ -238,6 +241,7 @@ def test_a_prior_from_physical_parameters_guides_the_first_plane(corridor):
     assert share["with"] > 0.75 and share["with"] > share["without"] + 0.5
 
 
+@pytest.mark.slow
 def test_plane_homography_covariance_in_pixels_matches_sampling():
     """Plane.H_cov propagates the Kalman state's covariance to the unit-norm pixel H: compare
     with the empirical covariance of pixel_H over samples of the state."""
@@ -259,6 +263,7 @@ def test_plane_homography_covariance_in_pixels_matches_sampling():
     assert frames.plane(1, a, np.linalg.inv(S), np.arange(3)).H_cov.shape == (9, 9)
 
 
+@pytest.mark.slow
 def test_recorded_pass_states_give_the_filters_own_gates_in_pixels():
     """grow_planes(record=True) keeps the Kalman state at the start of each pass in pixels
     (H_start, H_cov_start); eq. 28 evaluated with it in pixels (growth_view.mahalanobis_pixels)

@@ -63,6 +63,7 @@ def energy_run(scene):
     return explorer.grow_planes(x1, x2, sigma=0.5, grouping="energy", rng=0, record=True)
 
 
+@pytest.mark.slow
 def test_the_energy_separates_adjacent_planes_that_greedy_extraction_merges(scene, energy_run):
     x1, x2, truth = scene
     greedy = explorer.grow_planes(x1, x2, sigma=0.5, grouping="greedy", rng=0)
@@ -74,6 +75,7 @@ def test_the_energy_separates_adjacent_planes_that_greedy_extraction_merges(scen
         assert np.mean(lab == np.bincount(lab).argmax()) > 0.9
 
 
+@pytest.mark.slow
 def test_the_label_cost_is_the_model_selection(scene):
     x1, x2, truth = scene
     g = explorer.grow_planes(x1, x2, sigma=0.5, grouping="energy", rng=0, label_cost=150.0)
@@ -103,6 +105,7 @@ def _hypotheses_reaching_a_plane(x1, x2, truth, regrow, n=100):
     return good
 
 
+@pytest.mark.slow
 def test_the_robust_regrowth_takes_hypotheses_to_a_plane_that_the_plain_growth_loses(scene):
     """The issue's finding 1: the first passes accept local mismatches under the seed's wide
     covariance, the update leaves the plane and the verification drops the true matches too."""
@@ -153,6 +156,7 @@ def test_every_new_kind_is_an_event_and_the_history_replays(energy_run):
     assert regrow.data["inliers"] <= regrow.data["accepted"]
 
 
+@pytest.mark.slow
 def test_a_degenerate_proposal_is_recorded():
     p = explorer.load_pair("elderhalla")
     g = explorer.grow_planes(p.x1, p.x2, grouping="energy", rng=0)

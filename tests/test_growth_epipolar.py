@@ -2,6 +2,7 @@
 finding 6): the epipole of a homology and the 3-match constrained state."""
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -63,6 +64,7 @@ def test_two_states_of_no_common_motion_have_no_epipole():
     assert constrained_state(a1, np.array([1.0, 0.0, 0.0]), x, x) is None
 
 
+@pytest.mark.slow
 def test_the_epipolar_rounds_are_an_option_of_the_energy_grouping():
     p = explorer.load_pair("elderhalla")
     g = explorer.grow_planes(p.x1, p.x2, rng=0, epipolar=True)

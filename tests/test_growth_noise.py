@@ -24,6 +24,7 @@ def noisy_scene():
     return multi_plane_scene(np.random.default_rng(0), sizes=(200, 150, 10), tilt=60.0, noise=3.0)
 
 
+@pytest.mark.slow
 def test_a_fixed_one_pixel_sigma_loses_the_planes_that_the_marginalised_default_finds(noisy_scene):
     x1, x2, truth = noisy_scene
     forced = explorer.grow_planes(x1, x2, sigma=1.0, rng=0)
@@ -40,6 +41,7 @@ def test_a_fixed_one_pixel_sigma_loses_the_planes_that_the_marginalised_default_
     assert found == {1, 2}
 
 
+@pytest.mark.slow
 def test_a_forced_sigma_keeps_the_fixed_noise_labels():
     """Pinned from the code before the marginalisation (sigma=1.0, rng=0): bitwise the same."""
     p = explorer.load_pair("elderhalla")

@@ -124,6 +124,7 @@ def test_bad_input(rng):
         estimate_homography(lines1=np.ones((4, 3)), lines2=np.ones((4, 4)))
 
 
+@pytest.mark.slow
 def test_kalman_covariance_is_consistent(rng):
     """Over seeded trials the normalized estimation error squared of H (through the 8
     parameters of the filter, a33 = 1) averages about 8."""

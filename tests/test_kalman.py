@@ -215,6 +215,7 @@ def test_copy_is_independent():
 # ----------------------------------------------------------------------------- the gate (A.5)
 
 
+@pytest.mark.slow
 def test_mahalanobis_distance_is_chi_square_on_a_linear_problem():
     """d = f^T Q^-1 f (eq. 28) of correct measurements passes the 95 % gate 95 % of the time,
     also when Q is rank deficient (pseudo-inverse, q = rank Q: footnote b)."""
@@ -246,6 +247,7 @@ def test_mahalanobis_distance_is_chi_square_on_a_linear_problem():
     assert dofs == {2}
 
 
+@pytest.mark.slow
 def test_mahalanobis_gate_on_homography_points():
     """Fresh correct matches against a filtered A pass the 95 % gate 95 % of the time; a
     match 40 px off is rejected."""
@@ -310,6 +312,7 @@ def test_kalman_homography_recovers_A(kind, bound):
     assert np.linalg.matrix_rank(res.cov_A / np.outer(D, D), tol=1e-9) == 8
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kind", ["points", "lines", "mix"])
 def test_covariance_is_consistent(kind):
     """The normalized estimation error squared over seeded trials averages about 8."""
@@ -321,6 +324,7 @@ def test_covariance_is_consistent(kind):
     assert 6.0 < np.mean(nees) < 10.0
 
 
+@pytest.mark.slow
 def test_default_line_covariance_and_mixed_line_forms():
     """Homogeneous lines without covariances (weighted as 100 px segments around the foot
     from the centroid: unknown lengths and positions cost accuracy, about like an unweighted
@@ -532,6 +536,7 @@ def test_filter_rejects_bad_inputs():
         matrix_to_params(np.zeros((3, 3)))
 
 
+@pytest.mark.slow
 def test_importing_the_filter_does_not_load_scipy_stats():
     code = "import sys, explorer.kalman.homography; print('scipy.stats' in sys.modules)"
     root = Path(__file__).resolve().parent.parent

@@ -5,6 +5,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 CORE = [
     "explorer/geometry",
     "explorer/robust",
@@ -41,6 +43,7 @@ def test_core_sources_import_only_numpy_and_scipy():
     assert not bad, bad
 
 
+@pytest.mark.slow
 def test_importing_the_core_loads_no_heavy_module():
     code = (
         "import sys, explorer.geometry.fundamental.estimate, explorer.geometry.fundamental.uncertainty, "

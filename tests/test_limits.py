@@ -38,6 +38,7 @@ def many():
     return s.x1, s.x2
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "method, options",
     [("seven_point", {}), ("normalized", {}), ("lmeds", {"n_samples": 200}), ("ransac", {"max_iter": 200})],
@@ -49,6 +50,7 @@ def test_memory_is_linear_in_the_number_of_matches(many, method, options):
     assert peak < LINEAR_BOUND, f"{peak / 2**20:.0f} MiB"
 
 
+@pytest.mark.slow
 def test_homographies_of_many_matches_in_bounded_memory(many):
     r, peak = _peak_bytes(lambda: explorer.estimate_homography(*many, method="ransac", rng=0, max_iter=100))
     assert r and r.inliers_points.size == 200_000
@@ -107,6 +109,7 @@ def test_other_loops_are_capped(pts):
         explorer.fundamental_distance(s.F, s.F, (640, 480), compare.MAX_DISTANCE_SAMPLES + 1)
 
 
+@pytest.mark.slow
 def test_laveau_distance_draws_in_bounded_chunks(monkeypatch):
     """Many samples are drawn in chunks: memory 16 bytes a sample, not the whole draw at once."""
     s = random_scene(20, rng=np.random.default_rng(2), noise=0.3)

@@ -365,6 +365,7 @@ def _use(folder):
         pass
 
 
+@pytest.mark.slow
 @settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(key=st.sampled_from(KEYS), value=JSON)
 def test_fuzz_any_value_at_any_key_raises_only_value_error(rich, key, value):
@@ -420,6 +421,7 @@ def test_export_paths_stay_in_the_chosen_folder(tmp_path):
         export_path(out, "corridor", "colmap")
 
 
+@pytest.mark.slow
 def test_the_export_button_writes_inside_the_folder_whatever_the_pair_name(tmp_path):
     from explorer.app import ExplorerApp
 

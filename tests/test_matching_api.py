@@ -31,6 +31,7 @@ def rendered():
     return a, b, l1, l2, Hs
 
 
+@pytest.mark.slow
 def test_every_classic_matcher_through_the_dispatcher(rendered):
     a, b, l1, l2, Hs = rendered
     from explorer.matching import planar_truth

@@ -106,6 +106,7 @@ def test_harris_on_synthetic_pair(synthetic):
     assert np.median(np.linalg.norm(m.x2[ok] - p[:, :2] / p[:, 2:], axis=1)) < 0.3
 
 
+@pytest.mark.slow
 def test_kornia_sift_on_synthetic_pair(synthetic):
     g1, g2, H = synthetic
     m = match_kornia_sift(g1, g2)
@@ -121,6 +122,7 @@ def test_kornia_sift_on_synthetic_pair(synthetic):
     assert np.all(np.abs(np.mean(m.x2[ok] - p[:, :2] / p[:, 2:], axis=0)) < 0.1)
 
 
+@pytest.mark.slow
 def test_kornia_sift_frame_under_half_turn():
     """A 180-degree turn maps pixel (x, y) to (W-1-x, H-1-y) exactly in our frame: a half-pixel
     error in the keypoint convention would show as a 1 px bias."""
@@ -176,6 +178,7 @@ def test_harris_corridor_fundamental(corridor):
     assert explorer.epipolar_rms(r.F, g1, g2) < 1.0
 
 
+@pytest.mark.slow
 def test_kornia_sift_corridor_fundamental(corridor, sift_corridor):
     _, _, g1, g2 = corridor
     m = sift_corridor
@@ -198,11 +201,13 @@ def test_harris_is_deterministic(corridor):
     _same(match_harris(corridor[0], corridor[1]), match_harris(corridor[0], corridor[1]))
 
 
+@pytest.mark.slow
 def test_kornia_sift_is_deterministic_and_needs_no_network(corridor, sift_corridor, monkeypatch):
     _block_network(monkeypatch)
     _same(match_kornia_sift(corridor[0], corridor[1]), sift_corridor)
 
 
+@pytest.mark.slow
 def test_kornia_sift_options(corridor):
     a, b = corridor[0][:256, :256], corridor[1][:256, :256]
     mutual = match_kornia_sift(a, b, num_features=500)
@@ -282,6 +287,7 @@ def test_bad_images(matcher, bad, which):
         matcher(good, bad)
 
 
+@pytest.mark.slow
 def test_featureless_images_give_no_matches():
     flat = np.full((64, 64), 100, np.uint8)
     for m in (match_harris(flat, flat), match_kornia_sift(flat, flat, num_features=50)):

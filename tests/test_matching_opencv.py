@@ -24,6 +24,7 @@ def corridor_truth():
 BOUNDS = {"sift": (0.93, 0.6, 400), "orb": (0.92, 0.3, 800), "akaze": (0.92, 0.4, 400)}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("method", ["sift", "orb", "akaze"])
 def test_precision_and_recall_on_the_rendered_corridor(method, corridor_truth):
     a, b, truth = corridor_truth
@@ -44,6 +45,7 @@ def test_robust_F_from_matches_fits_the_corridor_ground_truth(method):
     assert r and explorer.epipolar_rms(r.F, g1, g2) < 0.6  # measured 0.17-0.21 px
 
 
+@pytest.mark.slow
 def test_homography_from_sift_fits_the_whiteboard_validation():
     p = explorer.load_pair("whiteboard")
     a, b = (im.pixels for im in p.load_images())

@@ -20,6 +20,7 @@ def tracked(pattern: str) -> list[str]:
     return out.stdout.split()
 
 
+@pytest.mark.slow
 def test_the_wheel_carries_every_file_of_the_package(tmp_path):
     if not (ROOT / ".git").exists():
         pytest.skip("not a git checkout: the tracked files are unknown")

@@ -89,6 +89,7 @@ def test_a_large_plane_stops_the_search_after_the_first_batch(share):
     assert got.mask[on].mean() > 0.97 and got.mask[~on].mean() < 0.1
 
 
+@pytest.mark.slow
 def test_a_60_percent_plane_is_found_in_99_percent_of_200_runs():
     found = 0
     for seed in range(200):

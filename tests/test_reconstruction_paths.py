@@ -158,6 +158,7 @@ def test_plane_patches_of_exact_planes(corridor):
         plane_patches(r.points, labels[:-1])
 
 
+@pytest.mark.slow
 def test_pipeline_metric_with_planes_and_progress():
     seen = []
     r = reconstruct_pair("synthetic_corridor", progress=lambda d, t: seen.append((d, t)))

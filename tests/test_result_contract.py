@@ -121,6 +121,7 @@ def _call(model, method, x1, x2):
 MODEL_METHODS = [("F", m) for m in F_METHODS] + [("H", m) for m in H_METHODS]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case", list(HOSTILE))
 @pytest.mark.parametrize("model, method", MODEL_METHODS)
 def test_every_method_obeys_the_contract(model, method, case):

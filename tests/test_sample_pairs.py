@@ -85,6 +85,7 @@ def test_synthetic_label_maps_agree_with_the_matches():
     assert np.mean(l1[r1[:, 1], r1[:, 0]] == p.labels) > 0.98
 
 
+@pytest.mark.slow
 def test_rendering_reproduces_the_bundled_files(tmp_path):
     spec = importlib.util.spec_from_file_location("render", ROOT / "scripts" / "render_sample_pairs.py")
     mod = importlib.util.module_from_spec(spec)

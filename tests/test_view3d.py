@@ -127,6 +127,7 @@ def test_point_cloud_drops_non_finite_rows_and_keeps_colours():
         view3d.point_cloud(pts, cols[:2])
 
 
+@pytest.mark.slow
 def test_plane_patch_texture_coordinates_come_from_image_1(recon):
     P1, (w, h) = recon.cameras.P1, recon.image_sizes[0]
     for patch in recon.planes:
@@ -233,6 +234,7 @@ def test_side_by_side_has_the_projective_and_the_metric_frame(recon):
 # ---- the candidate gallery -----------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_gallery_of_eight_candidates_shows_each_verdict(prunings):
     pr = prunings[1]
     choice = by_second_plane(prunings[1], prunings[3])

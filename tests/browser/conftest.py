@@ -78,3 +78,11 @@ def app_page(playwright_browser, lab, shots):
     yield page, kernel
     kernel.close()
     console.close()
+
+
+def pytest_collection_modifyitems(config, items):
+    """Every browser test is slow (Chromium and JupyterLab start): outside the fast loop."""
+    here = Path(__file__).resolve().parent
+    for item in items:
+        if here in Path(str(item.path)).resolve().parents:
+            item.add_marker(pytest.mark.slow)
