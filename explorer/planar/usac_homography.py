@@ -19,7 +19,10 @@ sqrt((|x2 - H x1|^2 + |x1 - H^-1 x2|^2) / 2) in pixels; of a line, the one of
   ``threshold``) sets the returned mask.
 * Final refinement: Levenberg-Marquardt (scipy) on the symmetric transfer errors of the
   refinement inliers, eight parameters (the largest entry of H held fixed), kept only when
-  the refinement's own cost (the score's loss at ``lo_threshold``) does not get worse.
+  the refinement's own cost (the score's loss at ``lo_threshold``) does not get worse; then
+  MAGSAC++'s sigma-consensus on every match, with a largest threshold from the noise of the
+  refinement inliers (:mod:`explorer.robust.sigma_consensus`), each round kept only when its
+  own loss falls.
 """
 
 from __future__ import annotations
@@ -32,6 +35,7 @@ from scipy.optimize import least_squares
 from explorer.geometry.homography_dlt import null_vectors_8x9
 from explorer.planar.primitives import Primitives, design, normalizing_transforms, residuals, transform
 from explorer.robust.scores import make_score
+from explorer.robust.sigma_consensus import sigma_consensus
 from explorer.robust.usac import UsacOptions, usac_loop
 
 _TRIANGLES = np.array(list(combinations(range(4), 3)))
@@ -200,7 +204,7 @@ def usac_homography(
     out = usac_loop(kernel, sc, opts, rng, control)
     if out.model is None:
         return None
-    model, cost, refined = out.model, out.cost, False
+    model, cost, refined, sigma_t = out.model, out.cost, False, None
     if refine:
         rs = make_score(score, float(lo_t))
         r2 = kernel.residuals_sq(model[None])[0]
@@ -209,6 +213,10 @@ def usac_homography(
         r2c = kernel.residuals_sq(cand[None])
         if float(rs.loss(r2c).sum()) <= before * (1.0 + 1e-9) + 1e-12:
             model, cost, refined = cand, float(sc.loss(r2c).sum()), True
+        last = sigma_consensus(model, lambda H: kernel.residuals_sq(H[None])[0], kernel.polish, lo_t, 8)
+        if last.rounds:
+            model, cost = last.model, float(sc.loss(kernel.residuals_sq(last.model[None])).sum())
+        sigma_t = last.threshold
     r2 = kernel.residuals_sq(model[None])[0]  # of the returned model
     inliers = r2 <= mask_t**2
     info = {
@@ -217,6 +225,7 @@ def usac_homography(
         "cost": float(cost),
         "local_optimizations": out.info["local_optimizations"],
         "refined": refined,
+        "sigma_consensus_threshold": sigma_t,  # MAGSAC++'s largest threshold of the last step (px)
         "refinement_inliers": int(np.count_nonzero(r2 <= lo_t**2)),
     }
     return {"H": kernel.to_pixels(model), "inliers": inliers, "iterations": out.iterations, "info": info}

@@ -15,7 +15,9 @@ minimal-sample test of DEGENSAC misses planes that only the whole consensus show
 homography transfers half or more of its inliers, the plane-and-parallax recovery runs on
 it with a larger sample and local optimisation; the better model is kept. Finally the
 review's gradient criterion (3.5, LM over the 36 maps) refines F on the refinement inliers,
-weighted by the score, and the result is kept only when its score does not get worse.
+weighted by the score, and the result is kept only when its score does not get worse; then
+MAGSAC++'s sigma-consensus refits every match with a largest threshold from the noise of
+those inliers (:mod:`explorer.robust.sigma_consensus`; ``info['sigma_consensus_threshold']``).
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ from explorer._validate import MAX_SAMPLES
 from explorer.geometry.fundamental.usac_kernel import UsacFundamentalKernel
 from explorer.geometry.plane_search import plane_support
 from explorer.robust.scores import make_score
+from explorer.robust.sigma_consensus import sigma_consensus
 from explorer.robust.usac import UsacOptions, local_optimization, model_costs, usac_loop
 
 #: The recovery runs on a plane of this share of the best model's inliers or more; the search
@@ -99,6 +102,16 @@ def _polish(kernel, score, model, cost, options):
     return model, cost, False
 
 
+def _sigma_consensus(kernel, score, model, cost, lo_t):
+    """(model, cost, threshold): the last step of the refinement (:mod:`explorer.robust.sigma_consensus`)."""
+    out = sigma_consensus(
+        model, lambda F: kernel.residuals_sq(F[None])[0], lambda F, w: kernel.polish(F, w > 0, w), lo_t, 7
+    )
+    if out.rounds:
+        cost = float(score.loss(kernel.residuals_sq(out.model[None])).sum())
+    return out.model, cost, out.threshold
+
+
 def usac(
     x1,
     x2,
@@ -147,9 +160,10 @@ def usac(
     model, cost, share, plane = out.model, out.cost, 0.0, None
     if degeneracy:
         model, cost, share, plane = _dominant_plane(kernel, sc, model, cost, opts, rng)
-    polished = False
+    polished, sigma_t = False, None
     if refine:
         model, cost, polished = _polish(kernel, sc, model, cost, opts)
+        model, cost, sigma_t = _sigma_consensus(kernel, sc, model, cost, lo_t)
     r2 = kernel.residuals_sq(model[None])[0]
     inliers = (r2 <= mask_t**2)[inverse]
     n_dup = len(x1) - first.size
@@ -164,6 +178,7 @@ def usac(
         "local_optimizations": out.info["local_optimizations"],
         "dominant_plane_share": share,
         "refined": polished,
+        "sigma_consensus_threshold": sigma_t,  # MAGSAC++'s largest threshold of the last step (px)
         "refinement_inliers": int(np.count_nonzero(r2 <= lo_t**2)),  # of the unique matches
     }
     return {
