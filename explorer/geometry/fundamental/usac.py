@@ -36,6 +36,9 @@ from explorer.robust.usac import UsacOptions, local_optimization, model_costs, u
 #: At 0.99 (72 samples) the development pairs failed twice as often over 20 seeds (dino1 and
 #: temple1, 46 and 30 matches, half of them on one plane: 0.20 failures a seed against 0.15).
 DOMINANT_PLANE_SHARE = 0.5
+#: Levenberg-Marquardt steps per round of sigma-consensus (a round of IRLS needs to lower its
+#: weighted cost, not to converge: the next round reweights anyway).
+SIGMA_LM_STEPS = 3
 
 
 def unique_matches(x1: np.ndarray, x2: np.ndarray):
@@ -104,9 +107,11 @@ def _polish(kernel, score, model, cost, options):
 
 def _sigma_consensus(kernel, score, model, cost, lo_t):
     """(model, cost, threshold): the last step of the refinement (:mod:`explorer.robust.sigma_consensus`)."""
-    out = sigma_consensus(
-        model, lambda F: kernel.residuals_sq(F[None])[0], lambda F, w: kernel.polish(F, w > 0, w), lo_t, 7
-    )
+
+    def fit(F, w):
+        return kernel.polish(F, w > 0, w, max_iter=SIGMA_LM_STEPS)
+
+    out = sigma_consensus(model, lambda F: kernel.residuals_sq(F[None])[0], fit, lo_t, 7)
     if out.rounds:
         cost = float(score.loss(kernel.residuals_sq(out.model[None])).sum())
     return out.model, cost, out.threshold
