@@ -45,6 +45,7 @@ def _edits(draw):
     return kind, _layer(old), _layer(new)
 
 
+@pytest.mark.slow
 @given(_edits())
 @settings(max_examples=300, deadline=None)
 def test_a_splice_rebuilds_the_new_layer_and_one_edit_sends_at_most_one_row(edit):

@@ -271,6 +271,7 @@ def test_basis_cameras_are_finite_or_a_failure(F, size, b1, b2):
     sigma=st.floats(1e-3, 10),
     data=st.data(),
 )
+@pytest.mark.slow
 def test_point_covariances_and_plane_patches_never_nan(pts, sigma, data):
     from explorer.reconstruction.model import plane_patches
     from explorer.reconstruction.uncertainty import ellipsoid_axes, point_covariances

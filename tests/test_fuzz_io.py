@@ -291,6 +291,7 @@ def image_files(draw):
     return fmt, raw
 
 
+@pytest.mark.slow
 @fuzz(80)
 @given(data=image_files(), max_size=st.sampled_from([None, 1, 8, 1000]))
 def test_load_image_on_any_file(data, max_size):

@@ -57,6 +57,7 @@ def _check_triangulation(tri, n):
     assert np.all(np.isfinite(tri.points[~tri.at_infinity]))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("method", explorer.TRIANGULATION_METHODS)
 @fuzz(30)
 @given(P1=cameras, P2=cameras, data=matches(n_min=1, n_max=15))
@@ -161,6 +162,7 @@ def test_reconstruct_names_a_singular_K():
     planes=st.booleans(),
     image=st.sampled_from([None, "grey", "rgb16", "float"]),
 )
+@pytest.mark.slow
 def test_reconstruct_matches_is_finite_or_a_failure(data, estimate, calibrated, planes, image):
     x1, x2 = data
     pixels = {

@@ -46,6 +46,7 @@ def matched(corridor):
     return g, m.info["keypoints1"], m.info["keypoints2"], sg1, sg2
 
 
+@pytest.mark.slow
 def test_grouping_splits_the_rendered_corridor_into_its_planes(corridor):
     rng = np.random.default_rng(3)
     p = corridor

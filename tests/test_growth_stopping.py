@@ -14,6 +14,7 @@ from explorer.planar.growth_seeds import seed_indices
 from explorer.planar.growth_stopping import STOP_CONFIDENCE, SeedingOdds, trials_needed
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("layout", ["compact", "scattered"])
 def test_the_seeding_probability_is_that_of_the_sampler(layout):
     """p(S) against the frequency with which seed_indices (a random match and 3 of its 6
@@ -49,6 +50,7 @@ def _stops(g):
     return [e.data for e in g.events if e.kind == "stop"]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("seed", range(3))
 def test_a_round_stops_early_on_an_easy_scene_and_keeps_going_on_a_hard_one(seed):
     """One plane of 60 matches: with 10 % outliers (67 matches, a coherent pool) the first round

@@ -123,6 +123,7 @@ def test_segments_on_hostile_images_answer_or_refuse(a, b):
 SMALL_OPTIONS = {"sift": {"max_features": 500}, "orb": {"max_features": 500}, "akaze": {}, "kornia_sift": {}}
 
 
+@pytest.mark.slow
 def test_every_listed_matcher_runs_on_a_bundled_pair():
     """Issue 13: AKAZE was listed by an OpenCV that could not build it. Every matcher that
     available_matchers() lists as available runs on the corridor (shown at 256 px)."""

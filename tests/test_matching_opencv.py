@@ -58,6 +58,7 @@ def test_homography_from_sift_fits_the_whiteboard_validation():
     assert s.n_correct >= 30
 
 
+@pytest.mark.slow
 def test_deterministic_and_options(corridor_truth):
     a, b, _ = corridor_truth
     m1, m2 = match_opencv(a, b, "orb", max_features=500), match_opencv(a, b, "orb", max_features=500)

@@ -179,6 +179,7 @@ def test_pipeline_projective_pair_and_cancel():
     assert not f and "cancelled" in f.reason
 
 
+@pytest.mark.slow
 def test_motion_covariance_matches_sampling_of_F(rng):
     """R and t inherit F's uncertainty: the propagated (6, 6) covariance against the spread of
     the motions of F drawn from N(F, F_cov)."""
@@ -206,6 +207,7 @@ def test_motion_covariance_matches_sampling_of_F(rng):
     assert np.linalg.norm(C[3:, 3:] @ cams.t) < 1e-4 * np.linalg.norm(C[3:, 3:])  # |t| = 1: none along t
 
 
+@pytest.mark.slow
 def test_pipeline_grows_planes_with_the_defaults_unless_a_sigma_is_forced():
     """reconstruct_matches grows the planes with grow_planes's defaults (the noise marginalised),
     not with a sigma of its own; ``plane_sigma`` forces one (and is checked)."""

@@ -150,6 +150,7 @@ def test_usac_is_the_default_and_is_seeded():
     assert np.array_equal(r.F, r2.F) and np.array_equal(r.inliers, r2.inliers)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("outliers", [0.3, 0.5, 0.7])
 def test_usac_recovers_F_within_the_noise(outliers):
     noise = 0.5

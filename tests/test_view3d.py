@@ -254,6 +254,7 @@ def test_gallery_of_eight_candidates_shows_each_verdict(prunings):
     g.close()
 
 
+@pytest.mark.slow
 def test_gallery_of_a_double_singular_value_has_four_subplots():
     R, n = _rotation_y(10), np.array([0.0, 0.0, -1.0])
     t = 0.3 * R @ n  # t parallel to R n: a double singular value (Proposition 6)
@@ -320,6 +321,7 @@ def _render(build):
     return img
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["corridor_scene", "gallery"])
 def test_image_regression(name, recon, prunings):
     build = {"corridor_scene": lambda: _corridor_scene(recon), "gallery": lambda: _gallery(prunings)}[name]
