@@ -8,7 +8,15 @@ shapes, NaN input, bad options) raises ``ValueError`` instead.
 
 from __future__ import annotations
 
+import dataclasses
+import functools
 from dataclasses import dataclass, field
+from typing import ClassVar
+
+#: The attribute holding the model of each kind of result (``result.model`` reads it).
+MODEL_ATTRIBUTES = {"fundamental": "F", "homography": "H"}
+#: Arguments of an estimator that are not options of the method (never recorded as such).
+NOT_OPTIONS = ("x1", "x2", "lines1", "lines2", "method", "rng", "progress", "cancel")
 
 
 class FailedEstimationError(RuntimeError, AttributeError):
@@ -24,7 +32,8 @@ class EstimationFailure:
     """A falsy estimation result: ``reason`` says what in the data prevented a model.
 
     Attributes: ``method`` (the estimator asked for), ``reason`` (a sentence for the user),
-    ``elapsed`` (seconds spent), ``warnings`` (tuple of str). Reading ``F`` or ``H`` raises
+    ``elapsed`` (seconds spent), ``warnings`` (tuple of str), ``model_kind`` ("fundamental",
+    "homography", or "" where the estimator is not one of those). Reading ``F``, ``H`` or ``model`` raises
     :class:`FailedEstimationError` with the reason (an ``AttributeError`` as well, so that
     ``hasattr`` and ``getattr`` with a default work).
     """
@@ -33,6 +42,7 @@ class EstimationFailure:
     reason: str
     elapsed: float = 0.0
     warnings: tuple = field(default_factory=tuple)
+    model_kind: str = ""
 
     def __bool__(self) -> bool:
         return False
@@ -52,13 +62,25 @@ class EstimationFailure:
     def H(self):
         self._no_model("H")
 
+    @property
+    def model(self):
+        """Raises :class:`FailedEstimationError` (there is no model)."""
+        self._no_model("model")
+
     def __str__(self) -> str:
         return f"{self.method} failed: {self.reason}"
 
 
 class EstimationSuccess:
-    """Mixin of every successful result: truthy, ``success`` True (the counterpart of
-    :class:`EstimationFailure`, so callers test ``if result:``)."""
+    """Base of every successful result: truthy, ``success`` True (the counterpart of
+    :class:`EstimationFailure`, so callers test ``if result:``).
+
+    The estimators of F and H share this interface (issue 14): ``method``, ``model_kind``
+    ("fundamental" or "homography": a class attribute), ``model`` (the (3, 3) F or H),
+    ``elapsed`` (s), ``warnings`` (tuple of str), ``options`` (dict: the options the method
+    ran with) and ``info`` (dict: method-specific diagnostics)."""
+
+    model_kind: ClassVar[str] = ""
 
     def __bool__(self) -> bool:
         return True
@@ -66,3 +88,31 @@ class EstimationSuccess:
     @property
     def success(self) -> bool:
         return True
+
+    @property
+    def model(self):
+        """The estimated (3, 3) matrix (``F`` or ``H``); None for results of other kinds."""
+        name = MODEL_ATTRIBUTES.get(self.model_kind)
+        return getattr(self, name) if name else None
+
+
+def estimator_of(kind: str):
+    """Decorate a public estimator of ``kind`` (a key of :data:`MODEL_ATTRIBUTES`): its
+    failures carry ``model_kind``, and a success without recorded options records the
+    keyword options of the call (those of :data:`NOT_OPTIONS` left out)."""
+    if kind not in MODEL_ATTRIBUTES:
+        raise ValueError(f"kind: one of {sorted(MODEL_ATTRIBUTES)}, got {kind!r}")
+
+    def decorate(fn):
+        @functools.wraps(fn)
+        def estimate(*args, **kwargs):
+            result = fn(*args, **kwargs)
+            if isinstance(result, EstimationFailure) and not result.model_kind:
+                return dataclasses.replace(result, model_kind=kind)
+            if getattr(result, "options", None) == {}:  # a mutable result that recorded none
+                result.options = {k: v for k, v in kwargs.items() if k not in NOT_OPTIONS and v is not None}
+            return result
+
+        return estimate
+
+    return decorate

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from explorer import _validate as v
 from explorer.adapters.fundamental import ANCHOR_METHODS, estimate_fundamental_anchor
+from explorer.failure import estimator_of
 from explorer.geometry import epipolar as _epi
 from explorer.geometry.fundamental.estimate import FUNDAMENTAL_METHODS
 from explorer.geometry.fundamental.estimate import estimate_fundamental as _core_estimate
@@ -13,6 +14,7 @@ from explorer.threads import one_blas_thread
 ALL_METHODS = FUNDAMENTAL_METHODS + ANCHOR_METHODS
 
 
+@estimator_of("fundamental")
 @one_blas_thread
 def estimate_fundamental(x1, x2, method: str = "usac", *, rng=None, **options):  # noqa: D103 (set below)
     if method in ANCHOR_METHODS:

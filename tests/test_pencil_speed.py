@@ -25,7 +25,9 @@ def test_cofactors_are_the_cross_products_of_rows(A):
     rows = np.stack([np.cross(A[:, 1], A[:, 2]), np.cross(A[:, 2], A[:, 0]), np.cross(A[:, 0], A[:, 1])], axis=1)
     assert np.allclose(C, rows, rtol=1e-12, atol=1e-12 * max(1.0, np.abs(A).max() ** 2))
     scale = max(1.0, np.abs(A).max()) ** 3  # det's rounding
-    assert np.allclose(np.einsum("bij,bij->b", A[:, :1], C[:, :1]), np.linalg.det(A), rtol=1e-9, atol=1e-12 * scale)
+    with np.errstate(divide="ignore", invalid="ignore"):  # numpy's det (the reference) on subnormal entries
+        det = np.linalg.det(A)
+    assert np.allclose(np.einsum("bij,bij->b", A[:, :1], C[:, :1]), det, rtol=1e-9, atol=1e-12 * scale)
 
 
 def test_cubic_roots_are_roots(rng):

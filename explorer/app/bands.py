@@ -64,7 +64,7 @@ class Bands(traitlets.HasTraits):
         if self._key is result:
             return self._cov
         self._key, self._cov = result, None
-        if not result or not hasattr(result, "F"):
+        if not result or result.model_kind != "fundamental":
             self._note = "no band: estimate F first"
             return None
         _, inl = self.controller.point_residuals()

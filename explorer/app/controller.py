@@ -487,7 +487,7 @@ class Controller(SessionActions):
 
     def _solutions(self) -> tuple:
         r = self.state.result
-        if not r or not hasattr(r, "F") or len(r.residuals) != self.state.n_matches:
+        if not r or r.model_kind != "fundamental" or len(r.residuals) != self.state.n_matches:
             return ()  # no F, or one that no longer fits the matches
         return tuple(r.solutions)
 
@@ -527,14 +527,14 @@ class Controller(SessionActions):
         """The epipolar line (3,) in the other image of pixel (x, y) of image ``side``, by
         the current F (None without one)."""
         r = self.state.result
-        if not r or not hasattr(r, "F"):
+        if not r or r.model_kind != "fundamental":
             return None
         return explorer.epipolar_lines(r.F, np.array([[x, y]]), from_image=int(side))[0]
 
     def epipoles(self):
         """Epipoles in pixels (e1, e2) of the current F (inf where at infinity), or None."""
         r = self.state.result
-        if not r or not hasattr(r, "F"):
+        if not r or r.model_kind != "fundamental":
             return None
         return r.epipole_pixels
 

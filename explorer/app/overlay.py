@@ -203,8 +203,9 @@ def build_overlay(controller, *, all_lines: bool = False, lines_in_canvas: bool 
     st = controller.state
     size = {1: st.image_sizes[0], 2: st.image_sizes[1]}
     result = st.result
-    F = result.F if result and hasattr(result, "F") else None
-    H = result.H if result and hasattr(result, "H") else None
+    kind = getattr(result, "model_kind", "") if result else ""
+    F = result.F if kind == "fundamental" else None
+    H = result.H if kind == "homography" else None
     res, inl = controller.point_residuals()
     flags = np.zeros(st.n_matches) if inl is None else np.where(inl, INLIER, OUTLIER)
     markers = np.c_[st.x1, st.x2, flags, np.full(st.n_matches, -1.0) if res is None else res]

@@ -14,6 +14,7 @@ import numpy as np
 from explorer.app import errors, overlay
 from explorer.app.canvas import PairCanvas
 from explorer.app.controller import methods
+from explorer.failure import MODEL_ATTRIBUTES
 from explorer.geometry.epipolar import rms as _rms
 
 HISTOGRAM_BINS = 24
@@ -52,7 +53,7 @@ def histogram_counts(residuals, inliers, *, bins: int = HISTOGRAM_BINS, quantile
     r = np.asarray(residuals, float)
     inl = np.asarray(inliers, bool)
     top = float(np.quantile(r, quantile)) if r.size else 0.0
-    top = top if top > 0 else max(float(r.max(initial=0.0)), 1.0)
+    top = top if top > 1e-9 else max(float(r.max(initial=0.0)), 1.0)  # below a nanopixel: a 1 px range
     edges = np.linspace(0.0, top, bins + 1)
     rc = np.clip(r, 0.0, top)
     hi, _ = np.histogram(rc[inl], edges)
@@ -133,7 +134,7 @@ def result_html(result, residuals=None, inliers=None) -> str:
             f'<div class="ex-result-body" data-success="0" data-method="{e(result.method)}">'
             f'<b>{e(result.method)}</b> failed: <span class="ex-reason">{e(result.reason)}</span>{warn}</div>'
         )
-    M, name = (result.F, "F") if hasattr(result, "F") else (result.H, "H")
+    M, name = result.model, MODEL_ATTRIBUTES[result.model_kind]
     rows = "".join("<tr>" + "".join(f"<td>{v: .4e}</td>" for v in row) + "</tr>" for row in M)
     has_all = residuals is not None and len(residuals)
     all_rms = f' data-rms-all="{_rms(np.asarray(residuals, float)):.6f}"' if has_all else ""

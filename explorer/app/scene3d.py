@@ -153,7 +153,7 @@ class Scene3D(traitlets.HasTraits):
         """The current F estimate when it fits the matches, else a method name to run."""
         st = self.state
         r = st.result
-        if r and hasattr(r, "F") and len(np.asarray(r.inliers)) == st.n_matches:
+        if r and r.model_kind == "fundamental" and len(np.asarray(r.inliers)) == st.n_matches:
             return r
         return st.method if st.model == "fundamental" else "usac"
 
@@ -301,7 +301,7 @@ class Scene3D(traitlets.HasTraits):
         if g is not None:
             out += [(f"plane {p.label} ({len(p.members)} points)", ("growth", int(p.label))) for p in g.planes]
         r = self.state.result
-        if self.state.model == "homography" and r and hasattr(r, "H"):
+        if self.state.model == "homography" and r and r.model_kind == "homography":
             out.append(("current homography", ("H", 0)))
         return out
 

@@ -58,7 +58,7 @@ def result_summary(result) -> dict | None:
     out["rms"] = float(result.rms)
     out["n_inliers"] = int(result.n_inliers)
     out["iterations"] = int(result.iterations)
-    if hasattr(result, "F"):
+    if result.model_kind == "fundamental":
         e1, e2 = result.epipole_pixels
         out["F"] = result.F.tolist()
         out["epipoles"] = [[float(v) if np.isfinite(v) else str(v) for v in e] for e in (e1, e2)]

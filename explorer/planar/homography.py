@@ -19,11 +19,12 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from typing import ClassVar
 
 import numpy as np
 
 from explorer import _validate as v
-from explorer.failure import EstimationFailure, EstimationSuccess
+from explorer.failure import EstimationFailure, EstimationSuccess, estimator_of
 from explorer.geometry.homogeneous import normalize_matrix
 from explorer.planar.primitives import Primitives, as_primitives, design, normalizing_transforms, residuals, transform
 from explorer.planar.usac_homography import usac_homography
@@ -51,7 +52,10 @@ class HomographyResult(EstimationSuccess):
     the sign rule; ``inliers_points`` (N,), ``inliers_lines`` (M,) bool; ``residuals_points``
     (N,) transfer errors in image 2 and ``residuals_lines`` (M,) (see
     :func:`explorer.planar.primitives.residuals`), pixels; ``cov`` (9, 9) of H.ravel() when
-    the method gives one (kalman); method, iterations, elapsed, warnings, info."""
+    the method gives one (kalman); method, iterations, elapsed, warnings, info, options (what
+    every result shares: :class:`explorer.failure.EstimationSuccess`)."""
+
+    model_kind: ClassVar[str] = "homography"
 
     H: np.ndarray
     inliers_points: np.ndarray
@@ -64,6 +68,7 @@ class HomographyResult(EstimationSuccess):
     warnings: tuple = ()
     cov: np.ndarray | None = None
     info: dict = field(default_factory=dict)
+    options: dict = field(default_factory=dict)  # the options of the call (explorer.failure.estimator_of)
 
     @property
     def n_inliers(self) -> int:
@@ -222,6 +227,7 @@ def _kalman(prim, sigma, confidence):
     return {"H": res.A, "cov": getattr(res, "cov_A", None), "info": {"kalman": res}}
 
 
+@estimator_of("homography")
 def estimate_homography(
     x1=None,
     x2=None,

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import ClassVar
 
 import numpy as np
 
@@ -30,6 +31,8 @@ class FundamentalResult(EstimationSuccess):
         between F and the homography of the dominant plane of the inliers (its matches,
         its share of the inliers); None when the degeneracy check was off.
     """
+
+    model_kind: ClassVar[str] = "fundamental"
 
     F: np.ndarray
     inliers: np.ndarray
