@@ -215,3 +215,19 @@ def test_read_only_arrays_are_taken_without_a_warning(method):
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         assert explorer.estimate_fundamental(x1, x2, method, rng=0)
+
+
+def test_every_f_and_h_result_shares_one_interface():
+    x1, x2 = explorer.load_pair("corridor").tentative()
+    coincident = np.tile([[10.0, 20.0]], (30, 1))
+    for estimate, kind, name in (
+        (explorer.estimate_fundamental, "fundamental", "F"),
+        (explorer.estimate_homography, "homography", "H"),
+    ):
+        r = estimate(x1, x2, rng=0, threshold=3.0)
+        assert r and r.model_kind == kind and r.model is getattr(r, name)
+        assert r.options["threshold"] == 3.0 and isinstance(r.info, dict) and r.elapsed > 0
+        assert isinstance(r.warnings, tuple) and r.method == "usac"
+        failed = estimate(coincident, coincident + 1)
+        assert not failed and failed.model_kind == kind and failed.reason
+        assert getattr(failed, "model", None) is None
