@@ -451,3 +451,17 @@ def test_layers_are_declared_on_the_controller_attached_and_detached():
     assert c.overlay_layers == [] and "a layer of mine" not in overlay.build_overlay(c)["caption"]
     with pytest.raises(ValueError, match="layer"):
         c.attach_layer("not callable")
+
+
+def test_an_added_match_keeps_the_other_markers_flags_until_the_estimate_returns():
+    c = Controller(autosave=False)
+    assert c.load_pair("corridor")
+    c.estimate()
+    before = overlay.unpack(overlay.build_overlay(c)["markers"], overlay.MARKER_COLS)
+    assert set(np.unique(before[:, 4])) <= {overlay.INLIER, overlay.OUTLIER}
+    c.auto_estimate = False  # the new estimate has not returned yet
+    c.add_match((10.0, 20.0), (11.0, 21.0))
+    after = overlay.unpack(overlay.build_overlay(c)["markers"], overlay.MARKER_COLS)
+    assert len(after) == len(before) + 1
+    assert np.array_equal(after[:-1], before)  # one row changed: the diff sends that row
+    assert after[-1, 4] == 0 and after[-1, 5] == -1  # the new match is not estimated yet

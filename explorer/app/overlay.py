@@ -188,6 +188,42 @@ def canvas_spec() -> dict:
     }
 
 
+def _per_match(result, kind):
+    """(residuals, inlier flags) per match of an F or H result, or (None, None)."""
+    if kind == "fundamental":
+        return result.residuals, result.inliers
+    if kind == "homography":
+        return result.residuals_points, result.inliers_points
+    return None, None
+
+
+def _marker_flags(controller, result, kind, n):
+    """The markers' flags (n,) (0 not estimated, INLIER, OUTLIER) and residuals (n,) (-1: none).
+
+    Matches appended since the estimate (a click, an auto-match that adds) are "not estimated"
+    while the other rows keep their flags until the new estimate arrives, so that an added
+    match changes one marker row, not every one (the overlay is sent as a diff)."""
+    res, inl = controller.point_residuals()
+    if inl is not None:
+        return np.where(inl, INLIER, OUTLIER).astype(float), np.asarray(res, float)
+    flags, out = np.zeros(n), np.full(n, -1.0)
+    r, i = _per_match(result, kind) if result else (None, None)
+    if r is not None and 0 < len(r) < n:
+        flags[: len(r)] = np.where(i, INLIER, OUTLIER)
+        out[: len(r)] = r
+    return flags, out
+
+
+def _plane_rows(controller, result, n):
+    """The dominant plane's matches (n,) bool, kept for the rows estimated when matches were
+    appended since (as :func:`_marker_flags`), or None."""
+    plane = controller.dominant_plane()
+    sel = getattr(result, "model_selection", None) if result else None
+    if plane is None and sel is not None and 0 < len(sel.plane) < n:
+        plane = np.r_[np.asarray(sel.plane, bool), np.zeros(n - len(sel.plane), bool)]
+    return plane
+
+
 def build_overlay(controller, *, all_lines: bool = False, lines_in_canvas: bool = False) -> dict:
     """Keyword arguments of :meth:`explorer.app.canvas.PairCanvas.set_overlay` for the state
     of ``controller``: match markers coloured by the current estimate, segments, the
@@ -206,9 +242,8 @@ def build_overlay(controller, *, all_lines: bool = False, lines_in_canvas: bool 
     kind = getattr(result, "model_kind", "") if result else ""
     F = result.F if kind == "fundamental" else None
     H = result.H if kind == "homography" else None
-    res, inl = controller.point_residuals()
-    flags = np.zeros(st.n_matches) if inl is None else np.where(inl, INLIER, OUTLIER)
-    markers = np.c_[st.x1, st.x2, flags, np.full(st.n_matches, -1.0) if res is None else res]
+    flags, res = _marker_flags(controller, result, kind, st.n_matches)
+    markers = np.c_[st.x1, st.x2, flags, res]
     seg_flags = np.zeros(st.n_segments)
     if H is not None and len(result.inliers_lines) == st.n_segments:
         seg_flags = np.where(result.inliers_lines, INLIER, OUTLIER)
@@ -254,7 +289,7 @@ def build_overlay(controller, *, all_lines: bool = False, lines_in_canvas: bool 
             if np.all(np.isfinite(e)) and np.all(np.abs(e) < 1e6):
                 marks.append((side, e[0], e[1], 1))
     extra = _layers(controller)
-    plane = controller.dominant_plane() if getattr(controller, "show_plane", False) else None
+    plane = _plane_rows(controller, result, st.n_matches) if getattr(controller, "show_plane", False) else None
     if plane is not None and plane.any() and not extra["dots"]:  # a view with dots of its own (planes) owns them
         extra["dots"] += [
             dot_rows(1, st.x1[plane], SQUARE, DOMINANT_PLANE_RGB),
