@@ -8,17 +8,25 @@ from __future__ import annotations
 
 import numpy as np
 
-from explorer.geometry.fundamental.design import EIGH_GAP, Normalization
+from explorer.geometry.fundamental.design import EIGH_GAP, Normalization, symmetric_eigh
 
 
 def homography_rows(x1: np.ndarray, x2: np.ndarray) -> np.ndarray:
-    """The (..., 2N, 9) DLT system A h = 0 with h = H.ravel(), for (..., N, 2) points."""
-    h1 = np.concatenate([x1, np.ones(x1.shape[:-1] + (1,))], axis=-1)
-    z = np.zeros_like(h1)
+    """The (..., 2N, 9) DLT system A h = 0 with h = H.ravel(), for (..., N, 2) points: the
+    rows (0, -x1, v x1) and (x1, 0, -u x1) of each match (x1 homogeneous, x2 = (u, v)),
+    written into one preallocated array (the bits of concatenating them, half the time)."""
+    x1, x2 = np.asarray(x1, dtype=np.float64), np.asarray(x2)  # u, v keep their type (signed zeros)
+    rows = np.zeros(x1.shape[:-1] + (2, 9))
     u, v = x2[..., 0:1], x2[..., 1:2]
-    r1 = np.concatenate([z, -h1, v * h1], axis=-1)
-    r2 = np.concatenate([h1, z, -u * h1], axis=-1)
-    return np.stack([r1, r2], axis=-2).reshape(x1.shape[:-2] + (-1, 9))
+    np.negative(x1, out=rows[..., 0, 3:5])
+    rows[..., 0, 5] = -1.0
+    np.multiply(v, x1, out=rows[..., 0, 6:8])
+    rows[..., 0, 8:9] = v
+    rows[..., 1, 0:2] = x1
+    rows[..., 1, 2] = 1.0
+    np.multiply(-u, x1, out=rows[..., 1, 6:8])
+    rows[..., 1, 8:9] = -u
+    return rows.reshape(x1.shape[:-2] + (2 * x1.shape[-2], 9))
 
 
 def null_vectors_8x9(A: np.ndarray):
@@ -27,19 +35,20 @@ def null_vectors_8x9(A: np.ndarray):
     system has rank below 8 -- every 8 x 8 minor then vanishes (three collinear points,
     concurrent lines), so |det A8| is compared with Hadamard's bound -- or h9 = 0."""
     B = len(A)
+    A8 = np.ascontiguousarray(A[:, :, :8])  # once: LAPACK's copies of a strided stack cost twice the solve
     h, ok = np.zeros((B, 9)), np.ones(B, bool)
     try:
-        h[:, :8] = np.linalg.solve(A[:, :, :8], -A[:, :, 8:])[:, :, 0]
+        h[:, :8] = np.linalg.solve(A8, -A[:, :, 8:])[:, :, 0]
     except np.linalg.LinAlgError:  # a singular system in the stack: solve one by one
         for i in range(B):
             try:
-                h[i, :8] = np.linalg.solve(A[i, :, :8], -A[i, :, 8])
+                h[i, :8] = np.linalg.solve(A8[i], -A[i, :, 8])
             except np.linalg.LinAlgError:
                 ok[i] = False
     h[:, 8] = 1.0
-    ok &= np.all(np.isfinite(h), axis=1) & (np.abs(h).max(axis=1) < 1e8)
-    bound = np.prod(np.linalg.norm(A[:, :, :8], axis=2), axis=1)
-    ok &= np.abs(np.linalg.det(A[:, :, :8])) > 1e-10 * bound
+    ok &= np.abs(h).max(axis=1) < 1e8  # False where not finite (NaN compares False)
+    bound = np.prod(np.sqrt(np.add.reduce(A8 * A8, axis=2)), axis=1)  # np.linalg.norm's bits
+    ok &= np.abs(np.linalg.det(A8)) > 1e-10 * bound
     h = np.where(ok[:, None], h, 0.0)
     h[~ok, 8] = 1.0
     return h / np.linalg.norm(h, axis=1, keepdims=True), ok
@@ -62,7 +71,7 @@ def normalized_dlt(x1: np.ndarray, x2: np.ndarray):
     SVD's), the SVD of the system otherwise."""
     norm = Normalization(x1, x2)
     A = homography_rows(norm.x1, norm.x2)
-    ev, vec = np.linalg.eigh(A.T @ A)
+    ev, vec = symmetric_eigh(A.T @ A)  # numpy's eigh: the same LAPACK routine and bits
     if ev[1] - ev[0] > EIGH_GAP * ev[-1]:
         H = vec[:, 0].reshape(3, 3)
     else:
