@@ -35,7 +35,7 @@ def null_vectors_8x9(A: np.ndarray):
     system has rank below 8 -- every 8 x 8 minor then vanishes (three collinear points,
     concurrent lines), so |det A8| is compared with Hadamard's bound -- or h9 = 0."""
     B = len(A)
-    A8 = np.ascontiguousarray(A[:, :, :8])  # once: LAPACK's copies of a strided stack cost twice the solve
+    A8 = np.ascontiguousarray(A[:, :, :8])  # one copy for the solve, the bound and the determinant
     h, ok = np.zeros((B, 9)), np.ones(B, bool)
     try:
         h[:, :8] = np.linalg.solve(A8, -A[:, :, 8:])[:, :, 0]
