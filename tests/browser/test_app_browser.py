@@ -193,6 +193,11 @@ def test_add_mode_shift_click_and_focus_in_the_lab(app_page, shots):
     details are in test_canvas_page.py): next to a marker a click selects it, Shift-click
     and the add-mode button add; focus_match centres both images on a match."""
     page, k = app_page
+    k.run("import numpy as _np\napp.state.edit(s1=_np.zeros((0, 4)), s2=_np.zeros((0, 4)), selection=None)")
+    k.run("app.controller.flush()")
+    page.wait_for_selector(".ex-count[data-segments='0']", state="attached")
+    page.wait_for_function(f"() => {ROOT_JS}.dataset.nSegments === '0'")  # the page draws none either
+    page.locator(".ex-left").first.scroll_into_view_if_needed()  # an earlier test scrolled to the controls
     x1 = np.array(k.py("app.state.x1.tolist()"))
     i = int(np.argmin(np.hypot(*(x1 - [256, 256]).T)))  # a marker near the centre
     p = (x1[i, 0] + 2.0, x1[i, 1] + 1.0)
