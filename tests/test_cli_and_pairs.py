@@ -8,6 +8,7 @@ import pytest
 
 import explorer
 from explorer.cli import main
+from tests.conftest import stop_process
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -206,9 +207,4 @@ def test_the_running_lab_has_no_token_on_its_command_line_and_demands_it(tmp_pat
         assert _get(f"{base}/api/status", "not-the-token") == 403
         assert _get(f"{base}/api/status", token) == 200
     finally:
-        proc.terminate()
-        try:
-            proc.wait(30)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait(10)
+        stop_process(proc)

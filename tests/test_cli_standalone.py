@@ -18,6 +18,8 @@ from pathlib import Path
 import pytest
 from test_cli_and_pairs import error_line, run_cli
 
+from tests.conftest import stop_process
+
 ROOT = Path(__file__).resolve().parent.parent
 CORRIDOR = ROOT / "sample_pairs" / "corridor"
 
@@ -156,12 +158,7 @@ def test_explorer_app_serves_the_app_on_two_images_with_its_token_demanded(tmp_p
         notebook = (tmp_path / "explorer-workspace" / "explorer_window.ipynb").read_text()
         assert str(tmp_path / "left.png") in notebook and str(tmp_path / "right.png") in notebook
     finally:
-        proc.terminate()
-        try:
-            proc.wait(30)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait(10)
+        stop_process(proc)
         log.close()
     deadline = time.monotonic() + 15
     while any(Path(f"/proc/{pid}").exists() for pid in voila) and time.monotonic() < deadline:
