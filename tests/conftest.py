@@ -10,18 +10,6 @@ def f_error(F, G) -> float:
     return float(min(np.linalg.norm(A - B), np.linalg.norm(A + B)))
 
 
-def stop_process(proc, timeout: float = 30.0) -> None:
-    """Terminate a server started by a test, killing it when it does not stop in ``timeout`` s."""
-    import subprocess
-
-    proc.terminate()
-    try:
-        proc.wait(timeout)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        proc.wait(10)
-
-
 def true_line_rms(F, scene) -> float:
     """RMS distance of the noise-free points to the epipolar lines of F: the error of F
     itself, free of the noise of the observations."""

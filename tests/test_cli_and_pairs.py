@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 import explorer
+from explorer.app.launch import stop_server
 from explorer.cli import main
-from tests.conftest import stop_process
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -207,4 +207,4 @@ def test_the_running_lab_has_no_token_on_its_command_line_and_demands_it(tmp_pat
         assert _get(f"{base}/api/status", "not-the-token") == 403
         assert _get(f"{base}/api/status", token) == 200
     finally:
-        stop_process(proc)
+        stop_server(proc, timeout=30)

@@ -18,7 +18,7 @@ from pathlib import Path
 import pytest
 from test_cli_and_pairs import error_line, run_cli
 
-from tests.conftest import stop_process
+from explorer.app.launch import stop_server
 
 ROOT = Path(__file__).resolve().parent.parent
 CORRIDOR = ROOT / "sample_pairs" / "corridor"
@@ -115,10 +115,6 @@ def _children(pid: int) -> list[int]:
 @pytest.mark.slow
 @pytest.mark.skipif(not Path("/proc/self/cmdline").exists(), reason="needs /proc")
 def test_explorer_app_serves_the_app_on_two_images_with_its_token_demanded(tmp_path):
-    try:
-        import voila as _  # noqa: F401
-    except ImportError:
-        pytest.skip("voila is not installed")
     from explorer.app.launch import free_port
 
     for name in ("left.png", "right.png"):
@@ -158,7 +154,7 @@ def test_explorer_app_serves_the_app_on_two_images_with_its_token_demanded(tmp_p
         notebook = (tmp_path / "explorer-workspace" / "explorer_window.ipynb").read_text()
         assert str(tmp_path / "left.png") in notebook and str(tmp_path / "right.png") in notebook
     finally:
-        stop_process(proc)
+        stop_server(proc, timeout=30)
         log.close()
     deadline = time.monotonic() + 15
     while any(Path(f"/proc/{pid}").exists() for pid in voila) and time.monotonic() < deadline:

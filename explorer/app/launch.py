@@ -106,17 +106,19 @@ def _wait(proc) -> int:
     try:
         return proc.wait()
     except (KeyboardInterrupt, _Terminated):
-        _stop(proc)
+        stop_server(proc)
         return proc.returncode
     finally:
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
 
 
-def _stop(proc) -> None:
+def stop_server(proc, timeout: float = 15.0) -> None:
+    """Terminate a server process (``explorer lab`` / ``explorer app``), killing it when it
+    does not stop within ``timeout`` seconds."""
     proc.terminate()
     try:
-        proc.wait(timeout=15)
+        proc.wait(timeout=timeout)
     except subprocess.TimeoutExpired:
         proc.kill()
         proc.wait()
@@ -161,7 +163,7 @@ def _lab_on_workspace(port: int, spec, workspace, open_browser: bool, wait: bool
         wait_until_up(base, token, proc)
         _run_app_cell(base, token, notebook, spec)
     except BaseException:
-        _stop(proc)
+        stop_server(proc)
         raise
     return _started(proc, f"{base}/lab/tree/{notebook.name}?token={token}", "explorer lab", open_browser, wait)
 
@@ -221,6 +223,6 @@ def app(pair="corridor", port: int | None = None, open_browser: bool = True, *, 
     try:
         wait_for_port(port, proc)
     except BaseException:
-        _stop(proc)
+        stop_server(proc)
         raise
     return _started(proc, f"http://127.0.0.1:{port}/?token={token}", "explorer app", open_browser, wait)

@@ -15,7 +15,6 @@ from __future__ import annotations
 import base64
 import os
 import shutil
-import subprocess
 
 import pytest
 from jupyter_harness import ROOT
@@ -44,28 +43,14 @@ def user(tmp_path_factory):
     mp.undo()
 
 
-def _stop(proc):
-    proc.terminate()
-    try:
-        proc.wait(timeout=15)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-
-
 @pytest.fixture(scope="module")
 def window(user, playwright_browser):
     """``explorer app left.png right.png`` running: its URL (with the token)."""
-    try:
-        import voila as _  # noqa: F401
-    except ImportError:
-        if os.environ.get("CI"):
-            pytest.fail("the standalone window cannot be tested in CI: voila is not installed")
-        pytest.skip("voila is not installed (pip install 'voila>=0.5')")
-    from explorer.app.launch import app
+    from explorer.app.launch import app, stop_server
 
     proc, url = app((str(user / "left.png"), str(user / "right.png")), open_browser=False, wait=False)
     yield url
-    _stop(proc)
+    stop_server(proc)
 
 
 DROP_JS = """async ([names, blobs]) => {
@@ -128,7 +113,7 @@ def test_the_window_shows_the_app_on_the_two_images_and_a_drop_opens_an_own_pair
 
 
 def test_explorer_lab_opens_the_workspace_with_the_app_already_shown(user, playwright_browser, shots):
-    from explorer.app.launch import lab
+    from explorer.app.launch import lab, stop_server
     from explorer.app.workspace import NOTEBOOK_DIR
 
     proc, url = lab(pair=(str(user / "left.png"), str(user / "right.png")), open_browser=False, wait=False)
@@ -148,4 +133,4 @@ def test_explorer_lab_opens_the_workspace_with_the_app_already_shown(user, playw
         shots(page, "lab_on_own_pair")
         page.close()
     finally:
-        _stop(proc)
+        stop_server(proc)

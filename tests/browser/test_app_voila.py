@@ -33,14 +33,7 @@ HARMLESS = ("ERR_NAME_NOT_RESOLVED",)  # Voilà asks a CDN for fontawesome; ther
 @pytest.fixture(scope="module")
 def voila(playwright_browser, tmp_path_factory):
     """The base URL of a running Voilà serving a copy of 01_explorer.ipynb."""
-    try:
-        import voila as _  # noqa: F401
-    except ImportError:
-        reason = "voila is not installed (pip install 'voila>=0.5')"
-        if os.environ.get("CI"):
-            pytest.fail(f"the Voilà test cannot run in CI: {reason}")
-        pytest.skip(reason)
-    from explorer.app.launch import free_port
+    from explorer.app.launch import free_port, stop_server
 
     tmp = tmp_path_factory.mktemp("voila")
     shutil.copy(ROOT / "notebooks" / "01_explorer.ipynb", tmp)
@@ -70,11 +63,7 @@ def voila(playwright_browser, tmp_path_factory):
             time.sleep(0.1)
     print(f"\nVoilà log: {tmp / 'voila.log'}")
     yield f"http://127.0.0.1:{port}"
-    proc.terminate()
-    try:
-        proc.wait(timeout=15)
-    except subprocess.TimeoutExpired:
-        proc.kill()
+    stop_server(proc)
     log.close()
 
 
