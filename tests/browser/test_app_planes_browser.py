@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import statistics
 
-from jupyter_harness import report_timing
+from jupyter_harness import report_timing, until
 from test_app_browser import ROOT_JS, box, client_xy, hover_to, js, wait_ack
 
 PANEL = "next(p for p in app.views.children if type(p).__name__ == 'PlanesPanel')"
@@ -119,6 +119,8 @@ def test_hover_draws_the_uncertainty_band(app_page, shots):
     # wait for the answer to this hover's own report
     hover_to(page, client_xy(box(page, 1), w * 0.6, h * 0.5))
     page.wait_for_function(f"() => Number({ROOT_JS}.dataset.nBandLines) > 0")
+    # the page's band may be the re-checked box's overlay; the kernel's count follows this hover's answer
+    until(lambda: k.py("panel.bands.drawn") >= 1, "the kernel drew the hovered point's band", timeout=20)
     assert k.py("panel.bands.enabled") and k.py("panel.bands.drawn") >= 1
 
 
