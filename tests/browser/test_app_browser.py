@@ -341,12 +341,21 @@ def test_session_save_reload_and_open(app_page, lab, shots, tmp_path_factory):
     page, k = app_page
     path = tmp_path_factory.mktemp("session") / "mine.json"
     k.run("app.controller.load_pair('corridor'); app.controller.start_empty(with_pair_matches=True)")
+    k.run("app.controller.flush()")
+    n_pair = k.py("app.state.n_matches")
+    # the page draws the pair's markers before the clicks: a click next to a marker it still
+    # draws from before selects that marker instead of adding a point
+    page.wait_for_function(f"() => {ROOT_JS}.dataset.nMatches === '{n_pair}' && {ROOT_JS}.dataset.ready === '1'")
     click_spots = empty_spots(
-        np.r_[np.array(k.py("app.state.x1.tolist()")), np.array(k.py("app.state.x2.tolist()"))], (512, 512), 2
+        np.r_[np.array(k.py("app.state.x1.tolist()")), np.array(k.py("app.state.x2.tolist()"))],
+        k.py("app.state.image_sizes[0]"),
+        2,
     )
     click_image(page, 1, *click_spots[0])
     click_image(page, 2, *click_spots[1])
-    n = k.py("app.state.n_matches")
+    n = n_pair + 1
+    count_is(page, n)
+    assert k.py("app.state.n_matches") == n
     last = k.py("app.state.x1[-1].tolist()")
     page.fill(".ex-session-path input", str(path))
     page.click("button.ex-save")
@@ -361,8 +370,8 @@ def test_session_save_reload_and_open(app_page, lab, shots, tmp_path_factory):
     count_is(page, n)  # ... and the page shows the new kernel's app, not a view left from the old one
     shots(page, "reloaded")
     # start again from the pair's own matches, then Open
-    click_until(page, k, "button.ex-start-pair", lambda: k.py("app.state.n_matches") == n - 1)
-    count_is(page, n - 1)
+    click_until(page, k, "button.ex-start-pair", lambda: k.py("app.state.n_matches") == n_pair)
+    count_is(page, n_pair)
     page.fill(".ex-session-path input", str(path))
     page.click("button.ex-open")
     count_is(page, n)

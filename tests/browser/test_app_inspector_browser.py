@@ -45,18 +45,25 @@ def wait_selected(page, index: int) -> None:
 TABLE = f"{NODE}.querySelector('table.ex-inspector-table')"
 
 
-def in_page_ms(page, selector: str, done: str) -> float:
-    """ms from a click on ``selector`` in the inspector's table (dispatched in the page, so no
-    Playwright overhead) to the frame where ``done`` (a JS expression of ``t``, the table's
-    dataset) holds: the message to Python, its answer, and the table drawn again."""
+def in_page_ms(page, pick: str, done: str) -> float:
+    """ms from a click on the element that the JS expression ``pick`` (of ``table``) returns in
+    the inspector's table (dispatched in the page, so no Playwright overhead; chosen when the
+    click is made, so never a row of a table drawn before) to the frame where ``done`` (a JS
+    expression of ``t``, the table's dataset, and ``el``, the element clicked) holds: the
+    message to Python, its answer, and the table drawn again."""
     return page.evaluate(
         f"""async () => {{
-          const table = {TABLE}, t = table.dataset, t0 = performance.now();
-          table.querySelector('{selector}').click();
-          await new Promise((ok, fail) => {{
-            const late = () => performance.now() - t0 > 20000;
-            const check = () => ({done}) ? ok() : late() ? fail(new Error('late')) : requestAnimationFrame(check);
+          const table = {TABLE}, t = table.dataset;
+          const frames = (ok_if, what) => new Promise((ok, fail) => {{
+            const t0 = performance.now();
+            const check = () => ok_if() ? ok() : performance.now() - t0 > 20000
+              ? fail(new Error(what)) : requestAnimationFrame(check);
             check(); }});
+          let el = null;
+          await frames(() => (el = {pick}), 'nothing to click');
+          const t0 = performance.now();
+          el.click();
+          await frames(() => {done}, 'not drawn in 20 s');
           return performance.now() - t0; }}"""
     )
 
@@ -166,11 +173,12 @@ def test_inspector_redraw_with_many_matches(app_page, shots):
     page.wait_for_function(f"() => {NODE}.querySelector('.ex-count').dataset.matches === '2000'")
     clicks, sorts = [], []
     for i in range(8):
-        index = int(page.locator("tr.ex-inspector-row").nth(2 + i).get_attribute("data-index"))
-        clicks.append(in_page_ms(page, f'tr.ex-inspector-row[data-index="{index}"]', f"t.selected === '{index}'"))
+        row = f"table.querySelectorAll('tr.ex-inspector-row')[{2 + i}]"
+        clicks.append(in_page_ms(page, row, "t.selected === el.dataset.index"))
     for _ in range(4):
         before = page.evaluate(f"() => {{ const t = {TABLE}.dataset; return t.sortBy + t.descending; }}")
-        sorts.append(in_page_ms(page, 'th[data-column="residual"]', f"t.sortBy + t.descending !== '{before}'"))
+        th = "table.querySelector('th[data-column=residual]')"
+        sorts.append(in_page_ms(page, th, f"t.sortBy + t.descending !== '{before}'"))
     clicks.sort()
     sorts.sort()
     report_timing(
