@@ -96,27 +96,32 @@ def _grow(x1, x2, seed, opts):
 
 
 def _timed(fn):
-    t = time.perf_counter()
+    """(fn(), wall seconds, CPU seconds of this process): on a shared machine the wall time
+    grows with the other processes' load, the CPU time much less (every thread of the
+    process is counted, so BLAS threads cannot hide work)."""
+    t, c = time.perf_counter(), time.process_time()
     out = fn()
-    return out, time.perf_counter() - t
+    return out, time.perf_counter() - t, time.process_time() - c
 
 
 def scene_results(name, data, seeds):
     """Per-seed errors, times and plane counts of ours and the baseline on one scene."""
     x1, x2, truth = load_scene(name, data)
     r = {"n": len(x1), "planes": len(set(truth.tolist()) - {0}), "outliers": float(np.mean(truth == 0))}
-    for key in ("base", "t_base", *(f"{p}{k}" for k in RUNS for p in ("", "t_", "found_", "hyp_"))):
+    for key in ("base", "t_base", "c_base", *(f"{p}{k}" for k in RUNS for p in ("", "t_", "c_", "found_", "hyp_"))):
         r[key] = []
     for seed in range(seeds):
         for key, opts in RUNS.items():
-            g, dt = _timed(lambda seed=seed, opts=opts: _grow(x1, x2, seed, opts))
+            g, dt, dc = _timed(lambda seed=seed, opts=opts: _grow(x1, x2, seed, opts))
             r[key].append(misclassification(g.labels, truth))
             r[f"t_{key}"].append(dt)
+            r[f"c_{key}"].append(dc)
             r[f"found_{key}"].append(len(g.planes))
             r[f"hyp_{key}"].append(g.info["hypotheses"])
-        labels, dt = _timed(lambda seed=seed: sequential_magsac(x1, x2, seed))
+        labels, dt, dc = _timed(lambda seed=seed: sequential_magsac(x1, x2, seed))
         r["base"].append(misclassification(labels, truth))
         r["t_base"].append(dt)
+        r["c_base"].append(dc)
     return r
 
 
@@ -125,8 +130,13 @@ def _spread(errors):
     return f"{e.mean():.1f} [{e.min():.1f}, {e.max():.1f}]"
 
 
+def _ms(r, key):
+    """'wall / CPU' medians over the seeds (ms) of run ``key``."""
+    return f"{1e3 * np.median(r['t_' + key]):.0f} / {1e3 * np.median(r['c_' + key]):.0f}"
+
+
 def _ours(r, key):
-    return f"{_spread(r[key])} | {np.mean(r['found_' + key]):.1f} | {1e3 * np.median(r['t_' + key]):.0f}"
+    return f"{_spread(r[key])} | {np.mean(r['found_' + key]):.1f} | {_ms(r, key)}"
 
 
 def grouping_rows(seeds, data):
@@ -135,20 +145,23 @@ def grouping_rows(seeds, data):
     results = {name: scene_results(name, data, seeds) for name in BUNDLED + DEV}
     rows = [
         f"| {name} | {r['n']} | {r['planes']} | {100 * r['outliers']:.0f} | {_ours(r, 'greedy')} | "
-        f"{_ours(r, 'fixed')} | {_ours(r, 'energy10')} | {_spread(r['base'])} | {1e3 * np.median(r['t_base']):.0f} |"
+        f"{_ours(r, 'fixed')} | {_ours(r, 'energy10')} | {_spread(r['base'])} | {_ms(r, 'base')} |"
         for name, r in results.items()
     ]
     cost_rows = [f"| {name} | " + " | ".join(_spread(r[k]) for k in SIDE) + " |" for name, r in results.items()]
     round_rows = [f"| {name} | " + " | ".join(_rounds(r, k) for k in ROUNDS) + " |" for name, r in results.items()]
     for label, names in (("**all 11**", BUNDLED + DEV), ("planes_dev (9)", DEV)):
         mean = {k: 100 * np.mean([np.mean(results[n][k]) for n in names]) for k in (*RUNS, "base")}
-        t = {k: 1e3 * np.median([np.median(results[n][f"t_{k}"]) for n in names]) for k in (*RUNS, "base")}
-        ours = " | ".join(f"**{mean[k]:.1f}** | | {t[k]:.0f}" for k in ("greedy", "fixed", "energy10"))
-        rows.append(f"| {label} | | | | {ours} | **{mean['base']:.1f}** | {t['base']:.0f} |")
+        t = {
+            k: " / ".join(f"{1e3 * np.median([np.median(results[n][f'{p}_{k}']) for n in names]):.0f}" for p in "tc")
+            for k in (*RUNS, "base")
+        }
+        ours = " | ".join(f"**{mean[k]:.1f}** | | {t[k]}" for k in ("greedy", "fixed", "energy10"))
+        rows.append(f"| {label} | | | | {ours} | **{mean['base']:.1f}** | {t['base']} |")
         cost_rows.append(f"| {label} | " + " | ".join(f"**{mean[k]:.1f}**" for k in SIDE) + " |")
         hyp = {k: np.mean([np.mean(results[n][f"hyp_{k}"]) for n in names]) for k in ROUNDS}
         round_rows.append(
-            f"| {label} | " + " | ".join(f"**{mean[k]:.1f}** | {hyp[k]:.0f} | {t[k]:.0f}" for k in ROUNDS) + " |"
+            f"| {label} | " + " | ".join(f"**{mean[k]:.1f}** | {hyp[k]:.0f} | {t[k]}" for k in ROUNDS) + " |"
         )
     return rows, cost_rows, round_rows, results
 
@@ -158,7 +171,7 @@ ROUNDS = ("energy10", "budget", "rescue")  # the table of the stopping rule and 
 
 
 def _rounds(r, key):
-    return f"{_spread(r[key])} | {np.mean(r['hyp_' + key]):.0f} | {1e3 * np.median(r['t_' + key]):.0f}"
+    return f"{_spread(r[key])} | {np.mean(r['hyp_' + key]):.0f} | {_ms(r, key)}"
 
 
 def progressive_x_note():
@@ -249,7 +262,9 @@ def main(argv=None):
             "The 11 AdelaideRMF multi-homography development scenes: unihouse and elderhalla (sample_pairs/) and "
             "the 9 of `../shared/datasets/planes_dev/`. Misclassification error (%) after the best one-to-one "
             "assignment of found planes to true planes (outliers are label 0), mean [min, max] over seeds "
-            f"0..{a.seeds - 1}; time: the median over the seeds, in ms, on this machine's CPU (one process). "
+            f"0..{a.seeds - 1}; time: the median over the seeds, in ms, wall / CPU (the process's CPU time, every "
+            "thread counted: on this shared 2-core machine the wall time grows with other processes' load, the "
+            "CPU time much less), one process. "
             "Overall rows: the mean of the scenes' mean errors and the median of their times. Ours: "
             "`grow_planes` with rounds of at most 100 hypotheses, each stopped once a plane of the label cost's "
             "10 matches would have been seeded with 99 % probability (explorer/planar/growth_stopping.py), and the "

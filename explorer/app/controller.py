@@ -18,22 +18,19 @@ import numpy as np
 
 import explorer
 from explorer.app import errors
-from explorer.app import jobs as jobs_module
+from explorer.app.deferred import Deferred
+from explorer.app.estimation import Estimation
 from explorer.app.match_rows import appended, kept_rows
 from explorer.app.options_text import parse_options
 from explorer.app.session import session_dir
 from explorer.app.session_actions import SessionActions, result_summary
 from explorer.app.session_store import SessionStore
 from explorer.app.state import AppState
-from explorer.failure import EstimationFailure
 from explorer.geometry.epipolar import rms, symmetric_residuals
-from explorer.progress import Cancelled
 
 DEFAULT_MAX_SIZE = 1024
 AUTOSAVE_DELAY = 0.25  # s after the last edit (in a kernel; at once elsewhere)
 ESTIMATE_DELAY = 0.005  # s: lets the redraw of an edit leave the kernel before the estimate
-BACKGROUND_METHODS = frozenset({"lmeds", "ransac", "msac", "lo_ransac", "usac", "reprojection", "m_estimator"})
-_FIT_KEYS = ("x1", "x2", "s1", "s2", "model", "method", "options")
 _ROWS = {"match": "matches", "segment": "segment matches"}
 _KINDS = {"match": ("x1", "x2", 2, "pending"), "segment": ("s1", "s2", 4, "pending_segment")}
 
@@ -74,16 +71,14 @@ class Controller(SessionActions):
         self.pair = None
         self.matcher = "sift"
         self.matcher_options: dict = {}
-        self._fit_key = None
         self._estimate_note = self._said = ""
         self._listeners: list = []
         self._version_listeners: list = []
-        self._scheduled: dict = {}
-        self.defer = False  # see deferring()
         self.log = errors.log_of(self.state)  # the errors shown under the status line
-        self.jobs = None  # a JobRunner: robust estimates run as jobs there (see _background_estimate)
+        self.deferred = Deferred(self.state, self.report)  # see deferring()
+        self.estimation = Estimation(self)  # what the result was fitted to; robust fits as jobs
+        self.jobs = None  # a JobRunner: robust estimates run as jobs there (Estimation.in_background)
         self.overlay_layers: list = []  # extra layers of the canvas overlay: attach_layer, detach_layer
-        self._rerun = False
         self.state.observe(self._on_revision, "revision")
 
     # ----------------------------------------------------------------- events
@@ -117,33 +112,9 @@ class Controller(SessionActions):
         self._estimate_note = self._said = ""
         self._notify()
         if self.auto_estimate:
-            self._later("estimate", self._estimate_and_notify, ESTIMATE_DELAY)
+            self.deferred.later("estimate", self.estimation.after_edit, ESTIMATE_DELAY)
         if self.autosave:
-            self._later("autosave", self._autosave, AUTOSAVE_DELAY)
-
-    def _estimate_and_notify(self) -> None:
-        if self._background_estimate():
-            return
-        before = self.state.result
-        if self.estimate(force=False) is not before:
-            self._notify()
-
-    def _later(self, key: str, fn, delay: float) -> None:
-        """Run ``fn`` after ``delay`` s on the kernel's event loop, once per key, inside
-        :meth:`deferring`; at once otherwise, or outside a kernel."""
-        loop = jobs_module.kernel_loop() if self.defer else None
-        if loop is None:
-            fn()
-            return
-        old = self._scheduled.pop(key, None)
-        if old is not None:
-            old.cancel()
-
-        def run():
-            self._scheduled.pop(key, None)
-            errors.guarded(fn, key, self.state)()  # a failure here must reach the user, not the kernel's log
-
-        self._scheduled[key] = loop.call_later(delay, run)
+            self.deferred.later("autosave", self._autosave, AUTOSAVE_DELAY)
 
     @contextlib.contextmanager
     def deferring(self):
@@ -151,22 +122,14 @@ class Controller(SessionActions):
         after the handler, on the kernel's event loop, so that the redraw leaves first. Outside
         it, they run before an action returns (a script sees the new result at once). An
         exception raised inside is reported (status line and error log), never lost in the
-        canvas's event dispatch."""
-        old, self.defer = self.defer, True
-        try:
+        canvas's event dispatch (:class:`explorer.app.deferred.Deferred`)."""
+        with self.deferred.deferring():
             yield self
-        except Exception as exc:
-            self.report("canvas event", exc)
-        finally:
-            self.defer = old
 
     def flush(self) -> None:
         """Run a pending estimate and autosave now."""
-        for key, fn in (("estimate", self._estimate_and_notify), ("autosave", self._autosave)):
-            h = self._scheduled.pop(key, None)
-            if h is not None:
-                h.cancel()
-                fn()
+        self.deferred.run_now("estimate", self.estimation.after_edit)
+        self.deferred.run_now("autosave", self._autosave)
 
     @property
     def jobs(self):
@@ -369,48 +332,10 @@ class Controller(SessionActions):
         """Estimate F or H from the current matches with the chosen method (``rng=0``); the
         result (or an EstimationFailure carrying a caller's-mistake message) goes to
         ``state.result`` and a sentence to ``state.status``."""
-        key = self._current_key()
-        if not force and self._same_key(key):
-            return self.state.result
-        self._fit_key = key
-        return self._apply(self._fit())
+        return self.estimation.run(force=force)
 
-    def _current_key(self) -> tuple:
-        st = self.state
-        keys = _FIT_KEYS if st.model == "homography" else tuple(k for k in _FIT_KEYS if k not in ("s1", "s2"))
-        # arrays by identity (they are read-only: a change is a new array; holding them here
-        # keeps their ids from being reused), settings by value
-        return tuple(getattr(st, k) if k in ("x1", "x2", "s1", "s2") else repr(getattr(st, k)) for k in keys)
-
-    def _same_key(self, key) -> bool:
-        old = self._fit_key
-        return (
-            old is not None
-            and len(old) == len(key)
-            and all(a is b if isinstance(b, np.ndarray) else a == b for a, b in zip(old, key))
-        )
-
-    def _fit(self, progress=None, cancel=None):
-        """The estimate of the current matches and settings (the package's call), or the
-        failure a caller's mistake (too few matches, a bad option) gives."""
-        st = self.state
-        try:
-            if st.model == "homography":
-                kw = {}
-                if st.n_segments:
-                    kw = {"lines1": st.s1, "lines2": st.s2}
-                x1, x2 = (st.x1, st.x2) if st.n_matches else (None, None)
-                return explorer.estimate_homography(x1, x2, method=st.method, rng=0, **kw, **st.options)
-            extra = {} if progress is None else {"progress": progress, "cancel": cancel}
-            return explorer.estimate_fundamental(st.x1, st.x2, st.method, rng=0, **st.options, **extra)
-        except ValueError as exc:  # the caller's mistake: the estimators validate their options
-            return EstimationFailure(st.method, str(exc))
-        except Cancelled:
-            raise  # the job runner says how far it got
-        except Exception as exc:  # a bug: shown as an error with its traceback, not as quiet text
-            return EstimationFailure(st.method, self.report(f"estimate ({st.method})", exc))
-
-    def _apply(self, result):
+    def apply_result(self, result):
+        """Make ``result`` the state's result and say it in the status line; returns it."""
         st = self.state
         st.result = result
         if result:
@@ -421,40 +346,6 @@ class Controller(SessionActions):
         st.status = f"{self._said} | {note}" if self._said else note
         self._said = ""
         return result
-
-    def _background_estimate(self) -> bool:
-        """In a kernel, a robust estimate of F (LMedS, RANSAC, ... with many samples can take
-        seconds) runs as a job of ``self.jobs``: progress bar, Cancel, the UI stays live. A
-        newer edit cancels the running estimate and starts again when it has stopped. Returns
-        False when the estimate should run here and now instead."""
-        st, jobs = self.state, self.jobs
-        if (
-            jobs is None
-            or st.model != "fundamental"
-            or st.method not in BACKGROUND_METHODS
-            or jobs_module.kernel_loop() is None
-        ):
-            return False
-        if jobs.running:
-            if jobs.name != "estimate":
-                return False  # another long job holds the worker: estimate here
-            self._rerun = True
-            jobs.cancel()
-            return True
-        key = self._current_key()
-        if self._same_key(key):
-            return True
-        self._fit_key, self._rerun = key, False
-
-        def done(result):
-            if self._rerun:  # the matches changed while it ran: start again on the new ones
-                self._fit_key = None
-                self._estimate_and_notify()
-            elif self._same_key(self._current_key()):
-                self._apply(result)
-                self._notify()
-
-        return jobs.start("estimate", lambda progress, cancel: self._fit(progress, cancel), done)
 
     def set_show_plane(self, flag: bool) -> None:
         """Highlight (or not) the matches of the dominant plane that the model selection of
@@ -519,7 +410,7 @@ class Controller(SessionActions):
         residuals = symmetric_residuals(G, st.x1, st.x2)
         info = {**r.info, "solution": int(index)}
         chosen = dataclasses.replace(r, F=G, residuals=residuals, model_selection=None, info=info)
-        self._apply(chosen)
+        self.apply_result(chosen)
         self._notify()
         return True
 

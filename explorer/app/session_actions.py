@@ -169,7 +169,7 @@ class SessionActions:
                 st.pending = st.pending_segment = st.selection = st.hover = None
                 st.result = None
             st.reset_history()
-            self._fit_key = None
+            self.estimation.forget()
             self.estimate(force=True)
             st.revision += 1
             self._notify()
