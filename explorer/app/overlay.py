@@ -224,6 +224,90 @@ def _plane_rows(controller, result, n):
     return plane
 
 
+class _EpipolarRows:
+    """The epipolar-line rows of one overlay: computed here (``lines``, ``bg``: line rows of
+    :func:`line_rows`) or, with ``in_canvas``, points for the canvas to draw from F (``epi``)."""
+
+    def __init__(self, F, size: dict, in_canvas: bool):
+        self.F, self.size, self.in_canvas = F, size, in_canvas
+        self.lines, self.bg, self.epi = [], [], []
+
+    def add(self, side: int, pts, rgb, *, background: bool = False) -> None:
+        """The lines in the other image of points ``pts`` (n, 2) of image ``side``."""
+        from explorer import epipolar_lines
+
+        if self.F is None or not len(pts):
+            return
+        if self.in_canvas:
+            self.epi.append(np.c_[np.full(len(pts), side), pts, np.tile(rgb, (len(pts), 1))])
+            return
+        out = self.bg if background else self.lines
+        out.append(line_rows(3 - side, epipolar_lines(self.F, pts, from_image=side), self.size[3 - side], rgb))
+
+
+def _marks_and_lines(controller, H, epi: _EpipolarRows, marks: list, all_lines: bool, flags) -> None:
+    """The epipolar lines of every match (``all_lines``), of the selected and pending points
+    and of the hovered one (unless the canvas draws it), into ``epi``; the pending point, the
+    hovered point's transfer by H and the epipoles into ``marks`` (side, x, y, kind)."""
+    st = controller.state
+    if all_lines and st.n_matches and not epi.in_canvas:
+        for flag, rgb in ALL_RGB.items():
+            m = flags == flag
+            epi.add(1, st.x1[m], rgb, background=True)
+            epi.add(2, st.x2[m], rgb, background=True)
+    sel = st.selection
+    if sel is not None and sel[0] == "match" and 0 <= sel[1] < st.n_matches:
+        epi.add(1, st.x1[sel[1] : sel[1] + 1], SELECTED_RGB)
+        epi.add(2, st.x2[sel[1] : sel[1] + 1], SELECTED_RGB)
+    if st.pending is not None:
+        side, x, y = st.pending
+        marks.append((side, x, y, 0))
+        epi.add(side, np.array([[x, y]]), PENDING_RGB)
+    if st.pending_segment is not None:
+        side, *seg = st.pending_segment
+        epi.lines.append(np.r_[side, seg, PENDING_RGB][None])
+    if st.hover is not None:
+        side, x, y = st.hover
+        if not epi.in_canvas:
+            epi.add(side, np.array([[x, y]]), HOVER_RGB)
+        if H is not None:
+            _transfer_mark(H, side, x, y, marks)
+    eps = controller.epipoles()
+    if eps is not None:
+        for side, e in ((1, eps[0]), (2, eps[1])):
+            if np.all(np.isfinite(e)) and np.all(np.abs(e) < 1e6):
+                marks.append((side, e[0], e[1], 1))
+
+
+def _transfer_mark(H, side: int, x: float, y: float, marks: list) -> None:
+    """The mark of pixel (x, y) of image ``side`` transferred by H (x2 ~ H x1) into the other."""
+    T = H if side == 1 else np.linalg.inv(H)
+    h = T @ np.array([x, y, 1.0])
+    q = h[:2] / h[2] if abs(h[2]) > 1e-12 else np.full(2, np.inf)
+    if np.all(np.isfinite(q)):
+        marks.append((3 - side, q[0], q[1], 2))
+
+
+def _extra_rows(controller, result) -> dict:
+    """The attached layers' rows (:func:`_layers`), with the dominant plane's squares unless a
+    layer draws dots of its own (the planes view owns them)."""
+    st = controller.state
+    extra = _layers(controller)
+    plane = _plane_rows(controller, result, st.n_matches) if getattr(controller, "show_plane", False) else None
+    if plane is not None and plane.any() and not extra["dots"]:
+        extra["dots"] += [
+            dot_rows(1, st.x1[plane], SQUARE, DOMINANT_PLANE_RGB),
+            dot_rows(2, st.x2[plane], SQUARE, DOMINANT_PLANE_RGB),
+        ]
+    return extra
+
+
+def _stacked(parts: list, cols: int) -> np.ndarray:
+    """Row blocks stacked into one (n, cols) array (empty: (0, cols))."""
+    got = [r.reshape(-1, cols) for r in parts]
+    return np.vstack(got) if got else np.zeros((0, cols))
+
+
 def build_overlay(controller, *, all_lines: bool = False, lines_in_canvas: bool = False) -> dict:
     """Keyword arguments of :meth:`explorer.app.canvas.PairCanvas.set_overlay` for the state
     of ``controller``: match markers coloured by the current estimate, segments, the
@@ -234,90 +318,35 @@ def build_overlay(controller, *, all_lines: bool = False, lines_in_canvas: bool 
     With ``lines_in_canvas`` no epipolar line is computed here: ``F`` goes to the canvas with
     ``all_lines``, the selected and pending points go to ``epi``, and the hovered point's line
     is the canvas's own (drawn at the pointer, without a round trip)."""
-    from explorer import epipolar_lines
-
     st = controller.state
-    size = {1: st.image_sizes[0], 2: st.image_sizes[1]}
     result = st.result
     kind = getattr(result, "model_kind", "") if result else ""
     F = result.F if kind == "fundamental" else None
     H = result.H if kind == "homography" else None
     flags, res = _marker_flags(controller, result, kind, st.n_matches)
-    markers = np.c_[st.x1, st.x2, flags, res]
     seg_flags = np.zeros(st.n_segments)
     if H is not None and len(result.inliers_lines) == st.n_segments:
         seg_flags = np.where(result.inliers_lines, INLIER, OUTLIER)
-    segs = np.c_[st.s1, st.s2, seg_flags]
-
-    rows, marks, bg, epi_rows = [], [], [], []
-
-    def epi(side, pts, rgb, out=rows):
-        if F is not None and len(pts) and lines_in_canvas:
-            epi_rows.append(np.c_[np.full(len(pts), side), pts, np.tile(rgb, (len(pts), 1))])
-        elif F is not None and len(pts):
-            out.append(line_rows(3 - side, epipolar_lines(F, pts, from_image=side), size[3 - side], rgb))
-
-    if all_lines and F is not None and st.n_matches and not lines_in_canvas:
-        for flag, rgb in ALL_RGB.items():
-            m = flags == flag
-            epi(1, st.x1[m], rgb, bg)
-            epi(2, st.x2[m], rgb, bg)
+    epi = _EpipolarRows(F, {1: st.image_sizes[0], 2: st.image_sizes[1]}, lines_in_canvas)
+    marks: list = []
+    _marks_and_lines(controller, H, epi, marks, all_lines, flags)
+    extra = _extra_rows(controller, result)
     sel = st.selection
-    if sel is not None and sel[0] == "match" and 0 <= sel[1] < st.n_matches:
-        epi(1, st.x1[sel[1] : sel[1] + 1], SELECTED_RGB)
-        epi(2, st.x2[sel[1] : sel[1] + 1], SELECTED_RGB)
-    if st.pending is not None:
-        side, x, y = st.pending
-        marks.append((side, x, y, 0))
-        epi(side, np.array([[x, y]]), PENDING_RGB)
-    if st.pending_segment is not None:
-        side, *seg = st.pending_segment
-        rows.append(np.r_[side, seg, PENDING_RGB][None])
-    if st.hover is not None:
-        side, x, y = st.hover
-        if not lines_in_canvas:
-            epi(side, np.array([[x, y]]), HOVER_RGB)
-        if H is not None:
-            T = H if side == 1 else np.linalg.inv(H)
-            h = T @ np.array([x, y, 1.0])  # x2 ~ H x1
-            q = h[:2] / h[2] if abs(h[2]) > 1e-12 else np.full(2, np.inf)
-            if np.all(np.isfinite(q)):
-                marks.append((3 - side, q[0], q[1], 2))
-    eps = controller.epipoles()
-    if eps is not None:
-        for side, e in ((1, eps[0]), (2, eps[1])):
-            if np.all(np.isfinite(e)) and np.all(np.abs(e) < 1e6):
-                marks.append((side, e[0], e[1], 1))
-    extra = _layers(controller)
-    plane = _plane_rows(controller, result, st.n_matches) if getattr(controller, "show_plane", False) else None
-    if plane is not None and plane.any() and not extra["dots"]:  # a view with dots of its own (planes) owns them
-        extra["dots"] += [
-            dot_rows(1, st.x1[plane], SQUARE, DOMINANT_PLANE_RGB),
-            dot_rows(2, st.x2[plane], SQUARE, DOMINANT_PLANE_RGB),
-        ]
-    rows += [r.reshape(-1, LINE_COLS) for r in extra["lines"]]
-    lines = np.vstack(rows) if rows else np.zeros((0, LINE_COLS))
-    bg_lines = np.vstack(bg) if bg else np.zeros((0, LINE_COLS))
-    selected, kind = (-1, "") if sel is None else (sel[1], sel[0])
-
-    def stack(key, cols):
-        got = [r.reshape(-1, cols) for r in extra[key]]
-        return pack(np.vstack(got) if got else np.zeros((0, cols)), cols)
-
+    selected, sel_kind = (-1, "") if sel is None else (sel[1], sel[0])
     return {
-        "shapes": stack("shapes", SHAPE_COLS),
-        "band_lines": stack("band_lines", SHAPE_COLS),
-        "dots": stack("dots", DOT_COLS),
+        "shapes": pack(_stacked(extra["shapes"], SHAPE_COLS), SHAPE_COLS),
+        "band_lines": pack(_stacked(extra["band_lines"], SHAPE_COLS), SHAPE_COLS),
+        "dots": pack(_stacked(extra["dots"], DOT_COLS), DOT_COLS),
         "caption": " | ".join(extra["caption"]),
         "fade_markers": extra["fade_markers"],
-        "markers": pack(markers, MARKER_COLS),
-        "segs": pack(segs, SEGMENT_COLS),
-        "lines": pack(lines, LINE_COLS),
-        "bg_lines": pack(bg_lines, LINE_COLS),
+        "markers": pack(np.c_[st.x1, st.x2, flags, res], MARKER_COLS),
+        "segs": pack(np.c_[st.s1, st.s2, seg_flags], SEGMENT_COLS),
+        "lines": pack(_stacked(epi.lines + extra["lines"], LINE_COLS), LINE_COLS),
+        "bg_lines": pack(_stacked(epi.bg, LINE_COLS), LINE_COLS),
         "marks": pack(np.asarray(marks, float).reshape(-1, MARK_COLS), MARK_COLS),
         "selected": selected,
-        "selected_kind": kind,
-        "epi": pack(np.vstack(epi_rows) if epi_rows else np.zeros((0, EPI_COLS)), EPI_COLS),
+        "selected_kind": sel_kind,
+        "epi": pack(_stacked(epi.epi, EPI_COLS), EPI_COLS),
         "F": np.asarray(F, float).reshape(-1).tolist() if F is not None and lines_in_canvas else None,
         "all_lines": bool(all_lines and lines_in_canvas),
     }

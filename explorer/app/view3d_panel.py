@@ -41,36 +41,11 @@ class View3DPanel(w.VBox):
         st = scene.state  # errors of the callbacks go to this app's log
         go = button("Reconstruct", "ex-reconstruct", scene.reconstruct, "triangulate the inliers of the current F", st)
         go.layout.width, go.button_style = "130px", "primary"
-        self.mode = with_class(w.ToggleButtons(options=MODES, value=scene.mode), "ex-3d-mode")
-        self.display = with_class(w.ToggleButtons(options=DISPLAYS, value=scene.display), "ex-3d-display")
-        self.ellipsoids = with_class(
-            w.Checkbox(value=scene.ellipsoids, description="ellipsoids", indent=False), "ex-3d-ellipsoids"
-        )
-        self.textures = with_class(
-            w.Checkbox(value=scene.textures, description="textures", indent=False), "ex-3d-textures"
-        )
-        for widget, name in ((self.mode, "mode"), (self.display, "display")):
-            widget.style.button_width = "105px"
-            w.link((widget, "value"), (scene, name))
-        for widget, name in ((self.ellipsoids, "ellipsoids"), (self.textures, "textures")):
-            w.link((widget, "value"), (scene, name))
+        self._settings(scene)
         self.status = with_class(w.HTML(), "ex-3d-status")
         self.view = with_class(w.HTML(), "ex-3d-view")
         self.image = with_class(w.Image(format="png", layout=w.Layout(max_width="100%")), "ex-3d-image")
-        self.plane = with_class(w.Dropdown(description="plane", options=[]), "ex-plane")
-        show = button("Show candidates", "ex-gallery-show", self._gallery, "", st)
-        self.angle = with_class(
-            w.Text(
-                placeholder="e.g. 90",
-                description="known angle",
-                tooltip="the angle in space (degrees) of the first two segment matches, on the plane (section 6)",
-            ),
-            "ex-known-angle",
-        )
-        observe(self.angle, self._angle_changed, "value", "Known angle", st)
-        self.gallery_status = with_class(w.HTML(), "ex-gallery-status")
-        self.gallery_image = with_class(w.Image(format="png", layout=w.Layout(max_width="100%")), "ex-gallery-image")
-        self.verdicts = with_class(w.HTML(), "ex-gallery-verdicts")
+        show = self._gallery_controls(st)
         super().__init__(
             [
                 w.HBox([go, self.mode, self.display], layout=w.Layout(flex_flow="row wrap")),
@@ -86,6 +61,44 @@ class View3DPanel(w.VBox):
             ]
         )
         with_class(self, "ex-3d-panel")
+        self._observe(scene, st)
+
+    def _settings(self, scene) -> None:
+        """The frame, display, ellipsoids and textures controls, linked to the scene's traits."""
+        self.mode = with_class(w.ToggleButtons(options=MODES, value=scene.mode), "ex-3d-mode")
+        self.display = with_class(w.ToggleButtons(options=DISPLAYS, value=scene.display), "ex-3d-display")
+        self.ellipsoids = with_class(
+            w.Checkbox(value=scene.ellipsoids, description="ellipsoids", indent=False), "ex-3d-ellipsoids"
+        )
+        self.textures = with_class(
+            w.Checkbox(value=scene.textures, description="textures", indent=False), "ex-3d-textures"
+        )
+        for widget, name in ((self.mode, "mode"), (self.display, "display")):
+            widget.style.button_width = "105px"
+            w.link((widget, "value"), (scene, name))
+        for widget, name in ((self.ellipsoids, "ellipsoids"), (self.textures, "textures")):
+            w.link((widget, "value"), (scene, name))
+
+    def _gallery_controls(self, st):
+        """The candidates' gallery: plane list, known angle, image, verdicts; returns its Show button."""
+        self.plane = with_class(w.Dropdown(description="plane", options=[]), "ex-plane")
+        show = button("Show candidates", "ex-gallery-show", self._gallery, "", st)
+        self.angle = with_class(
+            w.Text(
+                placeholder="e.g. 90",
+                description="known angle",
+                tooltip="the angle in space (degrees) of the first two segment matches, on the plane (section 6)",
+            ),
+            "ex-known-angle",
+        )
+        observe(self.angle, self._angle_changed, "value", "Known angle", st)
+        self.gallery_status = with_class(w.HTML(), "ex-gallery-status")
+        self.gallery_image = with_class(w.Image(format="png", layout=w.Layout(max_width="100%")), "ex-gallery-image")
+        self.verdicts = with_class(w.HTML(), "ex-gallery-verdicts")
+        return show
+
+    def _observe(self, scene, st) -> None:
+        """Redraw on the scene's and the state's changes, and draw once now."""
         observe(scene, self._show_status, "status", "3D status", st)
         observe(scene, self._show_view, ["html", "png"], "3D view", st)
         observe(scene, self._show_gallery, ["gallery_png", "verdicts", "gallery_status"], "Candidates", st)

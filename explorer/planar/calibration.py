@@ -72,6 +72,23 @@ class GridCalibration:
         return True
 
 
+def _checked(corners1, corners2, grid_points, K1, K2, corners3, K3) -> tuple:
+    """The inputs of :func:`calibrate_from_grid` as arrays (x1, x2, grid, K1, K2, corners3,
+    K3); ValueError naming the first bad one."""
+    x1, x2 = as_matches(corners1, corners2, min_count=4, max_abs=MAX_COORDINATE)
+    g = as_points(grid_points, "grid_points", max_abs=MAX_COORDINATE)
+    if g.shape[0] != x1.shape[0]:
+        raise ValueError(f"grid_points must have one row per corner ({x1.shape[0]}), got {g.shape[0]}")
+    K1, K2 = as_intrinsics(K1, "K1"), as_intrinsics(K2, "K2")
+    if (corners3 is None) != (K3 is None):
+        raise ValueError("corners3 and K3 must be given together")
+    if corners3 is not None:
+        corners3, K3 = as_points(corners3, "corners3", max_abs=MAX_COORDINATE), as_intrinsics(K3, "K3")
+        if corners3.shape[0] != x1.shape[0]:
+            raise ValueError(f"corners3 must have one row per corner ({x1.shape[0]}), got {corners3.shape[0]}")
+    return x1, x2, g, K1, K2, corners3, K3
+
+
 def calibrate_from_grid(corners1, corners2, grid_points, K1, K2, *, square=None, corners3=None, K3=None):
     """Relative pose of two (or three) calibrated cameras from a planar grid (section 11).
 
@@ -94,17 +111,7 @@ def calibrate_from_grid(corners1, corners2, grid_points, K1, K2, *, square=None,
     :class:`GridCalibration`, or a falsy EstimationFailure saying why the data do not
     determine the motion (collinear corners, a pure rotation, no visible solution, ...).
     """
-    x1, x2 = as_matches(corners1, corners2, min_count=4, max_abs=MAX_COORDINATE)
-    g = as_points(grid_points, "grid_points", max_abs=MAX_COORDINATE)
-    if g.shape[0] != x1.shape[0]:
-        raise ValueError(f"grid_points must have one row per corner ({x1.shape[0]}), got {g.shape[0]}")
-    K1, K2 = as_intrinsics(K1, "K1"), as_intrinsics(K2, "K2")
-    if (corners3 is None) != (K3 is None):
-        raise ValueError("corners3 and K3 must be given together")
-    if corners3 is not None:
-        corners3, K3 = as_points(corners3, "corners3", max_abs=MAX_COORDINATE), as_intrinsics(K3, "K3")
-        if corners3.shape[0] != x1.shape[0]:
-            raise ValueError(f"corners3 must have one row per corner ({x1.shape[0]}), got {corners3.shape[0]}")
+    x1, x2, g, K1, K2, corners3, K3 = _checked(corners1, corners2, grid_points, K1, K2, corners3, K3)
     square = _square(g, square)
     if isinstance(square, EstimationFailure):
         return square
