@@ -1,6 +1,7 @@
 """The planes view's controller (no widgets): plane growing run and replayed.
 
-:class:`PlanesController` runs :func:`explorer.grow_planes` on the app's matches through
+:class:`PlanesController` runs :func:`explorer.planar.group_planes` (grouping mode of
+:func:`explorer.grow_planes`, on a :class:`~explorer.planar.GrowthOptions`) on the app's matches through
 the app's :class:`~explorer.app.jobs.JobRunner` (progress, cancel, the UI never waits),
 then replays its event history (:meth:`explorer.planar.growing.PlaneGrowth.replay`): seek,
 step forward and back (by event, pass, hypothesis or plane), play and pause on a timer of
@@ -18,9 +19,9 @@ from __future__ import annotations
 import numpy as np
 import traitlets
 
-import explorer
 from explorer.app import overlay as ov
 from explorer.failure import EstimationFailure
+from explorer.planar import GrowthOptions, group_planes
 from explorer.planar.growth_view import current_homography, gate_polygons, growth_context, transfer
 
 STEP_KINDS = ("event", "pass", "hypothesis", "plane")
@@ -151,7 +152,14 @@ class PlanesController(traitlets.HasTraits):
             return False
         self.pause()
         x1, x2, sigma = st.x1, st.x2, (None if self.marginalise else float(self.sigma))
-        kw = {"sigma": sigma, "min_support": int(self.min_support), "hypotheses": int(self.hypotheses)}
+        try:
+            options = GrowthOptions(
+                sigma=sigma, min_support=int(self.min_support), hypotheses=int(self.hypotheses), record=True
+            )
+        except ValueError as exc:
+            self.status = f"plane growing: {exc}"
+            return False
+        kw = {}
         if self.has_intrinsics:
             kw.update(K1=st.K1, K2=st.K2)
         segments = (st.s1, st.s2) if st.n_segments else None
@@ -159,7 +167,7 @@ class PlanesController(traitlets.HasTraits):
             kw.update(lines1=st.s1, lines2=st.s2)
 
         def work(progress, cancel):
-            return explorer.grow_planes(x1, x2, prior=prior, rng=0, record=True, progress=progress, cancel=cancel, **kw)
+            return group_planes(x1, x2, prior=prior, options=options, rng=0, progress=progress, cancel=cancel, **kw)
 
         def done(result):
             self._segments = segments

@@ -50,6 +50,7 @@ from explorer.planar.growth_hypothesis import GrowthRun
 from explorer.planar.growth_matching import match
 from explorer.planar.growth_motion import common_motion, decompose
 from explorer.planar.growth_noise import noise_model
+from explorer.planar.growth_options import GrowthOptions
 from explorer.planar.growth_pool import group_energy
 from explorer.planar.growth_result import Plane, PlaneGrowth
 from explorer.planar.growth_segments import line_point_matches, match_segments
@@ -59,10 +60,20 @@ from explorer.progress import Cancelled, Control
 from explorer.reconstruction.cameras import as_intrinsics
 
 MODES = ("grouping", "matching")
-GROUPINGS = ("greedy", "energy")
 _Frames = Frames  # the name it had here (tests use it)
 
-__all__ = ["MODES", "Event", "Plane", "PlaneGrowth", "grow_planes", "information_update", "mahalanobis"]
+__all__ = [
+    "MODES",
+    "Event",
+    "GrowthOptions",
+    "Plane",
+    "PlaneGrowth",
+    "group_planes",
+    "grow_planes",
+    "information_update",
+    "mahalanobis",
+    "match_planes",
+]
 
 
 def grow_planes(
@@ -93,6 +104,7 @@ def grow_planes(
     record: bool = False,
     progress=None,
     cancel=None,
+    options: GrowthOptions | None = None,
 ) -> PlaneGrowth:
     """Find planes by hypothesis, prediction and verification (section 9).
 
@@ -135,28 +147,101 @@ def grow_planes(
             :func:`explorer.kalman.homography.prior_from_motion` (grouping mode).
         record : keep the rejected candidates of every
         pass in the events (for the app's display; more memory).
+    options : a :class:`~explorer.planar.growth_options.GrowthOptions` holding the settings
+        above (grouping ... record) instead of the keywords; a keyword that differs from its
+        default must then agree with it (else ValueError). The two modes have entry points
+        of their own on one options object: :func:`group_planes` and :func:`match_planes`.
     Returns :class:`PlaneGrowth`; ``labels`` are per tentative match (grouping) or per found
     match (matching), 0 for no plane.
     """
+    settings = {
+        "grouping": grouping,
+        "label_cost": label_cost,
+        "epipolar": epipolar,
+        "sigma": sigma,
+        "confidence": confidence,
+        "min_support": min_support,
+        "max_planes": max_planes,
+        "hypotheses": hypotheses,
+        "max_passes": max_passes,
+        "ambiguity": ambiguity,
+        "record": record,
+    }
+    opts = GrowthOptions.merged(options, settings)
+    v.choice(mode, "mode", MODES)
+    common = {"K1": K1, "K2": K2, "options": opts, "rng": rng, "progress": progress, "cancel": cancel}
+    if mode == "grouping":
+        return group_planes(x1, x2, lines1=lines1, lines2=lines2, prior=prior, **common)
+    return match_planes(x1, x2, keypoints1, keypoints2, segments1=segments1, segments2=segments2, **common)
+
+
+def group_planes(
+    x1,
+    x2,
+    *,
+    lines1=None,
+    lines2=None,
+    prior=None,
+    K1=None,
+    K2=None,
+    options=None,
+    rng=None,
+    progress=None,
+    cancel=None,
+) -> PlaneGrowth:
+    """Grouping mode of :func:`grow_planes` on one :class:`GrowthOptions` (default: the
+    defaults): tentative matches x1, x2 (N, 2) pixels, outliers allowed, and optionally
+    segment matches lines1, lines2 (M, 4), split into planes; K1, K2 (3, 3) and ``prior`` as
+    there. Returns :class:`PlaneGrowth` (or the falsy failure of a cancelled run)."""
+    return _grow("grouping", (x1, x2, lines1, lines2, prior), options, K1, K2, rng, progress, cancel)
+
+
+def match_planes(
+    x1,
+    x2,
+    keypoints1,
+    keypoints2,
+    *,
+    segments1=None,
+    segments2=None,
+    K1=None,
+    K2=None,
+    options=None,
+    rng=None,
+    progress=None,
+    cancel=None,
+) -> PlaneGrowth:
+    """Matching mode of :func:`grow_planes` on one :class:`GrowthOptions`: a few seed matches
+    x1, x2 (n >= 4, 2) pixels, detected unmatched keypoints1 (N1, 2), keypoints2 (N2, 2)
+    matched plane by plane, and optionally segments1 (M1, 4), segments2 (M2, 4) matched once
+    the planes are found; K1, K2 (3, 3) as there. Returns :class:`PlaneGrowth`."""
+    return _grow(
+        "matching", (x1, x2, keypoints1, keypoints2, segments1, segments2), options, K1, K2, rng, progress, cancel
+    )
+
+
+def _grow(mode, inputs, options, K1, K2, rng, progress, cancel) -> PlaneGrowth:
+    """One run of either mode on checked options: the run's settings, the mode's steps, the
+    planes' decomposition and common motion with K1, K2."""
     t0 = time.perf_counter()
-    K1, K2 = _check_options(mode, sigma, confidence, min_support, max_planes, hypotheses, max_passes, ambiguity, K1, K2)
-    v.choice(grouping, "grouping", GROUPINGS)
-    v.positive(label_cost, "label_cost")
-    energy = mode == "grouping" and grouping == "energy"
-    gen = v.as_rng(rng)
-    control, gate = Control(progress, cancel, total=hypotheses * max_planes), chi2_quantile(confidence, 2)
-    support = max(4, int(np.ceil(label_cost))) if energy else min_support
-    run = GrowthRun(gate, support, max_planes, hypotheses, max_passes, ambiguity, record, gen, control, [])
-    run.regrow, run.label_cost = energy, (label_cost if energy else None)
-    run.noise, run.epipolar = noise_model(sigma, energy, gate), bool(epipolar)
+    o = GrowthOptions() if options is None else GrowthOptions.merged(options, {})
+    K1, K2 = _intrinsics(K1, K2)
+    energy = mode == "grouping" and o.grouping == "energy"
+    control, gate = Control(progress, cancel, total=o.hypotheses * o.max_planes), chi2_quantile(o.confidence, 2)
+    support = max(4, int(np.ceil(o.label_cost))) if energy else o.min_support
+    run = GrowthRun(
+        gate, support, o.max_planes, o.hypotheses, o.max_passes, o.ambiguity, o.record, v.as_rng(rng), control, []
+    )
+    run.regrow, run.label_cost = energy, (o.label_cost if energy else None)
+    run.noise, run.epipolar = noise_model(o.sigma, energy, gate), bool(o.epipolar)
     sigma = run.noise.sigma
-    prim = as_primitives(x1, x2)
+    prim = as_primitives(*inputs[:2])
     try:
         with np.errstate(all="ignore"):
             if mode == "grouping":
-                out = _grouping(prim, x1, x2, lines1, lines2, sigma, prior, run)
+                out = _grouping(prim, *inputs, sigma, run)
             else:
-                out = _matching(prim, keypoints1, keypoints2, segments1, segments2, sigma, run)
+                out = _matching(prim, *inputs[2:], sigma, run)
     except Cancelled as exc:
         from explorer.failure import EstimationFailure
 
@@ -168,25 +253,13 @@ def grow_planes(
         decompose(planes, K1, K2, *zip(*pts))
         info["motion"] = common_motion(planes)
     result = PlaneGrowth(mode, labels, planes, run.events, time.perf_counter() - t0, matches, info, line_labels)
-    if mode == "matching" and segments1 is not None and K1 is not None:
+    if mode == "matching" and inputs[4] is not None and K1 is not None:
         result.info["line_point_matches"] = line_point_matches(result, *segments, K1, K2)
     return result
 
 
-def _check_options(mode, sigma, confidence, min_support, max_planes, hypotheses, max_passes, ambiguity, K1, K2):
-    """ValueError naming the first bad option of :func:`grow_planes`; returns K1, K2 checked."""
-    v.choice(mode, "mode", MODES)
-    if sigma is not None:
-        v.positive(sigma, "sigma")
-    v.probability(confidence, "confidence")
-    for name, val in (
-        ("min_support", min_support),
-        ("max_planes", max_planes),
-        ("hypotheses", hypotheses),
-        ("max_passes", max_passes),
-    ):
-        v.positive(val, name, integer=True)
-    v.probability(ambiguity, "ambiguity")
+def _intrinsics(K1, K2):
+    """K1, K2 checked (both or neither; upper triangular, invertible), or (None, None)."""
     if (K1 is None) != (K2 is None):
         raise ValueError("K1 and K2 must be given together")
     if K1 is not None:
@@ -194,7 +267,7 @@ def _check_options(mode, sigma, confidence, min_support, max_planes, hypotheses,
     return None, None
 
 
-def _grouping(prim, x1, x2, lines1, lines2, sigma, prior, run):
+def _grouping(prim, x1, x2, lines1, lines2, prior, sigma, run):
     """Grouping mode: (labels, planes, None, line_labels, per-plane matches, info, None)."""
     if prim.n_points < 4:
         raise ValueError(f"x1, x2: grouping needs at least 4 matches, got {prim.n_points}")
