@@ -80,8 +80,43 @@ function strokeShapes(ctx, L, side, px) {
   ctx.setLineDash([]);
 }
 
-// dots (side x y shape r g b): 0 disc, 1 ring, 2 star, 3 x cross, 4 square, 5 diamond;
-// one path per run of equal shape and colour, a dark outline so they read on any image
+// the path of one dot of shape 0 disc, 1 ring, 2 star, 3 x cross, 4 square, 5 diamond at (x, y)
+function dotPath(ctx, shape, x, y, px) {
+  if (shape === 0) {
+    const r = 3.2 * px;
+    ctx.moveTo(x + r, y);
+    ctx.arc(x, y, r, 0, 2 * Math.PI);
+  } else if (shape === 1) {
+    const r = 5.5 * px;
+    ctx.moveTo(x + r, y);
+    ctx.arc(x, y, r, 0, 2 * Math.PI);
+  } else if (shape === 2) {
+    for (let j = 0; j < 10; j++) {
+      const r = (j % 2 ? 3.5 : 9) * px, a = -Math.PI / 2 + (j * Math.PI) / 5;
+      if (j === 0) ctx.moveTo(x + r * Math.cos(a), y + r * Math.sin(a));
+      else ctx.lineTo(x + r * Math.cos(a), y + r * Math.sin(a));
+    }
+    ctx.closePath();
+  } else if (shape === 3) {
+    const q = 4.5 * px;
+    ctx.moveTo(x - q, y - q);
+    ctx.lineTo(x + q, y + q);
+    ctx.moveTo(x - q, y + q);
+    ctx.lineTo(x + q, y - q);
+  } else if (shape === 4) {
+    ctx.rect(x - 2.5 * px, y - 2.5 * px, 5 * px, 5 * px);
+  } else {
+    const q = 7 * px;
+    ctx.moveTo(x, y - q);
+    ctx.lineTo(x + q, y);
+    ctx.lineTo(x, y + q);
+    ctx.lineTo(x - q, y);
+    ctx.closePath();
+  }
+}
+
+// dots (side x y shape r g b) of one side (shapes: dotPath); one path per run of equal shape
+// and colour, a dark outline so they read on any image
 function drawDots(ctx, D, side, px) {
   if (!D || !D.length) return;
   let key = "", shape = 0;
@@ -112,38 +147,7 @@ function drawDots(ctx, D, side, px) {
       shape = D[i + 3];
       key = k;
     }
-    const x = D[i + 1], y = D[i + 2];
-    if (shape === 0) {
-      const r = 3.2 * px;
-      ctx.moveTo(x + r, y);
-      ctx.arc(x, y, r, 0, 2 * Math.PI);
-    } else if (shape === 1) {
-      const r = 5.5 * px;
-      ctx.moveTo(x + r, y);
-      ctx.arc(x, y, r, 0, 2 * Math.PI);
-    } else if (shape === 2) {
-      for (let j = 0; j < 10; j++) {
-        const r = (j % 2 ? 3.5 : 9) * px, a = -Math.PI / 2 + (j * Math.PI) / 5;
-        if (j === 0) ctx.moveTo(x + r * Math.cos(a), y + r * Math.sin(a));
-        else ctx.lineTo(x + r * Math.cos(a), y + r * Math.sin(a));
-      }
-      ctx.closePath();
-    } else if (shape === 3) {
-      const q = 4.5 * px;
-      ctx.moveTo(x - q, y - q);
-      ctx.lineTo(x + q, y + q);
-      ctx.moveTo(x - q, y + q);
-      ctx.lineTo(x + q, y - q);
-    } else if (shape === 4) {
-      ctx.rect(x - 2.5 * px, y - 2.5 * px, 5 * px, 5 * px);
-    } else {
-      const q = 7 * px;
-      ctx.moveTo(x, y - q);
-      ctx.lineTo(x + q, y);
-      ctx.lineTo(x, y + q);
-      ctx.lineTo(x - q, y);
-      ctx.closePath();
-    }
+    dotPath(ctx, shape, D[i + 1], D[i + 2], px);
   }
   flush();
 }
@@ -264,6 +268,544 @@ function bufferFloats(b) {
   return new Float32Array(b.buffer.slice(b.byteOffset, b.byteOffset + b.byteLength));
 }
 
+const EMPTY = new Float32Array(0);
+
+// ------------------------------------------------------------------ overlays
+// the overlay's message protocol (explorer/app/overlay_diff.py) over a view's layers `data`
+// (name -> packed rows) and `values`: a diff applies at the view's seq, anything else makes
+// the view say hello (again after 2 s) and wait for a full message (base -1). apply returns
+// {full, changed: the names of the layers and values it set}, or null when it set nothing
+function overlayProtocol(data, values, stats, send) {
+  let seq = 0, waitingFull = true, helloAt = 0;
+  function hello() {
+    waitingFull = true;
+    helloAt = performance.now();
+    send({ type: "hello" });
+  }
+  function apply(content, buffers) {
+    const full = content.base === -1;
+    if (!full && (waitingFull || content.base !== seq)) {
+      if (!waitingFull || performance.now() - helloAt > 2000) {
+        stats.resyncs++;
+        hello();
+      }
+      return null;
+    }
+    for (const [name, [start, deleted, k]] of Object.entries(content.layers)) {
+      const next = applySplice(full ? EMPTY : data[name], start, deleted, bufferFloats(buffers[k]), COLS[name]);
+      if (!next) {
+        hello();
+        return null;
+      }
+      data[name] = next;
+    }
+    if (full) for (const name of Object.keys(COLS)) if (!(name in content.layers)) data[name] = EMPTY;
+    Object.assign(values, content.values);
+    seq = content.seq;
+    waitingFull = false;
+    stats.messages++;
+    return { full, changed: new Set([...Object.keys(content.layers), ...Object.keys(content.values)]) };
+  }
+  return { hello, apply, seq: () => seq };
+}
+
+// the epipolar line rows (side xa ya xb yb r g b) computed here from F (null: none): `all`,
+// of every match's points when allLines (coloured by its flag, spec.flag_rgb), and `epi`, of
+// the points of the epi layer; sz the image sizes [w1, h1, w2, h2]
+function deriveLines(f, data, allLines, spec, sz) {
+  const out = { all: [], epi: [] };
+  if (!f) return out;
+  const M = data.markers, mc = COLS.markers;
+  if (allLines && M.length) {
+    const flagOf = (k) => spec.flag_rgb[M[k * mc + 4]] || spec.flag_rgb[0];
+    out.all = epipolarRows(f, 1, M, mc, 0, sz, flagOf).concat(epipolarRows(f, 2, M, mc, 2, sz, flagOf));
+  }
+  const E = data.epi, ec = COLS.epi;
+  for (let i = 0; i < E.length; i += ec) {
+    const col = [E[i + 3], E[i + 4], E[i + 5]];
+    out.epi = out.epi.concat(epipolarRows(f, E[i], E.subarray(i + 1, i + 3), 2, 0, sz, () => col));
+  }
+  return out;
+}
+
+// the line row of the pointer's point hover {side, x, y} in the other image, or null
+function hoverLine(f, hover, sz, colour) {
+  if (!f || !hover) return null;
+  const row = epipolarRows(f, hover.side, [hover.x, hover.y], 2, 0, sz, () => colour);
+  return row.length ? row : null;
+}
+
+// what a view shows, counted on the root's dataset d (for tests): lines counts the kernel's,
+// the derived ones and the hover line when `hovered`
+function writeCounts(d, data, lines, hovered, caption) {
+  d.nMatches = String(data.markers.length / COLS.markers);
+  d.nSegments = String(data.segs.length / COLS.segs);
+  d.nLines = String(
+    (data.lines.length + data.bg_lines.length + lines.all.length + lines.epi.length) / COLS.lines + (hovered ? 1 : 0),
+  );
+  d.nShapes = String(data.shapes.length / COLS.shapes);
+  d.nBandLines = String(data.band_lines.length / COLS.band_lines);
+  d.nDots = String(data.dots.length / COLS.dots);
+  d.caption = caption || "";
+}
+
+// the cached layers of view v that show something in `changed` (LAYERS; all when full) are
+// redrawn at its next draw
+function markStale(v, full, changed) {
+  for (const [name, deps] of Object.entries(LAYERS)) if (full || deps.some((d) => changed.has(d))) v.layers[name].ok = false;
+}
+
+function invalidate(v) {
+  for (const L of Object.values(v.layers)) L.ok = false;
+}
+
+// ------------------------------------------------------------------ views
+// one image's view in `root`: its canvas (backing store: the image size), coordinates label,
+// loupe and still layers (LAYERS), view transform s, ox, oy (backing pixels)
+function makeView(side, root) {
+  const wrap = document.createElement("div");
+  wrap.className = "ex-view";
+  const c = document.createElement("canvas");
+  c.className = side === 1 ? "ex-left" : "ex-right";
+  c.dataset.side = String(side);
+  c.width = 1;
+  c.height = 1;
+  const label = document.createElement("div");
+  label.className = "ex-coords";
+  label.textContent = `image ${side}`;
+  const loupe = document.createElement("canvas");
+  loupe.className = "ex-loupe";
+  loupe.width = loupe.height = LOUPE_CSS_PX;
+  loupe.style.width = loupe.style.height = `${LOUPE_CSS_PX}px`;
+  wrap.appendChild(c);
+  wrap.appendChild(label);
+  wrap.appendChild(loupe);
+  root.appendChild(wrap);
+  // the still layers, each redrawn only when what it shows changes (LAYERS)
+  const layers = {};
+  for (const name of Object.keys(LAYERS)) {
+    const canvas = document.createElement("canvas");
+    canvas.width = canvas.height = 1;
+    layers[name] = { canvas, ctx: canvas.getContext("2d"), ok: false };
+  }
+  return { side, wrap, c, label, loupe, ctx: c.getContext("2d"), layers, bitmap: null, s: 1, ox: 0, oy: 0 };
+}
+
+// the PNG bytes dv (a DataView; none: nothing) as view v's image, its backing store w x h
+// (0: the image's size), the view at fit
+async function loadImage(v, dv, w, h) {
+  if (!dv || !dv.byteLength) return;
+  const blob = new Blob([dv], { type: "image/png" });
+  v.bitmap = await createImageBitmap(blob);
+  v.c.width = w || v.bitmap.width;
+  v.c.height = h || v.bitmap.height;
+  for (const L of Object.values(v.layers)) {
+    L.canvas.width = v.c.width;
+    L.canvas.height = v.c.height;
+  }
+  v.s = 1;
+  v.ox = v.oy = 0;
+  invalidate(v);
+}
+
+// backing pixels per CSS pixel of a view
+const density = (v) => v.c.width / Math.max(1, v.c.clientWidth);
+
+// the image point {x, y} and backing pixel {bx, by} under a pointer event e in view v
+function toImage(v, e) {
+  const k = density(v), r = v.c.getBoundingClientRect();
+  const bx = (e.clientX - r.left - v.c.clientLeft) * k;
+  const by = (e.clientY - r.top - v.c.clientTop) * k;
+  return { x: (bx - v.ox) / v.s - 0.5, y: (by - v.oy) / v.s - 0.5, bx, by };
+}
+
+// ctx drawing in image coordinates of view v
+function imageTransform(v, ctx) {
+  ctx.setTransform(v.s, 0, 0, v.s, v.ox, v.oy);
+  ctx.translate(0.5, 0.5); // image coordinates: origin at the centre of the top-left pixel
+}
+
+// view v zoomed by the wheel's deltaY about backing pixel (bx, by), between fit and 40x
+function zoomAt(v, bx, by, deltaY) {
+  const f = Math.exp(-deltaY * 0.0015);
+  const s = Math.min(40, Math.max(1, v.s * f));
+  const g = s / v.s;
+  v.ox = bx - (bx - v.ox) * g;
+  v.oy = by - (by - v.oy) * g;
+  v.s = s;
+  if (s === 1) v.ox = v.oy = 0;
+  invalidate(v);
+}
+
+function resetZoom(v) {
+  v.s = 1;
+  v.ox = v.oy = 0;
+  invalidate(v);
+}
+
+// view v centred on image point (x, y): at `zoom` (> 0), else at focusZoom when at fit, else
+// at its zoom
+function applyFocus(v, x, y, zoom, focusZoom) {
+  const s = zoom > 0 ? zoom : v.s <= 1 + 1e-9 ? focusZoom : v.s;
+  v.s = Math.min(40, Math.max(1, s));
+  v.ox = v.c.width / 2 - (x + 0.5) * v.s;
+  v.oy = v.c.height / 2 - (y + 0.5) * v.s;
+  invalidate(v);
+}
+
+// ------------------------------------------------------------------ hit tests
+// the index of the match whose point in image `side` (markers M) is nearest image point
+// (x, y), within lim image pixels, or -1
+function nearestMarker(M, side, x, y, lim) {
+  const mc = COLS.markers, mo = side === 1 ? 0 : 2;
+  let best = -1, bd = lim * lim;
+  for (let i = 0, k = 0; i < M.length; i += mc, k++) {
+    const dx = M[i + mo] - x, dy = M[i + mo + 1] - y, d = dx * dx + dy * dy;
+    if (d <= bd) {
+      bd = d;
+      best = k;
+    }
+  }
+  return best;
+}
+
+// the index of the segment pair whose segment in image `side` (segs S) is nearest image
+// point (x, y), within lim image pixels, or -1
+function nearestSegment(S, side, x, y, lim) {
+  const sc = COLS.segs, o = side === 1 ? 0 : 4;
+  let best = -1, bd = lim;
+  for (let i = 0, k = 0; i < S.length; i += sc, k++) {
+    const ax = S[i + o], ay = S[i + o + 1], bx = S[i + o + 2], by = S[i + o + 3];
+    const dx = bx - ax, dy = by - ay, L2 = dx * dx + dy * dy || 1;
+    const t = Math.max(0, Math.min(1, ((x - ax) * dx + (y - ay) * dy) / L2));
+    const d = Math.hypot(ax + t * dx - x, ay + t * dy - y);
+    if (d <= bd) {
+      bd = d;
+      best = k;
+    }
+  }
+  return best;
+}
+
+// the coordinates label of view v at image point p, with match m's residual (markers M; m -1:
+// none)
+function pointerText(v, p, M, m) {
+  let text = `image ${v.side}: (${p.x.toFixed(1)}, ${p.y.toFixed(1)})  zoom ${v.s.toFixed(2)}`;
+  if (m >= 0) {
+    const mc = COLS.markers, r = M[m * mc + 5], f = M[m * mc + 4];
+    text += `  |  match ${m}: ` + (r >= 0 ? `residual ${r.toFixed(2)} px, ${f === 1 ? "inlier" : "outlier"}` : "not estimated");
+  }
+  return text;
+}
+
+// the key event e as the kernel's key name (delete, escape, undo, redo), or null
+function keyOf(e) {
+  const k = e.key;
+  if (k === "Delete" || k === "Backspace") return "delete";
+  if (k === "Escape") return "escape";
+  if ((e.ctrlKey || e.metaKey) && k.toLowerCase() === "z") return e.shiftKey ? "redo" : "undo";
+  if ((e.ctrlKey || e.metaKey) && k.toLowerCase() === "y") return "redo";
+  return null;
+}
+
+// ------------------------------------------------------------------ drawing
+// Every function draws into ctx in image coordinates (imageTransform) unless it says so; px is
+// one CSS pixel in image pixels, k one CSS pixel in backing pixels.
+
+// segment pairs (segs S) in image `side`, coloured by pair (palette pal) and numbered at the
+// middle
+function drawSegments(ctx, S, side, px, pal) {
+  const sc = COLS.segs, o = side === 1 ? 0 : 4;
+  ctx.font = `${11 * px}px sans-serif`;
+  ctx.lineJoin = "round";
+  for (let i = 0, k = 0; i < S.length; i += sc, k++) {
+    const col = pal[k % pal.length], flag = S[i + 8];
+    const ax = S[i + o], ay = S[i + o + 1], bx = S[i + o + 2], by = S[i + o + 3];
+    ctx.beginPath();
+    ctx.moveTo(ax, ay);
+    ctx.lineTo(bx, by);
+    ctx.setLineDash(flag === 2 ? [5 * px, 4 * px] : []); // an outlier of the homography: dashed
+    ctx.lineWidth = 4 * px;
+    ctx.strokeStyle = "rgba(0,0,0,0.6)";
+    ctx.stroke();
+    ctx.lineWidth = 2 * px;
+    ctx.strokeStyle = rgb(col[0], col[1], col[2]);
+    ctx.stroke();
+    // its pair's number at the middle, the same in both images
+    const mx = (ax + bx) / 2 + 4 * px, my = (ay + by) / 2 - 4 * px;
+    ctx.setLineDash([]);
+    ctx.lineWidth = 3 * px;
+    ctx.strokeStyle = "rgba(0,0,0,0.85)";
+    ctx.strokeText(String(k), mx, my);
+    ctx.fillStyle = flag === 2 ? "#ff3860" : rgb(col[0], col[1], col[2]);
+    ctx.fillText(String(k), mx, my);
+  }
+  ctx.setLineDash([]);
+}
+
+// match markers M in image `side`: a cross per match, coloured by its inlier flag, faded or
+// not (sprites, see stampDots; ctx in backing pixels, view transform s, ox, oy)
+function stampMarkers(ctx, M, side, faded, k, s, ox, oy) {
+  const mc = COLS.markers, mo = side === 1 ? 0 : 2;
+  const size = 2 * Math.ceil(6 * k), r = 4 * k;
+  ctx.globalAlpha = faded ? 0.35 : 1;
+  for (let i = 0; i < M.length; i += mc) {
+    const f = M[i + 4];
+    const sp = sprite(`cross ${f} ${size} ${k}`, size, (c, m) => {
+      c.lineWidth = 1.5 * k;
+      c.strokeStyle = FLAG_COLOURS[f] || FLAG_COLOURS[0];
+      c.beginPath();
+      c.moveTo(m - r, m);
+      c.lineTo(m + r, m);
+      c.moveTo(m, m - r);
+      c.lineTo(m, m + r);
+      c.stroke();
+    });
+    ctx.drawImage(sp, Math.round((M[i + mo] + 0.5) * s + ox) - size / 2, Math.round((M[i + mo + 1] + 0.5) * s + oy) - size / 2);
+  }
+  ctx.globalAlpha = 1;
+}
+
+// the selected match (markers M: a white ring) or segment (segs S: a white band) in image
+// `side`; sel its index (-1: none), kind "match" or "segment"
+function drawSelection(ctx, M, S, side, px, sel, kind) {
+  const mc = COLS.markers, mo = side === 1 ? 0 : 2;
+  const sc = COLS.segs, o = side === 1 ? 0 : 4;
+  if (sel >= 0 && kind === "match" && sel * mc < M.length) {
+    const i = sel * mc;
+    ctx.beginPath();
+    ctx.arc(M[i + mo], M[i + mo + 1], 7 * px, 0, 2 * Math.PI);
+    ctx.lineWidth = 4 * px; // a dark halo under the white ring: visible on white and black
+    ctx.strokeStyle = "rgba(0,0,0,0.8)";
+    ctx.stroke();
+    ctx.lineWidth = 2 * px;
+    ctx.strokeStyle = "#ffffff";
+    ctx.stroke();
+  }
+  if (sel >= 0 && kind === "segment" && sel * sc < S.length) {
+    const i = sel * sc;
+    ctx.beginPath();
+    ctx.lineWidth = 5 * px;
+    ctx.strokeStyle = "rgba(255,255,255,0.8)";
+    ctx.moveTo(S[i + o], S[i + o + 1]);
+    ctx.lineTo(S[i + o + 2], S[i + o + 3]);
+    ctx.stroke();
+  }
+}
+
+// marks K (side x y kind) of image `side`
+function drawMarks(ctx, K, side, px) {
+  const kc = COLS.marks; // 0 pending point, 1 epipole, 2 transferred point
+  for (let i = 0; i < K.length; i += kc) {
+    if (K[i] !== side) continue;
+    const x = K[i + 1], y = K[i + 2], kind = K[i + 3];
+    ctx.beginPath();
+    ctx.lineWidth = 2 * px;
+    if (kind === 0) {
+      ctx.arc(x, y, 6 * px, 0, 2 * Math.PI);
+      ctx.lineWidth = 4 * px;
+      ctx.strokeStyle = "rgba(0,0,0,0.8)";
+      ctx.stroke();
+      ctx.lineWidth = 2 * px;
+      ctx.strokeStyle = "#ffff00";
+    } else if (kind === 1) {
+      ctx.strokeStyle = "#ff4dff";
+      const q = 8 * px;
+      ctx.moveTo(x - q, y - q);
+      ctx.lineTo(x + q, y + q);
+      ctx.moveTo(x - q, y + q);
+      ctx.lineTo(x + q, y - q);
+    } else {
+      ctx.strokeStyle = "#00ffff";
+      ctx.rect(x - 5 * px, y - 5 * px, 10 * px, 10 * px);
+    }
+    ctx.stroke();
+  }
+}
+
+// the caption (what the planes view shows), fixed on screen whatever the zoom: ctx left in
+// backing pixels, of a view `width` backing pixels wide
+function drawCaption(ctx, text, k, width) {
+  ctx.setTransform(1, 0, 0, 1, 0, 0);
+  const fs = Math.round(12 * k);
+  ctx.font = `${fs}px sans-serif`;
+  const tw = Math.min(width - 8 * k, ctx.measureText(text).width + 10 * k);
+  ctx.fillStyle = "rgba(0,0,0,0.7)";
+  ctx.fillRect(4 * k, 4 * k, tw, fs + 8 * k);
+  ctx.fillStyle = "#ffffff";
+  ctx.fillText(text, 9 * k, 4 * k + fs + 1 * k, tw - 10 * k);
+}
+
+function clearLayer(v, L) {
+  L.ctx.setTransform(1, 0, 0, 1, 0, 0);
+  L.ctx.clearRect(0, 0, L.canvas.width, L.canvas.height);
+  imageTransform(v, L.ctx);
+}
+
+// the still layers of view v, bottom to top, each painted into its layer L (a transparent
+// canvas of the view's size) from the scene {data, values, lines (deriveLines), spec}
+const PAINT = {
+  lines(v, L, sc) {
+    // epipolar lines of every match, one backing pixel wide (rasterLines)
+    if (!L.img || L.img.width !== L.canvas.width || L.img.height !== L.canvas.height)
+      L.img = new ImageData(L.canvas.width, L.canvas.height);
+    else new Uint32Array(L.img.data.buffer).fill(0);
+    rasterLines(L.img, sc.data.bg_lines, COLS.lines, v.side, v.s, v.ox, v.oy);
+    rasterLines(L.img, sc.lines.all, COLS.lines, v.side, v.s, v.ox, v.oy);
+    L.ctx.putImageData(L.img, 0, 0);
+  },
+  marks(v, L, sc, px) {
+    const ctx = L.ctx, side = v.side, d = sc.data, k = density(v);
+    strokeShapes(ctx, d.band_lines, side, px); // the uncertainty bands of the lines
+    ctx.setTransform(1, 0, 0, 1, 0, 0);
+    stampMarkers(ctx, d.markers, side, sc.values.fade_markers, k, v.s, v.ox, v.oy);
+    imageTransform(v, ctx);
+    strokeShapes(ctx, d.shapes, side, px); // the planes view: gates and prediction links
+    ctx.setTransform(1, 0, 0, 1, 0, 0);
+    stampDots(ctx, d.dots, side, k, v.s, v.ox, v.oy); // plane members, seeds, candidates
+  },
+  top(v, L, sc, px) {
+    const ctx = L.ctx, side = v.side, d = sc.data, val = sc.values;
+    ctx.lineWidth = 1.8 * px; // the lines of the selected and pending points
+    strokeLines(ctx, d.lines, side);
+    strokeLines(ctx, sc.lines.epi, side);
+    drawSegments(ctx, d.segs, side, px, sc.spec.pair_rgb);
+    drawSelection(ctx, d.markers, d.segs, side, px, val.selected, val.selected_kind);
+    drawMarks(ctx, d.marks, side, px);
+    if (side === 1 && val.caption) drawCaption(ctx, val.caption, density(v), v.c.width);
+  },
+};
+
+// the still layers of view v that are not up to date, painted again (PAINT)
+function renderLayers(v, scene) {
+  const px = density(v) / v.s; // one CSS pixel in image pixels
+  for (const name of Object.keys(LAYERS)) {
+    const L = v.layers[name];
+    if (L.ok) continue;
+    clearLayer(v, L);
+    PAINT[name](v, L, scene, px);
+    L.ok = true;
+  }
+}
+
+// the unanswered clicks `previews` ({side, x, y}) in image `side`: a point waiting for its
+// match (ring, its line in the other image with F) or, after a point of the other image (the
+// pending mark of marks K), the match they make (both crosses); sz the image sizes
+function drawPreviews(ctx, previews, K, side, px, f, sz) {
+  const kc = COLS.marks;
+  let pending = null;
+  for (let i = 0; i < K.length; i += kc) if (K[i + 3] === 0) pending = [K[i], K[i + 1], K[i + 2]];
+  for (const p of previews) {
+    const pairs = pending && pending[0] !== p.side;
+    if (pairs) {
+      const q = side === p.side ? [p.x, p.y] : [pending[1], pending[2]];
+      ctx.beginPath();
+      ctx.lineWidth = 1.5 * px;
+      ctx.strokeStyle = FLAG_COLOURS[0];
+      ctx.moveTo(q[0] - 4 * px, q[1]);
+      ctx.lineTo(q[0] + 4 * px, q[1]);
+      ctx.moveTo(q[0], q[1] - 4 * px);
+      ctx.lineTo(q[0], q[1] + 4 * px);
+      ctx.stroke();
+      pending = null;
+    } else if (side === p.side) {
+      ctx.beginPath();
+      ctx.arc(p.x, p.y, 6 * px, 0, 2 * Math.PI);
+      ctx.lineWidth = 2 * px;
+      ctx.strokeStyle = "#ffff00";
+      ctx.stroke();
+      pending = [p.side, p.x, p.y];
+    } else if (f) {
+      ctx.lineWidth = 1.8 * px;
+      strokeLines(ctx, epipolarRows(f, p.side, [p.x, p.y], 2, 0, sz, () => [1, 1, 0]), side);
+      pending = [p.side, p.x, p.y];
+    }
+  }
+}
+
+// the segment being drawn, from (x0, y0) to (x1, y1) of drag d
+function drawDragSegment(ctx, d, px) {
+  ctx.beginPath();
+  ctx.setLineDash([6 * px, 4 * px]);
+  ctx.strokeStyle = "#3ec1ff";
+  ctx.lineWidth = 2 * px;
+  ctx.moveTo(d.x0, d.y0);
+  ctx.lineTo(d.x1, d.y1);
+  ctx.stroke();
+  ctx.setLineDash([]);
+}
+
+// view v drawn from the scene (renderLayers) and what moves, live {hover, previews, drag, sz}:
+// the pointer's epipolar line, the unanswered clicks, the segment being drawn; returns ms
+function drawView(v, scene, live) {
+  const t0 = performance.now();
+  renderLayers(v, scene);
+  const ctx = v.ctx, px = density(v) / v.s, f = scene.values.F;
+  ctx.setTransform(1, 0, 0, 1, 0, 0);
+  ctx.fillStyle = "#202020";
+  ctx.fillRect(0, 0, v.c.width, v.c.height);
+  ctx.setTransform(v.s, 0, 0, v.s, v.ox, v.oy);
+  ctx.imageSmoothingEnabled = v.s < 4;
+  if (v.bitmap) ctx.drawImage(v.bitmap, 0, 0);
+  ctx.setTransform(1, 0, 0, 1, 0, 0);
+  for (const L of Object.values(v.layers)) ctx.drawImage(L.canvas, 0, 0);
+  imageTransform(v, ctx);
+  const h = live.hover && live.hover.side !== v.side ? hoverLine(f, live.hover, live.sz, scene.spec.hover_rgb) : null;
+  if (h) {
+    ctx.lineWidth = 1.8 * px;
+    strokeLines(ctx, h, v.side);
+  }
+  drawPreviews(ctx, live.previews, scene.data.marks, v.side, px, f, live.sz);
+  const d = live.drag;
+  if (d && d.view === v && d.mode === "draw" && d.moved) drawDragSegment(ctx, d, px);
+  return performance.now() - t0;
+}
+
+// the loupe of view v: its backing pixels about (bx, by) magnified z times, a cross-hair at
+// the centre
+function drawLoupe(v, bx, by, z) {
+  const L = v.loupe, lc = L.getContext("2d");
+  const sw = (LOUPE_CSS_PX * density(v)) / z; // backing pixels of the view under the loupe
+  lc.imageSmoothingEnabled = false;
+  lc.fillStyle = "#202020";
+  lc.fillRect(0, 0, L.width, L.height);
+  lc.drawImage(v.c, bx - sw / 2, by - sw / 2, sw, sw, 0, 0, L.width, L.height);
+  const m = L.width / 2;
+  lc.strokeStyle = "rgba(0,0,0,0.8)";
+  lc.lineWidth = 3;
+  lc.beginPath();
+  for (const [a, b, c, d] of [[m - 14, m, m - 4, m], [m + 4, m, m + 14, m], [m, m - 14, m, m - 4], [m, m + 4, m, m + 14]]) {
+    lc.moveTo(a, b);
+    lc.lineTo(c, d);
+  }
+  lc.stroke();
+  lc.strokeStyle = "#ffd21f";
+  lc.lineWidth = 1;
+  lc.stroke();
+}
+
+// the loupe L beside the pointer at (cx, cy) (CSS pixels in its view, W wide): up and right,
+// kept inside the view
+function placeLoupe(L, W, cx, cy) {
+  const gap = 24;
+  let left = cx + gap, top = cy - LOUPE_CSS_PX - gap;
+  if (left + LOUPE_CSS_PX > W) left = cx - LOUPE_CSS_PX - gap;
+  if (top < 0) top = cy + gap;
+  L.style.left = `${Math.max(0, left)}px`;
+  L.style.top = `${top}px`;
+}
+
+// the round trips of the events the kernel answered (id <= ack), drawn at t1
+function recordAnswered(stats, ack, t1) {
+  for (const [id, ev] of stats.sent) {
+    if (id > ack) continue;
+    stats.roundtrip.push({ type: ev.type, ms: t1 - ev.t, arrived: (ev.arrived ?? t1) - ev.t });
+    stats.sent.delete(id);
+  }
+}
+
+// the widget: the state of a view (its layers, values, hover, previews, drag, pointer), the
+// messages both ways, the frame scheduling and the pointer's state machine
 function render({ model, el }) {
   const spec = model.get("spec");
   COLS = spec.columns;
@@ -275,41 +817,14 @@ function render({ model, el }) {
   const stats = { roundtrip: [], draw: [], frame: [], sent: new Map(), nextId: 1, messages: 0, resyncs: 0 };
   root.explorerStats = stats;
   el.appendChild(root);
+  const views = [1, 2].map((side) => makeView(side, root));
 
-  const views = [1, 2].map((side) => {
-    const wrap = document.createElement("div");
-    wrap.className = "ex-view";
-    const c = document.createElement("canvas");
-    c.className = side === 1 ? "ex-left" : "ex-right";
-    c.dataset.side = String(side);
-    c.width = 1;
-    c.height = 1;
-    const label = document.createElement("div");
-    label.className = "ex-coords";
-    label.textContent = `image ${side}`;
-    const loupe = document.createElement("canvas");
-    loupe.className = "ex-loupe";
-    loupe.width = loupe.height = LOUPE_CSS_PX;
-    loupe.style.width = loupe.style.height = `${LOUPE_CSS_PX}px`;
-    wrap.appendChild(c);
-    wrap.appendChild(label);
-    wrap.appendChild(loupe);
-    root.appendChild(wrap);
-    // the still layers, each redrawn only when what it shows changes (LAYERS)
-    const layers = {};
-    for (const name of Object.keys(LAYERS)) {
-      const canvas = document.createElement("canvas");
-      canvas.width = canvas.height = 1;
-      layers[name] = { canvas, ctx: canvas.getContext("2d"), ok: false };
-    }
-    return { side, wrap, c, label, loupe, ctx: c.getContext("2d"), layers, bitmap: null, s: 1, ox: 0, oy: 0 };
-  });
-
-  const EMPTY = new Float32Array(0);
   const data = {};
   const values = { F: null, all_lines: false, caption: "", fade_markers: false, selected: -1, selected_kind: "" };
-  let seq = 0, waitingFull = true, helloAt = 0, imagesReady = false;
-  let fAll = [], fEpi = []; // epipolar line rows computed here from F
+  for (const name of Object.keys(COLS)) data[name] = EMPTY;
+  const scene = { data, values, spec, lines: { all: [], epi: [] } }; // lines: computed here from F
+  const protocol = overlayProtocol(data, values, stats, send);
+  let imagesReady = false;
   let hover = null; // the pointer's point {side, x, y}: its epipolar line is drawn here when F is known
   // clicks sent and not yet answered, drawn at once (a yellow ring and its epipolar line, or the
   // match they complete) until the kernel's overlay, the record of what is drawn, replaces them
@@ -317,82 +832,24 @@ function render({ model, el }) {
   let pointer = null; // {view, bx, by, cx, cy}: where the loupe looks
   let drag = null; // {view, mode, x0, y0, cx0, cy0, index, moved}
   let dirty = [false, false], frameReq = 0, frameTimer = 0, ackPending = null, hoverPending = null;
-  for (const name of Object.keys(COLS)) data[name] = EMPTY;
 
   const sizes = () => model.get("sizes") || [0, 0, 0, 0];
   const F = () => values.F;
+  const derive = () => (scene.lines = deriveLines(F(), data, values.all_lines, spec, sizes()));
+  const hoverRow = () => hoverLine(F(), hover, sizes(), spec.hover_rgb);
+  const counts = () => writeCounts(root.dataset, data, scene.lines, hoverRow(), values.caption);
+  const live = () => ({ hover, previews, drag, sz: sizes() });
+  const pickRadius = (v) => (PICK_CSS_PX * density(v)) / v.s; // image pixels
 
-  // ------------------------------------------------------------------ overlays
-  function derive() {
-    const f = F();
-    fAll = [];
-    fEpi = [];
-    if (!f) return;
-    const M = data.markers, mc = COLS.markers, sz = sizes();
-    if (values.all_lines && M.length) {
-      const flagOf = (k) => spec.flag_rgb[M[k * mc + 4]] || spec.flag_rgb[0];
-      fAll = epipolarRows(f, 1, M, mc, 0, sz, flagOf).concat(epipolarRows(f, 2, M, mc, 2, sz, flagOf));
-    }
-    const E = data.epi, ec = COLS.epi;
-    for (let i = 0; i < E.length; i += ec) {
-      const col = [E[i + 3], E[i + 4], E[i + 5]];
-      fEpi = fEpi.concat(epipolarRows(f, E[i], E.subarray(i + 1, i + 3), 2, 0, sz, () => col));
-    }
-  }
-
-  function hoverRow() {
-    const f = F();
-    if (!f || !hover) return null;
-    const row = epipolarRows(f, hover.side, [hover.x, hover.y], 2, 0, sizes(), () => spec.hover_rgb);
-    return row.length ? row : null;
-  }
-
-  function counts() {
-    const d = root.dataset;
-    d.nMatches = String(data.markers.length / COLS.markers);
-    d.nSegments = String(data.segs.length / COLS.segs);
-    d.nLines = String(
-      (data.lines.length + data.bg_lines.length + fAll.length + fEpi.length) / COLS.lines + (hoverRow() ? 1 : 0),
-    );
-    d.nShapes = String(data.shapes.length / COLS.shapes);
-    d.nBandLines = String(data.band_lines.length / COLS.band_lines);
-    d.nDots = String(data.dots.length / COLS.dots);
-    d.caption = values.caption || "";
-  }
-
-  function hello() {
-    waitingFull = true;
-    helloAt = performance.now();
-    send({ type: "hello" });
-  }
-
+  // ------------------------------------------------------------------ messages
   function applyMessage(content, buffers) {
-    const full = content.base === -1;
-    if (!full && (waitingFull || content.base !== seq)) {
-      if (!waitingFull || performance.now() - helloAt > 2000) {
-        stats.resyncs++;
-        hello();
-      }
-      return;
-    }
-    for (const [name, [start, deleted, k]] of Object.entries(content.layers)) {
-      const next = applySplice(full ? EMPTY : data[name], start, deleted, bufferFloats(buffers[k]), COLS[name]);
-      if (!next) return hello();
-      data[name] = next;
-    }
-    if (full) for (const name of Object.keys(COLS)) if (!(name in content.layers)) data[name] = EMPTY;
-    Object.assign(values, content.values);
-    seq = content.seq;
-    waitingFull = false;
-    stats.messages++;
+    const applied = protocol.apply(content, buffers);
+    if (!applied) return;
     derive();
     counts();
-    const changed = new Set([...Object.keys(content.layers), ...Object.keys(content.values)]);
-    views.forEach((v) => {
-      for (const [name, deps] of Object.entries(LAYERS)) if (full || deps.some((d) => changed.has(d))) v.layers[name].ok = false;
-    });
+    views.forEach((v) => markStale(v, applied.full, applied.changed));
     const answers = [...stats.sent].some(([id, ev]) => id <= content.ack && ANSWERED.has(ev.type));
-    ackPending = { ack: content.ack, seq };
+    ackPending = { ack: content.ack, seq: protocol.seq() };
     const now = performance.now(); // when the answer arrived (the frame that draws it comes after)
     for (const [id, ev] of stats.sent) if (id <= content.ack && ev.arrived === undefined) ev.arrived = now;
     previews = previews.filter((p) => p.id > content.ack);
@@ -400,289 +857,35 @@ function render({ model, el }) {
     if (answers) frame(); // an answer the user waits for is drawn now, not at the next frame
   }
 
-  // ------------------------------------------------------------------ drawing
-  // backing pixels per CSS pixel of a view
-  const density = (v) => v.c.width / Math.max(1, v.c.clientWidth);
-
-  function toImage(v, e) {
-    const k = density(v), r = v.c.getBoundingClientRect();
-    const bx = (e.clientX - r.left - v.c.clientLeft) * k;
-    const by = (e.clientY - r.top - v.c.clientTop) * k;
-    return { x: (bx - v.ox) / v.s - 0.5, y: (by - v.oy) / v.s - 0.5, bx, by };
+  function send(msg, label = msg.type) {
+    const id = stats.nextId++;
+    stats.sent.set(id, { t: performance.now(), type: label });
+    if (stats.sent.size > 200) stats.sent.delete(stats.sent.keys().next().value);
+    model.send({ ...msg, id });
+    return id;
   }
 
-  function imageTransform(v, ctx) {
-    ctx.setTransform(v.s, 0, 0, v.s, v.ox, v.oy);
-    ctx.translate(0.5, 0.5); // image coordinates: origin at the centre of the top-left pixel
+  let hoverTimer = null, hoverMsg = null;
+  function queueHover(msg) {
+    hoverMsg = msg;
+    if (hoverTimer) return;
+    hoverTimer = setTimeout(() => {
+      hoverTimer = null;
+      // with F its line is drawn here already: the kernel's answer is timed apart
+      if (hoverMsg) send(hoverMsg, F() && hoverMsg.type === "hover" ? "hover-kernel" : hoverMsg.type);
+      hoverMsg = null;
+    }, HOVER_MS);
   }
 
-  function drawSegments(ctx, side, px) {
-    const S = data.segs, sc = COLS.segs, o = side === 1 ? 0 : 4, pal = spec.pair_rgb;
-    ctx.font = `${11 * px}px sans-serif`;
-    ctx.lineJoin = "round";
-    for (let i = 0, k = 0; i < S.length; i += sc, k++) {
-      const col = pal[k % pal.length], flag = S[i + 8];
-      const ax = S[i + o], ay = S[i + o + 1], bx = S[i + o + 2], by = S[i + o + 3];
-      ctx.beginPath();
-      ctx.moveTo(ax, ay);
-      ctx.lineTo(bx, by);
-      ctx.setLineDash(flag === 2 ? [5 * px, 4 * px] : []); // an outlier of the homography: dashed
-      ctx.lineWidth = 4 * px;
-      ctx.strokeStyle = "rgba(0,0,0,0.6)";
-      ctx.stroke();
-      ctx.lineWidth = 2 * px;
-      ctx.strokeStyle = rgb(col[0], col[1], col[2]);
-      ctx.stroke();
-      // its pair's number at the middle, the same in both images
-      const mx = (ax + bx) / 2 + 4 * px, my = (ay + by) / 2 - 4 * px;
-      ctx.setLineDash([]);
-      ctx.lineWidth = 3 * px;
-      ctx.strokeStyle = "rgba(0,0,0,0.85)";
-      ctx.strokeText(String(k), mx, my);
-      ctx.fillStyle = flag === 2 ? "#ff3860" : rgb(col[0], col[1], col[2]);
-      ctx.fillText(String(k), mx, my);
-    }
-    ctx.setLineDash([]);
-  }
-
-  // match markers: a cross per match, coloured by its inlier flag (sprites, see stampDots)
-  function stampMarkers(v, ctx) {
-    const M = data.markers, mc = COLS.markers, mo = v.side === 1 ? 0 : 2, k = density(v);
-    const size = 2 * Math.ceil(6 * k), r = 4 * k;
-    ctx.globalAlpha = values.fade_markers ? 0.35 : 1;
-    for (let i = 0; i < M.length; i += mc) {
-      const f = M[i + 4];
-      const sp = sprite(`cross ${f} ${size} ${k}`, size, (c, m) => {
-        c.lineWidth = 1.5 * k;
-        c.strokeStyle = FLAG_COLOURS[f] || FLAG_COLOURS[0];
-        c.beginPath();
-        c.moveTo(m - r, m);
-        c.lineTo(m + r, m);
-        c.moveTo(m, m - r);
-        c.lineTo(m, m + r);
-        c.stroke();
-      });
-      ctx.drawImage(sp, Math.round((M[i + mo] + 0.5) * v.s + v.ox) - size / 2, Math.round((M[i + mo + 1] + 0.5) * v.s + v.oy) - size / 2);
-    }
-    ctx.globalAlpha = 1;
-  }
-
-  function drawSelection(ctx, side, px) {
-    const sel = values.selected, M = data.markers, mc = COLS.markers, mo = side === 1 ? 0 : 2;
-    const S = data.segs, sc = COLS.segs, o = side === 1 ? 0 : 4;
-    if (sel >= 0 && values.selected_kind === "match" && sel * mc < M.length) {
-      const i = sel * mc;
-      ctx.beginPath();
-      ctx.arc(M[i + mo], M[i + mo + 1], 7 * px, 0, 2 * Math.PI);
-      ctx.lineWidth = 4 * px; // a dark halo under the white ring: visible on white and black
-      ctx.strokeStyle = "rgba(0,0,0,0.8)";
-      ctx.stroke();
-      ctx.lineWidth = 2 * px;
-      ctx.strokeStyle = "#ffffff";
-      ctx.stroke();
-    }
-    if (sel >= 0 && values.selected_kind === "segment" && sel * sc < S.length) {
-      const i = sel * sc;
-      ctx.beginPath();
-      ctx.lineWidth = 5 * px;
-      ctx.strokeStyle = "rgba(255,255,255,0.8)";
-      ctx.moveTo(S[i + o], S[i + o + 1]);
-      ctx.lineTo(S[i + o + 2], S[i + o + 3]);
-      ctx.stroke();
-    }
-  }
-
-  function drawMarks(ctx, side, px) {
-    const K = data.marks, kc = COLS.marks; // 0 pending point, 1 epipole, 2 transferred point
-    for (let i = 0; i < K.length; i += kc) {
-      if (K[i] !== side) continue;
-      const x = K[i + 1], y = K[i + 2], kind = K[i + 3];
-      ctx.beginPath();
-      ctx.lineWidth = 2 * px;
-      if (kind === 0) {
-        ctx.arc(x, y, 6 * px, 0, 2 * Math.PI);
-        ctx.lineWidth = 4 * px;
-        ctx.strokeStyle = "rgba(0,0,0,0.8)";
-        ctx.stroke();
-        ctx.lineWidth = 2 * px;
-        ctx.strokeStyle = "#ffff00";
-      } else if (kind === 1) {
-        ctx.strokeStyle = "#ff4dff";
-        const q = 8 * px;
-        ctx.moveTo(x - q, y - q);
-        ctx.lineTo(x + q, y + q);
-        ctx.moveTo(x - q, y + q);
-        ctx.lineTo(x + q, y - q);
-      } else {
-        ctx.strokeStyle = "#00ffff";
-        ctx.rect(x - 5 * px, y - 5 * px, 10 * px, 10 * px);
-      }
-      ctx.stroke();
-    }
-  }
-
-  function drawCaption(v, ctx) {
-    // the caption (what the planes view shows), fixed on screen whatever the zoom
-    ctx.setTransform(1, 0, 0, 1, 0, 0);
-    const k = density(v), fs = Math.round(12 * k), text = values.caption;
-    ctx.font = `${fs}px sans-serif`;
-    const tw = Math.min(v.c.width - 8 * k, ctx.measureText(text).width + 10 * k);
-    ctx.fillStyle = "rgba(0,0,0,0.7)";
-    ctx.fillRect(4 * k, 4 * k, tw, fs + 8 * k);
-    ctx.fillStyle = "#ffffff";
-    ctx.fillText(text, 9 * k, 4 * k + fs + 1 * k, tw - 10 * k);
-  }
-
-  function clearLayer(v, L) {
-    L.ctx.setTransform(1, 0, 0, 1, 0, 0);
-    L.ctx.clearRect(0, 0, L.canvas.width, L.canvas.height);
-    imageTransform(v, L.ctx);
-  }
-
-  // the still layers of a view, bottom to top (each on a transparent canvas of the view's size)
-  const PAINT = {
-    lines(v, ctx, side) {
-      // epipolar lines of every match, one backing pixel wide (rasterLines)
-      const L = v.layers.lines;
-      if (!L.img || L.img.width !== L.canvas.width || L.img.height !== L.canvas.height)
-        L.img = new ImageData(L.canvas.width, L.canvas.height);
-      else new Uint32Array(L.img.data.buffer).fill(0);
-      rasterLines(L.img, data.bg_lines, COLS.lines, side, v.s, v.ox, v.oy);
-      rasterLines(L.img, fAll, COLS.lines, side, v.s, v.ox, v.oy);
-      ctx.putImageData(L.img, 0, 0);
-    },
-    marks(v, ctx, side, px) {
-      strokeShapes(ctx, data.band_lines, side, px); // the uncertainty bands of the lines
-      ctx.setTransform(1, 0, 0, 1, 0, 0);
-      stampMarkers(v, ctx);
-      imageTransform(v, ctx);
-      strokeShapes(ctx, data.shapes, side, px); // the planes view: gates and prediction links
-      ctx.setTransform(1, 0, 0, 1, 0, 0);
-      stampDots(ctx, data.dots, side, density(v), v.s, v.ox, v.oy); // plane members, seeds, candidates
-    },
-    top(v, ctx, side, px) {
-      ctx.lineWidth = 1.8 * px; // the lines of the selected and pending points
-      strokeLines(ctx, data.lines, side);
-      strokeLines(ctx, fEpi, side);
-      drawSegments(ctx, side, px);
-      drawSelection(ctx, side, px);
-      drawMarks(ctx, side, px);
-      if (side === 1 && values.caption) drawCaption(v, ctx);
-    },
-  };
-
-  function renderLayers(v) {
-    const px = density(v) / v.s; // one CSS pixel in image pixels
-    for (const name of Object.keys(LAYERS)) {
-      const L = v.layers[name];
-      if (L.ok) continue;
-      clearLayer(v, L);
-      PAINT[name](v, L.ctx, v.side, px);
-      L.ok = true;
-    }
-  }
-
-  function invalidate(v) {
-    for (const L of Object.values(v.layers)) L.ok = false;
-  }
-
-  // the unanswered clicks: a point waiting for its match (ring, its line in the other image)
-  // or, after a point of the other image, the match they make (both crosses)
-  function drawPreviews(v, ctx, px) {
-    const K = data.marks, kc = COLS.marks;
-    let pending = null;
-    for (let i = 0; i < K.length; i += kc) if (K[i + 3] === 0) pending = [K[i], K[i + 1], K[i + 2]];
-    for (const p of previews) {
-      const pairs = pending && pending[0] !== p.side;
-      if (pairs) {
-        const q = v.side === p.side ? [p.x, p.y] : [pending[1], pending[2]];
-        ctx.beginPath();
-        ctx.lineWidth = 1.5 * px;
-        ctx.strokeStyle = FLAG_COLOURS[0];
-        ctx.moveTo(q[0] - 4 * px, q[1]);
-        ctx.lineTo(q[0] + 4 * px, q[1]);
-        ctx.moveTo(q[0], q[1] - 4 * px);
-        ctx.lineTo(q[0], q[1] + 4 * px);
-        ctx.stroke();
-        pending = null;
-      } else if (v.side === p.side) {
-        ctx.beginPath();
-        ctx.arc(p.x, p.y, 6 * px, 0, 2 * Math.PI);
-        ctx.lineWidth = 2 * px;
-        ctx.strokeStyle = "#ffff00";
-        ctx.stroke();
-        pending = [p.side, p.x, p.y];
-      } else if (F()) {
-        ctx.lineWidth = 1.8 * px;
-        strokeLines(ctx, epipolarRows(F(), p.side, [p.x, p.y], 2, 0, sizes(), () => [1, 1, 0]), v.side);
-        pending = [p.side, p.x, p.y];
-      }
-    }
-  }
-
-  function drawView(v) {
-    const t0 = performance.now();
-    renderLayers(v);
-    const ctx = v.ctx, px = density(v) / v.s;
-    ctx.setTransform(1, 0, 0, 1, 0, 0);
-    ctx.fillStyle = "#202020";
-    ctx.fillRect(0, 0, v.c.width, v.c.height);
-    ctx.setTransform(v.s, 0, 0, v.s, v.ox, v.oy);
-    ctx.imageSmoothingEnabled = v.s < 4;
-    if (v.bitmap) ctx.drawImage(v.bitmap, 0, 0);
-    ctx.setTransform(1, 0, 0, 1, 0, 0);
-    for (const L of Object.values(v.layers)) ctx.drawImage(L.canvas, 0, 0);
-    imageTransform(v, ctx);
-    const h = hover && hover.side !== v.side ? hoverRow() : null;
-    if (h) {
-      ctx.lineWidth = 1.8 * px;
-      strokeLines(ctx, h, v.side);
-    }
-    drawPreviews(v, ctx, px);
-    if (drag && drag.view === v && drag.mode === "draw" && drag.moved) {
-      ctx.beginPath(); // the segment being drawn
-      ctx.setLineDash([6 * px, 4 * px]);
-      ctx.strokeStyle = "#3ec1ff";
-      ctx.lineWidth = 2 * px;
-      ctx.moveTo(drag.x0, drag.y0);
-      ctx.lineTo(drag.x1, drag.y1);
-      ctx.stroke();
-      ctx.setLineDash([]);
-    }
-    return performance.now() - t0;
-  }
-
+  // ------------------------------------------------------------------ frames
   function updateLoupe() {
     const on = !!model.get("loupe");
     views.forEach((v) => {
       const show = on && pointer && pointer.view === v;
       v.loupe.style.display = show ? "block" : "none";
       if (!show) return;
-      const L = v.loupe, lc = L.getContext("2d"), z = model.get("loupe_zoom") || 4;
-      const sw = (LOUPE_CSS_PX * density(v)) / z; // backing pixels of the view under the loupe
-      lc.imageSmoothingEnabled = false;
-      lc.fillStyle = "#202020";
-      lc.fillRect(0, 0, L.width, L.height);
-      lc.drawImage(v.c, pointer.bx - sw / 2, pointer.by - sw / 2, sw, sw, 0, 0, L.width, L.height);
-      const m = L.width / 2;
-      lc.strokeStyle = "rgba(0,0,0,0.8)";
-      lc.lineWidth = 3;
-      lc.beginPath();
-      for (const [a, b, c, d] of [[m - 14, m, m - 4, m], [m + 4, m, m + 14, m], [m, m - 14, m, m - 4], [m, m + 4, m, m + 14]]) {
-        lc.moveTo(a, b);
-        lc.lineTo(c, d);
-      }
-      lc.stroke();
-      lc.strokeStyle = "#ffd21f";
-      lc.lineWidth = 1;
-      lc.stroke();
-      // beside the pointer (up and right), kept inside the view
-      const W = v.wrap.clientWidth, gap = 24;
-      let left = pointer.cx + gap, top = pointer.cy - LOUPE_CSS_PX - gap;
-      if (left + LOUPE_CSS_PX > W) left = pointer.cx - LOUPE_CSS_PX - gap;
-      if (top < 0) top = pointer.cy + gap;
-      L.style.left = `${Math.max(0, left)}px`;
-      L.style.top = `${top}px`;
+      drawLoupe(v, pointer.bx, pointer.by, model.get("loupe_zoom") || 4);
+      placeLoupe(v.loupe, v.wrap.clientWidth, pointer.cx, pointer.cy);
     });
     root.dataset.loupe = on && pointer ? String(pointer.view.side) : "";
   }
@@ -703,7 +906,7 @@ function render({ model, el }) {
     if (!imagesReady) return; // loadImages draws when they are there
     const t0 = performance.now();
     views.forEach((v, i) => {
-      if (dirty[i]) stats.draw.push(drawView(v));
+      if (dirty[i]) stats.draw.push(drawView(v, scene, live()));
       dirty[i] = false;
     });
     updateLoupe();
@@ -711,11 +914,7 @@ function render({ model, el }) {
     stats.frame.push(t1 - t0);
     for (const a of [stats.draw, stats.frame]) if (a.length > 1000) a.shift();
     if (ackPending) {
-      for (const [id, ev] of stats.sent) {
-        if (id > ackPending.ack) continue;
-        stats.roundtrip.push({ type: ev.type, ms: t1 - ev.t, arrived: (ev.arrived ?? t1) - ev.t });
-        stats.sent.delete(id);
-      }
+      recordAnswered(stats, ackPending.ack, t1);
       root.dataset.overlaySeq = String(ackPending.seq);
       root.dataset.ack = String(ackPending.ack);
       ackPending = null;
@@ -739,7 +938,7 @@ function render({ model, el }) {
       if (side !== undefined && side !== null && v.side !== side) return;
       if (layer) v.layers[layer].ok = false;
       else invalidate(v);
-      drawView(v);
+      drawView(v, scene, live());
       v.ctx.getImageData(0, 0, 1, 1);
     });
     return performance.now() - t0;
@@ -747,91 +946,28 @@ function render({ model, el }) {
   root.explorerPreviews = () => previews.map((p) => [p.side, p.x, p.y]);
   root.explorerView = () => views.map((v) => ({ side: v.side, s: v.s, ox: v.ox, oy: v.oy, w: v.c.width, h: v.c.height }));
   root.explorerLines = () => ({
-    all: Array.from(fAll),
-    epi: Array.from(fEpi),
+    all: Array.from(scene.lines.all),
+    epi: Array.from(scene.lines.epi),
     hover: hoverRow(),
     point: hover && [hover.side, hover.x, hover.y],
   });
   root.explorerEpipolar = (side, x, y) => (F() ? epipolarRows(F(), side, [x, y], 2, 0, sizes(), () => [1, 1, 1]) : null);
 
-  function send(msg, label = msg.type) {
-    const id = stats.nextId++;
-    stats.sent.set(id, { t: performance.now(), type: label });
-    if (stats.sent.size > 200) stats.sent.delete(stats.sent.keys().next().value);
-    model.send({ ...msg, id });
-    return id;
-  }
-
-  async function loadImage(v, key, w, h) {
-    const dv = model.get(key);
-    if (!dv || !dv.byteLength) return;
-    const blob = new Blob([dv], { type: "image/png" });
-    v.bitmap = await createImageBitmap(blob);
-    v.c.width = w || v.bitmap.width;
-    v.c.height = h || v.bitmap.height;
-    for (const L of Object.values(v.layers)) {
-      L.canvas.width = v.c.width;
-      L.canvas.height = v.c.height;
-    }
-    v.s = 1;
-    v.ox = v.oy = 0;
-    invalidate(v);
-  }
-
   async function loadImages() {
     const sz = sizes();
     imagesReady = false;
     root.dataset.ready = "0";
-    await Promise.all([loadImage(views[0], "left_png", sz[0], sz[1]), loadImage(views[1], "right_png", sz[2], sz[3])]);
+    await Promise.all([
+      loadImage(views[0], model.get("left_png"), sz[0], sz[1]),
+      loadImage(views[1], model.get("right_png"), sz[2], sz[3]),
+    ]);
     imagesReady = true;
     derive();
-    if (seq > 0) root.dataset.ready = "1";
+    if (protocol.seq() > 0) root.dataset.ready = "1";
     schedule();
   }
 
-  function nearestMarker(v, x, y) {
-    const M = data.markers, mc = COLS.markers, mo = v.side === 1 ? 0 : 2;
-    const lim = (PICK_CSS_PX * density(v)) / v.s;
-    let best = -1, bd = lim * lim;
-    for (let i = 0, k = 0; i < M.length; i += mc, k++) {
-      const dx = M[i + mo] - x, dy = M[i + mo + 1] - y, d = dx * dx + dy * dy;
-      if (d <= bd) {
-        bd = d;
-        best = k;
-      }
-    }
-    return best;
-  }
-
-  function nearestSegment(v, x, y) {
-    const S = data.segs, sc = COLS.segs, o = v.side === 1 ? 0 : 4;
-    const lim = (PICK_CSS_PX * density(v)) / v.s;
-    let best = -1, bd = lim;
-    for (let i = 0, k = 0; i < S.length; i += sc, k++) {
-      const ax = S[i + o], ay = S[i + o + 1], bx = S[i + o + 2], by = S[i + o + 3];
-      const dx = bx - ax, dy = by - ay, L2 = dx * dx + dy * dy || 1;
-      const t = Math.max(0, Math.min(1, ((x - ax) * dx + (y - ay) * dy) / L2));
-      const d = Math.hypot(ax + t * dx - x, ay + t * dy - y);
-      if (d <= bd) {
-        bd = d;
-        best = k;
-      }
-    }
-    return best;
-  }
-
-  let hoverTimer = null, hoverMsg = null;
-  function queueHover(msg) {
-    hoverMsg = msg;
-    if (hoverTimer) return;
-    hoverTimer = setTimeout(() => {
-      hoverTimer = null;
-      // with F its line is drawn here already: the kernel's answer is timed apart
-      if (hoverMsg) send(hoverMsg, F() && hoverMsg.type === "hover" ? "hover-kernel" : hoverMsg.type);
-      hoverMsg = null;
-    }, HOVER_MS);
-  }
-
+  // ------------------------------------------------------------------ pointer
   function setPointer(v, e, p) {
     const r = v.wrap.getBoundingClientRect();
     pointer = { view: v, bx: p.bx, by: p.by, cx: e.clientX - r.left, cy: e.clientY - r.top };
@@ -846,131 +982,120 @@ function render({ model, el }) {
     schedule();
   }
 
+  function pointerDown(v, e) {
+    root.focus({ preventScroll: true });
+    v.c.setPointerCapture(e.pointerId);
+    const p = toImage(v, e);
+    const d = { view: v, x0: p.x, y0: p.y, x1: p.x, y1: p.y, cx0: e.clientX, cy0: e.clientY, moved: false,
+                ox0: v.ox, oy0: v.oy, adding: adding(e) };
+    if (e.button === 1) d.mode = "pan";
+    else if (e.button === 0 && e.shiftKey) d.mode = "shift"; // a click adds a point, a drag pans
+    else if (e.button === 0) {
+      const m = d.adding ? -1 : nearestMarker(data.markers, v.side, p.x, p.y, pickRadius(v));
+      d.mode = m >= 0 ? "point" : "draw";
+      d.index = m;
+    } else return;
+    drag = d;
+    e.preventDefault();
+  }
+
+  // the pointer over view v, no button (or a drag in the other view): its epipolar line
+  function hoverAt(v, e, p) {
+    hover = { side: v.side, x: p.x, y: p.y };
+    if (F()) {
+      hoverPending = hoverPending === null ? e.timeStamp || performance.now() : hoverPending;
+      schedule(2 - v.side); // the other view: the pointer's epipolar line
+    } else schedule(-1); // the loupe only
+    queueHover({ type: "hover", side: v.side, x: p.x, y: p.y });
+  }
+
+  function pointerMove(v, e) {
+    const p = toImage(v, e);
+    setPointer(v, e, p);
+    const m = drag ? -1 : nearestMarker(data.markers, v.side, p.x, p.y, pickRadius(v));
+    v.label.textContent = pointerText(v, p, data.markers, m);
+    if (!drag || drag.view !== v) return hoverAt(v, e, p);
+    if (Math.hypot(e.clientX - drag.cx0, e.clientY - drag.cy0) >= CLICK_CSS_PX) drag.moved = true;
+    drag.x1 = p.x;
+    drag.y1 = p.y;
+    if ((drag.mode === "pan" || drag.mode === "shift") && drag.moved) {
+      const k = density(v);
+      v.ox = drag.ox0 + (e.clientX - drag.cx0) * k;
+      v.oy = drag.oy0 + (e.clientY - drag.cy0) * k;
+      invalidate(v);
+    } else if (drag.mode === "point" && drag.moved) {
+      const M = data.markers, mo = v.side === 1 ? 0 : 2, i = drag.index * COLS.markers;
+      M[i + mo] = p.x;
+      M[i + mo + 1] = p.y;
+      derive();
+      views.forEach(invalidate);
+      schedule();
+    }
+    if (drag.moved) schedule(v.side - 1);
+  }
+
+  function pointerUp(v, e) {
+    if (!drag || drag.view !== v) return;
+    const d = drag;
+    drag = null;
+    const p = toImage(v, e);
+    if (d.mode === "pan") return;
+    if (d.mode === "shift") {
+      if (!d.moved) click(v, d, e); // Shift-click always adds
+      return;
+    }
+    if (d.mode === "point") {
+      if (d.moved) send({ type: "move", side: v.side, index: d.index, x: p.x, y: p.y });
+      else send({ type: "select", kind: "match", index: d.index });
+      return;
+    }
+    if (!d.moved) {
+      const s = d.adding ? -1 : nearestSegment(data.segs, v.side, d.x0, d.y0, pickRadius(v));
+      if (s >= 0) send({ type: "select", kind: "segment", index: s });
+      else click(v, d, e);
+    } else {
+      send({ type: "segment", side: v.side, xa: d.x0, ya: d.y0, xb: p.x, yb: p.y });
+    }
+    schedule(v.side - 1);
+  }
+
+  function pointerLeave(v) {
+    pointer = null;
+    if (drag) return schedule(-1);
+    hover = null;
+    schedule(2 - v.side);
+    queueHover({ type: "leave" });
+  }
+
   views.forEach((v) => {
     const c = v.c;
     c.addEventListener("contextmenu", (e) => e.preventDefault());
-    c.addEventListener("pointerdown", (e) => {
-      root.focus({ preventScroll: true });
-      c.setPointerCapture(e.pointerId);
-      const p = toImage(v, e);
-      const d = { view: v, x0: p.x, y0: p.y, x1: p.x, y1: p.y, cx0: e.clientX, cy0: e.clientY, moved: false,
-                  ox0: v.ox, oy0: v.oy, adding: adding(e) };
-      if (e.button === 1) d.mode = "pan";
-      else if (e.button === 0 && e.shiftKey) d.mode = "shift"; // a click adds a point, a drag pans
-      else if (e.button === 0) {
-        const m = d.adding ? -1 : nearestMarker(v, p.x, p.y);
-        d.mode = m >= 0 ? "point" : "draw";
-        d.index = m;
-      } else return;
-      drag = d;
-      e.preventDefault();
-    });
-    c.addEventListener("pointermove", (e) => {
-      const p = toImage(v, e);
-      setPointer(v, e, p);
-      let text = `image ${v.side}: (${p.x.toFixed(1)}, ${p.y.toFixed(1)})  zoom ${v.s.toFixed(2)}`;
-      const m = drag ? -1 : nearestMarker(v, p.x, p.y);
-      if (m >= 0) {
-        const mc = COLS.markers, r = data.markers[m * mc + 5], f = data.markers[m * mc + 4];
-        text += `  |  match ${m}: ` + (r >= 0 ? `residual ${r.toFixed(2)} px, ${f === 1 ? "inlier" : "outlier"}` : "not estimated");
-      }
-      v.label.textContent = text;
-      if (!drag || drag.view !== v) {
-        hover = { side: v.side, x: p.x, y: p.y };
-        if (F()) {
-          hoverPending = hoverPending === null ? e.timeStamp || performance.now() : hoverPending;
-          schedule(2 - v.side); // the other view: the pointer's epipolar line
-        } else schedule(-1); // the loupe only
-        queueHover({ type: "hover", side: v.side, x: p.x, y: p.y });
-        return;
-      }
-      if (Math.hypot(e.clientX - drag.cx0, e.clientY - drag.cy0) >= CLICK_CSS_PX) drag.moved = true;
-      drag.x1 = p.x;
-      drag.y1 = p.y;
-      if ((drag.mode === "pan" || drag.mode === "shift") && drag.moved) {
-        const k = density(v);
-        v.ox = drag.ox0 + (e.clientX - drag.cx0) * k;
-        v.oy = drag.oy0 + (e.clientY - drag.cy0) * k;
-        invalidate(v);
-      } else if (drag.mode === "point" && drag.moved) {
-        const M = data.markers, mo = v.side === 1 ? 0 : 2, i = drag.index * COLS.markers;
-        M[i + mo] = p.x;
-        M[i + mo + 1] = p.y;
-        derive();
-        views.forEach(invalidate);
-        schedule();
-      }
-      if (drag.moved) schedule(v.side - 1);
-    });
-    c.addEventListener("pointerup", (e) => {
-      if (!drag || drag.view !== v) return;
-      const d = drag;
-      drag = null;
-      const p = toImage(v, e);
-      if (d.mode === "pan") return;
-      if (d.mode === "shift") {
-        if (!d.moved) click(v, d, e); // Shift-click always adds
-        return;
-      }
-      if (d.mode === "point") {
-        if (d.moved) send({ type: "move", side: v.side, index: d.index, x: p.x, y: p.y });
-        else send({ type: "select", kind: "match", index: d.index });
-        return;
-      }
-      if (!d.moved) {
-        const s = d.adding ? -1 : nearestSegment(v, d.x0, d.y0);
-        if (s >= 0) send({ type: "select", kind: "segment", index: s });
-        else click(v, d, e);
-      } else {
-        send({ type: "segment", side: v.side, xa: d.x0, ya: d.y0, xb: p.x, yb: p.y });
-      }
-      schedule(v.side - 1);
-    });
-    c.addEventListener("pointerleave", () => {
-      pointer = null;
-      if (drag) return schedule(-1);
-      hover = null;
-      schedule(2 - v.side);
-      queueHover({ type: "leave" });
-    });
+    c.addEventListener("pointerdown", (e) => pointerDown(v, e));
+    c.addEventListener("pointermove", (e) => pointerMove(v, e));
+    c.addEventListener("pointerup", (e) => pointerUp(v, e));
+    c.addEventListener("pointerleave", () => pointerLeave(v));
     c.addEventListener(
       "wheel",
       (e) => {
         e.preventDefault();
         const p = toImage(v, e);
-        const f = Math.exp(-e.deltaY * 0.0015);
-        const s = Math.min(40, Math.max(1, v.s * f));
-        const g = s / v.s;
-        v.ox = p.bx - (p.bx - v.ox) * g;
-        v.oy = p.by - (p.by - v.oy) * g;
-        v.s = s;
-        if (s === 1) v.ox = v.oy = 0;
-        invalidate(v);
+        zoomAt(v, p.bx, p.by, e.deltaY);
         schedule(v.side - 1);
       },
       { passive: false },
     );
     c.addEventListener("dblclick", () => {
-      v.s = 1;
-      v.ox = v.oy = 0;
-      invalidate(v);
+      resetZoom(v);
       schedule(v.side - 1);
     });
   });
 
   // focus(x1, y1, x2, y2) from Python: centre each view on its point, zoomed in when at fit
-  function applyFocus(v, x, y, zoom) {
-    const s = zoom > 0 ? zoom : v.s <= 1 + 1e-9 ? spec.focus_zoom : v.s;
-    v.s = Math.min(40, Math.max(1, s));
-    v.ox = v.c.width / 2 - (x + 0.5) * v.s;
-    v.oy = v.c.height / 2 - (y + 0.5) * v.s;
-    invalidate(v);
-  }
   model.on("change:focus_target", () => {
     const t = model.get("focus_target") || [];
     if (t.length < 6) return;
-    applyFocus(views[0], t[1], t[2], t[5]);
-    applyFocus(views[1], t[3], t[4], t[5]);
+    applyFocus(views[0], t[1], t[2], t[5], spec.focus_zoom);
+    applyFocus(views[1], t[3], t[4], t[5], spec.focus_zoom);
     root.dataset.focus = String(t[0]);
     schedule();
   });
@@ -983,12 +1108,7 @@ function render({ model, el }) {
   showMode();
 
   root.addEventListener("keydown", (e) => {
-    const k = e.key;
-    let key = null;
-    if (k === "Delete" || k === "Backspace") key = "delete";
-    else if (k === "Escape") key = "escape";
-    else if ((e.ctrlKey || e.metaKey) && k.toLowerCase() === "z") key = e.shiftKey ? "redo" : "undo";
-    else if ((e.ctrlKey || e.metaKey) && k.toLowerCase() === "y") key = "redo";
+    const key = keyOf(e);
     if (!key) return;
     e.preventDefault();
     e.stopPropagation(); // keep JupyterLab's own shortcuts out of it
@@ -1002,7 +1122,7 @@ function render({ model, el }) {
   model.on("change:left_png", loadImages);
   model.on("change:right_png", loadImages);
   counts();
-  hello();
+  protocol.hello();
   loadImages();
   return () => {
     if (hoverTimer) clearTimeout(hoverTimer);
