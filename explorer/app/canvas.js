@@ -18,6 +18,10 @@
 // of the pointer) are computed and clipped here. Redraws are coalesced into one animation
 // frame; each view keeps its still layers in a cached canvas, so a hover frame is one
 // drawImage and a line. JS -> Python: model.send({type, ...}) events with an increasing id.
+//
+// Layout: pure functions at module level (the overlay protocol, derived lines, views, hit tests,
+// drawing, loupe) taking the rows, the spec and the view's transform explicitly; render() holds
+// the state, the messages, the frame scheduling and the pointer's state machine.
 
 let COLS = null; // the row widths, from the model's spec (one source: overlay.COLUMNS)
 // the cached layers of a view, bottom to top, and what each shows (a message changing one of
