@@ -32,6 +32,17 @@ from explorer.kalman.batch_filter import chi2_quantile
 RANK_TOL = 1e-12
 
 
+class UndefinedAtEstimate(ValueError):
+    """A measurement equation is undefined at the state it is linearized at.
+
+    Raised by :meth:`Measurement.linearize` when f or its Jacobians are NaN or inf there, or
+    when an equation cannot be evaluated at that state (the endpoint equation needs A^-1).
+    The data and the running estimate caused it, not the caller: an estimator that runs the
+    filter (:func:`explorer.kalman.homography.kalman_homography`) turns it into a falsy
+    :class:`explorer.failure.EstimationFailure`. A ``ValueError``, for callers of the filter.
+    """
+
+
 # ----------------------------------------------------------------------------- checks
 
 
@@ -130,6 +141,8 @@ class Measurement:
             f = np.atleast_1d(np.asarray(self.f(self.x, a), dtype=np.float64))
             fx = np.asarray(self.jac_x(self.x, a), dtype=np.float64)
             fa = np.asarray(self.jac_a(self.x, a), dtype=np.float64)
+        except UndefinedAtEstimate:
+            raise
         except (ValueError, IndexError, TypeError) as exc:
             raise ValueError(f"meas: its equation failed for a state of shape {a.shape}: {exc}") from None
         p = f.shape[0]
@@ -139,7 +152,7 @@ class Measurement:
                 f"got {f.shape}, {fx.shape}, {fa.shape}"
             )
         if not (np.all(np.isfinite(f)) and np.all(np.isfinite(fx)) and np.all(np.isfinite(fa))):
-            raise ValueError("meas: f or its Jacobians are NaN or inf at this estimate")
+            raise UndefinedAtEstimate("meas: f or its Jacobians are NaN or inf at this estimate")
         return f, fx, fa
 
 

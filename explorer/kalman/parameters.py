@@ -1,0 +1,74 @@
+"""The filter's state: the 8 coefficients a = (a11, ..., a32) of a collineation A with a33 = 1.
+
+Faugeras & Lustman (1988), section 7. ``params_to_matrix`` (the inverse map) lives in
+:mod:`explorer.kalman.batch_equations`, which the batched equations share. Vectors are the
+row-major vec of A.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from explorer import _validate as v
+from explorer.kalman.batch_equations import params_to_matrix
+
+#: d vec(A) / d a (9, 8): the row-major vec of A, a33 fixed at 1.
+D_VEC_A = np.eye(9)[:, :8]
+
+
+def matrix_to_params(A) -> np.ndarray:
+    """The 8 parameters of A / a33.
+
+    Parameters
+    ----------
+    A : (3, 3) array_like
+        A collineation (any scale).
+
+    Returns
+    -------
+    (8,) ndarray
+        (a11, a12, a13, a21, a22, a23, a31, a32) of A / a33; ``ValueError`` when a33 = 0
+        (the a33 = 1 parameterization cannot represent A).
+    """
+    A = v.as_matrix3(A, "A")
+    if abs(A[2, 2]) <= 1e-12 * np.abs(A).max():
+        raise ValueError("A has a33 = 0: the a33 = 1 parameterization cannot represent it")
+    return (A / A[2, 2]).ravel()[:8]
+
+
+def ratio_jacobian(B: np.ndarray) -> np.ndarray:
+    """d vec8(B / b33) / d vec(B), (8, 9), for a (3, 3) B with b33 != 0."""
+    b = B.ravel()
+    J = np.zeros((8, 9))
+    J[:, :8] = np.eye(8) / b[8]
+    J[:, 8] = -(b[:8] / b[8]) / b[8]  # not b / b33^2: b33^2 underflows where b / b33 does not
+    return J
+
+
+def params_grad(G: np.ndarray) -> np.ndarray:
+    """Gradients (..., 3, 3) with respect to A as gradients (..., 8) with respect to a."""
+    return G.reshape(G.shape[:-2] + (9,))[..., :8]
+
+
+def reparameterize(a, S, L, R):
+    """Parameters and covariance of B = L A R (A of ``a``), scaled to b33 = 1 again.
+
+    Parameters
+    ----------
+    a : (8,) ndarray
+        The parameters of A (a33 = 1).
+    S : (8, 8) ndarray
+        Their covariance.
+    L, R : (3, 3) ndarray
+        The frame changes on the left (image 2) and on the right (image 1).
+
+    Returns
+    -------
+    tuple of (8,) and (8, 8) ndarray, or None
+        b (8,) and its first-order covariance (8, 8); None when B has b33 = 0.
+    """
+    B = L @ params_to_matrix(a) @ R
+    if abs(B[2, 2]) <= 1e-12 * np.abs(B).max():
+        return None
+    J = ratio_jacobian(B) @ np.kron(L, R.T) @ D_VEC_A
+    return (B / B[2, 2]).ravel()[:8], J @ S @ J.T
