@@ -470,15 +470,15 @@ def test_prior_alone_needs_few_primitives():
 # ----------------------------------------------------------------------------- failures and mistakes
 
 
-def test_too_few_or_degenerate_primitives_fail_with_a_reason():
+def test_too_few_primitives_raise_and_degenerate_ones_fail_with_a_reason():
     rng = np.random.default_rng(12)
     x1, x2 = _points(rng, _A_true(), 3, 1.0)
-    res = kalman_homography(x1, x2)
-    assert isinstance(res, EstimationFailure) and not res and "4 primitives" in res.reason
-    assert res.method == "kalman_homography"
+    with pytest.raises(ValueError, match="4 primitives"):  # a caller's mistake (tests/test_kalman_contract.py)
+        kalman_homography(x1, x2)
     line = np.c_[np.linspace(0, 600, 6), np.linspace(10, 400, 6)]  # six collinear points
     res = kalman_homography(line, _map(_A_true(), line))
-    assert not res and "determine" in res.reason
+    assert isinstance(res, EstimationFailure) and not res and "determine" in res.reason
+    assert res.method == "kalman_homography"
 
 
 @pytest.mark.parametrize(

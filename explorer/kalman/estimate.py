@@ -183,7 +183,7 @@ def kalman_homography(
     nl = 0 if L1 is None else len(L1)
     count = len(p1) + nl
     if count < 4 and prior_ is None:
-        return EstimationFailure(METHOD, f"needs at least 4 primitives (points + lines), got {count}")
+        raise ValueError(f"x1/x2, lines1/lines2: need at least 4 primitives (points + lines) or a prior, got {count}")
     T1, T2, meas, pairs = _measurements(p1, p2, L1, L2, c1, c2, sigma, line_length, line_equation, normalize)
     ekf = _start(prior_, meas, pairs, T1, T2)
     if isinstance(ekf, str):
