@@ -22,13 +22,19 @@ def estimate_fundamental(x1, x2, method: str = "usac", *, rng=None, **options): 
     return _core_estimate(x1, x2, method, rng=rng, **options)
 
 
-estimate_fundamental.__doc__ = (
-    (_core_estimate.__doc__ or "")
-    + """
+_ANCHORS_NOTE = """Notes
+    -----
     The names in ``explorer.ANCHOR_METHODS`` run OpenCV or kornia instead (see
     :func:`explorer.adapters.estimate_fundamental_anchor`). The call runs with one BLAS
     thread (:mod:`explorer.threads`).
+
     """
+_CORE_DOC = (_core_estimate.__doc__ or "").rstrip() + "\n"
+# the core's docstring with the note on the anchors before its Examples (numpy order)
+estimate_fundamental.__doc__ = (
+    _CORE_DOC.replace("Examples\n", _ANCHORS_NOTE + "Examples\n", 1)
+    if "Examples\n" in _CORE_DOC
+    else _CORE_DOC + "\n    " + _ANCHORS_NOTE
 )
 
 

@@ -19,6 +19,9 @@ MODULES = [
     "explorer.images",
     "explorer.planar.decomposition",
     "explorer.reconstruction.triangulation",
+    "explorer.geometry.fundamental.estimate",
+    "explorer.planar.homography",
+    "explorer.planar.growing",
 ]
 #: The top-level calls that must show a worked example.
 WORKED = [
@@ -33,6 +36,9 @@ WORKED = [
     "decompose_homography",
     "prune",
     "triangulate",
+    "estimate_fundamental",
+    "estimate_homography",
+    "grow_planes",
 ]
 
 

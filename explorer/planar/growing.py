@@ -96,47 +96,122 @@ def grow_planes(
 ) -> PlaneGrowth:
     """Find planes by hypothesis, prediction and verification (section 9).
 
-    grouping mode : x1, x2 (N, 2) tentative pixel matches (outliers allowed), and optionally
-        lines1, lines2 (M, 4) tentative segment matches whose endpoints need not correspond
-        (their labels are ``line_labels``; hypotheses are formed from points).
-    matching mode : keypoints1 (N1, 2), keypoints2 (N2, 2) detected, unmatched pixel
-        points; x1, x2 a few seed matches from which hypotheses are formed; optionally
-        segments1 (M1, 4), segments2 (M2, 4) detected, unmatched segments, matched plane by
-        plane once the planes are found (``info['segment_matches']``: rows (segment of
-        image 1, segment of image 2, plane)); with K1, K2 each segment match then gives two
-        point matches through the epipolar lines of the common motion (section 9;
-        ``info['line_point_matches']``).
-    grouping : how grouping mode chooses the planes among the grown hypotheses: "energy"
+    Two modes share the options. Grouping mode sorts tentative matches into planes;
+    matching mode finds the matches themselves among detected, unmatched keypoints (and
+    segments), plane by plane, from a few seed matches.
+
+    Parameters
+    ----------
+    x1, x2 : (N, 2) array_like
+        Pixel points of image 1 and image 2 (docs/conventions.md). Grouping mode: the
+        tentative matches (outliers allowed, at least 4). Matching mode: a few seed matches
+        from which hypotheses are formed.
+    mode : {"grouping", "matching"}
+        See above.
+    grouping : {"energy", "greedy"}
+        How grouping mode chooses the planes among the grown hypotheses: "energy"
         (default; :mod:`explorer.planar.growth_pool`: robust re-growth, every hypothesis a
-        proposal, the planes the labelling of least truncated cost + Potts term + ``label_cost``
-        per plane, refit and re-assignment) or "greedy" (section 9 as written: of each plane's
-        ``hypotheses`` the largest is extracted, its matches leave the pool).
-    epipolar : in "energy", once two planes are chosen, further rounds of 3-match proposals
-        under their shared epipole, H = H1 + e' v^T (section 9; ``growth_epipolar``). Off by
+        proposal, the planes the labelling of least truncated cost + Potts term +
+        ``label_cost`` per plane, refit and re-assignment) or "greedy" (section 9 as
+        written: of each plane's ``hypotheses`` the largest is extracted, its matches leave
+        the pool).
+    label_cost : float
+        The cost of a plane in "energy", in matches' worth of an outlier's cost (the model
+        selection: it replaces ``min_support``, which only "greedy" uses).
+    epipolar : bool
+        In "energy", once two planes are chosen, further rounds of 3-match proposals under
+        their shared epipole, H = H1 + e' v^T (section 9; ``growth_epipolar``). Off by
         default: it measured no better over the 11 development scenes.
-    label_cost : the cost of a plane in "energy", in matches' worth of an outlier's cost (the
-        model selection: it replaces ``min_support``, which only "greedy" uses).
-    sigma : pixel noise (std) of every coordinate. None (default): in the energy grouping
-        marginalised over sigma uniform on [0, ``SIGMA_MAX``] = [0, 3 px] (MAGSAC++'s loss as
-        the data cost, sigma_max's gate for the growth; :mod:`explorer.planar.growth_noise`),
-        elsewhere 1 px; a number forces that sigma everywhere. confidence : of the Mahalanobis gate
-        (chi-square, 2 dof). min_support : matches a hypothesis needs to become a plane.
-    hypotheses : tries per plane (the best is kept; "greedy" and matching mode), or the most a
-        round of "energy" grows (each round stops once a plane of ``label_cost`` matches would
+    lines1, lines2 : (M, 4) array_like, optional
+        Grouping mode: tentative segment matches (pixels) whose endpoints need not
+        correspond; their labels are ``line_labels`` (hypotheses are formed from points).
+    keypoints1, keypoints2 : (N1, 2), (N2, 2) array_like, optional
+        Matching mode: the detected, unmatched pixel points of image 1 and image 2.
+    segments1, segments2 : (M1, 4), (M2, 4) array_like, optional
+        Matching mode: detected, unmatched segments (pixels), matched plane by plane once
+        the planes are found (``info['segment_matches']``: rows (segment of image 1,
+        segment of image 2, plane)); with K1, K2 each segment match then gives two point
+        matches through the epipolar lines of the common motion (section 9;
+        ``info['line_point_matches']``).
+    sigma : float, optional
+        Pixel noise (standard deviation) of every coordinate. None (default): in the energy
+        grouping marginalised over sigma uniform on [0, ``SIGMA_MAX``] = [0, 3 px]
+        (MAGSAC++'s loss as the data cost, sigma_max's gate for the growth;
+        :mod:`explorer.planar.growth_noise`), elsewhere 1 px; a number forces that sigma
+        everywhere.
+    confidence : float
+        Of the Mahalanobis gate (chi-square, 2 dof), in (0, 1).
+    min_support : int
+        Matches a hypothesis needs to become a plane ("greedy" and matching mode).
+    max_planes : int
+        The most planes found.
+    hypotheses : int
+        Tries per plane (the best is kept; "greedy" and matching mode), or the most a round
+        of "energy" grows (each round stops once a plane of ``label_cost`` matches would
         have been seeded with 99 % probability; :mod:`explorer.planar.growth_stopping`).
-    ambiguity : in matching mode, the nearest candidate must be below this fraction of the
+    max_passes : int
+        The most prediction passes of one hypothesis's growth (each pass gates the
+        remaining candidates, nearest first; the growth stops at a pass that adds nothing).
+    ambiguity : float
+        In matching mode, the nearest candidate must be below this fraction of the
         second's distance.
-    K1, K2 : intrinsics (3, 3), upper triangular and invertible (else ValueError); when
-        given, each plane carries its decomposition into the eight candidates and their
-        pruning, and ``info['motion']`` the motion on which the two largest planes agree
-        (section 6, disambiguation by a second plane).
-        prior : a priori knowledge on the first plane's A (section 9.1), in pixels: (a (8,),
-            S (8, 8)) with a33 = 1 or a ``HomographyPrior`` of
-            :func:`explorer.kalman.homography.prior_from_motion` (grouping mode).
-        record : keep the rejected candidates of every
-        pass in the events (for the app's display; more memory).
-    Returns :class:`PlaneGrowth`; ``labels`` are per tentative match (grouping) or per found
-    match (matching), 0 for no plane.
+    K1, K2 : (3, 3) array_like, optional
+        Intrinsics of image 1 and image 2, upper triangular and invertible (else
+        ValueError); when given, each plane carries its decomposition into the eight
+        candidates and their pruning, and ``info['motion']`` the motion on which the two
+        largest planes agree (section 6, disambiguation by a second plane).
+    prior : HomographyPrior or tuple, optional
+        A priori knowledge on the first plane's A (section 9.1), in pixels: (a (8,),
+        S (8, 8)) with a33 = 1, or a ``HomographyPrior`` of
+        :func:`explorer.kalman.homography.prior_from_motion` (grouping mode).
+    rng : None, int or numpy.random.Generator
+        Draws the hypotheses (docs/conventions.md, "Randomness").
+    record : bool
+        Keep the rejected candidates of every pass in the events (for the app's display;
+        more memory).
+    progress : callable, optional
+        ``progress(done, total)`` over the hypotheses.
+    cancel : callable or threading.Event, optional
+        When set, the growth stops and the call returns a falsy
+        :class:`explorer.failure.EstimationFailure` saying how far it got.
+
+    Returns
+    -------
+    PlaneGrowth
+        :class:`~explorer.planar.growth_result.PlaneGrowth`: ``labels`` per tentative match
+        (grouping) or per found match (matching), 0 for no plane; ``planes`` (each with
+        ``H`` (3, 3), x2 ~ H x1 in pixels, and its ``members``); ``events``, the history
+        that :meth:`PlaneGrowth.replay` steps through; ``matches`` (K, 2) index pairs of
+        keypoints (matching mode); ``info``. A caller's mistake raises ``ValueError``.
+
+    Examples
+    --------
+    A floor (y = 1) and a wall (z = 7) seen by two cameras (camera 2 turned 10 degrees
+    about the vertical, X2 = R X1 + t), with half a pixel of noise:
+
+    >>> import numpy as np, explorer
+    >>> from explorer.geometry.rotations import rotation
+    >>> rng = np.random.default_rng(0)
+    >>> K = np.array([[500.0, 0, 320], [0, 500, 240], [0, 0, 1]])
+    >>> R, t = rotation([0, 1, 0], np.deg2rad(10)), np.array([-0.5, 0.0, 0.1])
+    >>> floor = np.c_[rng.uniform(-2, 2, 60), np.full(60, 1.0), rng.uniform(4, 8, 60)]
+    >>> wall = np.c_[rng.uniform(-2, 2, 60), rng.uniform(-1.5, 1, 60), np.full(60, 7.0)]
+    >>> X = np.r_[floor, wall]  # camera 1's frame
+    >>> x1, x2 = (X / X[:, 2:]) @ K[:2].T, ((X @ R.T + t) / (X @ R.T + t)[:, 2:]) @ K[:2].T
+    >>> x1, x2 = x1 + rng.normal(0, 0.5, x1.shape), x2 + rng.normal(0, 0.5, x2.shape)
+    >>> growth = explorer.grow_planes(x1, x2, K1=K, K2=K, rng=0)
+    >>> on_floor, on_wall = growth.labels[:60], growth.labels[60:]
+    >>> floor_label, wall_label = np.bincount(on_floor).argmax(), np.bincount(on_wall).argmax()
+    >>> len(growth.planes), bool(floor_label != wall_label), 0 not in (floor_label, wall_label)
+    (2, True, True)
+    >>> bool(np.mean(on_floor == floor_label) > 0.9 and np.mean(on_wall == wall_label) > 0.9)
+    True
+
+    The two planes agree on the motion (section 6): a rotation of 10 degrees.
+
+    >>> R_found = growth.info["motion"]["choice"].chosen[0].R
+    >>> round(float(np.degrees(np.arccos((np.trace(R_found) - 1) / 2))))
+    10
     """
     t0 = time.perf_counter()
     K1, K2 = _check_options(mode, sigma, confidence, min_support, max_planes, hypotheses, max_passes, ambiguity, K1, K2)

@@ -251,25 +251,81 @@ def estimate_homography(
 ):
     """Estimate the collineation x2 ~ H x1 of a plane from points and/or lines.
 
-    x1, x2 : (N, 2) matched pixel points of image 1 and image 2 (optional).
-    lines1, lines2 : (M, 3) matched homogeneous lines (a x + b y + c = 0), or (M, 4)
-        matched segments (x_a, y_a, x_b, y_b) whose endpoints need not correspond (optional).
-    method : one of ``HOMOGRAPHY_METHODS`` (default ``usac``). threshold : inlier threshold
-    in pixels (``usac``: its scoring threshold on the symmetric transfer error, default 3;
-    ``ransac``: default 2). lo_threshold, mask_threshold, score, refine : ``usac``'s
-    refinement-inlier threshold (default sqrt(3) ``threshold``: ``REFINE_FACTOR``),
-    returned-mask threshold (default ``threshold``),
-    'msac' or 'magsac', and its final refinement (:mod:`explorer.planar.usac_homography`).
-    confidence : default 0.999 for ``usac``, 0.99 otherwise. max_iter : most subsamples of
-    ``ransac`` (default 5000) and ``usac`` (10000); n_samples : subsamples of ``lmeds``
-    (None: enough for 40 % outliers at ``confidence``, more when the best model shows
-    more); both whole numbers in [1, MAX_SAMPLES]. LMedS that finds no consensus of half
-    of the matches is a failure saying so (:func:`explorer.robust.lmeds.scale_problem`).
-    sigma : pixel noise for the Kalman filter; gate_confidence : its Mahalanobis gate
-    (None: accept every match). rng : seed or Generator for the robust methods.
+    Parameters
+    ----------
+    x1, x2 : (N, 2) array_like, optional
+        Matched pixel points of image 1 and image 2 (docs/conventions.md).
+    lines1, lines2 : (M, 3) or (M, 4) array_like, optional
+        Matched homogeneous lines (a x + b y + c = 0) in the pixels of image 1 and image 2,
+        or matched segments (x_a, y_a, x_b, y_b) whose endpoints need not correspond.
+    method : str
+        One of ``HOMOGRAPHY_METHODS`` (default ``usac``).
+    rng : None, int or numpy.random.Generator
+        Seed or generator of the robust methods.
+    threshold : float, optional
+        Inlier threshold in pixels (``usac``: its scoring threshold on the symmetric
+        transfer error, default 3; ``ransac``: default 2).
+    confidence : float, optional
+        Default 0.999 for ``usac``, 0.99 otherwise.
+    max_iter : int, optional
+        Most subsamples of ``ransac`` (default 5000) and ``usac`` (10000), in
+        [1, MAX_SAMPLES].
+    n_samples : int, optional
+        Subsamples of ``lmeds`` (None: enough for 40 % outliers at ``confidence``, more
+        when the best model shows more), in [1, MAX_SAMPLES]. LMedS that finds no consensus
+        of half of the matches is a failure saying so
+        (:func:`explorer.robust.lmeds.scale_problem`).
+    sigma : float
+        Pixel noise (standard deviation) for the Kalman filter.
+    gate_confidence : float, optional
+        The Kalman filter's Mahalanobis gate (None: accept every match).
+    progress : callable, optional
+        ``progress(done, total)`` of the robust loop.
+    cancel : callable or threading.Event, optional
+        Stops the robust loop when set.
+    lo_threshold : float, optional
+        ``usac``'s refinement-inlier threshold (default sqrt(3) ``threshold``:
+        ``REFINE_FACTOR``).
+    mask_threshold : float, optional
+        ``usac``'s returned-mask threshold (default ``threshold``).
+    score : {"msac", "magsac"}
+        ``usac``'s scoring (:mod:`explorer.planar.usac_homography`).
+    refine : bool
+        ``usac``'s final refinement.
 
-    Returns :class:`HomographyResult` or a falsy :class:`EstimationFailure` when the data do
-    not determine H. Fewer than four primitives is a caller's mistake (ValueError).
+    Returns
+    -------
+    HomographyResult or EstimationFailure
+        :class:`HomographyResult` (truthy): ``H`` (3, 3) with x2 ~ H x1, unit Frobenius norm
+        and the sign rule, ``inliers_points`` (N,) and ``inliers_lines`` (M,) bool, their
+        ``residuals_points`` (N,) and ``residuals_lines`` (M,) in pixels of image 2, ``cov``
+        (9, 9) of H.ravel() for ``kalman``; or a falsy
+        :class:`explorer.failure.EstimationFailure` when the data do not determine H. Fewer
+        than four primitives is a caller's mistake (``ValueError``), as are bad shapes, NaN
+        and bad options.
+
+    Examples
+    --------
+    Forty points of a plane, the first eight matches wrong:
+
+    >>> import numpy as np, explorer
+    >>> from explorer.geometry.homogeneous import normalize_matrix
+    >>> H = np.array([[1.1, 0.05, 20.0], [-0.02, 0.95, -10.0], [1e-4, 2e-5, 1.0]])
+    >>> rng = np.random.default_rng(0)
+    >>> x1 = rng.uniform(0, 640, (40, 2))
+    >>> q = np.c_[x1, np.ones(40)] @ H.T
+    >>> x2 = q[:, :2] / q[:, 2:]
+    >>> x2[:8] += rng.uniform(-60, 60, (8, 2))
+    >>> res = explorer.estimate_homography(x1, x2, rng=0)
+    >>> bool(res.inliers_points[:8].any()), bool(res.inliers_points[8:].all())
+    (False, True)
+    >>> bool(np.allclose(res.H, normalize_matrix(H)))  # unit norm, largest entry positive
+    True
+
+    The Kalman filter on the inliers also gives the covariance of H.ravel():
+
+    >>> explorer.estimate_homography(x1[8:], x2[8:], method="kalman", sigma=1.0).cov.shape
+    (9, 9)
     """
     t0 = time.perf_counter()
     v.choice(method, "method", HOMOGRAPHY_METHODS)
