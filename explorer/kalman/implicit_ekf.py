@@ -211,6 +211,7 @@ class UpdateRecord:
 
     @property
     def dof(self) -> int:
+        """The degrees of freedom of that distance (0 while the state was undetermined)."""
         return self.innovation.dof
 
     @property
@@ -292,6 +293,7 @@ class ImplicitEKF:
 
     @property
     def n(self) -> int:
+        """The number of parameters."""
         return self._a.size
 
     @property
@@ -446,14 +448,21 @@ def batch_weighted_least_squares(
 
     Parameters
     ----------
-    a0 : (n,)  prior estimate (also the first linearization point).
-    S0 : (n, n) positive definite, or None for S_0^-1 = 0 (no prior).
-    measurements : sequence of :class:`Measurement`.
-    iterations : int  maximum number of relinearizations. tol : relative step to stop.
+    a0 : (n,) array_like
+        Prior estimate (also the first linearization point).
+    S0 : (n, n) array_like or None
+        Its covariance, positive definite; None for S_0^-1 = 0 (no prior).
+    measurements : sequence of Measurement
+        The equations (:class:`Measurement`).
+    iterations : int
+        Maximum number of relinearizations.
+    tol : float
+        The relative step at which to stop.
 
     Returns
     -------
-    BatchResult  (a, S = normal matrix^-1, iterations, converged, criterion, determined).
+    BatchResult
+        a, S = normal matrix^-1, iterations, converged, criterion, determined.
     """
     a0, P0 = _prior_information(a0, S0)
     if isinstance(iterations, bool) or not isinstance(iterations, int) or iterations < 1:

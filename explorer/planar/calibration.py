@@ -69,6 +69,7 @@ class GridCalibration:
 
     @property
     def success(self) -> bool:
+        """Always True: a calibration that failed is an :class:`explorer.failure.EstimationFailure`."""
         return True
 
 

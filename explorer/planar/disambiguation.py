@@ -70,11 +70,13 @@ def by_second_plane(pruned1, pruned2, *, translation_weight: float = 1.0, min_ma
 
     Parameters
     ----------
-    pruned1, pruned2 : the candidates of plane 1 and plane 2 (a :class:`Pruning`, whose
-        ``remaining`` are used, a :class:`Decomposition`, or a list of :class:`Candidate`).
-    translation_weight : weight of the translation term in the score.
-    min_margin_deg : below this margin between the two best pairs the choice is flagged
-        ``ambiguous``.
+    pruned1, pruned2 : Pruning, Decomposition or list of Candidate
+        The candidates of plane 1 and plane 2 (a :class:`Pruning`, whose ``remaining``
+        are used, a :class:`Decomposition`, or a list of :class:`Candidate`).
+    translation_weight : float
+        Weight of the translation term in the score.
+    min_margin_deg : float
+        Below this margin between the two best pairs the choice is flagged ``ambiguous``.
 
     Notes
     -----
@@ -105,9 +107,10 @@ def by_third_view(pruned12, pruned13, *, min_margin_deg: float = 0.5):
 
     Parameters
     ----------
-    pruned12, pruned13 : the candidates of the homographies 1 -> 2 and 1 -> 3 (a
-        :class:`Pruning`, a :class:`Decomposition` or a list of :class:`Candidate`).
-    min_margin_deg : below this margin the choice is flagged ``ambiguous``.
+    pruned12, pruned13 : Pruning, Decomposition or list of Candidate
+        The candidates of the homographies 1 -> 2 and 1 -> 3.
+    min_margin_deg : float
+        Below this margin the choice is flagged ``ambiguous``.
 
     Notes
     -----
@@ -157,13 +160,19 @@ def by_known_angle(candidates, lines1, lines2, angle_rad: float, *, min_margin_d
 
     Parameters
     ----------
-    candidates : a :class:`Pruning`, :class:`Decomposition` or list of :class:`Candidate`.
-    lines1 : (2, 3) two lines n1, n2 of image 1 (a x + b y + c = 0, normalized camera
-        coordinates: a pixel line l becomes K^T l).
-    lines2 : (2, 3) the corresponding lines n1', n2' of image 2.
-    angle_rad : the known angle between the two lines in space (radians; lines are
-        undirected, so it is folded into [0, pi/2]).
-    min_margin_deg : below this margin the choice is flagged ``ambiguous``.
+    candidates : Pruning, Decomposition or list of Candidate
+        The candidates of the plane (:class:`Pruning`, :class:`Decomposition`,
+        :class:`Candidate`).
+    lines1 : (2, 3) array_like
+        Two lines n1, n2 of image 1 (a x + b y + c = 0, normalized camera coordinates: a
+        pixel line l becomes K^T l).
+    lines2 : (2, 3) array_like
+        The corresponding lines n1', n2' of image 2.
+    angle_rad : float
+        The known angle between the two lines in space (radians; lines are undirected, so
+        it is folded into [0, pi/2]).
+    min_margin_deg : float
+        Below this margin the choice is flagged ``ambiguous``.
 
     Notes
     -----

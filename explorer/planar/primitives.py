@@ -32,10 +32,12 @@ class Primitives:
 
     @property
     def n_points(self) -> int:
+        """The number of point matches."""
         return len(self.x1)
 
     @property
     def n_lines(self) -> int:
+        """The number of line (or segment) matches."""
         return len(self.l1)
 
     def __len__(self) -> int:

@@ -118,17 +118,21 @@ def fig5_sweep(phis_deg=None, *, noise: float = 1e-3, draws: int = 200, rng=None
 
     Parameters
     ----------
-    phis_deg : (P,) directions phi in degrees (default 0, 2, ..., 358); they must span more
-        than 90 degrees and be evenly spaced for the peak tolerance (two steps) to mean much.
-    noise : half-width of the uniform noise added to each entry of A (unit Frobenius norm).
-    draws : noisy A per phi.
-    rng : None, an int seed or a numpy Generator. It first draws the 6 plane points
-        (normalized coordinates in [-0.3, 0.3]^2 of image 1, in front of both cameras for
-        every phi), then the noise, phi after phi.
+    phis_deg : (P,) array_like, optional
+        Directions phi in degrees (default 0, 2, ..., 358); they must span more than 90
+        degrees and be evenly spaced for the peak tolerance (two steps) to mean much.
+    noise : float
+        Half-width of the uniform noise added to each entry of A (unit Frobenius norm).
+    draws : int
+        Noisy A per phi.
+    rng : None, int or numpy.random.Generator
+        It first draws the 6 plane points (normalized coordinates in [-0.3, 0.3]^2 of
+        image 1, in front of both cameras for every phi), then the noise, phi after phi.
 
     Returns
     -------
-    :class:`Fig5Result`.
+    Fig5Result
+        :class:`Fig5Result`.
     """
     phis = np.arange(0.0, 360.0, 2.0) if phis_deg is None else np.asarray(phis_deg, dtype=np.float64).reshape(-1)
     if phis.size < 3 or not np.all(np.isfinite(phis)):
@@ -165,19 +169,29 @@ def calibration_noise_sweep(corners, grid_points, K, R, t, sigmas, *, draws: int
 
     Parameters
     ----------
-    corners : sequence of 2 or 3 (M, 2) exact pixel corners, one per view (views 1, 2[, 3]).
-    grid_points : (M, 2) the corners in the grid plane (grid units).
-    K : sequence of (3, 3) intrinsics, one per view.
-    R, t : (3, 3), (3,) the true motion of camera 2 (X2 = R X1 + t, grid units).
-    sigmas : (S,) noise standard deviations in pixels.
-    draws : noisy draws per sigma. square : as in calibrate_from_grid.
-    rng : None, an int seed or a numpy Generator.
+    corners : sequence of 2 or 3 (M, 2) array_like
+        Exact pixel corners, one per view (views 1, 2[, 3]).
+    grid_points : (M, 2) array_like
+        The corners in the grid plane (grid units).
+    K : sequence of (3, 3) array_like
+        Intrinsics, one per view.
+    R, t : (3, 3), (3,) array_like
+        The true motion of camera 2 (X2 = R X1 + t, grid units).
+    sigmas : (S,) array_like
+        Noise standard deviations in pixels.
+    draws : int
+        Noisy draws per sigma.
+    square : float, optional
+        As in :func:`calibrate_from_grid`.
+    rng : None, int or numpy.random.Generator
+        Draws the noise.
 
     Returns
     -------
-    list of dict rows, one per sigma: ``sigma``, ``rotation_deg`` and ``translation`` (mean
-    over the draws), ``rotation_deg_max``, ``translation_max``, ``failures`` (draws that gave
-    no calibration) and ``methods`` (how each solution was chosen, with counts).
+    list of dict
+        Rows, one per sigma: ``sigma``, ``rotation_deg`` and ``translation`` (mean over the
+        draws), ``rotation_deg_max``, ``translation_max``, ``failures`` (draws that gave no
+        calibration) and ``methods`` (how each solution was chosen, with counts).
     """
     if len(corners) not in (2, 3) or len(K) != len(corners):
         raise ValueError("corners and K must give 2 or 3 views, one K per view")
