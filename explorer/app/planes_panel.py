@@ -17,6 +17,13 @@ from explorer.app.planes import STEP_KINDS, PlanesController
 SPEEDS = [("1 step/s", 1.0), ("5 steps/s", 5.0), ("20 steps/s", 20.0), ("100 steps/s", 100.0), ("500 steps/s", 500.0)]
 SPEEDS += [("2000 steps/s", 2000.0)]
 BAND_SOURCES = [("analytic", "analytic"), ("Monte Carlo", "monte_carlo")]
+LEGEND = (
+    '<span style="color:#666;font-size:12px">discs: finished planes, each in its colour &middot; '
+    "star: the hypothesis' seed &middot; rings: its support &middot; red x: candidates its last pass "
+    "rejected &middot; white diamond: the match of this event &middot; image 2: cyan squares, the "
+    "predictions H x1, joined to the observed match, in the filter's Mahalanobis gates at the start of "
+    "the pass (orange: eq. 28, the state's and the pixel noise)</span>"
+)
 
 
 def _swatch(rgb) -> str:
@@ -82,7 +89,24 @@ class PlanesPanel(w.VBox):
         self.app = app
         self.planes = pl = PlanesController(c, app.jobs, on_change=app.canvas_panel.refresh)
         self.bands = Bands(c, app.jobs, on_change=app.canvas_panel.refresh)
-        # growing
+        self._build_growing(pl)
+        self._build_prior(pl)
+        self._build_player(pl)
+        self.table = with_class(w.HTML(planes_html([])), "ex-planes-list")
+        self.message = with_class(w.HTML(), "ex-planes-status")
+        self._build_bands(getattr(app.canvas_panel, "options_row", None))
+        super().__init__(self._rows())
+        self.add_class("ex-planes-panel")
+        self._syncing = False
+        self._link_options(pl)
+        self._observe(pl, c.state)
+        self._show_prior()
+        self._show_step()
+
+    # -- builders (called once, by __init__)
+    def _build_growing(self, pl):
+        """The growth's options: noise marginalised, sigma, min support, hypotheses; the
+        Grow planes button (``self.grow_button``)."""
         self.sigma = with_class(
             w.BoundedFloatText(value=pl.sigma, min=0.01, max=50, step=0.1, description="sigma (px)"), "ex-grow-sigma"
         )
@@ -98,14 +122,20 @@ class PlanesPanel(w.VBox):
         self.marginalise.layout.width = "150px"
         for box in (self.sigma, self.min_support, self.hypotheses):
             box.layout.width = "190px"
-        grow = button("Grow planes", "ex-grow", self._grow, "explorer.grow_planes on the current matches")
+        self.grow_button = button("Grow planes", "ex-grow", self._grow, "explorer.grow_planes on the current matches")
+
+    def _build_prior(self, pl):
+        """The vertical-axis prior: its checkbox, eps, angle variance and note."""
         self.use_prior = with_class(w.Checkbox(description="vertical rotation axis prior", indent=False), "ex-prior")
         self.prior_eps = with_class(w.FloatText(value=pl.prior_eps, description="eps (rad²)"), "ex-prior-eps")
         self.prior_angle = with_class(w.FloatText(value=pl.prior_angle_var, description="angle var"), "ex-prior-angle")
         for box in (self.prior_eps, self.prior_angle):
             box.layout.width = "190px"
         self.prior_note = with_class(w.HTML(), "ex-prior-note")
-        # playback
+
+    def _build_player(self, pl):
+        """The playback (``self.player``, which the app places under the images): its
+        buttons, step kind and speed, the event slider, the timeline and the event text."""
         self.play = with_class(
             w.ToggleButton(description="Play", icon="play", layout=w.Layout(width="90px")), "ex-play"
         )
@@ -131,31 +161,26 @@ class PlanesPanel(w.VBox):
         )
         self.event = with_class(w.HTML(), "ex-event")
         self.timeline = with_class(w.HTML(timeline_html([], 0, 0), layout=w.Layout(width="95%")), "ex-timeline-box")
-        # the playback, beside the images (the app's layout places it under the canvas)
+        buttons = [
+            self.grow_button,
+            start,
+            prev_plane,
+            back,
+            self.play,
+            step,
+            next_plane,
+            end,
+            self.step_by,
+            self.speed,
+        ]
         self.player = with_class(
-            w.VBox(
-                [
-                    w.HBox(
-                        [grow, start, prev_plane, back, self.play, step, next_plane, end, self.step_by, self.speed],
-                        layout=w.Layout(flex_flow="row wrap"),
-                    ),
-                    self.slider,
-                    self.timeline,
-                    self.event,
-                ]
-            ),
+            w.VBox([w.HBox(buttons, layout=w.Layout(flex_flow="row wrap")), self.slider, self.timeline, self.event]),
             "ex-player",
         )
-        self.table = with_class(w.HTML(planes_html([])), "ex-planes-list")
-        self.message = with_class(w.HTML(), "ex-planes-status")
-        legend = w.HTML(
-            '<span style="color:#666;font-size:12px">discs: finished planes, each in its colour &middot; '
-            "star: the hypothesis' seed &middot; rings: its support &middot; red x: candidates its last pass "
-            "rejected &middot; white diamond: the match of this event &middot; image 2: cyan squares, the "
-            "predictions H x1, joined to the observed match, in the filter's Mahalanobis gates at the start of "
-            "the pass (orange: eq. 28, the state's and the pixel noise)</span>"
-        )
-        # bands: beside the canvas's own options
+
+    def _build_bands(self, row):
+        """The epipolar band's checkbox, covariance source, trials, Compute and status, put
+        first in the canvas's options ``row`` (an HBox, or None)."""
         self.band_box = with_class(
             w.Checkbox(value=self.bands.enabled, description="95 % uncertainty band", indent=False), "ex-bands"
         )
@@ -175,25 +200,26 @@ class PlanesPanel(w.VBox):
         )
         self.band_status = with_class(w.HTML(), "ex-bands-status")
         self.bands.observe(self._show_band_status, "status")
-        row = getattr(app.canvas_panel, "options_row", None)
         if row is not None:
             row.children = (self.band_box, self.band_source, self.band_trials, compute, self.band_status, *row.children)
             row.layout.flex_flow = "row wrap"
-        super().__init__(
-            [
-                w.HBox(
-                    [self.marginalise, self.sigma, self.min_support, self.hypotheses, self.show],
-                    layout=w.Layout(flex_flow="row wrap"),
-                ),
-                w.HBox([self.use_prior, self.prior_eps, self.prior_angle], layout=w.Layout(flex_flow="row wrap")),
-                self.prior_note,
-                legend,
-                self.message,
-                self.table,
-            ]
-        )
-        self.add_class("ex-planes-panel")
-        self._syncing = False
+
+    def _rows(self) -> list:
+        """The panel's own rows: the growth's options, the prior, the legend, status and table."""
+        return [
+            w.HBox(
+                [self.marginalise, self.sigma, self.min_support, self.hypotheses, self.show],
+                layout=w.Layout(flex_flow="row wrap"),
+            ),
+            w.HBox([self.use_prior, self.prior_eps, self.prior_angle], layout=w.Layout(flex_flow="row wrap")),
+            self.prior_note,
+            w.HTML(LEGEND),
+            self.message,
+            self.table,
+        ]
+
+    def _link_options(self, pl):
+        """Each option widget sets its trait of the planes controller ``pl``."""
         for widget, name in (
             (self.marginalise, "marginalise"),
             (self.sigma, "sigma"),
@@ -209,15 +235,16 @@ class PlanesPanel(w.VBox):
             widget.observe(lambda ch, name=name: setattr(pl, name, ch.new), "value")
         self.sigma.disabled = pl.marginalise  # a forced sigma only when not marginalised
         self.marginalise.observe(lambda ch: setattr(self.sigma, "disabled", ch.new), "value")
+
+    def _observe(self, pl, state):
+        """The views follow the planes controller ``pl`` and the app's ``state`` (intrinsics, pair)."""
         self.slider.observe(self._slider, "value")
         pl.observe(self._show_step, ["k", "n_events", "growth"])
         pl.observe(self._show_status, "status")
         pl.observe(self._show_playing, "playing")
         pl.observe(self._show_table, "growth")
         pl.observe(self._share, "growth")
-        c.state.observe(self._show_prior, ["K1", "K2", "pair_name"])
-        self._show_prior()
-        self._show_step()
+        state.observe(self._show_prior, ["K1", "K2", "pair_name"])
 
     def _share(self, change):
         self.app.growth = change.new  # the 3D view reads the app's last growth
