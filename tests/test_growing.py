@@ -112,23 +112,76 @@ def test_matching_mode_finds_matches_among_unmatched_keypoints(corridor, matched
     assert angle < 1.0 and tdir < 5.0
 
 
-def test_information_update_equals_sequential_updates(rng):
-    """Eq. (27): one batch update equals the same measurements applied one at a time when
-    both are linearized at the same state."""
+def _eq17(x, a):
+    """Eq. (17) written out for one match x = (x1, y1, x2, y2): the test's own reference."""
+    A = np.append(a, 1.0).reshape(3, 3)
+    m1 = np.array([x[0], x[1], 1.0])
+    return np.array([A[0] @ m1 - x[2] * (A[2] @ m1), A[1] @ m1 - x[3] * (A[2] @ m1)])
+
+
+def _central(fun, z, h):
+    """Central differences of fun at z, (p, len(z)). Eq. (17) is quadratic in (x, a) jointly
+    (x2 times a3 . m1), so they are exact but for rounding: about eps |f| / h."""
+    cols = [(fun(z + h * e) - fun(z - h * e)) / (2 * h) for e in np.eye(len(z))]
+    return np.stack(cols, axis=1)
+
+
+def _information_terms(a, X1, X2, lam, h=1e-3):
+    """M_k (2, 8), W_k (2, 2) and y_k (2,) of eq. (22) for each match, from _eq17 alone."""
+    out = []
+    for x in np.c_[X1, X2]:
+        M = _central(lambda b, x=x: _eq17(x, b), a, h)
+        Jx = _central(lambda z: _eq17(z, a), x, h)
+        out.append((M, Jx @ np.diag(lam) @ Jx.T, -_eq17(x, a) + M @ a))
+    return out
+
+
+def _plane_matches(rng, a, n, sigma):
+    X1 = rng.normal(0, 1, (n, 2))
+    q = np.c_[X1, np.ones(n)] @ np.append(a, 1).reshape(3, 3).T
+    X2 = q[:, :2] / q[:, 2:]
+    return X1 + rng.normal(0, sigma, X1.shape), X2 + rng.normal(0, sigma, X2.shape)
+
+
+def test_information_update_is_the_minimiser_of_criterion_27(rng):
+    """Eq. (26)-(27) for a batch linearized at a: the information is P0 + sum M^T W^-1 M and
+    the estimate a' the minimiser of (a' - a)^T P0 (a' - a) + sum (y - M a')^T W^-1 (y - M a'),
+    with M, W, y derived here from eq. (17) by differences (not the batch code's Jacobians);
+    applied one match at a time at the same a, the information is the same (additive)."""
     a = np.array([1.0, 0.02, 0.1, -0.01, 0.98, -0.05, 0.01, -0.02])
-    X1 = rng.normal(0, 1, (12, 2))
-    A = np.append(a, 1).reshape(3, 3)
-    q = np.c_[X1, np.ones(12)] @ A.T
-    X2 = q[:, :2] / q[:, 2:] + rng.normal(0, 0.01, (12, 2))
+    X1, X2 = _plane_matches(rng, a, 12, 0.01)
     lam = np.full(4, 1e-4)
     P0 = np.eye(8) * 1e-2
     batch_a, batch_P = information_update(a, P0, X1, X2, lam)
+    terms = _information_terms(a, X1, X2, lam)
+    P_ref = P0 + sum(M.T @ np.linalg.inv(W) @ M for M, W, _ in terms)
+    # rounding of the differences (~1e-13 relative), through 2 x 2 W of condition below 10
+    assert np.abs(batch_P - P_ref).max() <= 1e-8 * np.abs(P_ref).max()
+    grad = P0 @ (batch_a - a) - sum(M.T @ np.linalg.solve(W, y - M @ batch_a) for M, W, y in terms)
+    scale = np.abs(P_ref).max() * (np.abs(batch_a).max() + 1.0)  # the size of the terms that cancel
+    assert np.abs(grad).max() <= 1e-8 * scale
+    assert not np.allclose(batch_a, a)  # the data moved the estimate: the check above is not 0 = 0
     seq_P = P0
-    for k in range(12):  # linearized at a as well: the information form is additive
+    for k in range(12):
         _, seq_P = information_update(a, seq_P, X1[k : k + 1], X2[k : k + 1], lam)
-    assert np.allclose(seq_P, batch_P)
+    assert np.allclose(seq_P, batch_P, rtol=1e-12, atol=1e-12 * np.abs(batch_P).max())
     d = mahalanobis(batch_a, np.linalg.inv(batch_P), X1, X2, lam)
     assert np.all(d < 20)
+
+
+def test_information_update_inverse_is_the_covariance_of_its_estimate(rng):
+    """Over 400 noise draws at the variances lam, the estimate a' (no prior, linearized at
+    the truth) has covariance P'^-1: the mean of (a' - a)^T P' (a' - a) is the 8 dof of a
+    chi-square, within 5 of its standard errors sqrt(2 * 8 / 400) = 0.2 (first order: the
+    noise, 0.01 on unit coordinates, is small)."""
+    a = np.array([1.0, 0.02, 0.1, -0.01, 0.98, -0.05, 0.01, -0.02])
+    lam = np.full(4, 1e-4)
+    nees = []
+    for _ in range(400):
+        X1, X2 = _plane_matches(rng, a, 12, 0.01)
+        est, P = information_update(a, np.zeros((8, 8)), X1, X2, lam)
+        nees.append((est - a) @ P @ (est - a))
+    assert abs(np.mean(nees) - 8.0) < 5 * np.sqrt(2 * 8 / 400)
 
 
 def test_line_match_gives_two_point_matches(corridor):
