@@ -5,10 +5,10 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from test_growth_energy import multi_plane_scene
 
 import explorer
 from explorer.planar import GrowthOptions, group_planes, match_planes
-from test_growth_energy import multi_plane_scene
 
 
 @pytest.fixture(scope="module")

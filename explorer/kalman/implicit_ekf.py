@@ -32,6 +32,17 @@ from explorer.kalman.batch_filter import chi2_quantile
 RANK_TOL = 1e-12
 
 
+class UndefinedAtEstimate(ValueError):
+    """A measurement equation is undefined at the state it is linearized at.
+
+    Raised by :meth:`Measurement.linearize` when f or its Jacobians are NaN or inf there, or
+    when an equation cannot be evaluated at that state (the endpoint equation needs A^-1).
+    The data and the running estimate caused it, not the caller: an estimator that runs the
+    filter (:func:`explorer.kalman.homography.kalman_homography`) turns it into a falsy
+    :class:`explorer.failure.EstimationFailure`. A ``ValueError``, for callers of the filter.
+    """
+
+
 # ----------------------------------------------------------------------------- checks
 
 
@@ -130,6 +141,8 @@ class Measurement:
             f = np.atleast_1d(np.asarray(self.f(self.x, a), dtype=np.float64))
             fx = np.asarray(self.jac_x(self.x, a), dtype=np.float64)
             fa = np.asarray(self.jac_a(self.x, a), dtype=np.float64)
+        except UndefinedAtEstimate:
+            raise
         except (ValueError, IndexError, TypeError) as exc:
             raise ValueError(f"meas: its equation failed for a state of shape {a.shape}: {exc}") from None
         p = f.shape[0]
@@ -139,7 +152,7 @@ class Measurement:
                 f"got {f.shape}, {fx.shape}, {fa.shape}"
             )
         if not (np.all(np.isfinite(f)) and np.all(np.isfinite(fx)) and np.all(np.isfinite(fa))):
-            raise ValueError("meas: f or its Jacobians are NaN or inf at this estimate")
+            raise UndefinedAtEstimate("meas: f or its Jacobians are NaN or inf at this estimate")
         return f, fx, fa
 
 
@@ -198,7 +211,27 @@ class UpdateRecord:
 
     @property
     def dof(self) -> int:
+        """The degrees of freedom of that distance (0 while the state was undetermined)."""
         return self.innovation.dof
+
+    @property
+    def precision_loss(self) -> float:
+        """The relative rounding error of this step's covariance-form update (eqs. 23-25).
+
+        About eps times the ratio of the innovation covariance Q = W + M S M^T to the
+        measurement noise W: where the prior is much vaguer than the measurement (a huge
+        S_0), W is lost in Q and the gain, the estimate and S lose as many digits (measured
+        on the Kalman homography: ratio 1.5e10 gave 4e-6, 1.5e13 gave 1e-2, 1.5e16 a
+        covariance with negative variances). 0 for the information form and rejections.
+        """
+        if self.S_before is None or not self.accepted:
+            return 0.0
+        w = np.linalg.eigvalsh(self.innovation.W)
+        q = float(np.linalg.eigvalsh(self.innovation.Q)[-1])
+        positive = w[w > RANK_TOL * max(float(w[-1]), 0.0)]
+        if q <= 0.0:
+            return 0.0
+        return float("inf") if positive.size == 0 else float(np.finfo(float).eps * q / positive[0])
 
     @property
     def gain_norm(self) -> float:
@@ -279,6 +312,7 @@ class ImplicitEKF:
 
     @property
     def n(self) -> int:
+        """The number of parameters."""
         return self._a.size
 
     @property
@@ -433,14 +467,21 @@ def batch_weighted_least_squares(
 
     Parameters
     ----------
-    a0 : (n,)  prior estimate (also the first linearization point).
-    S0 : (n, n) positive definite, or None for S_0^-1 = 0 (no prior).
-    measurements : sequence of :class:`Measurement`.
-    iterations : int  maximum number of relinearizations. tol : relative step to stop.
+    a0 : (n,) array_like
+        Prior estimate (also the first linearization point).
+    S0 : (n, n) array_like or None
+        Its covariance, positive definite; None for S_0^-1 = 0 (no prior).
+    measurements : sequence of Measurement
+        The equations (:class:`Measurement`).
+    iterations : int
+        Maximum number of relinearizations.
+    tol : float
+        The relative step at which to stop.
 
     Returns
     -------
-    BatchResult  (a, S = normal matrix^-1, iterations, converged, criterion, determined).
+    BatchResult
+        a, S = normal matrix^-1, iterations, converged, criterion, determined.
     """
     a0, P0 = _prior_information(a0, S0)
     if isinstance(iterations, bool) or not isinstance(iterations, int) or iterations < 1:
