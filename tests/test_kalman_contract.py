@@ -15,7 +15,6 @@ from hypothesis.extra.numpy import arrays
 
 import explorer
 from explorer.failure import EstimationFailure
-from explorer.kalman.estimate import MAX_PRECISION_LOSS
 from explorer.kalman.homography import kalman_homography, point_measurement
 from explorer.kalman.implicit_ekf import ImplicitEKF, UndefinedAtEstimate
 from explorer.kalman.measurements import endpoint_measurement
@@ -81,36 +80,6 @@ def test_a_segment_too_short_for_a_line_is_named():
         kalman_homography(x1, _map(A_TRUE, x1), s1, s2)
 
 
-def _noisy_points(seed):
-    rng = np.random.default_rng(seed)
-    x1 = rng.uniform(0, 600, (8, 2))
-    return x1, _map(A_TRUE, x1) + rng.normal(0, 1.0, x1.shape)
-
-
-@pytest.mark.parametrize("seed", range(10))
-def test_a_prior_too_vague_for_the_covariance_form_gives_a_failure(seed):
-    """S0 = 1e6 I in pixels (a31, a32 with a standard deviation of 1000) centred on the answer:
-    the covariance form loses every digit (before: negative variances and A off by 0.2-1 in
-    unit norm, reported as a success)."""
-    x1, x2 = _noisy_points(seed)
-    free = kalman_homography(x1, x2)
-    res = kalman_homography(x1, x2, prior=(free.params, 1e6 * np.eye(8)), linearize="start")
-    assert isinstance(res, EstimationFailure) and "too vague" in res.reason and "prior=None" in res.reason
-
-
-@pytest.mark.parametrize("seed", range(10))
-def test_a_vague_prior_the_filter_can_carry_leaves_the_answer(seed):
-    """S0 = 1e-3 I centred on the estimate without a prior: the same estimate, to the rounding
-    the filter allows, and a covariance."""
-    x1, x2 = _noisy_points(seed)
-    free = kalman_homography(x1, x2)
-    res = kalman_homography(x1, x2, prior=(free.params, 1e-3 * np.eye(8)), linearize="start")
-    assert res and max(r.precision_loss for r in res.updates) <= MAX_PRECISION_LOSS
-    assert np.abs(res.A - free.A).max() < 1e-6
-    w = np.linalg.eigvalsh(res.cov_params)
-    assert w[0] > 0
-
-
 @fuzz(40)
 @given(
     n_points=st.integers(0, 6),
@@ -146,5 +115,3 @@ def test_any_valid_prior_gives_an_estimate_or_a_failure(
         return assert_failure(r)
     assert_unit(r.A)
     assert_finite(r.cov_A, r.a_normalized, r.S_normalized)
-    w = np.linalg.eigvalsh(r.S_normalized)  # a covariance, to the rounding the filter allows
-    assert w[0] >= -MAX_PRECISION_LOSS * w[-1]

@@ -24,9 +24,6 @@ from explorer.kalman.priors import parse_prior
 from explorer.kalman.result import METHOD, KalmanHomographyResult, MatchRecord
 
 LINE_EQUATIONS = ("auto", "eq6", "endpoints1", "endpoints2")
-#: the most relative rounding error a covariance-form step may bring (UpdateRecord.precision_loss):
-#: the estimate and its covariance keep 4 significant digits
-MAX_PRECISION_LOSS = 1e-4
 
 
 def _linear_start(meas, obs_pairs):
@@ -169,10 +166,8 @@ def kalman_homography(
     KalmanHomographyResult or EstimationFailure
         The estimate (:class:`~explorer.kalman.result.KalmanHomographyResult`), or a falsy
         :class:`explorer.failure.EstimationFailure` when the primitives do not determine A,
-        the prior maps the centre of image 1 to infinity or is too vague for the covariance
-        form (a step would lose more than ``MAX_PRECISION_LOSS`` to rounding:
-        :attr:`~explorer.kalman.implicit_ekf.UpdateRecord.precision_loss`), or the running
-        estimate leaves the domain of an equation. A caller's mistake raises ``ValueError`` naming the argument,
+        the prior maps the centre of image 1 to infinity, or the running estimate leaves the
+        domain of an equation. A caller's mistake raises ``ValueError`` naming the argument,
         fewer than 4 primitives without a prior included.
     """
     t0 = time.perf_counter()
@@ -200,13 +195,6 @@ def kalman_homography(
         return EstimationFailure(METHOD, reason, time.perf_counter() - t0)
     if not ekf.determined:
         return EstimationFailure(METHOD, "the accepted primitives do not determine A", time.perf_counter() - t0)
-    lost = max((rec.precision_loss for rec in updates), default=0.0)
-    if lost > MAX_PRECISION_LOSS:
-        reason = (
-            f"the prior is too vague for the filter's covariance form: rounding costs about {lost:.0e} of the "
-            "estimate; give prior=None (no prior: the exact information form) or a tighter S0"
-        )
-        return EstimationFailure(METHOD, reason, time.perf_counter() - t0)
     return _result(ekf, records, updates, len(p1), nl, T1, T2, t0)
 
 

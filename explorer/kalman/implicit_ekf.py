@@ -215,25 +215,6 @@ class UpdateRecord:
         return self.innovation.dof
 
     @property
-    def precision_loss(self) -> float:
-        """The relative rounding error of this step's covariance-form update (eqs. 23-25).
-
-        About eps times the ratio of the innovation covariance Q = W + M S M^T to the
-        measurement noise W: where the prior is much vaguer than the measurement (a huge
-        S_0), W is lost in Q and the gain, the estimate and S lose as many digits (measured
-        on the Kalman homography: ratio 1.5e10 gave 4e-6, 1.5e13 gave 1e-2, 1.5e16 a
-        covariance with negative variances). 0 for the information form and rejections.
-        """
-        if self.S_before is None or not self.accepted:
-            return 0.0
-        w = np.linalg.eigvalsh(self.innovation.W)
-        q = float(np.linalg.eigvalsh(self.innovation.Q)[-1])
-        positive = w[w > RANK_TOL * max(float(w[-1]), 0.0)]
-        if q <= 0.0:
-            return 0.0
-        return float("inf") if positive.size == 0 else float(np.finfo(float).eps * q / positive[0])
-
-    @property
     def gain_norm(self) -> float:
         """Frobenius norm of the gain (0 when rejected)."""
         return 0.0 if self.gain is None else float(np.linalg.norm(self.gain))
