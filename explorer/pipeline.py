@@ -16,7 +16,9 @@ from explorer.failure import EstimationFailure
 from explorer.fundamental import estimate_fundamental
 from explorer.geometry.fundamental.uncertainty import covariance_analytic
 from explorer.pairs import Pair, load_pair
+from explorer.pipeline_options import ReconstructionOptions
 from explorer.planar.growing import grow_planes
+from explorer.planar.growth_options import GrowthOptions
 from explorer.progress import Cancelled, Control
 from explorer.reconstruction.model import plane_patches, reconstruct
 from explorer.reconstruction.uncertainty import motion_covariance, point_covariances
@@ -50,6 +52,7 @@ def reconstruct_pair(
     rng=0,
     progress=None,
     cancel=None,
+    options: ReconstructionOptions | None = None,
 ):
     """Reconstruct a pair (a :class:`~explorer.pairs.Pair`, a bundled name or a folder).
 
@@ -59,9 +62,13 @@ def reconstruct_pair(
     estimator's :class:`~explorer.failure.EstimationFailure` when F cannot be estimated.
     ``plane_sigma``: the pixel noise the planes are grown with (None: ``grow_planes``'s
     defaults; see :func:`reconstruct_matches`). ``progress(done, total)`` is told of the four
-    stages; ``cancel`` stops between them (the result is then a failure saying so)."""
+    stages; ``cancel`` stops between them (the result is then a failure saying so).
+    ``options``: a :class:`~explorer.pipeline_options.ReconstructionOptions` holding
+    ``triangulation``, ``planes``, ``plane_sigma`` (its ``plane_options.sigma``) and ``metric``
+    instead of the keywords (a keyword that differs from its default must agree with it)."""
+    opts = _options(options, triangulation, planes, plane_sigma, metric)
     pair = pair if isinstance(pair, Pair) else load_pair(pair)
-    use_k = metric and pair.K1 is not None and pair.K2 is not None
+    use_k = opts.metric and pair.K1 is not None and pair.K2 is not None
     images = pair.load_images() if all(p.exists() for p in pair.images) else None
     x1, x2 = pair.tentative()  # the estimator's matches: hand-annotated rows stay out
     return reconstruct_matches(
@@ -73,14 +80,26 @@ def reconstruct_pair(
         image1=images[0].pixels if images else None,
         image_sizes=pair.image_sizes,
         image_paths=tuple(str(p) for p in pair.images) if images else None,
-        triangulation=triangulation,
-        planes=planes,
-        plane_sigma=plane_sigma,
         rng=rng,
         source={"pair": pair.name},
         progress=progress,
         cancel=cancel,
+        options=opts,
     )
+
+
+def _options(options, triangulation, planes, plane_sigma, metric) -> ReconstructionOptions:
+    """The settings of a reconstruction from ``options`` and the front door's keywords
+    (``planes`` may also be a PlaneGrowth, kept apart by the caller: True here)."""
+    if plane_sigma is not None:
+        v.positive(plane_sigma, "plane_sigma")
+    settings = {"triangulation": triangulation, "planes": planes is not False, "metric": metric}
+    if plane_sigma is not None and options is None:
+        settings["plane_options"] = GrowthOptions(sigma=plane_sigma)
+    opts = ReconstructionOptions.merged(options, settings)
+    if plane_sigma is not None and opts.plane_options.sigma != plane_sigma:
+        raise ValueError("plane_sigma: given both in options (plane_options.sigma) and as a keyword, differently")
+    return opts
 
 
 def reconstruct_matches(
@@ -100,6 +119,7 @@ def reconstruct_matches(
     source=None,
     progress=None,
     cancel=None,
+    options: ReconstructionOptions | None = None,
 ):
     """:func:`reconstruct_pair` on matches x1, x2 (N, 2) pixels instead of a pair.
 
@@ -109,11 +129,14 @@ def reconstruct_matches(
     points; ``image_sizes``, ``image_paths``: stored on the result (frusta, textures).
     ``planes``: True (grow them on the inliers), False, or a ``PlaneGrowth`` of these N
     matches (its labels are used). ``plane_sigma``: the pixel noise ``grow_planes`` forces (None:
-    its defaults, the noise marginalised). Returns the ``Reconstruction`` or an ``EstimationFailure``
-    (also when cancelled)."""
+    its defaults, the noise marginalised). ``options``: a
+    :class:`~explorer.pipeline_options.ReconstructionOptions` instead of ``triangulation``,
+    ``planes`` (when a bool) and ``plane_sigma``. Returns the ``Reconstruction`` or an
+    ``EstimationFailure`` (also when cancelled)."""
     control = Control(progress, cancel, total=4)
-    if plane_sigma is not None:
-        v.positive(plane_sigma, "plane_sigma")
+    planes = False if planes is None else planes
+    grown = None if isinstance(planes, bool) else planes  # a PlaneGrowth of these matches
+    opts = _options(options, triangulation, True if grown is not None else planes, plane_sigma, True)
     try:
         x1, x2 = v.as_matches(x1, x2)
         est = estimate_fundamental(x1, x2, estimate, rng=rng) if isinstance(estimate, str) else estimate
@@ -125,14 +148,14 @@ def reconstruct_matches(
             raise ValueError(f"estimate: its {len(keep)} inlier flags do not fit the {len(x1)} matches")
         if keep.sum() < 2:
             return EstimationFailure(est.method, f"only {int(keep.sum())} inliers: nothing to triangulate")
-        info = {"estimator": est.method, "triangulation": triangulation, "matches": int(len(x1))}
+        info = {"estimator": est.method, "triangulation": opts.triangulation, "matches": int(len(x1))}
         recon = reconstruct(
             est.F,
             x1[keep],
             x2[keep],
             K1=K1,
             K2=K2,
-            method=triangulation,
+            method=opts.triangulation,
             image1=image1,
             source={**(source or {}), **info},
         )
@@ -146,11 +169,12 @@ def reconstruct_matches(
         recon.image_sizes = None if image_sizes is None else tuple(tuple(int(s) for s in size) for size in image_sizes)
         recon.image_paths = None if image_paths is None else tuple(str(p) for p in image_paths)
         control.step(3)
-        g = planes
-        if planes is True:
-            g = grow_planes(recon.x1, recon.x2, sigma=plane_sigma, K1=recon.cameras.K1, K2=recon.cameras.K2, rng=rng)
-        if g is not False and g is not None and g:
-            labels = np.asarray(g.labels)[keep] if planes is not True else np.asarray(g.labels)
+        g = grown
+        if grown is None and opts.planes:
+            c = recon.cameras
+            g = grow_planes(recon.x1, recon.x2, K1=c.K1, K2=c.K2, rng=rng, options=opts.plane_options)
+        if g is not None and g:
+            labels = np.asarray(g.labels)[keep] if grown is not None else np.asarray(g.labels)
             recon.planes = plane_patches(
                 recon.points,
                 labels,

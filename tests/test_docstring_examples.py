@@ -22,6 +22,8 @@ MODULES = [
     "explorer.geometry.fundamental.estimate",
     "explorer.planar.homography",
     "explorer.planar.growing",
+    "explorer.planar.growth_options",
+    "explorer.pipeline_options",
 ]
 #: The top-level calls that must show a worked example.
 WORKED = [

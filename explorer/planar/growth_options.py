@@ -12,6 +12,7 @@ import dataclasses
 from dataclasses import dataclass
 
 from explorer import _validate as v
+from explorer.options import merged, replaced
 from explorer.planar.growth_energy import LABEL_COST
 
 GROUPINGS = ("greedy", "energy")
@@ -74,26 +75,13 @@ class GrowthOptions:
 
     def replace(self, **changes) -> GrowthOptions:
         """A copy with ``changes`` (validated); ValueError naming an unknown setting."""
-        unknown = sorted(set(changes) - {f.name for f in dataclasses.fields(self)})
-        if unknown:
-            raise ValueError(f"{unknown[0]}: not a setting of GrowthOptions ({', '.join(FIELDS)})")
-        return dataclasses.replace(self, **changes)
+        return replaced(self, changes)
 
     @classmethod
     def merged(cls, options: GrowthOptions | None, settings: dict) -> GrowthOptions:
         """``options`` (default: the defaults) with the keyword ``settings`` that differ from
         the defaults; ValueError when a setting is given both ways, differently."""
-        keywords = cls(**settings)  # validated
-        if options is None:
-            return keywords
-        if not isinstance(options, cls):
-            raise ValueError(f"options: a GrowthOptions expected, got {type(options).__name__}")
-        default = cls()
-        given = [k for k in settings if getattr(keywords, k) != getattr(default, k)]
-        clash = [k for k in given if getattr(keywords, k) != getattr(options, k)]
-        if clash:
-            raise ValueError(f"{clash[0]}: given both in options and as a keyword, differently")
-        return options
+        return merged(cls, options, settings)
 
 
 FIELDS = tuple(f.name for f in dataclasses.fields(GrowthOptions))
