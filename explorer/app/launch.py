@@ -34,8 +34,10 @@ def free_port() -> int:
 
 
 def lab_command(port: int, notebook: Path, *, open_browser: bool = True) -> list[str]:
-    """The ``jupyter lab`` command line that serves ``notebook``'s folder and opens it; it
-    holds no token (run it with :func:`lab_environment`)."""
+    """The ``jupyter lab`` command line that serves ``notebook``'s folder and opens it, with
+    :mod:`explorer.app.nodelay` loaded; it holds no token (run it with :func:`lab_environment`)."""
+    from explorer.app.nodelay import EXTENSION
+
     notebook = Path(notebook).resolve()
     cmd = [
         sys.executable,
@@ -46,6 +48,7 @@ def lab_command(port: int, notebook: Path, *, open_browser: bool = True) -> list
         "--ServerApp.port_retries=0",
         f"--ServerApp.root_dir={notebook.parent}",
         f"--LabApp.default_url=/lab/tree/{notebook.name}",
+        f"--ServerApp.jpserver_extensions={EXTENSION}=True",
     ]
     if not open_browser:
         cmd.append("--no-browser")
@@ -201,9 +204,13 @@ WINDOW_NOTEBOOK = "explorer_window.ipynb"
 def voila_command(port: int, notebook: Path) -> list[str]:
     """The ``voila`` command line serving ``notebook`` alone on 127.0.0.1:``port``, token on
     (``Voila.auto_token``: the identity provider reads ``JUPYTER_TOKEN`` from the environment,
-    :func:`lab_environment`); it holds no token and opens no browser."""
+    :func:`lab_environment`), ``TCP_NODELAY`` on its kernel websockets (:mod:`explorer.app.nodelay`;
+    Voilà loads no server extension); it holds no token and opens no browser."""
+    from explorer.app.nodelay import VOILA_CONNECTION
+
     cmd = [sys.executable, "-m", "voila", "--no-browser", f"--port={port}", "--Voila.port_retries=0"]
     cmd += ["--Voila.ip=127.0.0.1", "--Voila.auto_token=True"]
+    cmd.append(f"--Voila.kernel_websocket_connection_class={VOILA_CONNECTION}")
     cmd += [f"--VoilaConfiguration.extension_denylist={name}" for name in VOILA_DENIED]
     return [*cmd, str(Path(notebook).resolve())]
 

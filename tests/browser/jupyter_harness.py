@@ -20,6 +20,7 @@ import urllib.request
 from pathlib import Path
 
 from explorer.app.launch import lab_environment
+from explorer.app.nodelay import EXTENSION
 
 ROOT = Path(__file__).resolve().parents[2]
 CHROMIUM = Path(os.environ.get("EXPLORER_CHROMIUM", "/usr/bin/chromium"))
@@ -44,9 +45,13 @@ def _free_port() -> int:
 
 
 class Lab:
-    """A running JupyterLab: ``base`` URL, ``root`` folder, ``runtime`` folder, helpers."""
+    """A running JupyterLab: ``base`` URL, ``root`` folder, ``runtime`` folder, helpers. With
+    ``nodelay`` it loads :mod:`explorer.app.nodelay`, as ``explorer lab`` does (default: unless
+    ``EXPLORER_LAB_NAGLE`` is set; the benchmarks' lab as JupyterLab ships)."""
 
-    def __init__(self, tmp: Path):
+    def __init__(self, tmp: Path, nodelay: bool | None = None):
+        if nodelay is None:
+            nodelay = not os.environ.get("EXPLORER_LAB_NAGLE")
         self.tmp = tmp
         self.root = tmp / "notebooks"
         self.root.mkdir()
@@ -86,6 +91,7 @@ class Lab:
             f"--ServerApp.root_dir={self.root}",
             "--LabApp.expose_app_in_browser=True",
             "--allow-root",
+            *([f"--ServerApp.jpserver_extensions={EXTENSION}=True"] if nodelay else []),
         ]
         self.log = open(tmp / "jupyterlab.log", "wb")  # noqa: SIM115 (closed in stop)
         self.proc = subprocess.Popen(cmd, env=env, stdout=self.log, stderr=subprocess.STDOUT, cwd=self.root)
