@@ -8,7 +8,9 @@ Runs the timing tests of tests/browser: with 1,010-1,030 matches and the epipola
 every match on and off, click -> Python -> redrawn overlay (one click at a time, and rapid
 clicks sent without waiting), hover -> the pointer's epipolar line drawn, the bytes sent per
 click, the JS redraw of every layer and the animation frames; the planes overlay's redraw.
-Then, side by side in one page (so that the ratios mean something on a loaded machine), the
+Then the floor of a round trip and what Nagle's algorithm costs (benchmarks/kernel_echo.py:
+an anywidget echo and the app's click, with TCP_NODELAY of the lab's sockets off and on,
+alternately, in one lab). Then, side by side in one page (so that the ratios mean something on a loaded machine), the
 same 1,000 epipolar lines and 1,000 markers drawn the ways the canvas could: Skia strokes of
 1.3 CSS px (the canvas before issue 13), Skia hairlines, the JS rasteriser of canvas.js;
 crosses stroked or stamped as sprites. The issue's goal: with the lines on and 1,000 matches,
@@ -112,21 +114,38 @@ def raster_comparison() -> list[str]:
     return [f"{name}: {ms:.1f} ms" for name, ms in got.items()]
 
 
+def timing_tests(tests: list[str], **env) -> list[str] | None:
+    """The lines the timing ``tests`` report (None when they fail), run with ``env`` added."""
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "timings.txt"
+        env = dict(os.environ, EXPLORER_TIMINGS=str(out), **env)
+        cmd = [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", *tests]
+        run = subprocess.run(cmd, cwd=ROOT, env=env)
+        lines = out.read_text().splitlines() if out.is_file() else []
+    return None if run.returncode or not lines else lines
+
+
+def hand_written() -> list[str]:
+    """The sections of docs/benchmarks/app.md after the generated one (from its first ``## ``
+    heading on), kept as they are."""
+    path = ROOT / "docs/benchmarks/app.md"
+    text = path.read_text(encoding="utf-8") if path.is_file() else ""
+    at = text.find("\n## ")
+    return [] if at < 0 else text[at + 1 :].rstrip("\n").split("\n")
+
+
 def main() -> int:
     if "--raster" in sys.argv:
         print("\n".join(raster_comparison()))
         return 0
+    from kernel_echo import measure, report
+
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
-    with tempfile.TemporaryDirectory() as tmp:
-        out = Path(tmp) / "timings.txt"
-        env = dict(os.environ, EXPLORER_TIMINGS=str(out))
-        run = subprocess.run(
-            [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", *TESTS], cwd=ROOT, env=env
-        )
-        lines = out.read_text().splitlines() if out.is_file() else []
-    if run.returncode or not lines:
+    lines = timing_tests(TESTS)
+    if lines is None:
         print("the timing tests did not run (is chromium installed?)", file=sys.stderr)
         return 1
+    echo = report(measure(rounds=3))
     raster = raster_comparison()
     text = [
         "# The app's latencies in Chromium",
@@ -141,10 +160,19 @@ def main() -> int:
         "",
         *[f"- {line}" for line in lines],
         "",
+        "The floor and Nagle's algorithm, `python benchmarks/kernel_echo.py --rounds 3`: in one lab, an anywidget"
+        " echo (JS model.send -> the kernel's on_msg -> an answer -> JS; its legs by the wall clock the page and"
+        " the kernel share) and the app's click as above, TCP_NODELAY of the lab's sockets switched off (as"
+        " JupyterLab ships) and on (explorer.app.nodelay) between rounds; and the kernel alone:",
+        "",
+        *[f"- {line}" for line in echo],
+        "",
         "The same 1,000 lines and 1,000 markers drawn side by side in one page (median of 15 rounds, the raster"
         " included):",
         "",
         *[f"- {line}" for line in raster],
+        "",
+        *hand_written(),
         "",
     ]
     (ROOT / "docs/benchmarks/app.md").write_text("\n".join(text))

@@ -1,14 +1,18 @@
-"""The floor of a click's round trip: an anywidget echo in a real JupyterLab and Chromium.
+"""The floor of a click's round trip, with and without Nagle's algorithm, in one lab.
 
     python benchmarks/kernel_echo.py [--rounds N]
 
-JS ``model.send`` -> the kernel's ``on_msg`` -> an answer -> JS, timed in the page
-(``performance.now()`` from the send to the answer's arrival), with a tiny answer and with
-a ~45 kB one (the bytes a click of the app sends back), as a custom message with a binary
-buffer, as a custom message of JSON and as a synced traitlet. Two labs run side by side,
-one as JupyterLab ships (Nagle's algorithm on its websockets) and one with
-:mod:`explorer.app.nodelay` loaded; their pages are measured alternately, round by round,
-so that the ratios mean something on a loaded machine. Measured, never asserted.
+An anywidget echo: JS ``model.send`` -> the kernel's ``on_msg`` -> an answer -> JS, timed in
+the page (from the send to the answer's arrival, and its two legs by the wall clock the page
+and the kernel share), with a tiny answer and with a ~45 kB one (the bytes a click of the app
+sends back), as a custom message with a binary buffer, as a custom message of JSON and as a
+synced traitlet; then the app's click (1,000 matches, the lines of every match on: click ->
+the kernel's overlay drawn, and its arrival), as tests/browser/test_app_browser.py times it.
+One JupyterLab (with :mod:`explorer.app.nodelay`), one Chromium, an echo page and an app
+page; between rounds TCP_NODELAY of the lab's sockets is switched off (Nagle on, as
+JupyterLab ships) and on again (tests/process_sockets.py), so that both arms share the
+machine's load, the kernels and the pages. And the kernel alone (a ZMQ client, no server).
+Measured, never asserted.
 """
 
 from __future__ import annotations
@@ -19,17 +23,18 @@ import statistics
 import sys
 import tempfile
 import time
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
+import numpy as np
+
 ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT / "tests" / "browser"))
+sys.path[:0] = [str(ROOT / "tests" / "browser"), str(ROOT / "tests")]
 
 from jupyter_harness import CHROMIUM, CHROMIUM_ARGS, TOKEN, Lab  # noqa: E402
 
 ANSWER_BYTES = 45_000  # about what a click of the app sends back (docs/benchmarks/app.md)
 ECHO_CELL = '''
-import anywidget, traitlets
+import time, anywidget, traitlets
 
 class Echo(anywidget.AnyWidget):
     _esm = """export default { render({ model, el }) {
@@ -41,37 +46,40 @@ class Echo(anywidget.AnyWidget):
         self.on_msg(self._echo)
 
     def _echo(self, _widget, content, _buffers):
-        n, size, mode = content["n"], content["size"], content["mode"]
+        n, size, mode, t = content["n"], content["size"], content["mode"], time.time() * 1e3
         if mode == "buffer":
-            self.send({"n": n}, [bytes(size)])
+            self.send({"n": n, "t": t}, [bytes(size)])
         elif mode == "json":
-            self.send({"n": n, "pad": "x" * size})
+            self.send({"n": n, "t": t, "pad": "x" * size})
         else:
-            self.reply = f"{n}:" + "x" * size
+            self.reply = f"{n}:{t}:" + "x" * size
 
 echo = Echo()
 echo
 '''
 ECHO_JS = """
 async ({ mode, size, n }) => {
-  const m = window.echoModel, t = [];
+  // per echo: the round trip, and its legs by the wall clock the page and the kernel share
+  const m = window.echoModel, out = [], wall = () => performance.timeOrigin + performance.now();
   for (let i = 0; i < n; i++) {
     const id = `${Date.now()}-${i}`;
-    const t0 = performance.now();
-    await new Promise((resolve) => {
+    const t0 = wall();
+    const kernel = await new Promise((resolve) => {
       const event = mode === "trait" ? "change:reply" : "msg:custom";
       const on = (c) => {
-        const got = mode === "trait" ? m.get("reply").split(":")[0] : c.n;
-        if (got === id) { m.off(event, on); resolve(); }
+        const got = mode === "trait" ? m.get("reply").split(":") : [c.n, c.t];
+        if (got[0] === id) { m.off(event, on); resolve(Number(got[1])); }
       };
       m.on(event, on);
       m.send({ n: id, size, mode });
     });
-    t.push(performance.now() - t0);
+    const t1 = wall();
+    out.push({ ms: t1 - t0, up: kernel - t0, down: t1 - kernel });
   }
-  return t;
+  return out;
 }
 """
+LEGS = {"up": "page -> kernel", "down": "kernel -> page"}
 MODES = [("buffer", 0), ("buffer", ANSWER_BYTES), ("json", ANSWER_BYTES), ("trait", 0), ("trait", ANSWER_BYTES)]
 
 
@@ -140,77 +148,97 @@ def _answers(msg: dict, n: str) -> bool:
     return msg["msg_type"] == "comm_msg" and msg["content"]["data"].get("content", {}).get("n") == n
 
 
-def ws_round_trips(lab: Lab, kernel: str, comm: str, n: int) -> list[float]:
-    """``n`` tiny echoes through the server's kernel websocket from a Python client (tornado,
-    the legacy JSON protocol, ``TCP_NODELAY`` on its side): ms."""
-    import asyncio
+def app_page(context, lab: Lab):
+    """A page of ``context`` showing the app of ``lab``'s 01_explorer.ipynb with 1,000 matches
+    and the epipolar lines of every match on (as the click timing test of test_app_browser),
+    and the second kernel client."""
+    from jupyter_harness import Kernel, open_notebook, run_all
+    from test_app_browser import ROOT_JS, count_is
 
-    from jupyter_client.session import Session
-    from tornado.websocket import websocket_connect
-
-    async def run():
-        session = Session(key=b"")
-        url = f"ws://127.0.0.1:{lab.port}/api/kernels/{kernel}/channels?session_id={session.session}&token={TOKEN}"
-        ws = await websocket_connect(url)
-        ws.stream.set_nodelay(True)
-        t = []
-        for i in range(n):
-            data = {"method": "custom", "content": {"n": f"ws-{i}", "size": 0, "mode": "json"}}
-            msg = session.msg("comm_msg", {"comm_id": comm, "data": data})
-            msg["channel"] = "shell"
-            t0 = time.perf_counter()
-            await ws.write_message(json.dumps(msg, default=str))
-            while not _answers(json.loads(await ws.read_message()), f"ws-{i}"):
-                pass
-            t.append((time.perf_counter() - t0) * 1e3)
-        ws.close()
-        return t
-
-    with ThreadPoolExecutor(1) as pool:  # a thread of its own: Playwright's sync API holds this one's loop
-        return pool.submit(asyncio.run, run()).result()
+    page = context.new_page()
+    page.set_default_timeout(60_000)
+    open_notebook(page, lab)
+    run_all(page)
+    k = Kernel(lab)
+    k.run(
+        "import numpy as _np\n"
+        "from explorer.synthetic import random_scene as _scene\n"
+        "_s = _scene(1000, rng=_np.random.default_rng(0), image_size=(512, 340), noise=0.5, outlier_fraction=0.1)\n"
+        "app.controller.set_method('normalized')\n"
+        "app.state.edit(s1=_np.zeros((0, 4)), s2=_np.zeros((0, 4)))\n"
+        "app.controller.set_matches(_s.x1, _s.x2)"
+    )
+    count_is(page, 1000)
+    page.check(".ex-all-lines input")
+    page.wait_for_function(f"() => Number({ROOT_JS}.dataset.nLines) >= 1900")
+    return page, k
 
 
-def measure(rounds: int = 3, n: int = 20) -> dict:
-    """Round trips (ms) by lab ("plain", "nodelay") and mode ("buffer 0 B", ...), ``rounds``
-    alternating rounds of ``n`` echoes each."""
+def app_clicks(page, k, spots) -> dict:
+    """Click the ``spots`` (image 1, 2, 1, ...), each answered before the next: the round trips
+    "click" (to the kernel's overlay drawn) and "click-arrived" (to its arrival), ms."""
+    from jupyter_harness import until
+    from test_app_browser import _clicks, _roundtrips
+
+    _roundtrips(page)
+    n = k.py("app.state.n_matches") + len(spots) // 2
+    _clicks(page, spots)
+    got = _roundtrips(page)
+    done = f"len(getattr(app.state.result, 'inliers', ())) == app.state.n_matches == {n}"
+    until(lambda: k.py(done), "the estimate did not follow the clicks", timeout=60)
+    return {"click": got.get("click", []), "click-arrived": got.get("click-arrived", [])}
+
+
+ARMS = {False: "Nagle on (as JupyterLab ships)", True: "TCP_NODELAY (explorer.app.nodelay)"}
+
+
+def measure(rounds: int = 3, n: int = 20, clicks: int = 10) -> dict:
+    """Round trips (ms) by arm (:data:`ARMS`) and what (the echo's modes, the app's clicks):
+    one lab, an echo page and an app page; TCP_NODELAY of the lab's sockets switched off and
+    on again between rounds (``rounds`` of each; ``n`` echoes per mode and ``clicks`` app
+    clicks per round)."""
     from playwright.sync_api import sync_playwright
+    from process_sockets import set_nodelay
+    from test_app_browser import empty_spots
 
+    spots = empty_spots(np.zeros((0, 2)), (512, 512), 2 * rounds * clicks, region=(20, 380, 490, 500), clearance=12)
     got: dict = {}
     with tempfile.TemporaryDirectory() as tmp, sync_playwright() as pw:
         browser = pw.chromium.launch(executable_path=str(CHROMIUM), headless=True, args=CHROMIUM_ARGS)
-        labs = {}
+        lab = Lab(Path(tmp))
         try:
-            for name, nodelay in (("plain", False), ("nodelay", True)):
-                folder = Path(tmp) / name
-                folder.mkdir()
-                labs[name] = Lab(folder, nodelay)
-            pages = {name: echo_page(browser.new_context(), lab) for name, lab in labs.items()}
-            kernels = {name: echo_kernel(lab) for name, lab in labs.items()}
+            echo = echo_page(browser.new_context(), lab)
+            kernel = echo_kernel(lab)
+            app, k = app_page(browser.new_context(viewport={"width": 1400, "height": 1500}), lab)
             for _ in range(rounds):
-                for name, page in pages.items():
-                    page.bring_to_front()
+                for nodelay, arm in ARMS.items():
+                    set_nodelay(lab.proc.pid, lab.port, nodelay)
+                    out = got.setdefault(arm, {})
+                    echo.bring_to_front()
                     for mode, size in MODES:
-                        t = page.evaluate(ECHO_JS, {"mode": mode, "size": size, "n": n})
-                        got.setdefault(name, {}).setdefault(f"{mode} {size} B", []).extend(t)
-                    got[name].setdefault("python websocket client, json 0 B", []).extend(
-                        ws_round_trips(labs[name], *kernels[name], n)
-                    )
-                    got[name].setdefault("python ZMQ client (no server), json 0 B", []).extend(
-                        zmq_round_trips(labs[name], *kernels[name], n)
-                    )
+                        legs = echo.evaluate(ECHO_JS, {"mode": mode, "size": size, "n": n})
+                        for leg in ("ms", "up", "down"):
+                            key = f"echo {mode} {size} B" + ("" if leg == "ms" else f", {LEGS[leg]}")
+                            out.setdefault(key, []).extend(e[leg] for e in legs)
+                    app.bring_to_front()
+                    for what, t in app_clicks(app, k, [spots.pop() for _ in range(clicks)]).items():
+                        out.setdefault(f"app {what} (1,000 matches, lines on)", []).extend(t)
+                alone = got.setdefault("the kernel alone", {}).setdefault("python ZMQ client, no server, json 0 B", [])
+                alone.extend(zmq_round_trips(lab, *kernel, n))
+            k.close()
         finally:
             browser.close()
-            for lab in labs.values():
-                lab.stop()
+            lab.stop()
     return got
 
 
 def report(got: dict) -> list[str]:
-    """One line per lab and mode: median and max (ms) and the count."""
+    """One line per arm and what: median, min and max (ms) and the count."""
     return [
-        f"{name}: {mode}: median {statistics.median(t):.1f} ms, min {min(t):.1f} ms, max {max(t):.1f} ms ({len(t)})"
-        for name, modes in got.items()
-        for mode, t in modes.items()
+        f"{arm}: {what}: median {statistics.median(t):.1f} ms, min {min(t):.1f} ms, max {max(t):.1f} ms ({len(t)})"
+        for arm, whats in got.items()
+        for what, t in whats.items()
+        if t
     ]
 
 

@@ -8,7 +8,6 @@ each frame after the first of an answer until the browser's delayed ACK (docs/be
 from __future__ import annotations
 
 import asyncio
-import ctypes
 import json
 import os
 import re
@@ -19,6 +18,7 @@ import urllib.request
 from pathlib import Path
 
 import pytest
+from process_sockets import SUPPORTED, connected_sockets
 
 from explorer.app import launch
 from explorer.app.kernel_run import api, start_session
@@ -26,37 +26,14 @@ from explorer.app.nodelay import EXTENSION, NoDelayZMQChannelsWebsocketConnectio
 
 ROOT = Path(__file__).resolve().parent.parent
 TOKEN = "explorer-nodelay-test-token"
-SYS_PIDFD_GETFD = 438  # the same number on every Linux architecture
-linux_only = pytest.mark.skipif(
-    not (sys.platform.startswith("linux") and hasattr(os, "pidfd_open")), reason="pidfd_getfd is Linux's"
-)
+linux_only = pytest.mark.skipif(not SUPPORTED, reason="pidfd_getfd is Linux's")
 
 
 def server_nodelay(pid: int, port: int, peer: int) -> int:
-    """TCP_NODELAY of the socket of process ``pid`` bound to ``port`` and connected to ``peer``
-    (loopback ports), read from a duplicate of its descriptor (pidfd_getfd)."""
-    libc = ctypes.CDLL(None, use_errno=True)
-    pidfd = os.pidfd_open(pid)
-    try:
-        for fd in os.listdir(f"/proc/{pid}/fd"):
-            if not os.readlink(f"/proc/{pid}/fd/{fd}").startswith("socket:"):
-                continue
-            dup = libc.syscall(SYS_PIDFD_GETFD, pidfd, int(fd), 0)
-            if dup < 0:
-                raise OSError(ctypes.get_errno(), f"pidfd_getfd of {pid}'s descriptor {fd}")
-            with socket.socket(fileno=dup) as s:
-                if s.family == socket.AF_INET and s.getsockname()[1] == port and _peer_port(s) == peer:
-                    return s.getsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY)
-    finally:
-        os.close(pidfd)
-    raise AssertionError(f"no socket of process {pid} on port {port} connected to {peer}")
-
-
-def _peer_port(s: socket.socket) -> int | None:
-    try:
-        return s.getpeername()[1]
-    except OSError:  # a listening socket
-        return None
+    """TCP_NODELAY of the socket of process ``pid`` bound to ``port`` and connected to ``peer``."""
+    with connected_sockets(pid, port) as got:
+        assert peer in got, f"no socket of process {pid} on port {port} connected to {peer}"
+        return got[peer].getsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY)
 
 
 def websocket_nodelay(proc, port: int, kernel: str) -> int:

@@ -7,10 +7,14 @@ every frame after the first waits until the browser acknowledges the one before,
 browser delays its acknowledgements (40 ms on Linux). A widget's round trip (a click of the
 app -> its redrawn overlay) paid that wait on every answer (docs/benchmarks/app.md).
 
-Loaded by ``explorer lab`` and ``explorer app`` (:mod:`explorer.app.launch`), and enabled
-for every ``jupyter lab`` / ``jupyter server`` of the environment by the package's
-``jupyter_server_config.d/explorer.json``. It wraps the server's kernel websocket connection
-class (whatever is configured), so it composes with other connection classes.
+Loaded by ``explorer lab`` (``--ServerApp.jpserver_extensions``) and ``explorer app``
+(Voilà loads no server extension: ``--Voila.kernel_websocket_connection_class``, see
+:mod:`explorer.app.launch`). An install from a wheel also enables it for every ``jupyter lab``
+/ ``jupyter server`` of the environment (``etc/jupyter/jupyter_server_config.d/explorer.json``,
+pyproject's data-files); an editable install carries no data files: copy
+``jupyter-config/jupyter_server_config.d/explorer.json`` there, or start ``jupyter lab
+--ServerApp.jpserver_extensions=explorer.app.nodelay=True``. It wraps the server's kernel
+websocket connection class (whatever is configured), so it composes with others.
 """
 
 from __future__ import annotations

@@ -45,13 +45,10 @@ def _free_port() -> int:
 
 
 class Lab:
-    """A running JupyterLab: ``base`` URL, ``root`` folder, ``runtime`` folder, helpers. With
-    ``nodelay`` it loads :mod:`explorer.app.nodelay`, as ``explorer lab`` does (default: unless
-    ``EXPLORER_LAB_NAGLE`` is set; the benchmarks' lab as JupyterLab ships)."""
+    """A running JupyterLab: ``base`` URL, ``root`` folder, ``runtime`` folder, helpers. It
+    loads :mod:`explorer.app.nodelay`, as ``explorer lab`` does."""
 
-    def __init__(self, tmp: Path, nodelay: bool | None = None):
-        if nodelay is None:
-            nodelay = not os.environ.get("EXPLORER_LAB_NAGLE")
+    def __init__(self, tmp: Path):
         self.tmp = tmp
         self.root = tmp / "notebooks"
         self.root.mkdir()
@@ -91,7 +88,7 @@ class Lab:
             f"--ServerApp.root_dir={self.root}",
             "--LabApp.expose_app_in_browser=True",
             "--allow-root",
-            *([f"--ServerApp.jpserver_extensions={EXTENSION}=True"] if nodelay else []),
+            f"--ServerApp.jpserver_extensions={EXTENSION}=True",
         ]
         self.log = open(tmp / "jupyterlab.log", "wb")  # noqa: SIM115 (closed in stop)
         self.proc = subprocess.Popen(cmd, env=env, stdout=self.log, stderr=subprocess.STDOUT, cwd=self.root)
