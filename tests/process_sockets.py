@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import errno
 import os
 import socket
 import sys
@@ -35,7 +36,9 @@ def connected_sockets(pid: int, port: int):
                     continue
             dup = libc.syscall(SYS_PIDFD_GETFD, pidfd, int(fd), 0)
             if dup < 0:
-                continue  # closed meanwhile
+                if ctypes.get_errno() == errno.EBADF:  # closed meanwhile
+                    continue
+                raise OSError(ctypes.get_errno(), f"pidfd_getfd of process {pid}'s descriptor {fd}")
             s = socket.socket(fileno=dup)
             if s.family == socket.AF_INET and s.getsockname()[1] == port and _peer_port(s) is not None:
                 got[_peer_port(s)] = s
