@@ -3,9 +3,9 @@
 Tornado leaves ``TCP_NODELAY`` off on a websocket unless its handler calls
 ``set_nodelay(True)``, and jupyter_server does not. A kernel answers a message with several
 websocket frames in a row (``status: busy``, the answer, ``status: idle``): with Nagle on,
-every frame after the first waits until the browser acknowledges the one before, and the
-browser delays its acknowledgements (40 ms on Linux). A widget's round trip (a click of the
-app -> its redrawn overlay) paid that wait on every answer (docs/benchmarks/app.md).
+a frame sent while an earlier one is unacknowledged is held until the acknowledgement, which
+the browser delays (40 ms on Linux) unless it has something to send. An anywidget round trip
+paid ~40 ms of its ~56 ms for that (docs/benchmarks/app.md).
 
 Loaded by ``explorer lab`` (``--ServerApp.jpserver_extensions``) and ``explorer app``
 (Voilà loads no server extension: ``--Voila.kernel_websocket_connection_class``, see
