@@ -262,8 +262,10 @@ def _stats(ms: list) -> str:
 
 
 def test_timings_with_1000_matches(app_page, shots):
-    """Measured, not asserted: click -> Python -> redrawn overlay (one at a time, and rapid),
-    hover -> its line, with the lines of every match on and off; the JS redraw time."""
+    """With 1,000 matches and the lines of every match on, then off, every click (one at a
+    time, and rapid) becomes a match the estimate covers and every hover is answered
+    (asserted); the times -- click -> Python -> redrawn overlay, hover -> its line, the JS
+    redraw -- are reported for benchmarks/app_latency.py, not asserted (issue 14)."""
     page, k = app_page
     k.run(
         "import numpy as _np\n"

@@ -163,7 +163,9 @@ def test_grow_beside_the_images_shows_the_end_and_plays_by_plane(app_page, shots
 
 
 def test_inspector_redraw_with_many_matches(app_page, shots):
-    """Measured, not asserted: a row click and a sort with 2,000 matches (one page of 100 rows)."""
+    """With 2,000 matches (pages of 100 rows) a click on a row selects that row and a click on
+    the residual header sorts, each drawn again (in_page_ms fails otherwise); the times are
+    reported for benchmarks/app_latency.py, not asserted."""
     page, k = app_page
     k.run(
         "import numpy as np; _r = np.random.default_rng(0); _w, _h = app.state.image_sizes[0]\n"

@@ -125,7 +125,9 @@ def test_hover_draws_the_uncertainty_band(app_page, shots):
 
 
 def test_draw_time_of_a_busy_planes_overlay(app_page, shots):
-    """Measured, not asserted: 1,000 matches coloured by plane, a hypothesis, 50 gates."""
+    """A busy planes overlay (1,000 matches coloured by plane, a hypothesis, 50 gates) reaches
+    the page whole (every dot and segment the kernel packed, counted by the canvas) and
+    redraws; its redraw times are reported for benchmarks/app_latency.py, not asserted."""
     page, k = app_page
     k.run(
         """
@@ -154,8 +156,10 @@ app.canvas.set_overlay(**_o)
     )
     page.wait_for_function(f"() => Number({ROOT_JS}.dataset.nDots) >= 2000")
     n_dots, n_shapes = js(page, "return [Number(root.dataset.nDots), Number(root.dataset.nShapes)];")
+    assert (n_dots, n_shapes) == (k.py("sum(len(d) for d in _dots)"), k.py("len(_shapes)"))
     both = js(page, "const t = []; for (let i = 0; i < 40; i++) t.push(root.explorerRedraw()); return t;")
     right = js(page, "const t = []; for (let i = 0; i < 40; i++) t.push(root.explorerRedraw(2)); return t;")
+    assert all(0 < t < 10_000 for t in both + right)  # every redraw ran (and read a pixel back)
     report_timing(
         f"planes overlay: 1000 matches coloured by plane ({n_dots} dots: discs, rings, crosses, stars, "
         f"squares) + a hypothesis + 50 gates ({n_shapes} segments): JS redraw of both images median "
