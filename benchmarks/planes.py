@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import importlib.util
+import os
 import sys
 import time
 from pathlib import Path
@@ -244,11 +245,55 @@ def matching_rows(seeds):
     return rows, len(k1), len(k2)
 
 
+def time_defaults(seeds, data) -> str:
+    """The defaults' time alone (wall and CPU per scene, medians over ``seeds``) beside the
+    baseline's, for a quiet machine: the full run grows ten variants and takes long enough
+    that other work shares the machine. Returns the markdown section."""
+    rows, medians = [], {"ours": [], "base": []}
+    for name in BUNDLED + DEV:
+        x1, x2, truth = load_scene(name, data)
+        t = {"ours": [], "base": []}
+        for seed in range(seeds):
+            _, dt, dc = _timed(lambda seed=seed, x1=x1, x2=x2: explorer.grow_planes(x1, x2, rng=seed))
+            t["ours"].append((dt, dc))
+            _, dt, dc = _timed(lambda seed=seed, x1=x1, x2=x2: sequential_magsac(x1, x2, seed))
+            t["base"].append((dt, dc))
+        cells = {k: np.median(np.asarray(v), axis=0) * 1e3 for k, v in t.items()}
+        for k in medians:
+            medians[k].append(cells[k])
+        rows.append(f"| {name} | {len(x1)} | {cells['ours'][0]:.0f} / {cells['ours'][1]:.0f} | "
+                    f"{cells['base'][0]:.0f} / {cells['base'][1]:.0f} |")  # fmt: skip
+    mid = {k: np.median(np.asarray(v), axis=0) for k, v in medians.items()}
+    rows.append(f"| **median of the 11** | | **{mid['ours'][0]:.0f} / {mid['ours'][1]:.0f}** | "
+                f"{mid['base'][0]:.0f} / {mid['base'][1]:.0f} |")  # fmt: skip
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    return "\n".join(
+        [
+            "## The defaults' time on a quiet machine",
+            "",
+            f"Command: `python benchmarks/planes.py --time-only --seeds {seeds}` (load average {load:.1f} at the "
+            f"end): `grow_planes` with its defaults and the sequential MAGSAC baseline, alternately, seeds "
+            f"0..{seeds - 1}; medians over the seeds of wall / CPU ms (issue 12's aim: at most 1 s a scene, median).",
+            "",
+            "| scene | matches | defaults (ms, wall / CPU) | sequential MAGSAC (ms, wall / CPU) |",
+            "|---|---:|---:|---:|",
+            *rows,
+            "",
+        ]
+    )
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser()
     ap.add_argument("--seeds", type=int, default=5)
     ap.add_argument("--data", default=str(ROOT.parent / "shared" / "datasets"), help="holds planes_dev/")
+    ap.add_argument("--time-only", action="store_true", help="time the defaults alone (docs/benchmarks/planes_time.md)")
     a = ap.parse_args(argv)
+    if a.time_only:
+        text = time_defaults(a.seeds, a.data)
+        explorer.io.atomic_write_text(ROOT / "docs/benchmarks/planes_time.md", "# Growing planes: time\n\n" + text)
+        print(text)
+        return
     g_rows, cost_rows, round_rows, _ = grouping_rows(a.seeds, a.data)
     m_rows, n1, n2 = matching_rows(a.seeds)
     text = "\n".join(
