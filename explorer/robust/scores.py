@@ -45,23 +45,15 @@ class MagsacScore:
     ``w(r) = G((dof-1)/2, r^2 / (2 sigma_max^2)) - G((dof-1)/2, k^2 / 2)`` for r below the
     threshold (G the upper incomplete gamma function), 0 beyond, and the loss is
     ``rho(r) = int_0^r s w(s) ds`` (so that ``rho'(r) / r = w``), scaled so that
-    ``rho(threshold) = 1``. Both are tabulated once per threshold."""
+    ``rho(threshold) = 1``. Both are functions of r / threshold alone: tabulated once
+    (:func:`_magsac_tables`)."""
 
     name = "magsac"
 
     def __init__(self, threshold: float, dof: int = 4):
         self.threshold = float(threshold)
         self.t2 = self.threshold**2
-        k = float(np.sqrt(special.chdtri(dof, 0.01)))  # the 0.99 quantile of chi^2_dof
-        sigma_max2 = (self.threshold / k) ** 2
-        a = (dof - 1) / 2.0
-        r2 = np.linspace(0.0, self.t2, _TABLE + 1)
-        w = np.maximum(special.gammaincc(a, r2 / (2.0 * sigma_max2)) - special.gammaincc(a, k * k / 2.0), 0.0)
-        # rho = int s w(s) ds = 1/2 int w d(s^2): the trapezoid rule on the r^2 grid
-        rho = np.concatenate([[0.0], np.cumsum(0.5 * (w[1:] + w[:-1]) * np.diff(r2))])
-        w[-1] = 0.0  # the threshold itself: exactly 0 whatever the rounding of the two gammas
-        self._w = (w / w[0]).astype(np.float32)
-        self._rho = (rho / rho[-1]).astype(np.float32)
+        self._w, self._rho = _magsac_tables(dof)
         self._scale = _TABLE / self.t2
 
     def _index(self, r2):
@@ -74,6 +66,26 @@ class MagsacScore:
     def weights(self, r2: np.ndarray) -> np.ndarray:
         """IRLS weights (same shape as ``r2``), 1 at r = 0, 0 from the threshold on."""
         return self._w[self._index(r2)].astype(float)
+
+
+@functools.lru_cache(maxsize=8)
+def _magsac_tables(dof: int):
+    """(w, rho) (TABLE + 1,) float32, read-only: MagsacScore's weights and losses on the grid
+    r^2 = u t^2, u = 0, 1 / TABLE, ..., 1. Both are functions of u alone (r^2 / (2 sigma_max^2)
+    = u k^2 / 2, and both are normalised: w by w(0), rho by rho(t)), so one pair of tables
+    serves every threshold: built once per ``dof`` (the gamma functions cost ~0.5 ms, which
+    the sigma-consensus of the robust defaults paid on every call at its measured threshold)."""
+    k = float(np.sqrt(special.chdtri(dof, 0.01)))  # the 0.99 quantile of chi^2_dof
+    a = (dof - 1) / 2.0
+    u = np.linspace(0.0, 1.0, _TABLE + 1)
+    w = np.maximum(special.gammaincc(a, u * (k * k / 2.0)) - special.gammaincc(a, k * k / 2.0), 0.0)
+    # rho = int s w(s) ds = 1/2 int w d(s^2): the trapezoid rule on the grid
+    rho = np.concatenate([[0.0], np.cumsum(0.5 * (w[1:] + w[:-1]) * np.diff(u))])
+    w[-1] = 0.0  # the threshold itself: exactly 0 whatever the rounding of the two gammas
+    tables = (w / w[0]).astype(np.float32), (rho / rho[-1]).astype(np.float32)
+    for t in tables:
+        t.flags.writeable = False
+    return tables
 
 
 SCORES = {"msac": MsacScore, "magsac": MagsacScore}
