@@ -4,11 +4,16 @@ replaced: the same values (to the bit, or to rounding where stated). No timings.
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy import special
+from scipy.linalg import expm
 
+from explorer.geometry.fundamental.usac_kernel import UsacFundamentalKernel
+from explorer.geometry.fundamental.usac_polish import _Points, _rotation
 from explorer.robust.scores import MagsacScore
+from explorer.synthetic.scenes import random_scene
 
 
 def _magsac_tables_of(threshold: float, dof: int):
@@ -35,3 +40,23 @@ def test_magsac_score_is_the_per_threshold_table(threshold, dof, seed):
     idx = np.fmin(r2 * (4096 / threshold**2), 4096).astype(np.int32)
     assert np.array_equal(s.loss(r2), rho[idx])
     assert np.array_equal(s.weights(r2), w[idx].astype(float))
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.lists(st.floats(-3.0, 3.0), min_size=3, max_size=3), st.sampled_from([1.0, 1e-7, 1e-13]))
+def test_polish_rotation_is_the_matrix_exponential(w, scale):
+    """The entry-by-entry Rodrigues formula of the polish is exp([w]x), small angles too."""
+    w = np.array(w) * scale
+    K = np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
+    np.testing.assert_allclose(_rotation(w), expm(K), rtol=0, atol=1e-13)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_polish_residuals_are_the_kernels_sampson_distances(seed):
+    """The one-product residual terms of the polish give the kernel's Sampson distances."""
+    rng = np.random.default_rng(seed)
+    sc = random_scene(300, rng=rng, noise=1.0, outlier_fraction=0.3)
+    k = UsacFundamentalKernel(sc.x1, sc.x2, 1.5)
+    F = k.from_pixels(sc.F) + rng.normal(0, 1e-2, (3, 3))
+    r, _, _ = _Points(k.h1T, k.h2T, k.scales).residuals(F)
+    np.testing.assert_allclose(r**2, k.residuals_sq(F[None])[0], rtol=1e-10)

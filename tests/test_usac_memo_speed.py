@@ -82,16 +82,16 @@ def test_polish_jacobian_is_the_derivative_of_the_sampson_distances(seed):
     rng = np.random.default_rng(seed)
     k, sc = _kernel(seed)
     F = _models(k, rng, 1)[0]
-    h1, h2 = k.h1T, k.h2T
+    pts = P._Points(k.h1T, k.h2T, k.scales)
     U, V, t = P._orthonormal(F)
-    r, l2, l1, g, e = P._residuals(P._compose(U, V, t), h1, h2, k.scales)
-    J = P._jacobian(h1, h2, k.scales, l2, l1, g, e, P._tangent(U, V, t))
+    r, a, g = pts.residuals(P._compose(U, V, t))
+    J = P._jacobian(pts, r, a, g, P._tangent(U, V, t), np.ones(k.n))
     eps = 1e-6
     for i in range(7):  # central differences along each of the seven parameters
         d = np.zeros(7)
         d[i] = eps
         moved = [P._compose(U @ P._rotation(s * d[:3]), V @ P._rotation(s * d[3:6]), t + s * d[6]) for s in (1, -1)]
-        rp, rm = (P._residuals(G, h1, h2, k.scales)[0] for G in moved)
+        rp, rm = (pts.residuals(G)[0] for G in moved)
         np.testing.assert_allclose(J[i], (rp - rm) / (2 * eps), rtol=1e-4, atol=1e-6 * np.abs(J).max())
 
 

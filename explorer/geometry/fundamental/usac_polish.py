@@ -9,10 +9,15 @@ is parameterised by Bartoli and Sturm's orthonormal representation ("Nonlinear e
 of the fundamental matrix with minimal parameters", PAMI 2004): F = U diag(cos t, sin t, 0)
 V^T, updated by U exp([a]x), V exp([b]x) and t + dt -- seven parameters, rank 2 and unit
 norm at every step, with no map to switch. The Jacobian of every residual is one (n, 9)
-product with the seven 3 x 3 directions of the tangent space.
+product with the seven 3 x 3 directions of the tangent space. The residual terms of a step
+come from one (5, 6) by (6, n) product (F x1 and F^T x2 side by side, scaled to pixels),
+and the damped 7 x 7 systems are solved by LAPACK directly (numpy's overhead dominates
+at that size).
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 from scipy.linalg import lapack
@@ -25,19 +30,27 @@ _GENERATORS = np.array(
     ],
     dtype=float,
 )  # [e_k]x
-
-
-_EYE = np.eye(3)
+_GENERATORS_T = np.ascontiguousarray(np.swapaxes(_GENERATORS, 1, 2))
+_DIAG = np.diag_indices(7)
 
 
 def _rotation(w: np.ndarray) -> np.ndarray:
-    """exp([w]x) (3, 3) by Rodrigues' formula."""
-    a, b, c = (float(x) for x in w)
-    th = float(np.sqrt(a * a + b * b + c * c))
-    K = np.array([[0.0, -c, b], [c, 0.0, -a], [-b, a, 0.0]])  # [w]x
+    """exp([w]x) (3, 3) by Rodrigues' formula, I + sin(th) / th [w]x + (1 - cos(th)) / th^2
+    [w]x^2 with [w]x^2 = w w^T - th^2 I, entry by entry."""
+    a, b, c = float(w[0]), float(w[1]), float(w[2])
+    th2 = a * a + b * b + c * c
+    th = math.sqrt(th2)
     if th < 1e-12:
-        return _EYE + K
-    return _EYE + (np.sin(th) / th) * K + ((1.0 - np.cos(th)) / th**2) * (K @ K)
+        return np.array([[1.0, -c, b], [c, 1.0, -a], [-b, a, 1.0]])
+    s, k = math.sin(th) / th, (1.0 - math.cos(th)) / th2
+    ab, ac, bc = k * a * b, k * a * c, k * b * c
+    return np.array(
+        [
+            [1.0 + k * (a * a - th2), ab - s * c, ac + s * b],
+            [ab + s * c, 1.0 + k * (b * b - th2), bc - s * a],
+            [ac - s * b, bc + s * a, 1.0 + k * (c * c - th2)],
+        ]
+    )
 
 
 def _orthonormal(F: np.ndarray):
@@ -49,44 +62,69 @@ def _orthonormal(F: np.ndarray):
     return U, V, float(np.arctan2(s[1], s[0]))
 
 
-def _residuals(F, h1, h2, scales):
-    """(r (n,), l2 = F x1 (3, n), l1 = F^T x2 (3, n), g (n,), e (n,)): Sampson distances in
-    pixels of the points h1, h2 (3, n)."""
-    l2, l1 = F @ h1, F.T @ h2
-    e = np.einsum("in,in->n", h2, l2)
-    s1, s2 = scales
-    g = s2 * s2 * (l2[0] ** 2 + l2[1] ** 2) + s1 * s1 * (l1[0] ** 2 + l1[1] ** 2)
-    g = np.where(g > 0, g, np.inf)
-    return e / np.sqrt(g), l2, l1, g, e
+class _Points:
+    """The matches of one refinement: h1, h2 (3, n) homogeneous points of the normalized
+    frame, stacked (6, n) for the residual product; scales (s1, s2) to pixels."""
+
+    def __init__(self, h1: np.ndarray, h2: np.ndarray, scales):
+        self.h1, self.h2 = h1, h2
+        self.stacked = np.concatenate([h1, h2])
+        self.s1, self.s2 = float(scales[0]), float(scales[1])
+        self.q2 = h2[:2] / self.s2  # x2's coordinates over s2: e from the scaled lines
+
+    def residuals(self, F: np.ndarray):
+        """(r (n,), a (5, n), g (n,)): Sampson distances in pixels; a = s2 (F x1)_xy,
+        s1 (F^T x2)_xy, (F x1)_w; g the squared gradient norms in pixels (inf where 0)."""
+        B = np.zeros((5, 6))
+        B[:2, :3] = self.s2 * F[:2]
+        B[2:4, 3:] = self.s1 * F[:, :2].T
+        B[4, :3] = F[2]
+        a = B @ self.stacked
+        e = self.q2[0] * a[0]
+        e += self.q2[1] * a[1]
+        e += a[4]  # x2^T F x1
+        g = np.einsum("in,in->n", a[:4], a[:4])
+        g[g <= 0] = np.inf
+        return e / np.sqrt(g), a, g
 
 
 def _tangent(U, V, t) -> np.ndarray:
     """(7, 3, 3) derivatives of U diag(cos t, sin t, 0) V^T by (a, b, t)."""
-    d = np.array([np.cos(t), np.sin(t), 0.0])
-    left = ((U @ _GENERATORS) * d) @ V.T
-    right = (U * d) @ np.swapaxes(_GENERATORS, 1, 2) @ V.T
-    dt = (U * (-d[1], d[0], 0.0)) @ V.T
-    return np.concatenate([left, right, dt[None]])
+    c, s = math.cos(t), math.sin(t)
+    d = np.array([c, s, 0.0])
+    T = np.empty((7, 3, 3))
+    T[:3] = ((U @ _GENERATORS) * d) @ V.T
+    T[3:6] = (U * d) @ _GENERATORS_T @ V.T
+    T[6] = (U * (-s, c, 0.0)) @ V.T
+    return T
 
 
-def _jacobian(h1, h2, scales, l2, l1, g, e, T) -> np.ndarray:
-    """d r_i / d (a, b, t) (7, n) for the tangent basis T (7, 3, 3), points (3, n): r = e /
-    sqrt(g) with de/dF = x2 x1^T and dg/dF = 2 (a x1^T + x2 b^T), a = s2^2 (F x1)_xy,
-    b = s1^2 (F^T x2)_xy, so that dr/dF = p x1^T - x2 q^T (p, q below)."""
-    s1, s2 = scales
-    sg = np.sqrt(g)
-    k = e / (g * sg)
-    p = h2 / sg
-    p[:2] -= (k * s2 * s2) * l2[:2]
-    q = (k * s1 * s1) * l1[:2]  # q's third entry is 0: x2 q^T has no third column
-    J9 = p[:, None, :] * h1[None, :, :]  # (3, 3, n): p x1^T
-    J9[:, :2] -= h2[:, None, :] * q[None, :, :]
+def _jacobian(pts: _Points, r, a, g, T, sw) -> np.ndarray:
+    """sw_i d r_i / d (a, b, t) (7, n) for the tangent basis T (7, 3, 3): r = e / sqrt(g)
+    with de/dF = x2 x1^T and dg/dF = 2 (a x1^T + x2 b^T), a = s2^2 (F x1)_xy,
+    b = s1^2 (F^T x2)_xy, so that dr/dF = p x1^T - x2 q^T with p = x2 / sqrt(g) - (r / g) a
+    and q = (r / g) b (q's third entry is 0); each column scaled by sw."""
+    ks = (r / g) * sw
+    p = pts.h2 * (sw / np.sqrt(g))
+    p[:2] -= (ks * pts.s2) * a[:2]
+    q = (ks * pts.s1) * a[2:4]
+    J9 = p[:, None, :] * pts.h1[None, :, :]  # (3, 3, n): p x1^T
+    J9[:, :2] -= pts.h2[:, None, :] * q[None, :, :]
     return T.reshape(7, 9) @ J9.reshape(9, -1)
 
 
 def _compose(U, V, t):
     """U diag(cos t, sin t, 0) V^T (3, 3)."""
-    return (U[:, :2] * (np.cos(t), np.sin(t))) @ V[:, :2].T
+    return (U[:, :2] * (math.cos(t), math.sin(t))) @ V[:, :2].T
+
+
+def _step(A, grad, lam):
+    """The damped Gauss-Newton step (7,) of the normal matrix A (7, 7) and gradient (7,),
+    or None where the damped system is singular."""
+    damped = A.copy()
+    damped[_DIAG] += lam * (A[_DIAG] + 1e-12)
+    _, _, d, info = lapack.dgesv(damped, -grad)
+    return None if info else d
 
 
 def polish_sampson(F, h1, h2, scales, weights=None, *, max_iter: int = 10, tol: float = 1e-5) -> np.ndarray:
@@ -95,30 +133,29 @@ def polish_sampson(F, h1, h2, scales, weights=None, *, max_iter: int = 10, tol: 
     (n, 3) homogeneous points of the normalized frame of F. Levenberg-Marquardt, stopped when
     a step lowers the cost by less than ``tol`` of it, or after ``max_iter`` steps; the
     cost never rises (F itself when no step lowers it)."""
-    h1, h2 = np.ascontiguousarray(h1.T), np.ascontiguousarray(h2.T)
-    sw = np.ones(h1.shape[1]) if weights is None else np.sqrt(np.asarray(weights, float))
+    pts = _Points(np.ascontiguousarray(h1.T), np.ascontiguousarray(h2.T), scales)
+    sw = np.ones(pts.h1.shape[1]) if weights is None else np.sqrt(np.asarray(weights, float))
     U, V, t = _orthonormal(F)
-    r, l2, l1, g, e = _residuals(_compose(U, V, t), h1, h2, scales)
-    cost = float(np.sum((sw * r) ** 2))
+    r, a, g = pts.residuals(_compose(U, V, t))
+    swr = sw * r
+    cost = float(swr @ swr)
     lam = 1e-3
     for _ in range(max_iter):
-        J = _jacobian(h1, h2, scales, l2, l1, g, e, _tangent(U, V, t)) * sw
-        A, grad = J @ J.T, J @ (sw * r)
-        improved, diag = False, np.diag_indices(7)
+        J = _jacobian(pts, r, a, g, _tangent(U, V, t), sw)
+        A, grad = J @ J.T, J @ swr
+        improved = False
         for _ in range(6):
-            damped = A.copy()
-            damped[diag] += lam * (A[diag] + 1e-12)
-            try:
-                d = np.linalg.solve(damped, -grad)
-            except np.linalg.LinAlgError:
+            d = _step(A, grad, lam)
+            if d is None:
                 lam *= 10.0
                 continue
-            Un, Vn, tn = U @ _rotation(d[:3]), V @ _rotation(d[3:6]), t + d[6]
-            rn, l2n, l1n, gn, en = _residuals(_compose(Un, Vn, tn), h1, h2, scales)
-            cn = float(np.sum((sw * rn) ** 2))
-            if np.isfinite(cn) and cn < cost:
+            Un, Vn, tn = U @ _rotation(d[:3]), V @ _rotation(d[3:6]), t + float(d[6])
+            rn, an, gn = pts.residuals(_compose(Un, Vn, tn))
+            swrn = sw * rn
+            cn = float(swrn @ swrn)
+            if math.isfinite(cn) and cn < cost:
                 improved, drop = True, cost - cn
-                U, V, t, r, l2, l1, g, e, cost = Un, Vn, tn, rn, l2n, l1n, gn, en, cn
+                U, V, t, r, a, g, swr, cost = Un, Vn, tn, rn, an, gn, swrn, cn
                 lam = max(lam / 10.0, 1e-12)
                 break
             lam *= 10.0
