@@ -12,7 +12,9 @@ from scipy.linalg import expm
 
 from explorer.geometry.fundamental.usac_kernel import UsacFundamentalKernel
 from explorer.geometry.fundamental.usac_polish import _Points, _rotation
-from explorer.robust.scores import MagsacScore
+from explorer.robust import usac as usac_mod
+from explorer.robust.scores import MagsacScore, make_score
+from explorer.robust.usac import UsacOptions, local_optimization, model_costs
 from explorer.synthetic.scenes import random_scene
 
 
@@ -60,3 +62,44 @@ def test_polish_residuals_are_the_kernels_sampson_distances(seed):
     F = k.from_pixels(sc.F) + rng.normal(0, 1e-2, (3, 3))
     r, _, _ = _Points(k.h1T, k.h2T, k.scales).residuals(F)
     np.testing.assert_allclose(r**2, k.residuals_sq(F[None])[0], rtol=1e-10)
+
+
+def _lo_fits(run, k, *args):
+    """(run(k, *args), the number of least-squares fits it asked the kernel k for)."""
+    fits, fit = [], k.fit_weighted
+    k.fit_weighted = lambda idx, w: fits.append(len(idx)) or fit(idx, w)
+    try:
+        return run(k, *args), len(fits)
+    finally:
+        k.fit_weighted = fit
+
+
+def _plain_lo(k, score, model, cost, opts, rng):
+    """The rounds of local optimisation, each computing its reweighted steps afresh."""
+    for _ in range(usac_mod.LO_ROUNDS):
+        new, new_cost = usac_mod._lo_round(k, score, model, cost, opts, rng, {})
+        if not new_cost < cost:
+            break
+        model, cost = new, new_cost
+    return model, cost
+
+
+def test_local_optimisation_replaying_earlier_rounds_is_the_plain_one():
+    """The rounds of one local optimisation share their reweighted steps: the same model, cost
+    and random stream as rounds that compute theirs afresh, with fewer fits (from the true F
+    the reweighting settles in the first round, which the next repeats)."""
+    saved = 0
+    for seed in range(6):
+        rng = np.random.default_rng(seed)
+        sc = random_scene(400, rng=rng, noise=1.0, outlier_fraction=0.3)
+        k = UsacFundamentalKernel(sc.x1, sc.x2, 1.5)
+        score, opts = make_score("msac", 1.5), UsacOptions(lo_threshold=1.5)
+        start = k.from_pixels(sc.F)
+        c0 = float(model_costs(k, score, start[None])[0])
+        shared, fresh = np.random.default_rng(seed), np.random.default_rng(seed)
+        ours, n_ours = _lo_fits(local_optimization, k, score, start, c0, opts, shared)
+        plain, n_plain = _lo_fits(_plain_lo, k, score, start, c0, opts, fresh)
+        assert ours[1] == plain[1] and np.array_equal(ours[0], plain[0])
+        assert shared.random() == fresh.random()
+        saved += n_plain - n_ours
+    assert saved > 0

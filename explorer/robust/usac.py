@@ -155,9 +155,12 @@ def _at_least_3(rest, probes):
     return np.r_[rest, probes[: max(0, 3 - len(rest))]]
 
 
-def _lo_round(kernel, score, model, cost, options: UsacOptions, rng):
+def _lo_round(kernel, score, model, cost, options: UsacOptions, rng, memo: dict):
     """(model, cost) after one round: the inner RANSAC, then ``irls`` reweighted fits, cut
-    short at a fixed point (weights equal to the previous ones give the same fit again)."""
+    short at a fixed point (weights equal to the previous ones give the same fit again).
+    ``memo`` holds the reweighted steps of the earlier rounds of the same local optimisation
+    (:func:`_irls_step`): a round whose reweighting starts from one of their models repeats
+    them, and takes them from there."""
     best, best_cost = model, cost
     r2 = kernel.residuals_sq(model[None])[0]
     inl = np.flatnonzero(r2 <= options.lo_threshold**2)
@@ -173,18 +176,31 @@ def _lo_round(kernel, score, model, cost, options: UsacOptions, rng):
     current, previous = best, None
     weigh = make_score(score.name, float(options.lo_threshold))
     for _ in range(options.irls):
-        w = kernel.irls_weights(current, r2, weigh)
+        step = memo.get(current.tobytes())
+        if step is None:
+            step = memo[current.tobytes()] = [kernel.irls_weights(current, r2, weigh), None]
+        w = step[0]
         if previous is not None and np.array_equal(w, previous):
             break
-        keep = np.flatnonzero(w > 0)
-        if keep.size < kernel.min_fit:
+        if step[1] is None:
+            step[1] = _irls_step(kernel, score, w)
+        if step[1] is False:
             break
-        current, previous = kernel.fit_weighted(keep[None], w[keep][None])[0], w
-        r2 = kernel.residuals_sq(current[None])[0]
-        c = float(score.loss(r2).sum())
+        (current, r2, c), previous = step[1], w
         if c < best_cost:
             best, best_cost = current, c
     return best, best_cost
+
+
+def _irls_step(kernel, score, w):
+    """(model, its squared residuals, its cost) of the fit weighted by ``w`` (N,), or False
+    with fewer than ``kernel.min_fit`` matches of positive weight."""
+    keep = np.flatnonzero(w > 0)
+    if keep.size < kernel.min_fit:
+        return False
+    model = kernel.fit_weighted(keep[None], w[keep][None])[0]
+    r2 = kernel.residuals_sq(model[None])[0]
+    return model, r2, float(score.loss(r2).sum())
 
 
 def local_optimization(kernel, score, model, cost, options: UsacOptions, rng):
@@ -198,8 +214,9 @@ def local_optimization(kernel, score, model, cost, options: UsacOptions, rng):
     and left out: on the development data it was worse (docs/estimators.md). Stopping the
     IRLS when its cost stops falling, or the rounds when it converged, was measured worse
     too (a failure on the development pairs): only exact fixed points are cut short."""
+    memo = {}  # model bytes -> [its IRLS weights, the fit they give] (at most LO_ROUNDS * irls)
     for _ in range(LO_ROUNDS):
-        new, new_cost = _lo_round(kernel, score, model, cost, options, rng)
+        new, new_cost = _lo_round(kernel, score, model, cost, options, rng, memo)
         if not new_cost < cost:
             break
         model, cost = new, new_cost
