@@ -103,3 +103,19 @@ def test_local_optimisation_replaying_earlier_rounds_is_the_plain_one():
         assert shared.random() == fresh.random()
         saved += n_plain - n_ours
     assert saved > 0
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_one_models_sampson_terms_are_those_of_a_stack(seed):
+    """The single-model residuals (the loop's memo, LO, polish and mask) equal those the
+    stacked products give for the same model among two (float64 both)."""
+    rng = np.random.default_rng(seed)
+    sc = random_scene(500, rng=rng, noise=1.0, outlier_fraction=0.3)
+    k = UsacFundamentalKernel(sc.x1, sc.x2, 1.5)
+    F, G = k.from_pixels(sc.F), k.fit_weighted(rng.choice(k.n, 20, replace=False)[None], None)[0]
+    one, two = k._sampson(F[None], None), k._sampson(np.stack([F, G]), None)
+    for a, b in zip(one, two):
+        assert a.shape == (1, k.n) and a.dtype == np.float64
+        np.testing.assert_allclose(a[0], b[0], rtol=1e-14, atol=0)
+    sub = rng.choice(k.n, 50, replace=False)
+    np.testing.assert_allclose(k.residuals_sq(F[None], sub)[0], one[0][0, sub], rtol=1e-14, atol=0)

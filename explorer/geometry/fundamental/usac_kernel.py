@@ -116,6 +116,7 @@ class UsacFundamentalKernel:
         self.scales = (float(self.norm.T1[0, 0]), float(self.norm.T2[0, 0]))
         self.q2T = self.h2T[:2] / self.scales[1]  # x2's coordinates over s2 (residuals_sq)
         self.q2T32 = self.q2T.astype(np.float32)
+        self._row_scales = np.array([self.scales[1], self.scales[1], 1.0])  # of F's rows in _sampson
         self.forms = EpipolarForms(self.norm.x1, self.norm.x2, self.scales)
         self.h_t2 = (homography_factor * lo_threshold) ** 2
         self._memo = {}
@@ -179,11 +180,14 @@ class UsacFundamentalKernel:
         if subset is not None:
             h1, h2, q2 = h1[:, subset], h2[:, subset], q2[:, subset]
         s1, s2 = self.scales
-        # the models' rows grouped by row index, so that each product's (K, n) blocks are contiguous
-        G = (F.astype(dt) * np.array([s2, s2, 1.0], dt)[:, None]).transpose(1, 0, 2)
-        H = (np.swapaxes(F[:, :, :2], 1, 2).astype(dt) * dt(s1)).transpose(1, 0, 2)
-        a = (np.ascontiguousarray(G).reshape(3 * K, 3) @ h1).reshape(3, K, -1)  # s2 (F x1)_xy, (F x1)_w
-        b = (np.ascontiguousarray(H).reshape(2 * K, 3) @ h2).reshape(2, K, -1)  # s1 (F^T x2)_xy
+        if K == 1:  # the same two products, without the stacking of many models
+            a = ((F[0] * self._row_scales[:, None]) @ h1)[:, None]  # s2 (F x1)_xy, (F x1)_w
+            b = ((F[0, :, :2].T * s1) @ h2)[:, None]  # s1 (F^T x2)_xy
+        else:  # the models' rows grouped by row index, so that each product's (K, n) blocks are contiguous
+            G = (F.astype(dt) * np.array([s2, s2, 1.0], dt)[:, None]).transpose(1, 0, 2)
+            H = (np.swapaxes(F[:, :, :2], 1, 2).astype(dt) * dt(s1)).transpose(1, 0, 2)
+            a = (np.ascontiguousarray(G).reshape(3 * K, 3) @ h1).reshape(3, K, -1)
+            b = (np.ascontiguousarray(H).reshape(2 * K, 3) @ h2).reshape(2, K, -1)
         r = a[0] * q2[0]
         r += a[1] * q2[1]
         r += a[2]
