@@ -17,8 +17,11 @@ def test_the_threshold_is_k_times_twice_the_noise_of_the_inliers(sigma, seed):
     rng = np.random.default_rng(seed)
     r = np.r_[rng.normal(0.0, sigma, 4000), rng.uniform(20 * sigma, 50 * sigma, 1000)]  # outliers beyond lo
     t = adaptive_threshold(r**2, 10 * sigma, 7)
-    # eq. 29 on the inliers is sigma within a few percent (4000 draws); k = 3.64 (MAGSAC++'s chi_4 quantile)
-    assert abs(t / (3.64 * NOISE_PRIOR * sigma) - 1.0) < 0.06
+    # eq. 29 on the inliers is sigma to the spread of a median of |N(0, sigma)| over 4000 draws:
+    # relative sd 1 / (2 sqrt(n) f(m) m) = 1.167 / sqrt(n) = 1.8 %; the bound is 5 sd (it was
+    # 6 %, 3.3 sd, which one of hypothesis's draws in a few hundred crossed: 6.2 %);
+    # k = 3.64 (MAGSAC++'s chi_4 quantile)
+    assert abs(t / (3.64 * NOISE_PRIOR * sigma) - 1.0) < 5 * 1.167 / np.sqrt(4000)
 
 
 def test_no_threshold_without_enough_inliers_or_noise():
