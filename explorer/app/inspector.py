@@ -56,7 +56,12 @@ class MatchInspector(traitlets.HasTraits):
             self._show_selected()
         elif change is not None:
             self.page = min(self.page, max(self.n_pages - 1, 0))
-        self._bump()
+        if change is not None and change.owner is self.controller.state:
+            # an edit made on the canvas: the table is redrawn just after the canvas's overlay
+            # has left the kernel (the click's answer first; at once outside the canvas's events)
+            self.controller.deferred.later("inspector", self._bump, 0.0)
+        else:
+            self._bump()
 
     def _show_selected(self) -> None:
         """Turn to the page of the selected row (selected in the images, say) when it is shown."""
