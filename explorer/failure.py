@@ -71,6 +71,19 @@ class EstimationFailure:
         return f"{self.method} failed: {self.reason}"
 
 
+@dataclass(frozen=True)
+class Undetermined:
+    """What a method's inner step returns when the data do not determine its model: the
+    ``reason`` (a sentence for the user), falsy. Typed, so that no other return value is
+    taken for a failure; the public call turns it into an :class:`EstimationFailure` with
+    the method's name, elapsed time and warnings (issue 14: no bare-string failures)."""
+
+    reason: str
+
+    def __bool__(self) -> bool:
+        return False
+
+
 class EstimationSuccess:
     """Base of every successful result: truthy, ``success`` True (the counterpart of
     :class:`EstimationFailure`, so callers test ``if result:``).

@@ -14,6 +14,7 @@ from functools import partial
 import numpy as np
 
 from explorer import _validate as v
+from explorer.failure import Undetermined
 from explorer.geometry.fundamental import options as o
 from explorer.geometry.fundamental.contract import MethodSpec, run_estimator
 
@@ -35,8 +36,8 @@ def _seed(rng: np.random.Generator) -> int:
     return int(rng.integers(2**31))
 
 
-def _library_failure(library: str, exc: Exception) -> str:
-    return f"{library} gave no fundamental matrix ({type(exc).__name__}: {exc})"
+def _library_failure(library: str, exc: Exception) -> Undetermined:
+    return Undetermined(f"{library} gave no fundamental matrix ({type(exc).__name__}: {exc})")
 
 
 def _opencv(name, x1, x2, rng, control, *, threshold=1.0, confidence=0.99, max_iter=10000):
@@ -52,7 +53,7 @@ def _opencv(name, x1, x2, rng, control, *, threshold=1.0, confidence=0.99, max_i
     except cv2.error as exc:  # the library's own error on degenerate data
         return _library_failure("OpenCV", exc)
     if F is None:
-        return "OpenCV gave no fundamental matrix"
+        return Undetermined("OpenCV gave no fundamental matrix")
     inliers = np.ones(len(x1), bool) if mask is None else mask.ravel().astype(bool)
     return {"F": F[:3] if F.shape != (3, 3) else F, "inliers": inliers}  # several stacked: the first
 

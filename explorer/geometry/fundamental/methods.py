@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from explorer._validate import MAX_SAMPLES
+from explorer.failure import Undetermined
 from explorer.geometry.epipolar import sampson_residuals, symmetric_residuals
 from explorer.geometry.fundamental.analytic_rank2 import analytic_rank2_solution
 from explorer.geometry.fundamental.criteria import epipolar_criterion, gradient_criterion
@@ -38,7 +39,7 @@ def seven_point(x1, x2, rng, control, *, normalize=True):
     norm = normalization(x1, x2, normalize)
     sols = [norm.denormalize(F) for F in seven_point_solutions(norm.x1, norm.x2)]
     if not sols:
-        return "the 7-point system is rank deficient: the matches do not determine F"
+        return Undetermined("the 7-point system is rank deficient: the matches do not determine F")
     costs = [np.mean(symmetric_residuals(F, x1, x2) ** 2) for F in sols]
     return {"F": sols[int(np.argmin(costs))], "solutions": sols}
 
@@ -48,7 +49,7 @@ def linear(x1, x2, rng, control, *, rank2=True, normalize=False):
     norm = normalization(x1, x2, normalize)
     F = best_fixed_coefficient(design_matrix(norm.x1, norm.x2), x1, x2, rank2=rank2, to_pixels=norm.denormalize)
     if F is None:
-        return "every one of the nine least-squares systems is rank deficient"
+        return Undetermined("every one of the nine least-squares systems is rank deficient")
     return {"F": norm.denormalize(F)}
 
 
@@ -68,7 +69,7 @@ def analytic_rank2(x1, x2, rng, control, *, normalize=True):
     norm = normalization(x1, x2, normalize)
     F, n_cand = analytic_rank2_solution(design_matrix(norm.x1, norm.x2))
     if F is None:
-        return "no coefficient pair gives a rank-2 solution"
+        return Undetermined("no coefficient pair gives a rank-2 solution")
     return {"F": norm.denormalize(F), "info": {"candidates": n_cand}}
 
 
@@ -103,7 +104,7 @@ def _epipolar_weights(F, x1, x2):
 
 def _initial(x1, x2, rng, control, init):
     start = METHOD_FUNCTIONS[init](x1, x2, rng, control)
-    if isinstance(start, str):
+    if isinstance(start, Undetermined):
         return start
     return enforce_rank2(start["F"])
 
@@ -117,7 +118,7 @@ def _lm_warning(lm, max_iter: int) -> str:
 
 def _minimize(x1, x2, rng, control, criterion, *, init, max_iter, sqrt_w=None, F0=None, ftol=FTOL):
     F0 = _initial(x1, x2, rng, control, init) if F0 is None else F0
-    if isinstance(F0, str):
+    if isinstance(F0, Undetermined):
         return F0
     norm = normalization(x1, x2)
     ref = refine(x1, x2, F0, CRITERIA[criterion], norm=norm, sqrt_w=sqrt_w, max_iter=max_iter, ftol=ftol)
@@ -149,7 +150,7 @@ def m_estimator(x1, x2, rng, control, *, loss="tukey", c=None, init="normalized"
     weight, c_default = LOSSES[loss]
     c = c_default if c is None else c
     F = _initial(x1, x2, rng, control, init)
-    if isinstance(F, str):
+    if isinstance(F, Undetermined):
         return F
     norm = normalization(x1, x2)
     sigma, w, it = 0.0, np.ones(len(x1)), 0
@@ -160,7 +161,7 @@ def m_estimator(x1, x2, rng, control, *, loss="tukey", c=None, init="normalized"
             break
         w = weight(r / sigma, c)
         if np.count_nonzero(w > 0) < 8:
-            return f"the {loss} weights leave fewer than 8 matches (robust sigma {sigma:.3g} px)"
+            return Undetermined(f"the {loss} weights leave fewer than 8 matches (robust sigma {sigma:.3g} px)")
         ref = refine(x1, x2, F, gradient_criterion, norm=norm, sqrt_w=np.sqrt(w), max_iter=20)
         Fa, Fb = F / np.linalg.norm(F), ref.F / np.linalg.norm(ref.F)
         F = ref.F
@@ -203,7 +204,7 @@ def _refine_inliers(x1, x2, kernel, outcome, rng, control, refine_f, limit_sq, r
         out = _minimize(
             x1[inliers], x2[inliers], rng, control, "epipolar", init=None, max_iter=50, F0=F, ftol=REFINE_FTOL
         )
-        if isinstance(out, str):
+        if isinstance(out, Undetermined):
             break
         F = out["F"]
         new = kernel.residuals_sq(kernel.from_pixels(F)[None])[0] <= limit_sq
@@ -235,11 +236,11 @@ def lmeds(
     adaptive = (confidence, MAX_SAMPLES) if n_samples is None else None
     out = lmeds_loop(kernel, sampler, n_samples=m, rng=rng, control=control, adaptive=adaptive)
     if out is None:
-        return "no subsample gave a fundamental matrix (degenerate or repeated matches)"
+        return Undetermined("no subsample gave a fundamental matrix (degenerate or repeated matches)")
     # the review's d1^2 + d2^2 is twice a point-to-line distance squared: sigma / sqrt(2) px
     problem = scale_problem(out.info["sigma"] / np.sqrt(2.0), x2)
     if problem:
-        return problem
+        return Undetermined(problem)
     limit = (2.5 * out.info["sigma"]) ** 2
     F, inliers = _refine_inliers(x1, x2, kernel, out, rng, control, refine, limit)
     return {"F": F, "inliers": inliers, "iterations": out.iterations, "info": out.info, "warnings": warnings}
@@ -259,7 +260,7 @@ def _ransac_family(x1, x2, rng, control, variant, threshold, confidence, max_ite
         control=control,
     )
     if out is None:
-        return "no subsample gave a fundamental matrix (degenerate or repeated matches)"
+        return Undetermined("no subsample gave a fundamental matrix (degenerate or repeated matches)")
     F, inliers = _refine_inliers(x1, x2, kernel, out, rng, control, refine, threshold**2)
     return {"F": F, "inliers": inliers, "iterations": out.iterations, "info": out.info, "warnings": warnings}
 

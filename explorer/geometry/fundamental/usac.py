@@ -25,6 +25,7 @@ from __future__ import annotations
 import numpy as np
 
 from explorer._validate import MAX_SAMPLES
+from explorer.failure import Undetermined
 from explorer.geometry.fundamental.usac_kernel import UsacFundamentalKernel
 from explorer.geometry.plane_search import plane_support
 from explorer.robust.scores import make_score
@@ -139,7 +140,7 @@ def usac(
     :mod:`explorer.geometry.fundamental.methods` (pixel matches in, a dict out)."""
     first, inverse = unique_matches(x1, x2)
     if first.size < 8:
-        return f"only {first.size} distinct matches (8 are needed): the others are exact duplicates"
+        return Undetermined(f"only {first.size} distinct matches (8 are needed): the others are exact duplicates")
     lo_t = threshold if lo_threshold is None else lo_threshold
     mask_t = threshold if mask_threshold is None else mask_threshold
     sc = make_score(score, float(threshold))
@@ -157,11 +158,13 @@ def usac(
     out = usac_loop(kernel, sc, opts, rng, control)
     if out.model is None:
         if out.info["degenerate"]:
-            return (
+            return Undetermined(
                 "a homography explains every sample that could be scored, and no two matches off it recover F: "
                 "the scene is planar or the camera only rotated, so F is not determined (review section 5.2)"
             )
-        return "no sample gave a fundamental matrix (degenerate, repeated or inconsistently oriented matches)"
+        return Undetermined(
+            "no sample gave a fundamental matrix (degenerate, repeated or inconsistently oriented matches)"
+        )
     model, cost, share, plane = out.model, out.cost, 0.0, None
     if degeneracy:
         model, cost, share, plane = _dominant_plane(kernel, sc, model, cost, opts, rng)
