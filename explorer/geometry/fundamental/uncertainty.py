@@ -25,6 +25,7 @@ from explorer.geometry.fundamental.criteria import gradient_criterion
 from explorer.geometry.fundamental.design import Normalization
 from explorer.geometry.fundamental.parameterization import Map, choose_map, from_params, to_params
 from explorer.geometry.homogeneous import normalize_matrix, to_homogeneous, unit_norm_jacobian
+from explorer.kalman.batch_filter import chi2_quantile
 from explorer.progress import Control
 
 #: Most trials of :func:`covariance_monte_carlo` (each runs the estimator once; the review uses 100).
@@ -222,5 +223,5 @@ def epipolar_band(
     J = np.kron(np.eye(3), xh) if from_image == 1 else np.kron(xh, np.eye(3))
     line = (F @ xh) if from_image == 1 else (F.T @ xh)
     cov_l = J @ cov_F @ J.T
-    k2 = float(k) ** 2 if k is not None else float(-2.0 * np.log1p(-conf))
+    k2 = float(k) ** 2 if k is not None else chi2_quantile(conf, 2)  # the band's conic at that confidence
     return EpipolarBand(line, cov_l, np.outer(line, line) - k2 * cov_l, k2)
