@@ -18,8 +18,15 @@ where F does not exist: there the right answer is a failure or a model-selection
 of H.
 
 H: the whiteboard pair (its tentative matches; the RMS transfer error of its hand-annotated
-correspondences) and synthetic planes with 30 / 50 / 70 % outliers (the RMS transfer error
-of the noise-free inliers); more than 5 px is a failure.
+correspondences), the AdelaideRMF planes and synthetic planes with 30 / 50 / 70 % outliers
+(the RMS transfer error of the noise-free inliers); more than 5 px is a failure. AdelaideRMF
+planes: every plane with at least 15 labelled matches of the 11 multi-homography scenes
+(unihouse and elderhalla of sample_pairs/, the 9 of ../shared/datasets/planes_dev/) is a
+case: the input is that plane's matches and the scene's outliers (label 0), the error the RMS
+transfer error of the plane's own labelled matches under the estimate -- a self-consistency
+proxy, since those matches carry their own localisation noise (the floor: a DLT of them
+alone). A harder variant adds the other planes' matches to the input as structured outliers.
+``--h-only`` runs the H sections alone (to --out).
 
 A summary at the top says, case by case, whether the default is ahead of every anchor
 (no worse median and no more failures). Writes docs/benchmarks/robust.md. Speed, side by side with the same anchors, is
@@ -42,14 +49,18 @@ sys.path.insert(0, str(ROOT))
 
 import cv2  # noqa: E402
 from anchors import usac_params  # noqa: E402  (benchmarks/anchors.py)
+from planes import BUNDLED, load_scene  # noqa: E402  (benchmarks/planes.py)
+from planes import DEV as PLANES_DEV  # noqa: E402
 
 import explorer  # noqa: E402
+import explorer.io  # noqa: E402
 from explorer.geometry.epipolar import rms, symmetric_residuals  # noqa: E402
 from explorer.images import load_image  # noqa: E402
 from explorer.matching import match_points  # noqa: E402
 from explorer.synthetic.scenes import intrinsics, make_scene, plane_scene, project, random_scene, rotation  # noqa: E402
 
-DEV = ROOT.parent / "shared" / "datasets" / "epipolar_dev"
+DATA = ROOT.parent / "shared" / "datasets"
+DEV = DATA / "epipolar_dev"
 FAIL = 5.0
 ANCHOR_THRESHOLD = 1.0
 
@@ -328,7 +339,150 @@ def synthetic_h(eps, seed, scene=0, n=400):
     return sc.x1, sc.x2, sc.x1_true[~sc.outliers], sc.x2_true[~sc.outliers]
 
 
+#: A plane of an AdelaideRMF scene is an H case when it has at least this many labelled matches.
+MIN_PLANE = 15
+
+
+def _adelaide_scenes():
+    """[(name, x1, x2, labels, planes)] of the 11 AdelaideRMF scenes on disk; planes: the
+    labels of at least MIN_PLANE matches."""
+    out = []
+    for name in BUNDLED + PLANES_DEV:
+        if name in BUNDLED or (DATA / "planes_dev" / name).is_dir():
+            x1, x2, labels = load_scene(name, DATA)
+            k, count = np.unique(labels[labels > 0], return_counts=True)
+            out.append((name, x1, x2, labels, k[count >= MIN_PLANE]))
+    return out
+
+
+def adelaide_h_cases():
+    """[(name, x1, x2, g1, g2)]: one case per plane of >= MIN_PLANE labelled matches of the
+    AdelaideRMF scenes; x: the plane's matches and the scene's outliers (label 0), in a fixed
+    random order; g: the plane's labelled matches, to score on."""
+    out = []
+    for i, (name, x1, x2, labels, planes) in enumerate(_adelaide_scenes()):
+        for k in planes:
+            plane = labels == k
+            keep = np.random.default_rng((30_000, i, int(k))).permutation(np.flatnonzero(plane | (labels == 0)))
+            out.append((f"{name}/{k}", x1[keep], x2[keep], x1[plane], x2[plane]))
+    return out
+
+
+def adelaide_scene_cases():
+    """[(name, x1, x2, g1s, g2s)]: one case per AdelaideRMF scene, every match its input (the
+    other planes are structured outliers to any one plane); g: the tuples of the labelled
+    matches of its planes (>= MIN_PLANE), scored by :func:`nearest_plane_rms`."""
+    out = []
+    for name, x1, x2, labels, planes in _adelaide_scenes():
+        g1s, g2s = tuple(x1[labels == k] for k in planes), tuple(x2[labels == k] for k in planes)
+        out.append((name, x1, x2, g1s, g2s))
+    return out
+
+
+def nearest_plane_rms(H, g1s, g2s):
+    """The least :func:`transfer_rms` of H over the planes (g1s[i], g2s[i]): an H of one true
+    plane scores that plane's error, one bridging planes fails them all."""
+    return min(transfer_rms(H, g1, g2) for g1, g2 in zip(g1s, g2s, strict=True))
+
+
+def _floor(g1, g2):
+    """The error of the DLT of the labelled matches alone (px): the proxy's own noise."""
+    if isinstance(g1, tuple):
+        return min(_floor(a, b) for a, b in zip(g1, g2, strict=True))
+    return transfer_rms(explorer.estimate_homography(g1, g2, method="dlt").H, g1, g2)
+
+
+def _plane_table(cases, results, floors):
+    """Per plane (or scene): its labelled matches and input, the floor and each method's
+    median error over the seeds (px)."""
+    rows = [
+        "",
+        "Per case (median over the seeds, px; floor: the DLT of the labelled matches alone):",
+        "",
+        "| case | labelled / input | floor | " + " | ".join(results) + " |",
+        "| --- | --- | --- |" + " --- |" * len(results),
+    ]
+    for j, (name, x1, _x2, g1, _g2) in enumerate(cases):
+        n = "+".join(str(len(g)) for g in g1) if isinstance(g1, tuple) else str(len(g1))
+        cells = " | ".join(f"{np.median(v[:, j]):.2f}" for v in results.values())
+        rows.append(f"| {name} | {n} / {len(x1)} | {floors[j]:.2f} | {cells} |")
+    return rows
+
+
+def h_cases(seeds, scenes):
+    """{case: (data(seed) -> [(name, x1, x2, g1, g2)], what is scored, error, per-case floors or None)}."""
+    wb = explorer.load_pair("whiteboard")
+    w1, w2 = wb.tentative()
+    v1, v2 = wb.validation
+    out = {"whiteboard": (lambda s: [("whiteboard", w1, w2, v1, v2)], "the hand-annotated points", transfer_rms, None)}
+    planes, scenes_ = adelaide_h_cases(), adelaide_scene_cases()
+    out["AdelaideRMF planes"] = (
+        lambda s: planes,
+        f"the plane's labelled matches ({len(planes)} planes, each with its scene's outliers)",
+        transfer_rms,
+        [_floor(g1, g2) for *_, g1, g2 in planes],
+    )
+    out["AdelaideRMF scenes"] = (
+        lambda s: scenes_,
+        f"the labelled matches of the plane the estimate fits best ({len(scenes_)} scenes, every match)",
+        nearest_plane_rms,
+        [_floor(g1, g2) for *_, g1, g2 in scenes_],
+    )
+    for e in (0.3, 0.5, 0.7):
+        data = [[(e, *synthetic_h(e, s, k)) for k in range(scenes)] for s in range(seeds)]
+        get = lambda s, d=data: d[s]  # noqa: E731
+        out[f"planes, {round(100 * e)} % outliers"] = (get, "the noise-free inliers", transfer_rms, None)
+    return out
+
+
+def h_sections(hm, seeds, scenes, lines, verdicts):
+    """The H tables (whiteboard, AdelaideRMF planes and scenes, synthetic planes) appended to
+    ``lines`` and their summary rows to ``verdicts``."""
+    h_anchors = [k for k in hm if not k.startswith("explorer")]
+    for case, (data, what, error, floors) in h_cases(seeds, scenes).items():
+        lines += _table(f"H: {case}", f"RMS transfer error of {what}.")
+        res = _run(hm, data, seeds, lines, error=error)
+        verdicts.append(_verdict(f"H, {case}", res, h_anchors))
+        if floors is not None:
+            lines.append(fmt_row("floor: DLT of the labelled matches", np.array([floors]), 0.0))
+            lines += _plane_table(data(0), res, floors)
+
+
 # ------------------------------------------------------------------------- main
+def f_sections(seeds, scenes, quick, lines, verdicts):
+    """The F tables (real pairs, synthetic cases, the pure rotation) appended to ``lines``
+    and their summary rows to ``verdicts``."""
+    methods = f_methods()
+    if quick:
+        methods = {k: methods[k] for k in ("explorer default", "explorer lmeds", "cv2 USAC_MAGSAC")}
+    anchors = [k for k in methods if not k.startswith("explorer")]
+    real = real_pairs()
+    lines += _table("F on real pairs", "Pairs: " + ", ".join(f"{n} ({len(x1)} matches)" for n, x1, *_ in real))
+    res = _run(methods, lambda s: real, seeds, lines)
+    verdicts.append(_verdict("F, real pairs", res, anchors))
+    lines += [
+        "",
+        "Per pair (median over the seeds, px):",
+        "",
+        "| method | " + " | ".join(n for n, *_ in real) + " |",
+        "| --- |" + " --- |" * len(real),
+    ]
+    lines += [f"| {k} | " + " | ".join(f"{e:.2f}" for e in np.median(v, axis=0)) + " |" for k, v in res.items()]
+    for case in F_CASES:
+        data = [[(case, *synthetic_f(case, s, k)) for k in range(scenes)] for s in range(seeds)]
+        lines += _table(f"F, synthetic: {case}")
+        res = _run(methods, lambda s, d=data: d[s], seeds, lines)
+        verdicts.append(_verdict(f"F, {case}", res, anchors))
+    share = rotation_verdicts(seeds, scenes)
+    lines += [
+        "",
+        "## F, synthetic: a pure rotation",
+        "",
+        f"The default returns a failure or GRIC's verdict H (no F exists) on {100 * share:.0f} % of "
+        f"{seeds * scenes} scenes.",
+    ]
+
+
 def _table(title, note=""):
     return [
         "",
@@ -371,11 +525,12 @@ def main(argv=None):
     ap.add_argument("--scenes", type=int, default=10, help="synthetic scenes per seed and case")
     ap.add_argument("--quick", action="store_true", help="3 seeds, 5 scenes, no anchors beyond USAC_MAGSAC")
     ap.add_argument("--out", default=str(ROOT / "docs/benchmarks/robust.md"))
+    ap.add_argument("--h-only", action="store_true", help="the H sections alone")
     a = ap.parse_args(argv)
     seeds, scenes = (3, 5) if a.quick else (a.seeds, a.scenes)
     from threadpoolctl import threadpool_limits
 
-    cmd = f"python benchmarks/robust.py --seeds {seeds} --scenes {scenes}"
+    cmd = f"python benchmarks/robust.py --seeds {seeds} --scenes {scenes}" + (" --h-only" if a.h_only else "")
     head = [
         "# Robust F and H on data nobody tuned to",
         "",
@@ -386,51 +541,13 @@ def main(argv=None):
         "",
     ]
     lines, verdicts = [], []
-    methods = f_methods()
-    if a.quick:
-        methods = {k: methods[k] for k in ("explorer default", "explorer lmeds", "cv2 USAC_MAGSAC")}
-    anchors = [k for k in methods if not k.startswith("explorer")]
     with threadpool_limits(1):
-        real = real_pairs()
-        lines += _table("F on real pairs", "Pairs: " + ", ".join(f"{n} ({len(x1)} matches)" for n, x1, *_ in real))
-        res = _run(methods, lambda s: real, seeds, lines)
-        verdicts.append(_verdict("F, real pairs", res, anchors))
-        lines += [
-            "",
-            "Per pair (median over the seeds, px):",
-            "",
-            "| method | " + " | ".join(n for n, *_ in real) + " |",
-            "| --- |" + " --- |" * len(real),
-        ]
-        lines += [f"| {k} | " + " | ".join(f"{e:.2f}" for e in np.median(v, axis=0)) + " |" for k, v in res.items()]
-        for case in F_CASES:
-            data = [[(case, *synthetic_f(case, s, k)) for k in range(scenes)] for s in range(seeds)]
-            lines += _table(f"F, synthetic: {case}")
-            res = _run(methods, lambda s, d=data: d[s], seeds, lines)
-            verdicts.append(_verdict(f"F, {case}", res, anchors))
-        share = rotation_verdicts(seeds, scenes)
-        lines += [
-            "",
-            "## F, synthetic: a pure rotation",
-            "",
-            f"The default returns a failure or GRIC's verdict H (no F exists) on {100 * share:.0f} % of "
-            f"{seeds * scenes} scenes.",
-        ]
+        if not a.h_only:
+            f_sections(seeds, scenes, a.quick, lines, verdicts)
         hm = h_methods()
         if a.quick:
             hm = {k: hm[k] for k in ("explorer default", "cv2 USAC_MAGSAC")}
-        h_anchors = [k for k in hm if not k.startswith("explorer")]
-        wb = explorer.load_pair("whiteboard")
-        w1, w2 = wb.tentative()
-        v1, v2 = wb.validation
-        h_cases = {"whiteboard": lambda s: [("whiteboard", w1, w2, v1, v2)]}
-        for e in (0.3, 0.5, 0.7):
-            data = [[(e, *synthetic_h(e, s, k)) for k in range(scenes)] for s in range(seeds)]
-            h_cases[f"planes, {round(100 * e)} % outliers"] = lambda s, d=data: d[s]
-        for case, data in h_cases.items():
-            lines += _table(f"H: {case}", "RMS transfer error of the hand-annotated (whiteboard) or noise-free points.")
-            res = _run(hm, data, seeds, lines, error=transfer_rms)
-            verdicts.append(_verdict(f"H, {case}", res, h_anchors))
+        h_sections(hm, seeds, scenes, lines, verdicts)
     summary_lines = [
         "## Summary: the default against every anchor",
         "",
@@ -441,7 +558,7 @@ def main(argv=None):
         *verdicts,
     ]
     text = "\n".join(head + summary_lines + lines) + "\n"
-    Path(a.out).write_text(text)
+    explorer.io.atomic_write_text(a.out, text)
     print("\n".join(summary_lines))
 
 
