@@ -284,7 +284,7 @@ def estimate_homography(
     usac = method == "usac"
     threshold = (3.0 if usac else 2.0) if threshold is None else threshold
     confidence = (0.999 if usac else 0.99) if confidence is None else confidence
-    max_iter = (10000 if usac else 5000) if max_iter is None else max_iter
+    max_iter = (v.MAX_SAMPLES if usac else 5000) if max_iter is None else max_iter
     v.positive(threshold, "threshold")
     v.probability(confidence, "confidence")
     v.positive(sigma, "sigma")

@@ -17,12 +17,17 @@ sqrt((|x2 - H x1|^2 + |x1 - H^-1 x2|^2) / 2) in pixels; of a line, the one of
   times ``threshold``) selects the inliers that local optimisation and the final refinement
   fit, with the score's weights at that threshold; ``mask_threshold`` (default
   ``threshold``) sets the returned mask.
-* Final refinement: Levenberg-Marquardt (scipy) on the symmetric transfer errors of the
-  refinement inliers, eight parameters (the largest entry of H held fixed), kept only when
-  the refinement's own cost (the score's loss at ``lo_threshold``) does not get worse; then
-  MAGSAC++'s sigma-consensus on every match, with a largest threshold from the noise of the
-  refinement inliers (:mod:`explorer.robust.sigma_consensus`), each round kept only when its
-  own loss falls.
+* Final refinement: Levenberg-Marquardt (scipy) on the Sampson distances of the refinement
+  inliers (``POLISH_COST``; the first-order geometric error of a match with noise in both
+  images, the gold standard's cost to first order), eight parameters (the largest entry of
+  H held fixed), kept only when the refinement's own cost (the score's loss at
+  ``lo_threshold`` of sqrt(2) times the Sampson distances, on the scale of the transfer
+  error) does not get worse; then MAGSAC++'s sigma-consensus on every match on the same
+  residuals, with a largest threshold from the noise of the refinement inliers
+  (:mod:`explorer.robust.sigma_consensus`), each round kept only when its own loss falls.
+* Samples: at most ``MAX_SAMPLES`` (100,000), as for F: a cap of 10,000 cuts the stopping
+  rule short from about 85 % outliers on (a plane of 23 matches among 189 real ones:
+  docs/estimators.md).
 """
 
 from __future__ import annotations
@@ -32,6 +37,7 @@ from itertools import combinations
 import numpy as np
 from scipy.optimize import least_squares
 
+from explorer._validate import MAX_SAMPLES
 from explorer.geometry.homography_dlt import null_vectors_8x9
 from explorer.planar.primitives import Primitives, design, normalizing_transforms, residuals, transform
 from explorer.robust.scores import make_score
@@ -49,6 +55,17 @@ _TRIANGLES = np.array(list(combinations(range(4), 3)))
 #: stretches the image, those that fix it best -- and costs accuracy (measured in
 #: docs/benchmarks/robust.md: 0.31 -> 0.26 px at 70 % outliers).
 REFINE_FACTOR = 3.0**0.5
+
+
+#: Local optimisation's inner samples: their size and number per LO round.
+LO_SAMPLE, LO_INNER = 12, 10
+#: The final refinement's cost: "sampson" (the default: Sampson distances, the first-order
+#: geometric error of a match with noise in both images, Hartley & Zisserman 4.2.6) or
+#: "transfer" (symmetric transfer errors, the default before; measured in docs/estimators.md).
+POLISH_COST = "sampson"
+#: sqrt(2): a Sampson distance times it is on the scale of the symmetric transfer error (at
+#: noise s in both images and a near-similarity H, E d_sampson^2 = 2 s^2, E r_transfer^2 = 4 s^2).
+SAMPSON_SCALE = 2.0**0.5
 
 
 def _det3(a, b, c):
@@ -115,6 +132,38 @@ class UsacHomographyKernel:
         out[~np.isfinite(out)] = np.inf
         return out
 
+    def _sampson_parts(self, H, pm):
+        """(e (2, n), J J^T entries a, b, c (n,)) of the points ``pm``: the DLT's two algebraic
+        errors of x2 ~ H x1 and their gradient's Gram matrix over the four pixel coordinates."""
+        u, v = self.h2[0, pm], self.h2[1, pm]
+        zero = np.zeros(len(pm))
+        p = H @ self.h1[:, pm]
+        e = np.stack([v * p[2] - p[1], p[0] - u * p[2]])
+        s1, s2 = self.s1, self.s2  # d(normalized)/d(pixel)
+        g1 = np.stack([(v * H[2, 0] - H[1, 0]) * s1, (v * H[2, 1] - H[1, 1]) * s1, zero, p[2] * s2])
+        g2 = np.stack([(H[0, 0] - u * H[2, 0]) * s1, (H[0, 1] - u * H[2, 1]) * s1, -p[2] * s2, zero])
+        return e, (g1 * g1).sum(0), (g1 * g2).sum(0), (g2 * g2).sum(0)
+
+    def sampson_vectors(self, H, pm):
+        """(2, n) whitened algebraic errors L^-1 e (L L^T = J J^T) of the points ``pm``: their
+        squared norms are the Sampson distances (pixels^2) to the variety of H."""
+        e, a, b, c = self._sampson_parts(H, pm)
+        la = np.sqrt(a)
+        r1 = e[0] / la
+        l21 = b / la
+        l22 = np.sqrt(np.maximum(c - l21 * l21, 1e-300))
+        return np.stack([r1, (e[1] - l21 * r1) / l22])
+
+    def final_residuals_sq(self, H: np.ndarray) -> np.ndarray:
+        """(N,) squared residuals (pixels) of the final refinement's cost for one normalized H:
+        the symmetric transfer errors, or SAMPSON_SCALE^2 times the Sampson distances."""
+        r2 = self.residuals_sq(H[None])[0]
+        if POLISH_COST == "sampson" and self.n_points:
+            with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+                d2 = SAMPSON_SCALE**2 * (self.sampson_vectors(H, np.arange(self.n_points)) ** 2).sum(0)
+            r2[: self.n_points] = np.where(np.isfinite(d2), d2, np.inf)
+        return r2
+
     def fit_weighted(self, idx: np.ndarray, w) -> np.ndarray:
         A = self.rows[idx]  # (S, s, 2, 9)
         if w is not None:
@@ -138,9 +187,9 @@ class UsacHomographyKernel:
         return P / np.linalg.norm(P)
 
     def polish(self, H: np.ndarray, weights: np.ndarray, max_nfev: int = 50) -> np.ndarray:
-        """Levenberg-Marquardt on the symmetric transfer errors of the points of positive
-        ``weights`` (N,), weighted by them (normalized frame H in and out); the lines keep
-        their algebraic fit."""
+        """Levenberg-Marquardt on the final refinement's cost (``POLISH_COST``: Sampson
+        distances, or symmetric transfer errors) of the points of positive ``weights`` (N,),
+        weighted by them (normalized frame H in and out); the lines keep their algebraic fit."""
         pm = np.flatnonzero(weights[: self.n_points] > 0)
         if pm.size < 5:
             return H
@@ -153,6 +202,8 @@ class UsacHomographyKernel:
             h = H.ravel().copy()
             h[free] = p
             Hm = h.reshape(3, 3)
+            if POLISH_COST == "sampson":
+                return (self.sampson_vectors(Hm, pm) * sw[: pm.size]).ravel() * SAMPSON_SCALE
             Hi = np.linalg.inv(Hm)
             y = Hm @ self.h1[:, pm]
             z = Hi @ self.h2[:, pm]
@@ -182,7 +233,7 @@ def usac_homography(
     score="msac",
     confidence=0.999,
     min_iter=50,
-    max_iter=10000,
+    max_iter=MAX_SAMPLES,
     refine=True,
 ):
     """The robust default of :func:`explorer.planar.homography.estimate_homography`: a dict
@@ -198,7 +249,8 @@ def usac_homography(
         confidence=confidence,
         min_iter=min(min_iter, max_iter),
         max_iter=max_iter,
-        lo_sample=12,
+        lo_sample=LO_SAMPLE,
+        lo_inner=LO_INNER,
         degeneracy=False,
     )
     out = usac_loop(kernel, sc, opts, rng, control)
@@ -207,13 +259,12 @@ def usac_homography(
     model, cost, refined, sigma_t = out.model, out.cost, False, None
     if refine:
         rs = make_score(score, float(lo_t))
-        r2 = kernel.residuals_sq(model[None])[0]
+        r2 = kernel.final_residuals_sq(model)
         cand = kernel.polish(model, rs.weights(r2))
         before = float(rs.loss(r2).sum())
-        r2c = kernel.residuals_sq(cand[None])
-        if float(rs.loss(r2c).sum()) <= before * (1.0 + 1e-9) + 1e-12:
-            model, cost, refined = cand, float(sc.loss(r2c).sum()), True
-        last = sigma_consensus(model, lambda H: kernel.residuals_sq(H[None])[0], kernel.polish, lo_t, 8)
+        if float(rs.loss(kernel.final_residuals_sq(cand)).sum()) <= before * (1.0 + 1e-9) + 1e-12:
+            model, cost, refined = cand, float(sc.loss(kernel.residuals_sq(cand[None])).sum()), True
+        last = sigma_consensus(model, kernel.final_residuals_sq, kernel.polish, lo_t, 8)
         if last.rounds:
             model, cost = last.model, float(sc.loss(kernel.residuals_sq(last.model[None])).sum())
         sigma_t = last.threshold
@@ -225,6 +276,7 @@ def usac_homography(
         "cost": float(cost),
         "local_optimizations": out.info["local_optimizations"],
         "refined": refined,
+        "refinement_cost": POLISH_COST,
         "sigma_consensus_threshold": sigma_t,  # MAGSAC++'s largest threshold of the last step (px)
         "refinement_inliers": int(np.count_nonzero(r2 <= lo_t**2)),
     }
