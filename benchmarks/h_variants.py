@@ -1,0 +1,74 @@
+"""Variants of the robust H default on every H case of benchmarks/robust.py, side by side.
+
+    python benchmarks/h_variants.py [--seeds 10] [--scenes 10] [--out FILE]
+
+Each variant is the default (``explorer.estimate_homography``) with options or module
+constants of :mod:`explorer.planar.usac_homography` set for its calls only; the tables are
+those of benchmarks/robust.py's H sections (whiteboard, AdelaideRMF planes and scenes,
+synthetic planes), with USAC_MAGSAC as the one anchor. How the H default's changes were
+measured (docs/estimators.md).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import robust  # noqa: E402  (benchmarks/robust.py; puts the project on sys.path)
+
+import explorer  # noqa: E402
+import explorer.io  # noqa: E402
+import explorer.planar.usac_homography as uh  # noqa: E402
+
+#: name: (options of estimate_homography, {constant of usac_homography: value})
+VARIANTS = {
+    "default": ({}, {}),
+    "transfer LM, 10,000 samples (before)": ({"max_iter": 10_000}, {"POLISH_COST": "transfer"}),
+    "transfer LM": ({}, {"POLISH_COST": "transfer"}),
+    "refinement threshold 1.5x": ({}, {"REFINE_FACTOR": 1.5}),
+    "refinement threshold 1x": ({}, {"REFINE_FACTOR": 1.0}),
+    "20 inner LO samples": ({}, {"LO_INNER": 20}),
+    "MAGSAC++ score": ({"score": "magsac"}, {}),
+    "no final refinement": ({"refine": False}, {}),
+}
+
+
+def variant(options, constants):
+    """A method (x1, x2, seed) -> H of robust.py: the default with ``options`` and the module
+    ``constants`` set during the call."""
+
+    def run(x1, x2, seed):
+        saved = {k: getattr(uh, k) for k in constants}
+        try:
+            for k, value in constants.items():
+                setattr(uh, k, value)
+            r = explorer.estimate_homography(x1, x2, rng=seed, **options)
+        finally:
+            for k, value in saved.items():
+                setattr(uh, k, value)
+        return r.H if r else None
+
+    return run
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--seeds", type=int, default=10)
+    ap.add_argument("--scenes", type=int, default=10)
+    ap.add_argument("--out", default="h_variants.md")
+    a = ap.parse_args(argv)
+    from threadpoolctl import threadpool_limits
+
+    methods = {f"explorer {k}": variant(*v) for k, v in VARIANTS.items()}
+    methods["cv2 USAC_MAGSAC"] = robust.h_methods()["cv2 USAC_MAGSAC"]
+    lines, verdicts = [f"# H variants: `python benchmarks/h_variants.py --seeds {a.seeds} --scenes {a.scenes}`"], []
+    with threadpool_limits(1):
+        robust.h_sections(methods, a.seeds, a.scenes, lines, verdicts)
+    explorer.io.atomic_write_text(a.out, "\n".join(lines) + "\n")
+
+
+if __name__ == "__main__":
+    main()
