@@ -51,3 +51,14 @@ def test_the_default_on_seven_distinct_matches_says_so(scene):
 
     r = explorer.estimate_fundamental(x1, x2, rng=0)
     assert not r and "only 7 distinct matches" in r.reason
+
+
+@pytest.mark.parametrize("method", ["dlt", "a33", "ransac", "lmeds", "usac"])
+def test_homography_methods_say_why_through_the_typed_path(method):
+    """Four points, three of them collinear, repeated: no homography; every H method answers
+    with a failure and its reason (its step's Undetermined), never a bare string or a crash."""
+    import explorer
+
+    x1 = np.tile([[0.0, 0.0], [10.0, 0.0], [20.0, 0.0], [0.0, 10.0]], (3, 1))
+    r = explorer.estimate_homography(x1, x1 + 1.0, method=method, rng=0)
+    assert not r and isinstance(r, EstimationFailure) and r.reason and r.method == method

@@ -24,7 +24,7 @@ from typing import ClassVar
 import numpy as np
 
 from explorer import _validate as v
-from explorer.failure import EstimationFailure, EstimationSuccess, estimator_of
+from explorer.failure import EstimationFailure, EstimationSuccess, Undetermined, estimator_of
 from explorer.geometry.homogeneous import normalize_matrix
 from explorer.planar.primitives import Primitives, as_primitives, design, normalizing_transforms, residuals, transform
 from explorer.planar.usac_homography import usac_homography
@@ -189,12 +189,12 @@ def _robust(prim, method, rng, control, threshold, confidence, max_iter, n_sampl
         adaptive = (confidence, v.MAX_SAMPLES) if n_samples is None else None
         out = lmeds_loop(kernel, _Sampler(len(prim)), n_samples=m, rng=rng, control=control, adaptive=adaptive)
     if out is None:
-        return DEGENERATE
+        return Undetermined(DEGENERATE)
     if method == "lmeds":
         pts = prim.x2 if prim.n_points else (None if prim.s2 is None else prim.s2.reshape(-1, 2))
         problem = None if pts is None else scale_problem(out.info["sigma"], pts)
         if problem:
-            return problem
+            return Undetermined(problem)
     limit = threshold**2 if method == "ransac" else (2.5 * out.info["sigma"]) ** 2
     H, inliers = out.model, out.inliers
     for _ in range(3):
@@ -223,7 +223,7 @@ def _kalman(prim, sigma, confidence):
         confidence=confidence,
     )
     if not res:
-        return res.reason
+        return Undetermined(res.reason)
     return {"H": res.A, "cov": getattr(res, "cov_A", None), "info": {"kalman": res}}
 
 
@@ -268,7 +268,7 @@ def estimate_homography(
     confidence : float, optional
         Default 0.999 for ``usac``, 0.99 otherwise.
     max_iter : int, optional
-        Most subsamples of ``ransac`` (default 5000) and ``usac`` (10000), in
+        Most subsamples of ``ransac`` (default 5000) and ``usac`` (100,000), in
         [1, MAX_SAMPLES].
     n_samples : int, optional
         Subsamples of ``lmeds`` (None: enough for 40 % outliers at ``confidence``, more
@@ -362,13 +362,16 @@ def estimate_homography(
                 out = usac_homography(
                     prim, gen, control, threshold=threshold, confidence=confidence, max_iter=max_iter, **extra
                 )
-                out = DEGENERATE + "; or no four keep the orientation of their points" if out is None else out
+                if out is None:
+                    out = Undetermined(DEGENERATE + "; or no four keep the orientation of their points")
             else:
                 out = _run(
                     prim, method, gen, control, threshold, confidence, max_iter, n_samples, sigma, gate_confidence
                 )
-            if isinstance(out, str):
-                return EstimationFailure(method, out, time.perf_counter() - t0)
+            if isinstance(out, Undetermined):
+                return EstimationFailure(method, out.reason, time.perf_counter() - t0)
+            if not isinstance(out, dict):  # a method's bug, never a user's data
+                raise TypeError(f"{method}: its step returned a {type(out).__name__}, not a dict or Undetermined")
             return _finish(prim, method, out, t0)
     except Cancelled as exc:
         return EstimationFailure(method, str(exc), time.perf_counter() - t0)
@@ -379,7 +382,7 @@ def estimate_homography(
 def _run(prim, method, gen, control, threshold, confidence, max_iter, n_samples, sigma, gate_confidence):
     if method in ("a33", "dlt"):
         H = linear_homography(prim, a33=method == "a33", normalize=method == "dlt")
-        return (DEGENERATE if method == "dlt" else A33_SINGULAR) if H is None else {"H": H}
+        return Undetermined(DEGENERATE if method == "dlt" else A33_SINGULAR) if H is None else {"H": H}
     if method == "kalman":
         return _kalman(prim, sigma, gate_confidence)
     return _robust(prim, method, gen, control, threshold, confidence, max_iter, n_samples)
