@@ -26,6 +26,7 @@ nav:
       - Robust F and H beside the anchors: benchmarks/robust.md
       - Matching: benchmarks/matching.md
       - Planes: benchmarks/planes.md
+      - Planes, time on a quiet machine: benchmarks/planes_time.md
       - Fig. 5 of Faugeras & Lustman: benchmarks/fig5_stability.md
       - Triangulation: benchmarks/reconstruction.md
       - The app's latencies: benchmarks/app.md

@@ -72,10 +72,12 @@ class HomographyResult(EstimationSuccess):
 
     @property
     def n_inliers(self) -> int:
+        """Inlier points plus inlier lines."""
         return int(self.inliers_points.sum() + self.inliers_lines.sum())
 
     @property
     def rms(self) -> float:
+        """RMS residual (px) over the inliers, points and lines together; 0 without any."""
         r = np.concatenate([self.residuals_points[self.inliers_points], self.residuals_lines[self.inliers_lines]])
         return float(np.sqrt(np.mean(r**2))) if r.size else 0.0
 
@@ -133,6 +135,7 @@ class HomographyKernel:
         self.n = len(prim)
 
     def fit_minimal(self, idx: np.ndarray):
+        """Homographies of the minimal samples ``idx`` (S, 4) by the SVD of their 8 x 9 systems, valid mask."""
         A = self.rows[idx].reshape(len(idx), 8, 9)
         _, s, Vt = np.linalg.svd(A, full_matrices=True)
         H = np.linalg.inv(self.T2) @ Vt[:, -1].reshape(-1, 3, 3) @ self.T1
@@ -140,15 +143,18 @@ class HomographyKernel:
         return H[:, None], valid[:, None]
 
     def residuals_sq(self, models: np.ndarray) -> np.ndarray:
+        """Squared residuals (K, N) in pixels of every primitive under each model (K, 3, 3)."""
         out = np.stack([np.concatenate(residuals(H, self.prim)) for H in models])
         return out * out
 
     def fit(self, mask: np.ndarray):
+        """The least-squares homography of the primitives in ``mask`` (N,), or None."""
         n = self.prim.n_points
         sub = _subset(self.prim, mask[:n], mask[n:])
         return linear_homography(sub) if len(sub) >= 4 else None
 
     def to_pixels(self, model):
+        """The model in pixels (this kernel's models already are)."""
         return model
 
 

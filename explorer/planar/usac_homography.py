@@ -91,10 +91,12 @@ class UsacHomographyKernel:
         self.h2 = np.c_[p2, np.ones(len(p2))].T
 
     def fit_minimal(self, idx: np.ndarray):
+        """Models (S, 1, 3, 3) of the minimal samples ``idx`` (S, 4), normalized frames; validity (S, 1)."""
         h, ok = null_vectors_8x9(self.rows[idx].reshape(len(idx), 8, 9))
         return h.reshape(-1, 1, 3, 3), ok[:, None]
 
     def check_sample(self, H: np.ndarray, idx: np.ndarray) -> np.ndarray:
+        """Whether each sample (S, 4) keeps its points' orientation and has no three collinear (module docstring)."""
         pts = np.all(idx < self.n_points, axis=1)
         ok = np.ones(len(idx), bool)
         if pts.any():
@@ -165,6 +167,7 @@ class UsacHomographyKernel:
         return r2
 
     def fit_weighted(self, idx: np.ndarray, w) -> np.ndarray:
+        """Weighted least-squares models of the index sets ``idx`` (S, s) with weights ``w`` (S, s) or None."""
         A = self.rows[idx]  # (S, s, 2, 9)
         if w is not None:
             A = A * np.sqrt(w / w.max(axis=1, keepdims=True))[:, :, None, None]
@@ -176,13 +179,16 @@ class UsacHomographyKernel:
         return score.weights(r2)
 
     def degeneracy(self, H, sample, rng, score):
+        """No degeneracy handling for H (a plane is its own model): None."""
         return None
 
     def to_pixels(self, H: np.ndarray) -> np.ndarray:
+        """A model of the normalized frames in pixels, unit Frobenius norm."""
         P = np.linalg.inv(self.T2) @ H @ self.T1
         return P / np.linalg.norm(P)
 
     def from_pixels(self, H: np.ndarray) -> np.ndarray:
+        """A pixel model in the normalized frames, unit Frobenius norm."""
         P = self.T2 @ H @ np.linalg.inv(self.T1)
         return P / np.linalg.norm(P)
 
