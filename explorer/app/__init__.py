@@ -10,12 +10,15 @@ from __future__ import annotations
 
 import ipywidgets as w
 
+from explorer.app.bands import Bands
 from explorer.app.controller import Controller
 from explorer.app.drop import DropZone
-from explorer.app.inspector_panel import InspectorPanel
+from explorer.app.inspector import MatchInspector
+from explorer.app.inspector_panel import InspectorPanel, canvas_focus
 from explorer.app.job_bar import JobBar
 from explorer.app.jobs import JobRunner
 from explorer.app.panels import CanvasPanel, EditPanel, EstimatorPanel, MatchPanel, StatusLine, with_class
+from explorer.app.planes import PlanesController
 from explorer.app.planes_panel import PlanesPanel
 from explorer.app.state import AppState
 
@@ -63,14 +66,19 @@ class ExplorerApp(w.VBox):
         self.job_bar = JobBar(self.jobs)
         # the views of the later steps, one tab each: (title, panel) pairs
         views = []
-        self.planes_panel = PlanesPanel(self)
+        # every view is given its controllers (no panel builds its own)
+        refresh = self.canvas_panel.refresh
+        self.planes = PlanesController(self.controller, self.jobs, on_change=refresh)
+        self.bands = Bands(self.controller, self.jobs, on_change=refresh)
+        self.planes_panel = PlanesPanel(self.planes, self.bands, self.canvas_panel.options_row)
         views.append(("Planes", self.planes_panel))  # plane growing replayed, epipolar bands
         views += self._geometry_views()  # 3D, Compare, Export (explorer.app.scene3d, compare)
         self.views = w.Tab(children=[p for _, p in views])
         for i, (title, _) in enumerate(views):
             self.views.set_title(i, title)
         self.views.add_class("ex-views")
-        self.inspector_panel = InspectorPanel(self.controller, self.canvas)
+        self.inspector = MatchInspector(self.controller, focus=canvas_focus(self.canvas))
+        self.inspector_panel = InspectorPanel(self.inspector)
         self.drop_zone = DropZone(self.controller)  # two images dropped here open as an own pair
         super().__init__(self._layout())
         self.add_class("ex-app")
@@ -101,6 +109,12 @@ class ExplorerApp(w.VBox):
         row = w.Layout(align_items="flex-start", flex_flow="row wrap")
         top = with_class(w.HBox([images, self.controls], layout=row), "ex-workspace")
         return [top, self.views]
+
+    @property
+    def growth(self):
+        """The planes view's last growth (:class:`~explorer.planar.growth_result.PlaneGrowth`),
+        or None; the 3D view reads it (:func:`explorer.app.scene3d.planes_growth`)."""
+        return self.planes.growth
 
     def _geometry_views(self) -> list:
         """The 3D, comparison and export views: ``scene3d`` and ``comparison`` (controllers)."""

@@ -31,11 +31,12 @@ def canvas_focus(canvas):
 
 
 class InspectorPanel(w.VBox):
-    """The inspector of an app's matches: ``inspector`` (:class:`MatchInspector`), ``table``."""
+    """The view of a :class:`MatchInspector` (``inspector``, given: its controller drives the
+    edits) with its ``table``."""
 
-    def __init__(self, controller, canvas=None):
-        self.controller = controller
-        self.inspector = ins = MatchInspector(controller, focus=None if canvas is None else canvas_focus(canvas))
+    def __init__(self, inspector: MatchInspector):
+        self.controller = controller = inspector.controller
+        self.inspector = ins = inspector
         st = controller.state  # errors of the callbacks go to this app's log
         self.kind = with_class(w.ToggleButtons(options=KIND_OPTIONS, value=ins.kind), "ex-inspector-kind")
         self.kind.style.button_width = "90px"

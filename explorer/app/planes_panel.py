@@ -80,21 +80,21 @@ def timeline_html(marks, k: int, n: int) -> str:
 
 
 class PlanesPanel(w.VBox):
-    """The planes tab of an :class:`explorer.app.ExplorerApp` (``app``: its controller, jobs
-    and canvas panel). Attributes ``planes`` (:class:`PlanesController`) and ``bands``
-    (:class:`Bands`)."""
+    """The planes tab: a thin view of its controllers, given as every view of the app is
+    given its own (issue 14: one way for all) — ``planes`` (:class:`PlanesController`) and
+    ``bands`` (:class:`Bands`); ``options_row``: the canvas panel's row where the bands'
+    toggle goes (None: in the tab)."""
 
-    def __init__(self, app):
-        c = app.controller
-        self.app = app
-        self.planes = pl = PlanesController(c, app.jobs, on_change=app.canvas_panel.refresh)
-        self.bands = Bands(c, app.jobs, on_change=app.canvas_panel.refresh)
+    def __init__(self, planes: PlanesController, bands: Bands, options_row=None):
+        c = planes.controller
+        self.planes = pl = planes
+        self.bands = bands
         self._build_growing(pl)
         self._build_prior(pl)
         self._build_player(pl)
         self.table = with_class(w.HTML(planes_html([])), "ex-planes-list")
         self.message = with_class(w.HTML(), "ex-planes-status")
-        self._build_bands(getattr(app.canvas_panel, "options_row", None))
+        self._build_bands(options_row)
         super().__init__(self._rows())
         self.add_class("ex-planes-panel")
         self._syncing = False
@@ -243,11 +243,7 @@ class PlanesPanel(w.VBox):
         pl.observe(self._show_status, "status")
         pl.observe(self._show_playing, "playing")
         pl.observe(self._show_table, "growth")
-        pl.observe(self._share, "growth")
         state.observe(self._show_prior, ["K1", "K2", "pair_name"])
-
-    def _share(self, change):
-        self.app.growth = change.new  # the 3D view reads the app's last growth
 
     def _grow(self):
         self.planes.grow()
@@ -266,7 +262,8 @@ class PlanesPanel(w.VBox):
 
     def _bands(self, change):
         self.bands.enabled = bool(change.new)
-        self.app.canvas_panel.refresh()
+        if self.bands.on_change is not None:
+            self.bands.on_change()  # the canvas redraws with or without the bands
 
     def _slider(self, change):
         if not self._syncing:

@@ -85,16 +85,13 @@ def download_link(path: Path, limit: int = DATA_URL_LIMIT) -> str:
 def planes_growth(app):
     """The planes view's last growth (:class:`~explorer.planar.growing.PlaneGrowth`) when it
     was grown on the app's current matches, else None."""
-    st = app.state
-    views = getattr(app, "views", None)
-    for panel in views.children if views is not None else ():
-        planes = getattr(panel, "planes", None)
-        g = getattr(planes, "growth", None)
-        if g is None or len(g.labels) != st.n_matches:
-            continue
-        inputs = getattr(planes, "_inputs", None)
-        if inputs is None or (np.array_equal(inputs[0], st.x1) and np.array_equal(inputs[1], st.x2)):
-            return g
+    st, planes = app.state, getattr(app, "planes", None)
+    g = getattr(planes, "growth", None)
+    if g is None or len(g.labels) != st.n_matches:
+        return None
+    inputs = getattr(planes, "_inputs", None)
+    if inputs is None or (np.array_equal(inputs[0], st.x1) and np.array_equal(inputs[1], st.x2)):
+        return g
     return None
 
 
