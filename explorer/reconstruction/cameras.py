@@ -43,8 +43,25 @@ class CameraPair:
 
 
 def cameras_from_fundamental(F) -> CameraPair:
-    """The canonical projective pair of F (A.2.1): P1 = [I | 0], P2 = [M | e2] with
-    F = [e2]x M, e2 the unit epipole of image 2 (F^T e2 = 0) and M = -[e2]x F."""
+    """The canonical projective pair of F (A.2.1): P1 = [I | 0], P2 = [M | e2].
+
+    Parameters
+    ----------
+    F : (3, 3) array_like
+        Fundamental matrix of rank 2, x2^T F x1 = 0 (pixels of docs/conventions.md).
+
+    Returns
+    -------
+    CameraPair
+        ``kind`` 'projective'; P1, P2 (3, 4) with F = [e2]x M, e2 the unit epipole of image 2
+        (F^T e2 = 0) and M = -[e2]x F. The world frame is projective, camera 1's up to a
+        4 x 4 homography.
+
+    Raises
+    ------
+    ValueError
+        If F is not (3, 3), not finite or not of rank 2.
+    """
     F = normalize_matrix(v.as_matrix3(F, "F"))
     if np.linalg.matrix_rank(F, tol=1e-9) != 2:
         raise ValueError("F must have rank 2 (enforce it first, e.g. explorer.geometry.homogeneous.enforce_rank2)")
@@ -54,7 +71,20 @@ def cameras_from_fundamental(F) -> CameraPair:
 
 
 def motions_from_essential(E) -> list:
-    """The four (R, t) of an essential matrix (E = [t]x R, X2 = R X1 + t, |t| = 1)."""
+    """The four motions of an essential matrix.
+
+    Parameters
+    ----------
+    E : (3, 3) array_like
+        Essential matrix, E = [t]x R (normalized camera coordinates, n2^T E n1 = 0).
+
+    Returns
+    -------
+    list of tuple
+        Four (R, t): R (3, 3) a rotation and t (3,) with |t| = 1, camera 2 from camera 1
+        (X2 = R X1 + t); the two rotations of the twisted pair each with t and -t.
+        :func:`choose_motion` picks one by cheirality.
+    """
     U, _, Vt = np.linalg.svd(v.as_matrix3(E, "E"))
     if np.linalg.det(U) < 0:
         U = -U
@@ -78,8 +108,26 @@ def _depths(R, t, n1, n2):
 
 
 def choose_motion(E, x1n, x2n):
-    """The (R, t) of E that puts the most points in front of both cameras (cheirality);
-    x1n, x2n (N, 2) normalized camera coordinates. Returns (R, t, counts of the four)."""
+    """The motion of E that puts the most points in front of both cameras (cheirality).
+
+    Parameters
+    ----------
+    E : (3, 3) array_like
+        Essential matrix, E = [t]x R.
+    x1n, x2n : (N, 2) array_like
+        Matches in normalized camera coordinates K1^-1 x1 and K2^-1 x2 (see
+        :func:`normalized_coordinates`).
+
+    Returns
+    -------
+    R : (3, 3) ndarray
+        Rotation, camera 2 from camera 1 (X2 = R X1 + t).
+    t : (3,) ndarray
+        Unit translation.
+    counts : list of int
+        For each of the four motions of :func:`motions_from_essential`, how many matches
+        triangulate in front of both cameras.
+    """
     n1 = np.c_[v.as_points(x1n, "x1n"), np.ones(len(x1n))]
     n2 = np.c_[v.as_points(x2n, "x2n"), np.ones(len(x2n))]
     counts = []
@@ -114,9 +162,32 @@ def normalized_coordinates(K, x) -> np.ndarray:
 
 
 def metric_cameras(F, K1, K2, x1, x2) -> CameraPair:
-    """The metric pair from F and the intrinsics K1, K2 (3, 3): E = K2^T F K1 projected onto
-    the essential manifold, its four motions, the cheirality choice on the matches x1, x2
-    (N >= 1, 2) pixels. Singular intrinsics raise ``ValueError`` naming K1 or K2."""
+    """The metric camera pair from F and the intrinsics.
+
+    E = K2^T F K1 is projected onto the essential manifold, and of its four motions the one
+    that puts the most matches in front of both cameras is kept (:func:`choose_motion`).
+
+    Parameters
+    ----------
+    F : (3, 3) array_like
+        Fundamental matrix, x2^T F x1 = 0.
+    K1, K2 : (3, 3) array_like
+        Intrinsics of cameras 1 and 2, upper triangular, in pixels (:func:`as_intrinsics`).
+    x1, x2 : (N, 2) array_like
+        Matches in pixels, N >= 1, for the cheirality choice.
+
+    Returns
+    -------
+    CameraPair
+        ``kind`` 'metric'; P1 = K1 [I | 0] and P2 = K2 [R | t] (3, 4), with R, t camera 2
+        from camera 1 (X2 = R X1 + t, |t| = 1: the scale is free). Camera 1 is the world
+        frame.
+
+    Raises
+    ------
+    ValueError
+        If K1 or K2 is singular or not upper triangular, or the matches are malformed.
+    """
     K1, K2 = as_intrinsics(K1, "K1"), as_intrinsics(K2, "K2")
     x1, x2 = v.as_matches(x1, x2, min_count=1, max_abs=v.MAX_COORDINATE)
     E = K2.T @ v.as_matrix3(F, "F") @ K1
@@ -129,9 +200,23 @@ def metric_cameras(F, K1, K2, x1, x2) -> CameraPair:
 
 
 def metric_upgrade(projective: CameraPair, metric: CameraPair) -> np.ndarray:
-    """The 4 x 4 T with P1_metric ~ P1_proj T and P2_metric ~ P2_proj T (so that a
-    projective point X maps to the metric T^-1 X), by linear least squares on the 24
-    entries of both cameras (each up to its own scale)."""
+    """The 4 x 4 homography of space that takes a projective reconstruction to a metric one.
+
+    Parameters
+    ----------
+    projective : CameraPair
+        A projective pair of F (e.g. :func:`cameras_from_fundamental`).
+    metric : CameraPair
+        The metric pair of the same F (e.g. :func:`metric_cameras`).
+
+    Returns
+    -------
+    (4, 4) ndarray
+        T with P1_metric ~ P1_proj T and P2_metric ~ P2_proj T, unit Frobenius norm, so that a
+        projective point X (homogeneous, (4,)) maps to the metric T^-1 X in camera 1's frame.
+        Found by linear least squares on the 24 entries of both cameras (each camera up to
+        its own scale).
+    """
     A = np.zeros((24, 18))  # Pp T - s_k Pm = 0: unknowns vec(T) (16) and one scale per camera
     for k, (Pp, Pm) in enumerate(((projective.P1, metric.P1), (projective.P2, metric.P2))):
         for i in range(3):
@@ -186,12 +271,25 @@ def cameras_from_basis(F, basis1=None, basis2=None, *, image_size=(1000, 1000), 
 
     Parameters
     ----------
-    F : (3, 3) rank-2, x2^T F x1 = 0.
-    basis1 : (5, 2) pixels of image 1, well spread (default: a pentagon over ``image_size``).
-    basis2 : (5, 2) pixels of image 2; each is moved onto the epipolar line F m_i of its
-        basis1 point (nearest point), so the five pairs satisfy the epipolar constraint
-        exactly. Default: a pentagon turned by 36 degrees, i.e. no plane-induced choice.
-    image_size : (w, h) of the images, for the defaults.
+    F : (3, 3) array_like
+        Fundamental matrix of rank 2, x2^T F x1 = 0.
+    basis1 : (5, 2) array_like, optional
+        Pixels of image 1, well spread (default: a pentagon over ``image_size``).
+    basis2 : (5, 2) array_like, optional
+        Pixels of image 2; each is moved onto the epipolar line F m_i of its basis1 point
+        (nearest point), so the five pairs satisfy the epipolar constraint exactly.
+        Default: a pentagon turned by 36 degrees, i.e. no plane-induced choice.
+    image_size : (2,) tuple
+        (w, h) of the images in pixels, for the defaults.
+    min_quality : float
+        Smallest conditioning of the five space points (ratio of singular values and of
+        the barycentric weights) below which four of them count as coplanar.
+
+    Returns
+    -------
+    CameraPair or EstimationFailure
+        ``kind`` 'projective', P1, P2 (3, 4) and ``basis`` the (5, 2) + (5, 2) image points
+        used; the failure in the cases listed below.
 
     Notes
     -----

@@ -101,11 +101,41 @@ def sample_colors(image, x) -> np.ndarray:
 def reconstruct(
     F, x1, x2, *, K1=None, K2=None, cameras=None, method: str = "optimal", image1=None, source=None
 ) -> Reconstruction:
-    """Triangulate matches (N, 2) under F: the metric pair when K1, K2 are given (and the
-    4 x 4 to the canonical projective frame), else the canonical projective pair (A.2.1);
-    or the given ``cameras`` (a :class:`CameraPair` of F, e.g. from
-    :func:`~explorer.reconstruction.cameras.cameras_from_basis` or a plane). Singular
-    intrinsics raise ``ValueError`` naming K1 or K2."""
+    """Triangulate matches under F into a two-view reconstruction.
+
+    Parameters
+    ----------
+    F : (3, 3) array_like
+        Fundamental matrix, x2^T F x1 = 0.
+    x1, x2 : (N, 2) array_like
+        Matches in pixels (origin at the centre of the top-left pixel), N >= 1.
+    K1, K2 : (3, 3) array_like, optional
+        Intrinsics, given together: the metric pair of
+        :func:`~explorer.reconstruction.cameras.metric_cameras` (and the 4 x 4 to the
+        canonical projective frame). Without them, the canonical projective pair (A.2.1).
+    cameras : CameraPair, optional
+        A pair of F to use instead (e.g. from
+        :func:`~explorer.reconstruction.cameras.cameras_from_basis` or a plane).
+    method : str
+        Triangulation method, one of ``TRIANGULATION_METHODS`` (see
+        :func:`~explorer.reconstruction.triangulation.triangulate`).
+    image1 : ndarray, optional
+        Image 1 (H, W) or (H, W, 3), for the points' colours.
+    source : dict, optional
+        Where the inputs came from (pair name, matcher, estimator ...), kept as given.
+
+    Returns
+    -------
+    Reconstruction
+        Points (N, 3) in camera 1's frame (a projective frame for a projective pair) with
+        their validity, reprojection errors (N, 2) in pixels and colours (N, 3) uint8.
+
+    Raises
+    ------
+    ValueError
+        If only one of K1, K2 is given, an intrinsic matrix is singular, ``cameras`` is not a
+        CameraPair, or F or the matches are malformed.
+    """
     x1, x2 = v.as_matches(x1, x2, min_count=1)
     F = v.as_matrix3(F, "F")
     proj = cameras_from_fundamental(F)

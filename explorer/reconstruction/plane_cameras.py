@@ -51,12 +51,33 @@ def prune_pixel_homography(H, K1, K2, x1, x2) -> Pruning:
 
 
 def cameras_from_plane(H, K1, K2, x1, x2, *, second=None) -> PlaneMotion | EstimationFailure:
-    """Metric cameras from the homography ``H`` (3, 3, x2 ~ H x1, pixels) of a plane whose
-    matches are ``x1``, ``x2`` (N >= 1, 2) pixels, with intrinsics ``K1``, ``K2`` (3, 3).
-    ``second``: optionally ``(H2, x1b, x2b)`` of a second plane, used when the pruning leaves
-    two candidates (section 6). Returns a :class:`PlaneMotion`, or an
-    :class:`~explorer.failure.EstimationFailure` saying why no single motion follows (a pure
-    rotation, two candidates and no second plane, an ambiguous second plane)."""
+    """Metric cameras from the homography of a plane (Faugeras & Lustman, sections 4-6).
+
+    Parameters
+    ----------
+    H : (3, 3) array_like
+        Pixel homography of the plane, x2 ~ H x1.
+    K1, K2 : (3, 3) array_like
+        Intrinsics of cameras 1 and 2, upper triangular, in pixels.
+    x1, x2 : (N, 2) array_like
+        The plane's matches in pixels, N >= 1 (for the visibility tests).
+    second : tuple, optional
+        ``(H2, x1b, x2b)`` of a second plane, used when the pruning leaves two candidates
+        (section 6).
+
+    Returns
+    -------
+    PlaneMotion or EstimationFailure
+        The chosen motion: a metric :class:`CameraPair` with X2 = R X1 + t, t in units of the
+        plane's distance to camera 1, and F (3, 3) of that motion. The failure says why no
+        single motion follows (a pure rotation, two candidates and no second plane, an
+        ambiguous second plane).
+
+    Raises
+    ------
+    ValueError
+        For singular intrinsics, an H of rank <= 1 or malformed matches.
+    """
     K1, K2 = as_intrinsics(K1, "K1"), as_intrinsics(K2, "K2")
     pr = prune_pixel_homography(v.as_matrix3(H, "H"), K1, K2, x1, x2)
     choice = None

@@ -35,10 +35,26 @@ def projection_jacobian(P, points) -> np.ndarray:
 
 
 def point_covariances(P1, P2, points, sigma: float = 1.0, *, valid=None) -> np.ndarray:
-    """(N, 3, 3) covariances of ``points`` (N, 3) triangulated from two views ``P1``, ``P2``
-    (3, 4) with isotropic pixel noise ``sigma`` (pixels, both images): sigma^2 (J^T J)^-1.
-    Rows of points that are not ``valid`` (N,) bool, or whose J^T J is singular (a point at
-    infinity, on the baseline or on a focal plane), are filled with ``inf`` -- never NaN."""
+    """First-order covariances of triangulated points, sigma^2 (J^T J)^-1.
+
+    Parameters
+    ----------
+    P1, P2 : (3, 4) array_like
+        Cameras of the two views, x ~ P X.
+    points : (N, 3) array_like
+        Euclidean points in the cameras' world frame.
+    sigma : float
+        Isotropic pixel noise (standard deviation in pixels, both images).
+    valid : (N,) array_like of bool, optional
+        Points to compute; the others get ``inf``.
+
+    Returns
+    -------
+    (N, 3, 3) ndarray
+        Covariances in the frame of ``points``. Rows of points that are not valid, or whose
+        J^T J is singular (a point at infinity, on the baseline or on a focal plane), are
+        filled with ``inf`` -- never NaN.
+    """
     pts = v.as_matrix(points, "points", (None, 3))
     sigma = v.positive(sigma, "sigma")
     J = np.concatenate([projection_jacobian(P1, pts), projection_jacobian(P2, pts)], axis=1)  # (N, 4, 3)
