@@ -53,10 +53,22 @@ def _line_terms(F, x1, x2):
 
 
 def epipolar_distances(F: np.ndarray, x1: np.ndarray, x2: np.ndarray):
-    """Signed distances (d1, d2), each (N,), in pixels (review eq. 14).
+    """Signed point-to-epipolar-line distances of matches (review eq. 14).
 
-    d1: from x1 to its epipolar line F^T x2 in image 1; d2: from x2 to F x1 in image 2.
-    A match whose line is undefined (point at the epipole) gets the distance 0.
+    Parameters
+    ----------
+    F : (3, 3) ndarray
+        Fundamental matrix, x2^T F x1 = 0.
+    x1, x2 : (N, 2) ndarray
+        Matches in pixels.
+
+    Returns
+    -------
+    d1 : (N,) ndarray
+        Distance in pixels from x1 to its epipolar line F^T x2 in image 1.
+    d2 : (N,) ndarray
+        Distance in pixels from x2 to its epipolar line F x1 in image 2. A match whose line
+        is undefined (point at the epipole) gets the distance 0.
     """
     x1t, x2t = x1.T, x2.T  # (2, N) views: the lines' coordinates as contiguous rows
     l2 = F[:, :2] @ x1t + F[:, 2:]  # (3, N) lines in image 2

@@ -15,7 +15,28 @@ from explorer.geometry.homogeneous import to_homogeneous
 
 
 def correct_matches(F: np.ndarray, x1: np.ndarray, x2: np.ndarray, *, iterations: int = 10, tol: float = 1e-10):
-    """Corrected (N, 2) points (x1c, x2c) in pixels with x2c^T F x1c = 0 to working precision."""
+    """Move each match to the nearest pair of points that satisfies x2^T F x1 = 0.
+
+    Iterated first-order (Sampson) correction: each step moves both points along the
+    gradient of the epipolar constraint linearized at the current estimate.
+
+    Parameters
+    ----------
+    F : (3, 3) ndarray
+        Fundamental matrix, x2^T F x1 = 0.
+    x1, x2 : (N, 2) ndarray
+        Matches in pixels.
+    iterations : int
+        Most correction steps.
+    tol : float
+        Stop when no point moves more than this (pixels) in a step.
+
+    Returns
+    -------
+    x1c, x2c : (N, 2) ndarray
+        Corrected points in pixels, x2c^T F x1c = 0 to working precision. A match whose
+        constraint has zero gradient (both points at the epipoles) is left where it is.
+    """
     c1, c2 = x1.copy(), x2.copy()
     for _ in range(iterations):
         h1, h2 = to_homogeneous(c1), to_homogeneous(c2)

@@ -89,20 +89,30 @@ def fundamental_distance(F1, F2, image_size, n_samples: int = 50000, rng=None, *
 
     Parameters
     ----------
-    F1, F2 : (3, 3) with x2^T F x1 = 0 (any scale).
-    image_size : (width, height) of both images, or ((w1, h1), (w2, h2)). Points are
-        drawn in [0, w-1] x [0, h-1] (pixel centres; origin at the top-left pixel).
-    n_samples : N of step 8, for each of the two roles (F1 drawing, then F2 drawing); at
-        most ``MAX_DISTANCE_SAMPLES`` (drawn in chunks: memory 16 bytes a sample).
-    rng : None, int or numpy Generator. The two roles use two streams spawned from it and
-        assigned in a canonical order of (F1, F2), so the result is exactly symmetric for
-        a given seed.
-    progress, cancel : see :mod:`explorer.progress`.
+    F1, F2 : (3, 3) array_like
+        Fundamental matrices, x2^T F x1 = 0 (any scale, rank >= 2).
+    image_size : tuple
+        (width, height) of both images, or ((w1, h1), (w2, h2)). Points are drawn in
+        [0, w-1] x [0, h-1] (pixel centres; origin at the top-left pixel).
+    n_samples : int
+        N of step 8, for each of the two roles (F1 drawing, then F2 drawing); at most
+        ``MAX_DISTANCE_SAMPLES`` (drawn in chunks: memory 16 bytes a sample).
+    rng : None, int or numpy.random.Generator
+        The two roles use two streams spawned from it and assigned in a canonical order of
+        (F1, F2), so the result is exactly symmetric for a given seed.
+    progress, cancel : callable, optional
+        See :mod:`explorer.progress`.
 
-    Notes
-    -----
-    Returns the mean of the 4 N distances d1, d1', d2, d2' (step 9). Raises ``ValueError``
-    when the epipolar lines of one matrix essentially never cross the other image.
+    Returns
+    -------
+    float
+        The mean of the 4 N distances d1, d1', d2, d2' (step 9), pixels.
+
+    Raises
+    ------
+    ValueError
+        When the epipolar lines of one matrix essentially never cross the other image, or
+        for a malformed argument.
     """
     A = normalize_matrix(v.as_matrix3(F1, "F1"))
     B = normalize_matrix(v.as_matrix3(F2, "F2"))

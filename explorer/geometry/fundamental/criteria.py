@@ -83,11 +83,47 @@ def _gradient_terms(F, X, s):
 
 
 def epipolar_criterion(F, dF, x1h, x2h):
+    """The signed epipolar distances (review eq. 15) and their Jacobian.
+
+    Parameters
+    ----------
+    F : (3, 3) ndarray
+        Pixel fundamental matrix, x2^T F x1 = 0.
+    dF : (9, 7) ndarray
+        Derivative of vec(F) (row-major) with respect to the 7 parameters.
+    x1h, x2h : (N, 3) ndarray
+        Homogeneous pixel points of the matches.
+
+    Returns
+    -------
+    r : (M,) ndarray
+        Residuals in pixels, M = 2N: d1 (x1 to F^T x2) of every match, then d2 (x2 to F x1).
+    J : (M, 7) ndarray
+        Their derivatives with respect to the 7 parameters.
+    """
     d, A = _epipolar_terms(F, stacked_points(x1h, x2h), _PIXELS)
     return d.ravel(), (dF.T @ A).T
 
 
 def gradient_criterion(F, dF, x1h, x2h):
+    """The gradient-weighted (Sampson) distances (review eq. 21) and their Jacobian.
+
+    Parameters
+    ----------
+    F : (3, 3) ndarray
+        Pixel fundamental matrix, x2^T F x1 = 0.
+    dF : (9, 7) ndarray
+        Derivative of vec(F) (row-major) with respect to the 7 parameters.
+    x1h, x2h : (N, 3) ndarray
+        Homogeneous pixel points of the matches.
+
+    Returns
+    -------
+    r : (M,) ndarray
+        Residuals in pixels, M = N: f_i / g_i with g_i = sqrt(l1^2 + l2^2 + l1'^2 + l2'^2).
+    J : (M, 7) ndarray
+        Their derivatives with respect to the 7 parameters.
+    """
     d, A = _gradient_terms(F, stacked_points(x1h, x2h), _PIXELS)
     return d, (dF.T @ A).T
 

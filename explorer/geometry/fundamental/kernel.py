@@ -35,9 +35,11 @@ class FundamentalKernel:
         self.forms = EpipolarForms(self.norm.x1, self.norm.x2, self.scales)
 
     def fit_minimal(self, idx: np.ndarray):
+        """Models (B, 3, 3, 3) and their validity (B, 3) of the 7-point subsamples ``idx`` (B, 7)."""
         return seven_point_batch(self.U[idx])
 
     def residuals_sq(self, models: np.ndarray) -> np.ndarray:
+        """(M, N) squared residuals (pixels^2, this kernel's kind) of normalized models (M, 3, 3)."""
         dtype = np.float32 if models.shape[0] > 2 else np.float64
         return batch_squared_distances(models, self.x1h, self.x2h, self.residual, scales=self.scales, dtype=dtype)
 
@@ -70,14 +72,18 @@ class FundamentalKernel:
         return order_statistic(r2, h, bound)
 
     def fit(self, mask: np.ndarray):
+        """The normalized 8-point fit (3, 3, rank 2) to the matches where ``mask`` (N,) is True, or None
+        with fewer than 8."""
         if np.count_nonzero(mask) < 8:
             return None
         return eigen_solution(self.U[mask])
 
     def to_pixels(self, model: np.ndarray) -> np.ndarray:
+        """The pixel F (3, 3), unit Frobenius norm, of a normalized-frame ``model`` (3, 3)."""
         F = self.norm.denormalize(model)
         return F / np.linalg.norm(F)
 
     def from_pixels(self, F: np.ndarray) -> np.ndarray:
+        """The normalized-frame model (3, 3), unit Frobenius norm, of a pixel ``F`` (3, 3)."""
         Fn = self.norm.normalize(F)
         return Fn / np.linalg.norm(Fn)

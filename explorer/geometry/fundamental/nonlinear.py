@@ -37,6 +37,8 @@ FTOL = 1e-12
 
 @dataclass
 class Refined:
+    """The result of :func:`refine`: the pixel F, the optimizer's report, the final map."""
+
     F: np.ndarray  # pixel F, unnormalized scale
     lm: LMResult
     map: Map  # final map (normalized frame)

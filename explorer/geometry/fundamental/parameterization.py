@@ -33,6 +33,7 @@ class Map:
 
     @cached_property
     def free(self) -> tuple[int, int, int]:
+        """The three block entries (of 0..3) other than the fixed one, k."""
         return tuple(m for m in range(4) if m != self.k)
 
 

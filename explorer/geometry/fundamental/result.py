@@ -64,6 +64,7 @@ class FundamentalResult(EstimationSuccess):
 
     @property
     def n_inliers(self) -> int:
+        """The number of inliers (True entries of ``inliers``)."""
         return int(np.count_nonzero(self.inliers))
 
     def __str__(self) -> str:
