@@ -23,9 +23,9 @@ def correct_matches(F: np.ndarray, x1: np.ndarray, x2: np.ndarray, *, iterations
     Parameters
     ----------
     F : (3, 3) ndarray
-        Fundamental matrix, x2^T F x1 = 0.
+        The fundamental matrix the corrected matches must satisfy.
     x1, x2 : (N, 2) ndarray
-        Matches in pixels.
+        The observed matches, pixels of images 1 and 2.
     iterations : int
         Most correction steps.
     tol : float

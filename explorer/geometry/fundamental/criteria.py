@@ -108,21 +108,8 @@ def epipolar_criterion(F, dF, x1h, x2h):
 def gradient_criterion(F, dF, x1h, x2h):
     """The gradient-weighted (Sampson) distances (review eq. 21) and their Jacobian.
 
-    Parameters
-    ----------
-    F : (3, 3) ndarray
-        Pixel fundamental matrix, x2^T F x1 = 0.
-    dF : (9, 7) ndarray
-        Derivative of vec(F) (row-major) with respect to the 7 parameters.
-    x1h, x2h : (N, 3) ndarray
-        Homogeneous pixel points of the matches.
-
-    Returns
-    -------
-    r : (M,) ndarray
-        Residuals in pixels, M = N: f_i / g_i with g_i = sqrt(l1^2 + l2^2 + l1'^2 + l2'^2).
-    J : (M, 7) ndarray
-        Their derivatives with respect to the 7 parameters.
+    Same parameters as :func:`epipolar_criterion`; r (M,) with M = N: f_i / g_i, with
+    g_i = sqrt(l1^2 + l2^2 + l1'^2 + l2'^2), and J (M, 7).
     """
     d, A = _gradient_terms(F, stacked_points(x1h, x2h), _PIXELS)
     return d, (dF.T @ A).T

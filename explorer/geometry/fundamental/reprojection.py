@@ -26,21 +26,9 @@ def reprojection_criterion(F, dF, x1h, x2h):
 
     The Jacobian is a central difference along each of the 7 parameter directions.
 
-    Parameters
-    ----------
-    F : (3, 3) ndarray
-        Pixel fundamental matrix, x2^T F x1 = 0.
-    dF : (9, 7) ndarray
-        Derivative of vec(F) (row-major) with respect to the 7 parameters.
-    x1h, x2h : (N, 3) ndarray
-        Homogeneous pixel points of the matches.
-
-    Returns
-    -------
-    r : (M,) ndarray
-        Residuals in pixels, M = 4N: x1 - x1c then x2 - x2c of :func:`reprojection_residuals`.
-    J : (M, 7) ndarray
-        Their derivatives with respect to the 7 parameters.
+    Same parameters as :func:`~explorer.geometry.fundamental.criteria.epipolar_criterion`;
+    r (M,) with M = 4N: x1 - x1c then x2 - x2c of :func:`reprojection_residuals` (pixels),
+    and J (M, 7).
     """
     x1, x2 = x1h[:, :2], x2h[:, :2]
     r = reprojection_residuals(F, x1, x2)
