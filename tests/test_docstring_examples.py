@@ -24,6 +24,7 @@ MODULES = [
     "explorer.planar.growing",
     "explorer.planar.growth_options",
     "explorer.pipeline_options",
+    "explorer.matching.points",
 ]
 #: The top-level calls that must show a worked example.
 WORKED = [

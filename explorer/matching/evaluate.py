@@ -16,6 +16,9 @@ import numpy as np
 
 @dataclass
 class MatchScore:
+    """How many matches are correct against a ground truth (:func:`score_matches`,
+    :func:`score_segment_matches`); precision and recall in [0, 1], tolerance in pixels."""
+
     precision: float  # correct / matches (1.0 when there are no matches)
     n_correct: int
     n_matches: int

@@ -49,14 +49,20 @@ def harris_corners(gray: np.ndarray, max_corners: int, quality: float, min_dista
 
     Parameters
     ----------
-    gray : (H, W) uint8 image.
-    max_corners, quality, min_distance : as in ``cv2.goodFeaturesToTrack`` (strongest first,
-        ``quality`` relative to the strongest response, ``min_distance`` in pixels).
+    gray : (H, W) ndarray of uint8
+        The grey image.
+    max_corners : int
+        Most corners kept (the strongest), as in ``cv2.goodFeaturesToTrack``.
+    quality : float
+        The weakest corner's Harris response relative to the strongest, in (0, 1).
+    min_distance : float
+        Minimum distance between two corners, in pixels.
 
     Returns
     -------
-    (N, 2) float64 corners (x, y) in pixels, origin at the centre of the top-left pixel,
-    strongest first.
+    (N, 2) ndarray of float64
+        Corners (x, y) in pixels, origin at the centre of the top-left pixel, strongest
+        first.
     """
     c = cv2.goodFeaturesToTrack(
         gray, int(max_corners), float(quality), float(min_distance), blockSize=3, useHarrisDetector=True, k=0.04
@@ -75,15 +81,19 @@ def zncc_windows(gray: np.ndarray, points: np.ndarray, w: int) -> np.ndarray:
 
     Parameters
     ----------
-    gray : (H, W) uint8 image.
-    points : (N, 2) positions (x, y) in pixels, origin at the centre of the top-left pixel.
-    w : half-size; each window is (2w+1) x (2w+1), sampled bilinearly (the image is
+    gray : (H, W) ndarray of uint8
+        The grey image.
+    points : (N, 2) array_like
+        Window centres (x, y) in pixels, origin at the centre of the top-left pixel.
+    w : int
+        Half-size; each window is (2w+1) x (2w+1), sampled bilinearly (the image is
         mirrored beyond its border).
 
     Returns
     -------
-    (N, (2w+1)^2) float64; the dot product of two rows is their ZNCC. A flat window is all
-    zeros, so its ZNCC with anything is 0.
+    (N, (2w+1)^2) ndarray of float64
+        The windows as rows; the dot product of two rows is their ZNCC. A flat window is
+        all zeros, so its ZNCC with anything is 0.
     """
     pad = w + 2
     img = cv2.copyMakeBorder(gray, pad, pad, pad, pad, cv2.BORDER_REFLECT_101).astype(np.float64)
@@ -147,18 +157,24 @@ def match_harris(
 
     Parameters
     ----------
-    image1, image2 : (H, W) or (H, W, 3|4) arrays, uint8, uint16 or float in [0, 1].
-    max_corners : corners kept per image (the strongest Harris responses), > 0.
-    quality : the weakest corner's Harris response relative to the strongest, in (0, 1).
-    min_distance : minimum distance between two corners of one image, in pixels, >= 0.
-    window : half-size w of the (2w+1) x (2w+1) correlation window, an integer > 0.
-    max_disparity : half-size in pixels of the square search window around a corner's
-        position, in image 2 (|dx| and |dy| at most this). ``None``: 1/8 of the diagonal of
-        image 1.
-    min_zncc : the lowest ZNCC of a kept match, in [-1, 1].
-    uniqueness : ``None`` (off) or a number in (0, 1]: a match is also dropped when the
-        second-best candidate of its image-1 corner has a ZNCC above ``uniqueness`` times the
-        best one.
+    image1, image2 : (H, W) or (H, W, 3|4) ndarray
+        The two images, uint8, uint16 or float in [0, 1] (colour is turned grey).
+    max_corners : int
+        Corners kept per image (the strongest Harris responses), > 0.
+    quality : float
+        The weakest corner's Harris response relative to the strongest, in (0, 1).
+    min_distance : float
+        Minimum distance between two corners of one image, in pixels, >= 0.
+    window : int
+        Half-size w of the (2w+1) x (2w+1) correlation window, > 0.
+    max_disparity : float, optional
+        Half-size in pixels of the square search window around a corner's position, in
+        image 2 (|dx| and |dy| at most this). ``None``: 1/8 of the diagonal of image 1.
+    min_zncc : float
+        The lowest ZNCC of a kept match, in [-1, 1].
+    uniqueness : float, optional
+        ``None`` (off) or a number in (0, 1]: a match is also dropped when the second-best
+        candidate of its image-1 corner has a ZNCC above ``uniqueness`` times the best one.
 
     Returns
     -------

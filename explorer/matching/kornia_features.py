@@ -87,11 +87,15 @@ def match_kornia_sift(
 
     Parameters
     ----------
-    image1, image2 : (H, W) or (H, W, 3|4) arrays, uint8, uint16 or float in [0, 1].
-    num_features : keypoints kept per image (the strongest absolute DoG responses), > 0.
-    ratio : Lowe's ratio threshold in (0, 1]: the nearest descriptor must be at most
-        ``ratio`` times as far as the second nearest.
-    mutual : ``True``: mutual nearest neighbours passing the ratio test both ways
+    image1, image2 : (H, W) or (H, W, 3|4) ndarray
+        The two images, uint8, uint16 or float in [0, 1] (colour is turned grey).
+    num_features : int
+        Keypoints kept per image (the strongest absolute DoG responses), > 0.
+    ratio : float
+        Lowe's ratio threshold in (0, 1]: the nearest descriptor must be at most ``ratio``
+        times as far as the second nearest.
+    mutual : bool
+        ``True``: mutual nearest neighbours passing the ratio test both ways
         (``kornia.feature.match_smnn``); ``False``: the ratio test from image 1 only
         (``match_snn``).
 
@@ -171,13 +175,16 @@ def learned_matcher_status(name: str) -> tuple[bool, str]:
 
     Parameters
     ----------
-    name : one of ``"loftr"``, ``"lightglue_disk"``, ``"disk"``.
+    name : str
+        One of ``"loftr"``, ``"lightglue_disk"``, ``"disk"``.
 
     Returns
     -------
-    (available, message) : ``available`` is True when every file it needs was found; the
-        message names the files found, or each missing file, the folders searched and how to
-        provide them. Nothing is downloaded, here or in :func:`match_learned`.
+    available : bool
+        True when every file it needs was found.
+    message : str
+        The files found, or each missing file, the folders searched and how to provide
+        them. Nothing is downloaded, here or in :func:`match_learned`.
     """
     v.choice(name, "name", LEARNED_MATCHERS)
     found, missing, dirs = _find_weights(name)
@@ -323,12 +330,16 @@ def match_learned(image1, image2, name: str, **opts) -> PointMatches:
 
     Parameters
     ----------
-    image1, image2 : (H, W) or (H, W, 3|4) arrays, uint8, uint16 or float in [0, 1].
-    name : ``"loftr"`` (LoFTR outdoor; option ``min_confidence`` in (0, 1], default 0.2,
-        the model's own threshold), ``"disk"`` (DISK depth, mutual nearest neighbours with
-        the ratio test; options ``num_features`` 2048, ``ratio`` 0.95) or
-        ``"lightglue_disk"`` (DISK + LightGlue; options ``num_features`` 2048,
-        ``filter_threshold`` 0.1).
+    image1, image2 : (H, W) or (H, W, 3|4) ndarray
+        The two images, uint8, uint16 or float in [0, 1] (colour is turned grey).
+    name : str
+        ``"loftr"`` (LoFTR outdoor), ``"disk"`` (DISK depth, mutual nearest neighbours with
+        the ratio test) or ``"lightglue_disk"`` (DISK + LightGlue).
+    **opts
+        The matcher's options: for ``"loftr"`` ``min_confidence`` in (0, 1] (default 0.2,
+        the model's own threshold); for ``"disk"`` ``num_features`` (2048) and ``ratio``
+        (0.95); for ``"lightglue_disk"`` ``num_features`` (2048) and ``filter_threshold``
+        (0.1).
 
     Returns
     -------

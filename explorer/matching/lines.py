@@ -228,12 +228,16 @@ def merge_collinear(segments, *, angle_tol_deg=2.0, max_gap=5.0, max_offset=1.5)
 
     Parameters
     ----------
-    segments : (N, 4) float, pixels; the direction a -> b matters (LSD's gradient polarity).
-    angle_tol_deg, max_gap, max_offset : see :func:`detect_segments`.
+    segments : (N, 4) array_like
+        Directed segments (x_a, y_a, x_b, y_b) in pixels; the direction a -> b matters
+        (LSD's gradient polarity).
+    angle_tol_deg, max_gap, max_offset : float
+        The merging tolerances of :func:`detect_segments` (degrees, pixels, pixels).
 
     Returns
     -------
-    (M, 4) float64 segments, M <= N, in no particular order.
+    (M, 4) ndarray of float64
+        The merged segments, M <= N, in no particular order.
     """
     s = as_segments(segments, "segments")
     cos_tol = _merge_options(angle_tol_deg, max_gap, max_offset)
@@ -266,17 +270,27 @@ def detect_segments(image, *, min_length=20.0, merge=True, angle_tol_deg=2.0, ma
 
     Parameters
     ----------
-    image : (H, W) or (H, W, 3|4) array, uint8, uint16 or float in [0, 1].
-    min_length : px, >= 0.
-    merge : bool, whether to merge collinear pieces.
-    angle_tol_deg : degrees in [0, 90]. max_gap, max_offset : px, >= 0.
+    image : (H, W) or (H, W, 3|4) ndarray
+        uint8, uint16 or float in [0, 1].
+    min_length : float
+        Shortest segment kept, pixels, >= 0.
+    merge : bool
+        Whether to merge collinear pieces.
+    angle_tol_deg : float
+        Largest difference of direction of two merging pieces, degrees in [0, 90].
+    max_gap : float
+        Largest gap along the line between two merging pieces, pixels, >= 0.
+    max_offset : float
+        Largest distance of an endpoint of one piece to the other's line, pixels, >= 0.
 
     Returns
     -------
-    segments : (N, 4) float64 (x_a, y_a, x_b, y_b), pixels (origin at the centre of the
-        top-left pixel), sorted by decreasing length.
-    info : dict with ``n_detected`` (LSD), ``n_merged`` (after merging), ``n_segments``
-        (returned) and ``elapsed`` (seconds).
+    segments : (N, 4) ndarray of float64
+        (x_a, y_a, x_b, y_b) in pixels (origin at the centre of the top-left pixel),
+        sorted by decreasing length.
+    info : dict
+        ``n_detected`` (LSD), ``n_merged`` (after merging), ``n_segments`` (returned) and
+        ``elapsed`` (seconds).
     """
     t0 = time.perf_counter()
     gray = to_gray_uint8(image, "image")
@@ -431,15 +445,25 @@ def segment_candidates(
 
     Parameters
     ----------
-    image1, image2 : (H, W) or (H, W, 3|4) arrays (uint8, uint16 or float in [0, 1]).
-    s1, s2 : (N1, 4), (N2, 4) segments in pixels of image 1, image 2.
-    max_displacement : px, > 0. max_angle_deg : degrees in (0, 90].
-    min_overlap : in [0, 1]. profile_samples : int >= 2, samples along each side.
-    weights : 4 numbers >= 0 summing to 1.
+    image1, image2 : (H, W) or (H, W, 3|4) ndarray
+        The two images, uint8, uint16 or float in [0, 1] (colour is turned grey).
+    s1, s2 : (N1, 4), (N2, 4) array_like
+        Segments (x_a, y_a, x_b, y_b) in pixels of image 1 and image 2.
+    max_displacement : float
+        Largest distance of the midpoints, pixels, > 0.
+    max_angle_deg : float
+        Largest undirected angle between the segments, degrees in (0, 90].
+    min_overlap : float
+        Smallest overlap, in [0, 1].
+    profile_samples : int
+        Samples along each side of a segment, >= 2.
+    weights : sequence of 4 float
+        Weights >= 0 of (position, orientation, overlap, profile), summing to 1.
 
     Returns
     -------
-    :class:`SegmentCandidates`, pairs sorted by (i, j).
+    SegmentCandidates
+        The candidate pairs sorted by (i, j), with their total and partial scores.
     """
     g1, g2 = to_gray_uint8(image1, "image1"), to_gray_uint8(image2, "image2")
     s1, s2 = as_segments(s1, "s1"), as_segments(s2, "s2")
@@ -505,15 +529,21 @@ def match_segments(image1, image2, s1=None, s2=None, *, min_score=0.5, **candida
 
     Parameters
     ----------
-    image1, image2 : (H, W) or (H, W, 3|4) arrays (uint8, uint16 or float in [0, 1]).
-    s1, s2 : (N1, 4), (N2, 4) segments in pixels of image 1, image 2, or None.
-    min_score : in [0, 1].
+    image1, image2 : (H, W) or (H, W, 3|4) ndarray
+        The two images, uint8, uint16 or float in [0, 1] (colour is turned grey).
+    s1, s2 : (N1, 4), (N2, 4) array_like
+        Segments (x_a, y_a, x_b, y_b) in pixels of image 1 and image 2, or None (detected).
+    min_score : float
+        Lowest total score of a kept match, in [0, 1].
+    **candidate_options
+        Keyword options of :func:`segment_candidates`.
 
     Returns
     -------
-    :class:`SegmentMatches` with method "lsd", ``n_segments`` (N1, N2), ``elapsed`` in
-    seconds (detection included) and ``info``: ``i1``, ``i2`` (indices of the matches in
-    s1, s2), the four partial scores of the matches, ``n_candidates`` and ``score``.
+    SegmentMatches
+        Method "lsd", ``n_segments`` (N1, N2), ``elapsed`` in seconds (detection included)
+        and ``info``: ``i1``, ``i2`` (indices of the matches in s1, s2), the four partial
+        scores of the matches, ``n_candidates`` and ``score``.
     """
     t0 = time.perf_counter()
     unknown = sorted(set(candidate_options) - set(_CANDIDATE_KEYS))

@@ -22,13 +22,43 @@ POINT_MATCHERS = CLASSIC + LEARNED
 
 
 def match_points(image1, image2, method: str = "sift", **options):
-    """Match points between two images; returns :class:`explorer.matching.result.PointMatches`
-    (pixels, origin at the centre of the top-left pixel; scores and timing included).
+    """Match points between two images with any of the point matchers.
 
-    image1, image2 : (H, W) or (H, W, 3) arrays. method : one of :data:`POINT_MATCHERS`.
-    options : the matcher's own (see each function); an unknown one raises ``ValueError``.
-    A learned matcher without its weights on disk raises ``FileNotFoundError`` saying which
-    file is missing and where it was looked for (nothing is ever downloaded).
+    Parameters
+    ----------
+    image1, image2 : (H, W) or (H, W, 3) ndarray
+        The two images, uint8, uint16 or float in [0, 1].
+    method : str
+        One of :data:`POINT_MATCHERS`: ``"sift"``, ``"orb"``, ``"akaze"`` (OpenCV),
+        ``"kornia_sift"``, ``"harris_zncc"``, or a learned ``"loftr"``, ``"disk"``,
+        ``"lightglue_disk"`` (weights on disk only).
+    **options
+        The matcher's own keyword options (see each matcher's function, e.g.
+        :func:`explorer.matching.harris.match_harris`).
+
+    Returns
+    -------
+    PointMatches
+        ``x1``, ``x2`` (N, 2) matched points in pixels of images 1 and 2 (origin at the
+        centre of the top-left pixel), ``scores`` (N,), ``method``, the keypoint counts and
+        the time taken.
+
+    Raises
+    ------
+    ValueError
+        For an unknown method or option, or a bad image.
+    FileNotFoundError
+        For a learned matcher without its weights on disk, saying which file is missing and
+        where it was looked for (nothing is ever downloaded).
+
+    Examples
+    --------
+    >>> import explorer
+    >>> from explorer.matching import match_points
+    >>> im1, im2 = explorer.load_pair("corridor").load_images()
+    >>> m = match_points(im1.pixels, im2.pixels, "harris_zncc")
+    >>> m.method, m.x1.shape == m.x2.shape, len(m.x1) > 100
+    ('harris_zncc', True, True)
     """
     v.choice(method, "method", POINT_MATCHERS)
     run, args = _runner(method)
