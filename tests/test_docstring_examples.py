@@ -25,6 +25,7 @@ MODULES = [
     "explorer.planar.growth_options",
     "explorer.pipeline_options",
     "explorer.matching.points",
+    "explorer.export",
 ]
 #: The top-level calls that must show a worked example.
 WORKED = [

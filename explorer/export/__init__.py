@@ -70,12 +70,48 @@ def _writer(path: Path, format):
 
 
 def export(recon, path, *, format: str | None = None) -> Path:
-    """Write ``recon`` (a :class:`~explorer.reconstruction.model.Reconstruction`) to ``path``.
+    """Write a reconstruction to a file (or a COLMAP model folder), atomically.
 
-    The format is ``format`` (one of ``FORMATS``) when given, else a COLMAP model when
-    ``path`` is a folder or its name ends in 'colmap', else the suffix (``SUFFIXES``).
-    Returns the path written. A failure leaves what was at ``path`` before in place; a
-    ``path`` naming no file of its own (``""``, ``"."``) raises a ValueError naming it."""
+    Parameters
+    ----------
+    recon : Reconstruction
+        A :class:`~explorer.reconstruction.model.Reconstruction`; its valid points are
+        written in camera 1's frame (docs/conventions.md).
+    path : str or pathlib.Path
+        Where to write. Without ``format``: a COLMAP model when ``path`` is a folder or its
+        name ends in 'colmap', else the format of its suffix (one of ``SUFFIXES``).
+    format : str, optional
+        One of ``FORMATS`` (``"ply"``, ``"json"``, ``"glb"``, ``"gltf"``, ``"obj"``,
+        ``"vtp"``, ``"vtk"``, ``"html"``, ``"colmap"``), overriding the suffix.
+
+    Returns
+    -------
+    pathlib.Path
+        The path written, after it was read back and checked.
+
+    Raises
+    ------
+    ValueError
+        For an unknown format or suffix, a ``path`` naming no file of its own (``""``,
+        ``"."``), or a reconstruction the format cannot hold (no valid point; a projective
+        one for COLMAP). A failure leaves what was at ``path`` before in place.
+
+    Examples
+    --------
+    Three points seen by two cameras with K = I, camera 2 moved along x (X2 = X1 + t):
+
+    >>> import pathlib, tempfile
+    >>> import numpy as np, explorer
+    >>> from explorer.reconstruction.model import reconstruct
+    >>> F = np.array([[0.0, 0, 0], [0, 0, -1], [0, 1, 0]])  # [t]x with t = (1, 0, 0)
+    >>> X = np.array([[0.0, 0.0, 5.0], [1.0, -0.5, 4.0], [-1.0, 0.5, 6.0]])
+    >>> x1, x2 = X[:, :2] / X[:, 2:], (X + [1.0, 0, 0])[:, :2] / X[:, 2:]
+    >>> recon = reconstruct(F, x1, x2, K1=np.eye(3), K2=np.eye(3))
+    >>> with tempfile.TemporaryDirectory() as folder:
+    ...     path = explorer.export(recon, pathlib.Path(folder) / "scene.ply")
+    ...     path.name, path.read_bytes().splitlines()[3]
+    ('scene.ply', b'element vertex 3')
+    """
     path = named_path(path)
     return _writer(path, format)(recon, path)
 
