@@ -26,6 +26,7 @@ MODULES = [
     "explorer.pipeline_options",
     "explorer.matching.points",
     "explorer.export",
+    "explorer.adapters.fundamental",
 ]
 #: The top-level calls that must show a worked example.
 WORKED = [

@@ -95,18 +95,47 @@ ANCHOR_METHODS = tuple(ANCHOR_SPECS)
 
 
 def estimate_fundamental_anchor(x1, x2, method: str, *, rng=None, **options):
-    """Run an anchor library on (N, 2) pixel matches x1, x2; ``method`` in ANCHOR_METHODS.
+    """Estimate F with an anchor library (OpenCV or kornia) under explorer's result contract.
 
-    Options of the robust anchors: ``threshold`` (pixels, > 0, the library's own residual:
-    OpenCV's epipolar distance, kornia's Sampson error), ``confidence`` (in (0, 1)),
-    ``max_iter`` (OpenCV: subsamples, at most ``MAX_SAMPLES``; kornia: batches of 2048
-    subsamples, at most ``MAX_SAMPLES // 2048``); ``opencv_8point`` takes none. Every anchor
-    also takes ``degeneracy_check``, ``progress`` and ``cancel`` as the review's methods do.
-    ``rng`` (None, an int or a Generator) seeds OpenCV's global RNG or kornia's sampler.
+    Parameters
+    ----------
+    x1, x2 : (N, 2) array_like
+        Matches in pixels of images 1 and 2 (origin at the centre of the top-left pixel).
+    method : str
+        One of ``ANCHOR_METHODS``: ``"opencv_8point"``, ``"opencv_lmeds"``,
+        ``"opencv_ransac"``, ``"opencv_magsac"``, ``"kornia_ransac"``.
+    rng : None, int or numpy.random.Generator
+        Seeds OpenCV's global RNG or kornia's sampler.
+    **options
+        Of the robust anchors: ``threshold`` (pixels, > 0, the library's own residual:
+        OpenCV's epipolar distance, kornia's Sampson error), ``confidence`` (in (0, 1)),
+        ``max_iter`` (OpenCV: subsamples, at most ``MAX_SAMPLES``; kornia: batches of 2048
+        subsamples, at most ``MAX_SAMPLES // 2048``); ``opencv_8point`` takes none. Every
+        anchor also takes ``degeneracy_check``, ``progress`` and ``cancel`` as the review's
+        methods do.
 
-    Returns a :class:`~explorer.FundamentalResult` or a falsy
-    :class:`~explorer.EstimationFailure`, under the contract of
-    :mod:`explorer.geometry.fundamental.contract`.
+    Returns
+    -------
+    FundamentalResult or EstimationFailure
+        F (3, 3) with x2^T F x1 = 0, unit Frobenius norm and the sign rule, with inliers (N,)
+        and residuals (N,) in pixels, as :func:`explorer.estimate_fundamental` gives; or a
+        falsy :class:`~explorer.EstimationFailure` with the reason (degenerate data, or a
+        non-finite, zero or rank-3 answer of the library), under the contract of
+        :mod:`explorer.geometry.fundamental.contract`.
+
+    Raises
+    ------
+    ValueError
+        For malformed matches, an unknown method or a bad option, naming it.
+
+    Examples
+    --------
+    >>> import explorer
+    >>> from explorer.adapters import estimate_fundamental_anchor
+    >>> x1, x2 = explorer.load_pair("corridor").tentative()
+    >>> res = estimate_fundamental_anchor(x1, x2, "opencv_8point")  # no sampling: deterministic
+    >>> bool(res), res.method, res.F.shape, res.n_inliers
+    (True, 'opencv_8point', (3, 3), 93)
     """
     v.choice(method, "method", ANCHOR_METHODS)
     return run_estimator(method, ANCHOR_SPECS[method], x1, x2, rng, options)
