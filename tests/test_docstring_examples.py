@@ -27,6 +27,7 @@ MODULES = [
     "explorer.matching.points",
     "explorer.export",
     "explorer.adapters.fundamental",
+    "explorer.robust.ransac",
 ]
 #: The top-level calls that must show a worked example.
 WORKED = [

@@ -23,11 +23,14 @@ class Kernel(Protocol):
     n_params: int
     n: int
 
-    def fit_minimal(self, idx: np.ndarray): ...
+    def fit_minimal(self, idx: np.ndarray):
+        """All models (B, m, ...) of the subsamples ``idx`` (B, k) and their validity (B, m)."""
 
-    def residuals_sq(self, models: np.ndarray) -> np.ndarray: ...
+    def residuals_sq(self, models: np.ndarray) -> np.ndarray:
+        """(M, N) squared residuals, pixels^2, of ``models`` (M, ...) on the N matches."""
 
-    def fit(self, mask: np.ndarray): ...
+    def fit(self, mask: np.ndarray):
+        """A least-squares model fitted to the matches where ``mask`` (N,) is True, or None."""
 
 
 #: Most residuals (models x matches) a robust loop holds at once, so that its memory stays

@@ -36,6 +36,9 @@ SCALE_FLOOR = 3.0
 
 @dataclass
 class RobustOutcome:
+    """What a robust loop found: ``model`` (the kernel's frame, e.g. a normalized F (3, 3)),
+    ``inliers`` (N,) bool, ``iterations`` (subsamples drawn) and loop-specific ``info``."""
+
     model: np.ndarray
     inliers: np.ndarray
     iterations: int
@@ -78,8 +81,32 @@ class _MedianCost:
 
 
 def lmeds(kernel, sampler, *, n_samples: int, rng, control: Control | None = None, batch: int = 128, adaptive=None):
-    """Return a :class:`RobustOutcome` or None when no subsample gave a model.
-    ``adaptive``: None (exactly ``n_samples``) or (confidence, cap) (module docstring)."""
+    """Least median of squares over a kernel (review 3.7.2, steps 1-4).
+
+    Parameters
+    ----------
+    kernel : Kernel
+        The model family fitted to the N matches (:class:`~explorer.robust.kernel.Kernel`).
+    sampler : object
+        Draws the subsamples, ``sample(rng, size) -> (size, k)`` match indices.
+    n_samples : int
+        Subsamples drawn (the m of eq. 30), or the start of the adaptive count.
+    rng : numpy.random.Generator
+        The source of the subsamples.
+    control : Control, optional
+        Progress and cancellation (:mod:`explorer.progress`).
+    batch : int
+        Subsamples scored together.
+    adaptive : tuple, optional
+        None (exactly ``n_samples``) or (confidence, cap) (module docstring).
+
+    Returns
+    -------
+    RobustOutcome or None
+        The model of least median in the kernel's frame, its inliers (N,) bool (squared
+        residual <= (2.5 sigma)^2), the number of subsamples drawn and ``info``
+        (``median_sq`` in pixels^2, ``sigma`` in pixels); None when no subsample gave a model.
+    """
     control = control or Control(total=n_samples)
     control.total = n_samples
     best_med, best_model, best_r2 = np.inf, None, None

@@ -40,6 +40,7 @@ class BatchCost:
         self.fast = getattr(kernel, "ransac_costs", None)
 
     def __call__(self, models):
+        """(M,) costs of ``models`` (M, ...); lower is better."""
         if self.fast is None:
             return _cost(self.kernel.residuals_sq(models), self.t2, self.variant)
         if self.variant == "ransac":
@@ -74,7 +75,54 @@ def ransac(
     control: Control | None = None,
     batch: int = 32,
 ):
-    """Return a :class:`RobustOutcome` or None when no subsample gave a model."""
+    """RANSAC, MSAC or LO-RANSAC over a kernel, with the adaptive number of subsamples.
+
+    Parameters
+    ----------
+    kernel : Kernel
+        The model family fitted to the N matches (:class:`~explorer.robust.kernel.Kernel`,
+        e.g. :class:`~explorer.geometry.fundamental.kernel.FundamentalKernel`).
+    sampler : object
+        Draws the subsamples: ``sample(rng, size) -> (size, k)`` match indices (e.g.
+        :class:`~explorer.robust.uniform_sampler.UniformSampler`,
+        :class:`~explorer.robust.sampling.BucketSampler`).
+    threshold : float
+        Inlier threshold t on the kernel's residual, pixels.
+    confidence : float
+        Probability in (0, 1) that one subsample was outlier-free, for the adaptive count
+        (eq. 30).
+    max_iter : int
+        Most subsamples drawn.
+    rng : numpy.random.Generator
+        The source of the subsamples.
+    variant : str
+        ``"ransac"``, ``"msac"`` or ``"lo"`` (module docstring).
+    control : Control, optional
+        Progress and cancellation (:mod:`explorer.progress`).
+    batch : int
+        Subsamples scored together (fewer when N is large, see
+        :func:`~explorer.robust.kernel.batch_size`).
+
+    Returns
+    -------
+    RobustOutcome or None
+        The best model in the kernel's frame, its inliers (N,) bool (residual <= threshold),
+        the number of subsamples drawn and ``info`` (``local_optimizations``,
+        ``threshold``); None when no subsample gave a model.
+
+    Examples
+    --------
+    >>> import numpy as np, explorer
+    >>> from explorer.geometry.fundamental.kernel import FundamentalKernel
+    >>> from explorer.robust.ransac import ransac
+    >>> from explorer.robust.uniform_sampler import UniformSampler
+    >>> x1, x2 = explorer.load_pair("corridor").tentative()
+    >>> kernel = FundamentalKernel(x1, x2, "sampson")  # models: normalized F (3, 3)
+    >>> sampler = UniformSampler(kernel.n, kernel.sample_size)
+    >>> out = ransac(kernel, sampler, threshold=1.0, confidence=0.99, max_iter=1000, rng=np.random.default_rng(0))
+    >>> kernel.to_pixels(out.model).shape, out.inliers.shape, int(out.inliers.sum()) > 60
+    ((3, 3), (93,), True)
+    """
     t2 = threshold * threshold
     control = control or Control(total=max_iter)
     needed, done = max_iter, 0

@@ -90,6 +90,8 @@ class BucketSampler:
         self.bucketed = uniq.size >= k
 
     def sample(self, rng: np.random.Generator, size: int) -> np.ndarray:
+        """(size, k) match indices, k distinct matches a row (from k distinct buckets when
+        ``bucketed``)."""
         if not self.bucketed:
             return uniform_subsets(rng, self.n, self.k, size)
         b = weighted_subsets(rng, self.count.astype(float), self.k, size)

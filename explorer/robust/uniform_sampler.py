@@ -23,4 +23,5 @@ class UniformSampler:
         self.n, self.k = int(n), int(k)
 
     def sample(self, rng: np.random.Generator, size: int) -> np.ndarray:
+        """(size, k) match indices, k distinct matches a row, uniformly."""
         return distinct_subsets(rng, self.n, self.k, size)
