@@ -143,23 +143,34 @@ def candidate_gallery(
 
     Parameters
     ----------
-    pruning : a :class:`~explorer.planar.decomposition.Pruning` (verdicts shown), a
+    pruning : Pruning, Decomposition or list of Candidate
+        A :class:`~explorer.planar.decomposition.Pruning` (verdicts shown), a
         :class:`~explorer.planar.decomposition.Decomposition` or a list of candidates ("not
         pruned").
-    chosen : the candidate to mark "CHOSEN": a Candidate, its ``index``, or a disambiguation
+    chosen : Candidate, int or Choice, optional
+        The candidate to mark "CHOSEN": a Candidate, its ``index``, or a disambiguation
         :class:`~explorer.planar.disambiguation.Choice` (its candidate that belongs to
         ``pruning`` is marked).
-    K, image_size : intrinsics (3, 3) of both cameras and the image (w, h) used to draw the
-        frusta; a generic 400 x 300 camera (:data:`GENERIC_K`) when not given.
-    off_screen : passed to :class:`pyvista.Plotter`. window_size : (width, height), 300 x 300
-        pixels per subplot by default. plane_size : side of the plane squares (plane-distance units).
+    K : (3, 3) array_like, optional
+        Intrinsics of both cameras, pixels, to draw the frusta; a generic 400 x 300 camera
+        (:data:`GENERIC_K`) when not given.
+    image_size : tuple, optional
+        The image (w, h) in pixels, for the frusta.
+    off_screen : bool, optional
+        Passed to :class:`pyvista.Plotter`.
+    window_size : tuple, optional
+        (width, height) in pixels; 300 x 300 per subplot by default.
+    plane_size : float
+        Side of the plane squares, in units of the plane's distance to camera 1.
 
     Returns
     -------
-    pyvista.Plotter of shape :func:`gallery_layout` (2 x 4 for 8 candidates, 1 x 4 for 4, 1 x 1
-    for a triple singular value, with a "family_note" text about the transparent-plane family);
-    subplot k holds candidate k's actors "camera1", "camera2", "plane", "normal", "perpendicular"
-    and the text "label<index>". All views are linked and show the same region.
+    pyvista.Plotter
+        Of shape :func:`gallery_layout` (2 x 4 for 8 candidates, 1 x 4 for 4, 1 x 1 for a
+        triple singular value, with a "family_note" text about the transparent-plane
+        family); subplot k holds candidate k's actors "camera1", "camera2", "plane",
+        "normal", "perpendicular" and the text "label<index>". All views are linked and show
+        the same region.
     """
     entries, decomposition = verdict_entries(pruning)
     if not entries:

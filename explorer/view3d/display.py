@@ -51,12 +51,15 @@ def show(plotter, backend: str = "static", **kwargs):
 
     Parameters
     ----------
-    plotter : a :class:`pyvista.Plotter` (e.g. from :func:`reconstruction_plotter`).
-    backend : "static" (default): an ``IPython.display.Image`` of an offscreen screenshot, the
+    plotter : pyvista.Plotter
+        The plotter to show (e.g. from :func:`reconstruction_plotter`).
+    backend : str
+        "static" (default): an ``IPython.display.Image`` of an offscreen screenshot, the
         plotter left open; "html": pyvista's self-contained vtk.js page (needs ``trame`` and
         ``trame-vtk``); "trame", "server", "client", "none": pyvista's backends of those names,
         only when asked for.
-    kwargs : passed to :meth:`pyvista.Plotter.show` for the pyvista backends.
+    **kwargs
+        Passed to :meth:`pyvista.Plotter.show` for the pyvista backends.
 
     Returns
     -------

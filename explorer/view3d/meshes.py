@@ -37,13 +37,16 @@ def point_cloud(points, colors=None) -> pv.PolyData:
 
     Parameters
     ----------
-    points : (N, 3) float, any frame; rows with a non-finite coordinate are dropped.
-    colors : (N, 3) uint8 RGB, or None for a uniform light grey.
+    points : (N, 3) array_like
+        Points in any frame; rows with a non-finite coordinate are dropped.
+    colors : (N, 3) array_like of uint8, optional
+        RGB per point, or None for a uniform light grey.
 
     Returns
     -------
-    PolyData with one vertex per kept point, point arrays "rgb" (M, 3) uint8 and "index" (M,)
-    the kept rows' indices into ``points``.
+    pyvista.PolyData
+        One vertex per kept point, point arrays "rgb" (M, 3) uint8 and "index" (M,) the kept
+        rows' indices into ``points``.
     """
     pts = np.asarray(points, float)
     if pts.ndim != 2 or pts.shape[1] != 3:
@@ -122,11 +125,21 @@ def plane_patch_mesh(patch, P1=None, image_size=None, *, subdivisions: int = 3) 
 
     Parameters
     ----------
-    patch : a :class:`~explorer.reconstruction.model.PlanePatch` (its ``polygon`` (K, 3) in the
+    patch : PlanePatch or (K, 3) array_like
+        A :class:`~explorer.reconstruction.model.PlanePatch` (its ``polygon`` (K, 3) in the
         reconstruction's frame is used) or a (K, 3) array of polygon vertices.
-    P1, image_size : camera 1 (3, 4) in the same frame and image 1's (w, h); when both are
-        given, texture coordinates come from projecting the vertices into image 1
-        (:func:`texture_coordinates`, clipped to [0, 1]).
+    P1 : (3, 4) array_like, optional
+        Camera 1 in the same frame. With ``image_size``, texture coordinates come from
+        projecting the vertices into image 1 (:func:`texture_coordinates`, clipped to [0, 1]).
+    image_size : tuple, optional
+        Image 1's (w, h) in pixels.
+    subdivisions : int
+        Each triangle of the fan is split into 4^``subdivisions``.
+
+    Returns
+    -------
+    pyvista.PolyData
+        The triangles, with texture coordinates when ``P1`` and ``image_size`` are given.
     """
     poly = np.asarray(getattr(patch, "polygon", patch), float)
     if poly.ndim != 2 or poly.shape[1] != 3 or len(poly) < 3:
@@ -154,19 +167,25 @@ def ellipsoids(points, covariances, confidence: float = 0.95, *, max_count: int 
 
     Parameters
     ----------
-    points : (N, 3) centres (a reconstruction's frame).
-    covariances : (N, 3, 3) their covariances (same frame and units); rows with a non-finite
-        entry (or a non-finite point) are skipped.
-    confidence : probability inside each ellipsoid; the semi-axes are sqrt(chi2_3(confidence))
-        times the square roots of the eigenvalues (2.80 sigma at 0.95), from
+    points : (N, 3) array_like
+        Centres, in a reconstruction's frame.
+    covariances : (N, 3, 3) array_like
+        Their covariances (same frame and units); rows with a non-finite entry (or a
+        non-finite point) are skipped.
+    confidence : float
+        Probability inside each ellipsoid; the semi-axes are sqrt(chi2_3(confidence)) times
+        the square roots of the eigenvalues (2.80 sigma at 0.95), from
         :func:`~explorer.reconstruction.uncertainty.ellipsoid_axes`.
-    max_count : at most this many ellipsoids: every k-th usable row, k = ceil(usable / max_count).
-    resolution : sphere tessellation (a multiple of 4).
+    max_count : int
+        At most this many ellipsoids: every k-th usable row, k = ceil(usable / max_count).
+    resolution : int
+        Sphere tessellation (a multiple of 4).
 
     Returns
     -------
-    PolyData (triangles) with the point array "index" (the row of ``points`` each vertex
-    belongs to); empty when no row is usable.
+    pyvista.PolyData
+        Triangles with the point array "index" (the row of ``points`` each vertex belongs
+        to); empty when no row is usable.
     """
     pts = np.asarray(points, float)
     cov = np.asarray(covariances, float)

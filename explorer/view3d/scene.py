@@ -241,22 +241,36 @@ def reconstruction_plotter(
 
     Parameters
     ----------
-    recon : a :class:`~explorer.reconstruction.model.Reconstruction` (metric: camera 1's frame;
+    recon : Reconstruction
+        A :class:`~explorer.reconstruction.model.Reconstruction` (metric: camera 1's frame;
         projective: the projective frame); its valid points are drawn.
-    plotter : draw into this plotter's active renderer instead of a new one.
-    textures : texture the image rectangles and the planes with the images (when
+    plotter : pyvista.Plotter, optional
+        Draw into this plotter's active renderer instead of a new one.
+    textures : bool
+        Texture the image rectangles and the planes with the images (when
         ``recon.image_paths`` is set; otherwise flat colours).
-    ellipsoids : add the points' confidence ellipsoids (``recon.covariances``) at ``confidence``,
-        at most ``max_ellipsoids`` of them.
-    off_screen : passed to :class:`pyvista.Plotter` (True for screenshots without a display).
-    point_size : pixels. frustum_size : length of a frustum's edges (the frame's units).
-    window_size : (width, height) pixels of a new plotter.
+    ellipsoids : bool
+        Add the points' confidence ellipsoids (``recon.covariances``) at ``confidence``.
+    off_screen : bool, optional
+        Passed to :class:`pyvista.Plotter` (True for screenshots without a display).
+    point_size : float
+        Point size in screen pixels.
+    frustum_size : float, optional
+        Length of a frustum's edges (the frame's units); None: a quarter of the points'
+        median distance to camera 1.
+    confidence : float
+        Probability inside each ellipsoid, in (0, 1).
+    max_ellipsoids : int
+        Most ellipsoids drawn.
+    window_size : tuple
+        (width, height) in pixels of a new plotter.
 
     Returns
     -------
-    pyvista.Plotter with the actors "points", "camera1", "camera2", "camera1_image",
-    "camera2_image", "plane_<label>" for each patch, "ellipsoids" when asked, viewed from
-    behind and above camera 1 (looking along +Z, image y down).
+    pyvista.Plotter
+        With the actors "points", "camera1", "camera2", "camera1_image", "camera2_image",
+        "plane_<label>" for each patch, "ellipsoids" when asked, viewed from behind and above
+        camera 1 (looking along +Z, image y down).
     """
     p = new_plotter(plotter, off_screen, window_size)
     add_frame(
