@@ -28,6 +28,7 @@ MODULES = [
     "explorer.export",
     "explorer.adapters.fundamental",
     "explorer.robust.ransac",
+    "explorer.synthetic.scenes",
 ]
 #: The top-level calls that must show a worked example.
 WORKED = [

@@ -32,10 +32,12 @@ class Patch:
 
     @property
     def normal(self) -> np.ndarray:
+        """(3,) unit normal n = u x v of the plane, world frame."""
         return np.cross(self.u, self.v)
 
     @property
     def d(self) -> float:
+        """The plane's offset d in n . X = d, scene units."""
         return float(self.normal @ self.origin)
 
 
@@ -50,6 +52,7 @@ class Camera:
 
     @property
     def center(self) -> np.ndarray:
+        """(3,) optical centre -R^T t, world frame."""
         return -self.R.T @ self.t
 
     def project(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

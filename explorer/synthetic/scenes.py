@@ -93,10 +93,52 @@ def make_scene(
     n_bad_location=0,
     bad_location_error=5.0,
 ) -> TwoViewScene:
-    """N matches of random points visible in both cameras, with Gaussian pixel noise of
-    std ``noise`` on each coordinate, a share ``outlier_fraction`` of false matches (the
-    second point replaced by a random pixel) and ``n_bad_location`` matches displaced by
-    ``bad_location_error`` pixels in a random direction in image 2."""
+    """N matches of random points visible in both cameras, with exact ground truth.
+
+    Parameters
+    ----------
+    K1, K2 : (3, 3) ndarray
+        Intrinsics of cameras 1 and 2, pixels (origin at the centre of the top-left pixel).
+    R : (3, 3) ndarray
+        Rotation, camera 2 from camera 1 (X2 = R X1 + t).
+    t : (3,) ndarray
+        Translation, in the units of ``depth``.
+    n : int
+        Number of matches.
+    rng : numpy.random.Generator
+        The source of every random draw.
+    image_size : tuple
+        (w, h) of both images, pixels; the points project inside both.
+    depth : tuple
+        (near, far): the points' depths in camera 1, drawn uniformly.
+    noise : float
+        Standard deviation of the Gaussian noise on each pixel coordinate.
+    outlier_fraction : float
+        Share of false matches (the second point replaced by a random pixel).
+    n_bad_location : int
+        Matches displaced in image 2 by ``bad_location_error`` pixels in a random direction.
+    bad_location_error : float
+        Their displacement, pixels.
+
+    Returns
+    -------
+    TwoViewScene
+        Points X (N, 3) in camera 1's frame, exact projections ``x1_true``, ``x2_true``
+        (N, 2), observed ``x1``, ``x2`` (N, 2), and the masks ``outliers`` and
+        ``bad_location`` (N,).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from explorer.synthetic import fundamental_from_motion, intrinsics, make_scene, rotation
+    >>> K = intrinsics(500.0, (640, 480))
+    >>> R, t = rotation([0, 1, 0], 0.1), np.array([-1.0, 0.0, 0.0])
+    >>> scene = make_scene(K, K, R, t, 50, rng=np.random.default_rng(0), image_size=(640, 480))
+    >>> F = fundamental_from_motion(K, K, R, t)
+    >>> h1, h2 = np.c_[scene.x1, np.ones(50)], np.c_[scene.x2, np.ones(50)]
+    >>> scene.x1.shape, bool(np.abs(np.einsum("ij,jk,ik->i", h2, F, h1)).max() < 1e-9)
+    ((50, 2), True)
+    """
     X = _visible_points(rng, n, K1, K2, R, t, image_size, depth)
     x1t, x2t = project(K1, X), project(K2, X @ R.T + t)
     x1 = x1t + rng.normal(0.0, noise, x1t.shape)
