@@ -35,6 +35,9 @@ class MethodRow:
 
 @dataclass
 class Comparison:
+    """Tables 1 and 2 of :func:`compare_methods`: a :class:`MethodRow` per method, and the
+    (M, M) Laveau distances in pixels between the methods (and the reference when given)."""
+
     rows: list
     names: list  # row/column labels of ``distances`` (the reference first when given)
     distances: np.ndarray  # Laveau distances (pixels), symmetric, NaN-free (-1 where n/a)
@@ -42,9 +45,11 @@ class Comparison:
     info: dict = field(default_factory=dict)
 
     def row(self, name: str) -> MethodRow:
+        """The row of the method ``name``."""
         return next(r for r in self.rows if r.name == name)
 
     def distance(self, a: str, b: str) -> float:
+        """The Laveau distance (pixels) between the methods (or reference) ``a`` and ``b``; -1 where n/a."""
         return float(self.distances[self.names.index(a), self.names.index(b)])
 
 

@@ -49,6 +49,7 @@ class EstimationFailure:
 
     @property
     def success(self) -> bool:
+        """False: a failure (also falsy)."""
         return False
 
     def _no_model(self, name):
@@ -56,10 +57,12 @@ class EstimationFailure:
 
     @property
     def F(self):
+        """Raises :class:`FailedEstimationError` (there is no F)."""
         self._no_model("F")
 
     @property
     def H(self):
+        """Raises :class:`FailedEstimationError` (there is no H)."""
         self._no_model("H")
 
     @property
@@ -100,6 +103,7 @@ class EstimationSuccess:
 
     @property
     def success(self) -> bool:
+        """True: a success (also truthy)."""
         return True
 
     @property
