@@ -81,14 +81,39 @@ def compare_methods(
     progress=None,
     cancel=None,
 ) -> Comparison:
-    """Run ``methods`` (names of ``explorer.ALL_METHODS``) on (N, 2) matches x1, x2.
+    """The review's Tables 1 and 2 for the given methods on the same matches.
 
-    ``reference``: an optional ground-truth F (its row comes first, named
-    ``reference_name``). ``options``: {method: {option: value}}. ``n_samples``: Laveau's
-    N. ``progress(done, total)`` is called after each method and each distance (the total
-    counts both); ``cancel`` (see :mod:`explorer.progress`) stops between them and inside a
-    distance, raising :class:`~explorer.progress.Cancelled`. A distance that cannot be
-    measured (epipolar lines that never cross the other image) is -1.
+    Parameters
+    ----------
+    x1, x2 : (N, 2) array_like
+        Matches in pixels of images 1 and 2.
+    methods : sequence of str
+        Names of ``explorer.ALL_METHODS``.
+    image_size : tuple
+        (w, h) of both images, or ((w1, h1), (w2, h2)), pixels, for Laveau's distance.
+    reference : (3, 3) array_like, optional
+        A ground-truth F (x2^T F x1 = 0); its row comes first, named ``reference_name``.
+    reference_name : str
+        The name of the reference's row.
+    n_samples : int
+        Laveau's N (:func:`~explorer.geometry.fundamental.compare.fundamental_distance`).
+    rng : None, int or numpy.random.Generator
+        Seeds the estimators and the distances.
+    options : dict, optional
+        {method: {option: value}}.
+    progress : callable, optional
+        ``progress(done, total)``, called after each method and each distance (the total
+        counts both).
+    cancel : callable or threading.Event, optional
+        Stops between them and inside a distance, raising
+        :class:`~explorer.progress.Cancelled` (see :mod:`explorer.progress`).
+
+    Returns
+    -------
+    Comparison
+        A :class:`MethodRow` per method (Delta F, epipoles and RMS in pixels, time), and the
+        symmetric Laveau distances in pixels between the methods that succeeded; a distance
+        that cannot be measured (epipolar lines that never cross the other image) is -1.
     """
     options = options or {}
     control = Control(progress, cancel, total=len(methods))

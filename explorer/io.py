@@ -142,11 +142,34 @@ def _write_new(dest: Path, data: bytes, path: Path, mode: int, check) -> None:
 
 
 def atomic_write_bytes(path, data: bytes, *, check=None, mode: int = 0o666) -> Path:
-    """Write ``data`` to ``path`` atomically and verified (see the module's docstring).
+    """Write bytes to a file atomically and verified (see the module's docstring).
 
-    ``check``, when given, is called with the bytes read back from the temporary and raises
-    ValueError when they are not a valid file; ``mode`` is masked by the umask. Returns the
-    path; on any failure the previous file is left as it was."""
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        The file to write; its folder must exist.
+    data : bytes
+        The whole content.
+    check : callable, optional
+        Called with the bytes read back from the temporary; raises ValueError when they are
+        not a valid file.
+    mode : int
+        Permission bits of a new file, masked by the umask.
+
+    Returns
+    -------
+    pathlib.Path
+        The path written. On any failure the previous file is left as it was.
+
+    Examples
+    --------
+    >>> import pathlib, tempfile
+    >>> from explorer.io import atomic_write_bytes
+    >>> with tempfile.TemporaryDirectory() as folder:
+    ...     path = atomic_write_bytes(pathlib.Path(folder) / "a.txt", b"hello")
+    ...     path.read_bytes(), sorted(p.name for p in path.parent.iterdir())  # no temporary left
+    (b'hello', ['a.txt'])
+    """
     path = target_path(path)
     remove_stale_temps(path)
     while True:

@@ -54,18 +54,52 @@ def reconstruct_pair(
     cancel=None,
     options: ReconstructionOptions | None = None,
 ):
-    """Reconstruct a pair (a :class:`~explorer.pairs.Pair`, a bundled name or a folder).
+    """Reconstruct a pair: estimate F, grow the planes, choose the cameras, triangulate.
 
-    Returns a :class:`~explorer.reconstruction.model.Reconstruction` of the inlier matches
-    (pixels, image 1's top-left pixel centre at (0, 0)) in camera 1's metric frame when the
-    pair has K1, K2 and ``metric`` (|t| = 1), else in the canonical projective frame; or the
-    estimator's :class:`~explorer.failure.EstimationFailure` when F cannot be estimated.
-    ``plane_sigma``: the pixel noise the planes are grown with (None: ``grow_planes``'s
-    defaults; see :func:`reconstruct_matches`). ``progress(done, total)`` is told of the four
-    stages; ``cancel`` stops between them (the result is then a failure saying so).
-    ``options``: a :class:`~explorer.pipeline_options.ReconstructionOptions` holding
-    ``triangulation``, ``planes``, ``plane_sigma`` (its ``plane_options.sigma``) and ``metric``
-    instead of the keywords (a keyword that differs from its default must agree with it)."""
+    Parameters
+    ----------
+    pair : Pair, str or pathlib.Path
+        A :class:`~explorer.pairs.Pair`, a bundled pair's name or a pair folder.
+    estimator : str
+        The method of :func:`explorer.estimate_fundamental` that estimates F.
+    triangulation : str
+        One of ``TRIANGULATION_METHODS`` (:func:`explorer.triangulate`).
+    planes : bool
+        Whether to grow plane patches on the inliers (:func:`explorer.grow_planes`).
+    plane_sigma : float, optional
+        The pixel noise the planes are grown with (None: ``grow_planes``'s defaults, the
+        noise marginalised; see :func:`reconstruct_matches`).
+    metric : bool
+        Use the pair's K1, K2 (when it has them) for a metric reconstruction.
+    rng : None, int or numpy.random.Generator
+        Seeds the robust estimation and the plane growth.
+    progress : callable, optional
+        ``progress(done, total)``, told of the four stages.
+    cancel : callable or threading.Event, optional
+        Stops between the stages (the result is then a failure saying so); see
+        :mod:`explorer.progress`.
+    options : ReconstructionOptions, optional
+        A :class:`~explorer.pipeline_options.ReconstructionOptions` holding
+        ``triangulation``, ``planes``, ``plane_sigma`` (its ``plane_options.sigma``) and
+        ``metric`` instead of the keywords (a keyword that differs from its default must
+        agree with it).
+
+    Returns
+    -------
+    Reconstruction or EstimationFailure
+        The :class:`~explorer.reconstruction.model.Reconstruction` of the inlier matches
+        (pixels, image 1's top-left pixel centre at (0, 0)): points (N, 3) in camera 1's
+        metric frame when the pair has K1, K2 and ``metric`` (X2 = R X1 + t, |t| = 1), else
+        in the canonical projective frame; or the estimator's
+        :class:`~explorer.failure.EstimationFailure` when F cannot be estimated.
+
+    Examples
+    --------
+    >>> from explorer.pipeline import reconstruct_pair
+    >>> recon = reconstruct_pair("corridor")  # no intrinsics: the canonical projective frame
+    >>> recon.cameras.kind, recon.points.shape[1], bool(recon.valid.any())
+    ('projective', 3, True)
+    """
     opts = _options(options, triangulation, planes, plane_sigma, metric)
     pair = pair if isinstance(pair, Pair) else load_pair(pair)
     use_k = opts.metric and pair.K1 is not None and pair.K2 is not None

@@ -29,6 +29,8 @@ MODULES = [
     "explorer.adapters.fundamental",
     "explorer.robust.ransac",
     "explorer.synthetic.scenes",
+    "explorer.pipeline",
+    "explorer.io",
 ]
 #: The top-level calls that must show a worked example.
 WORKED = [
