@@ -344,8 +344,29 @@ def _intrinsics(c: _Checker, man: dict) -> tuple:
 
 
 def check_manifest(man, folder, where=None) -> Manifest:
-    """Check a parsed manifest of the pair folder ``folder`` (see the module docstring);
-    ``where`` names it in messages (default ``folder/manifest.json``)."""
+    """Check a parsed manifest against the schema of the module docstring.
+
+    Parameters
+    ----------
+    man : object
+        The parsed JSON (a dict when valid).
+    folder : str or pathlib.Path
+        The pair folder: every path of the manifest is resolved in it and must stay inside.
+    where : str or pathlib.Path, optional
+        What names the manifest in messages (default ``folder/manifest.json``).
+
+    Returns
+    -------
+    Manifest
+        Paths resolved, image sizes as (w, h) int pairs in pixels, K1, K2 (3, 3) or None,
+        the reference arrays and the raw JSON.
+
+    Raises
+    ------
+    ValueError
+        Naming the manifest and the key (``matches.format``, ``reference.planes[1].label``,
+        ...) of the first thing wrong.
+    """
     c = _Checker(Path(folder), where or Path(folder) / "manifest.json")
     c.kind(man, (dict,), "manifest", "a JSON object")
     if "images" not in man:
@@ -369,6 +390,31 @@ def check_manifest(man, folder, where=None) -> Manifest:
 
 
 def read_manifest(folder) -> Manifest:
-    """Read and check ``folder/manifest.json``; ValueError naming the file and key."""
+    """Read and check a pair folder's ``manifest.json``.
+
+    Parameters
+    ----------
+    folder : str or pathlib.Path
+        The pair folder.
+
+    Returns
+    -------
+    Manifest
+        As :func:`check_manifest` returns it.
+
+    Raises
+    ------
+    ValueError
+        Naming the file and the key: a missing, oversized or non-strict JSON file, or a
+        key against the schema.
+
+    Examples
+    --------
+    >>> from explorer.manifest import read_manifest
+    >>> from explorer.pairs import SAMPLE_DIR
+    >>> man = read_manifest(SAMPLE_DIR / "corridor")
+    >>> man.name, man.image_sizes, man.images[0].name, man.matches.format
+    ('corridor', ((512, 512), (512, 512)), 'corrA.png', 'x1 y1 1 x2 y2 1 label')
+    """
     where = Path(folder) / "manifest.json"
     return check_manifest(parse_json(read_limited(where, MAX_MANIFEST_BYTES, "manifest"), where), folder, where)

@@ -155,18 +155,46 @@ def reconstruct_matches(
     cancel=None,
     options: ReconstructionOptions | None = None,
 ):
-    """:func:`reconstruct_pair` on matches x1, x2 (N, 2) pixels instead of a pair.
+    """:func:`reconstruct_pair` on matches instead of a pair.
 
-    ``estimate``: a method name (F is estimated here) or an estimate of F on these matches
-    (a ``FundamentalResult``; its inliers are triangulated). K1, K2: metric when both are
-    given (in the matches' pixel frame), else projective. ``image1``: the pixels colouring the
-    points; ``image_sizes``, ``image_paths``: stored on the result (frusta, textures).
-    ``planes``: True (grow them on the inliers), False, or a ``PlaneGrowth`` of these N
-    matches (its labels are used). ``plane_sigma``: the pixel noise ``grow_planes`` forces (None:
-    its defaults, the noise marginalised). ``options``: a
-    :class:`~explorer.pipeline_options.ReconstructionOptions` instead of ``triangulation``,
-    ``planes`` (when a bool) and ``plane_sigma``. Returns the ``Reconstruction`` or an
-    ``EstimationFailure`` (also when cancelled)."""
+    Parameters
+    ----------
+    x1, x2 : (N, 2) array_like
+        Matches in pixels of images 1 and 2 (origin at the centre of the top-left pixel).
+    estimate : str or FundamentalResult
+        A method name (F is estimated here) or an estimate of F on these matches (its
+        inliers are triangulated).
+    K1, K2 : (3, 3) array_like, optional
+        Intrinsics in the matches' pixel frame: metric when both are given, else projective.
+    image1 : ndarray, optional
+        Image 1's pixels (H, W) or (H, W, 3), colouring the points.
+    image_sizes : tuple, optional
+        ((w1, h1), (w2, h2)) in pixels, stored on the result (frusta).
+    image_paths : tuple, optional
+        The two image files, stored on the result (textures).
+    triangulation : str
+        One of ``TRIANGULATION_METHODS``.
+    planes : bool or PlaneGrowth
+        True (grow them on the inliers), False, or a ``PlaneGrowth`` of these N matches
+        (its labels are used).
+    plane_sigma : float, optional
+        The pixel noise ``grow_planes`` forces (None: its defaults, the noise marginalised).
+    rng : None, int or numpy.random.Generator
+        Seeds the estimation of F and the plane growth.
+    source : dict, optional
+        Where the matches came from, stored on the result.
+    progress, cancel : callable, optional
+        As in :func:`reconstruct_pair` (:mod:`explorer.progress`).
+    options : ReconstructionOptions, optional
+        A :class:`~explorer.pipeline_options.ReconstructionOptions` instead of
+        ``triangulation``, ``planes`` (when a bool) and ``plane_sigma``.
+
+    Returns
+    -------
+    Reconstruction or EstimationFailure
+        The reconstruction of the inliers (points (M, 3) in camera 1's frame, metric or
+        projective), or a failure saying why (also when cancelled).
+    """
     control = Control(progress, cancel, total=4)
     planes = False if planes is None else planes
     grown = None if isinstance(planes, bool) else planes  # a PlaneGrowth of these matches

@@ -31,6 +31,7 @@ MODULES = [
     "explorer.synthetic.scenes",
     "explorer.pipeline",
     "explorer.io",
+    "explorer.manifest",
 ]
 #: The top-level calls that must show a worked example.
 WORKED = [
