@@ -106,16 +106,34 @@ class ModelSelection:
 
 
 def select_model(x1, x2, F, inliers, rng, *, sigma=None, tolerance=None, plane=None):
-    """GRIC between F (pixels, x2^T F x1 = 0) and the homography of the dominant plane of
-    its inliers, on all (N, 2) matches x1, x2.
+    """GRIC between F and the homography of the dominant plane of its inliers.
 
-    sigma : the noise of one coordinate (pixels); by default 1.4826 times the median
-    absolute Sampson residual of the inliers (at least 0.1 px). tolerance : the transfer
-    error (pixels) within which a match is on the plane; by default 3.5 sigma (the 95 %
-    quantile of a transfer error). plane : (N,) bool, the dominant plane's matches when
-    already found (e.g. by :func:`explorer.geometry.fundamental.configuration.dominant_plane`;
-    else it is searched for, down to the check's WARN_SHARE of the inliers: H wins far above);
-    its homography is then fitted to them. Returns a :class:`ModelSelection`.
+    Parameters
+    ----------
+    x1, x2 : (N, 2) ndarray
+        All the matches, pixels of images 1 and 2.
+    F : (3, 3) ndarray
+        Fundamental matrix in pixels, x2^T F x1 = 0.
+    inliers : (N,) array_like of bool
+        F's inliers.
+    rng : numpy.random.Generator
+        Draws the 4-point samples of the plane search.
+    sigma : float, optional
+        The noise of one coordinate (pixels); by default 1.4826 times the median absolute
+        Sampson residual of the inliers (at least 0.1 px).
+    tolerance : float, optional
+        The transfer error (pixels) within which a match is on the plane; by default
+        3.5 sigma (the 95 % quantile of a transfer error).
+    plane : (N,) array_like of bool, optional
+        The dominant plane's matches when already found (e.g. by
+        :func:`explorer.geometry.fundamental.configuration.dominant_plane`); else it is
+        searched for, down to the check's WARN_SHARE of the inliers (H wins far above). Its
+        homography (x2 ~ H x1) is then fitted to them.
+
+    Returns
+    -------
+    ModelSelection
+        The verdict ('F' or 'H'), both GRIC values, sigma, H and the plane's matches.
     """
     inliers = np.asarray(inliers, bool)
     rF = sampson_sq(F, x1, x2)

@@ -127,13 +127,31 @@ def plane_support(
     confidence: float = 0.999,
     n_samples: int | None = None,
 ) -> PlaneSupport:
-    """The dominant plane of (N, 2) matches x1 (image 1), x2 (image 2) of any one frame
-    (pixels, or a normalized frame): the matches that the homography of largest support
-    transfers within ``threshold`` (units of x2) in image 2, that homography (x2 ~ H x1 in
-    the same frame) and the number of 4-point samples drawn. The search finds, with
-    probability ``confidence``, a plane holding at least ``min_share`` of the matches, or a
-    larger one (module docstring); ``n_samples`` draws that many instead. All False and
-    None with fewer than 4 matches or when no sample gives a homography."""
+    """The dominant plane of matches: the support of the homography that transfers most.
+
+    Parameters
+    ----------
+    x1, x2 : (N, 2) ndarray
+        Matches of images 1 and 2 in any one frame (pixels, or a normalized frame).
+    threshold : float
+        Transfer error in image 2 (units of x2) within which a match is on the plane.
+    rng : numpy.random.Generator
+        Draws the 4-point samples.
+    min_share : float
+        The search finds, with probability ``confidence``, a plane holding at least this
+        share of the matches, or a larger one (module docstring).
+    confidence : float
+        That probability, in (0, 1).
+    n_samples : int, optional
+        Draw this many 4-point samples instead.
+
+    Returns
+    -------
+    PlaneSupport
+        ``mask`` (N,) bool of the matches on the plane, ``H`` (3, 3) with x2 ~ H x1 in the
+        frame of the points given, and the number of samples drawn; all False and None with
+        fewer than 4 matches or when no sample gives a homography.
+    """
     n = len(x1)
     if n < 4:
         return PlaneSupport(np.zeros(n, bool), None, 0)
