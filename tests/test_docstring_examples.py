@@ -32,6 +32,7 @@ MODULES = [
     "explorer.pipeline",
     "explorer.io",
     "explorer.manifest",
+    "explorer.geometry.levenberg_marquardt",
 ]
 #: The top-level calls that must show a worked example.
 WORKED = [

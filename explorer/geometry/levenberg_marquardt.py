@@ -86,13 +86,48 @@ def levenberg_marquardt(
     on_accept: Callable | None = None,
     normal: bool = False,
 ) -> LMResult:
-    """Minimize ||r(p)||^2 where ``fun(p) -> (r, J)``, or with ``normal=True``
-    ``fun(p) -> (r, J^T r, J^T J)`` (the normal equations, for residuals whose J need not
-    be formed).
+    """Minimize ||r(p)||^2 by Levenberg-Marquardt.
 
-    ``on_accept(p) -> (p_new, fun_new) | None`` may change the parameterization after an
-    accepted step (it returns the same point in new coordinates and the new residual
-    function, of the same kind); the damping is then reset.
+    Parameters
+    ----------
+    fun : callable
+        ``fun(p) -> (r, J)`` with residuals r (M,) and their Jacobian J (M, k); with
+        ``normal=True``, ``fun(p) -> (r, J^T r, J^T J)`` (the normal equations, for
+        residuals whose J need not be formed).
+    p0 : (k,) array_like
+        The starting parameters.
+    max_iter : int
+        Most iterations (each ends with an accepted step, the damping raised as needed).
+    ftol : float
+        Stop when the relative gain of a step is below this.
+    xtol : float
+        Stop when the relative length of a step is below this.
+    on_accept : callable, optional
+        ``on_accept(p) -> (p_new, fun_new) | None`` may change the parameterization after
+        an accepted step (it returns the same point in new coordinates and the new residual
+        function, of the same kind); the damping is then reset.
+    normal : bool
+        Whether ``fun`` returns the normal equations.
+
+    Returns
+    -------
+    LMResult
+        The parameters p (k,), the cost, J^T J (k, k) at p, and how it stopped.
+
+    Examples
+    --------
+    Fit y = a exp(-b t) to four exact samples of a = 2, b = 0.5:
+
+    >>> import numpy as np
+    >>> from explorer.geometry.levenberg_marquardt import levenberg_marquardt
+    >>> t = np.array([0.0, 1.0, 2.0, 3.0])
+    >>> y = 2.0 * np.exp(-0.5 * t)
+    >>> def fun(p):
+    ...     e = np.exp(-p[1] * t)
+    ...     return p[0] * e - y, np.c_[e, -p[0] * t * e]
+    >>> res = levenberg_marquardt(fun, [1.0, 0.1])
+    >>> res.p.round(6).tolist(), res.converged
+    ([2.0, 0.5], True)
     """
     evaluate = fun if normal else _with_normal_equations(fun)
     p = np.asarray(p0, dtype=np.float64).copy()
