@@ -33,6 +33,7 @@ MODULES = [
     "explorer.io",
     "explorer.manifest",
     "explorer.geometry.levenberg_marquardt",
+    "explorer.export.ply",
 ]
 #: The top-level calls that must show a worked example.
 WORKED = [

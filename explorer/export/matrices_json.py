@@ -43,12 +43,28 @@ def _covariances(recon) -> dict | None:
 
 
 def matrices(recon) -> dict:
-    """The reconstruction's matrices as JSON-able lists: kind, F, P1, P2; for a metric pair
-    K1, K2, R, t and E = K2^T F K1 (unit Frobenius norm; a projective pair has no E); the
-    projective-to-metric 4 x 4 when known; ``F_cov`` (9 x 9, F.ravel() row-major) when
-    known; ``planes`` (label, normal, offset, H and its 9 x 9 ``H_cov``, rms, polygon);
-    ``covariances`` of the valid points (their indices and full (3, 3) matrices) when the
-    reconstruction has them; image sizes and paths; the source."""
+    """The reconstruction's matrices as JSON-able lists.
+
+    Parameters
+    ----------
+    recon : Reconstruction
+        A :class:`~explorer.reconstruction.model.Reconstruction`.
+
+    Returns
+    -------
+    dict
+        kind, F (x2^T F x1 = 0), P1, P2 (3, 4); for a metric pair K1, K2, R, t (X2 = R X1 + t)
+        and E = K2^T F K1 (unit Frobenius norm; a projective pair has no E); the
+        projective-to-metric 4 x 4 when known; ``F_cov`` (9 x 9, F.ravel() row-major) when
+        known; ``planes`` (label, normal, offset, H and its 9 x 9 ``H_cov``, rms, polygon);
+        ``covariances`` of the valid points (their indices and full (3, 3) matrices) when
+        the reconstruction has them; image sizes and paths; the source.
+
+    Raises
+    ------
+    ValueError
+        Naming ``recon`` when it is not a Reconstruction.
+    """
     check_reconstruction(recon)
     c = recon.cameras
     out = {

@@ -17,8 +17,34 @@ _END = b"end_header\n"
 
 
 def ply_bytes(points: np.ndarray, colors: np.ndarray) -> bytes:
-    """A binary little-endian PLY of (N, 3) points with (N, 3) uint8 colours; a ValueError
-    naming ``recon`` for a coordinate beyond float32's range."""
+    """A binary little-endian PLY of coloured points.
+
+    Parameters
+    ----------
+    points : (N, 3) ndarray
+        The points, in the frame they are to be shown in (camera 1's for an export).
+    colors : (N, 3) ndarray of uint8
+        RGB per point.
+
+    Returns
+    -------
+    bytes
+        The header, then N records of three float32 and three uint8.
+
+    Raises
+    ------
+    ValueError
+        Naming ``recon``, for a coordinate beyond float32's range.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from explorer.export import ply_bytes
+    >>> data = ply_bytes(np.zeros((2, 3)), np.zeros((2, 3), np.uint8))
+    >>> records = data.partition(b"end_header")[2][1:]  # after the header's last newline
+    >>> data.splitlines()[3], len(records)  # 2 x (3 float32 + 3 uint8)
+    (b'element vertex 2', 30)
+    """
     points, n = as_float32(points), len(points)
     header = (
         "ply\nformat binary_little_endian 1.0\ncomment written by explorer\n"
