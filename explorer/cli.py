@@ -347,8 +347,22 @@ def _run(args) -> int:
 
 
 def main(argv=None) -> int:
-    """Run ``explorer`` with ``argv`` (default ``sys.argv[1:]``); returns the exit status
-    (argparse's usage errors exit with 2 through SystemExit)."""
+    """Run the ``explorer`` command line.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        The arguments after the program's name (default ``sys.argv[1:]``), e.g.
+        ``["estimate", "corridor", "--method", "usac"]``; ``explorer --help`` lists the
+        commands.
+
+    Returns
+    -------
+    int
+        The exit status: 0 on success, 1 after a one-line ``explorer: error: ...`` on
+        stderr (a bad file or option, an estimation that failed), 130 when interrupted.
+        argparse's usage errors exit with 2 through SystemExit.
+    """
     args = parser().parse_args(argv)
     try:
         return _run(args)
