@@ -188,13 +188,30 @@ def _fit_plane(P, *, passes: int = 2):
 
 
 def plane_patches(points, labels, *, valid=None, homographies=None, covariances=None) -> list:
-    """A :class:`PlanePatch` for each label >= 1 of ``labels`` (N,) over ``points`` (N, 3)
-    (a reconstruction's frame): the least-squares plane of its valid members (SVD of the
-    centred points), the normal oriented towards camera 1's centre at the origin (Faugeras &
-    Lustman, section 2, so ``offset`` < 0 for a plane in front of it), and the convex hull of
-    the members in the plane as its polygon. ``homographies`` maps a label to its H and
-    ``covariances`` to the (9, 9) covariance of that H. Labels
-    with fewer than three valid, non-collinear members give no patch."""
+    """The plane patches of labelled points: a least-squares plane and its polygon per label.
+
+    Parameters
+    ----------
+    points : (N, 3) array_like
+        Points in a reconstruction's frame (camera 1's centre at the origin).
+    labels : (N,) array_like of int
+        Plane label per point; labels >= 1 are planes, 0 none.
+    valid : (N,) array_like of bool, optional
+        The points that may be members (default all).
+    homographies : dict, optional
+        Label -> its pixel homography H (3, 3), x2 ~ H x1, stored on the patch.
+    covariances : dict, optional
+        Label -> the (9, 9) covariance of that H.ravel().
+
+    Returns
+    -------
+    list of PlanePatch
+        One per label with three valid, non-collinear members: the least-squares plane of
+        the members (SVD of the centred points, refitted without the outliers), the normal
+        oriented towards camera 1's centre (Faugeras & Lustman, section 2, so ``offset`` < 0
+        for a plane in front of it), and the convex hull of the members in the plane as its
+        polygon (K, 3).
+    """
     from scipy.spatial import ConvexHull, QhullError
 
     pts = v.as_matrix(points, "points", (None, 3))
