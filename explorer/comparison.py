@@ -35,6 +35,9 @@ class MethodRow:
 
 @dataclass
 class Comparison:
+    """Tables 1 and 2 of :func:`compare_methods`: a :class:`MethodRow` per method, and the
+    (M, M) Laveau distances in pixels between the methods (and the reference when given)."""
+
     rows: list
     names: list  # row/column labels of ``distances`` (the reference first when given)
     distances: np.ndarray  # Laveau distances (pixels), symmetric, NaN-free (-1 where n/a)
@@ -42,9 +45,11 @@ class Comparison:
     info: dict = field(default_factory=dict)
 
     def row(self, name: str) -> MethodRow:
+        """The row of the method ``name``."""
         return next(r for r in self.rows if r.name == name)
 
     def distance(self, a: str, b: str) -> float:
+        """The Laveau distance (pixels) between the methods (or reference) ``a`` and ``b``; -1 where n/a."""
         return float(self.distances[self.names.index(a), self.names.index(b)])
 
 
@@ -76,14 +81,39 @@ def compare_methods(
     progress=None,
     cancel=None,
 ) -> Comparison:
-    """Run ``methods`` (names of ``explorer.ALL_METHODS``) on (N, 2) matches x1, x2.
+    """The review's Tables 1 and 2 for the given methods on the same matches.
 
-    ``reference``: an optional ground-truth F (its row comes first, named
-    ``reference_name``). ``options``: {method: {option: value}}. ``n_samples``: Laveau's
-    N. ``progress(done, total)`` is called after each method and each distance (the total
-    counts both); ``cancel`` (see :mod:`explorer.progress`) stops between them and inside a
-    distance, raising :class:`~explorer.progress.Cancelled`. A distance that cannot be
-    measured (epipolar lines that never cross the other image) is -1.
+    Parameters
+    ----------
+    x1, x2 : (N, 2) array_like
+        Matches in pixels of images 1 and 2.
+    methods : sequence of str
+        Names of ``explorer.ALL_METHODS``.
+    image_size : tuple
+        (w, h) of both images, or ((w1, h1), (w2, h2)), pixels, for Laveau's distance.
+    reference : (3, 3) array_like, optional
+        A ground-truth F (x2^T F x1 = 0); its row comes first, named ``reference_name``.
+    reference_name : str
+        The name of the reference's row.
+    n_samples : int
+        Laveau's N (:func:`~explorer.geometry.fundamental.compare.fundamental_distance`).
+    rng : None, int or numpy.random.Generator
+        Seeds the estimators and the distances.
+    options : dict, optional
+        {method: {option: value}}.
+    progress : callable, optional
+        ``progress(done, total)``, called after each method and each distance (the total
+        counts both).
+    cancel : callable or threading.Event, optional
+        Stops between them and inside a distance, raising
+        :class:`~explorer.progress.Cancelled` (see :mod:`explorer.progress`).
+
+    Returns
+    -------
+    Comparison
+        A :class:`MethodRow` per method (Delta F, epipoles and RMS in pixels, time), and the
+        symmetric Laveau distances in pixels between the methods that succeeded; a distance
+        that cannot be measured (epipolar lines that never cross the other image) is -1.
     """
     options = options or {}
     control = Control(progress, cancel, total=len(methods))

@@ -54,18 +54,52 @@ def reconstruct_pair(
     cancel=None,
     options: ReconstructionOptions | None = None,
 ):
-    """Reconstruct a pair (a :class:`~explorer.pairs.Pair`, a bundled name or a folder).
+    """Reconstruct a pair: estimate F, grow the planes, choose the cameras, triangulate.
 
-    Returns a :class:`~explorer.reconstruction.model.Reconstruction` of the inlier matches
-    (pixels, image 1's top-left pixel centre at (0, 0)) in camera 1's metric frame when the
-    pair has K1, K2 and ``metric`` (|t| = 1), else in the canonical projective frame; or the
-    estimator's :class:`~explorer.failure.EstimationFailure` when F cannot be estimated.
-    ``plane_sigma``: the pixel noise the planes are grown with (None: ``grow_planes``'s
-    defaults; see :func:`reconstruct_matches`). ``progress(done, total)`` is told of the four
-    stages; ``cancel`` stops between them (the result is then a failure saying so).
-    ``options``: a :class:`~explorer.pipeline_options.ReconstructionOptions` holding
-    ``triangulation``, ``planes``, ``plane_sigma`` (its ``plane_options.sigma``) and ``metric``
-    instead of the keywords (a keyword that differs from its default must agree with it)."""
+    Parameters
+    ----------
+    pair : Pair, str or pathlib.Path
+        A :class:`~explorer.pairs.Pair`, a bundled pair's name or a pair folder.
+    estimator : str
+        The method of :func:`explorer.estimate_fundamental` that estimates F.
+    triangulation : str
+        One of ``TRIANGULATION_METHODS`` (:func:`explorer.triangulate`).
+    planes : bool
+        Whether to grow plane patches on the inliers (:func:`explorer.grow_planes`).
+    plane_sigma : float, optional
+        The pixel noise the planes are grown with (None: ``grow_planes``'s defaults, the
+        noise marginalised; see :func:`reconstruct_matches`).
+    metric : bool
+        Use the pair's K1, K2 (when it has them) for a metric reconstruction.
+    rng : None, int or numpy.random.Generator
+        Seeds the robust estimation and the plane growth.
+    progress : callable, optional
+        ``progress(done, total)``, told of the four stages.
+    cancel : callable or threading.Event, optional
+        Stops between the stages (the result is then a failure saying so); see
+        :mod:`explorer.progress`.
+    options : ReconstructionOptions, optional
+        A :class:`~explorer.pipeline_options.ReconstructionOptions` holding
+        ``triangulation``, ``planes``, ``plane_sigma`` (its ``plane_options.sigma``) and
+        ``metric`` instead of the keywords (a keyword that differs from its default must
+        agree with it).
+
+    Returns
+    -------
+    Reconstruction or EstimationFailure
+        The :class:`~explorer.reconstruction.model.Reconstruction` of the inlier matches
+        (pixels, image 1's top-left pixel centre at (0, 0)): points (N, 3) in camera 1's
+        metric frame when the pair has K1, K2 and ``metric`` (X2 = R X1 + t, |t| = 1), else
+        in the canonical projective frame; or the estimator's
+        :class:`~explorer.failure.EstimationFailure` when F cannot be estimated.
+
+    Examples
+    --------
+    >>> from explorer.pipeline import reconstruct_pair
+    >>> recon = reconstruct_pair("corridor")  # no intrinsics: the canonical projective frame
+    >>> recon.cameras.kind, recon.points.shape[1], bool(recon.valid.any())
+    ('projective', 3, True)
+    """
     opts = _options(options, triangulation, planes, plane_sigma, metric)
     pair = pair if isinstance(pair, Pair) else load_pair(pair)
     use_k = opts.metric and pair.K1 is not None and pair.K2 is not None
@@ -121,18 +155,46 @@ def reconstruct_matches(
     cancel=None,
     options: ReconstructionOptions | None = None,
 ):
-    """:func:`reconstruct_pair` on matches x1, x2 (N, 2) pixels instead of a pair.
+    """:func:`reconstruct_pair` on matches instead of a pair.
 
-    ``estimate``: a method name (F is estimated here) or an estimate of F on these matches
-    (a ``FundamentalResult``; its inliers are triangulated). K1, K2: metric when both are
-    given (in the matches' pixel frame), else projective. ``image1``: the pixels colouring the
-    points; ``image_sizes``, ``image_paths``: stored on the result (frusta, textures).
-    ``planes``: True (grow them on the inliers), False, or a ``PlaneGrowth`` of these N
-    matches (its labels are used). ``plane_sigma``: the pixel noise ``grow_planes`` forces (None:
-    its defaults, the noise marginalised). ``options``: a
-    :class:`~explorer.pipeline_options.ReconstructionOptions` instead of ``triangulation``,
-    ``planes`` (when a bool) and ``plane_sigma``. Returns the ``Reconstruction`` or an
-    ``EstimationFailure`` (also when cancelled)."""
+    Parameters
+    ----------
+    x1, x2 : (N, 2) array_like
+        Matches in pixels of images 1 and 2 (origin at the centre of the top-left pixel).
+    estimate : str or FundamentalResult
+        A method name (F is estimated here) or an estimate of F on these matches (its
+        inliers are triangulated).
+    K1, K2 : (3, 3) array_like, optional
+        Intrinsics in the matches' pixel frame: metric when both are given, else projective.
+    image1 : ndarray, optional
+        Image 1's pixels (H, W) or (H, W, 3), colouring the points.
+    image_sizes : tuple, optional
+        ((w1, h1), (w2, h2)) in pixels, stored on the result (frusta).
+    image_paths : tuple, optional
+        The two image files, stored on the result (textures).
+    triangulation : str
+        One of ``TRIANGULATION_METHODS``.
+    planes : bool or PlaneGrowth
+        True (grow them on the inliers), False, or a ``PlaneGrowth`` of these N matches
+        (its labels are used).
+    plane_sigma : float, optional
+        The pixel noise ``grow_planes`` forces (None: its defaults, the noise marginalised).
+    rng : None, int or numpy.random.Generator
+        Seeds the estimation of F and the plane growth.
+    source : dict, optional
+        Where the matches came from, stored on the result.
+    progress, cancel : callable, optional
+        As in :func:`reconstruct_pair` (:mod:`explorer.progress`).
+    options : ReconstructionOptions, optional
+        A :class:`~explorer.pipeline_options.ReconstructionOptions` instead of
+        ``triangulation``, ``planes`` (when a bool) and ``plane_sigma``.
+
+    Returns
+    -------
+    Reconstruction or EstimationFailure
+        The reconstruction of the inliers (points (M, 3) in camera 1's frame, metric or
+        projective), or a failure saying why (also when cancelled).
+    """
     control = Control(progress, cancel, total=4)
     planes = False if planes is None else planes
     grown = None if isinstance(planes, bool) else planes  # a PlaneGrowth of these matches

@@ -24,6 +24,16 @@ MODULES = [
     "explorer.planar.growing",
     "explorer.planar.growth_options",
     "explorer.pipeline_options",
+    "explorer.matching.points",
+    "explorer.export",
+    "explorer.adapters.fundamental",
+    "explorer.robust.ransac",
+    "explorer.synthetic.scenes",
+    "explorer.pipeline",
+    "explorer.io",
+    "explorer.manifest",
+    "explorer.geometry.levenberg_marquardt",
+    "explorer.export.ply",
 ]
 #: The top-level calls that must show a worked example.
 WORKED = [

@@ -101,11 +101,41 @@ def sample_colors(image, x) -> np.ndarray:
 def reconstruct(
     F, x1, x2, *, K1=None, K2=None, cameras=None, method: str = "optimal", image1=None, source=None
 ) -> Reconstruction:
-    """Triangulate matches (N, 2) under F: the metric pair when K1, K2 are given (and the
-    4 x 4 to the canonical projective frame), else the canonical projective pair (A.2.1);
-    or the given ``cameras`` (a :class:`CameraPair` of F, e.g. from
-    :func:`~explorer.reconstruction.cameras.cameras_from_basis` or a plane). Singular
-    intrinsics raise ``ValueError`` naming K1 or K2."""
+    """Triangulate matches under F into a two-view reconstruction.
+
+    Parameters
+    ----------
+    F : (3, 3) array_like
+        Fundamental matrix, x2^T F x1 = 0.
+    x1, x2 : (N, 2) array_like
+        Matches in pixels (origin at the centre of the top-left pixel), N >= 1.
+    K1, K2 : (3, 3) array_like, optional
+        Intrinsics, given together: the metric pair of
+        :func:`~explorer.reconstruction.cameras.metric_cameras` (and the 4 x 4 to the
+        canonical projective frame). Without them, the canonical projective pair (A.2.1).
+    cameras : CameraPair, optional
+        A pair of F to use instead (e.g. from
+        :func:`~explorer.reconstruction.cameras.cameras_from_basis` or a plane).
+    method : str
+        Triangulation method, one of ``TRIANGULATION_METHODS`` (see
+        :func:`~explorer.reconstruction.triangulation.triangulate`).
+    image1 : ndarray, optional
+        Image 1 (H, W) or (H, W, 3), for the points' colours.
+    source : dict, optional
+        Where the inputs came from (pair name, matcher, estimator ...), kept as given.
+
+    Returns
+    -------
+    Reconstruction
+        Points (N, 3) in camera 1's frame (a projective frame for a projective pair) with
+        their validity, reprojection errors (N, 2) in pixels and colours (N, 3) uint8.
+
+    Raises
+    ------
+    ValueError
+        If only one of K1, K2 is given, an intrinsic matrix is singular, ``cameras`` is not a
+        CameraPair, or F or the matches are malformed.
+    """
     x1, x2 = v.as_matches(x1, x2, min_count=1)
     F = v.as_matrix3(F, "F")
     proj = cameras_from_fundamental(F)
@@ -158,13 +188,30 @@ def _fit_plane(P, *, passes: int = 2):
 
 
 def plane_patches(points, labels, *, valid=None, homographies=None, covariances=None) -> list:
-    """A :class:`PlanePatch` for each label >= 1 of ``labels`` (N,) over ``points`` (N, 3)
-    (a reconstruction's frame): the least-squares plane of its valid members (SVD of the
-    centred points), the normal oriented towards camera 1's centre at the origin (Faugeras &
-    Lustman, section 2, so ``offset`` < 0 for a plane in front of it), and the convex hull of
-    the members in the plane as its polygon. ``homographies`` maps a label to its H and
-    ``covariances`` to the (9, 9) covariance of that H. Labels
-    with fewer than three valid, non-collinear members give no patch."""
+    """The plane patches of labelled points: a least-squares plane and its polygon per label.
+
+    Parameters
+    ----------
+    points : (N, 3) array_like
+        Points in a reconstruction's frame (camera 1's centre at the origin).
+    labels : (N,) array_like of int
+        Plane label per point; labels >= 1 are planes, 0 none.
+    valid : (N,) array_like of bool, optional
+        The points that may be members (default all).
+    homographies : dict, optional
+        Label -> its pixel homography H (3, 3), x2 ~ H x1, stored on the patch.
+    covariances : dict, optional
+        Label -> the (9, 9) covariance of that H.ravel().
+
+    Returns
+    -------
+    list of PlanePatch
+        One per label with three valid, non-collinear members: the least-squares plane of
+        the members (SVD of the centred points, refitted without the outliers), the normal
+        oriented towards camera 1's centre (Faugeras & Lustman, section 2, so ``offset`` < 0
+        for a plane in front of it), and the convex hull of the members in the plane as its
+        polygon (K, 3).
+    """
     from scipy.spatial import ConvexHull, QhullError
 
     pts = v.as_matrix(points, "points", (None, 3))

@@ -22,6 +22,14 @@ def reprojection_residuals(F, x1, x2):
 
 
 def reprojection_criterion(F, dF, x1h, x2h):
+    """The distances to the optimal correction (review 3.6) and their Jacobian.
+
+    The Jacobian is a central difference along each of the 7 parameter directions.
+
+    Same parameters as :func:`~explorer.geometry.fundamental.criteria.epipolar_criterion`;
+    r (M,) with M = 4N: x1 - x1c then x2 - x2c of :func:`reprojection_residuals` (pixels),
+    and J (M, 7).
+    """
     x1, x2 = x1h[:, :2], x2h[:, :2]
     r = reprojection_residuals(F, x1, x2)
     J = np.empty((r.size, dF.shape[1]))
