@@ -97,15 +97,23 @@ def pair_figure(image1, image2, x1=None, x2=None, labels=None, lines=None, *, ti
 
     Parameters
     ----------
-    image1, image2 : (H, W) or (H, W, 3) arrays, or :class:`explorer.images.LoadedImage`.
-    x1, x2 : (N, 2) pixels of the matches in images 1 and 2 (row i of x1 matches row i of
-        x2), or None for the images alone.
-    labels : (N,) int plane labels (0 = no plane, grey), or None (all in one colour).
-    lines : (lines1, lines2): lines (K, 3) a x + b y + c = 0 to draw on image 1 and on
-        image 2 (either may be None), e.g. F^T x2 and F x1 from
-        :func:`explorer.epipolar_lines`; line k takes the colour of match k when labels
-        are given.
-    titles : two strings. size : marker area (points^2).
+    image1, image2 : (H, W) or (H, W, 3) array, or LoadedImage
+        The two images (:class:`explorer.images.LoadedImage` or pixels).
+    x1, x2 : (N, 2) array, optional
+        Pixels of the matches in images 1 and 2 (row i of x1 matches row i of x2); None for
+        the images alone.
+    labels : (N,) int array, optional
+        Plane labels (0 = no plane, grey); None: all in one colour.
+    lines : tuple, optional
+        (lines1, lines2): lines (K, 3) a x + b y + c = 0 to draw on image 1 and on image 2
+        (either may be None), e.g. F^T x2 and F x1 from :func:`explorer.epipolar_lines`;
+        line k takes the colour of match k when labels are given.
+    titles : tuple of str, optional
+        The two axes' titles.
+    figsize : tuple
+        matplotlib's figure size (inches).
+    size : float
+        Marker area (points^2).
 
     Returns
     -------
@@ -177,12 +185,20 @@ def growth_step_figure(growth, k: int, image1, image2, x1, x2, *, sigma=None, fi
 
     Parameters
     ----------
-    growth : the :class:`explorer.planar.growing.PlaneGrowth` of a grouping-mode
+    growth : PlaneGrowth
+        The :class:`explorer.planar.growing.PlaneGrowth` of a grouping-mode
         :func:`explorer.grow_planes` run with ``record=True`` (rejected candidates kept).
-    k : number of events replayed, 0 <= k <= len(growth.events).
-    image1, image2 : the images; x1, x2 : (N, 2) the pixel matches given to grow_planes.
-    sigma : the pixel noise of the run; when given, the gates of the current predictions
-        are drawn as ellipses (:func:`gate_ellipses`, noise only).
+    k : int
+        Number of events replayed, 0 <= k <= len(growth.events).
+    image1, image2 : (H, W) or (H, W, 3) array, or LoadedImage
+        The two images.
+    x1, x2 : (N, 2) array
+        The pixel matches given to grow_planes.
+    sigma : float, optional
+        The pixel noise of the run; when given, the gates of the current predictions are
+        drawn as ellipses (:func:`gate_ellipses`, noise only).
+    figsize : tuple
+        matplotlib's figure size (inches).
 
     Drawn: the matches of the planes finished so far, each plane in its colour (the others
     grey, small); the current hypothesis' seed (stars) and support (circles in the colour
@@ -284,11 +300,18 @@ def calibration_figure(cal, corners, K, images=None, *, magnify: float = 20.0, f
 
     Parameters
     ----------
-    cal : a :class:`~explorer.planar.calibration.GridCalibration`.
-    corners : [corners2] or [corners2, corners3]: (M, 2) observed pixels in views 2 (and 3).
-    K : [K2] or [K2, K3]: (3, 3) intrinsics of those views.
-    images : optional [image2(, image3)] drawn under the corners.
-    magnify : the error vectors (reprojected - observed) are drawn this many times longer.
+    cal : GridCalibration
+        A :class:`~explorer.planar.calibration.GridCalibration`.
+    corners : list of (M, 2) arrays
+        [corners2] or [corners2, corners3]: observed pixels in views 2 (and 3).
+    K : list of (3, 3) arrays
+        [K2] or [K2, K3]: intrinsics of those views.
+    images : list of arrays, optional
+        [image2(, image3)] drawn under the corners.
+    magnify : float
+        The error vectors (reprojected - observed) are drawn this many times longer.
+    figsize : tuple, optional
+        matplotlib's figure size (inches); None: from the number of views.
 
     Returns
     -------

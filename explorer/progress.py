@@ -26,6 +26,7 @@ class Control:
         self.progress, self.cancel, self.total = progress, cancel, total
 
     def cancelled(self) -> bool:
+        """Whether the caller asked to stop."""
         if self.cancel is None:
             return False
         return bool(self.cancel.is_set() if hasattr(self.cancel, "is_set") else self.cancel())

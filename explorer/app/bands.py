@@ -203,6 +203,7 @@ class Bands(traitlets.HasTraits):
         return out
 
     def layer(self, _controller=None) -> dict:
+        """The canvas rows (``band_lines``) of the bands of the hovered and the selected points; none when off."""
         st = self.controller.state
         points = []
         if st.hover is not None:

@@ -220,6 +220,7 @@ class Controller(SessionActions):
         self._set_row("match", index, side, (x, y))
 
     def delete_match(self, index: int) -> None:
+        """Delete match ``index`` (one undoable edit)."""
         self._delete("match", index)
 
     def set_matches(self, x1, x2) -> None:
@@ -231,6 +232,7 @@ class Controller(SessionActions):
         self._say(f"{len(x1)} matches set")
 
     def clear_matches(self) -> None:
+        """Delete every match (one undoable edit)."""
         st = self.state
         st.edit(x1=np.zeros((0, 2)), x2=np.zeros((0, 2)), pending=None, selection=None)
         self._say("all matches deleted (undo brings them back)")
@@ -244,9 +246,11 @@ class Controller(SessionActions):
         self._add("segment", seg1, seg2)
 
     def move_segment(self, index: int, side: int, segment) -> None:
+        """Move segment match ``index``'s segment in image ``side`` to ``segment`` (x1, y1, x2, y2) pixels."""
         self._set_row("segment", index, side, segment)
 
     def delete_segment(self, index: int) -> None:
+        """Delete segment match ``index`` (one undoable edit)."""
         self._delete("segment", index)
 
     # --------------------------------------------------------------- selection
@@ -259,6 +263,7 @@ class Controller(SessionActions):
             self.state.status = self.describe(sel)
 
     def delete_selected(self) -> None:
+        """Delete the selected match or segment match, if any."""
         sel = self.state.selection
         if sel is None:
             if self.state.pending is not None or self.state.pending_segment is not None:
@@ -297,12 +302,14 @@ class Controller(SessionActions):
 
     # ------------------------------------------------------------- undo, redo
     def undo(self) -> None:
+        """Undo the last edit (the status says what, or that there is none)."""
         if not self.state.undo():
             self.state.status = "nothing to undo"
         else:
             self._say("undone")
 
     def redo(self) -> None:
+        """Redo the last undone edit."""
         if not self.state.redo():
             self.state.status = "nothing to redo"
         else:
@@ -317,6 +324,7 @@ class Controller(SessionActions):
         self.state.edit(model=model, method=method, options=dict(options or {}))
 
     def set_options(self, options: dict) -> None:
+        """The estimator's options (a dict of keyword arguments; one edit)."""
         self.state.edit(options=dict(options))
 
     def set_options_text(self, text: str) -> bool:
@@ -471,6 +479,7 @@ class Controller(SessionActions):
         return True
 
     def auto_match_text(self, method: str, text: str = "", *, replace: bool = False) -> bool:
+        """:meth:`auto_match` with options typed as ``key=value, ...``; False (and a status) on a bad option."""
         try:
             options = parse_options(text)
         except ValueError as exc:
@@ -479,6 +488,7 @@ class Controller(SessionActions):
         return self.auto_match(method, replace=replace, **options)
 
     def auto_match_segments_text(self, text: str = "", *, replace: bool = False) -> bool:
+        """:meth:`auto_match_segments` with options typed as ``key=value, ...``; False on a bad option."""
         try:
             options = parse_options(text)
         except ValueError as exc:

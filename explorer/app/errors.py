@@ -70,6 +70,7 @@ class ErrorLog(traitlets.HasTraits):
         return self.entries[-1] if self.entries else None
 
     def clear(self) -> None:
+        """Forget the logged errors."""
         self.entries = []
 
 

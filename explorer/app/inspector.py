@@ -74,6 +74,7 @@ class MatchInspector(traitlets.HasTraits):
 
     @property
     def columns(self) -> tuple:
+        """The table's column names for the current ``kind``."""
         return MATCH_COLUMNS if self.kind == "match" else SEGMENT_COLUMNS
 
     # ------------------------------------------------------------------ table
@@ -107,10 +108,12 @@ class MatchInspector(traitlets.HasTraits):
 
     @property
     def n_shown(self) -> int:
+        """Rows that pass the residual filter."""
         return len(self.order())
 
     @property
     def n_pages(self) -> int:
+        """Pages of ``page_size`` rows (at least 1)."""
         return max(1, -(-self.n_shown // max(self.page_size, 1)))
 
     def page_rows(self) -> np.ndarray:
@@ -137,6 +140,7 @@ class MatchInspector(traitlets.HasTraits):
             self.min_residual, self.max_residual = low, high
 
     def goto(self, page: int) -> None:
+        """Show page ``page`` (clipped to the pages there are)."""
         self.page = int(min(max(int(page), 0), self.n_pages - 1))
 
     def click(self, index: int) -> None:
@@ -158,6 +162,7 @@ class MatchInspector(traitlets.HasTraits):
         return int(sel[1]) if sel is not None and sel[0] == self.kind else -1
 
     def delete_outliers(self) -> int:
+        """Delete the rows flagged outliers by the current estimate (one undoable edit); how many."""
         return self.controller.delete_outliers(self.kind)
 
     def delete_above(self, threshold: float | None = None) -> int:

@@ -209,6 +209,7 @@ class CanvasPanel(w.VBox):
             self.refresh()
 
     def refresh(self):
+        """Send the canvas the overlay of the controller's current state."""
         self._refreshes += 1
         ov = overlay.build_overlay(self.controller, all_lines=self.all_lines.value, lines_in_canvas=True)
         self.canvas.set_overlay(**ov)
@@ -450,6 +451,7 @@ class StatusLine(w.VBox):
 
     @property
     def value(self) -> str:
+        """The status line's text."""
         return self.text.value
 
     def _show(self, _change=None):

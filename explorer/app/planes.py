@@ -101,6 +101,7 @@ class PlanesController(traitlets.HasTraits):
     # ------------------------------------------------------------------ growing
     @property
     def has_intrinsics(self) -> bool:
+        """Whether the state has K1 and K2 (then the planes carry their decompositions)."""
         st = self.controller.state
         return st.K1 is not None and st.K2 is not None
 
@@ -246,10 +247,12 @@ class PlanesController(traitlets.HasTraits):
         self.seek(k)
 
     def to_start(self) -> None:
+        """Seek to the first event."""
         self.pause()
         self.seek(0)
 
     def to_end(self) -> None:
+        """Seek to the last event (the growth's result)."""
         self.pause()
         self.seek(self.n_events)
 
@@ -294,6 +297,7 @@ class PlanesController(traitlets.HasTraits):
         self._schedule()
 
     def pause(self) -> None:
+        """Stop playing (the step shown stays)."""
         self.playing = False
         if self._timer is not None:
             self._timer.cancel()

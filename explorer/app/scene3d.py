@@ -140,10 +140,12 @@ class Scene3D(traitlets.HasTraits):
     # ---------------------------------------------------------------- inputs
     @property
     def state(self):
+        """The app's :class:`~explorer.app.state.AppState` (the controller's)."""
         return self.controller.state
 
     @property
     def has_k(self) -> bool:
+        """Whether the pair has intrinsics (a metric reconstruction is possible)."""
         return self.state.K1 is not None and self.state.K2 is not None
 
     def _estimate(self):

@@ -51,6 +51,7 @@ class SessionContent:
 
     @property
     def counts(self) -> str:
+        """How many matches and segment matches, in words."""
         return f"{len(self.x1)} matches, {len(self.s1)} segments"
 
 

@@ -54,6 +54,7 @@ class Version:
 
     @property
     def label(self) -> str:
+        """The version as the picker lists it: when, what, how many."""
         what = "" if self.reason == "edit" else f" ({self.reason.replace('-', ' ')})"
         return f"{self.saved_at}: {self.n_matches} matches, {self.n_segments} segments{what}"
 
@@ -92,14 +93,17 @@ class SessionStore:
 
     # ------------------------------------------------------------------ paths
     def folder(self, identity: str) -> Path:
+        """The store's folder of the pair ``identity``."""
         if not IDENTITY_RE.match(identity) or identity == "images":
             raise ValueError(f"identity: {identity!r} is not a pair identity")
         return self.root / identity
 
     def current_path(self, identity: str) -> Path:
+        """The working session's file (``current.json``) of the pair ``identity``."""
         return self.folder(identity) / "current.json"
 
     def versions_folder(self, identity: str) -> Path:
+        """The folder of the pair's rotating history of versions."""
         return self.folder(identity) / "versions"
 
     # ---------------------------------------------------------------- reading
@@ -159,6 +163,7 @@ class SessionStore:
             atomic_write_text(folder / "pair.json", json.dumps(record))
 
     def read_version(self, identity: str, version_id: str) -> SessionContent:
+        """The content of version ``version_id`` of the pair ``identity`` (checked as every session file)."""
         if not _VERSION_RE.match(f"{version_id}.json"):
             raise SessionError(f"no version {version_id!r} of {identity}")
         return read_session(self.versions_folder(identity) / f"{version_id}.json")

@@ -31,12 +31,14 @@ class Array(traitlets.TraitType):
         super().__init__(default_value=_frozen(np.zeros((0, cols))), **kwargs)
 
     def validate(self, obj, value):
+        """``value`` as a read-only float array (n, cols); a TraitError naming the trait for a non-finite one."""
         a = np.array(value, dtype=np.float64).reshape(-1, self.cols) if np.size(value) else np.zeros((0, self.cols))
         if not np.all(np.isfinite(a)):
             raise traitlets.TraitError(f"{self.name}: coordinates must be finite")
         return _frozen(a)
 
     def set(self, obj, value):
+        """Set and notify only when the values change (not on an equal array)."""
         new = self._validate(obj, value)
         old = obj._trait_values.get(self.name, self.default_value)
         obj._trait_values[self.name] = new
@@ -101,10 +103,12 @@ class AppState(traitlets.HasTraits):
 
     @property
     def n_matches(self) -> int:
+        """The number of point matches."""
         return int(self.x1.shape[0])
 
     @property
     def n_segments(self) -> int:
+        """The number of segment matches."""
         return int(self.s1.shape[0])
 
     def snapshot(self) -> dict:
