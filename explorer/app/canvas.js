@@ -34,6 +34,7 @@ const LAYERS = {
 // events whose answer the user waits for (drawn at once, outside the frame coalescing)
 const ANSWERED = new Set(["click", "select", "move", "segment", "key"]);
 const FLAG_COLOURS = ["#ffd21f", "#23d160", "#ff3860"]; // not estimated, inlier, outlier
+const MAX_PARTIAL = 64; // changed sprites beyond which the marks layer is painted whole
 const PICK_CSS_PX = 7, CLICK_CSS_PX = 4, HOVER_MS = 30, LOUPE_CSS_PX = 170, FRAME_FALLBACK_MS = 60;
 
 // lines (side xa ya xb yb r g b) of one side, one path per run of equal colour
@@ -203,15 +204,27 @@ function sprite(key, size, paint) {
   return sp;
 }
 
-// dots (side x y shape r g b) of one side stamped as sprites (k: backing pixels per CSS pixel)
-function stampDots(ctx, D, side, k, s, ox, oy) {
+// the side of a sprite in backing pixels: a marker's (cross) or a dot's (k: backing pixels per
+// CSS pixel)
+const markerSize = (k) => 2 * Math.ceil(6 * k);
+const dotSize = (k) => 2 * Math.ceil(12 * k);
+
+// the top-left backing pixel [x, y] of a sprite `size` wide centred on image point (x, y)
+// (view transform s, ox, oy): whole pixels
+const spriteAt = (x, y, size, s, ox, oy) => [Math.round((x + 0.5) * s + ox) - size / 2, Math.round((y + 0.5) * s + oy) - size / 2];
+
+// dots (side x y shape r g b) of one side stamped as sprites (k: backing pixels per CSS pixel;
+// only: a test of a sprite's box x, y, size in backing pixels, null: every dot)
+function stampDots(ctx, D, side, k, s, ox, oy, only = null) {
   if (!D || !D.length) return;
-  const size = 2 * Math.ceil(12 * k), dc = COLS.dots;
+  const size = dotSize(k), dc = COLS.dots;
   for (let i = 0; i < D.length; i += dc) {
     if (D[i] !== side) continue;
+    const [bx, by] = spriteAt(D[i + 1], D[i + 2], size, s, ox, oy);
+    if (only && !only(bx, by, size)) continue;
     const key = `dot ${D[i + 3]} ${D[i + 4]} ${D[i + 5]} ${D[i + 6]} ${size} ${k}`;
     const sp = sprite(key, size, (c, m) => drawDots(c, Float32Array.of(side, m, m, D[i + 3], D[i + 4], D[i + 5], D[i + 6]), side, k));
-    ctx.drawImage(sp, Math.round((D[i + 1] + 0.5) * s + ox) - size / 2, Math.round((D[i + 2] + 0.5) * s + oy) - size / 2);
+    ctx.drawImage(sp, bx, by);
   }
 }
 
@@ -359,8 +372,14 @@ function markStale(v, full, changed) {
   for (const [name, deps] of Object.entries(LAYERS)) if (full || deps.some((d) => changed.has(d))) v.layers[name].ok = false;
 }
 
+// layer L painted whole at its next draw (not only where its markers changed)
+function forget(L) {
+  L.ok = false;
+  L.was = null;
+}
+
 function invalidate(v) {
-  for (const L of Object.values(v.layers)) L.ok = false;
+  for (const L of Object.values(v.layers)) forget(L);
 }
 
 // ------------------------------------------------------------------ views
@@ -549,12 +568,14 @@ function drawSegments(ctx, S, side, px, pal) {
 
 // match markers M in image `side`: a cross per match, coloured by its inlier flag, faded or
 // not (sprites, see stampDots; ctx in backing pixels, view transform s, ox, oy)
-function stampMarkers(ctx, M, side, faded, k, s, ox, oy) {
-  const mc = COLS.markers, mo = side === 1 ? 0 : 2;
-  const size = 2 * Math.ceil(6 * k), r = 4 * k;
+// (only: a test of a sprite's box [x, y, size] in backing pixels, null: every marker)
+function stampMarkers(ctx, M, side, faded, k, s, ox, oy, only = null) {
+  const mc = COLS.markers;
+  const size = markerSize(k), r = 4 * k;
   ctx.globalAlpha = faded ? 0.35 : 1;
   for (let i = 0; i < M.length; i += mc) {
-    const f = M[i + 4];
+    const f = M[i + 4], [bx, by] = markerBox(M, i, side, k, s, ox, oy);
+    if (only && !only(bx, by, size)) continue;
     const sp = sprite(`cross ${f} ${size} ${k}`, size, (c, m) => {
       c.lineWidth = 1.5 * k;
       c.strokeStyle = FLAG_COLOURS[f] || FLAG_COLOURS[0];
@@ -565,9 +586,16 @@ function stampMarkers(ctx, M, side, faded, k, s, ox, oy) {
       c.lineTo(m, m + r);
       c.stroke();
     });
-    ctx.drawImage(sp, Math.round((M[i + mo] + 0.5) * s + ox) - size / 2, Math.round((M[i + mo + 1] + 0.5) * s + oy) - size / 2);
+    ctx.drawImage(sp, bx, by);
   }
   ctx.globalAlpha = 1;
+}
+
+// the top-left backing pixel [x, y] of the sprite of the marker at row offset i of M in image
+// `side` (view transform s, ox, oy)
+function markerBox(M, i, side, k, s, ox, oy) {
+  const mo = side === 1 ? 0 : 2;
+  return spriteAt(M[i + mo], M[i + mo + 1], markerSize(k), s, ox, oy);
 }
 
 // the selected match (markers M: a white ring) or segment (segs S: a white band) in image
@@ -680,14 +708,75 @@ const PAINT = {
   },
 };
 
-// the still layers of view v that are not up to date, painted again (PAINT)
+// what the marks layer of view v is painted from now: the markers' and dots' rows (copies),
+// whether it shows strokes (bands, shapes), the fading and the view
+function marksInputs(v, sc) {
+  const d = sc.data;
+  return { M: d.markers.slice(), D: d.dots.slice(), strokes: d.band_lines.length + d.shapes.length > 0,
+           fade: sc.values.fade_markers, s: v.s, ox: v.ox, oy: v.oy, w: v.c.width, k: density(v) };
+}
+
+// the boxes [x, y, size] (boxOf(rows, i): [x, y], size) of the rows of A and B (cols wide)
+// whose first `same` values differ, at both places (a row only in one: there), pushed to out;
+// false once out holds more than 2 * MAX_PARTIAL
+function changedBoxes(out, A, B, cols, same, boxOf, size) {
+  for (let i = 0; i < Math.max(A.length, B.length); i += cols) {
+    if (i < A.length && i < B.length && A.subarray(i, i + same).every((a, j) => a === B[i + j])) continue;
+    for (const R of [A, B]) {
+      const at = i < R.length && boxOf(R, i);
+      if (at) out.push([at[0], at[1], size]);
+    }
+    if (out.length > 2 * MAX_PARTIAL) return false;
+  }
+  return true;
+}
+
+// the sprite boxes [x, y, size] (backing pixels) of view v where the marks layer painted from
+// `was` (marksInputs) differs from the scene now: the markers whose point or flag changed,
+// the dots that changed, or null when the layer is to be painted whole: painted from another
+// view or fading since, strokes then or now, or more than MAX_PARTIAL sprites changed
+function changedSpriteBoxes(v, sc, was) {
+  const now = marksInputs(v, sc), k = now.k;
+  if (!was || was.strokes || now.strokes || ["fade", "s", "ox", "oy", "w", "k"].some((key) => was[key] !== now[key])) return null;
+  const boxes = [];
+  const marker = (M, i) => markerBox(M, i, v.side, k, v.s, v.ox, v.oy);
+  const dot = (D, i) => D[i] === v.side && spriteAt(D[i + 1], D[i + 2], dotSize(k), v.s, v.ox, v.oy);
+  const ok = changedBoxes(boxes, was.M, now.M, COLS.markers, 5, marker, markerSize(k)) &&
+    changedBoxes(boxes, was.D, now.D, COLS.dots, COLS.dots, dot, dotSize(k));
+  return ok ? boxes : null;
+}
+
+// the marks layer L of view v painted again inside `boxes` ([x, y, size], backing pixels) only:
+// cleared there and every marker, then every dot, whose sprite meets one stamped again in
+// order, clipped to them; sprites sit at whole pixels, so the pixels come out as a whole paint's
+function repaintSprites(v, L, sc, boxes) {
+  const ctx = L.ctx, k = density(v), d = sc.data;
+  const meets = (x, y, n) => boxes.some(([bx, by, m]) => x < bx + m && bx < x + n && y < by + m && by < y + n);
+  ctx.save();
+  ctx.setTransform(1, 0, 0, 1, 0, 0);
+  ctx.beginPath();
+  for (const [x, y, n] of boxes) ctx.rect(x, y, n, n);
+  ctx.clip();
+  for (const [x, y, n] of boxes) ctx.clearRect(x, y, n, n);
+  stampMarkers(ctx, d.markers, v.side, sc.values.fade_markers, k, v.s, v.ox, v.oy, meets);
+  stampDots(ctx, d.dots, v.side, k, v.s, v.ox, v.oy, meets);
+  ctx.restore();
+}
+
+// the still layers of view v that are not up to date, painted again (PAINT); the marks layer
+// only where its sprites changed when it shows no strokes (changedSpriteBoxes)
 function renderLayers(v, scene) {
   const px = density(v) / v.s; // one CSS pixel in image pixels
   for (const name of Object.keys(LAYERS)) {
     const L = v.layers[name];
     if (L.ok) continue;
-    clearLayer(v, L);
-    PAINT[name](v, L, scene, px);
+    const boxes = name === "marks" ? changedSpriteBoxes(v, scene, L.was) : null;
+    if (boxes) repaintSprites(v, L, scene, boxes);
+    else {
+      clearLayer(v, L);
+      PAINT[name](v, L, scene, px);
+    }
+    if (name === "marks") L.was = marksInputs(v, scene);
     L.ok = true;
   }
 }
@@ -940,7 +1029,7 @@ function render({ model, el }) {
     const t0 = performance.now();
     views.forEach((v) => {
       if (side !== undefined && side !== null && v.side !== side) return;
-      if (layer) v.layers[layer].ok = false;
+      if (layer) forget(v.layers[layer]);
       else invalidate(v);
       drawView(v, scene, live());
       v.ctx.getImageData(0, 0, 1, 1);
