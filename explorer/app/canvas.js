@@ -716,25 +716,55 @@ function marksInputs(v, sc) {
            fade: sc.values.fade_markers, s: v.s, ox: v.ox, oy: v.oy, w: v.c.width, k: density(v) };
 }
 
-// the boxes [x, y, size] (boxOf(rows, i): [x, y], size) of the rows of A and B (cols wide)
-// whose first `same` values differ, at both places (a row only in one: there), pushed to out;
-// false once out holds more than 2 * MAX_PARTIAL
+// the row offsets of A and of B (rows cols wide, compared on their first `same` values) left
+// unpaired by a walk along both that pairs equal rows in order, a mismatch resolved by the
+// nearest pair of equal rows within MAX_PARTIAL rows ahead ({a, b}; the paired rows are a
+// common subsequence), or null when more than 2 * MAX_PARTIAL rows are left unpaired
+function unpairedRows(A, B, cols, same) {
+  const eq = (i, j) => {
+    for (let t = 0; t < same; t++) if (A[i + t] !== B[j + t]) return false;
+    return true;
+  };
+  const out = { a: [], b: [] }, full = () => out.a.length + out.b.length > 2 * MAX_PARTIAL;
+  let i = 0, j = 0;
+  const skip = (da, db) => {
+    for (let t = 0; t < da; t++, i += cols) out.a.push(i);
+    for (let t = 0; t < db; t++, j += cols) out.b.push(j);
+  };
+  while (i < A.length && j < B.length && !full()) {
+    if (eq(i, j)) {
+      i += cols;
+      j += cols;
+      continue;
+    }
+    let step = null;
+    for (let d = 1; d <= MAX_PARTIAL && !step; d++)
+      for (let da = 0; da <= d && !step; da++)
+        if (i + da * cols < A.length && j + (d - da) * cols < B.length && eq(i + da * cols, j + (d - da) * cols)) step = [da, d - da];
+    if (!step) break; // no equal rows near: the rest of both unpaired
+    skip(...step);
+  }
+  skip((A.length - i) / cols, (B.length - j) / cols);
+  return full() ? null : out;
+}
+
+// the boxes [x, y, size] (boxOf(rows, i): [x, y] or false, size) of the rows of A and B left
+// unpaired (unpairedRows), pushed to out; false when too many are
 function changedBoxes(out, A, B, cols, same, boxOf, size) {
-  for (let i = 0; i < Math.max(A.length, B.length); i += cols) {
-    if (i < A.length && i < B.length && A.subarray(i, i + same).every((a, j) => a === B[i + j])) continue;
-    for (const R of [A, B]) {
-      const at = i < R.length && boxOf(R, i);
+  const u = unpairedRows(A, B, cols, same);
+  if (!u) return false;
+  for (const [R, rows] of [[A, u.a], [B, u.b]])
+    for (const i of rows) {
+      const at = boxOf(R, i);
       if (at) out.push([at[0], at[1], size]);
     }
-    if (out.length > 2 * MAX_PARTIAL) return false;
-  }
   return true;
 }
 
 // the sprite boxes [x, y, size] (backing pixels) of view v where the marks layer painted from
-// `was` (marksInputs) differs from the scene now: the markers whose point or flag changed,
-// the dots that changed, or null when the layer is to be painted whole: painted from another
-// view or fading since, strokes then or now, or more than MAX_PARTIAL sprites changed
+// `was` (marksInputs) differs from the scene now: the markers (point and flag) and dots added,
+// removed or changed (unpairedRows), or null when the layer is to be painted whole: painted
+// from another view or fading since, strokes then or now, or too many sprites changed
 function changedSpriteBoxes(v, sc, was) {
   const now = marksInputs(v, sc), k = now.k;
   if (!was || was.strokes || now.strokes || ["fade", "s", "ox", "oy", "w", "k"].some((key) => was[key] !== now[key])) return null;
