@@ -411,7 +411,7 @@ function makeView(side, root) {
     canvas.width = canvas.height = 1;
     layers[name] = { canvas, ctx: canvas.getContext("2d"), ok: false };
   }
-  return { side, wrap, c, label, loupe, ctx: c.getContext("2d"), layers, bitmap: null, s: 1, ox: 0, oy: 0 };
+  return { side, wrap, c, label, loupe, ctx: c.getContext("2d"), layers, bitmap: null, base: null, s: 1, ox: 0, oy: 0 };
 }
 
 // the PNG bytes dv (a DataView; none: nothing) as view v's image, its backing store w x h
@@ -428,6 +428,7 @@ async function loadImage(v, dv, w, h) {
   }
   v.s = 1;
   v.ox = v.oy = 0;
+  v.base = null;
   invalidate(v);
 }
 
@@ -674,17 +675,35 @@ function clearLayer(v, L) {
   imageTransform(v, L.ctx);
 }
 
+// view v's image at its view transform over the background: an ImageData of the backing
+// size, drawn into the view's own canvas (which every draw then covers whole) and read back
+// once per view transform and image (v.base)
+function baseImage(v) {
+  const key = `${v.s} ${v.ox} ${v.oy} ${v.c.width} ${v.c.height}`;
+  if (v.base && v.base.key === key) return v.base.img;
+  const ctx = v.ctx;
+  ctx.setTransform(1, 0, 0, 1, 0, 0);
+  ctx.fillStyle = "#202020";
+  ctx.fillRect(0, 0, v.c.width, v.c.height);
+  ctx.setTransform(v.s, 0, 0, v.s, v.ox, v.oy);
+  ctx.imageSmoothingEnabled = v.s < 4;
+  if (v.bitmap) ctx.drawImage(v.bitmap, 0, 0);
+  ctx.setTransform(1, 0, 0, 1, 0, 0);
+  v.base = { key, img: ctx.getImageData(0, 0, v.c.width, v.c.height) };
+  return v.base.img;
+}
+
 // the still layers of view v, bottom to top, each painted into its layer L (a transparent
 // canvas of the view's size) from the scene {data, values, lines (deriveLines), spec}
 const PAINT = {
   lines(v, L, sc) {
-    // epipolar lines of every match, one backing pixel wide (rasterLines)
-    if (!L.img || L.img.width !== L.canvas.width || L.img.height !== L.canvas.height)
-      L.img = new ImageData(L.canvas.width, L.canvas.height);
-    else new Uint32Array(L.img.data.buffer).fill(0);
+    // the image (baseImage) with the epipolar lines of every match over it, one backing pixel
+    // wide and opaque (rasterLines): L.img, which drawView puts into the view's canvas as it is
+    const base = baseImage(v);
+    if (!L.img || L.img.width !== base.width || L.img.height !== base.height) L.img = new ImageData(base.width, base.height);
+    L.img.data.set(base.data);
     rasterLines(L.img, sc.data.bg_lines, COLS.lines, v.side, v.s, v.ox, v.oy);
     rasterLines(L.img, sc.lines.all, COLS.lines, v.side, v.s, v.ox, v.oy);
-    L.ctx.putImageData(L.img, 0, 0);
   },
   marks(v, L, sc, px) {
     const ctx = L.ctx, side = v.side, d = sc.data, k = density(v);
@@ -865,13 +884,8 @@ function drawView(v, scene, live) {
   renderLayers(v, scene);
   const ctx = v.ctx, px = density(v) / v.s, f = scene.values.F;
   ctx.setTransform(1, 0, 0, 1, 0, 0);
-  ctx.fillStyle = "#202020";
-  ctx.fillRect(0, 0, v.c.width, v.c.height);
-  ctx.setTransform(v.s, 0, 0, v.s, v.ox, v.oy);
-  ctx.imageSmoothingEnabled = v.s < 4;
-  if (v.bitmap) ctx.drawImage(v.bitmap, 0, 0);
-  ctx.setTransform(1, 0, 0, 1, 0, 0);
-  for (const L of Object.values(v.layers)) ctx.drawImage(L.canvas, 0, 0);
+  ctx.putImageData(v.layers.lines.img, 0, 0); // the image and the lines: opaque, as a composite of them
+  for (const name of ["marks", "top"]) ctx.drawImage(v.layers[name].canvas, 0, 0);
   imageTransform(v, ctx);
   const h = live.hover && live.hover.side !== v.side ? hoverLine(f, live.hover, live.sz, scene.spec.hover_rgb) : null;
   if (h) {
