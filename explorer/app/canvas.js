@@ -16,8 +16,10 @@
 // ack = the id of the last JS event Python handled. A view that is not at a diff's base says
 // hello and gets a full message. With F the epipolar lines (of every match, of epi's points,
 // of the pointer) are computed and clipped here. Redraws are coalesced into one animation
-// frame; each view keeps its still layers in a cached canvas, so a hover frame is one
-// drawImage and a line. JS -> Python: model.send({type, ...}) events with an increasing id.
+// frame; each view keeps its still layers cached (the image with the lines as one ImageData,
+// the marks and top layers as canvases), so a hover frame is one putImageData, two drawImage
+// and a line, and an answer repaints the marks layer only where its sprites changed.
+// JS -> Python: model.send({type, ...}) events with an increasing id.
 //
 // Layout: pure functions at module level (the overlay protocol, derived lines, views, hit tests,
 // drawing, loupe) taking the rows, the spec and the view's transform explicitly; render() holds
@@ -25,7 +27,8 @@
 
 let COLS = null; // the row widths, from the model's spec (one source: overlay.COLUMNS)
 // the cached layers of a view, bottom to top, and what each shows (a message changing one of
-// these redraws it; a zoom or pan redraws all)
+// these redraws it; a zoom or pan redraws all); lines is an ImageData of the image with the
+// lines over it (PAINT.lines), the others transparent canvases
 const LAYERS = {
   lines: ["bg_lines", "F", "all_lines", "markers"],
   marks: ["band_lines", "markers", "fade_markers", "shapes", "dots"],
@@ -409,7 +412,7 @@ function makeView(side, root) {
   for (const name of Object.keys(LAYERS)) {
     const canvas = document.createElement("canvas");
     canvas.width = canvas.height = 1;
-    layers[name] = { canvas, ctx: canvas.getContext("2d"), ok: false };
+    layers[name] = { canvas, ctx: canvas.getContext("2d"), ok: false, was: null }; // was: marksInputs
   }
   return { side, wrap, c, label, loupe, ctx: c.getContext("2d"), layers, bitmap: null, base: null, s: 1, ox: 0, oy: 0 };
 }
