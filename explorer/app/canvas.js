@@ -16,8 +16,10 @@
 // ack = the id of the last JS event Python handled. A view that is not at a diff's base says
 // hello and gets a full message. With F the epipolar lines (of every match, of epi's points,
 // of the pointer) are computed and clipped here. Redraws are coalesced into one animation
-// frame; each view keeps its still layers in a cached canvas, so a hover frame is one
-// drawImage and a line. JS -> Python: model.send({type, ...}) events with an increasing id.
+// frame; each view keeps its still layers cached (the image with the lines as one ImageData,
+// the marks and top layers as canvases), so a hover frame is one putImageData, two drawImage
+// and a line, and an answer repaints the marks layer only where its sprites changed.
+// JS -> Python: model.send({type, ...}) events with an increasing id.
 //
 // Layout: pure functions at module level (the overlay protocol, derived lines, views, hit tests,
 // drawing, loupe) taking the rows, the spec and the view's transform explicitly; render() holds
@@ -25,7 +27,8 @@
 
 let COLS = null; // the row widths, from the model's spec (one source: overlay.COLUMNS)
 // the cached layers of a view, bottom to top, and what each shows (a message changing one of
-// these redraws it; a zoom or pan redraws all)
+// these redraws it; a zoom or pan redraws all); lines is an ImageData of the image with the
+// lines over it (PAINT.lines), the others transparent canvases
 const LAYERS = {
   lines: ["bg_lines", "F", "all_lines", "markers"],
   marks: ["band_lines", "markers", "fade_markers", "shapes", "dots"],
@@ -34,6 +37,7 @@ const LAYERS = {
 // events whose answer the user waits for (drawn at once, outside the frame coalescing)
 const ANSWERED = new Set(["click", "select", "move", "segment", "key"]);
 const FLAG_COLOURS = ["#ffd21f", "#23d160", "#ff3860"]; // not estimated, inlier, outlier
+const MAX_PARTIAL = 64; // changed sprites beyond which the marks layer is painted whole
 const PICK_CSS_PX = 7, CLICK_CSS_PX = 4, HOVER_MS = 30, LOUPE_CSS_PX = 170, FRAME_FALLBACK_MS = 60;
 
 // lines (side xa ya xb yb r g b) of one side, one path per run of equal colour
@@ -203,15 +207,27 @@ function sprite(key, size, paint) {
   return sp;
 }
 
-// dots (side x y shape r g b) of one side stamped as sprites (k: backing pixels per CSS pixel)
-function stampDots(ctx, D, side, k, s, ox, oy) {
+// the side of a sprite in backing pixels: a marker's (cross) or a dot's (k: backing pixels per
+// CSS pixel)
+const markerSize = (k) => 2 * Math.ceil(6 * k);
+const dotSize = (k) => 2 * Math.ceil(12 * k);
+
+// the top-left backing pixel [x, y] of a sprite `size` wide centred on image point (x, y)
+// (view transform s, ox, oy): whole pixels
+const spriteAt = (x, y, size, s, ox, oy) => [Math.round((x + 0.5) * s + ox) - size / 2, Math.round((y + 0.5) * s + oy) - size / 2];
+
+// dots (side x y shape r g b) of one side stamped as sprites (k: backing pixels per CSS pixel;
+// only: a test of a sprite's box x, y, size in backing pixels, null: every dot)
+function stampDots(ctx, D, side, k, s, ox, oy, only = null) {
   if (!D || !D.length) return;
-  const size = 2 * Math.ceil(12 * k), dc = COLS.dots;
+  const size = dotSize(k), dc = COLS.dots;
   for (let i = 0; i < D.length; i += dc) {
     if (D[i] !== side) continue;
+    const [bx, by] = spriteAt(D[i + 1], D[i + 2], size, s, ox, oy);
+    if (only && !only(bx, by, size)) continue;
     const key = `dot ${D[i + 3]} ${D[i + 4]} ${D[i + 5]} ${D[i + 6]} ${size} ${k}`;
     const sp = sprite(key, size, (c, m) => drawDots(c, Float32Array.of(side, m, m, D[i + 3], D[i + 4], D[i + 5], D[i + 6]), side, k));
-    ctx.drawImage(sp, Math.round((D[i + 1] + 0.5) * s + ox) - size / 2, Math.round((D[i + 2] + 0.5) * s + oy) - size / 2);
+    ctx.drawImage(sp, bx, by);
   }
 }
 
@@ -359,8 +375,14 @@ function markStale(v, full, changed) {
   for (const [name, deps] of Object.entries(LAYERS)) if (full || deps.some((d) => changed.has(d))) v.layers[name].ok = false;
 }
 
+// layer L painted whole at its next draw (not only where its markers changed)
+function forget(L) {
+  L.ok = false;
+  L.was = null;
+}
+
 function invalidate(v) {
-  for (const L of Object.values(v.layers)) L.ok = false;
+  for (const L of Object.values(v.layers)) forget(L);
 }
 
 // ------------------------------------------------------------------ views
@@ -390,9 +412,9 @@ function makeView(side, root) {
   for (const name of Object.keys(LAYERS)) {
     const canvas = document.createElement("canvas");
     canvas.width = canvas.height = 1;
-    layers[name] = { canvas, ctx: canvas.getContext("2d"), ok: false };
+    layers[name] = { canvas, ctx: canvas.getContext("2d"), ok: false, was: null }; // was: marksInputs
   }
-  return { side, wrap, c, label, loupe, ctx: c.getContext("2d"), layers, bitmap: null, s: 1, ox: 0, oy: 0 };
+  return { side, wrap, c, label, loupe, ctx: c.getContext("2d"), layers, bitmap: null, base: null, s: 1, ox: 0, oy: 0 };
 }
 
 // the PNG bytes dv (a DataView; none: nothing) as view v's image, its backing store w x h
@@ -409,6 +431,7 @@ async function loadImage(v, dv, w, h) {
   }
   v.s = 1;
   v.ox = v.oy = 0;
+  v.base = null;
   invalidate(v);
 }
 
@@ -549,12 +572,14 @@ function drawSegments(ctx, S, side, px, pal) {
 
 // match markers M in image `side`: a cross per match, coloured by its inlier flag, faded or
 // not (sprites, see stampDots; ctx in backing pixels, view transform s, ox, oy)
-function stampMarkers(ctx, M, side, faded, k, s, ox, oy) {
-  const mc = COLS.markers, mo = side === 1 ? 0 : 2;
-  const size = 2 * Math.ceil(6 * k), r = 4 * k;
+// (only: a test of a sprite's box [x, y, size] in backing pixels, null: every marker)
+function stampMarkers(ctx, M, side, faded, k, s, ox, oy, only = null) {
+  const mc = COLS.markers;
+  const size = markerSize(k), r = 4 * k;
   ctx.globalAlpha = faded ? 0.35 : 1;
   for (let i = 0; i < M.length; i += mc) {
-    const f = M[i + 4];
+    const f = M[i + 4], [bx, by] = markerBox(M, i, side, k, s, ox, oy);
+    if (only && !only(bx, by, size)) continue;
     const sp = sprite(`cross ${f} ${size} ${k}`, size, (c, m) => {
       c.lineWidth = 1.5 * k;
       c.strokeStyle = FLAG_COLOURS[f] || FLAG_COLOURS[0];
@@ -565,9 +590,16 @@ function stampMarkers(ctx, M, side, faded, k, s, ox, oy) {
       c.lineTo(m, m + r);
       c.stroke();
     });
-    ctx.drawImage(sp, Math.round((M[i + mo] + 0.5) * s + ox) - size / 2, Math.round((M[i + mo + 1] + 0.5) * s + oy) - size / 2);
+    ctx.drawImage(sp, bx, by);
   }
   ctx.globalAlpha = 1;
+}
+
+// the top-left backing pixel [x, y] of the sprite of the marker at row offset i of M in image
+// `side` (view transform s, ox, oy)
+function markerBox(M, i, side, k, s, ox, oy) {
+  const mo = side === 1 ? 0 : 2;
+  return spriteAt(M[i + mo], M[i + mo + 1], markerSize(k), s, ox, oy);
 }
 
 // the selected match (markers M: a white ring) or segment (segs S: a white band) in image
@@ -646,17 +678,35 @@ function clearLayer(v, L) {
   imageTransform(v, L.ctx);
 }
 
+// view v's image at its view transform over the background: an ImageData of the backing
+// size, drawn into the view's own canvas (which every draw then covers whole) and read back
+// once per view transform and image (v.base)
+function baseImage(v) {
+  const key = `${v.s} ${v.ox} ${v.oy} ${v.c.width} ${v.c.height}`;
+  if (v.base && v.base.key === key) return v.base.img;
+  const ctx = v.ctx;
+  ctx.setTransform(1, 0, 0, 1, 0, 0);
+  ctx.fillStyle = "#202020";
+  ctx.fillRect(0, 0, v.c.width, v.c.height);
+  ctx.setTransform(v.s, 0, 0, v.s, v.ox, v.oy);
+  ctx.imageSmoothingEnabled = v.s < 4;
+  if (v.bitmap) ctx.drawImage(v.bitmap, 0, 0);
+  ctx.setTransform(1, 0, 0, 1, 0, 0);
+  v.base = { key, img: ctx.getImageData(0, 0, v.c.width, v.c.height) };
+  return v.base.img;
+}
+
 // the still layers of view v, bottom to top, each painted into its layer L (a transparent
 // canvas of the view's size) from the scene {data, values, lines (deriveLines), spec}
 const PAINT = {
   lines(v, L, sc) {
-    // epipolar lines of every match, one backing pixel wide (rasterLines)
-    if (!L.img || L.img.width !== L.canvas.width || L.img.height !== L.canvas.height)
-      L.img = new ImageData(L.canvas.width, L.canvas.height);
-    else new Uint32Array(L.img.data.buffer).fill(0);
+    // the image (baseImage) with the epipolar lines of every match over it, one backing pixel
+    // wide and opaque (rasterLines): L.img, which drawView puts into the view's canvas as it is
+    const base = baseImage(v);
+    if (!L.img || L.img.width !== base.width || L.img.height !== base.height) L.img = new ImageData(base.width, base.height);
+    L.img.data.set(base.data);
     rasterLines(L.img, sc.data.bg_lines, COLS.lines, v.side, v.s, v.ox, v.oy);
     rasterLines(L.img, sc.lines.all, COLS.lines, v.side, v.s, v.ox, v.oy);
-    L.ctx.putImageData(L.img, 0, 0);
   },
   marks(v, L, sc, px) {
     const ctx = L.ctx, side = v.side, d = sc.data, k = density(v);
@@ -680,14 +730,105 @@ const PAINT = {
   },
 };
 
-// the still layers of view v that are not up to date, painted again (PAINT)
+// what the marks layer of view v is painted from now: the markers' and dots' rows (copies),
+// whether it shows strokes (bands, shapes), the fading and the view
+function marksInputs(v, sc) {
+  const d = sc.data;
+  return { M: d.markers.slice(), D: d.dots.slice(), strokes: d.band_lines.length + d.shapes.length > 0,
+           fade: sc.values.fade_markers, s: v.s, ox: v.ox, oy: v.oy, w: v.c.width, k: density(v) };
+}
+
+// the row offsets of A and of B (rows cols wide, compared on their first `same` values) left
+// unpaired by a walk along both that pairs equal rows in order, a mismatch resolved by the
+// nearest pair of equal rows within MAX_PARTIAL rows ahead ({a, b}; the paired rows are a
+// common subsequence), or null when more than 2 * MAX_PARTIAL rows are left unpaired
+function unpairedRows(A, B, cols, same) {
+  const eq = (i, j) => {
+    for (let t = 0; t < same; t++) if (A[i + t] !== B[j + t]) return false;
+    return true;
+  };
+  const out = { a: [], b: [] }, full = () => out.a.length + out.b.length > 2 * MAX_PARTIAL;
+  let i = 0, j = 0;
+  const skip = (da, db) => {
+    for (let t = 0; t < da; t++, i += cols) out.a.push(i);
+    for (let t = 0; t < db; t++, j += cols) out.b.push(j);
+  };
+  while (i < A.length && j < B.length && !full()) {
+    if (eq(i, j)) {
+      i += cols;
+      j += cols;
+      continue;
+    }
+    let step = null;
+    for (let d = 1; d <= MAX_PARTIAL && !step; d++)
+      for (let da = 0; da <= d && !step; da++)
+        if (i + da * cols < A.length && j + (d - da) * cols < B.length && eq(i + da * cols, j + (d - da) * cols)) step = [da, d - da];
+    if (!step) break; // no equal rows near: the rest of both unpaired
+    skip(...step);
+  }
+  skip((A.length - i) / cols, (B.length - j) / cols);
+  return full() ? null : out;
+}
+
+// the boxes [x, y, size] (boxOf(rows, i): [x, y] or false, size) of the rows of A and B left
+// unpaired (unpairedRows), pushed to out; false when too many are
+function changedBoxes(out, A, B, cols, same, boxOf, size) {
+  const u = unpairedRows(A, B, cols, same);
+  if (!u) return false;
+  for (const [R, rows] of [[A, u.a], [B, u.b]])
+    for (const i of rows) {
+      const at = boxOf(R, i);
+      if (at) out.push([at[0], at[1], size]);
+    }
+  return true;
+}
+
+// the sprite boxes [x, y, size] (backing pixels) of view v where the marks layer painted from
+// `was` (marksInputs) differs from the scene now: the markers (point and flag) and dots added,
+// removed or changed (unpairedRows), or null when the layer is to be painted whole: painted
+// from another view or fading since, strokes then or now, or too many sprites changed
+function changedSpriteBoxes(v, sc, was) {
+  const now = marksInputs(v, sc), k = now.k;
+  if (!was || was.strokes || now.strokes || ["fade", "s", "ox", "oy", "w", "k"].some((key) => was[key] !== now[key])) return null;
+  const boxes = [];
+  const marker = (M, i) => markerBox(M, i, v.side, k, v.s, v.ox, v.oy);
+  const dot = (D, i) => D[i] === v.side && spriteAt(D[i + 1], D[i + 2], dotSize(k), v.s, v.ox, v.oy);
+  const ok = changedBoxes(boxes, was.M, now.M, COLS.markers, 5, marker, markerSize(k)) &&
+    changedBoxes(boxes, was.D, now.D, COLS.dots, COLS.dots, dot, dotSize(k));
+  return ok ? boxes : null;
+}
+
+// the marks layer L of view v painted again inside `boxes` ([x, y, size], backing pixels) only:
+// cleared there and every marker, then every dot, whose sprite meets one stamped again in
+// order, clipped to them; sprites sit at whole pixels, so the pixels come out as a whole paint's
+function repaintSprites(v, L, sc, boxes) {
+  const ctx = L.ctx, k = density(v), d = sc.data;
+  const meets = (x, y, n) => boxes.some(([bx, by, m]) => x < bx + m && bx < x + n && y < by + m && by < y + n);
+  ctx.save();
+  ctx.setTransform(1, 0, 0, 1, 0, 0);
+  ctx.beginPath();
+  for (const [x, y, n] of boxes) ctx.rect(x, y, n, n);
+  ctx.clip();
+  for (const [x, y, n] of boxes) ctx.clearRect(x, y, n, n);
+  stampMarkers(ctx, d.markers, v.side, sc.values.fade_markers, k, v.s, v.ox, v.oy, meets);
+  stampDots(ctx, d.dots, v.side, k, v.s, v.ox, v.oy, meets);
+  ctx.restore();
+}
+
+// the still layers of view v that are not up to date, painted again (PAINT); the marks layer
+// only where its sprites changed when it shows no strokes (changedSpriteBoxes)
 function renderLayers(v, scene) {
   const px = density(v) / v.s; // one CSS pixel in image pixels
   for (const name of Object.keys(LAYERS)) {
     const L = v.layers[name];
     if (L.ok) continue;
-    clearLayer(v, L);
-    PAINT[name](v, L, scene, px);
+    const boxes = name === "marks" ? changedSpriteBoxes(v, scene, L.was) : null;
+    if (boxes) repaintSprites(v, L, scene, boxes);
+    else {
+      clearLayer(v, L);
+      PAINT[name](v, L, scene, px);
+    }
+    if (name === "marks") L.was = marksInputs(v, scene);
     L.ok = true;
   }
 }
@@ -746,13 +887,8 @@ function drawView(v, scene, live) {
   renderLayers(v, scene);
   const ctx = v.ctx, px = density(v) / v.s, f = scene.values.F;
   ctx.setTransform(1, 0, 0, 1, 0, 0);
-  ctx.fillStyle = "#202020";
-  ctx.fillRect(0, 0, v.c.width, v.c.height);
-  ctx.setTransform(v.s, 0, 0, v.s, v.ox, v.oy);
-  ctx.imageSmoothingEnabled = v.s < 4;
-  if (v.bitmap) ctx.drawImage(v.bitmap, 0, 0);
-  ctx.setTransform(1, 0, 0, 1, 0, 0);
-  for (const L of Object.values(v.layers)) ctx.drawImage(L.canvas, 0, 0);
+  ctx.putImageData(v.layers.lines.img, 0, 0); // the image and the lines: opaque, as a composite of them
+  for (const name of ["marks", "top"]) ctx.drawImage(v.layers[name].canvas, 0, 0);
   imageTransform(v, ctx);
   const h = live.hover && live.hover.side !== v.side ? hoverLine(f, live.hover, live.sz, scene.spec.hover_rgb) : null;
   if (h) {
@@ -940,7 +1076,7 @@ function render({ model, el }) {
     const t0 = performance.now();
     views.forEach((v) => {
       if (side !== undefined && side !== null && v.side !== side) return;
-      if (layer) v.layers[layer].ok = false;
+      if (layer) forget(v.layers[layer]);
       else invalidate(v);
       drawView(v, scene, live());
       v.ctx.getImageData(0, 0, 1, 1);
