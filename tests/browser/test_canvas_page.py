@@ -217,3 +217,50 @@ def test_segments_are_coloured_and_numbered_by_pair(setup, shots):
             )
             assert np.abs(np.asarray(got) - pal[k]).max() <= 40, (side, k, got, pal[k])
     cp.page.locator(".ex-root").screenshot(path=str(shots.folder / "app_segments.png"))
+
+
+_DIGEST = """const frames = () => new Promise((ok) => requestAnimationFrame(() => requestAnimationFrame(ok)));
+  const digest = () => [...root.querySelectorAll('.ex-left, .ex-right, .ex-loupe')].map((c) => {
+    const d = new Uint32Array(c.getContext('2d').getImageData(0, 0, c.width, c.height).data.buffer);
+    let h = 2166136261 >>> 0;
+    for (let i = 0; i < d.length; i++) h = Math.imul(h ^ d[i], 16777619) >>> 0;
+    return h; });"""
+
+
+def test_the_partial_repaint_of_an_answer_equals_a_full_redraw(setup):
+    """canvas.js repaints only what an answer changed (the sprites whose rows changed, the lines
+    over a cached image: docs/app.md); after each edit the pixels of both images equal those
+    of a full redraw of every layer (``root.explorerRedraw()``), lines of every match on."""
+    cp, panel = setup
+    c = panel.controller
+    from explorer.synthetic import random_scene
+
+    s = random_scene(300, rng=np.random.default_rng(7), image_size=tuple(c.state.image_sizes[0]), noise=0.5)
+    c.set_matches(s.x1, s.x2)  # a general scene: F is estimated, so every match has its line
+    panel.all_lines.value = True
+    cp.page.mouse.move(5, 780)  # no hover line
+    edits = [
+        lambda: c.add_match((250.0, 250.0), (258.0, 251.0)),
+        lambda: c.move_point(3, 2, 100.0, 120.0),
+        lambda: c.delete_match(10),
+        lambda: c.select("match", 4),
+        lambda: c.undo(),
+        lambda: c.select(None),
+        lambda: c.add_match((40.0, 400.0), (47.0, 402.0)),
+    ]
+    compared = 0
+    for edit in edits:
+        edit()
+        cp.pump()
+        after, full = cp.page.evaluate(
+            f"""async () => {{ const root = window.root; {_DIGEST}
+              await frames(); const a = digest(); root.explorerRedraw(); await frames(); return [a, digest()]; }}"""
+        )
+        assert after == full, f"after {compared} edits the repainted canvases differ from a full redraw"
+        compared += 1
+    assert compared == len(edits) and int(cp.js("return Number(root.dataset.nLines);")) > 500
+    panel.all_lines.value = False
+    c.set_matches(np.zeros((0, 2)), np.zeros((0, 2)))
+    c.undo()
+    c.undo()
+    cp.pump()
