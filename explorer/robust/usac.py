@@ -26,6 +26,9 @@ from explorer.robust.sampling import distinct_subsets, trials_needed
 from explorer.robust.scores import make_score
 
 LO_ROUNDS = 3
+#: Minimal models of least cost kept for the closing local optimisations (:func:`_closing`):
+#: as many as every batch scores on all matches at least (``PRUNE_PROBES``).
+CLOSING_POOL = 8
 
 
 class UsacKernel(Protocol):
@@ -70,6 +73,7 @@ class UsacOptions:
     lo_sample: int = 14
     irls: int = 4
     degeneracy: bool = True
+    closing: int = 0
 
 
 @dataclass
@@ -119,7 +123,17 @@ PRUNE_MIN = 100
 
 def _best_of(kernel, score, cand, bound: float, halves):
     """(j, cost): the model of ``cand`` of least cost on all matches (the first on ties, the
-    same cost to the bit as :func:`model_costs`), or None when none costs less than ``bound``.
+    same cost to the bit as :func:`model_costs`), or None when none costs less than ``bound``
+    (from :func:`_scored`)."""
+    probes, full = _scored(kernel, score, cand, bound, halves)
+    j = int(np.argmin(full))
+    return (int(probes[j]), float(full[j])) if full[j] < bound else None
+
+
+def _scored(kernel, score, cand, bound: float, halves):
+    """(indices (K,), costs (K,)): the models of ``cand`` whose cost on all matches was
+    computed, in increasing index order; they include every model that costs less than
+    ``bound`` and the one of least cost.
 
     Exact pruning: a cost is a sum of non-negative losses, so a model whose cost on the
     first half of the matches already exceeds the bound cannot win. Without a bound (the
@@ -128,9 +142,7 @@ def _best_of(kernel, score, cand, bound: float, halves):
     matches (the same float32 residuals, computed for at least 3 models at once as the full
     scoring does). No random numbers are drawn."""
     if len(cand) <= PRUNE_PROBES or halves is None:
-        c = model_costs(kernel, score, cand)
-        j = int(np.argmin(c))
-        return (j, float(c[j])) if c[j] < bound else None
+        return np.arange(len(cand)), model_costs(kernel, score, cand)
     first, second = halves
     loss_a = losses(kernel, score, cand, first)
     part = loss_a.sum(axis=1)
@@ -145,9 +157,7 @@ def _best_of(kernel, score, cand, bound: float, halves):
         )
         probes, full = np.r_[probes, rest], np.r_[full, extra.sum(axis=1)]
     order = np.argsort(probes, kind="stable")
-    probes, full = probes[order], full[order]
-    j = int(np.argmin(full))
-    return (int(probes[j]), float(full[j])) if full[j] < bound else None
+    return probes[order], full[order]
 
 
 def _at_least_3(rest, probes):
@@ -253,13 +263,63 @@ def _new_best(kernel, score, model, cost, sample, options, rng, counters):
     return model, cost
 
 
+class _Pool:
+    """The ``size`` minimal models of least cost on all matches seen so far (only those whose
+    full cost a batch computed: :func:`_scored`), with their samples; ``tried`` marks the
+    ones that already went through :func:`_new_best` in the loop."""
+
+    def __init__(self, size: int):
+        self.size, self.items = size, []  # [cost, model, sample, tried], in increasing cost
+
+    def add(self, costs, models, samples) -> None:
+        if not self.size:
+            return
+        worst = self.items[-1][0] if len(self.items) == self.size else np.inf
+        for i in np.flatnonzero(costs < worst):
+            self.items.append([float(costs[i]), models[i], samples[i], False])
+        self.items.sort(key=lambda item: item[0])
+        del self.items[self.size :]
+
+    def mark(self, cost: float, sample) -> None:
+        """Mark the model of ``cost`` from ``sample`` tried."""
+        for item in self.items:
+            if item[0] == cost and np.array_equal(item[2], sample):
+                item[3] = True
+
+
+def _closing(kernel, score, pool, best, best_cost, options, rng, counters):
+    """(model, cost): the best of ``best`` and of the untried models of ``pool``, each through
+    :func:`_new_best` (degeneracy, then LO, re-verified).
+
+    LO runs in the loop only on a minimal model that beats the best model, whose cost LO has
+    already lowered; on few matches, where the cost of a minimal model says little, an
+    all-inlier minimal model seldom does so (on a real pair of 29 matches and 15 inliers, 5 %
+    of them beat a locally optimised wrong consensus of 14), and the stopping rule, which
+    counts all-inlier samples, then ends a run that never gave LO one of them. LO from the
+    run's least-cost minimal models gives them that chance. Only models within the loss of
+    ``sample_size`` outliers of the best go through it: a minimal model fits its own sample
+    exactly, so its cost can be lower than a locally optimised one's by up to that much on
+    the sample alone, and a cost within it says nothing against the model; a wider gap does
+    (on hundreds of matches the gap is tens to hundreds of outliers' loss, so there the
+    closing costs nothing)."""
+    margin = kernel.sample_size * float(score.loss(np.array([np.inf]))[0])  # k outliers' loss
+    for cost, model, sample, tried in list(pool.items):
+        if tried or not cost < best_cost + margin:
+            continue
+        got = _new_best(kernel, score, model, cost, sample, options, rng, counters)
+        if got is not None and got[1] < best_cost:
+            best, best_cost = got
+    return best, best_cost
+
+
 def usac_loop(kernel, score, options: UsacOptions, rng: np.random.Generator, control: Control | None = None):
-    """Run the loop; a :class:`UsacOutcome` whose model is None when no sample gave a
-    usable one (its counters say whether they were all degenerate)."""
+    """Run the loop, then :func:`_closing`; a :class:`UsacOutcome` whose model is None when no
+    sample gave a usable one (its counters say whether they were all degenerate)."""
     control = control or Control(total=options.max_iter)
     control.total = options.max_iter
     best, best_cost, done, needed = None, np.inf, 0, options.max_iter
     counters = {"degenerate": 0, "local_optimizations": 0}
+    pool = _Pool(options.closing)
     h = kernel.n // 2
     halves = (np.arange(h), np.arange(h, kernel.n)) if kernel.n >= 2 * PRUNE_MIN else None
     while done < needed:
@@ -269,9 +329,11 @@ def usac_loop(kernel, score, options: UsacOptions, rng: np.random.Generator, con
         valid &= kernel.check_sample(models, idx)
         which = np.nonzero(valid)
         cand, which = _screen(kernel, score, models[valid], which, best_cost, options, rng)
-        found = _best_of(kernel, score, cand, best_cost, halves) if len(cand) else None
-        if found is not None:
-            j, c_j = found
+        probes, full = _scored(kernel, score, cand, best_cost, halves) if len(cand) else ((), np.array([np.inf]))
+        pool.add(full, cand[probes], idx[which[0][probes]]) if len(cand) else None
+        if full.min() < best_cost:
+            c_j, j = float(full.min()), int(probes[int(np.argmin(full))])
+            pool.mark(c_j, idx[which[0][j]])
             got = _new_best(kernel, score, cand[j], c_j, idx[which[0][j]], options, rng, counters)
             if got is not None and got[1] < best_cost:
                 best, best_cost = got
@@ -280,4 +342,5 @@ def usac_loop(kernel, score, options: UsacOptions, rng: np.random.Generator, con
                 needed = min(options.max_iter, max(options.min_iter, k))
         control.total = needed
         control.step(min(done, needed))
+    best, best_cost = _closing(kernel, score, pool, best, best_cost, options, rng, counters)
     return UsacOutcome(best, best_cost, done, counters)

@@ -30,7 +30,7 @@ from explorer.geometry.fundamental.usac_kernel import UsacFundamentalKernel
 from explorer.geometry.plane_search import plane_support
 from explorer.robust.scores import make_score
 from explorer.robust.sigma_consensus import sigma_consensus
-from explorer.robust.usac import UsacOptions, local_optimization, model_costs, usac_loop
+from explorer.robust.usac import CLOSING_POOL, UsacOptions, local_optimization, model_costs, usac_loop
 
 #: The recovery runs on a plane of this share of the best model's inliers or more; the search
 #: finds such a plane with the estimator's ``confidence`` (eq. 30: 107 samples at 0.999).
@@ -154,6 +154,7 @@ def usac(
         max_iter=max_iter,
         local_optimization=local_optimization,
         degeneracy=degeneracy,
+        closing=CLOSING_POOL,
     )
     out = usac_loop(kernel, sc, opts, rng, control)
     if out.model is None:
