@@ -10,7 +10,10 @@ a match to the variety x2^T F x1 = 0):
 * ``mask_threshold`` (default: ``threshold``) sets the returned inlier mask.
 
 Exact duplicate matches are counted once (sampling, scores, the stopping rule) and
-reported. The best model is checked for a dominant plane once more at the end (the
+reported. After the loop, the run's least-cost minimal models within 7 outliers' loss of the
+best go through degeneracy and local optimisation too (:func:`explorer.robust.usac._closing`:
+on few matches an all-inlier minimal model seldom beats a locally optimised wrong
+consensus, so the loop's LO never sees it). The best model is checked for a dominant plane once more at the end (the
 minimal-sample test of DEGENSAC misses planes that only the whole consensus shows): when a
 homography transfers half or more of its inliers, the plane-and-parallax recovery runs on
 it with a larger sample and local optimisation; the better model is kept. Finally the
