@@ -10,7 +10,10 @@ a match to the variety x2^T F x1 = 0):
 * ``mask_threshold`` (default: ``threshold``) sets the returned inlier mask.
 
 Exact duplicate matches are counted once (sampling, scores, the stopping rule) and
-reported. The best model is checked for a dominant plane once more at the end (the
+reported. After the loop, the run's least-cost minimal models within 7 outliers' loss of the
+best go through degeneracy and local optimisation too (:func:`explorer.robust.usac._closing`:
+on few matches an all-inlier minimal model seldom beats a locally optimised wrong
+consensus, so the loop's LO never sees it). The best model is checked for a dominant plane once more at the end (the
 minimal-sample test of DEGENSAC misses planes that only the whole consensus shows): when a
 homography transfers half or more of its inliers, the plane-and-parallax recovery runs on
 it with a larger sample and local optimisation; the better model is kept. Finally the
@@ -30,7 +33,7 @@ from explorer.geometry.fundamental.usac_kernel import UsacFundamentalKernel
 from explorer.geometry.plane_search import plane_support
 from explorer.robust.scores import make_score
 from explorer.robust.sigma_consensus import sigma_consensus
-from explorer.robust.usac import UsacOptions, local_optimization, model_costs, usac_loop
+from explorer.robust.usac import CLOSING_POOL, UsacOptions, local_optimization, model_costs, usac_loop
 
 #: The recovery runs on a plane of this share of the best model's inliers or more; the search
 #: finds such a plane with the estimator's ``confidence`` (eq. 30: 107 samples at 0.999).
@@ -154,6 +157,7 @@ def usac(
         max_iter=max_iter,
         local_optimization=local_optimization,
         degeneracy=degeneracy,
+        closing=CLOSING_POOL,
     )
     out = usac_loop(kernel, sc, opts, rng, control)
     if out.model is None:
