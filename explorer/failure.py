@@ -87,6 +87,16 @@ class Undetermined:
         return False
 
 
+def undetermined_reason(method: str, out) -> str | None:
+    """The reason of a method step's :class:`Undetermined` output, None for its result dict;
+    TypeError for anything else (a method's bug, never a user's data)."""
+    if isinstance(out, Undetermined):
+        return out.reason
+    if not isinstance(out, dict):
+        raise TypeError(f"{method}: its step returned a {type(out).__name__}, not a dict or Undetermined")
+    return None
+
+
 class EstimationSuccess:
     """Base of every successful result: truthy, ``success`` True (the counterpart of
     :class:`EstimationFailure`, so callers test ``if result:``).

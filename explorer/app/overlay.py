@@ -229,20 +229,20 @@ class _EpipolarRows:
     :func:`line_rows`) or, with ``in_canvas``, points for the canvas to draw from F (``epi``)."""
 
     def __init__(self, F, size: dict, in_canvas: bool):
-        self.F, self.size, self.in_canvas = F, size, in_canvas
+        from explorer import epipolar_lines  # at use, not at import (as build_overlay had it)
+
+        self.F, self.size, self.in_canvas, self._epipolar_lines = F, size, in_canvas, epipolar_lines
         self.lines, self.bg, self.epi = [], [], []
 
     def add(self, side: int, pts, rgb, *, background: bool = False) -> None:
         """The lines in the other image of points ``pts`` (n, 2) of image ``side``."""
-        from explorer import epipolar_lines
-
         if self.F is None or not len(pts):
             return
         if self.in_canvas:
             self.epi.append(np.c_[np.full(len(pts), side), pts, np.tile(rgb, (len(pts), 1))])
             return
         out = self.bg if background else self.lines
-        out.append(line_rows(3 - side, epipolar_lines(self.F, pts, from_image=side), self.size[3 - side], rgb))
+        out.append(line_rows(3 - side, self._epipolar_lines(self.F, pts, from_image=side), self.size[3 - side], rgb))
 
 
 def _marks_and_lines(controller, H, epi: _EpipolarRows, marks: list, all_lines: bool, flags) -> None:

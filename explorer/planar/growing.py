@@ -300,7 +300,7 @@ def _grow(mode, inputs, options, K1, K2, rng, progress, cancel) -> PlaneGrowth:
     """One run of either mode on checked options: the run's settings, the mode's steps, the
     planes' decomposition and common motion with K1, K2."""
     t0 = time.perf_counter()
-    o = GrowthOptions() if options is None else GrowthOptions.merged(options, {})
+    o = GrowthOptions.merged(options, {})  # the defaults for None; ValueError for a non-options
     K1, K2 = _intrinsics(K1, K2)
     energy = mode == "grouping" and o.grouping == "energy"
     control, gate = Control(progress, cancel, total=o.hypotheses * o.max_planes), chi2_quantile(o.confidence, 2)

@@ -24,7 +24,7 @@ from typing import ClassVar
 import numpy as np
 
 from explorer import _validate as v
-from explorer.failure import EstimationFailure, EstimationSuccess, Undetermined, estimator_of
+from explorer.failure import EstimationFailure, EstimationSuccess, Undetermined, estimator_of, undetermined_reason
 from explorer.geometry.homogeneous import normalize_matrix
 from explorer.planar.primitives import Primitives, as_primitives, design, normalizing_transforms, residuals, transform
 from explorer.planar.usac_homography import usac_homography
@@ -374,10 +374,9 @@ def estimate_homography(
                 out = _run(
                     prim, method, gen, control, threshold, confidence, max_iter, n_samples, sigma, gate_confidence
                 )
-            if isinstance(out, Undetermined):
-                return EstimationFailure(method, out.reason, time.perf_counter() - t0)
-            if not isinstance(out, dict):  # a method's bug, never a user's data
-                raise TypeError(f"{method}: its step returned a {type(out).__name__}, not a dict or Undetermined")
+            reason = undetermined_reason(method, out)
+            if reason is not None:
+                return EstimationFailure(method, reason, time.perf_counter() - t0)
             return _finish(prim, method, out, t0)
     except Cancelled as exc:
         return EstimationFailure(method, str(exc), time.perf_counter() - t0)

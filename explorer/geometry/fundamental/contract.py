@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from explorer import _validate as v
-from explorer.failure import EstimationFailure, Undetermined
+from explorer.failure import EstimationFailure, undetermined_reason
 from explorer.geometry.epipolar import symmetric_residuals
 from explorer.geometry.fundamental.configuration import configuration_problem, dominant_plane, planar_degeneracy
 from explorer.geometry.fundamental.design import Normalization, normalization, sharing_normalization, svd3
@@ -91,10 +91,9 @@ def run_estimator(method: str, spec: MethodSpec, x1, x2, rng, options: dict):
             if problem:
                 return fail(problem)
             out = spec.run(x1, x2, gen, control, **opts)
-            if isinstance(out, Undetermined):
-                return fail(out.reason)
-            if not isinstance(out, dict):  # a method's bug, never a user's data
-                raise TypeError(f"{method}: its step returned a {type(out).__name__}, not a dict or Undetermined")
+            reason = undetermined_reason(method, out)
+            if reason is not None:
+                return fail(reason)
             return check_fundamental(method, out, x1, x2, gen, check, opts, t0)
     except Cancelled as exc:
         return fail(str(exc))
