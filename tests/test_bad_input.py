@@ -217,6 +217,7 @@ def test_read_only_arrays_are_taken_without_a_warning(method):
         assert explorer.estimate_fundamental(x1, x2, method, rng=0)
 
 
+@pytest.mark.slow
 def test_every_f_and_h_result_shares_one_interface():
     x1, x2 = explorer.load_pair("corridor").tentative()
     coincident = np.tile([[10.0, 20.0]], (30, 1))

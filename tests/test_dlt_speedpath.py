@@ -152,6 +152,7 @@ def _dlt_matches(rng, n, kind):
     return x1, x2
 
 
+@pytest.mark.slow
 @settings(max_examples=100, deadline=None)
 @given(st.integers(4, 800), st.sampled_from(["exact", "noisy", "random", "line"]), st.integers(0, 2**32 - 1))
 def test_normalized_dlt_by_dsyevd_is_numpys_eigh(n, kind, seed):
@@ -199,6 +200,7 @@ def _use_slow(monkeypatch):
     assert usac_kernel.dlt_homographies is dlt.dlt_homographies
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("method", ["usac", "ransac"])
 def test_estimators_give_the_same_results_with_the_slow_dlt(method, monkeypatch):
     from explorer.planar.homography import estimate_homography

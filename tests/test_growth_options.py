@@ -23,6 +23,7 @@ def _same(a, b):
         np.testing.assert_array_equal(p.H, q.H)
 
 
+@pytest.mark.slow
 def test_an_options_object_gives_the_run_of_its_keywords(scene):
     x1, x2, _ = scene
     kw = {"sigma": 0.5, "hypotheses": 20, "max_planes": 3, "record": True}

@@ -376,6 +376,7 @@ def test_fuzz_any_value_at_any_key_raises_only_value_error(rich, key, value):
     _use(folder)
 
 
+@pytest.mark.slow
 @settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(data=st.binary(max_size=300) | st.text(max_size=300).map(str.encode))
 def test_fuzz_any_bytes_as_manifest_or_matches_raise_only_value_error(rich, data):

@@ -6,6 +6,7 @@ MAX_SAMPLES (100,000) samples, as for F. The old cap of 10,000 cut the stopping 
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 import explorer
 from explorer._validate import MAX_SAMPLES
@@ -22,6 +23,7 @@ def _transfer_rms(H, g1, g2):
     return float(np.sqrt(np.mean(np.sum((y[:, :2] / y[:, 2:] - g2) ** 2, axis=1))))
 
 
+@pytest.mark.slow
 def test_ninety_percent_outliers_find_the_plane_on_every_seed():
     for seed in range(6):  # with the old cap, all six succeed with probability 0.53^6 = 2 %
         sc, g1, g2 = _scene(seed)

@@ -11,6 +11,7 @@ consensus. The code before the closing had 8 such scenes of these 60, it has 3.
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -28,6 +29,7 @@ def _scene(k, n=40, outliers=0.6):
     return random_scene(n, rng=np.random.default_rng((5, n, k)), noise=SIGMA, outlier_fraction=outliers)
 
 
+@pytest.mark.slow
 def test_tiny_sets_find_the_consensus():
     wrong = 0
     for k in range(60):
@@ -39,6 +41,7 @@ def test_tiny_sets_find_the_consensus():
     assert wrong <= 4
 
 
+@pytest.mark.slow
 @settings(max_examples=15, deadline=None)
 @given(st.integers(0, 2**32 - 1), st.sampled_from([30, 60, 300]))
 def test_the_closing_never_raises_the_cost_and_leaves_the_loop_alone(seed, n):
