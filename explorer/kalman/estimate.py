@@ -17,11 +17,12 @@ from explorer.failure import EstimationFailure
 from explorer.geometry.homogeneous import normalize_matrix
 from explorer.kalman.batch_equations import params_to_matrix
 from explorer.kalman.filter_inputs import as_line_array, frame, line_covs, line_meas, line_side, to_frame
-from explorer.kalman.implicit_ekf import ImplicitEKF, UndefinedAtEstimate, UpdateRecord
+from explorer.kalman.implicit_ekf import RANK_TOL, ImplicitEKF, UndefinedAtEstimate, UpdateRecord
 from explorer.kalman.measurements import line_measurement, point_measurement
-from explorer.kalman.parameters import D_VEC_A, reparameterize
+from explorer.kalman.parameters import D_VEC_A, reparameterize, reparameterize_information
 from explorer.kalman.priors import parse_prior
 from explorer.kalman.result import METHOD, KalmanHomographyResult, MatchRecord
+from explorer.kalman.square_root import information_root
 
 LINE_EQUATIONS = ("auto", "eq6", "endpoints1", "endpoints2")
 
@@ -87,14 +88,28 @@ def _start(prior, meas, pairs, T1, T2):
     """The filter at its start: the prior in the normalized frames, else the information form
     at the linear least squares of all the primitives; a failure's reason (str) when neither."""
     if prior is not None:
-        rep = reparameterize(*prior, T2, np.linalg.inv(T1))
-        if rep is None:
-            return "the prior maps the centre of image 1 to infinity (a33 = 0 after normalization)"
-        return ImplicitEKF(*rep)
+        return _prior_start(*prior, T2, np.linalg.inv(T1))
     a_lin = _linear_start(meas, pairs)
     if a_lin is None:
         return "the primitives do not determine A (not projectively independent, e.g. collinear points)"
     return ImplicitEKF.from_information(a_lin)
+
+
+def _prior_start(a0, S0, L, R):
+    """The filter started from the prior (a0, S0) in pixels, moved to the normalized frames
+    by B = L A R. A prior regular in pixels enters as its information (eq. 26), mapped
+    without inverting the normalized covariance, whose condition number the change of frame
+    multiplies (:func:`~explorer.kalman.parameters.reparameterize_information`); a singular
+    one as its covariance (exactly known directions). A failure's reason (str) when the
+    prior maps the centre of image 1 to infinity."""
+    root = information_root(S0, RANK_TOL)
+    if root is None:
+        rep = reparameterize(a0, S0, L, R)
+    else:
+        rep = reparameterize_information(a0, root.T @ root, L, R)
+    if rep is None:
+        return "the prior maps the centre of image 1 to infinity (a33 = 0 after normalization)"
+    return ImplicitEKF(*rep) if root is None else ImplicitEKF.from_information(*rep)
 
 
 def kalman_homography(

@@ -13,10 +13,14 @@ criterion (27); :func:`batch_weighted_least_squares` minimizes (27) directly, re
 until convergence, to check the equivalence. Measurements are gated with the generalized
 Mahalanobis distance (eq. 28) and its chi-square threshold (eq. 29).
 
-Two starts are supported: a prior (â_0, S_0) (covariance form, :class:`ImplicitEKF`), and
-no prior at all, S_0^-1 = 0 (:meth:`ImplicitEKF.from_information`): the filter then runs
-in the information form (eq. 26) until the accumulated information S^-1 has full rank, and
-switches to the covariance form from there. Only numpy and scipy.special are used.
+Two starts are supported: a prior (â_0, S_0) (:class:`ImplicitEKF`), and no prior at all,
+S_0^-1 = 0 (:meth:`ImplicitEKF.from_information`). Either way the filter runs in the
+information form (eq. 26), kept as a square root of S^-1 (:mod:`explorer.kalman.square_root`),
+which stays accurate with a vague prior (S_0 = 1e8 I) where the covariance form (25) loses
+its digits; until the information has full rank the state is the minimizer of (27) nearest
+to â_0. Only a singular covariance (a prior with exactly known directions, or an exact
+measurement) has no information form: the filter then runs in the covariance form, eq. (25)
+in Joseph's form. Only numpy and scipy are used.
 """
 
 from __future__ import annotations
@@ -28,6 +32,7 @@ import numpy as np
 
 from explorer._validate import probability, real_array
 from explorer.kalman.batch_filter import chi2_quantile
+from explorer.kalman.square_root import information_root, noise_root, root_covariance, root_solve, root_update
 
 RANK_TOL = 1e-12
 
@@ -246,16 +251,20 @@ class ImplicitEKF:
     S0 : (n, n)  its covariance S_0 (symmetric PSD; singular directions stay fixed, a huge
         S_0 approximates "no prior" -- :meth:`from_information` gives it exactly).
     rank_tol : float  relative eigenvalue tolerance for ranks and pseudo-inverses.
+
+    A regular S_0 starts the information form (eq. 26, as the square root R of S^-1,
+    :mod:`explorer.kalman.square_root`); a singular one (smallest eigenvalue at most
+    ``rank_tol`` times the largest) the covariance form (eq. 25, Joseph's form).
     """
 
     def __init__(self, a0, S0, *, rank_tol: float = RANK_TOL):
         a = as_vector(a0, "a0")
         self._a = a.copy()
         self._S = as_covariance(S0, "S0", a.size).copy()
-        self._P = None  # information matrix S^-1, only while in the information form
-        self._z = None  # information vector (P0 a0 + sum M^T W^-1 y)
-        self._a_ref = None
         self.rank_tol = float(rank_tol)
+        self._R = information_root(self._S, self.rank_tol)  # S^-1 = R^T R; None: covariance form
+        self._z = None  # information vector (P0 a0 + sum M^T W^-1 y), only while undetermined
+        self._a_ref = None
 
     @classmethod
     def from_information(cls, a0, information=None, *, rank_tol: float = RANK_TOL) -> ImplicitEKF:
@@ -269,8 +278,11 @@ class ImplicitEKF:
         """
         a = as_vector(a0, "a0")
         P = np.zeros((a.size, a.size)) if information is None else as_covariance(information, "information", a.size)
+        w, V = np.linalg.eigh(P)
         obj = cls.__new__(cls)
-        obj._a, obj._S, obj._P, obj._z = a.copy(), None, P.copy(), P @ a
+        obj._a, obj._S = a.copy(), None
+        obj._R = np.linalg.qr(V.T * np.sqrt(np.maximum(w, 0.0))[:, None], mode="r")
+        obj._z = obj._info() @ a  # the information vector of R itself: â_0 is its minimizer
         obj._a_ref, obj.rank_tol = a.copy(), float(rank_tol)
         obj._maybe_switch()
         return obj
@@ -289,7 +301,7 @@ class ImplicitEKF:
     @property
     def information(self) -> np.ndarray:
         """The information matrix S^-1 (n, n) (a pseudo-inverse if S is singular)."""
-        return self._P.copy() if self._S is None else _psd_pinv(self._S, self.rank_tol)[0]
+        return self._info() if self._R is not None else _psd_pinv(self._S, self.rank_tol)[0]
 
     @property
     def n(self) -> int:
@@ -308,16 +320,21 @@ class ImplicitEKF:
         return obj
 
     # -- internals
+    def _info(self) -> np.ndarray:
+        """The information P = R^T R (n, n) of the information form."""
+        return self._R.T @ self._R
+
     def _maybe_switch(self):
-        """Leave the information form once P has full rank (S = P^-1, â = argmin (27))."""
-        w, V = np.linalg.eigh(0.5 * (self._P + self._P.T))
+        """Once the information P has full rank: S = P^-1 and â = argmin (27)."""
+        P = self._info()
+        w, _ = np.linalg.eigh(P)
         if w[-1] > 0 and w[0] > self.rank_tol * w[-1]:
-            self._S = (V / w) @ V.T
-            self._a = self._a_ref + self._S @ (self._z - self._P @ self._a_ref)
-            self._P = self._z = self._a_ref = None
+            self._S = root_covariance(self._R)
+            self._a = self._a_ref + self._S @ (self._z - P @ self._a_ref)
+            self._z = self._a_ref = None
         else:
-            Pp, _ = _psd_pinv(self._P, self.rank_tol)
-            self._a = self._a_ref + Pp @ (self._z - self._P @ self._a_ref)
+            Pp, _ = _psd_pinv(P, self.rank_tol)
+            self._a = self._a_ref + Pp @ (self._z - P @ self._a_ref)
 
     def _linearize(self, meas: Measurement, linearize_at):
         """Residual r (prediction of f at â), ∂f/∂x, ∂f/∂a, W, and the linear y (eq. 22)."""
@@ -339,14 +356,15 @@ class ImplicitEKF:
             Qp, q = _psd_pinv(Q, self.rank_tol)
             d = max(float(r @ Qp @ r), 0.0)
         else:  # information form: project out what undetermined parameters can absorb
-            w, V = np.linalg.eigh(0.5 * (self._P + self._P.T))
+            P = self._info()
+            w, V = np.linalg.eigh(P)
             null = V[:, w <= self.rank_tol * w[-1]] if w[-1] > 0 else V
             Uc = np.eye(r.size)  # basis of the components of f that the data so far can test
             if null.shape[1]:
                 U, s, _ = np.linalg.svd(fa @ null)
                 k = int(np.sum(s > self.rank_tol * max(s[0], np.abs(fa).max(initial=0.0))))
                 Uc = U[:, k:]
-            Pp, _ = _psd_pinv(self._P, self.rank_tol)
+            Pp, _ = _psd_pinv(P, self.rank_tol)
             Qr = Uc.T @ (W + fa @ Pp @ fa.T) @ Uc
             Qrp, q = _psd_pinv(0.5 * (Qr + Qr.T), self.rank_tol)
             rr = Uc.T @ r
@@ -373,12 +391,18 @@ class ImplicitEKF:
     def update(self, meas: Measurement, *, linearize_at=None, confidence: float = 0.95) -> UpdateRecord:
         """Use ``meas`` unconditionally: linearization (21)-(22), gain (24), update (23).
 
-        The covariance (25), S_i = (I - K M) S_{i-1}, is computed in the equivalent Joseph
-        form (I - K M) S (I - K M)^T + K W K^T, which stays symmetric positive semi-definite
-        under rounding. ``linearize_at`` (n,) linearizes f there instead of at â_{i-1}
-        (an iterated filter; its fixed point is the batch minimizer of (27)). In the
-        information form the update is eq. (26) with the information vector, and f is
-        linearized at â_0 (the state's undetermined components are arbitrary).
+        The information form updates the square root of S^-1 (eq. 26) and the estimate by
+        â_i = â_{i-1} + S_i M^T W^-1 (y - M â_{i-1}), eq. (23) with the gain of (24) in its
+        equivalent form K = S_i M^T W^-1 (:mod:`explorer.kalman.square_root`): accurate
+        whatever the prior's scale. While the information is rank deficient, the estimate
+        is the minimizer of (27) nearest to â_0, from the information vector, and f is
+        linearized at â_0 (the state's undetermined components are arbitrary). In the
+        covariance form (a singular S), (25), S_i = (I - K M) S_{i-1}, is computed in the
+        equivalent Joseph form (I - K M) S (I - K M)^T + K W K^T, which stays symmetric
+        positive semi-definite under rounding; a measurement with an exact component
+        (W singular where M is not) moves a determined filter to that form.
+        ``linearize_at`` (n,) linearizes f there instead of at â_{i-1} (an iterated
+        filter; its fixed point is the batch minimizer of (27)).
         ``confidence`` only fills the record's gate fields.
         """
         confidence = probability(confidence, "confidence")
@@ -398,21 +422,45 @@ class ImplicitEKF:
 
     def _apply(self, inn: Innovation, M, W, y) -> UpdateRecord:
         a_before, S_before = self.a, self.S
-        if self._S is not None:
-            S = self._S
-            Qp, _ = _psd_pinv(W + M @ S @ M.T, self.rank_tol)
-            K = S @ M.T @ Qp  # eq. 24
-            self._a = self._a + K @ (y - M @ self._a)  # eq. 23
-            IKM = np.eye(self.n) - K @ M
-            S = IKM @ S @ IKM.T + K @ W @ K.T  # eq. 25, Joseph form
-            self._S = 0.5 * (S + S.T)
+        L = None if self._R is None else noise_root(W, M, self.rank_tol)
+        if L is None and self._S is not None:
+            self._R = None  # a singular S from here on (an exact measurement): covariance form
+            K = self._covariance_update(M, W, y)
+        elif self._S is not None:
+            K = self._root_update(M, L, y)
         else:
-            Wp, _ = _psd_pinv(W, self.rank_tol)
-            self._P = self._P + M.T @ Wp @ M  # eq. 26
-            self._z = self._z + M.T @ Wp @ y
-            K = _psd_pinv(self._P, self.rank_tol)[0] @ M.T @ Wp  # K = S_i M^T W^-1, equivalent to (24)
-            self._maybe_switch()
+            K = self._undetermined_update(M, W, y)
         return UpdateRecord(inn, True, a_before, self.a, S_before, self.S, K)
+
+    def _covariance_update(self, M, W, y):
+        """Eqs. (23)-(25), the covariance in Joseph's form; the gain K (n, p)."""
+        S = self._S
+        Qp, _ = _psd_pinv(W + M @ S @ M.T, self.rank_tol)
+        K = S @ M.T @ Qp  # eq. 24
+        self._a = self._a + K @ (y - M @ self._a)  # eq. 23
+        IKM = np.eye(self.n) - K @ M
+        S = IKM @ S @ IKM.T + K @ W @ K.T  # eq. 25, Joseph form
+        self._S = 0.5 * (S + S.T)
+        return K
+
+    def _root_update(self, M, L, y):
+        """Eq. (26) on the square root R of S^-1, and eq. (23) with K = S_i M^T W^-1 (n, p),
+        from L = W^-1/2 (q, p)."""
+        self._R, d = root_update(self._R, L @ M, L @ (y - M @ self._a))
+        self._a = self._a + root_solve(self._R, d)
+        self._S = root_covariance(self._R)
+        return self._S @ M.T @ (L.T @ L)
+
+    def _undetermined_update(self, M, W, y):
+        """Eq. (26) while the information is rank deficient: its square root and the
+        information vector; the gain K = S_i M^T W^-1 (n, p) with the pseudo-inverse S_i."""
+        Wp, _ = _psd_pinv(W, self.rank_tol)
+        L = noise_root(W, None, self.rank_tol)
+        self._R = root_update(self._R, L @ M, np.zeros(len(L)))[0]
+        self._z = self._z + M.T @ Wp @ y
+        K = _psd_pinv(self._info(), self.rank_tol)[0] @ M.T @ Wp
+        self._maybe_switch()
+        return K
 
     def run(self, measurements: Sequence[Measurement], *, confidence=None, linearize_at=None) -> list[UpdateRecord]:
         """Process ``measurements`` in order (gated when ``confidence`` is given)."""

@@ -67,8 +67,47 @@ def reparameterize(a, S, L, R):
     tuple of (8,) and (8, 8) ndarray, or None
         b (8,) and its first-order covariance (8, 8); None when B has b33 = 0.
     """
+    moved = _moved(a, L, R)
+    if moved is None:
+        return None
+    b, J = moved
+    return b, J @ S @ J.T
+
+
+def reparameterize_information(a, P, L, R):
+    """Parameters and information of B = L A R (A of ``a``), scaled to b33 = 1 again.
+
+    The information form of :func:`reparameterize`: P' = J^-T P J^-1 with J = d b / d a,
+    computed without inverting the covariance, which a change of frame can make too
+    ill-conditioned to invert (a vague prior 1e8 I in pixels has a condition number of
+    about 1e13 in Hartley-normalized frames).
+
+    Parameters
+    ----------
+    a : (8,) ndarray
+        The parameters of A (a33 = 1).
+    P : (8, 8) ndarray
+        Their information (inverse covariance).
+    L, R : (3, 3) ndarray
+        The frame changes on the left (image 2) and on the right (image 1).
+
+    Returns
+    -------
+    tuple of (8,) and (8, 8) ndarray, or None
+        b (8,) and its first-order information (8, 8); None when B has b33 = 0.
+    """
+    moved = _moved(a, L, R)
+    if moved is None:
+        return None
+    b, J = moved
+    Ji = np.linalg.inv(J)
+    Pb = Ji.T @ P @ Ji
+    return b, 0.5 * (Pb + Pb.T)
+
+
+def _moved(a, L, R):
+    """(b (8,), J = d b / d a (8, 8)) of B = L A R / b33, or None when b33 = 0."""
     B = L @ params_to_matrix(a) @ R
     if abs(B[2, 2]) <= 1e-12 * np.abs(B).max():
         return None
-    J = ratio_jacobian(B) @ np.kron(L, R.T) @ D_VEC_A
-    return (B / B[2, 2]).ravel()[:8], J @ S @ J.T
+    return (B / B[2, 2]).ravel()[:8], ratio_jacobian(B) @ np.kron(L, R.T) @ D_VEC_A
