@@ -32,7 +32,7 @@ import numpy as np
 
 from explorer._validate import probability, real_array
 from explorer.kalman.batch_filter import chi2_quantile
-from explorer.kalman.square_root import information_root, noise_root, root_covariance, root_solve, root_update
+from explorer.kalman.square_root import information_root, noise_root, root_covariance, root_update
 
 RANK_TOL = 1e-12
 
@@ -447,8 +447,8 @@ class ImplicitEKF:
         """Eq. (26) on the square root R of S^-1, and eq. (23) with K = S_i M^T W^-1 (n, p),
         from L = W^-1/2 (q, p)."""
         self._R, d = root_update(self._R, L @ M, L @ (y - M @ self._a))
-        self._a = self._a + root_solve(self._R, d)
-        self._S = root_covariance(self._R)
+        self._S, step = root_covariance(self._R, d)
+        self._a = self._a + step
         return self._S @ M.T @ (L.T @ L)
 
     def _undetermined_update(self, M, W, y):

@@ -1,4 +1,4 @@
-"""The square-root information form of the Kalman update (numpy and scipy.linalg).
+"""The square-root information form of the Kalman update (numpy only).
 
 Faugeras & Lustman (1988), appendix A.3: the information form of the covariance update,
 eq. (26), S_i^-1 = S_{i-1}^-1 + M_i^T W_i^-1 M_i, kept as a square root R (n, n) of the
@@ -19,7 +19,6 @@ their digits whatever the prior's scale.
 from __future__ import annotations
 
 import numpy as np
-from scipy import linalg
 
 
 def information_root(S: np.ndarray, tol: float) -> np.ndarray | None:
@@ -66,6 +65,13 @@ def noise_root(W: np.ndarray, M: np.ndarray | None, tol: float) -> np.ndarray | 
         measurement has an exact component (W singular in a direction that M reaches),
         whose information eq. (26) cannot hold.
     """
+    try:  # the common case: the inverse of W's Cholesky factor C, W = C C^T
+        L = np.linalg.inv(np.linalg.cholesky(W))
+        # lambda_min >= 1 / |L|_F^2 and lambda_max <= trace W: regular to ``tol`` for sure
+        if np.trace(W) * np.sum(L * L) * tol < 1.0:
+            return L
+    except np.linalg.LinAlgError:
+        pass
     w, V = np.linalg.eigh(0.5 * (W + W.T))
     keep = w > tol * max(w[-1], 0.0)
     null = V[:, ~keep]
@@ -93,20 +99,31 @@ def root_update(R: np.ndarray, B: np.ndarray, e: np.ndarray) -> tuple[np.ndarray
     d : (n,) ndarray
         R_new^T d = B^T e: the step of the estimate is R_new^-1 d (eq. 23).
     """
-    n = R.shape[1]
-    top = np.c_[R, np.zeros(n)]
-    T = np.linalg.qr(np.r_[top, np.c_[B, e]], mode="r")
+    n, q = R.shape[1], len(B)
+    G = np.zeros((n + q, n + 1))
+    G[:n, :n], G[n:, :n], G[n:, n] = R, B, e
+    T = np.linalg.qr(G, mode="r")
     return T[:n, :n], T[:n, n]
 
 
-def root_solve(R: np.ndarray, d: np.ndarray) -> np.ndarray:
-    """R^-1 d (n,) for an upper triangular R (n, n)."""
-    return linalg.solve_triangular(R, d)
+def root_covariance(R: np.ndarray, d: np.ndarray | None = None):
+    """The covariance of an information square root, and optionally a step.
 
+    Parameters
+    ----------
+    R : (n, n) ndarray
+        Upper triangular and regular, S^-1 = R^T R.
+    d : (n,) ndarray, optional
+        The step's right-hand side of :func:`root_update`.
 
-def root_covariance(R: np.ndarray) -> np.ndarray:
-    """The covariance S = (R^T R)^-1 = R^-1 R^-T (n, n) of an information square root R
-    (n, n, upper triangular, regular): symmetric positive definite by construction."""
-    Ri = linalg.solve_triangular(R, np.eye(R.shape[0]))
+    Returns
+    -------
+    S : (n, n) ndarray
+        S = R^-1 R^-T, symmetric positive definite by construction.
+    step : (n,) ndarray
+        R^-1 d, only when ``d`` is given.
+    """
+    Ri = np.linalg.inv(R)  # triangular: its LU needs no pivoting
     S = Ri @ Ri.T
-    return 0.5 * (S + S.T)
+    S = 0.5 * (S + S.T)
+    return S if d is None else (S, Ri @ d)
