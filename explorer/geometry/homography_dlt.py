@@ -12,9 +12,21 @@ from explorer.geometry.fundamental.design import EIGH_GAP, Normalization, symmet
 
 
 def homography_rows(x1: np.ndarray, x2: np.ndarray) -> np.ndarray:
-    """The (..., 2N, 9) DLT system A h = 0 with h = H.ravel(), for (..., N, 2) points: the
-    rows (0, -x1, v x1) and (x1, 0, -u x1) of each match (x1 homogeneous, x2 = (u, v)),
-    written into one preallocated array (the bits of concatenating them, half the time)."""
+    """The DLT system A h = 0 of point matches, h = H.ravel() (row-major), x2 ~ H x1.
+
+    Each match gives the rows (0, -x1, v x1) and (x1, 0, -u x1), x1 homogeneous and
+    x2 = (u, v), written into one preallocated array (half the time of concatenating them).
+
+    Parameters
+    ----------
+    x1, x2 : (..., N, 2) array_like
+        Matched points of image 1 and image 2 (pixels or, better, Hartley-normalized).
+
+    Returns
+    -------
+    (..., 2N, 9) ndarray
+        The system, rows 2i and 2i + 1 those of match i.
+    """
     x1, x2 = np.asarray(x1, dtype=np.float64), np.asarray(x2)  # u, v keep their type (signed zeros)
     rows = np.zeros(x1.shape[:-1] + (2, 9))
     u, v = x2[..., 0:1], x2[..., 1:2]
@@ -30,10 +42,25 @@ def homography_rows(x1: np.ndarray, x2: np.ndarray) -> np.ndarray:
 
 
 def null_vectors_8x9(A: np.ndarray):
-    """(h (B, 9) unit, ok (B,)) of stacks of 8 x 9 systems A h = 0 (normalized frame) by one
-    batched LU solve with h9 = 1, five times faster than the SVD. ok is False where the
-    system has rank below 8 -- every 8 x 8 minor then vanishes (three collinear points,
-    concurrent lines), so |det A8| is compared with Hadamard's bound -- or h9 = 0."""
+    """The null vectors of a stack of 8 x 9 DLT systems by one batched LU solve.
+
+    With h9 = 1, five times faster than the SVD.
+
+    Parameters
+    ----------
+    A : (B, 8, 9) ndarray
+        The systems A h = 0 of four matches each (:func:`homography_rows`), in a normalized
+        frame.
+
+    Returns
+    -------
+    h : (B, 9) ndarray
+        Unit null vectors, H = h.reshape(3, 3) with x2 ~ H x1; (0, ..., 0, 1) where not ok.
+    ok : (B,) bool ndarray
+        False where the system has rank below 8 -- every 8 x 8 minor then vanishes (three
+        collinear points, concurrent lines), so |det A8| is compared with Hadamard's bound --
+        or h9 = 0.
+    """
     B = len(A)
     A8 = np.ascontiguousarray(A[:, :, :8])  # one copy for the solve, the bound and the determinant
     h, ok = np.zeros((B, 9)), np.ones(B, bool)
@@ -55,20 +82,53 @@ def null_vectors_8x9(A: np.ndarray):
 
 
 def dlt_homographies(x1: np.ndarray, x2: np.ndarray):
-    """Homographies (B, 3, 3) from stacks of point sets (B, n>=4, 2) (normalize them
-    first), with a validity mask (B,): False where the system is rank deficient (e.g.
-    three of four points collinear)."""
+    """The DLT homographies of stacks of point sets, by the SVD.
+
+    Parameters
+    ----------
+    x1, x2 : (B, n, 2) ndarray
+        n >= 4 matches per set, image 1 and image 2 (normalize them first).
+
+    Returns
+    -------
+    H : (B, 3, 3) ndarray
+        x2 ~ H x1, unit Frobenius norm (any sign).
+    ok : (B,) bool ndarray
+        False where the system is rank deficient (e.g. three of four points collinear).
+    """
     A = homography_rows(x1, x2)
     _, s, Vt = np.linalg.svd(A, full_matrices=A.shape[-2] < 9)  # 4 points: 8 rows, keep the null vector
     return Vt[:, -1].reshape(-1, 3, 3), s[:, 7] > 1e-9 * s[:, 0]
 
 
 def normalized_dlt(x1: np.ndarray, x2: np.ndarray):
-    """The normalized DLT homography (3, 3) in pixels of (N >= 4, 2) matches, or None when
-    the matches do not determine it: the least eigenvector of the 9 x 9 normal matrix of
-    the Hartley-normalized system when its gap is wide
-    (:data:`~explorer.geometry.fundamental.design.EIGH_GAP`, errors below 1e-12 as the
-    SVD's), the SVD of the system otherwise."""
+    """The normalized DLT homography of point matches, in pixels.
+
+    The least eigenvector of the 9 x 9 normal matrix of the Hartley-normalized system when
+    its gap is wide (:data:`~explorer.geometry.fundamental.design.EIGH_GAP`, errors below
+    1e-12 as the SVD's), the SVD of the system otherwise.
+
+    Parameters
+    ----------
+    x1, x2 : (N, 2) ndarray
+        N >= 4 matched points of image 1 and image 2, pixels (origin at the centre of the
+        top-left pixel).
+
+    Returns
+    -------
+    (3, 3) ndarray or None
+        H with x2 ~ H x1 (not scaled to unit norm); None when the matches do not determine it.
+
+    Examples
+    --------
+    >>> x1 = np.array([[0.0, 0.0], [100.0, 0.0], [100.0, 80.0], [0.0, 80.0], [50.0, 30.0]])
+    >>> x2 = x1 * 2.0 + [10.0, -5.0]  # x2 = 2 x1 + (10, -5)
+    >>> H = normalized_dlt(x1, x2)
+    >>> np.round(H / H[2, 2], 6) + 0.0
+    array([[ 2.,  0., 10.],
+           [ 0.,  2., -5.],
+           [ 0.,  0.,  1.]])
+    """
     norm = Normalization(x1, x2)
     A = homography_rows(norm.x1, norm.x2)
     ev, vec = symmetric_eigh(A.T @ A)  # numpy's eigh: the same LAPACK routine and bits
