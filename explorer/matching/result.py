@@ -16,9 +16,37 @@ from explorer import _validate as v
 
 @dataclass
 class PointMatches:
-    """Point matches. ``scores`` (N,): higher is better (a similarity, or minus a distance
-    ratio); its meaning is in ``info['score']``. ``elapsed`` in seconds; ``method`` the
-    matcher's name; ``options`` what it ran with; ``n_keypoints`` (image 1, image 2)."""
+    """Point matches, as every point matcher returns them.
+
+    Row i of ``x1`` (image 1) matches row i of ``x2`` (image 2); pixels with the origin at
+    the centre of the top-left pixel.
+
+    Attributes
+    ----------
+    x1, x2 : (N, 2) ndarray
+        The matched points of image 1 and image 2 (float64).
+    scores : (N,) ndarray
+        Higher is better (a similarity, or minus a distance ratio); its meaning is in
+        ``info['score']``.
+    method : str
+        The matcher's name.
+    elapsed : float
+        Seconds.
+    n_keypoints : tuple of int
+        Keypoints found in (image 1, image 2).
+    options : dict
+        What the matcher ran with.
+    info : dict
+        Matcher-specific details.
+
+    Raises ``ValueError`` when x1, x2 and scores differ in length.
+
+    Examples
+    --------
+    >>> m = PointMatches([[0.0, 0.0], [10.0, 5.0]], [[1.0, 0.0], [11.0, 5.0]], [0.9, 0.8], "manual")
+    >>> len(m), m.x1.shape
+    (2, (2, 2))
+    """
 
     x1: np.ndarray
     x2: np.ndarray
@@ -42,9 +70,28 @@ class PointMatches:
 
 @dataclass
 class SegmentMatches:
-    """Matches of line segments: ``s1[i]`` (image 1) matches ``s2[i]`` (image 2), each
-    (N, 4) endpoints (x_a, y_a, x_b, y_b); endpoints need not correspond. ``scores`` (N,)
-    in [0, 1], higher is better; ``info`` holds the score's parts."""
+    """Matches of line segments: ``s1[i]`` (image 1) matches ``s2[i]`` (image 2).
+
+    Attributes
+    ----------
+    s1, s2 : (N, 4) ndarray
+        The segments' endpoints (x_a, y_a, x_b, y_b), pixels (origin at the centre of the
+        top-left pixel); the endpoints of matched segments need not correspond.
+    scores : (N,) ndarray
+        In [0, 1], higher is better.
+    method : str
+        The matcher's name.
+    elapsed : float
+        Seconds.
+    n_segments : tuple of int
+        Segments detected in (image 1, image 2).
+    options : dict
+        What the matcher ran with.
+    info : dict
+        The score's parts.
+
+    Raises ``ValueError`` when s1, s2 and scores differ in length.
+    """
 
     s1: np.ndarray
     s2: np.ndarray
@@ -67,10 +114,25 @@ class SegmentMatches:
 
 
 def segments_to_lines(segments: np.ndarray) -> np.ndarray:
-    """Homogeneous lines (N, 3), a x + b y + c = 0 with a^2 + b^2 = 1, through (N, 4) segments
-    (x_a, y_a, x_b, y_b) pixels; a zero-length segment gives the zero line (0, 0, 0).
-    ``ValueError`` naming ``segments`` unless they are real, finite, (N, 4) and within
-    :data:`explorer._validate.MAX_COORDINATE`."""
+    """Homogeneous lines through segments.
+
+    Parameters
+    ----------
+    segments : (N, 4) array_like
+        Endpoints (x_a, y_a, x_b, y_b), pixels; real, finite and within
+        :data:`explorer._validate.MAX_COORDINATE` (else ``ValueError`` naming ``segments``).
+
+    Returns
+    -------
+    (N, 3) ndarray
+        Lines (a, b, c) with a x + b y + c = 0 and a^2 + b^2 = 1 (a x + b y + c is then the
+        signed distance in pixels); a zero-length segment gives the zero line (0, 0, 0).
+
+    Examples
+    --------
+    >>> segments_to_lines(np.array([[0.0, 2.0, 10.0, 2.0]]))  # the horizontal line y = 2
+    array([[ 0.,  1., -2.]])
+    """
     s = v.as_matrix(segments, "segments", (None, 4))
     v.as_points(s.reshape(-1, 2), "segments", max_abs=v.MAX_COORDINATE)
     p = np.c_[s[:, :2], np.ones(len(s))]
