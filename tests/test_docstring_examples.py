@@ -34,6 +34,10 @@ MODULES = [
     "explorer.manifest",
     "explorer.geometry.levenberg_marquardt",
     "explorer.export.ply",
+    "explorer.export.colmap",
+    "explorer.geometry.homogeneous",
+    "explorer.geometry.homography_dlt",
+    "explorer.matching.result",
 ]
 #: The top-level calls that must show a worked example.
 WORKED = [

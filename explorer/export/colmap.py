@@ -44,7 +44,23 @@ def _num(*values) -> str:
 
 
 def quaternion(R) -> np.ndarray:
-    """(4,) the unit quaternion (w, x, y, z) of a rotation (3, 3), with w >= 0."""
+    """The unit quaternion of a rotation, COLMAP's QW QX QY QZ.
+
+    Parameters
+    ----------
+    R : (3, 3) ndarray
+        A rotation matrix (X_cam = R X_world + t).
+
+    Returns
+    -------
+    (4,) ndarray
+        (w, x, y, z), unit norm, with w >= 0.
+
+    Examples
+    --------
+    >>> quaternion(np.eye(3))
+    array([1., 0., 0., 0.])
+    """
     R = np.asarray(R, float)
     m = [1 + R[0, 0] + R[1, 1] + R[2, 2], 1 + R[0, 0] - R[1, 1] - R[2, 2]]
     m += [1 - R[0, 0] + R[1, 1] - R[2, 2], 1 - R[0, 0] - R[1, 1] + R[2, 2]]
@@ -103,7 +119,20 @@ def _points(recon, s) -> str:
 
 
 def model_files(recon) -> dict:
-    """The three files of ``recon``'s COLMAP text model, name -> bytes."""
+    """The three files of a reconstruction's COLMAP text model.
+
+    Parameters
+    ----------
+    recon : Reconstruction
+        A metric :class:`~explorer.reconstruction.model.Reconstruction` (K1, K2, R, t).
+
+    Returns
+    -------
+    dict of str to bytes
+        ``cameras.txt``, ``images.txt`` and ``points3D.txt`` (layouts in the module's
+        docstring; COLMAP's pixels are ours + 0.5). ``ValueError`` naming ``recon`` for a
+        projective reconstruction or one with no valid point.
+    """
     s = scene(recon)
     if not s.metric:
         raise ValueError(
@@ -119,8 +148,21 @@ def _rows(data: bytes) -> list:
 
 @parse_check
 def check_model(files: dict, n: int) -> None:
-    """A ValueError unless ``files`` (name -> bytes) are a whole model of :func:`model_files`
-    with ``n`` points: two cameras, two images with ``n`` observations each, ``n`` points."""
+    """Verify a model of :func:`model_files` before it replaces the old one.
+
+    Parameters
+    ----------
+    files : dict of str to bytes
+        The model's files, as read back from the disk.
+    n : int
+        The number of valid points it must hold.
+
+    Raises
+    ------
+    ValueError
+        Unless the model is whole: two cameras, two images with ``n`` observations each,
+        ``n`` points, every file ending with a newline.
+    """
     for name, data in files.items():
         expect(data.endswith(b"\n"), f"{name} does not end with a newline (truncated)")
     expect(len(_rows(files["cameras.txt"])) == 2, "cameras.txt does not hold two cameras")
@@ -132,7 +174,21 @@ def check_model(files: dict, n: int) -> None:
 
 
 def write(recon, folder) -> Path:
-    """Write ``recon``'s COLMAP text model into ``folder`` (created when missing)."""
+    """Write a reconstruction's COLMAP text model into a folder, atomically as a whole.
+
+    Parameters
+    ----------
+    recon : Reconstruction
+        A metric reconstruction (see :func:`model_files`).
+    folder : str or Path
+        The model's folder, created when missing; a previous model there is replaced only
+        once the new one is verified (:func:`explorer.io.atomic_write_folder`).
+
+    Returns
+    -------
+    Path
+        The folder.
+    """
     files = model_files(recon)
     n = len(scene(recon).points)
     return atomic_write_folder(folder, files, check=functools.partial(check_model, n=n))

@@ -143,7 +143,19 @@ def _add_plane(doc: _Document, plane, i: int) -> None:
 
 
 def document(s: Scene) -> _Document:
-    """The glTF document of a :class:`~explorer.export._scene.Scene` (JSON and binary blob)."""
+    """The glTF document of a scene.
+
+    Parameters
+    ----------
+    s : Scene
+        A :class:`~explorer.export._scene.Scene`: the valid points, cameras and planes in
+        camera 1's frame.
+
+    Returns
+    -------
+    _Document
+        Its nodes, meshes and accessors (``finish()`` gives the JSON) and its binary blob.
+    """
     doc = _Document()
     rgba = np.c_[s.colors, np.full(len(s.colors), 255, np.uint8)]
     doc.node({"name": "points", "mesh": doc.mesh("points", POINTS, s.points, COLOR_0=rgba)})
@@ -156,7 +168,19 @@ def document(s: Scene) -> _Document:
 
 
 def glb_bytes(recon) -> bytes:
-    """The binary glTF (``.glb``) of ``recon``: a 12-byte header, a JSON chunk, a BIN chunk."""
+    """The binary glTF (``.glb``) of a reconstruction.
+
+    Parameters
+    ----------
+    recon : Reconstruction
+        The reconstruction; its valid points, cameras (metric only) and planes, camera 1's
+        frame.
+
+    Returns
+    -------
+    bytes
+        A 12-byte header, a JSON chunk, a BIN chunk (layout in the module's docstring).
+    """
     doc = document(scene(recon))
     text = json.dumps(doc.finish()).encode("utf-8")
     text += b" " * (-len(text) % 4)
@@ -166,7 +190,18 @@ def glb_bytes(recon) -> bytes:
 
 
 def gltf_text(recon) -> str:
-    """The JSON glTF (``.gltf``) of ``recon`` with its buffer as a base64 data URI."""
+    """The JSON glTF (``.gltf``) of a reconstruction, self-contained.
+
+    Parameters
+    ----------
+    recon : Reconstruction
+        As for :func:`glb_bytes`.
+
+    Returns
+    -------
+    str
+        The glTF JSON, its buffer embedded as a base64 data URI.
+    """
     doc = document(scene(recon))
     uri = "data:application/octet-stream;base64," + base64.b64encode(bytes(doc.blob)).decode("ascii")
     return json.dumps(doc.finish(uri))
@@ -180,8 +215,21 @@ def _points_count(doc: dict) -> int:
 
 @parse_check
 def check_glb(data: bytes, n: int) -> None:
-    """A ValueError unless ``data`` is a whole GLB (its header's length, its two chunks) of
-    ``n`` points."""
+    """Verify a GLB read back from the disk.
+
+    Parameters
+    ----------
+    data : bytes
+        The file's bytes.
+    n : int
+        The number of points it must hold.
+
+    Raises
+    ------
+    ValueError
+        Unless ``data`` is a whole GLB (its header's length, its JSON and BIN chunks) of
+        ``n`` points.
+    """
     expect(len(data) >= 28, f"a GLB of {len(data)} bytes is shorter than its headers")
     magic, version, length = struct.unpack_from("<4sII", data)
     expect((magic, version, length) == (b"glTF", 2, len(data)), f"the GLB header says {length} bytes, not {len(data)}")
@@ -195,7 +243,20 @@ def check_glb(data: bytes, n: int) -> None:
 
 @parse_check
 def check_gltf(data: bytes, n: int) -> None:
-    """A ValueError unless ``data`` is a glTF JSON of ``n`` points whose embedded buffer is whole."""
+    """Verify a glTF JSON read back from the disk.
+
+    Parameters
+    ----------
+    data : bytes
+        The file's bytes (UTF-8 JSON).
+    n : int
+        The number of points it must hold.
+
+    Raises
+    ------
+    ValueError
+        Unless ``data`` is a glTF of ``n`` points whose embedded buffer is whole.
+    """
     doc = json.loads(data)
     buffer = doc["buffers"][0]
     blob = base64.b64decode(buffer["uri"].split(",", 1)[1], validate=True)  # binascii.Error is a ValueError
@@ -208,10 +269,36 @@ def _count(recon) -> int:
 
 
 def write_glb(recon, path) -> Path:
-    """Write :func:`glb_bytes` of ``recon`` to ``path``."""
+    """Write the binary glTF of a reconstruction, atomically.
+
+    Parameters
+    ----------
+    recon : Reconstruction
+        As for :func:`glb_bytes`.
+    path : str or Path
+        The ``.glb`` file; replaced only once the new file is read back and verified.
+
+    Returns
+    -------
+    Path
+        The file written.
+    """
     return atomic_write_bytes(path, glb_bytes(recon), check=functools.partial(check_glb, n=_count(recon)))
 
 
 def write_gltf(recon, path) -> Path:
-    """Write :func:`gltf_text` of ``recon`` to ``path``."""
+    """Write the JSON glTF of a reconstruction, atomically.
+
+    Parameters
+    ----------
+    recon : Reconstruction
+        As for :func:`gltf_text`.
+    path : str or Path
+        The ``.gltf`` file; replaced only once the new file is read back and verified.
+
+    Returns
+    -------
+    Path
+        The file written.
+    """
     return atomic_write_text(path, gltf_text(recon), check=functools.partial(check_gltf, n=_count(recon)))

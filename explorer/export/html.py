@@ -65,7 +65,19 @@ def _b64(a: np.ndarray, dtype) -> str:
 
 
 def scene_arrays(s: Scene) -> dict:
-    """The arrays the page embeds (see the module's docstring), before encoding."""
+    """The arrays the page embeds, before their base64 encoding.
+
+    Parameters
+    ----------
+    s : Scene
+        A :class:`~explorer.export._scene.Scene` (camera 1's frame).
+
+    Returns
+    -------
+    dict of str to ndarray
+        ``points`` (M, 3), ``colors`` (M, 3) uint8, ``lines`` (2 S, 3) the frusta's segment
+        ends, ``triangles`` (3 T, 3) the planes' fans and ``triangle_colors`` (3 T, 3) uint8.
+    """
     lines = [cam.frustum[FRUSTUM_EDGES].reshape(-1, 3) for cam in s.cameras]
     tris, tri_colors = [], []
     for i, plane in enumerate(p for p in s.planes if len(p.polygon) >= 3):
@@ -82,7 +94,19 @@ def scene_arrays(s: Scene) -> dict:
 
 
 def html_text(recon) -> str:
-    """The standalone page of ``recon`` (see the module's docstring)."""
+    """The standalone offline WebGL page of a reconstruction.
+
+    Parameters
+    ----------
+    recon : Reconstruction
+        Its valid points, frusta (metric only) and planes are drawn, camera 1's frame.
+
+    Returns
+    -------
+    str
+        The page (layout of its scene block in the module's docstring), titled by
+        ``recon.source['pair']``.
+    """
     s = scene(recon)
     arrays = scene_arrays(s)
     everything = np.vstack([arrays["points"], arrays["lines"], arrays["triangles"]])
@@ -95,7 +119,20 @@ def html_text(recon) -> str:
 
 @parse_check
 def check(data: bytes, n: int) -> None:
-    """A ValueError unless ``data`` is a whole page (it ends with ``</html>``) embedding ``n`` points."""
+    """Verify a page read back from the disk.
+
+    Parameters
+    ----------
+    data : bytes
+        The file's bytes.
+    n : int
+        The number of points its scene block must embed.
+
+    Raises
+    ------
+    ValueError
+        Unless ``data`` is a whole page (it ends with ``</html>``) embedding ``n`` points.
+    """
     expect(data.endswith(b"</html>\n"), "the page does not end with </html> (truncated)")
     block = _SCENE.search(data)
     expect(block is not None, "the page has no scene block")
@@ -104,6 +141,19 @@ def check(data: bytes, n: int) -> None:
 
 
 def write(recon, path) -> Path:
-    """Write :func:`html_text` of ``recon`` to ``path``."""
+    """Write the standalone page of a reconstruction, atomically.
+
+    Parameters
+    ----------
+    recon : Reconstruction
+        As for :func:`html_text`.
+    path : str or Path
+        The ``.html`` file; replaced only once the new page is read back and verified.
+
+    Returns
+    -------
+    Path
+        The file written.
+    """
     n = len(scene(recon).points)
     return atomic_write_text(path, html_text(recon), check=functools.partial(check, n=n))

@@ -103,14 +103,43 @@ def _no_constant(name: str):
 
 @parse_check
 def check(data: bytes, n: int) -> None:
-    """A ValueError unless ``data`` is strict JSON (no NaN or Infinity) of ``n`` valid points."""
+    """Verify the JSON read back from the disk.
+
+    Parameters
+    ----------
+    data : bytes
+        The file's bytes.
+    n : int
+        Its expected ``valid_points``.
+
+    Raises
+    ------
+    ValueError
+        Unless ``data`` is strict JSON (no NaN or Infinity) of a whole reconstruction with
+        ``n`` valid points.
+    """
     d = json.loads(data, parse_constant=_no_constant)
     expect(isinstance(d, dict) and "source" in d, "the JSON is not a whole reconstruction")
     expect_count(d["valid_points"], n, "the JSON")
 
 
 def write(recon, path) -> Path:
-    """Write :func:`matrices` of ``recon`` to ``path`` (also for a reconstruction with no valid point)."""
+    """Write the matrices of a reconstruction as JSON, atomically.
+
+    Also for a reconstruction with no valid point: its matrices still exist.
+
+    Parameters
+    ----------
+    recon : Reconstruction
+        See :func:`matrices` for what is written (F with x2^T F x1 = 0, X2 = R X1 + t).
+    path : str or Path
+        The ``.json`` file; replaced only once the new one is read back and verified.
+
+    Returns
+    -------
+    Path
+        The file written.
+    """
     d = matrices(recon)
     text = json.dumps(d, indent=1, allow_nan=False) + "\n"
     return atomic_write_text(path, text, check=functools.partial(check, n=d["valid_points"]))

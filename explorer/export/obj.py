@@ -47,7 +47,19 @@ def _unit_rows(v: np.ndarray) -> np.ndarray:
 
 
 def obj_text(recon) -> str:
-    """The OBJ of ``recon`` (see the module's docstring)."""
+    """The Wavefront OBJ text of a reconstruction.
+
+    Parameters
+    ----------
+    recon : Reconstruction
+        Its planes (triangle fans), camera frusta (metric only) and valid points, camera 1's
+        frame.
+
+    Returns
+    -------
+    str
+        The OBJ, objects in the order of the module's docstring, the points last.
+    """
     s = scene(recon)
     out = io.StringIO()
     out.write("# written by explorer: planes, camera frusta, points; camera 1's frame, X2 = R X1 + t\n")
@@ -70,13 +82,39 @@ def obj_text(recon) -> str:
 
 
 def check(data: bytes, n: int) -> None:
-    """A ValueError unless ``data`` is an OBJ ending with the ``p`` element of ``n`` points."""
+    """Verify an OBJ read back from the disk.
+
+    Parameters
+    ----------
+    data : bytes
+        The file's bytes.
+    n : int
+        The number of points of its last element.
+
+    Raises
+    ------
+    ValueError
+        Unless ``data`` ends with the ``p`` element of ``n`` points (not truncated).
+    """
     last = last_line(data).split()
     expect(last[:1] == [b"p"], "the OBJ does not end with its points element (truncated)")
     expect_count(len(last) - 1, n, "the OBJ")
 
 
 def write(recon, path) -> Path:
-    """Write :func:`obj_text` of ``recon`` to ``path``."""
+    """Write the OBJ of a reconstruction, atomically.
+
+    Parameters
+    ----------
+    recon : Reconstruction
+        As for :func:`obj_text`.
+    path : str or Path
+        The ``.obj`` file; replaced only once the new one is read back and verified.
+
+    Returns
+    -------
+    Path
+        The file written.
+    """
     n = len(scene(recon).points)
     return atomic_write_text(path, obj_text(recon), check=functools.partial(check, n=n))

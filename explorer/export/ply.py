@@ -59,7 +59,20 @@ def ply_bytes(points: np.ndarray, colors: np.ndarray) -> bytes:
 
 @parse_check
 def check(data: bytes, n: int) -> None:
-    """A ValueError unless ``data`` is a PLY of :func:`ply_bytes`'s layout with ``n`` finite points."""
+    """Verify a PLY read back from the disk.
+
+    Parameters
+    ----------
+    data : bytes
+        The file's bytes.
+    n : int
+        The number of points its header and body must hold.
+
+    Raises
+    ------
+    ValueError
+        Unless ``data`` is a PLY of :func:`ply_bytes`'s layout with ``n`` finite points.
+    """
     end = data.find(_END)
     expect(data.startswith(b"ply\n") and end > 0, "no PLY header")
     body = end + len(_END)
@@ -72,7 +85,20 @@ def check(data: bytes, n: int) -> None:
 
 
 def write(recon, path) -> Path:
-    """Write the valid points of ``recon`` (camera 1's frame) with their colours to ``path``."""
+    """Write the valid points of a reconstruction with their colours as a binary PLY, atomically.
+
+    Parameters
+    ----------
+    recon : Reconstruction
+        Its valid points (finite, in front of both cameras), camera 1's frame.
+    path : str or Path
+        The ``.ply`` file; replaced only once the new one is read back and verified.
+
+    Returns
+    -------
+    Path
+        The file written.
+    """
     s = scene(recon)
     data = ply_bytes(s.points, s.colors)
     return atomic_write_bytes(path, data, check=functools.partial(check, n=len(s.points)))

@@ -28,7 +28,19 @@ from explorer.io import atomic_write_bytes
 
 
 def polydata(recon):
-    """The pyvista.PolyData of ``recon``'s valid points (see the module's docstring)."""
+    """The valid points of a reconstruction as a pyvista PolyData.
+
+    Parameters
+    ----------
+    recon : Reconstruction
+        Its valid points, camera 1's frame.
+
+    Returns
+    -------
+    pyvista.PolyData
+        The points as vertices, point data ``rgb`` (N, 3) uint8 and, when ``recon`` has
+        covariances, ``covariance`` (N, 9) float64 (each (3, 3) row by row).
+    """
     import pyvista as pv
 
     s = scene(recon)
@@ -84,7 +96,20 @@ _KINDS = {
 
 
 def vtk_bytes(recon, suffix: str) -> bytes:
-    """The file of :func:`polydata` of ``recon`` as ``suffix`` ('.vtp' or '.vtk') says, made in memory."""
+    """The VTK file of :func:`polydata`, made in memory by VTK's own writer.
+
+    Parameters
+    ----------
+    recon : Reconstruction
+        As for :func:`polydata`.
+    suffix : {".vtp", ".vtk"}
+        XML PolyData (binary, appended, zlib) or legacy VTK (binary).
+
+    Returns
+    -------
+    bytes
+        The file; ``ValueError`` when VTK's writer fails.
+    """
     make, output, _ = _KINDS[suffix]
     w = make()
     w.SetInputData(polydata(recon))
@@ -94,8 +119,24 @@ def vtk_bytes(recon, suffix: str) -> bytes:
 
 
 def check(data: bytes, suffix: str, n: int, arrays: tuple) -> None:
-    """A ValueError unless VTK reads ``data`` back as a PolyData of ``n`` points with
-    ``arrays`` (names) of ``n`` tuples each."""
+    """Verify a VTK file read back from the disk, by VTK's reader.
+
+    Parameters
+    ----------
+    data : bytes
+        The file's bytes.
+    suffix : {".vtp", ".vtk"}
+        Its format.
+    n : int
+        The number of points it must hold.
+    arrays : tuple of str
+        The point-data arrays it must hold, ``n`` tuples each.
+
+    Raises
+    ------
+    ValueError
+        Unless VTK reads ``data`` back as such a PolyData.
+    """
     r = _KINDS[suffix][2](data)
     r.Update()
     out = r.GetOutput()
@@ -114,10 +155,36 @@ def _write(recon, path, suffix: str) -> Path:
 
 
 def write_vtp(recon, path) -> Path:
-    """Write :func:`polydata` of ``recon`` to ``path`` as VTK XML (binary, appended)."""
+    """Write :func:`polydata` of a reconstruction as VTK XML (binary, appended), atomically.
+
+    Parameters
+    ----------
+    recon : Reconstruction
+        As for :func:`polydata`.
+    path : str or Path
+        The ``.vtp`` file; replaced only once VTK reads the new one back whole.
+
+    Returns
+    -------
+    Path
+        The file written.
+    """
     return _write(recon, path, ".vtp")
 
 
 def write_vtk(recon, path) -> Path:
-    """Write :func:`polydata` of ``recon`` to ``path`` as legacy VTK (binary)."""
+    """Write :func:`polydata` of a reconstruction as legacy VTK (binary), atomically.
+
+    Parameters
+    ----------
+    recon : Reconstruction
+        As for :func:`polydata`.
+    path : str or Path
+        The ``.vtk`` file; replaced only once VTK reads the new one back whole.
+
+    Returns
+    -------
+    Path
+        The file written.
+    """
     return _write(recon, path, ".vtk")
