@@ -52,7 +52,22 @@ class UndefinedAtEstimate(ValueError):
 
 
 def as_vector(v, name: str, size: int | None = None) -> np.ndarray:
-    """``v`` as a finite float64 (size,) vector, or ``ValueError`` naming ``name``."""
+    """A finite float64 vector, or ``ValueError`` naming it.
+
+    Parameters
+    ----------
+    v : array_like
+        The value.
+    name : str
+        Its name, for the error.
+    size : int, optional
+        The required length.
+
+    Returns
+    -------
+    (size,) ndarray
+        float64, finite.
+    """
     arr = real_array(v, name, "a vector")
     if arr.ndim != 1 or (size is not None and arr.shape[0] != size):
         want = f"({size},)" if size is not None else "(m,)"
@@ -63,10 +78,25 @@ def as_vector(v, name: str, size: int | None = None) -> np.ndarray:
 
 
 def as_covariance(C, name: str, size: int) -> np.ndarray:
-    """``C`` as a symmetric positive semi-definite (size, size) matrix, or ``ValueError``.
+    """A symmetric positive semi-definite matrix, or ``ValueError`` naming it.
 
     Covariances may be singular (Λ >= 0 and S >= 0 in the paper); a negative eigenvalue
-    beyond rounding, asymmetry, NaN or a wrong shape is the caller's mistake.
+    beyond rounding (1e-9 of the largest entry), asymmetry, NaN or a wrong shape is the
+    caller's mistake.
+
+    Parameters
+    ----------
+    C : array_like
+        The value.
+    name : str
+        Its name, for the error.
+    size : int
+        The required side.
+
+    Returns
+    -------
+    (size, size) ndarray
+        C symmetrized, (C + C^T) / 2.
     """
     arr = real_array(C, name, f"a ({size}, {size}) matrix")
     if arr.shape != (size, size):
@@ -96,9 +126,23 @@ def _psd_pinv(Q: np.ndarray, tol: float = RANK_TOL) -> tuple[np.ndarray, int]:
 
 
 def chi2_threshold(confidence: float, dof: int) -> float:
-    """The chi-square quantile ``chi2.ppf(confidence, dof)`` of the gate (eq. 29); +inf for
-    dof = 0 (a measurement that carries no testable information is always accepted).
-    :func:`explorer.kalman.batch_filter.chi2_quantile`, without scipy.stats."""
+    """The chi-square quantile of the gate (eq. 29).
+
+    :func:`explorer.kalman.batch_filter.chi2_quantile`, without scipy.stats.
+
+    Parameters
+    ----------
+    confidence : float
+        In (0, 1).
+    dof : int
+        The degrees of freedom.
+
+    Returns
+    -------
+    float
+        chi2.ppf(confidence, dof); +inf for dof = 0 (a measurement that carries no testable
+        information is always accepted).
+    """
     return chi2_quantile(float(confidence), int(dof))
 
 
@@ -141,7 +185,28 @@ class Measurement:
         object.__setattr__(self, "cov", as_covariance(self.cov, "cov", x.size))
 
     def linearize(self, a: np.ndarray):
-        """(f (p,), ∂f/∂x (p, m), ∂f/∂a (p, n)) at (x̂, a), checked for shape and NaN."""
+        """The measurement equation and its Jacobians at (x̂, a), checked.
+
+        Parameters
+        ----------
+        a : (n,) ndarray
+            The state to linearize at (eq. 21).
+
+        Returns
+        -------
+        f : (p,) ndarray
+            f(x̂, a).
+        fx : (p, m) ndarray
+            ∂f/∂x.
+        fa : (p, n) ndarray
+            ∂f/∂a.
+
+        Raises
+        ------
+        ValueError
+            For shapes that do not match x and a; :class:`UndefinedAtEstimate` (a ValueError)
+            where f or its Jacobians are NaN or inf at a.
+        """
         try:
             f = np.atleast_1d(np.asarray(self.f(self.x, a), dtype=np.float64))
             fx = np.asarray(self.jac_x(self.x, a), dtype=np.float64)
@@ -227,9 +292,23 @@ class UpdateRecord:
 
 @dataclass(frozen=True, eq=False)
 class BatchResult:
-    """A minimizer of criterion (27): ``a`` (n,), ``S`` (n, n) the inverse of its normal
-    matrix (its covariance to first order), ``iterations``, ``converged``, ``criterion``
-    (the value of (27) at ``a``, linearized there), ``determined`` (normal matrix regular)."""
+    """A minimizer of criterion (27), by :func:`batch_weighted_least_squares`.
+
+    Attributes
+    ----------
+    a : (n,) ndarray
+        The minimizer.
+    S : (n, n) ndarray
+        The inverse of its normal matrix (its covariance to first order).
+    iterations : int
+        Relinearizations (or filter passes) run.
+    converged : bool
+        Whether the last step was below the tolerance.
+    criterion : float
+        The value of (27) at ``a``, linearized there.
+    determined : bool
+        Whether the normal matrix is regular.
+    """
 
     a: np.ndarray
     S: np.ndarray
@@ -270,11 +349,24 @@ class ImplicitEKF:
     def from_information(cls, a0, information=None, *, rank_tol: float = RANK_TOL) -> ImplicitEKF:
         """A filter started from the information matrix S_0^-1 (default 0: no prior).
 
-        With S_0^-1 = 0 the initial â_0 only serves as the first linearization point and
-        the filter yields the classical least squares of the measurements (eq. 27). Until
-        the information matrix P = S_0^-1 + sum M^T W^-1 M (eq. 26) has full rank, the
-        state is the minimizer of (27) nearest to â_0 and ``S`` is None; then the filter
-        switches to the covariance form S = P^-1.
+        With S_0^-1 = 0 the initial â_0 only serves as the first linearization point and the
+        filter yields the classical least squares of the measurements (eq. 27). Until the
+        information P = S_0^-1 + sum M^T W^-1 M (eq. 26) has full rank, the state is the minimizer
+        of (27) nearest to â_0 and ``S`` is None; from then on S = P^-1, from P's square root
+        (the filter stays in the information form).
+
+        Parameters
+        ----------
+        a0 : (n,) array_like
+            The start (and first linearization point).
+        information : (n, n) array_like, optional
+            S_0^-1, symmetric positive semi-definite; None for 0.
+        rank_tol : float
+            Relative eigenvalue tolerance for ranks and pseudo-inverses.
+
+        Returns
+        -------
+        ImplicitEKF
         """
         a = as_vector(a0, "a0")
         P = np.zeros((a.size, a.size)) if information is None else as_covariance(information, "information", a.size)
@@ -375,43 +467,82 @@ class ImplicitEKF:
 
     # -- public steps
     def innovation(self, meas: Measurement, *, confidence: float = 0.95, linearize_at=None) -> Innovation:
-        """Test ``meas`` against the current estimate (appendix A.5, eqs. 28-29).
+        """Test a measurement against the current estimate (appendix A.5, eqs. 28-29).
 
-        Returns the residual f(x̂, â) (p,), its covariance Q = ∂f/∂x Λ ∂f/∂x^T + ∂f/∂a S
-        ∂f/∂a^T (p, p), the generalized Mahalanobis distance d = f^T Q^+ f (eq. 28), the
-        degrees of freedom q = rank(Q) (pseudo-inverse when q < p, footnote b), and the
-        gate ``accept = d < chi2.ppf(confidence, q)`` (eq. 29). In the information form,
-        the components of f that still-undetermined parameters can absorb are projected
-        out (they have infinite variance), which lowers q accordingly.
+        In the information form, the components of f that still-undetermined parameters can
+        absorb are projected out (they have infinite variance), which lowers q accordingly.
+
+        Parameters
+        ----------
+        meas : Measurement
+            The measurement f(x, a) = 0 with its x̂ and Λ.
+        confidence : float
+            The gate's confidence, in (0, 1).
+        linearize_at : (n,) array_like, optional
+            Linearize f there instead of at the estimate.
+
+        Returns
+        -------
+        Innovation
+            The residual f(x̂, â) (p,), its covariance Q = ∂f/∂x Λ ∂f/∂x^T + ∂f/∂a S ∂f/∂a^T
+            (p, p), the generalized Mahalanobis distance d = f^T Q^+ f (eq. 28), the degrees of
+            freedom q = rank(Q) (pseudo-inverse when q < p, footnote b), and the gate
+            ``accept = d < chi2.ppf(confidence, q)`` (eq. 29). The state is not changed.
         """
         confidence = probability(confidence, "confidence")
         r, fa, W, _ = self._linearize(meas, linearize_at)
         return self._test(r, fa, W, confidence)
 
     def update(self, meas: Measurement, *, linearize_at=None, confidence: float = 0.95) -> UpdateRecord:
-        """Use ``meas`` unconditionally: linearization (21)-(22), gain (24), update (23).
+        """Use a measurement unconditionally: linearization (21)-(22), gain (24), update (23).
 
         The information form updates the square root of S^-1 (eq. 26) and the estimate by
         â_i = â_{i-1} + S_i M^T W^-1 (y - M â_{i-1}), eq. (23) with the gain of (24) in its
-        equivalent form K = S_i M^T W^-1 (:mod:`explorer.kalman.square_root`): accurate
-        whatever the prior's scale. While the information is rank deficient, the estimate
-        is the minimizer of (27) nearest to â_0, from the information vector, and f is
-        linearized at â_0 (the state's undetermined components are arbitrary). In the
-        covariance form (a singular S), (25), S_i = (I - K M) S_{i-1}, is computed in the
-        equivalent Joseph form (I - K M) S (I - K M)^T + K W K^T, which stays symmetric
-        positive semi-definite under rounding; a measurement with an exact component
-        (W singular where M is not) moves a determined filter to that form.
-        ``linearize_at`` (n,) linearizes f there instead of at â_{i-1} (an iterated
-        filter; its fixed point is the batch minimizer of (27)).
-        ``confidence`` only fills the record's gate fields.
+        equivalent form K = S_i M^T W^-1 (:mod:`explorer.kalman.square_root`): accurate whatever
+        the prior's scale. While the information is rank deficient, the estimate is the minimizer
+        of (27) nearest to â_0, from the information vector, and f is linearized at â_0 (the
+        state's undetermined components are arbitrary). In the covariance form (a singular S),
+        (25), S_i = (I - K M) S_{i-1}, is computed in the equivalent Joseph form
+        (I - K M) S (I - K M)^T + K W K^T, which stays symmetric positive semi-definite under
+        rounding; a measurement with an exact component (W singular where M is not) moves a
+        determined filter to that form.
+
+        Parameters
+        ----------
+        meas : Measurement
+            The measurement.
+        linearize_at : (n,) array_like, optional
+            Linearize f there instead of at â_{i-1} (an iterated filter; its fixed point is the
+            batch minimizer of (27)).
+        confidence : float
+            Only fills the record's gate fields.
+
+        Returns
+        -------
+        UpdateRecord
+            The test before, the states and covariances before and after, the gain.
         """
         confidence = probability(confidence, "confidence")
         r, fa, W, y = self._linearize(meas, linearize_at)
         return self._apply(self._test(r, fa, W, confidence), fa, W, y)
 
     def gate_and_update(self, meas: Measurement, confidence: float = 0.95, *, linearize_at=None) -> UpdateRecord:
-        """Update only when ``meas`` passes the chi-square gate at ``confidence`` (eq. 29);
-        the record says ``accepted`` True/False (a rejected one leaves the state as is)."""
+        """Update only when a measurement passes the chi-square gate (eq. 29).
+
+        Parameters
+        ----------
+        meas : Measurement
+            The measurement.
+        confidence : float
+            The gate's confidence, in (0, 1).
+        linearize_at : (n,) array_like, optional
+            As for :meth:`update`.
+
+        Returns
+        -------
+        UpdateRecord
+            ``accepted`` True or False; a rejected measurement leaves the state as it was.
+        """
         confidence = probability(confidence, "confidence")
         r, fa, W, y = self._linearize(meas, linearize_at)
         inn = self._test(r, fa, W, confidence)
@@ -463,7 +594,22 @@ class ImplicitEKF:
         return K
 
     def run(self, measurements: Sequence[Measurement], *, confidence=None, linearize_at=None) -> list[UpdateRecord]:
-        """Process ``measurements`` in order (gated when ``confidence`` is given)."""
+        """Process measurements in order.
+
+        Parameters
+        ----------
+        measurements : sequence of Measurement
+            The measurements.
+        confidence : float, optional
+            Gate each at this confidence (:meth:`gate_and_update`); None uses them all.
+        linearize_at : (n,) array_like, optional
+            As for :meth:`update`.
+
+        Returns
+        -------
+        list of UpdateRecord
+            One per measurement.
+        """
         if confidence is None:
             return [self.update(m, linearize_at=linearize_at) for m in measurements]
         return [self.gate_and_update(m, confidence, linearize_at=linearize_at) for m in measurements]
@@ -549,13 +695,31 @@ def _normal_equations(a, measurements, P0, a0):
 def relinearized_filter(
     a0, S0, measurements: Sequence[Measurement], *, passes: int = 20, tol: float = 1e-12
 ) -> BatchResult:
-    """Run the recursive filter repeatedly from (â_0, S_0), each pass linearizing every
-    measurement at the previous pass's final estimate (the first pass is the ordinary EKF).
+    """Run the recursive filter repeatedly, each pass linearizing at the previous pass's end.
 
-    A pass with fixed linearization points is a linear Kalman filter, hence exactly the
-    minimizer of (27) for those linearizations: the passes are Gauss-Newton steps and their
-    fixed point is :func:`batch_weighted_least_squares`' solution. ``S0`` None starts from
-    S_0^-1 = 0 (information form).
+    The first pass is the ordinary EKF. A pass with fixed linearization points is a linear
+    Kalman filter, hence exactly the minimizer of (27) for those linearizations: the passes
+    are Gauss-Newton steps and their fixed point is :func:`batch_weighted_least_squares`'
+    solution.
+
+    Parameters
+    ----------
+    a0 : (n,) array_like
+        The prior estimate.
+    S0 : (n, n) array_like or None
+        Its covariance; None starts from S_0^-1 = 0 (information form).
+    measurements : sequence of Measurement
+        The equations.
+    passes : int
+        The most passes.
+    tol : float
+        The relative change of the estimate at which to stop.
+
+    Returns
+    -------
+    BatchResult
+        The last pass's estimate, its covariance (its information while undetermined),
+        passes run, convergence, the criterion (27) there.
     """
     a_prev, it, converged = None, 0, False
     for it in range(1, passes + 1):
