@@ -16,7 +16,8 @@ is df/dx, hence the measurement-noise covariance W = df/dx Λ df/dx^T (K, p, p) 
 appendix, A.2, which each batch gives in closed form. p = 2 equations per match.
 
 Frames: whatever frames x1 and x2 are given in (the growth uses Hartley-normalized ones);
-the variances Λ are in the same frames.
+the variances Λ are in the same frames. The ``point_*`` functions take the state a (8,)
+and the matches X1, X2 (K, 2) in those frames, x2 ~ A x1.
 """
 
 from __future__ import annotations
@@ -31,7 +32,25 @@ def _select(arr, idx):
 
 
 def params_to_matrix(a) -> np.ndarray:
-    """The 3x3 A of the 8 parameters a (8,) (a11 ... a32) with a33 = 1."""
+    """The collineation of the filter's 8 parameters.
+
+    Parameters
+    ----------
+    a : (8,) array_like
+        (a11, a12, a13, a21, a22, a23, a31, a32), a33 = 1 (section 7).
+
+    Returns
+    -------
+    (3, 3) ndarray
+        A, row-major, with x2 ~ A x1.
+
+    Examples
+    --------
+    >>> params_to_matrix([1, 0, 5, 0, 1, -2, 0, 0])
+    array([[ 1.,  0.,  5.],
+           [ 0.,  1., -2.],
+           [ 0.,  0.,  1.]])
+    """
     return np.append(np.asarray(a, dtype=np.float64), 1.0).reshape(3, 3)
 
 
@@ -41,13 +60,21 @@ def _sandwich(J, lam):
 
 
 class PointBatch:
-    """Eq. (17) for K point matches m1 = (x1, y1) <-> m2 = (x2, y2):
+    """Eq. (17) for K point matches m1 = (x1, y1) <-> m2 = (x2, y2).
 
-        f = (a1 . m1 - x2 (a3 . m1),  a2 . m1 - y2 (a3 . m1)),  m1 = (x1, y1, 1),
+    f = (a1 . m1 - x2 (a3 . m1),  a2 . m1 - y2 (a3 . m1)),  m1 = (x1, y1, 1), with a_i the rows
+    of A (x2 ~ A x1). ``M`` (K, 2, 8) and ``c`` (K, 2) = -(x2, y2) are computed once.
 
-    with a_i the rows of A. Parameters: X1, X2 (K, 2) the points of image 1 and image 2;
-    ``lam`` (4,) the variances of (x1, y1, x2, y2) (the same for every match), in the
-    frames of X1, X2. ``M`` (K, 2, 8) and ``c`` (K, 2) = -(x2, y2) are computed once."""
+    Parameters
+    ----------
+    X1, X2 : (K, 2) array_like
+        The points of image 1 and image 2, in the filter's frames.
+    lam : (4,) array_like
+        The variances of (x1, y1, x2, y2) (the same for every match), in those frames.
+
+    The methods take the state ``a`` (8,) and ``idx`` (K,) int, the matches to use (all when
+    None).
+    """
 
     def __init__(self, X1, X2, lam):
         self.X1, self.X2 = np.asarray(X1, float), np.asarray(X2, float)
@@ -59,26 +86,47 @@ class PointBatch:
         return len(self.X1)
 
     def residuals(self, a, idx=None) -> np.ndarray:
-        """f (K, 2) at a (eq. 17), of the matches ``idx`` (all when None): (A m1)_{1:2} - m2
-        (A m1)_3, from the points (M a + c without gathering M)."""
+        """The residuals f (K, 2) of eq. (17) at a, (A m1)_{1:2} - m2 (A m1)_3, from the points
+        (M a + c without gathering M).
+        """
         return point_residuals(a, _select(self.X1, idx), _select(self.X2, idx))
 
     def jacobian_x(self, a, idx=None) -> np.ndarray:
-        """df/dx (K, 2, 4) at a, with x = (x1, y1, x2, y2)."""
+        """The Jacobians df/dx (K, 2, 4) at a, x = (x1, y1, x2, y2)."""
         return point_jacobian_x(a, _select(self.X1, idx), _select(self.X2, idx))
 
     def noise_cov(self, a, idx=None) -> np.ndarray:
-        """W = df/dx Λ df/dx^T (K, 2, 2) in closed form (appendix, A.2)."""
+        """The measurement-noise covariances W = df/dx Λ df/dx^T (K, 2, 2) in closed form
+        (appendix, A.2).
+        """
         return point_noise_cov(a, _select(self.X1, idx), _select(self.X2, idx), self.lam)
 
     def predicted(self, a, S, idx=None):
-        """(f (K, 2), W (K, 2, 2), Q (K, 2, 2)) of the matches ``idx`` at the state (a, S):
-        the residuals (eq. 17), the measurement-noise covariances and the innovation
-        covariances Q = W + M S M^T (eq. 24), from one gather of each match's coordinates
-        and without forming M: each entry of M S M^T is a quadratic form of the rows
-        (x1, y1, 1, 0, 0, 0, -x2 x1, -x2 y1) and (0, 0, 0, x1, y1, 1, -y2 x1, -y2 y1), a
-        polynomial of degree 2 in (x1, y1) whose six coefficients come from S's blocks,
-        weighted by 1, x2, y2 and their products."""
+        """Residuals, noise and innovation covariances of matches under a state (a, S).
+
+        From one gather of each match's coordinates and without forming M: each entry of M S M^T
+        is a quadratic form of the rows (x1, y1, 1, 0, 0, 0, -x2 x1, -x2 y1) and
+        (0, 0, 0, x1, y1, 1, -y2 x1, -y2 y1), a polynomial of degree 2 in (x1, y1) whose six
+        coefficients come from S's blocks, weighted by 1, x2, y2 and their products.
+
+        Parameters
+        ----------
+        a : (8,) ndarray
+            The state.
+        S : (8, 8) ndarray
+            Its covariance.
+        idx : (K,) int ndarray, optional
+            The matches; all when None.
+
+        Returns
+        -------
+        f : (K, 2) ndarray
+            The residuals (eq. 17).
+        W : (K, 2, 2) ndarray
+            The measurement-noise covariances.
+        Q : (K, 2, 2) ndarray
+            The innovation covariances W + M S M^T (eq. 24).
+        """
         if self._rows is None:
             x, y = self.X1[:, 0], self.X1[:, 1]
             self._rows = np.c_[self.X1, self.X2, x * x, x * y, y * y, x, y, np.ones(len(x))]
@@ -175,9 +223,23 @@ def _skew_cols(v):
 
 
 def unit_lines(P):
-    """The unit-normal lines l (K, 3) through the endpoints P (K, 4) = (p_a, p_b) and their
-    Jacobians dl/d(p_a, p_b) (K, 3, 4): l = (p_a x p_b) / |(p_a x p_b)_{1:2}| (first order,
-    as :func:`explorer.kalman.homography.line_from_segment`)."""
+    """The unit-normal lines through segments, and their Jacobians.
+
+    l = (p_a x p_b) / |(p_a x p_b)_{1:2}|, first order, as
+    :func:`explorer.kalman.homography.line_from_segment`.
+
+    Parameters
+    ----------
+    P : (K, 4) ndarray
+        The endpoints (p_a, p_b) = (x_a, y_a, x_b, y_b).
+
+    Returns
+    -------
+    l : (K, 3) ndarray
+        Lines (a, b, c), a x + b y + c = 0, a^2 + b^2 = 1.
+    J : (K, 3, 4) ndarray
+        dl/d(p_a, p_b).
+    """
     k = len(P)
     pa, pb = np.c_[P[:, :2], np.ones(k)], np.c_[P[:, 2:], np.ones(k)]
     raw = np.cross(pa, pb)
@@ -189,14 +251,25 @@ def unit_lines(P):
 
 
 class SegmentBatch:
-    """The endpoint equations of K segment matches whose endpoints need not correspond:
-    each endpoint q_e (e = a, b) of the image-1 segment maps onto the line l2 of the
-    image-2 segment, f_e = l2^T A q_e (the image-1 form of
-    :func:`explorer.kalman.homography.endpoint_measurement`, linear in a like eq. 17).
+    """The endpoint equations of K segment matches whose endpoints need not correspond.
 
-    Parameters: Q1 (K, 4) the image-1 segments (q_a, q_b); P2 (K, 4) the image-2 segments,
-    whose line l2 (unit normal) is measured through its endpoints; ``lam`` (8,) the
-    variances of (q_a, q_b, p_a, p_b). x = (q_a, q_b, p_a, p_b) (8,)."""
+    Each endpoint q_e (e = a, b) of the image-1 segment maps onto the line l2 of the image-2
+    segment, f_e = l2^T A q_e (the image-1 form of
+    :func:`explorer.kalman.homography.endpoint_measurement`, linear in a like eq. 17).
+    x = (q_a, q_b, p_a, p_b) (8,).
+
+    Parameters
+    ----------
+    Q1 : (K, 4) array_like
+        The image-1 segments (q_a, q_b).
+    P2 : (K, 4) array_like
+        The image-2 segments, whose line l2 (unit normal) is measured through its endpoints.
+    lam : (8,) array_like
+        The variances of (q_a, q_b, p_a, p_b).
+
+    The methods take the state ``a`` (8,) and ``idx`` (K,) int, the matches to use (all when
+    None).
+    """
 
     def __init__(self, Q1, P2, lam):
         self.Q1, self.P2 = np.asarray(Q1, float), np.asarray(P2, float)
@@ -215,12 +288,13 @@ class SegmentBatch:
         return len(self.Q1)
 
     def residuals(self, a, idx=None) -> np.ndarray:
-        """f (K, 2) = (l2^T A q_a, l2^T A q_b) at a."""
+        """The residuals (l2^T A q_a, l2^T A q_b) (K, 2) at a."""
         return _select(self.M, idx) @ a + _select(self.c, idx)
 
     def jacobian_x(self, a, idx=None) -> np.ndarray:
-        """df/dx (K, 2, 8) at a: l2^T A[:, :2] on the own endpoint, (A q_e)^T dl2/dp on the
-        image-2 endpoints."""
+        """The Jacobians df/dx (K, 2, 8) at a: l2^T A[:, :2] on the own endpoint, (A q_e)^T dl2/dp
+        on the image-2 endpoints.
+        """
         A = params_to_matrix(a)
         Q1, l2, J_l = _select(self.Q1, idx), _select(self.l2, idx), _select(self.J_l, idx)
         J = np.zeros((len(Q1), 2, 8))
@@ -231,17 +305,27 @@ class SegmentBatch:
         return J
 
     def noise_cov(self, a, idx=None) -> np.ndarray:
-        """W = df/dx Λ df/dx^T (K, 2, 2) at a."""
+        """The measurement-noise covariances W = df/dx Λ df/dx^T (K, 2, 2) at a."""
         return _sandwich(self.jacobian_x(a, idx), self.lam)
 
 
 class LineBatch:
-    """Eq. (6), n1 ~ A^T n2, for K homogeneous line matches: with l = A^T n2 and k the index
-    of the largest |n1_k| (fixed per match), the two equations f_i = n1_k l_i - n1_i l_k,
-    i != k (as :func:`explorer.kalman.homography.line_measurement`).
+    """Eq. (6), n1 ~ A^T n2, for K homogeneous line matches.
 
-    Parameters: n1, n2 (K, 3) lines of image 1 and image 2; cov1, cov2 (K, 3, 3) or (3, 3)
-    their covariances. x = (n1, n2) (6,)."""
+    With l = A^T n2 and k the index of the largest |n1_k| (fixed per match), the two
+    equations f_i = n1_k l_i - n1_i l_k, i != k (as
+    :func:`explorer.kalman.homography.line_measurement`). x = (n1, n2) (6,).
+
+    Parameters
+    ----------
+    n1, n2 : (K, 3) array_like
+        Lines (a, b, c), a x + b y + c = 0, of image 1 and image 2.
+    cov1, cov2 : (K, 3, 3) or (3, 3) array_like
+        Their covariances.
+
+    The methods take the state ``a`` (8,) and ``idx`` (K,) int, the matches to use (all when
+    None).
+    """
 
     def __init__(self, n1, n2, cov1, cov2):
         self.n1, self.n2 = np.asarray(n1, float), np.asarray(n2, float)
@@ -263,11 +347,11 @@ class LineBatch:
         return len(self.n1)
 
     def residuals(self, a, idx=None) -> np.ndarray:
-        """f (K, 2) at a (eq. 6)."""
+        """The residuals (K, 2) of eq. (6) at a."""
         return _select(self.M, idx) @ a + _select(self.c, idx)
 
     def jacobian_x(self, a, idx=None) -> np.ndarray:
-        """df/dx (K, 2, 6) at a: (l_i e_k - l_k e_i, n1_k A[:, i] - n1_i A[:, k])."""
+        """The Jacobians df/dx (K, 2, 6) at a: (l_i e_k - l_k e_i, n1_k A[:, i] - n1_i A[:, k])."""
         A = params_to_matrix(a)
         n1, n2 = _select(self.n1, idx), _select(self.n2, idx)
         kk, ii = _select(self.kk, idx), _select(self.ii, idx)
@@ -282,6 +366,8 @@ class LineBatch:
         return J
 
     def noise_cov(self, a, idx=None) -> np.ndarray:
-        """W = df/dx Λ df/dx^T (K, 2, 2) at a, Λ = blockdiag(cov1, cov2)."""
+        """The measurement-noise covariances W = df/dx Λ df/dx^T (K, 2, 2) at a,
+        Λ = blockdiag(cov1, cov2).
+        """
         J = self.jacobian_x(a, idx)
         return J @ _select(self.cov, idx) @ np.swapaxes(J, 1, 2)
