@@ -173,18 +173,5 @@ def write_vtp(recon, path) -> Path:
 
 
 def write_vtk(recon, path) -> Path:
-    """Write :func:`polydata` of a reconstruction as legacy VTK (binary), atomically.
-
-    Parameters
-    ----------
-    recon : Reconstruction
-        As for :func:`polydata`.
-    path : str or Path
-        The ``.vtk`` file; replaced only once VTK reads the new one back whole.
-
-    Returns
-    -------
-    Path
-        The file written.
-    """
+    """As :func:`write_vtp`, as legacy VTK (binary): ``path`` the ``.vtk`` file; returns it."""
     return _write(recon, path, ".vtk")

@@ -80,17 +80,12 @@ def hartley_transform(x: np.ndarray) -> np.ndarray:
 
 
 def hartley_normalize(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Hartley's normalization of points, with the normalized points.
-
-    Parameters
-    ----------
-    x : (N, 2) ndarray
-        Points of one image (pixels), N >= 1.
+    """Hartley's normalization of points (N >= 1, 2), with the normalized points.
 
     Returns
     -------
     T : (3, 3) ndarray
-        The similarity of :func:`hartley_transform`.
+        The similarity of :func:`hartley_transform` of ``x``.
     x_normalized : (N, 2) ndarray
         s (x - centroid), the points in T's frame.
 

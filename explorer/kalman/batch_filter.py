@@ -282,23 +282,13 @@ def point_mahalanobis(a, S, X1, X2, lam) -> np.ndarray:
 
 
 def point_information_update(a, P, X1, X2, lam):
-    """The information update (eq. 26) of a state with point matches, linearized at a.
-
-    Parameters
-    ----------
-    a : (8,) ndarray
-        The state (a33 = 1), in the frames of X1, X2.
-    P : (8, 8) ndarray
-        Its information.
-    X1, X2 : (K, 2) ndarray
-        The matches (eq. 17), x2 ~ A x1.
-    lam : (4,) ndarray
-        The variances of (x1, y1, x2, y2).
+    """The information update (eq. 26) of a state (a (8,), its information P (8, 8)) with
+    point matches, linearized at a: X1, X2 and lam as for :func:`point_mahalanobis`.
 
     Returns
     -------
     tuple of (8,) and (8, 8) ndarray
-        (a', P').
+        (a', P') of :func:`information_update`.
     """
     return batch_update(PointBatch(X1, X2, lam), a, P)
 

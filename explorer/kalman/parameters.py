@@ -77,24 +77,12 @@ def reparameterize(a, S, L, R):
 def reparameterize_information(a, P, L, R):
     """Parameters and information of B = L A R (A of ``a``), scaled to b33 = 1 again.
 
-    The information form of :func:`reparameterize`: P' = J^-T P J^-1 with J = d b / d a,
+    The information form of :func:`reparameterize` (the same a, L, R; P (8, 8) the
+    information of a in place of its covariance): P' = J^-T P J^-1 with J = d b / d a,
     computed without inverting the covariance, which a change of frame can make too
     ill-conditioned to invert (a vague prior 1e8 I in pixels has a condition number of
-    about 1e13 in Hartley-normalized frames).
-
-    Parameters
-    ----------
-    a : (8,) ndarray
-        The parameters of A (a33 = 1).
-    P : (8, 8) ndarray
-        Their information (inverse covariance).
-    L, R : (3, 3) ndarray
-        The frame changes on the left (image 2) and on the right (image 1).
-
-    Returns
-    -------
-    tuple of (8,) and (8, 8) ndarray, or None
-        b (8,) and its first-order information (8, 8); None when B has b33 = 0.
+    about 1e13 in Hartley-normalized frames). Returns b (8,) and its first-order
+    information (8, 8), or None when B has b33 = 0.
     """
     moved = _moved(a, L, R)
     if moved is None:
