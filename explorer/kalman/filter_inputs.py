@@ -42,7 +42,22 @@ class LineObs:
 
 
 def as_line_array(a, name):
-    """``a`` as (L, 3) lines or (L, 4) segments in pixels, or None; ``ValueError`` naming ``name``."""
+    """Line arguments as lines or segments, checked.
+
+    Parameters
+    ----------
+    a : array_like or None
+        (L, 3) homogeneous lines (a x + b y + c = 0) or (L, 4) segments (x_a, y_a, x_b, y_b),
+        pixels.
+    name : str
+        The argument's name, for errors.
+
+    Returns
+    -------
+    (L, 3) or (L, 4) ndarray, or None
+        None when ``a`` is None; ``ValueError`` naming ``name`` for a bad array or a segment
+        with coincident endpoints.
+    """
     if a is None:
         return None
     arr = as_lines(a, name)
@@ -52,7 +67,22 @@ def as_line_array(a, name):
 
 
 def line_covs(cov, count, name):
-    """``count`` (3, 3) line covariances of a (3, 3) or (count, 3, 3) ``cov``, or None."""
+    """Per-line covariances of a line-covariance argument, checked.
+
+    Parameters
+    ----------
+    cov : (3, 3) or (count, 3, 3) array_like, or None
+        One covariance for all lines, or one each (pixels).
+    count : int
+        The number of lines.
+    name : str
+        The argument's name, for errors.
+
+    Returns
+    -------
+    list of (3, 3) ndarray, or None
+        ``count`` symmetric positive semi-definite matrices; None when ``cov`` is None.
+    """
     if cov is None:
         return None
     arr = v.real_array(cov, name, "a (3, 3) or (L, 3, 3) array")
@@ -64,9 +94,20 @@ def line_covs(cov, count, name):
 
 
 def anchors(points, lines):
-    """Image points (K, 2) that fix the normalization of one image.
+    """Image points that fix the normalization of one image.
 
-    Its points and segment endpoints, else the feet of the homogeneous lines from the origin.
+    Parameters
+    ----------
+    points : (N, 2) ndarray
+        The image's points, pixels.
+    lines : (L, 3) or (L, 4) ndarray, or None
+        Its lines or segments.
+
+    Returns
+    -------
+    (K, 2) ndarray
+        The points and segment endpoints; with fewer than 2 of them and homogeneous lines,
+        also the feet of the lines' perpendiculars from the origin.
     """
     parts = [points]
     if lines is not None and lines.shape[1] == 4:
@@ -79,15 +120,41 @@ def anchors(points, lines):
 
 
 def frame(points, lines, normalize):
-    """(T (3, 3), centre (2,)) of one image: its Hartley transform (identity when
-    ``normalize`` is False or fewer than 2 anchors) and the centroid of its anchors."""
+    """The filter's frame of one image, from ``points`` and ``lines`` as for :func:`anchors`.
+
+    Parameters
+    ----------
+    normalize : bool
+        Whether to normalize at all.
+
+    Returns
+    -------
+    T : (3, 3) ndarray
+        The Hartley transform of :func:`anchors` (x' = T x); the identity when ``normalize``
+        is False or there are fewer than 2 anchors.
+    centre : (2,) ndarray
+        The anchors' centroid (pixels; the origin without anchors).
+    """
     anc = anchors(points, lines)
     centre = anc.mean(axis=0) if len(anc) else np.zeros(2)
     return (hartley_transform(anc) if normalize and len(anc) >= 2 else np.eye(3)), centre
 
 
 def to_frame(T, x):
-    """Points x (N, 2) mapped by the similarity T (3, 3): x' = T x."""
+    """Points mapped by a similarity.
+
+    Parameters
+    ----------
+    T : (3, 3) ndarray
+        A similarity (:func:`frame`).
+    x : (N, 2) ndarray
+        Points, pixels.
+
+    Returns
+    -------
+    (N, 2) ndarray
+        x' = T x.
+    """
     return x @ T[:2, :2].T + T[:2, 2]
 
 
@@ -144,8 +211,22 @@ def line_side(lines, covs, T, sigma, centre, length, name="lines") -> list[LineO
 
 
 def line_meas(o1: LineObs, o2: LineObs, equation: str) -> Measurement:
-    """The measurement of one line match, by ``equation`` ("auto", "eq6", "endpoints1" or
-    "endpoints2"; "auto": the endpoints of a measured segment where there is one, else eq. 6)."""
+    """The measurement equation of one line match.
+
+    Parameters
+    ----------
+    o1, o2 : LineObs
+        The match's two sides in the filter's frames (:func:`line_side`).
+    equation : {"auto", "eq6", "endpoints1", "endpoints2"}
+        "eq6": n1 ~ A^T n2 (eq. 6); "endpoints1": n2^T A q = 0 on the image-1 segment's
+        endpoints; "endpoints2": n1^T A^-1 p = 0 on the image-2 segment's; "auto": the
+        endpoints of a measured segment where there is one, else eq. 6.
+
+    Returns
+    -------
+    Measurement
+        For :class:`~explorer.kalman.implicit_ekf.ImplicitEKF`.
+    """
     if equation == "auto":
         equation = "endpoints1" if o1.seg is not None else ("endpoints2" if o2.seg is not None else "eq6")
     if equation == "eq6":

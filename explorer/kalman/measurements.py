@@ -33,7 +33,18 @@ from explorer.kalman.parameters import params_grad
 
 
 def block_cov(blocks) -> np.ndarray:
-    """The block-diagonal covariance of a sequence of square ``blocks`` (k_i, k_i)."""
+    """The block-diagonal covariance of square blocks.
+
+    Parameters
+    ----------
+    blocks : sequence of (k_i, k_i) ndarray
+        The blocks, in order.
+
+    Returns
+    -------
+    (sum k_i, sum k_i) ndarray
+        blockdiag(blocks).
+    """
     size = sum(b.shape[0] for b in blocks)
     C, i = np.zeros((size, size)), 0
     for b in blocks:

@@ -37,7 +37,18 @@ def matrix_to_params(A) -> np.ndarray:
 
 
 def ratio_jacobian(B: np.ndarray) -> np.ndarray:
-    """d vec8(B / b33) / d vec(B), (8, 9), for a (3, 3) B with b33 != 0."""
+    """The derivative of the 8 ratios B / b33 with respect to B.
+
+    Parameters
+    ----------
+    B : (3, 3) ndarray
+        A collineation with b33 != 0.
+
+    Returns
+    -------
+    (8, 9) ndarray
+        d vec8(B / b33) / d vec(B), row-major vec.
+    """
     b = B.ravel()
     J = np.zeros((8, 9))
     J[:, :8] = np.eye(8) / b[8]
@@ -46,7 +57,18 @@ def ratio_jacobian(B: np.ndarray) -> np.ndarray:
 
 
 def params_grad(G: np.ndarray) -> np.ndarray:
-    """Gradients (..., 3, 3) with respect to A as gradients (..., 8) with respect to a."""
+    """Gradients with respect to A as gradients with respect to the 8 parameters a.
+
+    Parameters
+    ----------
+    G : (..., 3, 3) ndarray
+        d(...)/dA.
+
+    Returns
+    -------
+    (..., 8) ndarray
+        The entries of a11 ... a32 (a33 = 1 is fixed).
+    """
     return G.reshape(G.shape[:-2] + (9,))[..., :8]
 
 
