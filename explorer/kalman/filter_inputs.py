@@ -120,10 +120,12 @@ def anchors(points, lines):
 
 
 def frame(points, lines, normalize):
-    """The filter's frame of one image, from ``points`` and ``lines`` as for :func:`anchors`.
+    """The filter's frame of one image.
 
     Parameters
     ----------
+    points, lines : ndarray
+        As for :func:`anchors`.
     normalize : bool
         Whether to normalize at all.
 
