@@ -38,6 +38,11 @@ MODULES = [
     "explorer.geometry.homogeneous",
     "explorer.geometry.homography_dlt",
     "explorer.matching.result",
+    "explorer.reconstruction.cameras",
+    "explorer.reconstruction.model",
+    "explorer.reconstruction.uncertainty",
+    "explorer.kalman.batch_filter",
+    "explorer.kalman.batch_equations",
 ]
 #: The top-level calls that must show a worked example.
 WORKED = [

@@ -27,10 +27,24 @@ from explorer.geometry.homogeneous import normalize_matrix, skew
 
 @dataclass
 class CameraPair:
-    """P1, P2 (3, 4); ``kind`` 'projective' or 'metric'; for metric pairs K1, K2, R, t
-    (X2 = R X1 + t, |t| = 1: the scale of a two-view reconstruction is free; a pair from a
-    plane has |t| in units of the plane's distance to camera 1 instead); ``basis`` the five
-    (5, 2) + (5, 2) image points of a projective basis (A.2.2) when it was chosen so."""
+    """The two cameras of a reconstruction, x1 ~ P1 X and x2 ~ P2 X.
+
+    Attributes
+    ----------
+    P1, P2 : (3, 4) ndarray
+        The projection matrices, pixels (origin at the centre of the top-left pixel).
+    kind : str
+        'projective' or 'metric'.
+    K1, K2 : (3, 3) ndarray or None
+        Intrinsics of a metric pair.
+    R : (3, 3) ndarray or None
+        Rotation of a metric pair, X2 = R X1 + t (camera 2 from camera 1).
+    t : (3,) ndarray or None
+        Its translation, |t| = 1 (the scale of a two-view reconstruction is free); a pair
+        from a plane has |t| in units of the plane's distance to camera 1 instead.
+    basis : tuple of two (5, 2) ndarray, or None
+        The image points of a projective basis (A.2.2) when the pair was chosen so.
+    """
 
     P1: np.ndarray
     P2: np.ndarray
@@ -144,8 +158,21 @@ MAX_K_CONDITION = 1e12
 
 
 def as_intrinsics(K, name: str) -> np.ndarray:
-    """``K`` as (3, 3) intrinsics: finite, upper triangular and invertible (condition number
-    below ``MAX_K_CONDITION``, third diagonal entry nonzero); else ``ValueError`` naming it."""
+    """Intrinsics, checked.
+
+    Parameters
+    ----------
+    K : (3, 3) array_like
+        Finite, upper triangular and invertible (condition number below
+        ``MAX_K_CONDITION``, third diagonal entry nonzero), pixels.
+    name : str
+        Its name, for the error.
+
+    Returns
+    -------
+    (3, 3) ndarray
+        K; ``ValueError`` naming ``name`` otherwise.
+    """
     K = v.as_matrix3(K, name)
     if np.any(K[np.tril_indices(3, -1)] != 0):
         raise ValueError(f"{name} must be upper triangular (intrinsics), got {K.tolist()}")
@@ -155,8 +182,28 @@ def as_intrinsics(K, name: str) -> np.ndarray:
 
 
 def normalized_coordinates(K, x) -> np.ndarray:
-    """(N, 2) normalized camera coordinates K^-1 x of pixels ``x`` (N, 2); K from
-    :func:`as_intrinsics` (upper triangular, so K^-1 x keeps a third coordinate of 1 / k33)."""
+    """Normalized camera coordinates of pixels.
+
+    Parameters
+    ----------
+    K : (3, 3) ndarray
+        Intrinsics from :func:`as_intrinsics` (upper triangular, so K^-1 x keeps a third
+        coordinate of 1 / k33).
+    x : (N, 2) ndarray
+        Pixels (origin at the centre of the top-left pixel).
+
+    Returns
+    -------
+    (N, 2) ndarray
+        K^-1 x, dehomogenized.
+
+    Examples
+    --------
+    >>> K = np.array([[500.0, 0.0, 320.0], [0.0, 500.0, 240.0], [0.0, 0.0, 1.0]])
+    >>> normalized_coordinates(K, np.array([[320.0, 240.0], [820.0, 240.0]]))
+    array([[0., 0.],
+           [1., 0.]])
+    """
     n = np.c_[x, np.ones(len(x))] @ np.linalg.inv(K).T
     return n[:, :2] / n[:, 2:]
 
@@ -230,17 +277,54 @@ def metric_upgrade(projective: CameraPair, metric: CameraPair) -> np.ndarray:
 
 
 def image_corners(image_size) -> np.ndarray:
-    """(4, 2) pixel corners of an image (w, h): top-left (-0.5, -0.5), top-right, bottom-right,
-    bottom-left (w - 0.5, h - 0.5) with the pixel-centre origin of docs/conventions.md (the
-    frusta of the 3D scenes and of the exports)."""
+    """The corners of an image, in pixels.
+
+    With the pixel-centre origin of docs/conventions.md: the frusta of the 3D scenes and of
+    the exports.
+
+    Parameters
+    ----------
+    image_size : tuple
+        (w, h) pixels.
+
+    Returns
+    -------
+    (4, 2) ndarray
+        Top-left (-0.5, -0.5), top-right, bottom-right (w - 0.5, h - 0.5), bottom-left.
+
+    Examples
+    --------
+    >>> image_corners((4, 3))
+    array([[-0.5, -0.5],
+           [ 3.5, -0.5],
+           [ 3.5,  2.5],
+           [-0.5,  2.5]])
+    """
     w, h = (float(s) for s in image_size)
     return np.array([[-0.5, -0.5], [w - 0.5, -0.5], [w - 0.5, h - 0.5], [-0.5, h - 0.5]])
 
 
 def pentagon(size, *, radius: float = 0.35, phase_deg: float = 90.0) -> np.ndarray:
-    """(5, 2) vertices of a regular pentagon inscribed in the image of ``size`` (w, h): well
-    spread and with no three points collinear (so no four basis points are coplanar by
-    construction in image 1)."""
+    """The vertices of a regular pentagon inscribed in an image.
+
+    Well spread and with no three points collinear (so no four basis points are coplanar by
+    construction in image 1).
+
+    Parameters
+    ----------
+    size : tuple
+        (w, h) pixels.
+    radius : float
+        The circumradius as a fraction of w (horizontally) and h (vertically).
+    phase_deg : float
+        The angle of the first vertex, degrees counter-clockwise from +x (90: straight up,
+        y being down).
+
+    Returns
+    -------
+    (5, 2) ndarray
+        Pixels.
+    """
     w, h = size
     a = np.deg2rad(phase_deg + 72.0 * np.arange(5))
     return np.c_[(w - 1) / 2 + radius * w * np.cos(a), (h - 1) / 2 - radius * h * np.sin(a)]

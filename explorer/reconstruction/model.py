@@ -13,21 +13,49 @@ from explorer.reconstruction.triangulation import triangulate
 
 @dataclass
 class Reconstruction:
-    """``cameras`` (a :class:`CameraPair`, 'projective' or 'metric'); ``points`` (N, 3)
-    Euclidean in camera 1's frame (projective frame for a projective pair), ``X`` (N, 4)
-    homogeneous; ``colors`` (N, 3) uint8 sampled from image 1 (grey repeated, or zeros);
-    ``valid`` (N,) bool: finite, projecting to finite pixels in both images, and for a metric pair
-    in front of both cameras; ``reprojection_errors`` (N, 2)
-    pixels; ``x1``, ``x2`` the matches; ``source`` (pair name, matcher, estimator ...);
-    ``to_metric`` the 4 x 4 T with X_metric ~ T^-1 X_projective (the canonical frame of F) when
-    the cameras are not the canonical pair (a metric pair, or another projective basis);
-    ``F`` (x2^T F x1 = 0); ``covariances`` (N, 3, 3) of ``points`` (same frame, first-order
-    propagation of the pixel noise, see :func:`~explorer.reconstruction.uncertainty.point_covariances`)
-    or None; ``planes`` a list of :class:`PlanePatch`; ``image_sizes`` ((w1, h1), (w2, h2)) pixels
-    or None; ``image_paths`` the two image files or None (textures of frusta and planes);
-    ``F_cov`` (9, 9) the covariance of F.ravel() (unit norm, pixels) when known; ``motion_cov``
-    (6, 6) that of the motion (rotation vector of R^T R_est, then the unit t), see
-    :func:`~explorer.reconstruction.uncertainty.motion_covariance`."""
+    """A two-view reconstruction: cameras, points, and what they came from.
+
+    Attributes
+    ----------
+    cameras : CameraPair
+        'projective' or 'metric'.
+    X : (N, 4) ndarray
+        The points, homogeneous.
+    points : (N, 3) ndarray
+        Euclidean, in camera 1's frame (the projective frame for a projective pair).
+    colors : (N, 3) uint8 ndarray
+        Sampled from image 1 (grey repeated, or zeros).
+    valid : (N,) bool ndarray
+        Finite, projecting to finite pixels in both images, and for a metric pair in front
+        of both cameras (a non-finite point is never valid, whatever it was marked).
+    reprojection_errors : (N, 2) ndarray
+        Pixels, image 1 and image 2.
+    x1, x2 : (N, 2) ndarray
+        The matches, pixels.
+    F : (3, 3) ndarray
+        x2^T F x1 = 0.
+    method : str
+        How the points were triangulated.
+    source : dict
+        Pair name, matcher, estimator ...
+    to_metric : (4, 4) ndarray or None
+        T with X_metric ~ T^-1 X_projective (the canonical frame of F) when the cameras are
+        not the canonical pair (a metric pair, or another projective basis).
+    covariances : (N, 3, 3) ndarray or None
+        Of ``points`` (same frame), first-order propagation of the pixel noise
+        (:func:`~explorer.reconstruction.uncertainty.point_covariances`).
+    planes : list of PlanePatch
+        The planes found.
+    image_sizes : tuple or None
+        ((w1, h1), (w2, h2)) pixels.
+    image_paths : tuple or None
+        The two image files (textures of frusta and planes).
+    F_cov : (9, 9) ndarray or None
+        The covariance of F.ravel() (unit norm, pixels) when known.
+    motion_cov : (6, 6) ndarray or None
+        That of the motion (rotation vector of R^T R_est, then the unit t), see
+        :func:`~explorer.reconstruction.uncertainty.motion_covariance`.
+    """
 
     cameras: CameraPair
     X: np.ndarray
@@ -53,8 +81,21 @@ class Reconstruction:
 
 
 def finite_valid(valid, points) -> np.ndarray:
-    """(N,) bool ``valid`` where ``points`` (N, 3) is finite: a point with a NaN or inf
-    coordinate is never valid, whatever it was marked."""
+    """A validity mask that excludes the points that are not finite.
+
+    Parameters
+    ----------
+    valid : (N,) array_like of bool
+        The mask as marked.
+    points : (N, 3) array_like
+        The points.
+
+    Returns
+    -------
+    (N,) bool ndarray
+        ``valid`` where ``points`` is finite: a point with a NaN or inf coordinate is never
+        valid. ``ValueError`` naming ``valid`` when the shapes disagree.
+    """
     valid, points = np.asarray(valid, bool), np.asarray(points, float)
     if points.ndim != 2 or valid.shape != points.shape[:1]:
         raise ValueError(f"valid must have shape ({len(points)},) to match points {points.shape}, got {valid.shape}")
@@ -63,13 +104,28 @@ def finite_valid(valid, points) -> np.ndarray:
 
 @dataclass
 class PlanePatch:
-    """A found plane in a reconstruction's frame: ``label`` (>= 1, the plane growing's),
-    ``normal`` (3,) unit and ``offset`` with normal . X = offset for its points X (the
-    reconstruction's frame), ``polygon`` (K, 3) the convex hull of its members projected onto
-    the plane (counter-clockwise seen from the normal's side), ``members`` (M,) indices into
-    the reconstruction's matches, ``H`` (3, 3) x2 ~ H x1 when known, ``rms`` (float) the
-    members' distance to the plane (the frame's units), ``H_cov`` (9, 9) the covariance of
-    H.ravel() (unit norm, pixels) when known."""
+    """A found plane in a reconstruction's frame.
+
+    Attributes
+    ----------
+    label : int
+        >= 1, the plane growing's.
+    normal : (3,) ndarray
+        Unit, with normal . X = offset for the plane's points X (the reconstruction's frame).
+    offset : float
+        See ``normal``.
+    polygon : (K, 3) ndarray
+        The convex hull of its members projected onto the plane (counter-clockwise seen from
+        the normal's side).
+    members : (M,) int ndarray
+        Indices into the reconstruction's matches.
+    H : (3, 3) ndarray or None
+        x2 ~ H x1 in pixels, when known.
+    rms : float
+        The members' distance to the plane (the frame's units).
+    H_cov : (9, 9) ndarray or None
+        The covariance of H.ravel() (unit norm, pixels), when known.
+    """
 
     label: int
     normal: np.ndarray
@@ -82,7 +138,27 @@ class PlanePatch:
 
 
 def sample_colors(image, x) -> np.ndarray:
-    """(N, 3) uint8 colours of an (H, W) or (H, W, 3) image at (N, 2) pixels (nearest)."""
+    """The colours of an image at pixels, nearest neighbour.
+
+    Parameters
+    ----------
+    image : (H, W) or (H, W, 3 or 4) array_like, or None
+        uint8, uint16 (scaled by 1 / 257) or float in [0, 1].
+    x : (N, 2) ndarray
+        Pixels (origin at the centre of the top-left pixel), clipped to the image.
+
+    Returns
+    -------
+    (N, 3) uint8 ndarray
+        RGB (grey repeated); zeros when ``image`` is None.
+
+    Examples
+    --------
+    >>> img = np.zeros((2, 3), np.uint8); img[1, 2] = 200
+    >>> sample_colors(img, np.array([[2.2, 0.9], [0.0, 0.0]]))
+    array([[200, 200, 200],
+           [  0,   0,   0]], dtype=uint8)
+    """
     if image is None:
         return np.zeros((len(x), 3), np.uint8)
     a = np.asarray(image)

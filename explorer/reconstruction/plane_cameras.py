@@ -25,10 +25,24 @@ from explorer.reconstruction.cameras import CameraPair, as_intrinsics, normalize
 
 @dataclass
 class PlaneMotion(EstimationSuccess):
-    """The motion chosen from a plane: ``cameras`` (a metric :class:`CameraPair`, |t| in
-    plane-distance units), ``candidate`` (the chosen :class:`Candidate`), ``pruning`` (all eight
-    verdicts), ``choice`` (the section-6 :class:`~explorer.planar.disambiguation.Choice` or
-    None when the pruning left one), ``F`` (3, 3) x2^T F x1 = 0 of that motion, ``reason``."""
+    """The motion chosen from a plane's homography (truthy).
+
+    Attributes
+    ----------
+    cameras : CameraPair
+        A metric pair, |t| in units of the plane's distance to camera 1.
+    candidate : Candidate
+        The chosen decomposition.
+    pruning : Pruning
+        All eight verdicts (Propositions 4 and 5).
+    choice : Choice or None
+        The section-6 :class:`~explorer.planar.disambiguation.Choice`, or None when the
+        pruning left one candidate.
+    F : (3, 3) ndarray
+        x2^T F x1 = 0 of that motion.
+    reason : str
+        Why this candidate.
+    """
 
     cameras: CameraPair
     candidate: Candidate
@@ -39,9 +53,23 @@ class PlaneMotion(EstimationSuccess):
 
 
 def prune_pixel_homography(H, K1, K2, x1, x2) -> Pruning:
-    """The pruned decomposition (Propositions 4 and 5) of a pixel homography ``H`` (3, 3) with
-    intrinsics ``K1``, ``K2`` and the plane's matches ``x1``, ``x2`` (N >= 1, 2) pixels.
-    ``ValueError`` for singular intrinsics or an H of rank <= 1."""
+    """The pruned decomposition of a pixel homography (Propositions 4 and 5).
+
+    Parameters
+    ----------
+    H : (3, 3) array_like
+        x2 ~ H x1, pixels.
+    K1, K2 : (3, 3) array_like
+        The intrinsics of camera 1 and camera 2.
+    x1, x2 : (N, 2) array_like
+        The plane's matches (N >= 1), pixels.
+
+    Returns
+    -------
+    Pruning
+        The eight candidates (R, t, n) with their verdicts; ``ValueError`` for singular
+        intrinsics or an H of rank <= 1.
+    """
     x1, x2 = v.as_matches(x1, x2, min_count=1, max_abs=v.MAX_COORDINATE)
     K1, K2 = as_intrinsics(K1, "K1"), as_intrinsics(K2, "K2")
     dec = decompose_pixel_homography(H, K1, K2)

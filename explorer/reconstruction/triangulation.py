@@ -87,11 +87,31 @@ def _as_camera(P, name: str) -> np.ndarray:
 
 
 def fundamental_from_cameras(P1, P2) -> np.ndarray:
-    """Fundamental matrix F with x2^T F x1 = 0 for x1 ~ P1 X, x2 ~ P2 X.
+    """The fundamental matrix of two cameras, x2^T F x1 = 0 for x1 ~ P1 X, x2 ~ P2 X.
 
     F = [e2]x P2 P1^+ with e2 = P2 C1 and C1 the null vector (centre) of P1: the review's
-    eq. (6) written in this package's convention (image 1 on the right). Returned with unit
-    Frobenius norm and the sign rule of :func:`explorer.geometry.homogeneous.normalize_matrix`.
+    eq. (6) written in this package's convention (image 1 on the right).
+
+    Parameters
+    ----------
+    P1, P2 : (3, 4) array_like
+        The cameras, pixels.
+
+    Returns
+    -------
+    (3, 3) ndarray
+        F, unit Frobenius norm and the sign rule of
+        :func:`explorer.geometry.homogeneous.normalize_matrix`; ``ValueError`` when the
+        cameras share their centre.
+
+    Examples
+    --------
+    >>> P1 = np.c_[np.eye(3), np.zeros(3)]
+    >>> P2 = np.c_[np.eye(3), [1.0, 0.0, 0.0]]  # X2 = X1 + (1, 0, 0): horizontal epipolar lines
+    >>> np.round(fundamental_from_cameras(P1, P2), 4) + 0.0
+    array([[ 0.    ,  0.    ,  0.    ],
+           [ 0.    ,  0.    ,  0.7071],
+           [ 0.    , -0.7071,  0.    ]])
     """
     P1 = _as_camera(P1, "P1")
     P2 = _as_camera(P2, "P2")
@@ -266,7 +286,19 @@ def optimal_correction(F, x1, x2):
     superset of the real ones, harmless because every t is a feasible pencil line) and at
     t = infinity, and the global minimum is kept.
 
-    Returns (x1c, x2c, cost) with cost the (N,) minimal sum of squared distances in pixels^2.
+    Parameters
+    ----------
+    F : (3, 3) array_like
+        Finite, x2^T F x1 = 0 (any scale).
+    x1, x2 : (N, 2) array_like
+        The matches, pixels.
+
+    Returns
+    -------
+    x1c, x2c : (N, 2) ndarray
+        The corrected matches, on F's epipolar geometry.
+    cost : (N,) ndarray
+        The minimal sum of squared distances, pixels^2.
     """
     F = np.asarray(F, dtype=np.float64)
     if F.shape != (3, 3) or not np.all(np.isfinite(F)):

@@ -18,9 +18,21 @@ from explorer.reconstruction.cameras import as_intrinsics, motions_from_essentia
 
 
 def projection_jacobian(P, points) -> np.ndarray:
-    """(N, 2, 3) derivatives of the pixel projection of ``points`` (N, 3) by ``P`` (3, 4); rows
-    of points on the camera's focal plane (depth 0: no projection), or where the numbers
-    overflow, are filled with ``inf``."""
+    """The derivatives of the pixel projection of points by a camera.
+
+    Parameters
+    ----------
+    P : (3, 4) array_like
+        The camera, pixels.
+    points : (N, 3) ndarray
+        Euclidean points in P's world frame.
+
+    Returns
+    -------
+    (N, 2, 3) ndarray
+        d(x, y)/dX per point; rows of points on the camera's focal plane (depth 0: no
+        projection), or where the numbers overflow, are filled with ``inf``.
+    """
     P = v.as_matrix(P, "P", (3, 4))
     Xh = np.c_[points, np.ones(len(points))]
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
@@ -78,9 +90,29 @@ def point_covariances(P1, P2, points, sigma: float = 1.0, *, valid=None) -> np.n
 
 
 def ellipsoid_axes(cov, *, confidence: float = 0.95) -> tuple[np.ndarray, np.ndarray]:
-    """Semi-axes of the confidence ellipsoids of (N, 3, 3) covariances: ``(lengths (N, 3),
-    directions (N, 3, 3))`` with directions[:, :, k] the k-th axis, the chi-square quantile with
-    3 degrees of freedom setting the size (0.95 -> 2.80 sigma)."""
+    """The semi-axes of the confidence ellipsoids of 3D covariances.
+
+    Parameters
+    ----------
+    cov : (N, 3, 3) array_like
+        Covariances (of :attr:`Reconstruction.covariances`, say).
+    confidence : float
+        In (0, 1): the chi-square quantile with 3 degrees of freedom sets the size
+        (0.95 -> 2.80 sigma).
+
+    Returns
+    -------
+    lengths : (N, 3) ndarray
+        The semi-axes' lengths (inf where a covariance is not finite).
+    directions : (N, 3, 3) ndarray
+        directions[:, :, k] the k-th axis, unit.
+
+    Examples
+    --------
+    >>> lengths, _ = ellipsoid_axes(np.diag([1.0, 4.0, 9.0])[None])
+    >>> np.round(lengths, 2)
+    array([[2.8 , 5.59, 8.39]])
+    """
     from scipy.stats import chi2
 
     c = np.asarray(cov, float)
@@ -104,14 +136,35 @@ def _nearest_motion(E, R0, t0):
 
 
 def motion_covariance(F, F_cov, K1, K2, R, t, *, step: float = 1e-6) -> np.ndarray:
-    """(6, 6) first-order covariance of the motion (rotation vector of R0^T R, radians, then
-    the unit translation t) that F (3, 3, x2^T F x1 = 0, unit norm) with covariance ``F_cov``
-    (9, 9, F.ravel()) gives through E = K2^T F K1 and its decomposition, at the chosen motion
-    ``R`` (3, 3), ``t`` (3,) (e.g. a metric CameraPair's). The Jacobian is taken by central
-    differences of the decomposition (each perturbed E follows the branch nearest to (R, t));
-    the translation block has rank 2 (|t| = 1). K1, K2 (3, 3) must be intrinsics (upper
-    triangular, invertible: :func:`~explorer.reconstruction.cameras.as_intrinsics`), else
-    ``ValueError`` naming them."""
+    """The first-order covariance of the motion that an uncertain F gives.
+
+    Through E = K2^T F K1 and its decomposition, at the chosen motion (R, t) (e.g. a metric
+    CameraPair's). The Jacobian is taken by central differences of the decomposition (each
+    perturbed E follows the branch nearest to (R, t)); the translation block has rank 2
+    (|t| = 1).
+
+    Parameters
+    ----------
+    F : (3, 3) array_like
+        x2^T F x1 = 0, unit norm, pixels.
+    F_cov : (9, 9) array_like
+        The covariance of F.ravel().
+    K1, K2 : (3, 3) array_like
+        Intrinsics (upper triangular, invertible:
+        :func:`~explorer.reconstruction.cameras.as_intrinsics`), else ``ValueError`` naming
+        them.
+    R : (3, 3) array_like
+        The chosen rotation, X2 = R X1 + t.
+    t : (3,) array_like
+        The chosen unit translation.
+    step : float
+        The central differences' step, relative to |F|.
+
+    Returns
+    -------
+    (6, 6) ndarray
+        The covariance of (the rotation vector of R0^T R, radians; the unit translation t).
+    """
     F = v.as_matrix3(F, "F")
     C = v.as_matrix(F_cov, "F_cov", (9, 9))
     K1, K2, R0 = as_intrinsics(K1, "K1"), as_intrinsics(K2, "K2"), v.as_matrix3(R, "R")
