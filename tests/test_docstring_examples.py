@@ -34,6 +34,15 @@ MODULES = [
     "explorer.manifest",
     "explorer.geometry.levenberg_marquardt",
     "explorer.export.ply",
+    "explorer.export.colmap",
+    "explorer.geometry.homogeneous",
+    "explorer.geometry.homography_dlt",
+    "explorer.matching.result",
+    "explorer.reconstruction.cameras",
+    "explorer.reconstruction.model",
+    "explorer.reconstruction.uncertainty",
+    "explorer.kalman.batch_filter",
+    "explorer.kalman.batch_equations",
 ]
 #: The top-level calls that must show a worked example.
 WORKED = [

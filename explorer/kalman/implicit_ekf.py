@@ -13,10 +13,14 @@ criterion (27); :func:`batch_weighted_least_squares` minimizes (27) directly, re
 until convergence, to check the equivalence. Measurements are gated with the generalized
 Mahalanobis distance (eq. 28) and its chi-square threshold (eq. 29).
 
-Two starts are supported: a prior (â_0, S_0) (covariance form, :class:`ImplicitEKF`), and
-no prior at all, S_0^-1 = 0 (:meth:`ImplicitEKF.from_information`): the filter then runs
-in the information form (eq. 26) until the accumulated information S^-1 has full rank, and
-switches to the covariance form from there. Only numpy and scipy.special are used.
+Two starts are supported: a prior (â_0, S_0) (:class:`ImplicitEKF`), and no prior at all,
+S_0^-1 = 0 (:meth:`ImplicitEKF.from_information`). Either way the filter runs in the
+information form (eq. 26), kept as a square root of S^-1 (:mod:`explorer.kalman.square_root`),
+which stays accurate with a vague prior (S_0 = 1e8 I) where the covariance form (25) loses
+its digits; until the information has full rank the state is the minimizer of (27) nearest
+to â_0. Only a singular covariance (a prior with exactly known directions, or an exact
+measurement) has no information form: the filter then runs in the covariance form, eq. (25)
+in Joseph's form. Only numpy and scipy are used.
 """
 
 from __future__ import annotations
@@ -28,6 +32,7 @@ import numpy as np
 
 from explorer._validate import probability, real_array
 from explorer.kalman.batch_filter import chi2_quantile
+from explorer.kalman.square_root import information_root, noise_root, root_covariance, root_update
 
 RANK_TOL = 1e-12
 
@@ -47,7 +52,22 @@ class UndefinedAtEstimate(ValueError):
 
 
 def as_vector(v, name: str, size: int | None = None) -> np.ndarray:
-    """``v`` as a finite float64 (size,) vector, or ``ValueError`` naming ``name``."""
+    """A finite float64 vector, or ``ValueError`` naming it.
+
+    Parameters
+    ----------
+    v : array_like
+        The value.
+    name : str
+        Its name, for the error.
+    size : int, optional
+        The required length.
+
+    Returns
+    -------
+    (size,) ndarray
+        float64, finite.
+    """
     arr = real_array(v, name, "a vector")
     if arr.ndim != 1 or (size is not None and arr.shape[0] != size):
         want = f"({size},)" if size is not None else "(m,)"
@@ -58,10 +78,25 @@ def as_vector(v, name: str, size: int | None = None) -> np.ndarray:
 
 
 def as_covariance(C, name: str, size: int) -> np.ndarray:
-    """``C`` as a symmetric positive semi-definite (size, size) matrix, or ``ValueError``.
+    """A symmetric positive semi-definite matrix, or ``ValueError`` naming it.
 
     Covariances may be singular (Λ >= 0 and S >= 0 in the paper); a negative eigenvalue
-    beyond rounding, asymmetry, NaN or a wrong shape is the caller's mistake.
+    beyond rounding (1e-9 of the largest entry), asymmetry, NaN or a wrong shape is the
+    caller's mistake.
+
+    Parameters
+    ----------
+    C : array_like
+        The value.
+    name : str
+        Its name, for the error.
+    size : int
+        The required side.
+
+    Returns
+    -------
+    (size, size) ndarray
+        C symmetrized, (C + C^T) / 2.
     """
     arr = real_array(C, name, f"a ({size}, {size}) matrix")
     if arr.shape != (size, size):
@@ -91,9 +126,23 @@ def _psd_pinv(Q: np.ndarray, tol: float = RANK_TOL) -> tuple[np.ndarray, int]:
 
 
 def chi2_threshold(confidence: float, dof: int) -> float:
-    """The chi-square quantile ``chi2.ppf(confidence, dof)`` of the gate (eq. 29); +inf for
-    dof = 0 (a measurement that carries no testable information is always accepted).
-    :func:`explorer.kalman.batch_filter.chi2_quantile`, without scipy.stats."""
+    """The chi-square quantile of the gate (eq. 29).
+
+    :func:`explorer.kalman.batch_filter.chi2_quantile`, without scipy.stats.
+
+    Parameters
+    ----------
+    confidence : float
+        In (0, 1).
+    dof : int
+        The degrees of freedom.
+
+    Returns
+    -------
+    float
+        chi2.ppf(confidence, dof); +inf for dof = 0 (a measurement that carries no testable
+        information is always accepted).
+    """
     return chi2_quantile(float(confidence), int(dof))
 
 
@@ -136,7 +185,28 @@ class Measurement:
         object.__setattr__(self, "cov", as_covariance(self.cov, "cov", x.size))
 
     def linearize(self, a: np.ndarray):
-        """(f (p,), ∂f/∂x (p, m), ∂f/∂a (p, n)) at (x̂, a), checked for shape and NaN."""
+        """The measurement equation and its Jacobians at (x̂, a), checked.
+
+        Parameters
+        ----------
+        a : (n,) ndarray
+            The state to linearize at (eq. 21).
+
+        Returns
+        -------
+        f : (p,) ndarray
+            f(x̂, a).
+        fx : (p, m) ndarray
+            ∂f/∂x.
+        fa : (p, n) ndarray
+            ∂f/∂a.
+
+        Raises
+        ------
+        ValueError
+            For shapes that do not match x and a; :class:`UndefinedAtEstimate` (a ValueError)
+            where f or its Jacobians are NaN or inf at a.
+        """
         try:
             f = np.atleast_1d(np.asarray(self.f(self.x, a), dtype=np.float64))
             fx = np.asarray(self.jac_x(self.x, a), dtype=np.float64)
@@ -222,9 +292,23 @@ class UpdateRecord:
 
 @dataclass(frozen=True, eq=False)
 class BatchResult:
-    """A minimizer of criterion (27): ``a`` (n,), ``S`` (n, n) the inverse of its normal
-    matrix (its covariance to first order), ``iterations``, ``converged``, ``criterion``
-    (the value of (27) at ``a``, linearized there), ``determined`` (normal matrix regular)."""
+    """A minimizer of criterion (27), by :func:`batch_weighted_least_squares`.
+
+    Attributes
+    ----------
+    a : (n,) ndarray
+        The minimizer.
+    S : (n, n) ndarray
+        The inverse of its normal matrix (its covariance to first order).
+    iterations : int
+        Relinearizations (or filter passes) run.
+    converged : bool
+        Whether the last step was below the tolerance.
+    criterion : float
+        The value of (27) at ``a``, linearized there.
+    determined : bool
+        Whether the normal matrix is regular.
+    """
 
     a: np.ndarray
     S: np.ndarray
@@ -246,31 +330,51 @@ class ImplicitEKF:
     S0 : (n, n)  its covariance S_0 (symmetric PSD; singular directions stay fixed, a huge
         S_0 approximates "no prior" -- :meth:`from_information` gives it exactly).
     rank_tol : float  relative eigenvalue tolerance for ranks and pseudo-inverses.
+
+    A regular S_0 starts the information form (eq. 26, as the square root R of S^-1,
+    :mod:`explorer.kalman.square_root`); a singular one (smallest eigenvalue at most
+    ``rank_tol`` times the largest) the covariance form (eq. 25, Joseph's form).
     """
 
     def __init__(self, a0, S0, *, rank_tol: float = RANK_TOL):
         a = as_vector(a0, "a0")
         self._a = a.copy()
         self._S = as_covariance(S0, "S0", a.size).copy()
-        self._P = None  # information matrix S^-1, only while in the information form
-        self._z = None  # information vector (P0 a0 + sum M^T W^-1 y)
-        self._a_ref = None
         self.rank_tol = float(rank_tol)
+        self._R = information_root(self._S, self.rank_tol)  # S^-1 = R^T R; None: covariance form
+        self._z = None  # information vector (P0 a0 + sum M^T W^-1 y), only while undetermined
+        self._a_ref = None
 
     @classmethod
     def from_information(cls, a0, information=None, *, rank_tol: float = RANK_TOL) -> ImplicitEKF:
         """A filter started from the information matrix S_0^-1 (default 0: no prior).
 
-        With S_0^-1 = 0 the initial â_0 only serves as the first linearization point and
-        the filter yields the classical least squares of the measurements (eq. 27). Until
-        the information matrix P = S_0^-1 + sum M^T W^-1 M (eq. 26) has full rank, the
-        state is the minimizer of (27) nearest to â_0 and ``S`` is None; then the filter
-        switches to the covariance form S = P^-1.
+        With S_0^-1 = 0 the initial â_0 only serves as the first linearization point and the
+        filter yields the classical least squares of the measurements (eq. 27). Until the
+        information P = S_0^-1 + sum M^T W^-1 M (eq. 26) has full rank, the state is the minimizer
+        of (27) nearest to â_0 and ``S`` is None; from then on S = P^-1, from P's square root
+        (the filter stays in the information form).
+
+        Parameters
+        ----------
+        a0 : (n,) array_like
+            The start (and first linearization point).
+        information : (n, n) array_like, optional
+            S_0^-1, symmetric positive semi-definite; None for 0.
+        rank_tol : float
+            Relative eigenvalue tolerance for ranks and pseudo-inverses.
+
+        Returns
+        -------
+        ImplicitEKF
         """
         a = as_vector(a0, "a0")
         P = np.zeros((a.size, a.size)) if information is None else as_covariance(information, "information", a.size)
+        w, V = np.linalg.eigh(P)
         obj = cls.__new__(cls)
-        obj._a, obj._S, obj._P, obj._z = a.copy(), None, P.copy(), P @ a
+        obj._a, obj._S = a.copy(), None
+        obj._R = np.linalg.qr(V.T * np.sqrt(np.maximum(w, 0.0))[:, None], mode="r")
+        obj._z = obj._info() @ a  # the information vector of R itself: â_0 is its minimizer
         obj._a_ref, obj.rank_tol = a.copy(), float(rank_tol)
         obj._maybe_switch()
         return obj
@@ -289,7 +393,7 @@ class ImplicitEKF:
     @property
     def information(self) -> np.ndarray:
         """The information matrix S^-1 (n, n) (a pseudo-inverse if S is singular)."""
-        return self._P.copy() if self._S is None else _psd_pinv(self._S, self.rank_tol)[0]
+        return self._info() if self._R is not None else _psd_pinv(self._S, self.rank_tol)[0]
 
     @property
     def n(self) -> int:
@@ -308,16 +412,21 @@ class ImplicitEKF:
         return obj
 
     # -- internals
+    def _info(self) -> np.ndarray:
+        """The information P = R^T R (n, n) of the information form."""
+        return self._R.T @ self._R
+
     def _maybe_switch(self):
-        """Leave the information form once P has full rank (S = P^-1, â = argmin (27))."""
-        w, V = np.linalg.eigh(0.5 * (self._P + self._P.T))
+        """Once the information P has full rank: S = P^-1 and â = argmin (27)."""
+        P = self._info()
+        w, _ = np.linalg.eigh(P)
         if w[-1] > 0 and w[0] > self.rank_tol * w[-1]:
-            self._S = (V / w) @ V.T
-            self._a = self._a_ref + self._S @ (self._z - self._P @ self._a_ref)
-            self._P = self._z = self._a_ref = None
+            self._S = root_covariance(self._R)
+            self._a = self._a_ref + self._S @ (self._z - P @ self._a_ref)
+            self._z = self._a_ref = None
         else:
-            Pp, _ = _psd_pinv(self._P, self.rank_tol)
-            self._a = self._a_ref + Pp @ (self._z - self._P @ self._a_ref)
+            Pp, _ = _psd_pinv(P, self.rank_tol)
+            self._a = self._a_ref + Pp @ (self._z - P @ self._a_ref)
 
     def _linearize(self, meas: Measurement, linearize_at):
         """Residual r (prediction of f at â), ∂f/∂x, ∂f/∂a, W, and the linear y (eq. 22)."""
@@ -339,14 +448,15 @@ class ImplicitEKF:
             Qp, q = _psd_pinv(Q, self.rank_tol)
             d = max(float(r @ Qp @ r), 0.0)
         else:  # information form: project out what undetermined parameters can absorb
-            w, V = np.linalg.eigh(0.5 * (self._P + self._P.T))
+            P = self._info()
+            w, V = np.linalg.eigh(P)
             null = V[:, w <= self.rank_tol * w[-1]] if w[-1] > 0 else V
             Uc = np.eye(r.size)  # basis of the components of f that the data so far can test
             if null.shape[1]:
                 U, s, _ = np.linalg.svd(fa @ null)
                 k = int(np.sum(s > self.rank_tol * max(s[0], np.abs(fa).max(initial=0.0))))
                 Uc = U[:, k:]
-            Pp, _ = _psd_pinv(self._P, self.rank_tol)
+            Pp, _ = _psd_pinv(P, self.rank_tol)
             Qr = Uc.T @ (W + fa @ Pp @ fa.T) @ Uc
             Qrp, q = _psd_pinv(0.5 * (Qr + Qr.T), self.rank_tol)
             rr = Uc.T @ r
@@ -357,37 +467,82 @@ class ImplicitEKF:
 
     # -- public steps
     def innovation(self, meas: Measurement, *, confidence: float = 0.95, linearize_at=None) -> Innovation:
-        """Test ``meas`` against the current estimate (appendix A.5, eqs. 28-29).
+        """Test a measurement against the current estimate (appendix A.5, eqs. 28-29).
 
-        Returns the residual f(x̂, â) (p,), its covariance Q = ∂f/∂x Λ ∂f/∂x^T + ∂f/∂a S
-        ∂f/∂a^T (p, p), the generalized Mahalanobis distance d = f^T Q^+ f (eq. 28), the
-        degrees of freedom q = rank(Q) (pseudo-inverse when q < p, footnote b), and the
-        gate ``accept = d < chi2.ppf(confidence, q)`` (eq. 29). In the information form,
-        the components of f that still-undetermined parameters can absorb are projected
-        out (they have infinite variance), which lowers q accordingly.
+        In the information form, the components of f that still-undetermined parameters can
+        absorb are projected out (they have infinite variance), which lowers q accordingly.
+
+        Parameters
+        ----------
+        meas : Measurement
+            The measurement f(x, a) = 0 with its x̂ and Λ.
+        confidence : float
+            The gate's confidence, in (0, 1).
+        linearize_at : (n,) array_like, optional
+            Linearize f there instead of at the estimate.
+
+        Returns
+        -------
+        Innovation
+            The residual f(x̂, â) (p,), its covariance Q = ∂f/∂x Λ ∂f/∂x^T + ∂f/∂a S ∂f/∂a^T
+            (p, p), the generalized Mahalanobis distance d = f^T Q^+ f (eq. 28), the degrees of
+            freedom q = rank(Q) (pseudo-inverse when q < p, footnote b), and the gate
+            ``accept = d < chi2.ppf(confidence, q)`` (eq. 29). The state is not changed.
         """
         confidence = probability(confidence, "confidence")
         r, fa, W, _ = self._linearize(meas, linearize_at)
         return self._test(r, fa, W, confidence)
 
     def update(self, meas: Measurement, *, linearize_at=None, confidence: float = 0.95) -> UpdateRecord:
-        """Use ``meas`` unconditionally: linearization (21)-(22), gain (24), update (23).
+        """Use a measurement unconditionally: linearization (21)-(22), gain (24), update (23).
 
-        The covariance (25), S_i = (I - K M) S_{i-1}, is computed in the equivalent Joseph
-        form (I - K M) S (I - K M)^T + K W K^T, which stays symmetric positive semi-definite
-        under rounding. ``linearize_at`` (n,) linearizes f there instead of at â_{i-1}
-        (an iterated filter; its fixed point is the batch minimizer of (27)). In the
-        information form the update is eq. (26) with the information vector, and f is
-        linearized at â_0 (the state's undetermined components are arbitrary).
-        ``confidence`` only fills the record's gate fields.
+        The information form updates the square root of S^-1 (eq. 26) and the estimate by
+        â_i = â_{i-1} + S_i M^T W^-1 (y - M â_{i-1}), eq. (23) with the gain of (24) in its
+        equivalent form K = S_i M^T W^-1 (:mod:`explorer.kalman.square_root`): accurate whatever
+        the prior's scale. While the information is rank deficient, the estimate is the minimizer
+        of (27) nearest to â_0, from the information vector, and f is linearized at â_0 (the
+        state's undetermined components are arbitrary). In the covariance form (a singular S),
+        (25), S_i = (I - K M) S_{i-1}, is computed in the equivalent Joseph form
+        (I - K M) S (I - K M)^T + K W K^T, which stays symmetric positive semi-definite under
+        rounding; a measurement with an exact component (W singular where M is not) moves a
+        determined filter to that form.
+
+        Parameters
+        ----------
+        meas : Measurement
+            The measurement.
+        linearize_at : (n,) array_like, optional
+            Linearize f there instead of at â_{i-1} (an iterated filter; its fixed point is the
+            batch minimizer of (27)).
+        confidence : float
+            Only fills the record's gate fields.
+
+        Returns
+        -------
+        UpdateRecord
+            The test before, the states and covariances before and after, the gain.
         """
         confidence = probability(confidence, "confidence")
         r, fa, W, y = self._linearize(meas, linearize_at)
         return self._apply(self._test(r, fa, W, confidence), fa, W, y)
 
     def gate_and_update(self, meas: Measurement, confidence: float = 0.95, *, linearize_at=None) -> UpdateRecord:
-        """Update only when ``meas`` passes the chi-square gate at ``confidence`` (eq. 29);
-        the record says ``accepted`` True/False (a rejected one leaves the state as is)."""
+        """Update only when a measurement passes the chi-square gate (eq. 29).
+
+        Parameters
+        ----------
+        meas : Measurement
+            The measurement.
+        confidence : float
+            The gate's confidence, in (0, 1).
+        linearize_at : (n,) array_like, optional
+            As for :meth:`update`.
+
+        Returns
+        -------
+        UpdateRecord
+            ``accepted`` True or False; a rejected measurement leaves the state as it was.
+        """
         confidence = probability(confidence, "confidence")
         r, fa, W, y = self._linearize(meas, linearize_at)
         inn = self._test(r, fa, W, confidence)
@@ -398,24 +553,63 @@ class ImplicitEKF:
 
     def _apply(self, inn: Innovation, M, W, y) -> UpdateRecord:
         a_before, S_before = self.a, self.S
-        if self._S is not None:
-            S = self._S
-            Qp, _ = _psd_pinv(W + M @ S @ M.T, self.rank_tol)
-            K = S @ M.T @ Qp  # eq. 24
-            self._a = self._a + K @ (y - M @ self._a)  # eq. 23
-            IKM = np.eye(self.n) - K @ M
-            S = IKM @ S @ IKM.T + K @ W @ K.T  # eq. 25, Joseph form
-            self._S = 0.5 * (S + S.T)
+        L = None if self._R is None else noise_root(W, M, self.rank_tol)
+        if L is None and self._S is not None:
+            self._R = None  # a singular S from here on (an exact measurement): covariance form
+            K = self._covariance_update(M, W, y)
+        elif self._S is not None:
+            K = self._root_update(M, L, y)
         else:
-            Wp, _ = _psd_pinv(W, self.rank_tol)
-            self._P = self._P + M.T @ Wp @ M  # eq. 26
-            self._z = self._z + M.T @ Wp @ y
-            K = _psd_pinv(self._P, self.rank_tol)[0] @ M.T @ Wp  # K = S_i M^T W^-1, equivalent to (24)
-            self._maybe_switch()
+            K = self._undetermined_update(M, W, y)
         return UpdateRecord(inn, True, a_before, self.a, S_before, self.S, K)
 
+    def _covariance_update(self, M, W, y):
+        """Eqs. (23)-(25), the covariance in Joseph's form; the gain K (n, p)."""
+        S = self._S
+        Qp, _ = _psd_pinv(W + M @ S @ M.T, self.rank_tol)
+        K = S @ M.T @ Qp  # eq. 24
+        self._a = self._a + K @ (y - M @ self._a)  # eq. 23
+        IKM = np.eye(self.n) - K @ M
+        S = IKM @ S @ IKM.T + K @ W @ K.T  # eq. 25, Joseph form
+        self._S = 0.5 * (S + S.T)
+        return K
+
+    def _root_update(self, M, L, y):
+        """Eq. (26) on the square root R of S^-1, and eq. (23) with K = S_i M^T W^-1 (n, p),
+        from L = W^-1/2 (q, p)."""
+        self._R, d = root_update(self._R, L @ M, L @ (y - M @ self._a))
+        self._S, step = root_covariance(self._R, d)
+        self._a = self._a + step
+        return self._S @ M.T @ (L.T @ L)
+
+    def _undetermined_update(self, M, W, y):
+        """Eq. (26) while the information is rank deficient: its square root and the
+        information vector; the gain K = S_i M^T W^-1 (n, p) with the pseudo-inverse S_i."""
+        Wp, _ = _psd_pinv(W, self.rank_tol)
+        L = noise_root(W, None, self.rank_tol)
+        self._R = root_update(self._R, L @ M, np.zeros(len(L)))[0]
+        self._z = self._z + M.T @ Wp @ y
+        K = _psd_pinv(self._info(), self.rank_tol)[0] @ M.T @ Wp
+        self._maybe_switch()
+        return K
+
     def run(self, measurements: Sequence[Measurement], *, confidence=None, linearize_at=None) -> list[UpdateRecord]:
-        """Process ``measurements`` in order (gated when ``confidence`` is given)."""
+        """Process measurements in order.
+
+        Parameters
+        ----------
+        measurements : sequence of Measurement
+            The measurements.
+        confidence : float, optional
+            Gate each at this confidence (:meth:`gate_and_update`); None uses them all.
+        linearize_at : (n,) array_like, optional
+            As for :meth:`update`.
+
+        Returns
+        -------
+        list of UpdateRecord
+            One per measurement.
+        """
         if confidence is None:
             return [self.update(m, linearize_at=linearize_at) for m in measurements]
         return [self.gate_and_update(m, confidence, linearize_at=linearize_at) for m in measurements]
@@ -501,13 +695,31 @@ def _normal_equations(a, measurements, P0, a0):
 def relinearized_filter(
     a0, S0, measurements: Sequence[Measurement], *, passes: int = 20, tol: float = 1e-12
 ) -> BatchResult:
-    """Run the recursive filter repeatedly from (â_0, S_0), each pass linearizing every
-    measurement at the previous pass's final estimate (the first pass is the ordinary EKF).
+    """Run the recursive filter repeatedly, each pass linearizing at the previous pass's end.
 
-    A pass with fixed linearization points is a linear Kalman filter, hence exactly the
-    minimizer of (27) for those linearizations: the passes are Gauss-Newton steps and their
-    fixed point is :func:`batch_weighted_least_squares`' solution. ``S0`` None starts from
-    S_0^-1 = 0 (information form).
+    The first pass is the ordinary EKF. A pass with fixed linearization points is a linear
+    Kalman filter, hence exactly the minimizer of (27) for those linearizations: the passes
+    are Gauss-Newton steps and their fixed point is :func:`batch_weighted_least_squares`'
+    solution.
+
+    Parameters
+    ----------
+    a0 : (n,) array_like
+        The prior estimate.
+    S0 : (n, n) array_like or None
+        Its covariance; None starts from S_0^-1 = 0 (information form).
+    measurements : sequence of Measurement
+        The equations.
+    passes : int
+        The most passes.
+    tol : float
+        The relative change of the estimate at which to stop.
+
+    Returns
+    -------
+    BatchResult
+        The last pass's estimate, its covariance (its information while undetermined),
+        passes run, convergence, the criterion (27) there.
     """
     a_prev, it, converged = None, 0, False
     for it in range(1, passes + 1):

@@ -37,7 +37,18 @@ def matrix_to_params(A) -> np.ndarray:
 
 
 def ratio_jacobian(B: np.ndarray) -> np.ndarray:
-    """d vec8(B / b33) / d vec(B), (8, 9), for a (3, 3) B with b33 != 0."""
+    """The derivative of the 8 ratios B / b33 with respect to B.
+
+    Parameters
+    ----------
+    B : (3, 3) ndarray
+        A collineation with b33 != 0.
+
+    Returns
+    -------
+    (8, 9) ndarray
+        d vec8(B / b33) / d vec(B), row-major vec.
+    """
     b = B.ravel()
     J = np.zeros((8, 9))
     J[:, :8] = np.eye(8) / b[8]
@@ -46,7 +57,18 @@ def ratio_jacobian(B: np.ndarray) -> np.ndarray:
 
 
 def params_grad(G: np.ndarray) -> np.ndarray:
-    """Gradients (..., 3, 3) with respect to A as gradients (..., 8) with respect to a."""
+    """Gradients with respect to A as gradients with respect to the 8 parameters a.
+
+    Parameters
+    ----------
+    G : (..., 3, 3) ndarray
+        d(...)/dA.
+
+    Returns
+    -------
+    (..., 8) ndarray
+        The entries of a11 ... a32 (a33 = 1 is fixed).
+    """
     return G.reshape(G.shape[:-2] + (9,))[..., :8]
 
 
@@ -67,8 +89,35 @@ def reparameterize(a, S, L, R):
     tuple of (8,) and (8, 8) ndarray, or None
         b (8,) and its first-order covariance (8, 8); None when B has b33 = 0.
     """
+    moved = _moved(a, L, R)
+    if moved is None:
+        return None
+    b, J = moved
+    return b, J @ S @ J.T
+
+
+def reparameterize_information(a, P, L, R):
+    """Parameters and information of B = L A R (A of ``a``), scaled to b33 = 1 again.
+
+    The information form of :func:`reparameterize` (the same a, L, R; P (8, 8) the
+    information of a in place of its covariance): P' = J^-T P J^-1 with J = d b / d a,
+    computed without inverting the covariance, which a change of frame can make too
+    ill-conditioned to invert (a vague prior 1e8 I in pixels has a condition number of
+    about 1e13 in Hartley-normalized frames). Returns b (8,) and its first-order
+    information (8, 8), or None when B has b33 = 0.
+    """
+    moved = _moved(a, L, R)
+    if moved is None:
+        return None
+    b, J = moved
+    Ji = np.linalg.inv(J)
+    Pb = Ji.T @ P @ Ji
+    return b, 0.5 * (Pb + Pb.T)
+
+
+def _moved(a, L, R):
+    """(b (8,), J = d b / d a (8, 8)) of B = L A R / b33, or None when b33 = 0."""
     B = L @ params_to_matrix(a) @ R
     if abs(B[2, 2]) <= 1e-12 * np.abs(B).max():
         return None
-    J = ratio_jacobian(B) @ np.kron(L, R.T) @ D_VEC_A
-    return (B / B[2, 2]).ravel()[:8], J @ S @ J.T
+    return (B / B[2, 2]).ravel()[:8], ratio_jacobian(B) @ np.kron(L, R.T) @ D_VEC_A
