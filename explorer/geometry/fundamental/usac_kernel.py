@@ -25,7 +25,7 @@ import numpy as np
 from explorer.geometry.fundamental.design import Normalization, design_matrix, svd3, symmetric_eigh
 from explorer.geometry.fundamental.residual_forms import EpipolarForms
 from explorer.geometry.fundamental.seven_point import seven_point_batch
-from explorer.geometry.fundamental.usac_polish import polish_sampson
+from explorer.geometry.fundamental.usac_polish import _Points, polish_points
 from explorer.geometry.homogeneous import to_homogeneous
 from explorer.geometry.homography_dlt import dlt_homographies
 from explorer.robust.sampling import distinct_subsets
@@ -116,6 +116,7 @@ class UsacFundamentalKernel:
         self.scales = (float(self.norm.T1[0, 0]), float(self.norm.T2[0, 0]))
         self.q2T = self.h2T[:2] / self.scales[1]  # x2's coordinates over s2 (residuals_sq)
         self.q2T32 = self.q2T.astype(np.float32)
+        self._polish_rows = np.concatenate([self.h1T, self.h2T, self.q2T])  # (8, N): :meth:`polish` gathers them
         self._row_scales = np.array([self.scales[1], self.scales[1], 1.0])  # of F's rows in _sampson
         self.forms = EpipolarForms(self.norm.x1, self.norm.x2, self.scales)
         self.h_t2 = (homography_factor * lo_threshold) ** 2
@@ -287,6 +288,7 @@ class UsacFundamentalKernel:
         of :mod:`~explorer.geometry.fundamental.usac_polish`; normalized F in and out."""
         if np.count_nonzero(mask) < self.min_fit:
             return F
-        w = None if weights is None else weights[mask]
-        h1, h2 = self.h1T[:, mask].T, self.h2T[:, mask].T  # (n, 3) views of contiguous (3, n) rows
-        return polish_sampson(F, h1, h2, self.scales, w, max_iter=max_iter)
+        cols = np.flatnonzero(mask)
+        w = None if weights is None else weights[cols]
+        pts = _Points.from_stacked(self._polish_rows.take(cols, axis=1), self.scales)  # one gather of 8 rows
+        return polish_points(F, pts, w, max_iter=max_iter)

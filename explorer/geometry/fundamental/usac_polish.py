@@ -64,20 +64,29 @@ def _orthonormal(F: np.ndarray):
 
 class _Points:
     """The matches of one refinement: h1, h2 (3, n) homogeneous points of the normalized
-    frame, stacked (6, n) for the residual product; scales (s1, s2) to pixels."""
+    frame, stacked (6, n) for the residual product; scales (s1, s2) to pixels. ``stacked``
+    (8, n), when given, holds them with x2's coordinates over s2 below (the kernel gathers
+    its precomputed rows once: :meth:`from_stacked`)."""
 
-    def __init__(self, h1: np.ndarray, h2: np.ndarray, scales):
-        self.h1, self.h2 = h1, h2
-        self.stacked = np.concatenate([h1, h2])
+    def __init__(self, h1: np.ndarray, h2: np.ndarray, scales, stacked=None):
         self.s1, self.s2 = float(scales[0]), float(scales[1])
-        self.q2 = h2[:2] / self.s2  # x2's coordinates over s2: e from the scaled lines
+        if stacked is None:
+            stacked = np.concatenate([h1, h2, h2[:2] / self.s2])
+        self.h1, self.h2, self.stacked = stacked[:3], stacked[3:6], stacked[:6]
+        self.q2 = stacked[6:]  # x2's coordinates over s2: e from the scaled lines
+        self._B = np.zeros((5, 6))  # the residual product's matrix (its zero blocks stay)
+
+    @classmethod
+    def from_stacked(cls, stacked: np.ndarray, scales):
+        """The points of the (8, n) rows h1, h2, x2_xy / s2 (see the class)."""
+        return cls(None, None, scales, stacked)
 
     def residuals(self, F: np.ndarray):
         """(r (n,), a (5, n), g (n,)): Sampson distances in pixels; a = s2 (F x1)_xy,
         s1 (F^T x2)_xy, (F x1)_w; g the squared gradient norms in pixels (inf where 0)."""
-        B = np.zeros((5, 6))
-        B[:2, :3] = self.s2 * F[:2]
-        B[2:4, 3:] = self.s1 * F[:, :2].T
+        B = self._B
+        np.multiply(F[:2], self.s2, out=B[:2, :3])
+        np.multiply(F[:, :2].T, self.s1, out=B[2:4, 3:])
         B[4, :3] = F[2]
         a = B @ self.stacked
         e = self.q2[0] * a[0]
@@ -88,15 +97,27 @@ class _Points:
         return e / np.sqrt(g), a, g
 
 
+def _tangent_coefficients():
+    """(P, Q) (7, 9): the tangent directions of :func:`_tangent` are U C_k V^T with C_k =
+    cos(t) P_k + sin(t) Q_k (3 x 3, row-major): [e_k]x diag(d), diag(d) [e_k]x^T and
+    diag(-sin t, cos t, 0) for d = (cos t, sin t, 0)."""
+    e0, e1 = np.diag([1.0, 0.0, 0.0]), np.diag([0.0, 1.0, 0.0])
+    P = np.concatenate([_GENERATORS @ e0, e0 @ _GENERATORS_T, e1[None]])
+    Q = np.concatenate([_GENERATORS @ e1, e1 @ _GENERATORS_T, -e0[None]])
+    return P.reshape(7, 9), Q.reshape(7, 9)
+
+
+_P9, _Q9 = _tangent_coefficients()
+
+
 def _tangent(U, V, t) -> np.ndarray:
-    """(7, 3, 3) derivatives of U diag(cos t, sin t, 0) V^T by (a, b, t)."""
-    c, s = math.cos(t), math.sin(t)
-    d = np.array([c, s, 0.0])
-    T = np.empty((7, 3, 3))
-    T[:3] = ((U @ _GENERATORS) * d) @ V.T
-    T[3:6] = (U * d) @ _GENERATORS_T @ V.T
-    T[6] = (U * (-s, c, 0.0)) @ V.T
-    return T
+    """(7, 3, 3) derivatives of U diag(cos t, sin t, 0) V^T by (a, b, t): U C_k V^T for the
+    coefficients C_k of :func:`_tangent_coefficients`, one (7, 9) by (9, 9) product with the
+    Kronecker product of U and V ((U C V^T)_ij = sum_ab U_ia V_jb C_ab)."""
+    C = math.cos(t) * _P9
+    C += math.sin(t) * _Q9
+    K = (U[:, None, :, None] * V[None, :, None, :]).reshape(9, 9)
+    return (C @ K.T).reshape(7, 3, 3)
 
 
 def _jacobian(pts: _Points, r, a, g, T, sw) -> np.ndarray:
@@ -134,6 +155,12 @@ def polish_sampson(F, h1, h2, scales, weights=None, *, max_iter: int = 10, tol: 
     a step lowers the cost by less than ``tol`` of it, or after ``max_iter`` steps; the
     cost never rises (F itself when no step lowers it)."""
     pts = _Points(np.ascontiguousarray(h1.T), np.ascontiguousarray(h2.T), scales)
+    return polish_points(F, pts, weights, max_iter=max_iter, tol=tol)
+
+
+def polish_points(F, pts: _Points, weights=None, *, max_iter: int = 10, tol: float = 1e-5) -> np.ndarray:
+    """:func:`polish_sampson` on the matches ``pts`` (a :class:`_Points`); F (3, 3) rank 2 in
+    their normalized frame, weights (n,) or None; F (3, 3) of unit norm."""
     sw = np.ones(pts.h1.shape[1]) if weights is None else np.sqrt(np.asarray(weights, float))
     U, V, t = _orthonormal(F)
     r, a, g = pts.residuals(_compose(U, V, t))
