@@ -50,6 +50,11 @@ def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     )
 
 
+def _cross_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Cross products along the first axis of (3, ...) arrays (broadcasting the rest)."""
+    return np.stack([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+
+
 def _skew_stack(e: np.ndarray) -> np.ndarray:
     S = np.zeros((len(e), 3, 3))
     S[:, 0, 1], S[:, 0, 2], S[:, 1, 2] = -e[:, 2], e[:, 1], -e[:, 0]
@@ -98,6 +103,21 @@ def _solve_each(A: np.ndarray, b: np.ndarray) -> np.ndarray:
         return out
 
 
+#: Eight bytes of 1, read as one word (whatever the byte order).
+_ALL_ONES = np.frombuffer(np.ones(8, bool).tobytes(), np.uint64)[0]
+
+
+def _same_signs(v: np.ndarray) -> np.ndarray:
+    """(B, m) bool: all of the 7 values v (B, m, 7) > 0, or all < 0 (NaN: neither)."""
+    buf = np.ones(v.shape[:-1] + (8,), bool)
+    words = buf.view(np.uint64)[..., 0]
+    np.greater(v, 0.0, out=buf[..., :7])
+    ok = words == _ALL_ONES
+    np.less(v, 0.0, out=buf[..., :7])
+    ok |= words == _ALL_ONES
+    return ok
+
+
 class UsacFundamentalKernel:
     """The kernel on (N, 2) pixel matches x1, x2 (unique rows: the caller removes
     duplicates). ``homography_factor`` times the LO threshold is the transfer-error
@@ -125,18 +145,26 @@ class UsacFundamentalKernel:
 
     # ------------------------------------------------------------ the loop's needs
     def fit_minimal(self, idx: np.ndarray):
-        return seven_point_batch(self.U[idx])
+        U = self.U[idx]
+        self._last_sample = (idx, U)  # :meth:`check_sample` of the same samples reuses the rows
+        return seven_point_batch(U)
 
     def check_sample(self, F: np.ndarray, idx: np.ndarray) -> np.ndarray:
-        """The oriented epipolar constraint on the 7 points of each sample, (B, m) bool."""
-        e = cross(F[..., :, 0], F[..., :, 1])  # (B, m, 3), F^T e = 0 for a rank-2 F
-        B, m = F.shape[:2]  # F x1 (B, m, 3, 7): one (3 m, 3) by (3, 7) product per sample
-        lines = (F.reshape(B, 3 * m, 3) @ np.swapaxes(self.h1[idx], 1, 2)).reshape(B, m, 3, -1)
-        p2 = self.h2[idx]
-        x, y = p2[:, None, :, 0], p2[:, None, :, 1]
-        ex, ey, ez = e[..., 0, None], e[..., 1, None], e[..., 2, None]
-        sgn = (ey - ez * y) * lines[:, :, 0] + (ez * x - ex) * lines[:, :, 1] + (ex * y - ey * x) * lines[:, :, 2]
-        return np.all(sgn > 0, axis=2) | np.all(sgn < 0, axis=2)
+        """The oriented epipolar constraint on the 7 points of each sample, (B, m) bool.
+
+        The sign of (e2 x x2) . (F x1) is that of -x2^T [e2]x F x1, a bilinear form: the
+        rows kron(x2, x1) of the design matrix (those :meth:`fit_minimal` gathered) times
+        the row-major [e2]x F, one (7, 9) by (9, m) product per sample. The entries of the
+        B m models are laid out as (9, B m) rows, so that the cross products run over long
+        rows."""
+        B, m = F.shape[:2]
+        last = getattr(self, "_last_sample", None)
+        U = last[1] if last is not None and last[0] is idx else self.U[idx]
+        f = np.ascontiguousarray(F.reshape(-1, 9).T).reshape(3, 3, -1)  # f[i, j]: F_ij of every model
+        e = _cross_rows(f[:, 0], f[:, 1])  # (3, B m): e2 = F_:0 x F_:1, F^T e2 = 0 for a rank-2 F
+        A = _cross_rows(e[:, None], f)  # A[i, j] = (e2 x F_:j)_i = ([e2]x F)_ij
+        sgn = U @ A.reshape(9, B, m).transpose(1, 0, 2)  # (B, 7, m)
+        return _same_signs(np.swapaxes(sgn, 1, 2))
 
     def residuals_sq(self, F: np.ndarray, subset=None) -> np.ndarray:
         """Squared Sampson distances in pixels (K, N) of normalized models F (K, 3, 3);
