@@ -160,6 +160,18 @@ def _scored(kernel, score, cand, bound: float, halves):
     return probes[order], full[order]
 
 
+def _halves(kernel):
+    """The two halves of the matches that :func:`_scored` prunes on (None with fewer than
+    ``2 PRUNE_MIN``): slices for a kernel whose ``slice_subsets`` is true (views: no gathered
+    copies of its points for every block of models, the same residuals), else index arrays."""
+    if kernel.n < 2 * PRUNE_MIN:
+        return None
+    h = kernel.n // 2
+    if getattr(kernel, "slice_subsets", False):
+        return slice(0, h), slice(h, kernel.n)
+    return np.arange(h), np.arange(h, kernel.n)
+
+
 def _at_least_3(rest, probes):
     """``rest`` padded with probes to 3 indices (the kernel scores one or two models in float64)."""
     return np.r_[rest, probes[: max(0, 3 - len(rest))]]
@@ -320,8 +332,7 @@ def usac_loop(kernel, score, options: UsacOptions, rng: np.random.Generator, con
     best, best_cost, done, needed = None, np.inf, 0, options.max_iter
     counters = {"degenerate": 0, "local_optimizations": 0}
     pool = _Pool(options.closing)
-    h = kernel.n // 2
-    halves = (np.arange(h), np.arange(h, kernel.n)) if kernel.n >= 2 * PRUNE_MIN else None
+    halves = _halves(kernel)
     while done < needed:
         idx = distinct_subsets(rng, kernel.n, kernel.sample_size, min(options.batch, needed - done))
         done += len(idx)

@@ -125,6 +125,8 @@ class UsacFundamentalKernel:
 
     sample_size = 7
     min_fit = 8
+    #: :meth:`residuals_sq` takes a slice as its subset too (a view of the points).
+    slice_subsets = True
 
     def __init__(self, x1: np.ndarray, x2: np.ndarray, lo_threshold: float, homography_factor: float = 2.0):
         self.x1, self.x2, self.n = x1, x2, len(x1)
