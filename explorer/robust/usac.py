@@ -91,19 +91,31 @@ class UsacOutcome:
 BLOCK = 64
 
 
-def _blocks(k: int):
-    """[(start, stop)]: ``k`` models in ceil(k / BLOCK) near-equal blocks (each of at least
-    BLOCK / 2 models when there are several: a kernel may score one or two models in
+def _blocks(k: int, size: int = BLOCK):
+    """[(start, stop)]: ``k`` models in ceil(k / size) near-equal blocks (each of at least
+    size / 2 models when there are several: a kernel may score one or two models in
     another precision than three or more)."""
-    nb = max(1, -(-k // BLOCK))
+    nb = max(1, -(-k // size))
     return [(k * i // nb, k * (i + 1) // nb) for i in range(nb)]
 
 
+def _block_size(kernel, subset) -> int:
+    """Models a block scores at once: :data:`BLOCK`, or as many as make the block's
+    (models x matches) array that of BLOCK models on all matches when the kernel's
+    ``block_values`` says that its residuals of a model do not depend on the models scored
+    with it (the F kernel: a screening subset of 100 matches is scored in one block, not
+    in five, the same values)."""
+    if subset is None or not getattr(kernel, "block_values", False):
+        return BLOCK
+    m = len(range(kernel.n)[subset]) if isinstance(subset, slice) else len(subset)
+    return max(BLOCK, BLOCK * kernel.n // max(m, 1))
+
+
 def losses(kernel, score, models, subset=None, *, summed: bool = False) -> np.ndarray:
-    """score.loss of kernel.residuals_sq(models, subset) (K, n), computed in :func:`_blocks`;
-    their sums (K,) when ``summed``."""
+    """score.loss of kernel.residuals_sq(models, subset) (K, n), computed in :func:`_blocks`
+    of :func:`_block_size`; their sums (K,) when ``summed``."""
     parts = []
-    for a, b in _blocks(len(models)):
+    for a, b in _blocks(len(models), _block_size(kernel, subset)):
         loss = score.loss(kernel.residuals_sq(models[a:b], subset))
         parts.append(loss.sum(axis=1) if summed else loss)
     return parts[0] if len(parts) == 1 else np.concatenate(parts)

@@ -20,6 +20,8 @@ distances in pixels (the first-order geometric distance of a match to F, review 
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 
 from explorer.geometry.fundamental.design import Normalization, design_matrix, svd3, symmetric_eigh
@@ -127,6 +129,9 @@ class UsacFundamentalKernel:
     min_fit = 8
     #: :meth:`residuals_sq` takes a slice as its subset too (a view of the points).
     slice_subsets = True
+    #: The float32 residuals of a model are the same whatever models it is scored with
+    #: (:func:`explorer.robust.usac._block_size`).
+    block_values = True
 
     def __init__(self, x1: np.ndarray, x2: np.ndarray, lo_threshold: float, homography_factor: float = 2.0):
         self.x1, self.x2, self.n = x1, x2, len(x1)
@@ -143,6 +148,7 @@ class UsacFundamentalKernel:
         self.forms = EpipolarForms(self.norm.x1, self.norm.x2, self.scales)
         self.h_t2 = (homography_factor * lo_threshold) ** 2
         self._memo = {}
+        self._last_subset = None  # (indices, their forms): :meth:`_subset_forms`
         self.memo_size = max(4, min(_MEMO, _MEMO_VALUES // (2 * max(1, self.n))))
 
     # ------------------------------------------------------------ the loop's needs
@@ -179,8 +185,21 @@ class UsacFundamentalKernel:
         if subset is None and F.shape[0] == 1:
             return self._single(F)[0]
         if F.shape[0] > 2:  # many models: the float32 linear forms (two products, no lines)
+            if subset is not None and not isinstance(subset, slice):
+                return np.fmin(self._subset_forms(subset).sampson_sq(F), np.inf)
             return np.fmin(self.forms.sampson_sq(F, subset), np.inf)  # 0 / 0 (NaN) as inf
         return self._sampson(F, subset)[0]
+
+    def _subset_forms(self, subset: np.ndarray):
+        """The linear forms of the matches ``subset`` (an index array), their basis gathered
+        once for the calls with the same indices (the blocks of models that a screening
+        scores on one random subset), not once per call and product."""
+        last = self._last_subset
+        if last is None or not np.array_equal(last[0], subset):
+            forms = copy.copy(self.forms)
+            forms.basis = self.forms.basis[:, subset]
+            last = self._last_subset = (np.array(subset), forms)
+        return last[1]
 
     def _single(self, F: np.ndarray):
         """(r2 (1, N), den (1, N)) of :meth:`_sampson` for one model (1, 3, 3), memoized on
