@@ -34,14 +34,33 @@ CLOSING_POOL = 8
 class UsacKernel(Protocol):
     """What the loop needs from a model family on N (unique) matches.
 
-    sample_size : matches per minimal sample; min_fit : least matches of a non-minimal fit.
-    fit_minimal(idx (B, k)) -> (models (B, m, ...), valid (B, m)).
-    check_sample(models (B, m, ...), idx (B, k)) -> (B, m) bool: models the sample allows.
-    residuals_sq(models (K, ...), subset=None) -> (K, N) or (K, len(subset)) squared px.
-    fit_weighted(idx (S, s), w (S, s) | None) -> models (S, ...): least-squares fits.
-    irls_weights(model, r2 (N,), score) -> (N,) weights of a reweighted fit.
-    degeneracy(model, sample (k,), rng, score) -> None (not degenerate) or candidate
-        models (K, ...) that replace it (K = 0: dropped).
+    Models live in the kernel's frame (e.g. Hartley-normalized); residuals are in pixels.
+
+    Attributes
+    ----------
+    sample_size : int
+        Matches per minimal sample (k).
+    min_fit : int
+        Fewest matches of a non-minimal fit.
+    n : int
+        Number of matches N.
+
+    Notes
+    -----
+    The methods:
+
+    * ``fit_minimal(idx (B, k)) -> (models (B, m, ...), valid (B, m))``;
+    * ``check_sample(models (B, m, ...), idx (B, k)) -> (B, m) bool``: the models the
+      sample allows;
+    * ``residuals_sq(models (K, ...), subset=None) -> (K, N) or (K, len(subset))``:
+      squared residuals in pixels;
+    * ``fit_weighted(idx (S, s), w (S, s) | None) -> models (S, ...)``: least-squares fits;
+    * ``irls_weights(model, r2 (N,), score) -> (N,)``: the weights of a reweighted fit;
+    * ``degeneracy(model, sample (k,), rng, score)``: None (not degenerate) or the
+      candidate models (K, ...) that replace it (K = 0: dropped).
+
+    Optional flags: ``slice_subsets`` (``residuals_sq`` takes a slice as its subset) and
+    ``block_values`` (a model's residuals do not depend on the models scored with it).
     """
 
     sample_size: int
@@ -53,13 +72,28 @@ class UsacKernel(Protocol):
 class UsacOptions:
     """Settings of :func:`usac_loop`.
 
-    lo_threshold : pixels; the matches within it are the inliers that local optimisation
-        refits. confidence : probability of having drawn one all-inlier sample.
-    min_iter, max_iter : bounds on the number of minimal samples. batch : samples solved
-    at once. preemption : matches in the subset that screens each batch (0: off).
-    local_optimization : run LO on every new best. lo_inner, lo_sample : inner samples
-    per LO and their size. irls : reweighted refits per LO. degeneracy : call the
-    kernel's degeneracy test.
+    Parameters
+    ----------
+    lo_threshold : float
+        Pixels: the matches within it are the inliers that local optimisation refits.
+    confidence : float
+        Probability of having drawn one all-inlier sample when the loop stops.
+    min_iter, max_iter : int
+        Bounds on the number of minimal samples.
+    batch : int
+        Minimal samples solved at once.
+    preemption : int
+        Matches in the random subset that screens each batch (0: off).
+    local_optimization : bool
+        Run local optimisation on every new best model.
+    lo_inner, lo_sample : int
+        Inner samples per local optimisation, and their size.
+    irls : int
+        Reweighted refits per round of local optimisation.
+    degeneracy : bool
+        Call the kernel's degeneracy test on every new best minimal model.
+    closing : int
+        Least-cost minimal models kept for the closing local optimisations (0: none).
     """
 
     lo_threshold: float
@@ -78,7 +112,20 @@ class UsacOptions:
 
 @dataclass
 class UsacOutcome:
-    """The best model (kernel frame), its cost, the samples drawn and counters."""
+    """The outcome of :func:`usac_loop`.
+
+    Attributes
+    ----------
+    model : ndarray or None
+        The best model, in the kernel's frame (None when no sample gave a usable one).
+    cost : float
+        Its cost: the sum of the score's losses over the N matches.
+    iterations : int
+        Minimal samples drawn.
+    info : dict
+        Counters: ``degenerate`` (models the degeneracy test replaced or dropped) and
+        ``local_optimizations``.
+    """
 
     model: np.ndarray
     cost: float
@@ -112,8 +159,26 @@ def _block_size(kernel, subset) -> int:
 
 
 def losses(kernel, score, models, subset=None, *, summed: bool = False) -> np.ndarray:
-    """score.loss of kernel.residuals_sq(models, subset) (K, n), computed in :func:`_blocks`
-    of :func:`_block_size`; their sums (K,) when ``summed``."""
+    """Per-match losses of models, computed in blocks of models (:func:`_block_size`).
+
+    Parameters
+    ----------
+    kernel : UsacKernel
+        The model family and its N matches.
+    score : MsacScore or MagsacScore
+        Maps squared residuals (pixels^2) to losses in [0, 1].
+    models : ndarray, shape (K, ...)
+        Models in the kernel's frame.
+    subset : index array or slice, optional
+        The n matches to score (default: all N).
+    summed : bool
+        Return each model's sum of losses instead.
+
+    Returns
+    -------
+    ndarray, shape (K, n) or (K,)
+        ``score.loss(kernel.residuals_sq(models, subset))``, or its row sums.
+    """
     parts = []
     for a, b in _blocks(len(models), _block_size(kernel, subset)):
         loss = score.loss(kernel.residuals_sq(models[a:b], subset))
@@ -122,7 +187,24 @@ def losses(kernel, score, models, subset=None, *, summed: bool = False) -> np.nd
 
 
 def model_costs(kernel, score, models, subset=None) -> np.ndarray:
-    """(K,) costs (sums of the losses) of ``models`` on the matches (or ``subset``)."""
+    """Costs of models: the sums of their losses (:func:`losses` with ``summed``).
+
+    Parameters
+    ----------
+    kernel : UsacKernel
+        The model family and its N matches.
+    score : MsacScore or MagsacScore
+        Maps squared residuals (pixels^2) to losses in [0, 1].
+    models : ndarray, shape (K, ...)
+        Models in the kernel's frame.
+    subset : index array or slice, optional
+        The matches to score (default: all N).
+
+    Returns
+    -------
+    ndarray, shape (K,)
+        The costs.
+    """
     return losses(kernel, score, models, subset, summed=True)
 
 
@@ -247,7 +329,30 @@ def local_optimization(kernel, score, model, cost, options: UsacOptions, rng):
     consensus in two or three). LO+'s weighting threshold shrinking from 3x was measured
     and left out: on the development data it was worse (docs/estimators.md). Stopping the
     IRLS when its cost stops falling, or the rounds when it converged, was measured worse
-    too (a failure on the development pairs): only exact fixed points are cut short."""
+    too (a failure on the development pairs): only exact fixed points are cut short.
+
+    Parameters
+    ----------
+    kernel : UsacKernel
+        The model family and its N matches.
+    score : MsacScore or MagsacScore
+        The score of the costs.
+    model : ndarray
+        The model to improve, in the kernel's frame.
+    cost : float
+        Its cost on the N matches.
+    options : UsacOptions
+        ``lo_threshold``, ``lo_inner``, ``lo_sample`` and ``irls``.
+    rng : numpy.random.Generator
+        Draws the inner samples.
+
+    Returns
+    -------
+    model : ndarray
+        The best model found (the input when nothing lowered the cost).
+    cost : float
+        Its cost on the N matches.
+    """
     memo = {}  # model bytes -> [its IRLS weights, the fit they give] (at most LO_ROUNDS * irls)
     for _ in range(LO_ROUNDS):
         new, new_cost = _lo_round(kernel, score, model, cost, options, rng, memo)
@@ -337,8 +442,28 @@ def _closing(kernel, score, pool, best, best_cost, options, rng, counters):
 
 
 def usac_loop(kernel, score, options: UsacOptions, rng: np.random.Generator, control: Control | None = None):
-    """Run the loop, then :func:`_closing`; a :class:`UsacOutcome` whose model is None when no
-    sample gave a usable one (its counters say whether they were all degenerate)."""
+    """Run the loop (module docstring), then :func:`_closing`.
+
+    Parameters
+    ----------
+    kernel : UsacKernel
+        The model family and its N matches.
+    score : MsacScore or MagsacScore
+        The score of the costs; its threshold ``t2`` (pixels^2) counts the inliers of the
+        stopping rule.
+    options : UsacOptions
+        The loop's settings.
+    rng : numpy.random.Generator
+        Draws every sample.
+    control : Control, optional
+        Progress and cancellation.
+
+    Returns
+    -------
+    UsacOutcome
+        The best model, in the kernel's frame; None when no sample gave a usable one (its
+        counters say whether they were all degenerate).
+    """
     control = control or Control(total=options.max_iter)
     control.total = options.max_iter
     best, best_cost, done, needed = None, np.inf, 0, options.max_iter

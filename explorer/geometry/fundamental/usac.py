@@ -46,11 +46,25 @@ SIGMA_LM_STEPS = 3
 
 
 def unique_matches(x1: np.ndarray, x2: np.ndarray):
-    """(first (M,), inverse (N,)): indices of the first of each set of identical rows of
-    [x1 x2] (in the sorted order of the rows, as ``np.unique``), and for each row the index
-    of its unique row. One stable sort of x1's first coordinate when it has no ties (then
-    every row is unique and that order is the rows'), else one stable lexicographic sort
-    (twice as fast as ``np.unique``)."""
+    """The distinct matches: exact duplicate rows of [x1 x2] counted once.
+
+    One stable sort of x1's first coordinate when it has no ties (then every row is unique
+    and that order is the rows'), else one stable lexicographic sort (twice as fast as
+    ``np.unique``).
+
+    Parameters
+    ----------
+    x1, x2 : ndarray, shape (N, 2)
+        Matched points, pixels of image 1 and image 2.
+
+    Returns
+    -------
+    first : ndarray of int, shape (M,)
+        Index of the first of each set of identical rows, in the sorted order of the rows
+        (as ``np.unique``).
+    inverse : ndarray of int, shape (N,)
+        For each row, the index (into ``first``) of its unique row.
+    """
     order = np.argsort(x1[:, 0], kind="stable")
     key = x1[order, 0]
     if np.all(key[1:] != key[:-1]):
@@ -139,8 +153,48 @@ def usac(
     oriented=True,
     refine=True,
 ):
-    """The USAC-class estimator (module docstring); a method function of
-    :mod:`explorer.geometry.fundamental.methods` (pixel matches in, a dict out)."""
+    """The USAC-class estimator of F (module docstring).
+
+    A method function of :mod:`explorer.geometry.fundamental.methods`: validated pixel
+    matches in, a dict out.
+
+    Parameters
+    ----------
+    x1, x2 : ndarray, shape (N, 2)
+        Matched points, pixels of image 1 and image 2 (x2^T F x1 = 0).
+    rng : numpy.random.Generator
+        Draws every sample.
+    control : Control or None
+        Progress and cancellation of the loop.
+    threshold : float
+        Pixels (Sampson distance): the score's threshold (MSAC's truncation, MAGSAC++'s
+        largest) and the inliers of the stopping rule.
+    lo_threshold : float, optional
+        Pixels: the inliers of local optimisation and the final refinement (default:
+        ``threshold``).
+    mask_threshold : float, optional
+        Pixels: the returned inlier mask (default: ``threshold``).
+    score : {'msac', 'magsac'}
+        The score of the models.
+    confidence : float
+        Of the stopping rule, counted on the unique matches.
+    min_iter, max_iter : int
+        Bounds on the number of minimal samples.
+    local_optimization, degeneracy, oriented, refine : bool
+        Local optimisation on every new best; DEGENSAC's test and the dominant-plane
+        recovery; the oriented epipolar constraint on minimal samples; the final
+        refinement (the gradient criterion, then sigma-consensus).
+
+    Returns
+    -------
+    dict or Undetermined
+        ``F`` (3, 3) in pixels, unit norm; ``inliers`` (N,) bool (within
+        ``mask_threshold``); ``plane``: None or (mask (N,) bool of the dominant plane's
+        matches, its tolerance in pixels); ``iterations``; ``info`` (thresholds, cost,
+        duplicates, counters, the sigma-consensus threshold); ``warnings``. An
+        :class:`~explorer.failure.Undetermined` (falsy) when the matches do not determine
+        F.
+    """
     first, inverse = unique_matches(x1, x2)
     if first.size < 8:
         return Undetermined(f"only {first.size} distinct matches (8 are needed): the others are exact duplicates")

@@ -41,7 +41,18 @@ _MEMO, _MEMO_VALUES = 16, 2**20
 
 
 def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Row-wise cross products of (..., 3) stacks (broadcasting), without np.cross's overhead."""
+    """Row-wise cross products, without np.cross's overhead.
+
+    Parameters
+    ----------
+    a, b : ndarray, shape (..., 3)
+        Stacks of 3-vectors (broadcast against each other).
+
+    Returns
+    -------
+    ndarray, shape (..., 3)
+        a x b row by row.
+    """
     return np.stack(
         [
             a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1],
@@ -64,11 +75,25 @@ def _skew_stack(e: np.ndarray) -> np.ndarray:
 
 
 def rank2_least_squares(U: np.ndarray, w=None) -> np.ndarray:
-    """Unit rank-2 F (S, 3, 3) closest (Frobenius) to the least eigenvector of each of the
-    stacked systems U (S, n >= 8, 9), rows weighted by w (S, n) when given: the eigenvector
-    of the 9 x 9 normal matrix U^T diag(w) U (well conditioned in the Hartley frame). One
-    system (the reweighted fits) by 2-d products and decompositions (the same values, less
-    overhead)."""
+    """Weighted least-squares F of stacked design systems, rank 2 and unit norm.
+
+    The least eigenvector of each 9 x 9 normal matrix U^T diag(w) U (well conditioned in
+    the Hartley frame), made rank 2 by the closest matrix in the Frobenius norm. One system
+    (the reweighted fits) by 2-d products and decompositions (the same values, less
+    overhead).
+
+    Parameters
+    ----------
+    U : ndarray, shape (S, n, 9)
+        Design rows kron(x2, x1) of S systems of n >= 8 matches (normalized frame).
+    w : ndarray, shape (S, n), optional
+        Row weights.
+
+    Returns
+    -------
+    ndarray, shape (S, 3, 3)
+        The fits, in the frame of U.
+    """
     if len(U) == 1:
         return _rank2_one(U[0], None if w is None else w[0])[None]
     Uw = U if w is None else U * w[..., None]
@@ -121,9 +146,22 @@ def _same_signs(v: np.ndarray) -> np.ndarray:
 
 
 class UsacFundamentalKernel:
-    """The kernel on (N, 2) pixel matches x1, x2 (unique rows: the caller removes
-    duplicates). ``homography_factor`` times the LO threshold is the transfer-error
-    tolerance (pixels) of the degeneracy test."""
+    """The F kernel of :func:`~explorer.robust.usac.usac_loop` (a :class:`~explorer.robust.usac.UsacKernel`).
+
+    Models are (3, 3) in the Hartley-normalized frame of the matches (:attr:`norm`);
+    residuals are Sampson distances in pixels.
+
+    Parameters
+    ----------
+    x1, x2 : ndarray, shape (N, 2)
+        Matched points, pixels of image 1 and image 2; unique rows (the caller removes
+        duplicates).
+    lo_threshold : float
+        Pixels: the LO threshold, whose ``homography_factor`` multiple is the
+        transfer-error tolerance (pixels of image 2) of the degeneracy test.
+    homography_factor : float
+        See ``lo_threshold``.
+    """
 
     sample_size = 7
     min_fit = 8
@@ -153,18 +191,45 @@ class UsacFundamentalKernel:
 
     # ------------------------------------------------------------ the loop's needs
     def fit_minimal(self, idx: np.ndarray):
+        """Seven-point models of minimal samples.
+
+        Parameters
+        ----------
+        idx : ndarray of int, shape (B, 7)
+            The samples' match indices.
+
+        Returns
+        -------
+        F : ndarray, shape (B, 3, 3, 3)
+            Up to three unit-norm models per sample, normalized frame.
+        valid : ndarray of bool, shape (B, 3)
+            The real solutions.
+        """
         U = self.U[idx]
         self._last_sample = (idx, U)  # :meth:`check_sample` of the same samples reuses the rows
         return seven_point_batch(U)
 
     def check_sample(self, F: np.ndarray, idx: np.ndarray) -> np.ndarray:
-        """The oriented epipolar constraint on the 7 points of each sample, (B, m) bool.
+        """Check the oriented epipolar constraint on the 7 points of each sample.
 
         The sign of (e2 x x2) . (F x1) is that of -x2^T [e2]x F x1, a bilinear form: the
         rows kron(x2, x1) of the design matrix (those :meth:`fit_minimal` gathered) times
         the row-major [e2]x F, one (7, 9) by (9, m) product per sample. The entries of the
         B m models are laid out as (9, B m) rows, so that the cross products run over long
-        rows."""
+        rows.
+
+        Parameters
+        ----------
+        F : ndarray, shape (B, m, 3, 3)
+            Models of each sample, normalized frame (NaN models fail).
+        idx : ndarray of int, shape (B, 7)
+            The samples.
+
+        Returns
+        -------
+        ndarray of bool, shape (B, m)
+            Whether all seven points of the sample lie on one side for the model.
+        """
         B, m = F.shape[:2]
         last = getattr(self, "_last_sample", None)
         U = last[1] if last is not None and last[0] is idx else self.U[idx]
@@ -175,13 +240,27 @@ class UsacFundamentalKernel:
         return _same_signs(np.swapaxes(sgn, 1, 2))
 
     def residuals_sq(self, F: np.ndarray, subset=None) -> np.ndarray:
-        """Squared Sampson distances in pixels (K, N) of normalized models F (K, 3, 3);
-        float32 when ranking three or more models (from the linear forms of
+        """Squared Sampson distances of models, pixels^2.
+
+        Float32 when ranking three or more models (from the linear forms of
         :class:`~explorer.geometry.fundamental.residual_forms.EpipolarForms`: a residual
         and a gradient product, a third of the passes of :meth:`_sampson`'s lines), inf
         where undefined. Those of one model on all matches are remembered (read-only, with
         their gradients for :meth:`irls_weights`): the loop, the recovery, the polish and
-        the mask ask again for the same models."""
+        the mask ask again for the same models.
+
+        Parameters
+        ----------
+        F : ndarray, shape (K, 3, 3)
+            Models, normalized frame.
+        subset : index array or slice, optional
+            The n matches (default: all N).
+
+        Returns
+        -------
+        ndarray, shape (K, N) or (K, n)
+            The squared distances.
+        """
         if subset is None and F.shape[0] == 1:
             return self._single(F)[0]
         if F.shape[0] > 2:  # many models: the float32 linear forms (two products, no lines)
@@ -251,28 +330,83 @@ class UsacFundamentalKernel:
         return np.fmin(r, np.inf, out=r), den  # 0 / 0 (NaN) as inf
 
     def fit_weighted(self, idx: np.ndarray, w) -> np.ndarray:
+        """Least-squares fits of non-minimal samples (:func:`rank2_least_squares`).
+
+        Parameters
+        ----------
+        idx : ndarray of int, shape (S, s)
+            Match indices of S samples of s >= 8 matches.
+        w : ndarray, shape (S, s), or None
+            Weights of the matches (scaled to a largest of 1).
+
+        Returns
+        -------
+        ndarray, shape (S, 3, 3)
+            Rank-2 unit-norm models, normalized frame.
+        """
         return rank2_least_squares(self.U[idx], None if w is None else w / w.max(axis=1, keepdims=True))
 
     def irls_weights(self, F: np.ndarray, r2: np.ndarray, score) -> np.ndarray:
-        """The score's weights divided by the squared Sampson gradient: the weighted
-        algebraic fit then minimises the weighted Sampson distances (review 3.5). The
-        gradients are those that :meth:`residuals_sq` computed for F (remembered)."""
+        """Weights of a reweighted fit: the score's weights over the squared Sampson gradient.
+
+        The weighted algebraic fit then minimises the weighted Sampson distances (review
+        3.5). The gradients are those that :meth:`residuals_sq` computed for F (remembered).
+
+        Parameters
+        ----------
+        F : ndarray, shape (3, 3)
+            The model, normalized frame.
+        r2 : ndarray, shape (N,)
+            Its squared Sampson distances, pixels^2.
+        score : MsacScore or MagsacScore
+            Gives the weights of ``r2``.
+
+        Returns
+        -------
+        ndarray, shape (N,)
+            The weights (0 where the gradient vanishes).
+        """
         w = score.weights(r2)
         g2 = self._single(F[None])[1][0]
         return np.where(g2 > 0, w / np.where(g2 > 0, g2, 1.0), 0.0)
 
     # ------------------------------------------------------------- degeneracy
     def transfer_sq(self, H: np.ndarray) -> np.ndarray:
-        """Squared transfer errors |x2 - H x1|^2 in pixels of image 2 (N,), normalized H."""
+        """Squared transfer errors |x2 - H x1|^2 of every match.
+
+        Parameters
+        ----------
+        H : ndarray, shape (3, 3)
+            Homography of the normalized frames (image 1 to image 2).
+
+        Returns
+        -------
+        ndarray, shape (N,)
+            Pixels^2 of image 2; inf where undefined.
+        """
         y = self.h1 @ H.T
         with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
             d = np.sum((y[:, :2] / y[:, 2:3] - self.h2[:, :2]) ** 2, axis=1) / self.scales[1] ** 2
         return np.where(np.isfinite(d), d, np.inf)
 
     def sample_homography(self, F: np.ndarray, sample: np.ndarray):
-        """The homography compatible with F that 5 or more of the 7 sample points obey
-        (within the tolerance), or None: HZ eq. 13.6 from each triplet of DEGENSAC, the
-        five solved at once."""
+        """Find the homography compatible with F that 5 or more of the 7 sample points obey.
+
+        HZ eq. 13.6 from each triplet of DEGENSAC, the five solved at once; a point obeys
+        within the kernel's transfer tolerance.
+
+        Parameters
+        ----------
+        F : ndarray, shape (3, 3)
+            The minimal model, normalized frame.
+        sample : ndarray of int, shape (7,)
+            Its sample.
+
+        Returns
+        -------
+        ndarray, shape (3, 3), or None
+            The homography (normalized frames), None when no triplet's homography explains 5 points.
+        """
         e2 = cross(F[:, 0], F[:, 1])
         e2 = e2 / np.linalg.norm(e2)
         A = cross(e2, F.T).T  # [e2]x F
@@ -290,7 +424,20 @@ class UsacFundamentalKernel:
         return H[j] if n[j] > 4 else None
 
     def refit_homography(self, H: np.ndarray, rounds: int = 2) -> np.ndarray:
-        """H refitted by the DLT on the matches it transfers within the tolerance."""
+        """Refit H by the DLT on the matches it transfers within the tolerance.
+
+        Parameters
+        ----------
+        H : ndarray, shape (3, 3)
+            Homography of the normalized frames.
+        rounds : int
+            Refits (each on the matches of the previous one).
+
+        Returns
+        -------
+        ndarray, shape (3, 3)
+            The refitted homography (H itself with fewer than 8 such matches).
+        """
         for _ in range(rounds):
             m = self.transfer_sq(H) <= self.h_t2
             if m.sum() < 8:
@@ -302,8 +449,23 @@ class UsacFundamentalKernel:
         return H
 
     def plane_and_parallax(self, H: np.ndarray, rng, n_samples: int = _PARALLAX_SAMPLES):
-        """Models F = [e2]x H (S, 3, 3), e2 from pairs of matches off the plane of H;
-        an empty stack when fewer than two matches are off it."""
+        """Plane-and-parallax models F = [e2]x H, e2 from pairs of matches off the plane of H.
+
+        Parameters
+        ----------
+        H : ndarray, shape (3, 3)
+            The plane's homography, normalized frames.
+        rng : numpy.random.Generator
+            Draws the pairs.
+        n_samples : int
+            Pairs drawn.
+
+        Returns
+        -------
+        ndarray, shape (S, 3, 3)
+            Unit-norm models, normalized frame (S = 0 when fewer than two matches are off
+            the plane).
+        """
         off = np.flatnonzero(self.transfer_sq(H) > self.h_t2)
         if off.size < 2:
             return np.zeros((0, 3, 3))
@@ -317,6 +479,24 @@ class UsacFundamentalKernel:
         return F / np.linalg.norm(F, axis=(1, 2), keepdims=True)
 
     def degeneracy(self, F: np.ndarray, sample: np.ndarray, rng, score):
+        """DEGENSAC's test of a minimal model, and its plane-and-parallax replacements.
+
+        Parameters
+        ----------
+        F : ndarray, shape (3, 3)
+            The model, normalized frame.
+        sample : ndarray of int, shape (7,)
+            Its sample.
+        rng : numpy.random.Generator
+            Draws the parallax pairs.
+        score : MsacScore or MagsacScore
+            Unused (the protocol's signature).
+
+        Returns
+        -------
+        ndarray, shape (S, 3, 3), or None
+            None when the sample is not H-degenerate, else the models that replace F.
+        """
         H = self.sample_homography(F, sample)
         if H is None:
             return None
@@ -324,17 +504,38 @@ class UsacFundamentalKernel:
 
     # --------------------------------------------------------------- frames
     def to_pixels(self, F: np.ndarray) -> np.ndarray:
+        """F of the normalized frame (3, 3) as the unit-norm F (3, 3) of pixel coordinates."""
         P = self.norm.denormalize(F)
         return P / np.linalg.norm(P)
 
     def from_pixels(self, F: np.ndarray) -> np.ndarray:
+        """F of pixel coordinates (3, 3) as the unit-norm F (3, 3) of the normalized frame."""
         P = self.norm.normalize(F)
         return P / np.linalg.norm(P)
 
     def polish(self, F: np.ndarray, mask: np.ndarray, weights=None, max_iter: int = 10) -> np.ndarray:
-        """The review's gradient criterion (3.5: the squared Sampson distances in pixels) on the
-        masked matches, optionally weighted, minimised by the vectorised Levenberg-Marquardt
-        of :mod:`~explorer.geometry.fundamental.usac_polish`; normalized F in and out."""
+        """Refine F by the review's gradient criterion on the masked matches.
+
+        The squared Sampson distances in pixels (review 3.5), optionally weighted,
+        minimised by the vectorised Levenberg-Marquardt of
+        :mod:`~explorer.geometry.fundamental.usac_polish`.
+
+        Parameters
+        ----------
+        F : ndarray, shape (3, 3)
+            Rank-2 start, normalized frame.
+        mask : ndarray of bool, shape (N,)
+            The matches refitted (F itself with fewer than 8).
+        weights : ndarray, shape (N,), optional
+            Weights of the matches.
+        max_iter : int
+            Levenberg-Marquardt steps at most.
+
+        Returns
+        -------
+        ndarray, shape (3, 3)
+            The refined F, rank 2, unit norm, normalized frame.
+        """
         if np.count_nonzero(mask) < self.min_fit:
             return F
         cols = np.flatnonzero(mask)

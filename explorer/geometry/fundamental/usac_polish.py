@@ -149,18 +149,57 @@ def _step(A, grad, lam):
 
 
 def polish_sampson(F, h1, h2, scales, weights=None, *, max_iter: int = 10, tol: float = 1e-5) -> np.ndarray:
-    """F (3, 3), rank 2 and unit norm, minimising sum_i w_i r_i^2 (r_i the Sampson distance
-    in pixels of match i, w_i = ``weights`` (n,), default 1) from the rank-2 F (3, 3); h1, h2
-    (n, 3) homogeneous points of the normalized frame of F. Levenberg-Marquardt, stopped when
-    a step lowers the cost by less than ``tol`` of it, or after ``max_iter`` steps; the
-    cost never rises (F itself when no step lowers it)."""
+    """Minimise the weighted squared Sampson distances over rank-2 F.
+
+    Levenberg-Marquardt on sum_i w_i r_i^2 (r_i the Sampson distance in pixels of match
+    i), stopped when a step lowers the cost by less than ``tol`` of it, or after
+    ``max_iter`` steps; the cost never rises (F itself when no step lowers it).
+
+    Parameters
+    ----------
+    F : ndarray, shape (3, 3)
+        Rank-2 start, in the normalized frame of the points.
+    h1, h2 : ndarray, shape (n, 3)
+        Homogeneous points of image 1 and image 2, normalized frame.
+    scales : (float, float)
+        (s1, s2): the normalized frame's units in pixels of image 1 and image 2.
+    weights : ndarray, shape (n,), optional
+        w_i (default 1).
+    max_iter : int
+        Steps at most.
+    tol : float
+        Relative drop of the cost below which the iteration stops.
+
+    Returns
+    -------
+    ndarray, shape (3, 3)
+        The refined F, rank 2, unit norm, normalized frame.
+    """
     pts = _Points(np.ascontiguousarray(h1.T), np.ascontiguousarray(h2.T), scales)
     return polish_points(F, pts, weights, max_iter=max_iter, tol=tol)
 
 
 def polish_points(F, pts: _Points, weights=None, *, max_iter: int = 10, tol: float = 1e-5) -> np.ndarray:
-    """:func:`polish_sampson` on the matches ``pts`` (a :class:`_Points`); F (3, 3) rank 2 in
-    their normalized frame, weights (n,) or None; F (3, 3) of unit norm."""
+    """Run :func:`polish_sampson` on gathered points.
+
+    Parameters
+    ----------
+    F : ndarray, shape (3, 3)
+        Rank-2 start, in the normalized frame of ``pts``.
+    pts : _Points
+        The n matches.
+    weights : ndarray, shape (n,), optional
+        w_i (default 1).
+    max_iter : int
+        Steps at most.
+    tol : float
+        Relative drop of the cost below which the iteration stops.
+
+    Returns
+    -------
+    ndarray, shape (3, 3)
+        The refined F, rank 2, unit norm, normalized frame.
+    """
     sw = np.ones(pts.h1.shape[1]) if weights is None else np.sqrt(np.asarray(weights, float))
     U, V, t = _orthonormal(F)
     r, a, g = pts.residuals(_compose(U, V, t))
