@@ -80,3 +80,16 @@ def test_tangent_is_the_generator_products(t):
     by_a, by_b = ((U @ G) * d) @ V.T, (U * d) @ np.swapaxes(G, 1, 2) @ V.T
     ref = np.concatenate([by_a, by_b, ((U * (-d[1], d[0], 0.0)) @ V.T)[None]])
     np.testing.assert_allclose(_tangent(U, V, t), ref, atol=1e-14)
+
+
+@settings(max_examples=20, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1))
+def test_one_model_sampson_is_the_two_product_one(seed):
+    rng = np.random.default_rng(seed)
+    k = _kernel(seed % 3)
+    F = k.fit_weighted(rng.choice(k.n, 12, replace=False)[None], None)
+    fast = k._sampson(F, None)  # one (5, 6) product
+    plain = k._sampson(F, slice(None))  # a subset (all matches): the two products and seven passes
+    for a, b in zip(fast, plain):
+        assert a.shape == b.shape == (1, k.n)
+        assert np.array_equal(a, b)

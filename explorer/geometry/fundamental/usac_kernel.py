@@ -182,6 +182,7 @@ class UsacFundamentalKernel:
         self.q2T = self.h2T[:2] / self.scales[1]  # x2's coordinates over s2 (residuals_sq)
         self.q2T32 = self.q2T.astype(np.float32)
         self._polish_rows = np.concatenate([self.h1T, self.h2T, self.q2T])  # (8, N): :meth:`polish` gathers them
+        self._h12T, self._B = self._polish_rows[:6], np.zeros((5, 6))  # :meth:`_sampson_one`
         self._row_scales = np.array([self.scales[1], self.scales[1], 1.0])  # of F's rows in _sampson
         self.forms = EpipolarForms(self.norm.x1, self.norm.x2, self.scales)
         self.h_t2 = (homography_factor * lo_threshold) ** 2
@@ -303,6 +304,8 @@ class UsacFundamentalKernel:
         scaled (s2 F_0, s2 F_1, F_2 against x1; s1 F^T_0, s1 F^T_1 against x2), and x2's
         coordinates divided by s2 once, so r and the gradient come from two products."""
         K = F.shape[0]
+        if K == 1 and subset is None:
+            return self._sampson_one(F[0])
         dt = np.float32 if K > 2 else np.float64
         h1, h2 = (self.h1T32, self.h2T32) if dt == np.float32 else (self.h1T, self.h2T)
         q2 = self.q2T32 if dt == np.float32 else self.q2T
@@ -328,6 +331,26 @@ class UsacFundamentalKernel:
             r *= r
             r /= den
         return np.fmin(r, np.inf, out=r), den  # 0 / 0 (NaN) as inf
+
+    def _sampson_one(self, F: np.ndarray):
+        """:meth:`_sampson` of one model F (3, 3) on all matches, its products as one (5, 6) by
+        (6, N) product (s2 F_0, s2 F_1, s1 F^T_0, s1 F^T_1 and F_2 against the stacked x1, x2;
+        the zero blocks add exact zeros) and the denominator as one sum of four squares: the
+        same values as the two products and seven passes."""
+        B = self._B
+        s1, s2 = self.scales
+        np.multiply(F[:2], s2, out=B[:2, :3])
+        np.multiply(F[:, :2].T, s1, out=B[2:4, 3:])
+        B[4, :3] = F[2]
+        a = B @ self._h12T
+        r = a[0] * self.q2T[0]
+        r += a[1] * self.q2T[1]
+        r += a[4]
+        den = np.einsum("in,in->n", a[:4], a[:4])
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            r *= r
+            r /= den
+        return np.fmin(r, np.inf, out=r)[None], den[None]  # 0 / 0 (NaN) as inf
 
     def fit_weighted(self, idx: np.ndarray, w) -> np.ndarray:
         """Least-squares fits of non-minimal samples (:func:`rank2_least_squares`).
