@@ -53,18 +53,36 @@ class Frames:
 
 
 def prior_in_frames(prior, frames) -> tuple:
-    """A prior on A in pixels -- (a (8,), S (8, 8)) with a33 = 1, or an
-    :class:`explorer.kalman.homography.HomographyPrior` -- as (a, P) in the Hartley frames
-    of the growth (first-order: the 8 x 8 Jacobian of the change of frames)."""
+    """A prior on A in pixels as (a, P) in the Hartley frames of the growth.
+
+    Parameters
+    ----------
+    prior : tuple or HomographyPrior
+        (a (8,), S (8, 8)) with a33 = 1, in pixels (``x2 ~ A x1``), or an
+        :class:`explorer.kalman.homography.HomographyPrior`.
+    frames : Frames
+        The growth's frames T1, T2.
+
+    Returns
+    -------
+    a : ndarray, shape (8,)
+        The parameters of A' = T2 A T1^-1 scaled to a'33 = 1.
+    P : ndarray, shape (8, 8)
+        Their information (eq. 26's S^-1), to first order: J^-T S^-1 J^-1 with J = d a' / d a
+        in closed form (:func:`explorer.kalman.parameters.reparameterize_information`), never
+        inverting the moved covariance, which a vague prior makes too ill-conditioned to
+        invert (1e8 I in pixels: a condition number of about 1e13 in the frames); the
+        pseudo-inverse of S, so directions of zero variance carry no information as before.
+    """
     from explorer.kalman.homography import parse_prior
+    from explorer.kalman.parameters import reparameterize_information
 
     a_pix, S_pix = parse_prior(prior)
-
-    def to_frame(a):
-        An = frames.T2 @ params_to_matrix(a) @ np.linalg.inv(frames.T1)
-        return (An / An[2, 2]).ravel()[:8]
-
-    a_n = to_frame(a_pix)
-    h = 1e-7 * np.maximum(np.abs(a_pix), 1e-9)
-    J = np.stack([(to_frame(a_pix + hk * e) - to_frame(a_pix - hk * e)) / (2 * hk) for hk, e in zip(h, np.eye(8))], 1)
-    return a_n, np.linalg.pinv(J @ S_pix @ J.T)
+    moved = reparameterize_information(
+        a_pix, np.linalg.pinv(S_pix, hermitian=True), frames.T2, np.linalg.inv(frames.T1)
+    )
+    if moved is None:
+        raise ValueError(
+            "prior: its homography sends the centroid of image 1's matches to infinity (a'33 = 0 in the growth's frames)"
+        )
+    return moved
