@@ -144,11 +144,23 @@ def batch_squared_distances(
     matrix products so that BLAS does the work for many models at once; ``dtype`` float32
     halves the memory traffic when ranking many models (use it on normalized data only).
     """
+    return distances_from_basis(Fs, distance_basis(x1h, x2h, dtype), kind, scales=scales)
+
+
+def distance_basis(x1h: np.ndarray, x2h: np.ndarray, dtype=np.float64) -> np.ndarray:
+    """The (15, N) basis [kron(x2, x1); x1; x2] of :func:`batch_squared_distances` for N
+    homogeneous matches (N, 3), in ``dtype``: build it once for many calls."""
+    h1, h2 = x1h.T.astype(dtype), x2h.T.astype(dtype)
+    return np.concatenate([(h2[:, None, :] * h1[None, :, :]).reshape(9, -1), h1, h2])
+
+
+def distances_from_basis(Fs: np.ndarray, basis: np.ndarray, kind: str = "symmetric", *, scales=(1.0, 1.0)):
+    """:func:`batch_squared_distances` of models Fs (M, 3, 3) from the :func:`distance_basis`
+    of the matches (its dtype is the computation's): (M, N)."""
+    dtype = basis.dtype.type
     M = Fs.shape[0]
     F = Fs.astype(dtype, copy=False)
-    h1, h2 = x1h.T.astype(dtype), x2h.T.astype(dtype)
     # one product: [r; l2_0; l2_1; l1_0; l1_1] = C @ [kron(x2, x1); x1; x2], C (5M, 15)
-    basis = np.concatenate([(h2[:, None, :] * h1[None, :, :]).reshape(9, -1), h1, h2])
     C = np.zeros((5, M, 15), dtype)
     C[0, :, :9] = F.reshape(M, 9)
     C[1, :, 9:12], C[2, :, 9:12] = F[:, 0, :], F[:, 1, :]

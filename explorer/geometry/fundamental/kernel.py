@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from explorer.geometry.epipolar import batch_squared_distances
+from explorer.geometry.epipolar import distance_basis, distances_from_basis
 from explorer.geometry.fundamental.design import design_matrix, normalization
 from explorer.geometry.fundamental.linear import eigen_solution
 from explorer.geometry.fundamental.residual_forms import EpipolarForms
@@ -33,6 +33,7 @@ class FundamentalKernel:
         self.n = x1.shape[0]
         self.residual = residual
         self.forms = EpipolarForms(self.norm.x1, self.norm.x2, self.scales)
+        self._bases = {}  # dtype -> the (15, N) basis of residuals_sq
 
     def fit_minimal(self, idx: np.ndarray):
         """Models (B, 3, 3, 3) and their validity (B, 3) of the 7-point subsamples ``idx`` (B, 7)."""
@@ -41,7 +42,10 @@ class FundamentalKernel:
     def residuals_sq(self, models: np.ndarray) -> np.ndarray:
         """(M, N) squared residuals (pixels^2, this kernel's kind) of normalized models (M, 3, 3)."""
         dtype = np.float32 if models.shape[0] > 2 else np.float64
-        return batch_squared_distances(models, self.x1h, self.x2h, self.residual, scales=self.scales, dtype=dtype)
+        basis = self._bases.get(dtype)
+        if basis is None:  # built once per precision: the loops ask for one model at a time
+            basis = self._bases[dtype] = distance_basis(self.x1h, self.x2h, dtype)
+        return distances_from_basis(models, basis, self.residual, scales=self.scales)
 
     def ransac_costs(self, models: np.ndarray, t2: float, variant: str, best: int = 0) -> np.ndarray:
         """(M,) costs of many models on the Sampson distance, float32 ranking: minus the
@@ -54,13 +58,13 @@ class FundamentalKernel:
         if variant == "msac":
             return np.fmin(self.forms.sampson_sq(models), np.float32(t2)).sum(axis=1)
         rest = (3 * best) // 4
+        coef = self.forms.count_coefficients(models, t2)  # once: the others' rows are taken from them
         if rest < 1:
-            return -self.forms.sampson_counts(models, t2).astype(float)
-        head = slice(0, self.n - rest)
-        count = self.forms.sampson_counts(models, t2, head)
+            return -self.forms.counts(coef).astype(float)
+        count = self.forms.counts(coef, slice(0, self.n - rest))
         win = count + rest > best
         if win.any():
-            count[win] += self.forms.sampson_counts(models[win], t2, slice(self.n - rest, self.n))
+            count[win] += self.forms.counts((coef[0][win], coef[1][win]), slice(self.n - rest, self.n))
         count[~win] = best
         return -count.astype(float)
 

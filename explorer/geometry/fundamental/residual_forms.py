@@ -100,6 +100,26 @@ class EpipolarForms:
     def __init__(self, x1n: np.ndarray, x2n: np.ndarray, scales=(1.0, 1.0)):
         self.basis = monomial_basis(x1n, x2n)
         self.w1, self.w2 = float(scales[0]) ** 2, float(scales[1]) ** 2
+        self._tensors = {}  # t2 -> the (81, 11) tensor of t2 (w1 n1 + w2 n2)
+
+    def count_coefficients(self, Fs: np.ndarray, t2: float):
+        """float32 ((M, 9), (M, 11)): the coefficients of x2^T F x1 and of t2 (w1 n1 + w2 n2)
+        (px^2) for models Fs (M, 3, 3), those of :meth:`sampson_counts` (the tensor of t2 built
+        once: a robust loop asks with one t2)."""
+        T = self._tensors.get(t2)
+        if T is None:
+            T = self._tensors[t2] = (t2 * self.w1) * _T1 + (t2 * self.w2) * _T2
+        f = Fs.reshape(len(Fs), 9)
+        G = (f[:, :, None] * f[:, None, :]).reshape(len(Fs), 81) @ T
+        return residual_coefficients(Fs).astype(np.float32), G.astype(np.float32)
+
+    def counts(self, coefficients, subset=slice(None)) -> np.ndarray:
+        """(M,) matches with squared Sampson distance <= t2 for the :meth:`count_coefficients`
+        (rows of both may be taken together), among the matches ``subset`` (a slice)."""
+        r = coefficients[0] @ self.basis[_R, subset]
+        g = coefficients[1] @ self.basis[_G, subset]
+        np.multiply(r, r, out=r)
+        return row_counts(np.less_equal, r, g)
 
     def _residuals(self, Fs, subset=None) -> np.ndarray:
         basis = self.basis[_R] if subset is None else self.basis[_R][:, subset]
@@ -115,6 +135,8 @@ class EpipolarForms:
         r^2 <= t2 (n1 + n2) in pixels (no division; a match at both epipoles, where the
         distance is undefined, counts only with r = 0); among the matches ``subset`` (an
         index array or a slice) only, when given (the same per-match tests)."""
+        if subset is None or isinstance(subset, slice):
+            return self.counts(self.count_coefficients(Fs, t2), slice(None) if subset is None else subset)
         r = self._residuals(Fs, subset)
         (g,) = self._gradients(gradient_coefficients(Fs, t2 * self.w1, t2 * self.w2), subset=subset)
         np.multiply(r, r, out=r)
