@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from explorer.geometry.fundamental.design import svd3
 from explorer.geometry.homogeneous import to_homogeneous
 
 
@@ -28,7 +29,8 @@ def epipolar_lines(F: np.ndarray, x: np.ndarray, *, from_image: int = 1) -> np.n
 def epipoles(F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Homogeneous unit epipoles (e1, e2): F e1 = 0 (image 1) and F^T e2 = 0 (image 2)."""
     big = np.abs(F).max()
-    U, _, Vt = np.linalg.svd(F / big if big > 0 else F)
+    M = F / big if big > 0 else F
+    U, _, Vt = svd3(M) if M.shape == (3, 3) and np.isfinite(M).all() else np.linalg.svd(M)  # svd3: the same bits
     return Vt[-1], U[:, -1]
 
 

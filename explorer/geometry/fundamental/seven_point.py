@@ -20,17 +20,18 @@ def _null_space_lu(U: np.ndarray):
     (A the first 7 columns), f = (-A^-1 b8, 1, 0) and (-A^-1 b9, 0, 1). Returns (F1, F2,
     ok): ok False where A is singular or ill-conditioned (those go to the SVD)."""
     A, b = U[:, :, :7], U[:, :, 7:]
-    ok = np.ones(len(U), bool)
     try:
         X = np.linalg.solve(A, -b)
     except np.linalg.LinAlgError:
-        X = np.zeros((len(U), 7, 2))
-        ok[:] = False
-    X = np.where(np.isfinite(X), X, np.inf)
-    # columns of U are O(1) in the Hartley frame: a large solution means A is near singular
-    ok &= np.abs(X).max(axis=(1, 2)) < _LU_LIMIT
+        X, ok = np.zeros((len(U), 7, 2)), np.zeros(len(U), bool)
+    else:
+        # columns of U are O(1) in the Hartley frame: a large solution means A is near
+        # singular (NaN and inf compare False: not ok either)
+        ok = np.abs(X).max(axis=(1, 2)) < _LU_LIMIT
+        if not ok.all():
+            X[~ok] = 0.0  # those go to the SVD: zeros keep their pencil finite
     N = np.zeros((len(U), 2, 9))
-    N[:, :, :7] = np.swapaxes(np.where(np.isfinite(X), X, 0.0), 1, 2)
+    N[:, :, :7] = np.swapaxes(X, 1, 2)
     N[:, 0, 7] = N[:, 1, 8] = 1.0
     # an orthonormal basis of the null space (Gram-Schmidt): the pencil is then as well
     # conditioned as the SVD's, and so are the roots of its cubic
