@@ -21,6 +21,7 @@ import numpy as np
 from explorer.geometry.epipolar import epipoles
 
 _OTHERS = {0: (1, 2), 1: (0, 2), 2: (0, 1)}
+_NEXT, _PREV = np.array([1, 2, 0]), np.array([2, 0, 1])  # cyclic shifts of the rows / columns
 
 
 @dataclass(frozen=True)
@@ -48,9 +49,10 @@ def map_criterion(F: np.ndarray, poles: tuple[np.ndarray, np.ndarray] | None = N
     """
     F = F / np.linalg.norm(F)
     e1, e2 = epipoles(F) if poles is None else poles
-    # cofactors: rows of F (cyclically shifted) crossed, written out for speed
-    a, b = F[[1, 2, 0]], F[[2, 0, 1]]
-    cof = a[:, [1, 2, 0]] * b[:, [2, 0, 1]] - a[:, [2, 0, 1]] * b[:, [1, 2, 0]]
+    # cofactors: rows of F (cyclically shifted) crossed, written out for speed (``take``
+    # with index arrays: the entries of list indexing, without converting the lists)
+    a, b = F.take(_NEXT, axis=0), F.take(_PREV, axis=0)
+    cof = a.take(_NEXT, axis=1) * b.take(_PREV, axis=1) - a.take(_PREV, axis=1) * b.take(_NEXT, axis=1)
     with np.errstate(divide="ignore", invalid="ignore"):
         out = cof**2 * (np.linalg.norm(e2) / np.abs(e2))[:, None] * (np.linalg.norm(e1) / np.abs(e1))[None, :]
     return np.where(np.isfinite(out), out, 0.0)
