@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from explorer.geometry.epipolar import symmetric_residuals
-from explorer.geometry.fundamental.design import Normalization, design_matrix
+from explorer.geometry.fundamental.design import design_matrix, normalization, sharing_normalization
 from explorer.geometry.fundamental.linear import eigen_solution
 from explorer.geometry.plane_search import plane_support
 
@@ -87,7 +87,7 @@ def noise_threshold(x1, x2) -> float:
     with scale sqrt(2) sigma (95 % quantile 3.5 sigma): 3.6 medians. On data that really
     are explained by a homography, F also fits part of the noise, which shrinks its
     residuals; 5 medians (at least 0.5 px) keeps the 95 % quantile inside."""
-    norm = Normalization(x1, x2)
+    norm = normalization(x1, x2)  # the plane search's, inside dominant_plane
     F = norm.denormalize(eigen_solution(design_matrix(norm.x1, norm.x2)))
     return max(5.0 * float(np.median(symmetric_residuals(F, x1, x2))), 0.5)
 
@@ -102,8 +102,10 @@ def dominant_plane(x1, x2, inliers, rng):
     plane = np.zeros(len(x1), bool)
     if idx.size < 8:
         return plane, 0.0
-    threshold = noise_threshold(x1[idx], x2[idx])
-    plane[idx[plane_support(x1[idx], x2[idx], threshold, rng, min_share=WARN_SHARE).mask]] = True
+    a, b = x1[idx], x2[idx]
+    with sharing_normalization(a, b):  # one Hartley normalization of the inliers for both
+        threshold = noise_threshold(a, b)
+        plane[idx[plane_support(a, b, threshold, rng, min_share=WARN_SHARE).mask]] = True
     return plane, threshold
 
 
