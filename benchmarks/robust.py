@@ -26,7 +26,9 @@ case: the input is that plane's matches and the scene's outliers (label 0), the 
 transfer error of the plane's own labelled matches under the estimate -- a self-consistency
 proxy, since those matches carry their own localisation noise (the floor: a DLT of them
 alone). A harder variant adds the other planes' matches to the input as structured outliers.
-``--h-only`` runs the H sections alone (to --out).
+``--h-only`` runs the H sections alone (to --out); with ``--keep-f`` it keeps the F summary
+rows and F sections of the file already at --out (from an earlier full run) and replaces its H
+ones, the header saying which command gave which part.
 
 A summary at the top says, case by case, whether the default is ahead of every anchor
 (no worse median and no more failures). Writes docs/benchmarks/robust.md. Speed, side by side with the same anchors, is
@@ -519,6 +521,16 @@ def _run(methods, data, seeds, lines, error=None):
     return results
 
 
+def kept_f_parts(text):
+    """(its command's words, the F summary rows, the F sections) of an earlier robust.md."""
+    rows = text.split("\n")
+    command = next((r.split(" (")[0] for r in rows if r.startswith("Command: ")), "Command: unknown")
+    f_rows = [r for r in rows if r.startswith("| F, ")]
+    start = next(i for i, r in enumerate(rows) if r.startswith("## F"))
+    stop = next(i for i, r in enumerate(rows) if r.startswith("## H"))
+    return f"F parts from {command.removeprefix('Command: ')}.", f_rows, [""] + rows[start:stop]
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser()
     ap.add_argument("--seeds", type=int, default=10)
@@ -526,6 +538,7 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true", help="3 seeds, 5 scenes, no anchors beyond USAC_MAGSAC")
     ap.add_argument("--out", default=str(ROOT / "docs/benchmarks/robust.md"))
     ap.add_argument("--h-only", action="store_true", help="the H sections alone")
+    ap.add_argument("--keep-f", action="store_true", help="with --h-only: keep the F parts of the file at --out")
     a = ap.parse_args(argv)
     seeds, scenes = (3, 5) if a.quick else (a.seeds, a.scenes)
     from threadpoolctl import threadpool_limits
@@ -541,6 +554,12 @@ def main(argv=None):
         "",
     ]
     lines, verdicts = [], []
+    if a.keep_f:
+        if not a.h_only:
+            raise SystemExit("--keep-f: only with --h-only")
+        note, f_verdicts, lines = kept_f_parts(Path(a.out).read_text())
+        head[3:3] = ["", f"{note} H parts: `{cmd} --keep-f`, which kept those F parts and ran the H ones."]
+        verdicts += f_verdicts
     with threadpool_limits(1):
         if not a.h_only:
             f_sections(seeds, scenes, a.quick, lines, verdicts)

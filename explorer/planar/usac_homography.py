@@ -25,6 +25,8 @@ sqrt((|x2 - H x1|^2 + |x1 - H^-1 x2|^2) / 2) in pixels; of a line, the one of
   error) does not get worse; then MAGSAC++'s sigma-consensus on every match on the same
   residuals, with a largest threshold from the noise of the refinement inliers
   (:mod:`explorer.robust.sigma_consensus`), each round kept only when its own loss falls.
+* Closing: after the loop, the ``CLOSING`` least-cost minimal models that LO did not see go
+  through it too (:func:`explorer.robust.usac._closing`), as for F.
 * Samples: at most ``MAX_SAMPLES`` (100,000), as for F: a cap of 10,000 cuts the stopping
   rule short from about 85 % outliers on (a plane of 23 matches among 189 real ones:
   docs/estimators.md).
@@ -42,7 +44,7 @@ from explorer.geometry.homography_dlt import null_vectors_8x9
 from explorer.planar.primitives import Primitives, design, normalizing_transforms, residuals, transform
 from explorer.robust.scores import make_score
 from explorer.robust.sigma_consensus import sigma_consensus
-from explorer.robust.usac import UsacOptions, usac_loop
+from explorer.robust.usac import CLOSING_POOL, UsacOptions, usac_loop
 
 _TRIANGLES = np.array(list(combinations(range(4), 3)))
 #: The refinement threshold's default, in units of the scoring threshold: sqrt(3). A point's
@@ -66,6 +68,12 @@ POLISH_COST = "sampson"
 #: sqrt(2): a Sampson distance times it is on the scale of the symmetric transfer error (at
 #: noise s in both images and a near-similarity H, E d_sampson^2 = 2 s^2, E r_transfer^2 = 4 s^2).
 SAMPSON_SCALE = 2.0**0.5
+#: Minimal models of least cost that go through local optimisation after the loop
+#: (:func:`explorer.robust.usac._closing`, as for F; 0: none). On few matches an all-inlier
+#: minimal model seldom beats a locally optimised wrong consensus, so LO in the loop never
+#: sees one: 30 matches with 70 % outliers, 1 px noise, 60 planes: 14 wrong consensuses
+#: without, 8 with (tests/test_usac_homography_closing7.py; docs/estimators.md).
+CLOSING = CLOSING_POOL
 
 
 def _det3(a, b, c):
@@ -258,6 +266,7 @@ def usac_homography(
         lo_sample=LO_SAMPLE,
         lo_inner=LO_INNER,
         degeneracy=False,
+        closing=CLOSING,
     )
     out = usac_loop(kernel, sc, opts, rng, control)
     if out.model is None:
