@@ -522,13 +522,17 @@ def _run(methods, data, seeds, lines, error=None):
 
 
 def kept_f_parts(text):
-    """(its command's words, the F summary rows, the F sections) of an earlier robust.md."""
+    """(the sentence saying which command gave its F parts, the F summary rows, the F sections)
+    of an earlier robust.md (its own "F parts from" sentence where it kept them too)."""
     rows = text.split("\n")
     command = next((r.split(" (")[0] for r in rows if r.startswith("Command: ")), "Command: unknown")
+    kept = next((r.split(". H parts: ")[0] + "." for r in rows if r.startswith("F parts from ")), None)
     f_rows = [r for r in rows if r.startswith("| F, ")]
     start = next(i for i, r in enumerate(rows) if r.startswith("## F"))
     stop = next(i for i, r in enumerate(rows) if r.startswith("## H"))
-    return f"F parts from {command.removeprefix('Command: ')}.", f_rows, [""] + rows[start:stop]
+    while rows[stop - 1] == "":
+        stop -= 1
+    return kept or f"F parts from {command.removeprefix('Command: ')}.", f_rows, [""] + rows[start:stop]
 
 
 def main(argv=None):
@@ -544,6 +548,7 @@ def main(argv=None):
     from threadpoolctl import threadpool_limits
 
     cmd = f"python benchmarks/robust.py --seeds {seeds} --scenes {scenes}" + (" --h-only" if a.h_only else "")
+    cmd += " --keep-f" if a.keep_f else ""
     head = [
         "# Robust F and H on data nobody tuned to",
         "",
@@ -558,7 +563,7 @@ def main(argv=None):
         if not a.h_only:
             raise SystemExit("--keep-f: only with --h-only")
         note, f_verdicts, lines = kept_f_parts(Path(a.out).read_text())
-        head[3:3] = ["", f"{note} H parts: `{cmd} --keep-f`, which kept those F parts and ran the H ones."]
+        head[3:3] = ["", f"{note} H parts: `{cmd}`, which kept those F parts and ran the H ones."]
         verdicts += f_verdicts
     with threadpool_limits(1):
         if not a.h_only:
