@@ -18,7 +18,9 @@
 // of the pointer) are computed and clipped here. Redraws are coalesced into one animation
 // frame; each view keeps its still layers cached (the image with the lines as one ImageData,
 // the marks and top layers as canvases), so a hover frame is one putImageData, two drawImage
-// and a line, and an answer repaints the marks layer only where its sprites changed.
+// and a line, and an answer repaints only what it changed: the marks layer inside the tiles its
+// sprites and bands touched (the bands copied from a whole paint of their own), the lines of
+// matches appended rastered over the cached ones; each to the pixels of a whole paint.
 // JS -> Python: model.send({type, ...}) events with an increasing id.
 //
 // Layout: pure functions at module level (the overlay protocol, derived lines, views, hit tests,
@@ -335,17 +337,21 @@ function overlayProtocol(data, values, stats, send) {
 function deriveLines(f, data, allLines, spec, sz) {
   const out = { all: [], epi: [] };
   if (!f) return out;
-  const M = data.markers, mc = COLS.markers;
-  if (allLines && M.length) {
-    const flagOf = (k) => spec.flag_rgb[M[k * mc + 4]] || spec.flag_rgb[0];
-    out.all = epipolarRows(f, 1, M, mc, 0, sz, flagOf).concat(epipolarRows(f, 2, M, mc, 2, sz, flagOf));
-  }
+  const M = data.markers;
+  if (allLines && M.length) out.all = matchLines(f, M, 1, spec, sz).concat(matchLines(f, M, 2, spec, sz));
   const E = data.epi, ec = COLS.epi;
   for (let i = 0; i < E.length; i += ec) {
     const col = [E[i + 3], E[i + 4], E[i + 5]];
     out.epi = out.epi.concat(epipolarRows(f, E[i], E.subarray(i + 1, i + 3), 2, 0, sz, () => col));
   }
   return out;
+}
+
+// the line rows (side xa ya xb yb r g b) of the points in image `side` of the matches M
+// (markers: x1 y1 x2 y2 flag residual) in the other image, coloured by flag (spec.flag_rgb)
+function matchLines(f, M, side, spec, sz) {
+  const mc = COLS.markers, flagOf = (k) => spec.flag_rgb[M[k * mc + 4]] || spec.flag_rgb[0];
+  return epipolarRows(f, side, M, mc, side === 1 ? 0 : 2, sz, flagOf);
 }
 
 // the line row of the pointer's point hover {side, x, y} in the other image, or null
@@ -414,7 +420,10 @@ function makeView(side, root) {
     canvas.width = canvas.height = 1;
     layers[name] = { canvas, ctx: canvas.getContext("2d"), ok: false, was: null }; // was: marksInputs
   }
-  return { side, wrap, c, label, loupe, ctx: c.getContext("2d"), layers, bitmap: null, base: null, s: 1, ox: 0, oy: 0 };
+  const bc = document.createElement("canvas");
+  const bands = { canvas: bc, ctx: bc.getContext("2d"), was: null }; // see bandsLayer
+  const paints = {}; // how often each layer was painted how (renderLayers; for tests)
+  return { side, wrap, c, label, loupe, ctx: c.getContext("2d"), layers, bands, paints, bitmap: null, base: null, s: 1, ox: 0, oy: 0 };
 }
 
 // the PNG bytes dv (a DataView; none: nothing) as view v's image, its backing store w x h
@@ -681,8 +690,10 @@ function clearLayer(v, L) {
 // view v's image at its view transform over the background: an ImageData of the backing
 // size, drawn into the view's own canvas (which every draw then covers whole) and read back
 // once per view transform and image (v.base)
+const viewKey = (v) => `${v.s} ${v.ox} ${v.oy} ${v.c.width} ${v.c.height}`;
+
 function baseImage(v) {
-  const key = `${v.s} ${v.ox} ${v.oy} ${v.c.width} ${v.c.height}`;
+  const key = viewKey(v);
   if (v.base && v.base.key === key) return v.base.img;
   const ctx = v.ctx;
   ctx.setTransform(1, 0, 0, 1, 0, 0);
@@ -730,11 +741,86 @@ const PAINT = {
   },
 };
 
-// what the marks layer of view v is painted from now: the markers' and dots' rows (copies),
-// whether it shows strokes (bands, shapes), the fading and the view
+// what the lines layer of view v is painted from now: the view and its image, whether the
+// lines of every match are drawn, F, the markers' rows (a copy) and bg_lines
+function linesInputs(v, sc) {
+  const F = sc.values.F;
+  return { key: viewKey(v), img: v.base && v.base.img, on: !!(F && sc.values.all_lines), F: F || [],
+           M: sc.data.markers.slice(), bg: sc.data.bg_lines };
+}
+
+// the line rows to raster over the lines layer of view v painted from `was` (linesInputs) for
+// the scene now, when only matches were appended since (their lines are the last drawn, so
+// rastered over the others they give a whole paint's pixels): the appended matches' lines (none
+// when the lines of every match are off); null otherwise
+function appendedLines(v, sc, was) {
+  const now = linesInputs(v, sc), mc = COLS.markers, n = was ? was.M.length : 0;
+  if (!was || ["key", "img", "on", "bg"].some((k) => was[k] !== now[k]) || !sameFloats(was.F, now.F)) return null;
+  if (now.M.length < n) return null;
+  for (let i = 0; i < n; i += mc) for (let t = 0; t < 5; t++) if (was.M[i + t] !== now.M[i + t]) return null;
+  return now.on ? matchLines(now.F, now.M.subarray(n), 3 - v.side, sc.spec, sc.sz) : [];
+}
+
+// ------------------------------------------------------------------ partial repaints
+// a region of a view w x h backing pixels as tiles TILE backing pixels square (on: a byte per
+// tile, row by row), whole pixels, so that a paint clipped to it gives a whole paint's pixels
+const TILE = 16;
+function tileRegion(w, h) {
+  const nx = Math.max(1, Math.ceil(w / TILE)), ny = Math.max(1, Math.ceil(h / TILE));
+  return { nx, ny, on: new Uint8Array(nx * ny) };
+}
+
+// the tiles of region T meeting the box [x0, x1) x [y0, y1) (backing pixels), visited by
+// visit(index) until it returns true; whether one did
+function someTile(T, x0, y0, x1, y1, visit) {
+  if (!(x1 > x0 && y1 > y0) || ![x0, y0, x1, y1].every(Number.isFinite)) return false;
+  const i0 = Math.max(0, Math.floor(x0 / TILE)), i1 = Math.min(T.nx - 1, Math.floor((x1 - 1e-9) / TILE));
+  const j0 = Math.max(0, Math.floor(y0 / TILE)), j1 = Math.min(T.ny - 1, Math.floor((y1 - 1e-9) / TILE));
+  for (let j = j0; j <= j1; j++) for (let i = i0; i <= i1; i++) if (visit(j * T.nx + i)) return true;
+  return false;
+}
+
+// the box [x0, x1) x [y0, y1) (backing pixels) added to region T
+function markBox(T, x0, y0, x1, y1) {
+  someTile(T, x0, y0, x1, y1, (t) => void (T.on[t] = 1));
+}
+
+// whether the box of a sprite n backing pixels wide at (x, y) meets region T
+const meetsTiles = (T, x, y, n) => someTile(T, x, y, x + n, y + n, (t) => T.on[t] === 1);
+
+// the segment (xa, ya) - (xb, yb) (backing pixels) widened by pad each side added to region T,
+// in pieces a tile long
+function markSegment(T, xa, ya, xb, yb, pad) {
+  const n = Math.min(4096, Math.max(1, Math.ceil(Math.max(Math.abs(xb - xa), Math.abs(yb - ya)) / TILE)));
+  for (let p = 0; p < n; p++) {
+    const xs = [xa + ((xb - xa) * p) / n, xa + ((xb - xa) * (p + 1)) / n];
+    const ys = [ya + ((yb - ya) * p) / n, ya + ((yb - ya) * (p + 1)) / n];
+    markBox(T, Math.min(...xs) - pad, Math.min(...ys) - pad, Math.max(...xs) + pad, Math.max(...ys) + pad);
+  }
+}
+
+const tilesOn = (T) => T.on.reduce((n, t) => n + t, 0);
+
+// the tiles of region T that are on as rectangles [x, y, w, h] (backing pixels): runs along
+// each row of tiles
+function tileRects(T) {
+  const out = [];
+  for (let j = 0; j < T.ny; j++)
+    for (let i = 0; i < T.nx; i++) {
+      if (!T.on[j * T.nx + i]) continue;
+      let e = i;
+      while (e + 1 < T.nx && T.on[j * T.nx + e + 1]) e++;
+      out.push([i * TILE, j * TILE, (e - i + 1) * TILE, TILE]);
+      i = e;
+    }
+  return out;
+}
+
+// what the marks layer of view v is painted from now: the markers', dots' and bands' rows
+// (copies), whether it shows shapes (strokes over the markers), the fading and the view
 function marksInputs(v, sc) {
   const d = sc.data;
-  return { M: d.markers.slice(), D: d.dots.slice(), strokes: d.band_lines.length + d.shapes.length > 0,
+  return { M: d.markers.slice(), D: d.dots.slice(), B: d.band_lines.slice(), shapes: d.shapes.length > 0,
            fade: sc.values.fade_markers, s: v.s, ox: v.ox, oy: v.oy, w: v.c.width, k: density(v) };
 }
 
@@ -770,65 +856,106 @@ function unpairedRows(A, B, cols, same) {
   return full() ? null : out;
 }
 
-// the boxes [x, y, size] (boxOf(rows, i): [x, y] or false, size) of the rows of A and B left
-// unpaired (unpairedRows), pushed to out; false when too many are
-function changedBoxes(out, A, B, cols, same, boxOf, size) {
+// the sprites (boxOf(rows, i): their top-left [x, y] or false, `size` wide) of the rows of A
+// and B left unpaired (unpairedRows) switched on in region T; false when too many are
+function changedSprites(T, A, B, cols, same, boxOf, size) {
   const u = unpairedRows(A, B, cols, same);
   if (!u) return false;
   for (const [R, rows] of [[A, u.a], [B, u.b]])
     for (const i of rows) {
       const at = boxOf(R, i);
-      if (at) out.push([at[0], at[1], size]);
+      if (at) markBox(T, at[0], at[1], at[0] + size, at[1] + size);
     }
   return true;
 }
 
-// the sprite boxes [x, y, size] (backing pixels) of view v where the marks layer painted from
-// `was` (marksInputs) differs from the scene now: the markers (point and flag) and dots added,
-// removed or changed (unpairedRows), or null when the layer is to be painted whole: painted
-// from another view or fading since, strokes then or now, or too many sprites changed
-function changedSpriteBoxes(v, sc, was) {
-  const now = marksInputs(v, sc), k = now.k;
-  if (!was || was.strokes || now.strokes || ["fade", "s", "ox", "oy", "w", "k"].some((key) => was[key] !== now[key])) return null;
-  const boxes = [];
-  const marker = (M, i) => markerBox(M, i, v.side, k, v.s, v.ox, v.oy);
-  const dot = (D, i) => D[i] === v.side && spriteAt(D[i + 1], D[i + 2], dotSize(k), v.s, v.ox, v.oy);
-  const ok = changedBoxes(boxes, was.M, now.M, COLS.markers, 5, marker, markerSize(k)) &&
-    changedBoxes(boxes, was.D, now.D, COLS.dots, COLS.dots, dot, dotSize(k));
-  return ok ? boxes : null;
+// every segment of the band rows B (side xa ya xb yb r g b style) of view v, as strokes reach
+// (k: backing pixels per CSS pixel; the widest stroke is 2.6 CSS px), switched on in region T
+function markBands(T, B, v, k) {
+  const bc = COLS.band_lines, pad = 1.3 * k + 2, at = (x, o) => (x + 0.5) * v.s + o;
+  for (let i = 0; i < B.length; i += bc)
+    if (B[i] === v.side) markSegment(T, at(B[i + 1], v.ox), at(B[i + 2], v.oy), at(B[i + 3], v.ox), at(B[i + 4], v.oy), pad);
 }
 
-// the marks layer L of view v painted again inside `boxes` ([x, y, size], backing pixels) only:
-// cleared there and every marker, then every dot, whose sprite meets one stamped again in
-// order, clipped to them; sprites sit at whole pixels, so the pixels come out as a whole paint's
-function repaintSprites(v, L, sc, boxes) {
-  const ctx = L.ctx, k = density(v), d = sc.data;
-  const meets = (x, y, n) => boxes.some(([bx, by, m]) => x < bx + m && bx < x + n && y < by + m && by < y + n);
+const sameFloats = (a, b) => a.length === b.length && a.every((x, i) => x === b[i]);
+
+// the region (tiles, see markBox) of view v where the marks layer painted from `was`
+// (marksInputs) differs from the scene now: the sprites of the markers (point and flag) and
+// dots added, removed or changed (unpairedRows) and, when the bands changed, every segment of
+// the bands then and now; or null when the layer is to be painted whole: painted from another
+// view or fading since, shapes then or now, too many sprites changed, or most of the view
+function changedRegion(v, sc, was) {
+  const now = marksInputs(v, sc), k = now.k;
+  if (!was || was.shapes || now.shapes || ["fade", "s", "ox", "oy", "w", "k"].some((key) => was[key] !== now[key])) return null;
+  const T = tileRegion(v.c.width, v.c.height);
+  const marker = (M, i) => markerBox(M, i, v.side, k, v.s, v.ox, v.oy);
+  const dot = (D, i) => D[i] === v.side && spriteAt(D[i + 1], D[i + 2], dotSize(k), v.s, v.ox, v.oy);
+  const ok = changedSprites(T, was.M, now.M, COLS.markers, 5, marker, markerSize(k)) &&
+    changedSprites(T, was.D, now.D, COLS.dots, COLS.dots, dot, dotSize(k));
+  if (!ok) return null;
+  if (!sameFloats(was.B, now.B)) {
+    markBands(T, was.B, v, k);
+    markBands(T, now.B, v, k);
+  }
+  return tilesOn(T) <= T.on.length / 2 ? T : null;
+}
+
+// the bands (band_lines) of view v stroked whole into a canvas of the view's size (v.bands), as
+// a whole paint of the marks layer strokes them first (PAINT.marks): what repaintRegion copies
+// under the sprites (a stroke clipped to a region differs from a whole one by a level here and
+// there; a copy is exact); kept while the bands and the view are the same
+function bandsLayer(v, sc) {
+  const L = v.bands, B = sc.data.band_lines, key = `${viewKey(v)} ${density(v)}`;
+  if (L.was && L.was.key === key && sameFloats(L.was.B, B)) return L.canvas;
+  if (L.canvas.width !== v.c.width || L.canvas.height !== v.c.height) {
+    L.canvas.width = v.c.width;
+    L.canvas.height = v.c.height;
+  }
+  clearLayer(v, L);
+  strokeShapes(L.ctx, B, v.side, density(v) / v.s);
+  L.was = { key, B: B.slice() };
+  return L.canvas;
+}
+
+// the marks layer L of view v painted again inside region T only: cleared there, the bands
+// copied in (bandsLayer) and every marker, then every dot, whose sprite meets it stamped again,
+// in the order of a whole paint (PAINT.marks), clipped to it; the region is whole pixels and
+// sprites sit at whole pixels, so the pixels come out as a whole paint's
+function repaintRegion(v, L, sc, T) {
+  const ctx = L.ctx, k = density(v), d = sc.data, rects = tileRects(T);
+  const meets = (x, y, n) => meetsTiles(T, x, y, n);
   ctx.save();
   ctx.setTransform(1, 0, 0, 1, 0, 0);
   ctx.beginPath();
-  for (const [x, y, n] of boxes) ctx.rect(x, y, n, n);
+  for (const [x, y, w, h] of rects) ctx.rect(x, y, w, h);
   ctx.clip();
-  for (const [x, y, n] of boxes) ctx.clearRect(x, y, n, n);
+  for (const [x, y, w, h] of rects) ctx.clearRect(x, y, w, h);
+  if (d.band_lines.length) ctx.drawImage(bandsLayer(v, sc), 0, 0);
   stampMarkers(ctx, d.markers, v.side, sc.values.fade_markers, k, v.s, v.ox, v.oy, meets);
   stampDots(ctx, d.dots, v.side, k, v.s, v.ox, v.oy, meets);
   ctx.restore();
 }
 
 // the still layers of view v that are not up to date, painted again (PAINT); the marks layer
-// only where its sprites changed when it shows no strokes (changedSpriteBoxes)
+// only where it changed when it shows no shapes (changedRegion), the lines layer only with the
+// lines of the matches appended when nothing else changed (appendedLines)
 function renderLayers(v, scene) {
   const px = density(v) / v.s; // one CSS pixel in image pixels
   for (const name of Object.keys(LAYERS)) {
     const L = v.layers[name];
     if (L.ok) continue;
-    const boxes = name === "marks" ? changedSpriteBoxes(v, scene, L.was) : null;
-    if (boxes) repaintSprites(v, L, scene, boxes);
+    const region = name === "marks" ? changedRegion(v, scene, L.was) : null;
+    const added = name === "lines" ? appendedLines(v, scene, L.was) : null;
+    if (region) repaintRegion(v, L, scene, region);
+    else if (added) rasterLines(L.img, added, COLS.lines, v.side, v.s, v.ox, v.oy);
     else {
       clearLayer(v, L);
       PAINT[name](v, L, scene, px);
     }
+    const how = `${name} ${region ? "part" : added ? "added" : "whole"}`;
+    v.paints[how] = (v.paints[how] || 0) + 1;
     if (name === "marks") L.was = marksInputs(v, scene);
+    if (name === "lines") L.was = linesInputs(v, scene);
     L.ok = true;
   }
 }
@@ -954,7 +1081,9 @@ function render({ model, el }) {
   root.tabIndex = 0;
   // roundtrip: {type, ms} per event answered and drawn (hover: pointer -> its line drawn);
   // draw: ms per full view redraw; frame: ms per animation frame
-  const stats = { roundtrip: [], draw: [], frame: [], sent: new Map(), nextId: 1, messages: 0, resyncs: 0 };
+  // log: per overlay message {seq, ack, t: its handler ran, applied: applied and its lines derived,
+  // drawn: the frame that drew it ended, changed: the layers and values it set}
+  const stats = { roundtrip: [], draw: [], frame: [], sent: new Map(), nextId: 1, messages: 0, resyncs: 0, log: [] };
   root.explorerStats = stats;
   el.appendChild(root);
   const views = [1, 2].map((side) => makeView(side, root));
@@ -962,7 +1091,7 @@ function render({ model, el }) {
   const data = {};
   const values = { F: null, all_lines: false, caption: "", fade_markers: false, selected: -1, selected_kind: "" };
   for (const name of Object.keys(COLS)) data[name] = EMPTY;
-  const scene = { data, values, spec, lines: { all: [], epi: [] } }; // lines: computed here from F
+  const scene = { data, values, spec, lines: { all: [], epi: [] }, sz: [0, 0, 0, 0] }; // lines: computed here from F
   const protocol = overlayProtocol(data, values, stats, send);
   let imagesReady = false;
   let hover = null; // the pointer's point {side, x, y}: its epipolar line is drawn here when F is known
@@ -975,7 +1104,10 @@ function render({ model, el }) {
 
   const sizes = () => model.get("sizes") || [0, 0, 0, 0];
   const F = () => values.F;
-  const derive = () => (scene.lines = deriveLines(F(), data, values.all_lines, spec, sizes()));
+  const derive = () => {
+    scene.sz = sizes();
+    scene.lines = deriveLines(F(), data, values.all_lines, spec, scene.sz);
+  };
   const hoverRow = () => hoverLine(F(), hover, sizes(), spec.hover_rgb);
   const counts = () => writeCounts(root.dataset, data, scene.lines, hoverRow(), values.caption);
   const live = () => ({ hover, previews, drag, sz: sizes() });
@@ -983,10 +1115,14 @@ function render({ model, el }) {
 
   // ------------------------------------------------------------------ messages
   function applyMessage(content, buffers) {
+    const t = performance.now();
     const applied = protocol.apply(content, buffers);
     if (!applied) return;
     derive();
     counts();
+    const changed = [...applied.changed].join(",");
+    stats.log.push({ seq: content.seq, ack: content.ack, t, applied: performance.now(), changed });
+    if (stats.log.length > 1000) stats.log.splice(0, 500);
     views.forEach((v) => markStale(v, applied.full, applied.changed));
     const answers = [...stats.sent].some(([id, ev]) => id <= content.ack && ANSWERED.has(ev.type));
     ackPending = { ack: content.ack, seq: protocol.seq() };
@@ -1052,6 +1188,7 @@ function render({ model, el }) {
     updateLoupe();
     const t1 = performance.now();
     stats.frame.push(t1 - t0);
+    for (let i = stats.log.length - 1; i >= 0 && stats.log[i].drawn === undefined; i--) stats.log[i].drawn = t1;
     for (const a of [stats.draw, stats.frame]) if (a.length > 1000) a.shift();
     if (ackPending) {
       recordAnswered(stats, ackPending.ack, t1);
@@ -1083,6 +1220,7 @@ function render({ model, el }) {
     });
     return performance.now() - t0;
   };
+  root.explorerPaints = () => views.map((v) => ({ ...v.paints }));
   root.explorerPreviews = () => previews.map((p) => [p.side, p.x, p.y]);
   root.explorerView = () => views.map((v) => ({ side: v.side, s: v.s, ox: v.ox, oy: v.oy, w: v.c.width, h: v.c.height }));
   root.explorerLines = () => ({

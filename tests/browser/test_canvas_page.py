@@ -6,31 +6,20 @@ screenshots folder (printed; ``EXPLORER_SCREENSHOTS`` names it)."""
 
 from __future__ import annotations
 
-import os
-
 import numpy as np
 import pytest
-from canvas_page import CanvasPage
+from corridor_canvas import corridor_canvas
+from pixels import drawn_and_redrawn
 
 import explorer
 from explorer.app import overlay
 from explorer.app.canvas import FOCUS_ZOOM
-from explorer.app.controller import Controller
-from explorer.app.panels import CanvasPanel
 
 
 @pytest.fixture(scope="module")
 def setup(playwright_browser, tmp_path_factory):
-    os.environ.setdefault("EXPLORER_SESSION_DIR", str(tmp_path_factory.mktemp("sessions")))
-    c = Controller(autosave=False)
-    c.load_pair("corridor")
-    c.set_method("normalized")
-    panel = CanvasPanel(c)
-    page = playwright_browser.new_page()
-    page.set_viewport_size({"width": 1300, "height": 800})
-    cp = CanvasPage(page, panel.canvas)
-    yield cp, panel
-    page.close()
+    with corridor_canvas(playwright_browser, tmp_path_factory) as got:
+        yield got
 
 
 def _python_line(F, side, x, y, size):
@@ -219,14 +208,6 @@ def test_segments_are_coloured_and_numbered_by_pair(setup, shots):
     cp.page.locator(".ex-root").screenshot(path=str(shots.folder / "app_segments.png"))
 
 
-_DIGEST = """const frames = () => new Promise((ok) => requestAnimationFrame(() => requestAnimationFrame(ok)));
-  const digest = () => [...root.querySelectorAll('.ex-left, .ex-right, .ex-loupe')].map((c) => {
-    const d = new Uint32Array(c.getContext('2d').getImageData(0, 0, c.width, c.height).data.buffer);
-    let h = 2166136261 >>> 0;
-    for (let i = 0; i < d.length; i++) h = Math.imul(h ^ d[i], 16777619) >>> 0;
-    return h; });"""
-
-
 def test_the_partial_repaint_of_an_answer_equals_a_full_redraw(setup):
     """canvas.js repaints only what an answer changed (the sprites whose rows changed, the lines
     over a cached image: docs/app.md); after each edit the pixels of both images equal those
@@ -252,10 +233,7 @@ def test_the_partial_repaint_of_an_answer_equals_a_full_redraw(setup):
     for edit in edits:
         edit()
         cp.pump()
-        after, full = cp.page.evaluate(
-            f"""async () => {{ const root = window.root; {_DIGEST}
-              await frames(); const a = digest(); root.explorerRedraw(); await frames(); return [a, digest()]; }}"""
-        )
+        after, full = drawn_and_redrawn(cp.page)
         assert after == full, f"after {compared} edits the repainted canvases differ from a full redraw"
         compared += 1
     assert compared == len(edits) and int(cp.js("return Number(root.dataset.nLines);")) > 500
