@@ -36,6 +36,8 @@ const LAYERS = {
   marks: ["band_lines", "markers", "fade_markers", "shapes", "dots"],
   top: ["lines", "epi", "F", "segs", "selected", "selected_kind", "marks", "caption"],
 };
+// what the epipolar lines computed here (deriveLines) are computed from
+const DERIVED_FROM = ["F", "all_lines", "markers", "epi"];
 // events whose answer the user waits for (drawn at once, outside the frame coalescing)
 const ANSWERED = new Set(["click", "select", "move", "segment", "key"]);
 const FLAG_COLOURS = ["#ffd21f", "#23d160", "#ff3860"]; // not estimated, inlier, outlier
@@ -1118,7 +1120,7 @@ function render({ model, el }) {
     const t = performance.now();
     const applied = protocol.apply(content, buffers);
     if (!applied) return;
-    derive();
+    if (applied.full || DERIVED_FROM.some((name) => applied.changed.has(name))) derive();
     counts();
     const changed = [...applied.changed].join(",");
     stats.log.push({ seq: content.seq, ack: content.ack, t, applied: performance.now(), changed });
