@@ -8,7 +8,8 @@ Runs the timing tests of tests/browser: with 1,010-1,030 matches and the epipola
 every match on and off, click -> Python -> redrawn overlay (one click at a time, and rapid
 clicks sent without waiting), hover -> the pointer's epipolar line drawn, the bytes sent per
 click, the JS redraw of every layer and the animation frames; the planes overlay's redraw.
-Then the floor of a round trip and what Nagle's algorithm costs (benchmarks/kernel_echo.py:
+Then where a click's time goes (benchmarks/click_legs.py: page -> kernel, the kernel, kernel
+-> page, JupyterLab, the canvas, by the wall clock the page and the kernel share). Then the floor of a round trip and what Nagle's algorithm costs (benchmarks/kernel_echo.py:
 an anywidget echo and the app's click, with TCP_NODELAY of the lab's sockets off and on,
 alternately, in one lab). Then, side by side in one page (so that the ratios mean something on a loaded machine), the
 same 1,000 epipolar lines and 1,000 markers drawn the ways the canvas could: Skia strokes of
@@ -138,6 +139,7 @@ def main() -> int:
     if "--raster" in sys.argv:
         print("\n".join(raster_comparison()))
         return 0
+    import click_legs
     from kernel_echo import measure, report
 
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
@@ -145,6 +147,7 @@ def main() -> int:
     if lines is None:
         print("the timing tests did not run (is chromium installed?)", file=sys.stderr)
         return 1
+    legs = click_legs.measure(clicks=20)
     echo = report(measure(rounds=3))
     raster = raster_comparison()
     text = [
@@ -159,6 +162,12 @@ def main() -> int:
         " multiplies them).",
         "",
         *[f"- {line}" for line in lines],
+        "",
+        "Where a click's time goes, `python benchmarks/click_legs.py --clicks 20` (one lab of its own, 1,000"
+        " matches, lines on, each click answered before the next; the legs of its first answer by the wall clock"
+        " the page and the kernel share):",
+        "",
+        *[f"- {line}" for line in legs],
         "",
         "The floor and Nagle's algorithm, `python benchmarks/kernel_echo.py --rounds 3`: in one lab, an anywidget"
         " echo (JS model.send -> the kernel's on_msg -> an answer -> JS; its legs by the wall clock the page and"
