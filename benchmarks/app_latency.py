@@ -7,15 +7,16 @@ browser tests and collected here -- never asserted (this machine is shared and n
 Runs the timing tests of tests/browser: with 1,010-1,030 matches and the epipolar lines of
 every match on and off, click -> Python -> redrawn overlay (one click at a time, and rapid
 clicks sent without waiting), hover -> the pointer's epipolar line drawn, the bytes sent per
-click, the JS redraw of every layer and the animation frames; the planes overlay's redraw.
-Then where a click's time goes (benchmarks/click_legs.py: page -> kernel, the kernel, kernel
--> page, JupyterLab, the canvas, by the wall clock the page and the kernel share). Then the floor of a round trip and what Nagle's algorithm costs (benchmarks/kernel_echo.py:
-an anywidget echo and the app's click, with TCP_NODELAY of the lab's sockets off and on,
-alternately, in one lab). Then, side by side in one page (so that the ratios mean something on a loaded machine), the
-same 1,000 epipolar lines and 1,000 markers drawn the ways the canvas could: Skia strokes of
-1.3 CSS px (the canvas before issue 13), Skia hairlines, the JS rasteriser of canvas.js;
-crosses stroked or stamped as sprites. The issue's goal: with the lines on and 1,000 matches,
-a click redrawn within 50 ms median and 100 ms max, a hover line within 50 ms.
+click, the JS redraw of every layer and the animation frames; the planes overlay's redraw. Then
+where a click's time goes (benchmarks/click_legs.py: page -> kernel, the kernel, kernel ->
+page, JupyterLab, the canvas, by the wall clock the page and the kernel share). Then the floor
+of a round trip and what Nagle's algorithm costs (benchmarks/kernel_echo.py: an anywidget echo
+and the app's click, with TCP_NODELAY of the lab's sockets off and on, alternately, in one
+lab). Then, side by side in one page (so that the ratios mean something on a loaded machine),
+the same 1,000 epipolar lines and 1,000 markers drawn the ways the canvas could: Skia strokes
+of 1.3 CSS px (the canvas before issue 13), Skia hairlines, the JS rasteriser of canvas.js;
+crosses stroked or stamped as sprites. The issue's goal: with the lines on and 1,000 matches, a
+click redrawn within 50 ms median and 100 ms max, a hover line within 50 ms.
 """
 
 from __future__ import annotations
