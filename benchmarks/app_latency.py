@@ -154,8 +154,8 @@ def main() -> int:
     text = [
         "# The app's latencies in Chromium",
         "",
-        "Command: `python benchmarks/app_latency.py` (the timing tests of tests/browser, benchmarks/kernel_echo.py,"
-        " then the raster comparison; `--raster` runs that alone).",
+        "Command: `python benchmarks/app_latency.py` (the timing tests of tests/browser, benchmarks/click_legs.py,"
+        " benchmarks/kernel_echo.py, then the raster comparison; `--raster` runs that alone).",
         "",
         f"Machine: {platform.machine()}, {os.cpu_count()} cores, load average {load:.1f} at the start; headless"
         " Debian chromium (software rendering) driven by Playwright; JupyterLab and the kernel on the same machine.",
