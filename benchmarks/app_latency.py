@@ -7,14 +7,16 @@ browser tests and collected here -- never asserted (this machine is shared and n
 Runs the timing tests of tests/browser: with 1,010-1,030 matches and the epipolar lines of
 every match on and off, click -> Python -> redrawn overlay (one click at a time, and rapid
 clicks sent without waiting), hover -> the pointer's epipolar line drawn, the bytes sent per
-click, the JS redraw of every layer and the animation frames; the planes overlay's redraw.
-Then the floor of a round trip and what Nagle's algorithm costs (benchmarks/kernel_echo.py:
-an anywidget echo and the app's click, with TCP_NODELAY of the lab's sockets off and on,
-alternately, in one lab). Then, side by side in one page (so that the ratios mean something on a loaded machine), the
-same 1,000 epipolar lines and 1,000 markers drawn the ways the canvas could: Skia strokes of
-1.3 CSS px (the canvas before issue 13), Skia hairlines, the JS rasteriser of canvas.js;
-crosses stroked or stamped as sprites. The issue's goal: with the lines on and 1,000 matches,
-a click redrawn within 50 ms median and 100 ms max, a hover line within 50 ms.
+click, the JS redraw of every layer and the animation frames; the planes overlay's redraw. Then
+where a click's time goes (benchmarks/click_legs.py: page -> kernel, the kernel, kernel ->
+page, JupyterLab, the canvas, by the wall clock the page and the kernel share). Then the floor
+of a round trip and what Nagle's algorithm costs (benchmarks/kernel_echo.py: an anywidget echo
+and the app's click, with TCP_NODELAY of the lab's sockets off and on, alternately, in one
+lab). Then, side by side in one page (so that the ratios mean something on a loaded machine),
+the same 1,000 epipolar lines and 1,000 markers drawn the ways the canvas could: Skia strokes
+of 1.3 CSS px (the canvas before issue 13), Skia hairlines, the JS rasteriser of canvas.js;
+crosses stroked or stamped as sprites. The issue's goal: with the lines on and 1,000 matches, a
+click redrawn within 50 ms median and 100 ms max, a hover line within 50 ms.
 """
 
 from __future__ import annotations
@@ -138,6 +140,7 @@ def main() -> int:
     if "--raster" in sys.argv:
         print("\n".join(raster_comparison()))
         return 0
+    import click_legs
     from kernel_echo import measure, report
 
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
@@ -145,13 +148,14 @@ def main() -> int:
     if lines is None:
         print("the timing tests did not run (is chromium installed?)", file=sys.stderr)
         return 1
+    legs = click_legs.measure(clicks=20)
     echo = report(measure(rounds=3))
     raster = raster_comparison()
     text = [
         "# The app's latencies in Chromium",
         "",
-        "Command: `python benchmarks/app_latency.py` (the timing tests of tests/browser, benchmarks/kernel_echo.py,"
-        " then the raster comparison; `--raster` runs that alone).",
+        "Command: `python benchmarks/app_latency.py` (the timing tests of tests/browser, benchmarks/click_legs.py,"
+        " benchmarks/kernel_echo.py, then the raster comparison; `--raster` runs that alone).",
         "",
         f"Machine: {platform.machine()}, {os.cpu_count()} cores, load average {load:.1f} at the start; headless"
         " Debian chromium (software rendering) driven by Playwright; JupyterLab and the kernel on the same machine.",
@@ -159,6 +163,12 @@ def main() -> int:
         " multiplies them).",
         "",
         *[f"- {line}" for line in lines],
+        "",
+        "Where a click's time goes, `python benchmarks/click_legs.py --clicks 20` (one lab of its own, 1,000"
+        " matches, lines on, each click answered before the next; the legs of its first answer by the wall clock"
+        " the page and the kernel share):",
+        "",
+        *[f"- {line}" for line in legs],
         "",
         "The floor and Nagle's algorithm, `python benchmarks/kernel_echo.py --rounds 3`: in one lab, an anywidget"
         " echo (JS model.send -> the kernel's on_msg -> an answer -> JS; its legs by the wall clock the page and"
