@@ -291,6 +291,14 @@ def test_the_seven_point_solutions_can_be_chosen(ctl):
     assert not ctl.choose_solution(3) and "no solution 3" in ctl.state.status
     ctl.set_method("normalized")  # one solution: no selector
     assert panel.solution.layout.display == "none"
+    sc = random_scene(40, rng=np.random.default_rng(1), noise=0.5)
+    ctl.set_matches(sc.x1, sc.x2)
+    changes = []
+    panel.solution.observe(changes.append, ["options", "value"])
+    for method in ("eigen", "normalized", "linear"):  # new results of one F each: nothing to send
+        ctl.set_method(method)
+        assert ctl.state.result and len(ctl.solution_rms()) == 1
+    assert changes == [] and panel.solution.options == () and panel.solution.layout.display == "none"
 
 
 @pytest.mark.parametrize("method", ["opencv_8point", "opencv_magsac", "kornia_ransac", "normalized"])

@@ -326,6 +326,24 @@ def test_bands_follow_the_hover_and_the_checkbox(noisy_points):
     assert bands.drawn == 0 and bands.covariance() is None and bands.status == "no band: estimate F first"
 
 
+def test_band_polylines_are_kept_per_covariance_and_confidence(noisy_points):
+    c, _ = noisy_points
+    bands = Bands(c)
+    first = bands.polylines(1, 100.0, 120.0)
+    assert first and bands.polylines(1, 100.0, 120.0) is first  # the same point again: not recomputed
+    other = bands.polylines(2, 100.0, 120.0)
+    assert other is not first and bands.polylines(1, 100.0, 120.0) is first
+    bands.confidence = 0.5  # narrower: new boundaries, closer to the line
+    narrow = bands.polylines(1, 100.0, 120.0)
+    assert narrow is not first and not np.allclose(np.nan_to_num(narrow[0]), np.nan_to_num(first[0]))
+    bands.confidence = 0.95
+    c.set_method("lmeds")  # a new result: a new covariance, new boundaries
+    again = bands.polylines(1, 100.0, 120.0)
+    assert again is not first and bands.covariance() is not None
+    fresh = Bands(c).polylines(1, 100.0, 120.0)
+    assert len(again) == len(fresh) and all(np.array_equal(a, b, equal_nan=True) for a, b in zip(again, fresh))
+
+
 @pytest.fixture
 def noisy_scene():
     """A random scene (0.5 px noise) on the synthetic_points pair's 640 x 480 images, F by the normalized method."""

@@ -20,6 +20,8 @@ from explorer.failure import EstimationFailure
 BAND_RGB = {"hover": ov.HOVER_RGB, "selected": ov.SELECTED_RGB}
 COVARIANCE_SOURCES = ("analytic", "monte_carlo")  # of the bands' covariance of F
 MC_JOB = "Monte Carlo covariance"
+#: Band polylines kept per covariance (:meth:`Bands.polylines`).
+POLYLINE_CACHE = 16
 
 
 class Bands(traitlets.HasTraits):
@@ -54,6 +56,7 @@ class Bands(traitlets.HasTraits):
         self._mc = None  # (result, n_trials, FundamentalCovariance, method) of the last Monte Carlo run
         self._mc_note = ""  # why the bands do not use a Monte Carlo covariance
         self._rerun = False
+        self._polys = (None, {})  # (covariance, {point key: polylines})
         controller.attach_layer(self.layer)
         self.observe(self._choice_changed, ["source", "n_trials"])
         controller.state.observe(self._result_changed, "result")
@@ -190,10 +193,24 @@ class Bands(traitlets.HasTraits):
 
     def polylines(self, side: int, x: float, y: float, n: int = 120) -> list:
         """The band's two boundaries in the other image, clipped to it: (n', 2) arrays with
-        NaN where a boundary leaves the image (an empty list without a band)."""
-        b = self.band(side, x, y)
-        if b is None:
+        NaN where a boundary leaves the image (an empty list without a band). Kept for the
+        last :data:`POLYLINE_CACHE` points of the same covariance and confidence: every
+        overlay (a click, a hover) draws the selected match's bands again, ~1.7 ms each."""
+        cov = self.covariance()
+        if cov is None:
             return []
+        key = (side, x, y, n, self.confidence, tuple(self.controller.state.image_sizes[2 - side]))
+        if self._polys[0] is not cov:
+            self._polys = (cov, {})
+        cache = self._polys[1]
+        if key not in cache:
+            if len(cache) >= POLYLINE_CACHE:
+                cache.pop(next(iter(cache)))
+            cache[key] = self._clipped(cov, side, x, y, n)
+        return cache[key]
+
+    def _clipped(self, cov, side, x, y, n):
+        b = explorer.epipolar_band(cov.F, cov.cov_F, (x, y), from_image=int(side), confidence=self.confidence)
         w, h = self.controller.state.image_sizes[2 - side]
         out = []
         for q in b.boundary((w, h), n=n):

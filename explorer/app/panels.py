@@ -335,13 +335,18 @@ class EstimatorPanel(w.VBox):
         when the estimate has more than one (the 7-point method)."""
         c = self.controller
         rms_all = c.solution_rms()
+        several = len(rms_all) > 1  # hidden otherwise: no update of its options sent for one F
+        options = tuple((f"{k + 1} of {len(rms_all)}: RMS {v:.3f} px", k) for k, v in enumerate(rms_all) if several)
+        value = c.solution_index() if several else None
         self._syncing = True
         try:
-            self.solution.options = [(f"{k + 1} of {len(rms_all)}: RMS {v:.3f} px", k) for k, v in enumerate(rms_all)]
-            self.solution.value = c.solution_index() if rms_all else None
+            if tuple(self.solution.options) != options:
+                self.solution.options = options
+            if self.solution.value != value:
+                self.solution.value = value
         finally:
             self._syncing = False
-        self.solution.layout.display = "" if len(rms_all) > 1 else "none"
+        self.solution.layout.display = "" if several else "none"
 
 
 class MatchPanel(w.VBox):
