@@ -26,7 +26,7 @@ case: the input is that plane's matches and the scene's outliers (label 0), the 
 transfer error of the plane's own labelled matches under the estimate -- a self-consistency
 proxy, since those matches carry their own localisation noise (the floor: a DLT of them
 alone). A harder variant adds the other planes' matches to the input as structured outliers.
-``--h-only`` runs the H sections alone (to --out).
+``--h-only`` runs the H sections alone (to --out), ``--f-only`` the F sections alone.
 
 A summary at the top says, case by case, whether the default is ahead of every anchor
 (no worse median and no more failures). Writes docs/benchmarks/robust.md. Speed, side by side with the same anchors, is
@@ -526,11 +526,13 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true", help="3 seeds, 5 scenes, no anchors beyond USAC_MAGSAC")
     ap.add_argument("--out", default=str(ROOT / "docs/benchmarks/robust.md"))
     ap.add_argument("--h-only", action="store_true", help="the H sections alone")
+    ap.add_argument("--f-only", action="store_true", help="the F sections alone")
     a = ap.parse_args(argv)
     seeds, scenes = (3, 5) if a.quick else (a.seeds, a.scenes)
     from threadpoolctl import threadpool_limits
 
-    cmd = f"python benchmarks/robust.py --seeds {seeds} --scenes {scenes}" + (" --h-only" if a.h_only else "")
+    cmd = f"python benchmarks/robust.py --seeds {seeds} --scenes {scenes}"
+    cmd += (" --h-only" if a.h_only else "") + (" --f-only" if a.f_only else "")
     head = [
         "# Robust F and H on data nobody tuned to",
         "",
@@ -544,10 +546,11 @@ def main(argv=None):
     with threadpool_limits(1):
         if not a.h_only:
             f_sections(seeds, scenes, a.quick, lines, verdicts)
-        hm = h_methods()
-        if a.quick:
-            hm = {k: hm[k] for k in ("explorer default", "cv2 USAC_MAGSAC")}
-        h_sections(hm, seeds, scenes, lines, verdicts)
+        if not a.f_only:
+            hm = h_methods()
+            if a.quick:
+                hm = {k: hm[k] for k in ("explorer default", "cv2 USAC_MAGSAC")}
+            h_sections(hm, seeds, scenes, lines, verdicts)
     summary_lines = [
         "## Summary: the default against every anchor",
         "",

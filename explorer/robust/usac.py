@@ -90,6 +90,10 @@ class UsacOptions:
         Inner samples per local optimisation, and their size.
     irls : int
         Reweighted refits per round of local optimisation.
+    irls_tol : float
+        A reweighted fit that moves the model by at most this much (relative, see
+        :func:`_converged`) with the same matches of positive weight ends the round's
+        reweighting: the next would move it by far less (0: only exact fixed points).
     degeneracy : bool
         Call the kernel's degeneracy test on every new best minimal model.
     closing : int
@@ -106,6 +110,7 @@ class UsacOptions:
     lo_inner: int = 10
     lo_sample: int = 14
     irls: int = 4
+    irls_tol: float = 0.0
     degeneracy: bool = True
     closing: int = 0
 
@@ -302,10 +307,24 @@ def _lo_round(kernel, score, model, cost, options: UsacOptions, rng, memo: dict)
             step[1] = _irls_step(kernel, score, w)
         if step[1] is False:
             break
+        start = current
         (current, r2, c), previous = step[1], w
         if c < best_cost:
             best, best_cost = current, c
+        if options.irls_tol and _converged(start, current, r2, w, options):
+            break
     return best, best_cost
+
+
+def _converged(start, model, r2, w, options: UsacOptions) -> bool:
+    """Whether a reweighted fit from ``start`` to ``model`` reached a numerical fixed point:
+    the model moved by at most ``irls_tol`` of its norm (up to sign: models are defined up to
+    scale) and the matches within the LO threshold are those the fit weighted."""
+    a, b = start.ravel(), model.ravel()
+    move = min(np.linalg.norm(a - b), np.linalg.norm(a + b))
+    if move > options.irls_tol * np.linalg.norm(b):
+        return False
+    return bool(np.array_equal(r2 <= options.lo_threshold**2, w > 0))
 
 
 def _irls_step(kernel, score, w):

@@ -43,6 +43,11 @@ DOMINANT_PLANE_SHARE = 0.5
 #: Levenberg-Marquardt steps per round of sigma-consensus (a round of IRLS needs to lower its
 #: weighted cost, not to converge: the next round reweights anyway).
 SIGMA_LM_STEPS = 3
+#: Local optimisation's reweighting ends at a numerical fixed point: a reweighted fit that
+#: moves F (unit norm) by at most this much with the same LO inliers (the next would move it
+#: about 1e-3 times as much; exact fixed points never occur). The same results to 1e-4 px
+#: over all the development data, 10 seeds; 4-5 % of the time at 1,000 matches.
+IRLS_TOL = 1e-6
 
 
 def unique_matches(x1: np.ndarray, x2: np.ndarray):
@@ -212,6 +217,7 @@ def usac(
         local_optimization=local_optimization,
         degeneracy=degeneracy,
         closing=CLOSING_POOL,
+        irls_tol=IRLS_TOL,
     )
     out = usac_loop(kernel, sc, opts, rng, control)
     if out.model is None:
