@@ -43,6 +43,11 @@ DOMINANT_PLANE_SHARE = 0.5
 #: Levenberg-Marquardt steps per round of sigma-consensus (a round of IRLS needs to lower its
 #: weighted cost, not to converge: the next round reweights anyway).
 SIGMA_LM_STEPS = 3
+#: Levenberg-Marquardt steps of the final refinement before sigma-consensus: one step from
+#: local optimisation's reweighted fit (already near the weighted Sampson minimum) gave the
+#: same accuracy as ten over all the development data, 10 seeds (every case within one
+#: standard error of the seeds; docs/estimators.md) at 2 % less time.
+POLISH_STEPS = 1
 #: Local optimisation's reweighting ends at a numerical fixed point: a reweighted fit that
 #: moves F (unit norm) by at most this much with the same LO inliers (the next would move it
 #: about 1e-3 times as much; exact fixed points never occur). The same results to 1e-4 px
@@ -118,10 +123,11 @@ def _dominant_plane(kernel, score, model, cost, options, rng):
 
 def _polish(kernel, score, model, cost, options):
     """(model, cost, refined): the final refinement on the refinement inliers, weighted by
-    the score at the refinement threshold, kept when that cost does not rise."""
+    the score at the refinement threshold (:data:`POLISH_STEPS` Levenberg-Marquardt steps),
+    kept when that cost does not rise."""
     rs = make_score(score.name, float(options.lo_threshold))
     r2 = kernel.residuals_sq(model[None])[0]
-    mp = kernel.polish(model, r2 <= options.lo_threshold**2, rs.weights(r2))
+    mp = kernel.polish(model, r2 <= options.lo_threshold**2, rs.weights(r2), max_iter=POLISH_STEPS)
     r2p = kernel.residuals_sq(mp[None])
     if float(rs.loss(r2p).sum()) <= float(rs.loss(r2).sum()) * (1.0 + 1e-9) + 1e-12:
         return mp, float(score.loss(r2p).sum()), True
