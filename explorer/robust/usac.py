@@ -278,7 +278,8 @@ def _at_least_3(rest, probes):
 
 def _lo_round(kernel, score, model, cost, options: UsacOptions, rng, memo: dict):
     """(model, cost) after one round: the inner RANSAC, then ``irls`` reweighted fits, cut
-    short at a fixed point (weights equal to the previous ones give the same fit again).
+    short at a fixed point (weights equal to the previous ones give the same fit again) or,
+    with ``irls_tol``, at a numerical one (:func:`_converged`).
     ``memo`` holds the reweighted steps of the earlier rounds of the same local optimisation
     (:func:`_irls_step`): a round whose reweighting starts from one of their models repeats
     them, and takes them from there."""
