@@ -99,6 +99,12 @@ def main(argv=None):
             lambda: cv2.findFundamentalMat(x1, x2, cv2.FM_LMEDS),
         ),
         (
+            "ransac, 1000 matches (30 % outliers), no degeneracy check",
+            lambda: est(x1, x2, "ransac", rng=0, degeneracy_check=False),
+            "cv2 FM_RANSAC",
+            lambda: cv2.findFundamentalMat(x1, x2, cv2.FM_RANSAC, 1.0, 0.99),
+        ),
+        (
             "lo_ransac, 1000 matches (30 % outliers), no degeneracy check",
             lambda: est(x1, x2, "lo_ransac", rng=0, degeneracy_check=False),
             "kornia RANSAC('fundamental')",

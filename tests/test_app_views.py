@@ -12,11 +12,10 @@ import time
 
 import numpy as np
 import pytest
+import pyvista  # noqa: F401  (a hard dependency: a broken install fails here, not skips)
 
-pytest.importorskip("pyvista")
-
-from explorer.app import ExplorerApp  # noqa: E402
-from explorer.export import FORMATS  # noqa: E402
+from explorer.app import ExplorerApp
+from explorer.export import FORMATS
 
 
 def make_app(name, tmp_path_factory):

@@ -260,7 +260,9 @@ def browser_executable():
     if os.path.exists(own):
         return None, sync_api
     found = shutil.which("chromium") or shutil.which("chromium-browser") or shutil.which("google-chrome")
-    if not found:
+    if not found:  # CI installs Debian's chromium: its absence there is a failure
+        if os.environ.get("CI"):
+            pytest.fail("no Chromium for playwright")
         pytest.skip("no Chromium for playwright")
     return found, sync_api
 

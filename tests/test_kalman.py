@@ -419,7 +419,8 @@ def test_vertical_axis_prior_reduces_the_horizontal_rotation_error():
     """Six points with 2 px noise: decomposing A gives a rotation whose horizontal components
     are off by degrees; a prior saying the axis is vertical (0.2 degrees) brings them to the
     prior's level, and does much better than the same prior with an isotropic axis."""
-    cv2 = pytest.importorskip("cv2")
+    import cv2  # a hard dependency (OpenCV): imported, never skipped
+
     R, t, n, d = _motion()
     A = _A_true()
     r_true = Rotation.from_matrix(R).as_rotvec()

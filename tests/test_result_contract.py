@@ -22,8 +22,8 @@ K = intrinsics(600.0, (640, 480))
 def _libraries_imported():
     """Import the anchor libraries once, so that their import-time warnings are not taken
     for the estimators' own."""
-    pytest.importorskip("cv2")
-    pytest.importorskip("kornia")
+    import cv2  # noqa: F401  (hard dependencies: a broken install fails, not skips)
+    import kornia  # noqa: F401
 
 
 def _general(rng, n=40):
