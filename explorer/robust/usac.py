@@ -21,6 +21,7 @@ from typing import Protocol
 
 import numpy as np
 
+from explorer import _validate as v
 from explorer.progress import Control
 from explorer.robust.sampling import distinct_subsets, trials_needed
 from explorer.robust.scores import make_score
@@ -70,7 +71,7 @@ class UsacKernel(Protocol):
 
 @dataclass(frozen=True)
 class UsacOptions:
-    """Settings of :func:`usac_loop`.
+    """Settings of :func:`usac_loop`, validated when made (ValueError naming the field).
 
     Parameters
     ----------
@@ -113,6 +114,21 @@ class UsacOptions:
     irls_tol: float = 0.0
     degeneracy: bool = True
     closing: int = 0
+
+    def __post_init__(self):
+        v.positive(self.lo_threshold, "lo_threshold")
+        v.probability(self.confidence, "confidence")
+        v.count(self.max_iter, "max_iter", cap=v.MAX_SAMPLES, what="samples")
+        for name in ("min_iter", "preemption", "irls", "closing"):
+            v.positive(getattr(self, name), name, allow_zero=True, integer=True)
+        for name in ("batch", "lo_inner", "lo_sample"):
+            v.positive(getattr(self, name), name, integer=True)
+        v.positive(self.irls_tol, "irls_tol", allow_zero=True)
+        if self.min_iter > self.max_iter:
+            raise ValueError(f"min_iter must be at most max_iter ({self.max_iter}), got {self.min_iter}")
+        for name in ("local_optimization", "degeneracy"):
+            if not isinstance(getattr(self, name), (bool, np.bool_)):
+                raise ValueError(f"{name} must be True or False, got {getattr(self, name)!r}")
 
 
 @dataclass
