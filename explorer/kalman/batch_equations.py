@@ -65,15 +65,15 @@ class PointBatch:
     f = (a1 . m1 - x2 (a3 . m1),  a2 . m1 - y2 (a3 . m1)),  m1 = (x1, y1, 1), with a_i the rows
     of A (x2 ~ A x1). ``M`` (K, 2, 8) and ``c`` (K, 2) = -(x2, y2) are computed once.
 
+    The methods take the state ``a`` (8,) and ``idx`` (K,) int, the matches to use (all when
+    None).
+
     Parameters
     ----------
     X1, X2 : (K, 2) array_like
         The points of image 1 and image 2, in the filter's frames.
     lam : (4,) array_like
         The variances of (x1, y1, x2, y2) (the same for every match), in those frames.
-
-    The methods take the state ``a`` (8,) and ``idx`` (K,) int, the matches to use (all when
-    None).
     """
 
     def __init__(self, X1, X2, lam):
@@ -258,6 +258,9 @@ class SegmentBatch:
     :func:`explorer.kalman.homography.endpoint_measurement`, linear in a like eq. 17).
     x = (q_a, q_b, p_a, p_b) (8,).
 
+    The methods take the state ``a`` (8,) and ``idx`` (K,) int, the matches to use (all when
+    None).
+
     Parameters
     ----------
     Q1 : (K, 4) array_like
@@ -266,9 +269,6 @@ class SegmentBatch:
         The image-2 segments, whose line l2 (unit normal) is measured through its endpoints.
     lam : (8,) array_like
         The variances of (q_a, q_b, p_a, p_b).
-
-    The methods take the state ``a`` (8,) and ``idx`` (K,) int, the matches to use (all when
-    None).
     """
 
     def __init__(self, Q1, P2, lam):
@@ -316,15 +316,15 @@ class LineBatch:
     equations f_i = n1_k l_i - n1_i l_k, i != k (as
     :func:`explorer.kalman.homography.line_measurement`). x = (n1, n2) (6,).
 
+    The methods take the state ``a`` (8,) and ``idx`` (K,) int, the matches to use (all when
+    None).
+
     Parameters
     ----------
     n1, n2 : (K, 3) array_like
         Lines (a, b, c), a x + b y + c = 0, of image 1 and image 2.
     cov1, cov2 : (K, 3, 3) or (3, 3) array_like
         Their covariances.
-
-    The methods take the state ``a`` (8,) and ``idx`` (K,) int, the matches to use (all when
-    None).
     """
 
     def __init__(self, n1, n2, cov1, cov2):

@@ -324,16 +324,19 @@ class BatchResult:
 class ImplicitEKF:
     """Extended Kalman filter for implicit equations f(x, a) = 0 (appendix A.2-A.5).
 
-    Parameters
-    ----------
-    a0 : (n,)  the prior estimate â_0 (eq. 20).
-    S0 : (n, n)  its covariance S_0 (symmetric PSD; singular directions stay fixed, a huge
-        S_0 approximates "no prior" -- :meth:`from_information` gives it exactly).
-    rank_tol : float  relative eigenvalue tolerance for ranks and pseudo-inverses.
-
     A regular S_0 starts the information form (eq. 26, as the square root R of S^-1,
     :mod:`explorer.kalman.square_root`); a singular one (smallest eigenvalue at most
     ``rank_tol`` times the largest) the covariance form (eq. 25, Joseph's form).
+
+    Parameters
+    ----------
+    a0 : (n,) array_like
+        The prior estimate â_0 (eq. 20).
+    S0 : (n, n) array_like
+        Its covariance S_0 (symmetric PSD; singular directions stay fixed, a huge S_0
+        approximates "no prior" -- :meth:`from_information` gives it exactly).
+    rank_tol : float
+        Relative eigenvalue tolerance for ranks and pseudo-inverses.
     """
 
     def __init__(self, a0, S0, *, rank_tol: float = RANK_TOL):
