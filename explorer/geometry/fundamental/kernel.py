@@ -13,7 +13,7 @@ from explorer.geometry.epipolar import distance_basis, distances_from_basis
 from explorer.geometry.fundamental.design import design_matrix, normalization
 from explorer.geometry.fundamental.linear import eigen_solution
 from explorer.geometry.fundamental.residual_forms import EpipolarForms
-from explorer.geometry.fundamental.seven_point import seven_point_batch
+from explorer.geometry.fundamental.seven_point import has_repeated_matches, seven_point_batch
 from explorer.geometry.homogeneous import to_homogeneous
 from explorer.robust.lmeds import order_statistic
 
@@ -27,6 +27,7 @@ class FundamentalKernel:
     def __init__(self, x1: np.ndarray, x2: np.ndarray, residual: str = "symmetric"):
         self.norm = normalization(x1, x2)
         self.U = design_matrix(self.norm.x1, self.norm.x2)
+        self.repeats = has_repeated_matches(self.norm.x1, self.norm.x2)  # a match twice in a sample
         self.x1h, self.x2h = to_homogeneous(self.norm.x1), to_homogeneous(self.norm.x2)
         # a pixel line (F x1) equals T2^T (Fn xn1): its gradient is s2 times the normalized one
         self.scales = (self.norm.T1[0, 0], self.norm.T2[0, 0])
@@ -37,7 +38,7 @@ class FundamentalKernel:
 
     def fit_minimal(self, idx: np.ndarray):
         """Models (B, 3, 3, 3) and their validity (B, 3) of the 7-point subsamples ``idx`` (B, 7)."""
-        return seven_point_batch(self.U[idx])
+        return seven_point_batch(self.U[idx], repeats=self.repeats)
 
     def residuals_sq(self, models: np.ndarray) -> np.ndarray:
         """(M, N) squared residuals (pixels^2, this kernel's kind) of normalized models (M, 3, 3)."""

@@ -41,13 +41,16 @@ def _null_space_lu(U: np.ndarray):
     return a.reshape(-1, 3, 3), b.reshape(-1, 3, 3), ok
 
 
-def seven_point_batch(U: np.ndarray, *, rank_tol: float = 1e-10):
+def seven_point_batch(U: np.ndarray, *, rank_tol: float = 1e-10, repeats: bool = True):
     """Solve a stack of 7-point systems U (B, 7, 9) (or (B, n>=7, 9)).
 
     Returns (F, valid): F (B, 3, 3, 3) unit-norm solutions, valid (B, 3). A system whose
     rank is below 7 (repeated or degenerate samples) has no valid solution. Seven rows are
     solved by one batched LU (:func:`_null_space_lu`, five times faster than the SVD, the
-    same pencil); its ill-conditioned systems, and more rows, by the SVD.
+    same pencil); its ill-conditioned systems, and more rows, by the SVD. ``repeats=False``
+    says the rows come from distinct matches (:func:`has_repeated_matches` False), which
+    skips the test for a match repeated in a sample (:func:`_repeated_rows`, ~50 us a batch
+    of 128).
     """
     if U.shape[-2] == 7 and len(U):
         F1, F2, ok = _null_space_lu(U)
@@ -56,8 +59,34 @@ def seven_point_batch(U: np.ndarray, *, rank_tol: float = 1e-10):
         if not ok.all():
             Fb, vb = _seven_point_svd(U[~ok], rank_tol)
             Fs[~ok], valid[~ok] = Fb, vb
+        if repeats:
+            valid &= ~_repeated_rows(U)[:, None]
         return Fs, valid
     return _seven_point_svd(U, rank_tol)
+
+
+def has_repeated_matches(x1: np.ndarray, x2: np.ndarray) -> bool:
+    """Whether two of the matches (x1, x2) (N, 2) are exactly equal (then a 7-sample may hold
+    one match twice: :func:`seven_point_batch` must test its samples)."""
+    key = np.sort(x1[:, 0])
+    if np.all(key[1:] != key[:-1]):  # the usual case, one sort
+        return False
+    return len(np.unique(np.hstack([x1, x2]), axis=0)) < len(x1)
+
+
+#: The columns of a design row (review eq. 2) that are the match's own coordinates
+#: (x2, y2, x1, y1): equal there, equal everywhere (the others are their products).
+_MATCH_COLUMNS = np.array([2, 5, 6, 7])
+
+
+def _repeated_rows(U: np.ndarray) -> np.ndarray:
+    """(B,) bool: the 7-row systems U (B, 7, 9) with a match twice (as exact duplicates in the
+    data give). Their A is singular in exact arithmetic, but the LU can round its zero pivot
+    to a tiny one and solve it to an arbitrary member of the 3-D null space: such a sample
+    determines no F. Compared exactly, on the coordinates themselves."""
+    k = U[:, :, _MATCH_COLUMNS]
+    same = np.all(k[:, :, None] == k[:, None], axis=-1)
+    return np.count_nonzero(same, axis=(1, 2)) > U.shape[1]
 
 
 def _seven_point_svd(U: np.ndarray, rank_tol: float):

@@ -208,7 +208,7 @@ class UsacFundamentalKernel:
         """
         U = self.U[idx]
         self._last_sample = (idx, U)  # :meth:`check_sample` of the same samples reuses the rows
-        return seven_point_batch(U)
+        return seven_point_batch(U, repeats=False)  # the kernel's matches are unique (usac)
 
     def check_sample(self, F: np.ndarray, idx: np.ndarray) -> np.ndarray:
         """Check the oriented epipolar constraint on the 7 points of each sample.
