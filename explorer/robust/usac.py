@@ -208,24 +208,7 @@ def losses(kernel, score, models, subset=None, *, summed: bool = False) -> np.nd
 
 
 def model_costs(kernel, score, models, subset=None) -> np.ndarray:
-    """Costs of models: the sums of their losses (:func:`losses` with ``summed``).
-
-    Parameters
-    ----------
-    kernel : UsacKernel
-        The model family and its N matches.
-    score : MsacScore or MagsacScore
-        Maps squared residuals (pixels^2) to losses in [0, 1].
-    models : ndarray, shape (K, ...)
-        Models in the kernel's frame.
-    subset : index array or slice, optional
-        The matches to score (default: all N).
-
-    Returns
-    -------
-    ndarray, shape (K,)
-        The costs.
-    """
+    """(K,) costs of models: the sums of their losses (:func:`losses`, its parameters, ``summed``)."""
     return losses(kernel, score, models, subset, summed=True)
 
 

@@ -132,3 +132,39 @@ def normalization(x1: np.ndarray, x2: np.ndarray, enabled: bool = True) -> Norma
     if enabled and shared is not None and shared[0] is x1 and shared[1] is x2:
         return shared[2]
     return Normalization(x1, x2, enabled)
+
+
+def unique_matches(x1: np.ndarray, x2: np.ndarray):
+    """The distinct matches: exact duplicate rows of [x1 x2] counted once.
+
+    One stable sort of x1's first coordinate when it has no ties (then every row is unique
+    and that order is the rows'), else one stable lexicographic sort (twice as fast as
+    ``np.unique``).
+
+    Parameters
+    ----------
+    x1, x2 : ndarray, shape (N, 2)
+        Matched points, pixels of image 1 and image 2.
+
+    Returns
+    -------
+    first : ndarray of int, shape (M,)
+        Index of the first of each set of identical rows, in the sorted order of the rows
+        (as ``np.unique``).
+    inverse : ndarray of int, shape (N,)
+        For each row, the index (into ``first``) of its unique row.
+    """
+    order = np.argsort(x1[:, 0], kind="stable")
+    key = x1[order, 0]
+    if np.all(key[1:] != key[:-1]):
+        inverse = np.empty(len(x1), np.intp)
+        inverse[order] = np.arange(len(x1))
+        return order, inverse
+    x = np.hstack([x1, x2])
+    order = np.lexsort(x.T[::-1])
+    xs = x[order]
+    start = np.ones(len(x), bool)
+    start[1:] = np.any(xs[1:] != xs[:-1], axis=1)
+    inverse = np.empty(len(x), np.intp)
+    inverse[order] = np.cumsum(start) - 1
+    return order[start], inverse

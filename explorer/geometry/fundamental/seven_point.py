@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from explorer.geometry.fundamental.design import design_matrix
+from explorer.geometry.fundamental.design import design_matrix, unique_matches
 from explorer.geometry.fundamental.pencil import frobenius, rank2_members
 
 _LU_LIMIT = 1e6  # |A^-1 b| beyond this: the LU solve is left to the SVD
@@ -68,10 +68,7 @@ def seven_point_batch(U: np.ndarray, *, rank_tol: float = 1e-10, repeats: bool =
 def has_repeated_matches(x1: np.ndarray, x2: np.ndarray) -> bool:
     """Whether two of the matches (x1, x2) (N, 2) are exactly equal (then a 7-sample may hold
     one match twice: :func:`seven_point_batch` must test its samples)."""
-    key = np.sort(x1[:, 0])
-    if np.all(key[1:] != key[:-1]):  # the usual case, one sort
-        return False
-    return len(np.unique(np.hstack([x1, x2]), axis=0)) < len(x1)
+    return unique_matches(x1, x2)[0].size < len(x1)
 
 
 #: The columns of a design row (review eq. 2) that are the match's own coordinates

@@ -180,26 +180,7 @@ def polish_sampson(F, h1, h2, scales, weights=None, *, max_iter: int = 10, tol: 
 
 
 def polish_points(F, pts: _Points, weights=None, *, max_iter: int = 10, tol: float = 1e-5) -> np.ndarray:
-    """Run :func:`polish_sampson` on gathered points.
-
-    Parameters
-    ----------
-    F : ndarray, shape (3, 3)
-        Rank-2 start, in the normalized frame of ``pts``.
-    pts : _Points
-        The n matches.
-    weights : ndarray, shape (n,), optional
-        w_i (default 1).
-    max_iter : int
-        Steps at most.
-    tol : float
-        Relative drop of the cost below which the iteration stops.
-
-    Returns
-    -------
-    ndarray, shape (3, 3)
-        The refined F, rank 2, unit norm, normalized frame.
-    """
+    """:func:`polish_sampson` (its parameters and result) on the points ``pts`` already gathered."""
     sw = np.ones(pts.h1.shape[1]) if weights is None else np.sqrt(np.asarray(weights, float))
     U, V, t = _orthonormal(F)
     r, a, g = pts.residuals(_compose(U, V, t))
