@@ -1,12 +1,16 @@
 """Variants of the robust H default on every H case of benchmarks/robust.py, side by side.
 
-    python benchmarks/h_variants.py [--seeds 10] [--scenes 10] [--out FILE]
+    python benchmarks/h_variants.py [--seeds 10] [--scenes 10] [--out FILE] [--only TEXT] [--cache-loop]
 
 Each variant is the default (``explorer.estimate_homography``) with options or module
-constants of :mod:`explorer.planar.usac_homography` set for its calls only; the tables are
-those of benchmarks/robust.py's H sections (whiteboard, AdelaideRMF planes and scenes,
-synthetic planes), with USAC_MAGSAC as the one anchor. How the H default's changes were
-measured (docs/estimators.md).
+constants of :mod:`explorer.planar.usac_homography` set for its calls only (its final stage,
+``final_refinement``, among them: the noise-adaptive ones of benchmarks/h_final_variants.py);
+the tables are those of benchmarks/robust.py's H sections (whiteboard, AdelaideRMF planes and
+scenes, synthetic planes), with USAC_MAGSAC as the one anchor. How the H default's changes
+were measured (docs/estimators.md). ``--only``: the default and the variants whose name
+holds TEXT. ``--cache-loop``: the USAC loop's outcome is computed once per input, options,
+score and random state and reused by every variant (the same results: the loop reads
+nothing else; its times are then not comparable).
 """
 
 from __future__ import annotations
@@ -18,6 +22,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import robust  # noqa: E402  (benchmarks/robust.py; puts the project on sys.path)
+from h_final_variants import FINAL_STAGES  # noqa: E402
 
 import explorer  # noqa: E402
 import explorer.io  # noqa: E402
@@ -33,6 +38,7 @@ VARIANTS = {
     "20 inner LO samples": ({}, {"LO_INNER": 20}),
     "MAGSAC++ score": ({"score": "magsac"}, {}),
     "no final refinement": ({"refine": False}, {}),
+    **{name: ({}, {"final_refinement": final}) for name, final in FINAL_STAGES.items()},
 }
 
 
@@ -54,17 +60,40 @@ def variant(options, constants):
     return run
 
 
+def cache_loop():
+    """Memoize :func:`explorer.robust.usac.usac_loop` as usac_homography calls it, by its
+    inputs: the matches, the score, the options and the random generator's state."""
+    loop, memo = uh.usac_loop, {}
+
+    def cached(kernel, score, options, rng, control=None):
+        p = kernel.prim
+        key = tuple(a.tobytes() for a in (p.x1, p.x2, p.l1, p.l2)) + (score.name, score.t2)
+        key += (repr(options), repr(rng.bit_generator.state))
+        if key not in memo:
+            memo[key] = loop(kernel, score, options, rng, control)
+        return memo[key]
+
+    uh.usac_loop = cached
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser()
     ap.add_argument("--seeds", type=int, default=10)
     ap.add_argument("--scenes", type=int, default=10)
     ap.add_argument("--out", default="h_variants.md")
+    ap.add_argument("--only", default="", help="the default and the variants whose name holds this text")
+    ap.add_argument("--cache-loop", action="store_true", help="compute the USAC loop once per input and state")
     a = ap.parse_args(argv)
     from threadpoolctl import threadpool_limits
 
-    methods = {f"explorer {k}": variant(*v) for k, v in VARIANTS.items()}
+    if a.cache_loop:
+        cache_loop()
+    chosen = {k: v for k, v in VARIANTS.items() if k == "default" or a.only in k}
+    methods = {f"explorer {k}": variant(*v) for k, v in chosen.items()}
     methods["cv2 USAC_MAGSAC"] = robust.h_methods()["cv2 USAC_MAGSAC"]
-    lines, verdicts = [f"# H variants: `python benchmarks/h_variants.py --seeds {a.seeds} --scenes {a.scenes}`"], []
+    cmd = f"python benchmarks/h_variants.py --seeds {a.seeds} --scenes {a.scenes}"
+    cmd += (f" --only '{a.only}'" if a.only else "") + (" --cache-loop" if a.cache_loop else "")
+    lines, verdicts = [f"# H variants: `{cmd}`"], []
     with threadpool_limits(1):
         robust.h_sections(methods, a.seeds, a.scenes, lines, verdicts)
     explorer.io.atomic_write_text(a.out, "\n".join(lines) + "\n")

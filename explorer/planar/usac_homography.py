@@ -236,6 +236,41 @@ class UsacHomographyKernel:
         return out / np.linalg.norm(out) if np.all(np.isfinite(out)) else H
 
 
+def lm_step(kernel: UsacHomographyKernel, model, cost, sc, rs):
+    """The LM step of the final refinement: :meth:`UsacHomographyKernel.polish` of ``model``
+    (normalized frame, of cost ``cost`` under the loop's score ``sc``) weighted by ``rs``
+    (the score at the refinement threshold), kept only when the loss of ``rs`` does not get
+    worse. Returns (model, its cost under ``sc``, whether the step was kept)."""
+    r2 = kernel.final_residuals_sq(model)
+    cand = kernel.polish(model, rs.weights(r2))
+    before = float(rs.loss(r2).sum())
+    if float(rs.loss(kernel.final_residuals_sq(cand)).sum()) <= before * (1.0 + 1e-9) + 1e-12:
+        return cand, float(sc.loss(kernel.residuals_sq(cand[None])).sum()), True
+    return model, cost, False
+
+
+def consensus_step(kernel: UsacHomographyKernel, model, cost, sc, threshold: float):
+    """The last step of the final refinement: sigma-consensus from ``model`` (of cost
+    ``cost`` under the loop's score ``sc``), its noise scale from the residuals within
+    ``threshold`` (pixels). Returns (model, its cost under ``sc``, sigma-consensus's largest
+    threshold or None)."""
+    last = sigma_consensus(model, kernel.final_residuals_sq, kernel.polish, threshold, 8)
+    if last.rounds:
+        model, cost = last.model, float(sc.loss(kernel.residuals_sq(last.model[None])).sum())
+    return model, cost, last.threshold
+
+
+def final_refinement(kernel: UsacHomographyKernel, model, cost, sc, rs):
+    """The final refinement of the loop's best ``model``: :func:`lm_step` weighted by ``rs``
+    (the score at the refinement threshold), then :func:`consensus_step` at that threshold
+    (module docstring). Returns (model, its cost under the loop's score ``sc``, whether the
+    LM step was kept, sigma-consensus's largest threshold or None). A module-level name, so
+    that benchmarks/h_variants.py can measure other final stages in its place."""
+    model, cost, refined = lm_step(kernel, model, cost, sc, rs)
+    model, cost, threshold = consensus_step(kernel, model, cost, sc, rs.threshold)
+    return model, cost, refined, threshold
+
+
 def usac_homography(
     prim: Primitives,
     rng,
@@ -273,16 +308,7 @@ def usac_homography(
         return None
     model, cost, refined, sigma_t = out.model, out.cost, False, None
     if refine:
-        rs = make_score(score, float(lo_t))
-        r2 = kernel.final_residuals_sq(model)
-        cand = kernel.polish(model, rs.weights(r2))
-        before = float(rs.loss(r2).sum())
-        if float(rs.loss(kernel.final_residuals_sq(cand)).sum()) <= before * (1.0 + 1e-9) + 1e-12:
-            model, cost, refined = cand, float(sc.loss(kernel.residuals_sq(cand[None])).sum()), True
-        last = sigma_consensus(model, kernel.final_residuals_sq, kernel.polish, lo_t, 8)
-        if last.rounds:
-            model, cost = last.model, float(sc.loss(kernel.residuals_sq(last.model[None])).sum())
-        sigma_t = last.threshold
+        model, cost, refined, sigma_t = final_refinement(kernel, model, cost, sc, make_score(score, float(lo_t)))
     r2 = kernel.residuals_sq(model[None])[0]  # of the returned model
     inliers = r2 <= mask_t**2
     info = {
