@@ -21,6 +21,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+import numpy as np  # noqa: E402
 import robust  # noqa: E402  (benchmarks/robust.py; puts the project on sys.path)
 from h_final_variants import FINAL_STAGES  # noqa: E402
 
@@ -76,6 +77,26 @@ def cache_loop():
     uh.usac_loop = cached
 
 
+def _cell(err, adelaide):
+    """Mean over the seeds of the median over the cases (4 decimals); AdelaideRMF: / failures
+    a seed / the mean of min(error, 5 px); synthetic: +- the seeds' standard deviation."""
+    med = np.median(err, axis=1)
+    if adelaide:
+        fails = float((err > robust.FAIL).sum(axis=1).mean())
+        return f"{med.mean():.4f} / {fails:.1f} / {np.minimum(err, robust.FAIL).mean():.3f}"
+    return f"{med.mean():.4f}" + (f" ± {med.std():.4f}" if err.shape[1] > 1 else "")
+
+
+def summary_table(results):
+    """Rows of one table: a variant a row, an H case group a column (:func:`_cell`)."""
+    cases = list(results)
+    rows = ["", "| variant | " + " | ".join(cases) + " |", "|---|" + "---|" * len(cases)]
+    for name in next(iter(results.values())):
+        cells = (_cell(results[c][name], c.startswith("AdelaideRMF")) for c in cases)
+        rows.append(f"| {name.removeprefix('explorer ')} | " + " | ".join(cells) + " |")
+    return rows
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser()
     ap.add_argument("--seeds", type=int, default=10)
@@ -95,7 +116,8 @@ def main(argv=None):
     cmd += (f" --only '{a.only}'" if a.only else "") + (" --cache-loop" if a.cache_loop else "")
     lines, verdicts = [f"# H variants: `{cmd}`"], []
     with threadpool_limits(1):
-        robust.h_sections(methods, a.seeds, a.scenes, lines, verdicts)
+        results = robust.h_sections(methods, a.seeds, a.scenes, lines, verdicts)
+    lines[1:1] = summary_table(results)
     explorer.io.atomic_write_text(a.out, "\n".join(lines) + "\n")
 
 

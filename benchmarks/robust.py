@@ -440,15 +440,18 @@ def h_cases(seeds, scenes):
 
 def h_sections(hm, seeds, scenes, lines, verdicts):
     """The H tables (whiteboard, AdelaideRMF planes and scenes, synthetic planes) appended to
-    ``lines`` and their summary rows to ``verdicts``."""
+    ``lines`` and their summary rows to ``verdicts``; returns {case: {method: errors (seeds,
+    items)}}."""
     h_anchors = [k for k in hm if not k.startswith("explorer")]
+    out = {}
     for case, (data, what, error, floors) in h_cases(seeds, scenes).items():
         lines += _table(f"H: {case}", f"RMS transfer error of {what}.")
-        res = _run(hm, data, seeds, lines, error=error)
+        res = out[case] = _run(hm, data, seeds, lines, error=error)
         verdicts.append(_verdict(f"H, {case}", res, h_anchors))
         if floors is not None:
             lines.append(fmt_row("floor: DLT of the labelled matches", np.array([floors]), 0.0))
             lines += _plane_table(data(0), res, floors)
+    return out
 
 
 # ------------------------------------------------------------------------- main
