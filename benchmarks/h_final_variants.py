@@ -249,6 +249,18 @@ def gold_standard(kernel, model, cost, sc, rs):
         del kernel.polish
 
 
+class AdaptiveLoKernel(uh.UsacHomographyKernel):
+    """The kernel with local optimisation's reweighting noise-adaptive too: its IRLS weights
+    at min(T, k_0.99 s_hat) (s_hat of the residuals within T) instead of at T."""
+
+    def irls_weights(self, H, r2, score):
+        r = np.sqrt(r2[r2 <= score.t2])
+        if r.size < MIN_SCALE:
+            return score.weights(r2)
+        t = min(score.threshold, chi_quantile(0.99) * rayleigh_scale(r, score.threshold))
+        return make_score(score.name, float(t)).weights(r2)
+
+
 #: name: final stage, for benchmarks/h_variants.py
 FINAL_STAGES = {
     "refinement set k_0.95 s_hat (+ sigma-consensus on it)": adaptive_set(0.95),

@@ -23,7 +23,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import numpy as np  # noqa: E402
 import robust  # noqa: E402  (benchmarks/robust.py; puts the project on sys.path)
-from h_final_variants import FINAL_STAGES  # noqa: E402
+from h_final_variants import FINAL_STAGES, AdaptiveLoKernel  # noqa: E402
 
 import explorer  # noqa: E402
 import explorer.io  # noqa: E402
@@ -40,6 +40,7 @@ VARIANTS = {
     "MAGSAC++ score": ({"score": "magsac"}, {}),
     "no final refinement": ({"refine": False}, {}),
     **{name: ({}, {"final_refinement": final}) for name, final in FINAL_STAGES.items()},
+    "LO's reweighting within k_0.99 s_hat": ({}, {"UsacHomographyKernel": AdaptiveLoKernel}),
 }
 
 
@@ -68,7 +69,7 @@ def cache_loop():
 
     def cached(kernel, score, options, rng, control=None):
         p = kernel.prim
-        key = tuple(a.tobytes() for a in (p.x1, p.x2, p.l1, p.l2)) + (score.name, score.t2)
+        key = tuple(a.tobytes() for a in (p.x1, p.x2, p.l1, p.l2)) + (type(kernel).__name__, score.name, score.t2)
         key += (repr(options), repr(rng.bit_generator.state))
         if key not in memo:
             memo[key] = loop(kernel, score, options, rng, control)
