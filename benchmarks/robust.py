@@ -30,6 +30,9 @@ alone). A harder variant adds the other planes' matches to the input as structur
 ``--keep-f`` (and --h-only) it keeps the F summary rows and F sections of the file already at
 --out (from an earlier full run) and replaces its H ones, the header saying which command gave
 which part.
+``--methods ransac,lmeds`` keeps those F methods alone (explorer's by method name, the anchors by
+their row name, e.g. ``"cv2 FM_RANSAC"``), to compare variants of a few methods quickly; the
+summary rows and the pure rotation need the default and an anchor, and are left out without them.
 
 A summary at the top says, case by case, whether the default is ahead of every anchor
 (no worse median and no more failures). Writes docs/benchmarks/robust.md. Speed, side by side with the same anchors, is
@@ -452,17 +455,30 @@ def h_sections(hm, seeds, scenes, lines, verdicts):
 
 
 # ------------------------------------------------------------------------- main
-def f_sections(seeds, scenes, quick, lines, verdicts):
+def selected(methods, names):
+    """The entries of ``methods`` named in ``names`` (row names, or explorer's method names
+    such as ``ransac`` for "explorer ransac"), in their order; ``SystemExit`` naming an unknown one."""
+    keys = [n if n in methods else f"explorer {n}" for n in names]
+    unknown = [n for n, k in zip(names, keys) if k not in methods]
+    if unknown:
+        raise SystemExit(f"--methods: unknown {unknown}; known: {sorted(methods)}")
+    return {k: methods[k] for k in keys}
+
+
+def f_sections(seeds, scenes, quick, lines, verdicts, only=None):
     """The F tables (real pairs, synthetic cases, the pure rotation) appended to ``lines``
-    and their summary rows to ``verdicts``."""
+    and their summary rows to ``verdicts``; ``only``: the method names kept (:func:`selected`)."""
     methods = f_methods()
     if quick:
         methods = {k: methods[k] for k in ("explorer default", "explorer lmeds", "cv2 USAC_MAGSAC")}
+    if only:
+        methods = selected(methods, only)
     anchors = [k for k in methods if not k.startswith("explorer")]
+    ranked = "explorer default" in methods and bool(anchors)  # a summary row needs both
     real = real_pairs()
     lines += _table("F on real pairs", "Pairs: " + ", ".join(f"{n} ({len(x1)} matches)" for n, x1, *_ in real))
     res = _run(methods, lambda s: real, seeds, lines)
-    verdicts.append(_verdict("F, real pairs", res, anchors))
+    verdicts += [_verdict("F, real pairs", res, anchors)] if ranked else []
     lines += [
         "",
         "Per pair (median over the seeds, px):",
@@ -475,7 +491,9 @@ def f_sections(seeds, scenes, quick, lines, verdicts):
         data = [[(case, *synthetic_f(case, s, k)) for k in range(scenes)] for s in range(seeds)]
         lines += _table(f"F, synthetic: {case}")
         res = _run(methods, lambda s, d=data: d[s], seeds, lines)
-        verdicts.append(_verdict(f"F, {case}", res, anchors))
+        verdicts += [_verdict(f"F, {case}", res, anchors)] if ranked else []
+    if "explorer default" not in methods:
+        return
     share = rotation_verdicts(seeds, scenes)
     lines += [
         "",
@@ -545,6 +563,7 @@ def main(argv=None):
     ap.add_argument("--h-only", action="store_true", help="the H sections alone")
     ap.add_argument("--f-only", action="store_true", help="the F sections alone")
     ap.add_argument("--keep-f", action="store_true", help="with --h-only: keep the F parts of the file at --out")
+    ap.add_argument("--methods", default="", help="comma-separated F methods kept (e.g. ransac,lmeds)")
     a = ap.parse_args(argv)
     seeds, scenes = (3, 5) if a.quick else (a.seeds, a.scenes)
     from threadpoolctl import threadpool_limits
@@ -553,6 +572,7 @@ def main(argv=None):
         raise SystemExit("--h-only and --f-only: choose one")
     cmd = f"python benchmarks/robust.py --seeds {seeds} --scenes {scenes}"
     cmd += (" --h-only" if a.h_only else "") + (" --f-only" if a.f_only else "") + (" --keep-f" if a.keep_f else "")
+    cmd += f" --methods {a.methods}" if a.methods else ""
     head = [
         "# Robust F and H on data nobody tuned to",
         "",
@@ -571,7 +591,7 @@ def main(argv=None):
         verdicts += f_verdicts
     with threadpool_limits(1):
         if not a.h_only:
-            f_sections(seeds, scenes, a.quick, lines, verdicts)
+            f_sections(seeds, scenes, a.quick, lines, verdicts, [m for m in a.methods.split(",") if m])
         if not a.f_only:
             hm = h_methods()
             if a.quick:
