@@ -66,6 +66,20 @@ def gradient_cosine(g: np.ndarray, A: np.ndarray, cost: float) -> float:
     return float(np.max(np.abs(g[ok]) / norms[ok])) if np.any(ok) else 0.0
 
 
+def predicted_gain(A: np.ndarray, g: np.ndarray) -> float:
+    """g^T A^-1 g: how much the Gauss-Newton step lowers the linearized cost ||r + J d||^2
+    from ||r||^2 (the most any step can lower that model; A = J^T J, g = J^T r); inf where
+    A is singular."""
+    _, _, x, info = lapack.dgesv(A.copy(), g)
+    return float(g @ x) if info == 0 else math.inf
+
+
+def _converged(g, A, cost, ftol) -> bool:
+    """Whether the next step cannot lower the cost measurably: its predicted gain at most
+    ``ftol`` of the cost, at a point that passes the :data:`GTOL` gradient test."""
+    return predicted_gain(A, g) <= ftol * max(cost, 1e-300) and gradient_cosine(g, A, cost) <= GTOL
+
+
 def _with_normal_equations(fun):
     """fun(p) -> (r, J) as fun(p) -> (r, J^T r, J^T J)."""
 
@@ -85,6 +99,7 @@ def levenberg_marquardt(
     xtol: float = 1e-12,
     on_accept: Callable | None = None,
     normal: bool = False,
+    predicted: bool = False,
 ) -> LMResult:
     """Minimize ||r(p)||^2 by Levenberg-Marquardt.
 
@@ -108,6 +123,12 @@ def levenberg_marquardt(
         function, of the same kind); the damping is then reset.
     normal : bool
         Whether ``fun`` returns the normal equations.
+    predicted : bool
+        Also stop (before the step) where the Gauss-Newton step's predicted gain
+        (:func:`predicted_gain`) is below ``ftol`` of the cost and the gradient passes the
+        :data:`GTOL` test: near a minimum the step that the ``ftol`` test would take last,
+        and then stop, changes the cost by less than ``ftol`` of it (one evaluation fewer;
+        at a start that is already a minimum, none).
 
     Returns
     -------
@@ -137,6 +158,8 @@ def levenberg_marquardt(
     switches = 0
     converged = stalled = False
     it = 0
+    if predicted and _converged(g, A, cost, ftol):
+        return LMResult(p, cost, 0, True, A, r.size, 0, False)
     for it in range(1, max_iter + 1):
         d = A.diagonal()
         diag = np.maximum(d, 1e-12 * max(1.0, d.max()))
@@ -172,5 +195,8 @@ def levenberg_marquardt(
                 switches += 1
         if (small_step or small_gain) and gradient_cosine(g, A, cost) <= GTOL:
             converged = True  # a damped step can be small far from a minimum: the gradient decides
+            break
+        if predicted and _converged(g, A, cost, ftol):
+            converged = True
             break
     return LMResult(p, cost, it, converged, A, r.size, switches, stalled)

@@ -20,7 +20,10 @@ a pixel epipolar line are those of the normalized one times the scale s of T.
 The derivatives by F are outer products: a distance d = r / (s sqrt(q)) to the line
 L = F^T x2 of image 1 (q = L_0^2 + L_1^2) has dd/dF = x2 w^T with
 w = (x1 - (r / q) (L_0, L_1, 0)) / (s sqrt(q)); to the line L = F x1 of image 2 it is
-w x1^T with w from x2 likewise.
+w x1^T with w from x2 likewise. Summed over the matches, the 9 x 9 products of these outer
+products are Kronecker products: sum_n (x2 x2^T) (x) (w w^T) for image 1, whose 36 distinct
+entries are the products of the 6 distinct entries of each factor (:func:`point_moments`),
+one (6, N) @ (N, 6) product an image instead of a (9, 2N) matrix and its (9, 9) product.
 """
 
 from __future__ import annotations
@@ -42,6 +45,29 @@ def _weights(X, L, c, inv_s):
     W = X * inv_s[..., None, :]
     W[..., :2, :] -= L[..., :2, :] * (c * inv_s)[..., None, :]
     return W
+
+
+#: The distinct products h_a h_b (a <= b) of the 3 coordinates of a point, as index pairs.
+_PAIR_A, _PAIR_B = np.array([0, 0, 0, 1, 1, 2]), np.array([0, 1, 2, 1, 2, 2])
+
+
+def _pair_table():
+    """(9, 9) flat indices into a (6, 6) table of products of pairs: entry ((i, j), (k, l))
+    is at (pair (i, k), pair (j, l))."""
+    S = np.zeros((3, 3), dtype=np.intp)
+    S[_PAIR_A, _PAIR_B] = S[_PAIR_B, _PAIR_A] = np.arange(6)
+    i, j, k, m = np.indices((3, 3, 3, 3))
+    return (6 * S[i, k] + S[j, m]).reshape(9, 9)
+
+
+_PAIRS = _pair_table()
+
+
+def point_moments(X):
+    """(2, 6, N): the products h_a h_b (a <= b) of the coordinates of the points X (2, 3, N)
+    (:func:`stacked_points`), what :func:`epipolar_normal_equations` needs of the points
+    beyond X (the same at every F: computed once for a minimization)."""
+    return X[:, _PAIR_A] * X[:, _PAIR_B]
 
 
 def stacked_points(x1h, x2h):
@@ -115,13 +141,32 @@ def gradient_criterion(F, dF, x1h, x2h):
     return d, (dF.T @ A).T
 
 
-def epipolar_normal_equations(F, dF, X, s, sqrt_w=None):
+def epipolar_normal_equations(F, dF, X, s, sqrt_w=None, moments=None):
     """(r, J^T r, J^T J) of :func:`epipolar_criterion` without forming J (M, 7): from the
-    9 x 9 products of the derivatives by F. F, dF: any frame whose points X (2, 3, N)
-    (:func:`stacked_points`) and line scales s (2,) give pixel distances (the Hartley frame:
-    s = the scales of T1, T2). ``sqrt_w`` (2N,) multiplies the residuals."""
-    d, A = _epipolar_terms(F, X, np.asarray(s, dtype=np.float64))
-    return _normal_equations(d.ravel(), A, dF, sqrt_w)
+    9 x 9 products of the derivatives by F (module docstring). F, dF: any frame whose points
+    X (2, 3, N) (:func:`stacked_points`) and line scales s (2,) give pixel distances (the
+    Hartley frame: s = the scales of T1, T2). ``sqrt_w`` (2N,) multiplies the residuals;
+    ``moments``: :func:`point_moments` of X when already computed."""
+    s = np.asarray(s, dtype=np.float64)
+    L, r = _lines(F, X)
+    L2 = L[:, :2]
+    q = np.einsum("kin,kin->kn", L2, L2)
+    if not q.min() > 0:  # a point at an epipole: its distance has no derivative there
+        d, A = _epipolar_terms(F, X, s)
+        return _normal_equations(d.ravel(), A, dF, sqrt_w)
+    inv = 1.0 / np.sqrt(q)
+    inv /= s[:, None]
+    d = r * inv  # (2, N): image 1's distances, image 2's
+    W = X * inv[:, None]
+    W[:, :2] -= L2 * (d / q)[:, None]
+    if sqrt_w is not None:
+        w = sqrt_w.reshape(2, -1)
+        d, W = d * w, W * w[:, None]
+    P = point_moments(X) if moments is None else moments
+    Q = W[:, _PAIR_A] * W[:, _PAIR_B]
+    G = (P[1] @ Q[0].T).ravel()[_PAIRS] + (Q[1] @ P[0].T).ravel()[_PAIRS]
+    g = (X[1] * d[0]) @ W[0].T + (W[1] * d[1]) @ X[0].T
+    return d.ravel(), dF.T @ g.ravel(), _symmetric(dF.T @ G @ dF)
 
 
 def gradient_normal_equations(F, dF, X, s, sqrt_w=None):

@@ -116,12 +116,14 @@ def _lm_warning(lm, max_iter: int) -> str:
     return f"Levenberg-Marquardt stopped after {max_iter} iterations"
 
 
-def _minimize(x1, x2, rng, control, criterion, *, init, max_iter, sqrt_w=None, F0=None, ftol=FTOL):
+def _minimize(x1, x2, rng, control, criterion, *, init, max_iter, sqrt_w=None, F0=None, ftol=FTOL, predicted=False):
     F0 = _initial(x1, x2, rng, control, init) if F0 is None else F0
     if isinstance(F0, Undetermined):
         return F0
     norm = normalization(x1, x2)
-    ref = refine(x1, x2, F0, CRITERIA[criterion], norm=norm, sqrt_w=sqrt_w, max_iter=max_iter, ftol=ftol)
+    ref = refine(
+        x1, x2, F0, CRITERIA[criterion], norm=norm, sqrt_w=sqrt_w, max_iter=max_iter, ftol=ftol, predicted=predicted
+    )
     info = {"map": (ref.map.i0, ref.map.j0, ref.map.k), "map_switches": ref.lm.switches, "cost": ref.lm.cost}
     warnings = () if ref.lm.converged else (_lm_warning(ref.lm, max_iter),)
     return {"F": ref.F, "iterations": ref.lm.iterations, "info": info, "warnings": warnings}
@@ -190,19 +192,32 @@ def _sampler(x1, bucketing, buckets):
 #: cost left above the minimum is then ~1e-10 of it (~2N sigma^2 for N inliers), which puts
 #: F within ~1e-3 standard errors of the minimum (one standard error costs ~sigma^2).
 REFINE_FTOL = 1e-8
+#: Most rounds of fit and re-inlier in :func:`_refine_inliers`. One round (LMedS's step 5
+#: read literally) or two were measured worse for ransac, msac and lmeds on the synthetic
+#: cases and the real pairs (docs/estimators.md): the inliers of a minimal model miss many.
+REFINE_ROUNDS = 3
 
 
-def _refine_inliers(x1, x2, kernel, outcome, rng, control, refine_f, limit_sq, rounds=3):
+def _refine_inliers(x1, x2, kernel, outcome, rng, control, refine_f, limit_sq, rounds=REFINE_ROUNDS):
     """Step 5 of LMedS / the final fit of RANSAC: the nonlinear method (eq. 15) on the
     inliers, the inliers recomputed under the refined F (squared residual <= limit_sq),
     repeated until the inlier set stops changing (at most ``rounds`` times); each fit to
-    :data:`REFINE_FTOL`."""
+    :data:`REFINE_FTOL`, stopped where the next step's predicted gain is below it."""
     F, inliers = kernel.to_pixels(outcome.model), outcome.inliers
     for _ in range(rounds if refine_f else 0):
         if np.count_nonzero(inliers) < 8:
             break
         out = _minimize(
-            x1[inliers], x2[inliers], rng, control, "epipolar", init=None, max_iter=50, F0=F, ftol=REFINE_FTOL
+            x1[inliers],
+            x2[inliers],
+            rng,
+            control,
+            "epipolar",
+            init=None,
+            max_iter=50,
+            F0=F,
+            ftol=REFINE_FTOL,
+            predicted=True,
         )
         if isinstance(out, Undetermined):
             break

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from explorer.geometry.fundamental.criteria import stacked_points
+from explorer.geometry.fundamental.criteria import epipolar_normal_equations, point_moments, stacked_points
 from explorer.geometry.fundamental.design import Normalization
 from explorer.geometry.fundamental.parameterization import (
     Map,
@@ -85,11 +85,12 @@ def _residual_function(x1, x2, criterion, norm: Normalization, sqrt_w):
         X = stacked_points(_columns(x1), _columns(x2))
         Xn = np.matmul(np.stack((norm.T1, norm.T2)), X)
         scales = np.array([norm.T1[0, 0], norm.T2[0, 0]])
+        extra = {"moments": point_moments(Xn)} if normal is epipolar_normal_equations else {}
 
         def make(m: Map):
             def fun(p):
                 Fn, dFn = from_params(p, m, jacobian=True)
-                return normal(Fn, dFn, Xn, scales, sqrt_w)
+                return normal(Fn, dFn, Xn, scales, sqrt_w, **extra)
 
             return fun
 
@@ -110,12 +111,15 @@ def _residual_function(x1, x2, criterion, norm: Normalization, sqrt_w):
     return make, False
 
 
-def refine(x1, x2, F0, criterion, *, norm: Normalization, sqrt_w=None, max_iter=100, ftol=FTOL) -> Refined:
+def refine(
+    x1, x2, F0, criterion, *, norm: Normalization, sqrt_w=None, max_iter=100, ftol=FTOL, predicted=False
+) -> Refined:
     """Minimize ``criterion`` from the initial pixel estimate F0 (rank 2 or nearly).
 
     x1, x2 (N, 2) pixels, ``norm`` their Hartley normalization; ``sqrt_w`` (M,) multiplies
     the residuals (robust or inlier weights); ``ftol``: the LM stops when a step lowers the
-    cost by at most this share of it.
+    cost by at most this share of it (``predicted``: also when the next Gauss-Newton step
+    would, :func:`~explorer.geometry.levenberg_marquardt.levenberg_marquardt`).
     """
     make_fun, normal = _residual_function(x1, x2, criterion, norm, sqrt_w)
     Fn0 = norm.normalize(F0)
@@ -131,7 +135,9 @@ def refine(x1, x2, F0, criterion, *, norm: Normalization, sqrt_w=None, max_iter=
         state["map"] = new
         return to_params(Fn, new), make_fun(new)
 
-    lm = levenberg_marquardt(make_fun(m0), p0, max_iter=max_iter, ftol=ftol, on_accept=on_accept, normal=normal)
+    lm = levenberg_marquardt(
+        make_fun(m0), p0, max_iter=max_iter, ftol=ftol, on_accept=on_accept, normal=normal, predicted=predicted
+    )
     m = state["map"]
     Fn, dFn = from_params(lm.p, m, jacobian=True)
     return Refined(norm.denormalize(Fn), lm, m, norm.jacobian() @ dFn)
