@@ -74,10 +74,10 @@ def predicted_gain(A: np.ndarray, g: np.ndarray) -> float:
     return float(g @ x) if info == 0 else math.inf
 
 
-def _converged(g, A, cost, ftol) -> bool:
+def _converged(g, A, cost, ftol, gtol=GTOL) -> bool:
     """Whether the next step cannot lower the cost measurably: its predicted gain at most
-    ``ftol`` of the cost, at a point that passes the :data:`GTOL` gradient test."""
-    return predicted_gain(A, g) <= ftol * max(cost, 1e-300) and gradient_cosine(g, A, cost) <= GTOL
+    ``ftol`` of the cost, at a point that passes the ``gtol`` gradient test."""
+    return predicted_gain(A, g) <= ftol * max(cost, 1e-300) and gradient_cosine(g, A, cost) <= gtol
 
 
 def _with_normal_equations(fun):
@@ -100,6 +100,7 @@ def levenberg_marquardt(
     on_accept: Callable | None = None,
     normal: bool = False,
     predicted: bool = False,
+    gtol: float = GTOL,
 ) -> LMResult:
     """Minimize ||r(p)||^2 by Levenberg-Marquardt.
 
@@ -129,6 +130,9 @@ def levenberg_marquardt(
         :data:`GTOL` test: near a minimum the step that the ``ftol`` test would take last,
         and then stop, changes the cost by less than ``ftol`` of it (one evaluation fewer;
         at a start that is already a minimum, none).
+    gtol : float
+        The gradient test of every stop (:func:`gradient_cosine` at most this; default
+        :data:`GTOL`; ``inf`` for a fit that only needs to get within ``ftol``).
 
     Returns
     -------
@@ -158,7 +162,7 @@ def levenberg_marquardt(
     switches = 0
     converged = stalled = False
     it = 0
-    if predicted and _converged(g, A, cost, ftol):
+    if predicted and _converged(g, A, cost, ftol, gtol):
         return LMResult(p, cost, 0, True, A, r.size, 0, False)
     for it in range(1, max_iter + 1):
         d = A.diagonal()
@@ -178,7 +182,7 @@ def levenberg_marquardt(
             lam *= 10.0
         if not improved:
             stalled = True
-            converged = gradient_cosine(g, A, cost) <= GTOL
+            converged = gradient_cosine(g, A, cost) <= gtol
             break
         small_step = math.sqrt(step @ step) <= xtol * (math.sqrt(p @ p) + xtol)  # numpy.linalg.norm's sums
         small_gain = cost - cost_new <= ftol * max(cost, 1e-300)
@@ -193,10 +197,10 @@ def levenberg_marquardt(
                 cost = float(r @ r)
                 lam = 1e-3
                 switches += 1
-        if (small_step or small_gain) and gradient_cosine(g, A, cost) <= GTOL:
+        if (small_step or small_gain) and gradient_cosine(g, A, cost) <= gtol:
             converged = True  # a damped step can be small far from a minimum: the gradient decides
             break
-        if predicted and _converged(g, A, cost, ftol):
+        if predicted and _converged(g, A, cost, ftol, gtol):
             converged = True
             break
     return LMResult(p, cost, it, converged, A, r.size, switches, stalled)

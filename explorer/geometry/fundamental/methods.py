@@ -116,14 +116,12 @@ def _lm_warning(lm, max_iter: int) -> str:
     return f"Levenberg-Marquardt stopped after {max_iter} iterations"
 
 
-def _minimize(x1, x2, rng, control, criterion, *, init, max_iter, sqrt_w=None, F0=None, ftol=FTOL, predicted=False):
+def _minimize(x1, x2, rng, control, criterion, *, init, max_iter, sqrt_w=None, F0=None, ftol=FTOL, **stops):
     F0 = _initial(x1, x2, rng, control, init) if F0 is None else F0
     if isinstance(F0, Undetermined):
         return F0
     norm = normalization(x1, x2)
-    ref = refine(
-        x1, x2, F0, CRITERIA[criterion], norm=norm, sqrt_w=sqrt_w, max_iter=max_iter, ftol=ftol, predicted=predicted
-    )
+    ref = refine(x1, x2, F0, CRITERIA[criterion], norm=norm, sqrt_w=sqrt_w, max_iter=max_iter, ftol=ftol, **stops)
     info = {"map": (ref.map.i0, ref.map.j0, ref.map.k), "map_switches": ref.lm.switches, "cost": ref.lm.cost}
     warnings = () if ref.lm.converged else (_lm_warning(ref.lm, max_iter),)
     return {"F": ref.F, "iterations": ref.lm.iterations, "info": info, "warnings": warnings}
@@ -196,35 +194,33 @@ REFINE_FTOL = 1e-8
 #: read literally) or two were measured worse for ransac, msac and lmeds on the synthetic
 #: cases and the real pairs (docs/estimators.md): the inliers of a minimal model miss many.
 REFINE_ROUNDS = 3
+#: The LM tolerance of the rounds before the last: they only choose the next round's
+#: inliers. A cost within this share of the minimum puts F within ~sqrt(2 N 1e-6) < 0.05
+#: standard errors of it (N <= 1,000 inliers), far below what moves a match across the
+#: threshold; the last round converges to REFINE_FTOL.
+CHOOSING_FTOL = 1e-6
 
 
 def _refine_inliers(x1, x2, kernel, outcome, rng, control, refine_f, limit_sq, rounds=REFINE_ROUNDS):
     """Step 5 of LMedS / the final fit of RANSAC: the nonlinear method (eq. 15) on the
     inliers, the inliers recomputed under the refined F (squared residual <= limit_sq),
-    repeated until the inlier set stops changing (at most ``rounds`` times); each fit to
-    :data:`REFINE_FTOL`, stopped where the next step's predicted gain is below it."""
+    repeated while the inlier set changes, at most ``rounds`` times. The rounds before the
+    last fit to :data:`CHOOSING_FTOL`; the last (also the one after a round that leaves the
+    inliers as they were) to :data:`REFINE_FTOL`, stopped where the next step's predicted
+    gain is below it."""
     F, inliers = kernel.to_pixels(outcome.model), outcome.inliers
-    for _ in range(rounds if refine_f else 0):
-        if np.count_nonzero(inliers) < 8:
-            break
+    k = 0 if refine_f else rounds
+    while k < rounds and np.count_nonzero(inliers) >= 8:
+        last = k == rounds - 1
+        stop = {"ftol": REFINE_FTOL} if last else {"ftol": CHOOSING_FTOL, "gtol": np.inf}
         out = _minimize(
-            x1[inliers],
-            x2[inliers],
-            rng,
-            control,
-            "epipolar",
-            init=None,
-            max_iter=50,
-            F0=F,
-            ftol=REFINE_FTOL,
-            predicted=True,
+            x1[inliers], x2[inliers], rng, control, "epipolar", init=None, max_iter=50, F0=F, predicted=True, **stop
         )
         if isinstance(out, Undetermined):
             break
         F = out["F"]
         new = kernel.residuals_sq(kernel.from_pixels(F)[None])[0] <= limit_sq
-        if np.array_equal(new, inliers):
-            break
+        k = rounds - 1 if np.array_equal(new, inliers) and not last else k + 1
         inliers = new
     return F, inliers
 

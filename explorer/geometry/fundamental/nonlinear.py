@@ -27,7 +27,7 @@ from explorer.geometry.fundamental.parameterization import (
     from_params,
     to_params,
 )
-from explorer.geometry.levenberg_marquardt import LMResult, levenberg_marquardt
+from explorer.geometry.levenberg_marquardt import GTOL, LMResult, levenberg_marquardt
 
 SWITCH_FACTOR = 2.0
 #: The LM's relative cost decrease at which the review's nonlinear methods stop (the
@@ -112,14 +112,15 @@ def _residual_function(x1, x2, criterion, norm: Normalization, sqrt_w):
 
 
 def refine(
-    x1, x2, F0, criterion, *, norm: Normalization, sqrt_w=None, max_iter=100, ftol=FTOL, predicted=False
+    x1, x2, F0, criterion, *, norm: Normalization, sqrt_w=None, max_iter=100, ftol=FTOL, predicted=False, gtol=GTOL
 ) -> Refined:
     """Minimize ``criterion`` from the initial pixel estimate F0 (rank 2 or nearly).
 
     x1, x2 (N, 2) pixels, ``norm`` their Hartley normalization; ``sqrt_w`` (M,) multiplies
     the residuals (robust or inlier weights); ``ftol``: the LM stops when a step lowers the
     cost by at most this share of it (``predicted``: also when the next Gauss-Newton step
-    would, :func:`~explorer.geometry.levenberg_marquardt.levenberg_marquardt`).
+    would, :func:`~explorer.geometry.levenberg_marquardt.levenberg_marquardt`); ``gtol``: the
+    gradient test of every stop.
     """
     make_fun, normal = _residual_function(x1, x2, criterion, norm, sqrt_w)
     Fn0 = norm.normalize(F0)
@@ -136,7 +137,14 @@ def refine(
         return to_params(Fn, new), make_fun(new)
 
     lm = levenberg_marquardt(
-        make_fun(m0), p0, max_iter=max_iter, ftol=ftol, on_accept=on_accept, normal=normal, predicted=predicted
+        make_fun(m0),
+        p0,
+        max_iter=max_iter,
+        ftol=ftol,
+        on_accept=on_accept,
+        normal=normal,
+        predicted=predicted,
+        gtol=gtol,
     )
     m = state["map"]
     Fn, dFn = from_params(lm.p, m, jacobian=True)
