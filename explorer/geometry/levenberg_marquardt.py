@@ -62,6 +62,8 @@ def gradient_cosine(g: np.ndarray, A: np.ndarray, cost: float) -> float:
     """The largest |J_i . r| / (||J_i|| ||r||) over the columns i of J, from g = J^T r and
     A = J^T J (its diagonal holds ||J_i||^2); 0 at a zero residual."""
     norms = np.sqrt(np.maximum(A.diagonal(), 0.0)) * math.sqrt(max(cost, 0.0))
+    if norms.min() > 0:  # the usual case: every column, no masking
+        return float((np.abs(g) / norms).max())
     ok = norms > 0
     return float(np.max(np.abs(g[ok]) / norms[ok])) if np.any(ok) else 0.0
 

@@ -66,8 +66,13 @@ _PAIRS = _pair_table()
 def point_moments(X):
     """(2, 6, N): the products h_a h_b (a <= b) of the coordinates of the points X (2, 3, N)
     (:func:`stacked_points`), what :func:`epipolar_normal_equations` needs of the points
-    beyond X (the same at every F: computed once for a minimization)."""
-    return X[:, _PAIR_A] * X[:, _PAIR_B]
+    beyond X (the same at every F: computed once for a minimization). In the order of
+    _PAIR_A, _PAIR_B: h_0 times h_0..h_2, h_1 times h_1..h_2, h_2 h_2 (by slices, no gather)."""
+    P = np.empty((2, 6) + X.shape[2:])
+    np.multiply(X[:, :1], X[:, 0:3], out=P[:, 0:3])
+    np.multiply(X[:, 1:2], X[:, 1:3], out=P[:, 3:5])
+    np.multiply(X[:, 2], X[:, 2], out=P[:, 5])
+    return P
 
 
 def stacked_points(x1h, x2h):
@@ -80,7 +85,9 @@ def stacked_points(x1h, x2h):
 def _lines(F, X):
     """Epipolar lines (2, 3, N) of the points X (2, 3, N): F^T x2 in image 1, F x1 in image 2,
     and r = x2^T F x1 (N,)."""
-    L = np.matmul(np.stack((F.T, F)), X[::-1])
+    FF = np.empty((2, 3, 3))
+    FF[0], FF[1] = F.T, F  # np.stack's values, without its call
+    L = np.matmul(FF, X[::-1])
     return L, np.einsum("in,in->n", L[1], X[1])
 
 
@@ -163,7 +170,7 @@ def epipolar_normal_equations(F, dF, X, s, sqrt_w=None, moments=None):
         w = sqrt_w.reshape(2, -1)
         d, W = d * w, W * w[:, None]
     P = point_moments(X) if moments is None else moments
-    Q = W[:, _PAIR_A] * W[:, _PAIR_B]
+    Q = point_moments(W)
     G = (P[1] @ Q[0].T).ravel()[_PAIRS] + (Q[1] @ P[0].T).ravel()[_PAIRS]
     g = (X[1] * d[0]) @ W[0].T + (W[1] * d[1]) @ X[0].T
     return d.ravel(), dF.T @ g.ravel(), _symmetric(dF.T @ G @ dF)

@@ -66,8 +66,8 @@ def block(F: np.ndarray, i0: int, j0: int) -> np.ndarray:
 def choose_map(F: np.ndarray, crit: np.ndarray | None = None) -> Map:
     """The best of the 36 maps for F (rank 2 or nearly so); ``crit`` = map_criterion(F)."""
     crit = map_criterion(F) if crit is None else crit
-    i0, j0 = np.unravel_index(int(np.argmax(crit)), (3, 3))
-    return Map(int(i0), int(j0), int(np.argmax(np.abs(block(F, i0, j0)).ravel())))
+    i0, j0 = divmod(int(np.argmax(crit)), 3)  # np.unravel_index's (row, column), without its call
+    return Map(i0, j0, int(np.argmax(np.abs(F.take(_OTHERS[i0], axis=0).take(_OTHERS[j0], axis=1)))))
 
 
 def chart(F: np.ndarray) -> tuple[Map, np.ndarray]:
@@ -84,7 +84,7 @@ def to_params(F: np.ndarray, m: Map, poles: tuple[np.ndarray, np.ndarray] | None
     e1, e2 = epipoles(F) if poles is None else poles
     j1, j2 = _OTHERS[m.j0]
     i1, i2 = _OTHERS[m.i0]
-    B = F[np.ix_((i1, i2), (j1, j2))].ravel()
+    B = F.take((i1, i2), axis=0).take((j1, j2), axis=1).ravel()  # F[np.ix_(...)]'s entries
     B = B / B[m.k]
     xy = [e1[j1] / e1[m.j0], e1[j2] / e1[m.j0], e2[i1] / e2[m.i0], e2[i2] / e2[m.i0]]
     return np.array(xy + [B[i] for i in m.free])
