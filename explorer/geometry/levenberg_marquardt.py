@@ -62,8 +62,24 @@ def gradient_cosine(g: np.ndarray, A: np.ndarray, cost: float) -> float:
     """The largest |J_i . r| / (||J_i|| ||r||) over the columns i of J, from g = J^T r and
     A = J^T J (its diagonal holds ||J_i||^2); 0 at a zero residual."""
     norms = np.sqrt(np.maximum(A.diagonal(), 0.0)) * math.sqrt(max(cost, 0.0))
+    if norms.min() > 0:  # the usual case: every column, no masking
+        return float((np.abs(g) / norms).max())
     ok = norms > 0
     return float(np.max(np.abs(g[ok]) / norms[ok])) if np.any(ok) else 0.0
+
+
+def predicted_gain(A: np.ndarray, g: np.ndarray) -> float:
+    """g^T A^-1 g: how much the Gauss-Newton step lowers the linearized cost ||r + J d||^2
+    from ||r||^2 (the most any step can lower that model; A = J^T J, g = J^T r); inf where
+    A is singular."""
+    _, _, x, info = lapack.dgesv(A.copy(), g)
+    return float(g @ x) if info == 0 else math.inf
+
+
+def _converged(g, A, cost, ftol, gtol=GTOL) -> bool:
+    """Whether the next step cannot lower the cost measurably: its predicted gain at most
+    ``ftol`` of the cost, at a point that passes the ``gtol`` gradient test."""
+    return predicted_gain(A, g) <= ftol * max(cost, 1e-300) and gradient_cosine(g, A, cost) <= gtol
 
 
 def _with_normal_equations(fun):
@@ -85,6 +101,8 @@ def levenberg_marquardt(
     xtol: float = 1e-12,
     on_accept: Callable | None = None,
     normal: bool = False,
+    predicted: bool = False,
+    gtol: float = GTOL,
 ) -> LMResult:
     """Minimize ||r(p)||^2 by Levenberg-Marquardt.
 
@@ -108,6 +126,15 @@ def levenberg_marquardt(
         function, of the same kind); the damping is then reset.
     normal : bool
         Whether ``fun`` returns the normal equations.
+    predicted : bool
+        Also stop (before the step) where the Gauss-Newton step's predicted gain
+        (:func:`predicted_gain`) is below ``ftol`` of the cost and the gradient passes the
+        :data:`GTOL` test: near a minimum the step that the ``ftol`` test would take last,
+        and then stop, changes the cost by less than ``ftol`` of it (one evaluation fewer;
+        at a start that is already a minimum, none).
+    gtol : float
+        The gradient test of every stop (:func:`gradient_cosine` at most this; default
+        :data:`GTOL`; ``inf`` for a fit that only needs to get within ``ftol``).
 
     Returns
     -------
@@ -137,6 +164,8 @@ def levenberg_marquardt(
     switches = 0
     converged = stalled = False
     it = 0
+    if predicted and _converged(g, A, cost, ftol, gtol):
+        return LMResult(p, cost, 0, True, A, r.size, 0, False)
     for it in range(1, max_iter + 1):
         d = A.diagonal()
         diag = np.maximum(d, 1e-12 * max(1.0, d.max()))
@@ -155,7 +184,7 @@ def levenberg_marquardt(
             lam *= 10.0
         if not improved:
             stalled = True
-            converged = gradient_cosine(g, A, cost) <= GTOL
+            converged = gradient_cosine(g, A, cost) <= gtol
             break
         small_step = math.sqrt(step @ step) <= xtol * (math.sqrt(p @ p) + xtol)  # numpy.linalg.norm's sums
         small_gain = cost - cost_new <= ftol * max(cost, 1e-300)
@@ -170,7 +199,10 @@ def levenberg_marquardt(
                 cost = float(r @ r)
                 lam = 1e-3
                 switches += 1
-        if (small_step or small_gain) and gradient_cosine(g, A, cost) <= GTOL:
+        if (small_step or small_gain) and gradient_cosine(g, A, cost) <= gtol:
             converged = True  # a damped step can be small far from a minimum: the gradient decides
+            break
+        if predicted and _converged(g, A, cost, ftol, gtol):
+            converged = True
             break
     return LMResult(p, cost, it, converged, A, r.size, switches, stalled)
