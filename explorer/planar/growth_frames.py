@@ -83,6 +83,7 @@ def prior_in_frames(prior, frames) -> tuple:
     )
     if moved is None:
         raise ValueError(
-            "prior: its homography sends the centroid of image 1's matches to infinity (a'33 = 0 in the growth's frames)"
+            "prior: its homography sends the centroid of image 1's matches to infinity"
+            " (a'33 = 0 in the growth's frames)"
         )
     return moved
