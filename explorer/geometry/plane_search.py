@@ -7,10 +7,12 @@ selection (:mod:`explorer.geometry.model_selection`) and ``usac``'s plane-and-pa
 recovery (:mod:`explorer.geometry.fundamental.usac`) call :func:`plane_support`.
 
 1. The matches are moved to their Hartley frame (review 3.2.5); the tolerance scales with
-   image 2's factor. 4-point homographies come from one batched LU solve
-   (:func:`~explorer.geometry.homography_dlt.null_vectors_8x9`; three collinear points
-   give none), and the matches each transfers within the tolerance are counted by one
-   float32 product, without a division: |x2 w - (u, v)|^2 <= t^2 w^2 for (u, v, w) = H x1.
+   image 2's factor. 4-point homographies come in closed form, all at once
+   (:func:`~explorer.geometry.four_point_homography.four_point_homographies`; three
+   collinear points give none), and the matches each transfers within the tolerance are
+   counted by one float32 product with the 9 rows (x1h, u x1h, v x1h) of the matches, whose
+   results are the transfer residuals' components and w, without a division:
+   |x2 w - (u', v')|^2 <= t^2 w^2 for (u', v', w) = H x1h.
 2. **Adaptive stop.** A plane holding a share s of the n matches puts all four points of a
    sample on it with probability p(s) = prod_{i<4} (s n - i) / (n - i) (about s^4), so
    k(s) = ceil(log(1 - P) / log(1 - p(s))) samples hit it with confidence P: review
@@ -35,9 +37,11 @@ recovery (:mod:`explorer.geometry.fundamental.usac`) call :func:`plane_support`.
    ran before, the same masks for the same ``rng``).
 3. Noise breaks the assumption that an all-plane sample transfers the whole plane (its H
    extrapolates badly away from its four points), so the best homography is refitted by
-   the normalized DLT (:func:`~explorer.geometry.homography_dlt.normalized_dlt`, in the
-   Hartley frame of its support) on its support while the support grows (at most
-   :data:`REFITS` times); its support is counted in the frame of the points given.
+   the normalized DLT (that of :func:`~explorer.geometry.homography_dlt.normalized_dlt`, in
+   the Hartley frame of its support, from the moments of the matches:
+   :class:`~explorer.geometry.dlt_moments.DltMoments`) on its support while the support
+   grows (at most :data:`REFITS` times). Supports are counted in the Hartley frame of all
+   the matches, the homography returned in the frame of the points given.
 """
 
 from __future__ import annotations
@@ -46,9 +50,10 @@ from typing import NamedTuple
 
 import numpy as np
 
+from explorer.geometry.dlt_moments import DltMoments
+from explorer.geometry.four_point_homography import four_point_homographies
 from explorer.geometry.fundamental.design import normalization
 from explorer.geometry.fundamental.residual_forms import row_counts
-from explorer.geometry.homography_dlt import homography_rows, normalized_dlt, null_vectors_8x9
 from explorer.robust.sampling import distinct_subsets, trials_needed
 
 #: Samples of the first batch (k(0.8) = 14 at P = 0.999: a plane of 80 % stops there).
@@ -71,46 +76,56 @@ class PlaneSupport(NamedTuple):
     samples: int
 
 
-def _counts(Hs: np.ndarray, p1T: np.ndarray, p2T: np.ndarray, t2: float) -> np.ndarray:
-    """(K,) matches each of Hs (K, 3, 3) transfers within sqrt(t2), for (3, n) float32 rows
-    (x, y, 1) of both images, in blocks of :data:`MAX_ERRORS`; NaN compares false. One
-    product per block gives u, v, w = H x1 of all its models as contiguous (k, n) blocks;
-    the counts by :func:`~explorer.geometry.fundamental.residual_forms.row_counts`."""
-    chunk = max(1, MAX_ERRORS // max(1, p1T.shape[1]))
-    rows, t2 = np.ascontiguousarray(Hs.transpose(1, 0, 2), dtype=np.float32), np.float32(t2)  # (3, K, 3)
+def transfer_basis(x1: np.ndarray, x2: np.ndarray) -> np.ndarray:
+    """(9, n) float32 rows (x1h, u x1h, v x1h) of matches x1 (n, 2), x2 = (u, v) (n, 2), x1h
+    = (x, y, 1): the transfer residuals of H are linear in them (:func:`_counts`)."""
+    h = np.vstack([x1.T, np.ones(len(x1))])
+    return np.vstack([h, x2[:, 0] * h, x2[:, 1] * h]).astype(np.float32)
+
+
+def _counts(Hs: np.ndarray, basis: np.ndarray, t: float) -> np.ndarray:
+    """(K,) matches each of Hs (K, 3, 3) transfers within t, for the :func:`transfer_basis`
+    (9, n) of the matches, in blocks of :data:`MAX_ERRORS`; NaN compares false. For rows
+    h_0, h_1, h_2 of H, x2 w - (u', v') with (u', v', w) = H x1h is
+    (h_0 . x1h - u h_2 . x1h, h_1 . x1h - v h_2 . x1h): one float32 product per block gives
+    both components and t w as contiguous (k, n) blocks, compared without a division as
+    |.|^2 <= (t w)^2; the counts by
+    :func:`~explorer.geometry.fundamental.residual_forms.row_counts`."""
+    chunk = max(1, MAX_ERRORS // max(1, basis.shape[1]))
     out = []
     for a in range(0, len(Hs), chunk):
-        k = len(Hs[a : a + chunk])
-        u, v, w = (rows[:, a : a + chunk].reshape(3 * k, 3) @ p1T).reshape(3, k, -1)
-        tmp = np.empty_like(u)
+        H = Hs[a : a + chunk]
+        k = len(H)
+        C = np.zeros((3, k, 9), np.float32)
+        C[0, :, :3], C[0, :, 3:6] = H[:, 0], -H[:, 2]
+        C[1, :, :3], C[1, :, 6:] = H[:, 1], -H[:, 2]
+        C[2, :, :3] = t * H[:, 2]
+        eu, ev, tw = (C.reshape(3 * k, 9) @ basis).reshape(3, k, -1)
         with np.errstate(invalid="ignore", over="ignore"):
-            u -= np.multiply(p2T[0], w, out=tmp)
-            v -= np.multiply(p2T[1], w, out=tmp)
-            u *= u
-            v *= v
-            u += v
-            w *= w
-            w *= t2
-            out.append(row_counts(np.less_equal, u, w))
+            eu *= eu
+            ev *= ev
+            eu += ev
+            tw *= tw
+            out.append(row_counts(np.less_equal, eu, tw))
     return np.concatenate(out)
 
 
-def _within(H: np.ndarray, x1T: np.ndarray, x2T: np.ndarray, t2: float) -> np.ndarray:
-    """(n,) bool: the matches that H (3, 3) transfers within sqrt(t2), for the rows (x, y, 1)
-    (3, n) of image 1 and (x, y) (2, n) of image 2."""
-    u, v, w = H @ x1T
-    e = (u - x2T[0] * w) ** 2 + (v - x2T[1] * w) ** 2
+def _within(H: np.ndarray, coords: np.ndarray, t2: float) -> np.ndarray:
+    """(n,) bool: the matches that H (3, 3) transfers within sqrt(t2), for their coordinates
+    ``coords`` (2, 2, n) (image, x or y, match)."""
+    u, v, w = H[:, :2] @ coords[0] + H[:, 2:]
+    e = (u - coords[1, 0] * w) ** 2 + (v - coords[1, 1] * w) ** 2
     return (e <= t2 * w * w) & (w != 0)
 
 
-def _refitted(H, x1, x2, t2):
-    """(support (n,), H): the support of H (3, 3) among the matches x1, x2 (n, 2) grown by
-    normalized-DLT refits while each refit's is larger."""
-    x1T, x2T = np.vstack([x1.T, np.ones(len(x1))]), x2.T
-    support = _within(H, x1T, x2T, t2)
+def _refitted(H, moments: DltMoments, t2):
+    """(support (n,), H): the support of H (3, 3) among the matches of ``moments`` grown by
+    normalized-DLT refits (:meth:`~explorer.geometry.dlt_moments.DltMoments.homography`) while
+    each refit's is larger."""
+    support = _within(H, moments.coords, t2)
     for _ in range(REFITS):
-        Hn = normalized_dlt(x1[support], x2[support]) if support.sum() >= 4 else None
-        grown = None if Hn is None else _within(Hn, x1T, x2T, t2)
+        Hn = moments.homography(support) if support.sum() >= 4 else None
+        grown = None if Hn is None else _within(Hn, moments.coords, t2)
         if grown is None or grown.sum() <= support.sum():
             break
         support, H = grown, Hn
@@ -156,36 +171,37 @@ def plane_support(
     if n < 4:
         return PlaneSupport(np.zeros(n, bool), None, 0)
     norm = normalization(x1, x2)
-    rows = [np.vstack([p.T, np.ones(n)]).astype(np.float32) for p in (norm.x1, norm.x2)]
-    t2 = threshold * threshold
+    basis, t = transfer_basis(norm.x1, norm.x2), threshold * norm.T2[0, 0]  # the tolerance in that frame
     needed = n_samples or min(MAX_SAMPLES, trials_needed(1.0 - min_share, confidence, 4, n))
     idx = distinct_subsets(rng, n, 4, needed)  # the bound's samples, drawn and solved at once
-    h, ok = null_vectors_8x9(homography_rows(norm.x1[idx], norm.x2[idx]))
-    Ti2, T1 = norm.inverse_T2(), norm.T1  # back to the frame of the points, for each new best only
+    h, ok = four_point_homographies(norm.x1[idx], norm.x2[idx])
+    moments = None  # of the matches in that frame, for the refits (made at the first)
     best, best_count, refit, done = None, 0, None, 0
     while done < needed:  # counted in a first batch, then the rest of the (shrinking) bound
         size = needed - done if n_samples or done else min(needed, FIRST_BATCH)
-        j, count = _best_of_batch(h[done : done + size], ok[done : done + size], rows, t2 * norm.T2[0, 0] ** 2)
+        j, count = _best_of_batch(h[done : done + size], ok[done : done + size], basis, t)
         done += size
         if count <= best_count:
             continue
-        best, best_count, refit = Ti2 @ h[done - size + j].reshape(3, 3) @ T1, count, None
+        best, best_count, refit = h[done - size + j].reshape(3, 3), count, None
         if not n_samples and count >= 0.5 * min_share * n:  # may stop early: its refitted share
-            refit = _refitted(best, x1, x2, t2)
+            moments = moments or DltMoments(norm.x1, norm.x2)
+            refit = _refitted(best, moments, t * t)
             needed = min(needed, max(done, trials_needed(1.0 - max(min_share, refit[0].mean()), confidence, 4, n)))
     if best is None:
         return PlaneSupport(np.zeros(n, bool), None, done)
-    support, H = refit or _refitted(best, x1, x2, t2)
+    support, H = refit or _refitted(best, moments or DltMoments(norm.x1, norm.x2), t * t)
+    H = norm.inverse_T2() @ H @ norm.T1  # in the frame of the points given
     return PlaneSupport(support, H / np.linalg.norm(H), done)
 
 
-def _best_of_batch(h: np.ndarray, ok: np.ndarray, rows, t2: float):
+def _best_of_batch(h: np.ndarray, ok: np.ndarray, basis: np.ndarray, t: float):
     """(j, count): the index among the 4-point homographies h (S, 9) of the normalized frame
-    (valid where ``ok``) of the one of largest support (the first on ties) and its support,
-    for ``rows`` the float32 (3, n) rows of both images; (0, -1) when none is valid."""
+    (valid where ``ok``) of the one of largest support within t (the first on ties) and its
+    support, for the :func:`transfer_basis` of the matches; (0, -1) when none is valid."""
     if not ok.any():
         return 0, -1
     valid = np.flatnonzero(ok)
-    counts = _counts(h[valid].reshape(-1, 3, 3), rows[0], rows[1], t2)
+    counts = _counts(h[valid].reshape(-1, 3, 3), basis, t)
     j = int(np.argmax(counts))
     return int(valid[j]), int(counts[j])
