@@ -25,6 +25,7 @@ from explorer.geometry.epipolar import sampson_residuals
 from explorer.geometry.fundamental.configuration import WARN_SHARE
 from explorer.geometry.homography_dlt import normalized_dlt
 from explorer.geometry.plane_search import plane_support
+from explorer.robust.losses import median
 
 R_DIM = 4
 LAMBDA3 = 2.0
@@ -44,19 +45,20 @@ def homography_residuals_sq(H: np.ndarray, x1: np.ndarray, x2: np.ndarray):
     """(Sampson (N,), transfer (N,)) squared residuals of matches to x2 ~ H x1, pixels^2:
     the Sampson distance in the 4-dimensional joint space (the algebraic error
     e = (y_1 - u y_3, y_2 - v y_3) for y = H x1, over its 2 x 4 Jacobian J: e^T (J J^T)^-1 e)
-    and the transfer error |x2 - H x1|^2 in image 2; inf where undefined."""
-    u, v = x2[:, 0], x2[:, 1]
-    y1, y2, y3 = H @ np.vstack([x1.T, np.ones(len(x1))])
+    and the transfer error |x2 - H x1|^2 in image 2; inf where undefined. From contiguous
+    (2, N) rows of x2 and one (3, 2) by (2, N) product for y."""
+    u, v = x2T = np.array(x2.T, dtype=np.float64, order="C")
+    y1, y2, y3 = H[:, :2] @ x1.T + H[:, 2:]
     e1, e2 = y1 - u * y3, y2 - v * y3
     # J's rows: (H_11 - u H_31, H_12 - u H_32, -y_3, 0) and (H_21 - v H_31, H_22 - v H_32, 0, -y_3)
-    j11, j12 = H[0, 0] - u * H[2, 0], H[0, 1] - u * H[2, 1]
-    j21, j22 = H[1, 0] - v * H[2, 0], H[1, 1] - v * H[2, 1]
+    j1 = H[0, :2, None] - H[2, :2, None] * x2T[0]  # (2, N): j11, j12
+    j2 = H[1, :2, None] - H[2, :2, None] * x2T[1]
     w = y3 * y3
-    a, b, c = j11 * j11 + j12 * j12 + w, j11 * j21 + j12 * j22, j21 * j21 + j22 * j22 + w
+    a, b, c = np.einsum("kn,kn->n", j1, j1) + w, np.einsum("kn,kn->n", j1, j2), np.einsum("kn,kn->n", j2, j2) + w
     with np.errstate(all="ignore"):
         d2 = (c * e1 * e1 - 2.0 * b * e1 * e2 + a * e2 * e2) / (a * c - b * b)
         t2 = (e1 * e1 + e2 * e2) / w
-    return (np.where(np.isfinite(d2) & (d2 >= 0), d2, np.inf), np.where(np.isfinite(t2), t2, np.inf))
+    return np.where(d2 >= 0, d2, np.inf), np.fmin(t2, np.inf)  # NaN: inf
 
 
 def sampson_sq(F: np.ndarray, x1: np.ndarray, x2: np.ndarray) -> np.ndarray:
@@ -139,7 +141,7 @@ def select_model(x1, x2, F, inliers, rng, *, sigma=None, tolerance=None, plane=N
     rF = sampson_sq(F, x1, x2)
     if sigma is None:
         base = np.sqrt(rF[inliers]) if inliers.any() else np.sqrt(rF)
-        sigma = max(1.4826 * float(np.median(base)) if base.size else 1.0, 0.1)
+        sigma = max(1.4826 * median(base) if base.size else 1.0, 0.1)
     tol = 3.5 * sigma if tolerance is None else float(tolerance)
     idx = np.flatnonzero(inliers)
     H, share = None, 0.0

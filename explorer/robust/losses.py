@@ -44,7 +44,22 @@ LOSSES = {
 HARD_REJECTION = {"tukey", "triweight"}
 
 
+def median(x: np.ndarray) -> float:
+    """``float(np.median(x))`` of a 1-d array x (N,), to the bit, by one partition: the middle
+    value, or the mean of the two middle ones (np.median's own steps without its overhead,
+    several times its work below thousands of values); NaN when x holds a NaN (the largest
+    value, which the partition puts last); np.median itself for an empty x."""
+    n = x.size
+    if not n:
+        return float(np.median(x))
+    lo, hi = (n - 1) // 2, n // 2
+    p = np.partition(x, [lo, hi, n - 1])
+    if np.isnan(p[-1]):
+        return float("nan")
+    return float(p[hi]) if lo == hi else float((p[lo] + p[hi]) / 2.0)
+
+
 def robust_sigma(residuals: np.ndarray, n_params: int) -> float:
     """sigma = 1.4826 [1 + 5 / (n - p)] median |r_i| (review eq. 29)."""
     n = residuals.size
-    return 1.4826 * (1.0 + 5.0 / max(n - n_params, 1)) * float(np.median(np.abs(residuals)))
+    return 1.4826 * (1.0 + 5.0 / max(n - n_params, 1)) * median(np.abs(residuals))

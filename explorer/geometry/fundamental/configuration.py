@@ -8,6 +8,7 @@ from explorer.geometry.epipolar import symmetric_residuals
 from explorer.geometry.fundamental.design import design_matrix, normalization, sharing_normalization
 from explorer.geometry.fundamental.linear import eigen_solution
 from explorer.geometry.plane_search import plane_support
+from explorer.robust.losses import median
 
 # A homography explaining at least this share of the inliers makes F undetermined ...
 DEGENERATE_SHARE = 0.95
@@ -89,7 +90,7 @@ def noise_threshold(x1, x2) -> float:
     residuals; 5 medians (at least 0.5 px) keeps the 95 % quantile inside."""
     norm = normalization(x1, x2)  # the plane search's, inside dominant_plane
     F = norm.denormalize(eigen_solution(design_matrix(norm.x1, norm.x2)))
-    return max(5.0 * float(np.median(symmetric_residuals(F, x1, x2))), 0.5)
+    return max(5.0 * median(symmetric_residuals(F, x1, x2)), 0.5)
 
 
 def dominant_plane(x1, x2, inliers, rng):

@@ -25,6 +25,8 @@ those inliers (:mod:`explorer.robust.sigma_consensus`; ``info['sigma_consensus_t
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from explorer._validate import MAX_SAMPLES
@@ -54,6 +56,21 @@ POLISH_STEPS = 1
 #: about 1e-3 times as much; exact fixed points never occur). The same results to 1e-4 px
 #: over all the development data, 10 seeds; 4-5 % of the time at 1,000 matches.
 IRLS_TOL = 1e-6
+
+
+@functools.lru_cache(maxsize=32, typed=True)  # typed: 1 and True, 50 and 50.0 stay apart (validation tells them apart)
+def _options(lo_t, confidence, min_iter, max_iter, local_optimization, degeneracy) -> UsacOptions:
+    """The loop's options (frozen, validated once per distinct call: 18 us each time)."""
+    return UsacOptions(
+        lo_threshold=lo_t,
+        confidence=confidence,
+        min_iter=min_iter,
+        max_iter=max_iter,
+        local_optimization=local_optimization,
+        degeneracy=degeneracy,
+        closing=CLOSING_POOL,
+        irls_tol=IRLS_TOL,
+    )
 
 
 def _dominant_plane(kernel, score, model, cost, options, rng):
@@ -180,16 +197,11 @@ def usac(
     kernel = UsacFundamentalKernel(x1[first], x2[first], lo_t)
     if not oriented:
         kernel.check_sample = lambda F, idx: np.ones(F.shape[:2], bool)
-    opts = UsacOptions(
-        lo_threshold=lo_t,
-        confidence=confidence,
-        min_iter=min(min_iter, max_iter),
-        max_iter=max_iter,
-        local_optimization=local_optimization,
-        degeneracy=degeneracy,
-        closing=CLOSING_POOL,
-        irls_tol=IRLS_TOL,
-    )
+    args = (lo_t, confidence, min(min_iter, max_iter), max_iter, local_optimization, degeneracy)
+    try:
+        opts = _options(*args)
+    except TypeError:  # an unhashable option: validated (and refused) when made
+        opts = _options.__wrapped__(*args)
     out = usac_loop(kernel, sc, opts, rng, control)
     if out.model is None:
         if out.info["degenerate"]:
