@@ -68,3 +68,35 @@ def test_the_loops_options_are_made_once_and_bad_ones_still_refused():
     for bad in ({"local_optimization": 1}, {"min_iter": 50.0}, {"lo_threshold": [1.0]}, {"confidence": 2.0}):
         with pytest.raises(ValueError, match=next(iter(bad))):
             explorer.estimate_fundamental(s.x1, s.x2, rng=0, **bad)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.integers(8, 40), st.floats(1e-4, 1.0))
+def test_the_least_eigenvector_is_eighs(seed, n, noise):
+    from explorer.geometry.fundamental.usac_kernel import least_eigenvector
+
+    rng = np.random.default_rng(seed)
+    U = rng.normal(size=(n, 9))
+    U[:, 8] = -U[:, :8] @ rng.normal(size=8) + noise * rng.normal(size=n)  # a small least eigenvalue
+    N = U.T @ U
+    got, want = least_eigenvector(N), np.linalg.eigh(N)[1][:, 0]
+    assert min(np.abs(got - want).max(), np.abs(got + want).max()) < 1e-9
+    assert np.isclose(np.linalg.norm(got), 1.0)
+
+
+def test_the_least_eigenvector_of_a_non_finite_matrix_is_numpys():
+    from explorer.geometry.fundamental.usac_kernel import least_eigenvector
+
+    N = np.eye(9)
+    N[0, 0] = np.nan
+    got, want = least_eigenvector(N), np.linalg.eigh(N)[1][:, 0]
+    assert np.array_equal(got, want, equal_nan=True)  # whatever LAPACK makes of a NaN: numpy's answer
+
+
+@settings(max_examples=100, deadline=None)
+@given(arrays(np.float64, (3, 3), elements=st.floats(-1e3, 1e3)))
+def test_the_3x3_determinant_is_numpys(M):
+    from explorer.geometry.fundamental.usac_polish import _det3
+
+    scale = max(1.0, float(np.prod(np.linalg.norm(M, axis=1))))  # Hadamard's bound
+    assert abs(_det3(M) - np.linalg.det(M)) <= 1e-12 * scale

@@ -247,7 +247,9 @@ def _scored(kernel, score, cand, bound: float, halves):
     probes = np.sort(np.argpartition(part, PRUNE_PROBES - 1)[:PRUNE_PROBES])
     full = np.concatenate([loss_a[probes], score.loss(kernel.residuals_sq(cand[probes], second))], axis=1).sum(axis=1)
     limit = min(bound, float(full.min())) * (1.0 + PRUNE_SLACK)
-    rest = np.setdiff1d(np.flatnonzero(part <= limit), probes)
+    within = part <= limit
+    within[probes] = False
+    rest = np.flatnonzero(within)  # np.setdiff1d's sorted indices, without its sorts
     if len(rest):
         extra = np.concatenate(
             [loss_a[rest], losses(kernel, score, cand[_at_least_3(rest, probes)], second)[: len(rest)]],
@@ -321,8 +323,9 @@ def _converged(start, model, r2, w, options: UsacOptions) -> bool:
     the model moved by at most ``irls_tol`` of its norm (up to sign: models are defined up to
     scale) and the matches within the LO threshold are those the fit weighted."""
     a, b = start.ravel(), model.ravel()
-    move = min(np.linalg.norm(a - b), np.linalg.norm(a + b))
-    if move > options.irls_tol * np.linalg.norm(b):
+    d, e = a - b, a + b  # norms as np.linalg.norm takes them (sqrt of the dot), without its overhead
+    move = math.sqrt(min(d @ d, e @ e))
+    if move > options.irls_tol * math.sqrt(b @ b):
         return False
     return bool(np.array_equal(r2 <= options.lo_threshold**2, w > 0))
 

@@ -23,8 +23,9 @@ from __future__ import annotations
 import copy
 
 import numpy as np
+from scipy.linalg import lapack
 
-from explorer.geometry.fundamental.design import Normalization, design_matrix, svd3, symmetric_eigh
+from explorer.geometry.fundamental.design import Normalization, design_matrix, svd3
 from explorer.geometry.fundamental.residual_forms import EpipolarForms
 from explorer.geometry.fundamental.seven_point import seven_point_batch
 from explorer.geometry.fundamental.usac_polish import _Points, polish_points
@@ -97,20 +98,30 @@ def rank2_least_squares(U: np.ndarray, w=None) -> np.ndarray:
     if len(U) == 1:
         return _rank2_one(U[0], None if w is None else w[0])[None]
     Uw = U if w is None else U * w[..., None]
-    _, vec = np.linalg.eigh(np.swapaxes(Uw, 1, 2) @ U)
-    u, s, vt = np.linalg.svd(vec[:, :, 0].reshape(-1, 3, 3))
+    N = np.swapaxes(Uw, 1, 2) @ U
+    u, s, vt = np.linalg.svd(np.array([least_eigenvector(M) for M in N]).reshape(-1, 3, 3))
     s[:, 2] = 0.0
     F = (u * s[:, None, :]) @ vt
     return F / np.linalg.norm(F, axis=(1, 2), keepdims=True)
 
 
+def least_eigenvector(N: np.ndarray) -> np.ndarray:
+    """The unit eigenvector (k,) of the least eigenvalue of one symmetric matrix N (k, k):
+    LAPACK's dsyevr asked for that one eigenpair only (a third less time than all of them
+    by dsyevd: the same vector to rounding, up to sign); numpy's eigh where N is not finite
+    or the routine reports an error (numpy raises as before)."""
+    if np.isfinite(N).all():
+        _, z, _, _, info = lapack.dsyevr(N, compute_v=1, range="I", il=1, iu=1)
+        if not info:
+            return z[:, 0]
+    return np.linalg.eigh(N)[1][:, 0]
+
+
 def _rank2_one(U: np.ndarray, w) -> np.ndarray:
     """:func:`rank2_least_squares` of one system U (n, 9), weights w (n,) or None: F (3, 3).
-    By :func:`~explorer.geometry.fundamental.design.symmetric_eigh` and
-    :func:`~explorer.geometry.fundamental.design.svd3` (LAPACK called directly: numpy's
-    bits, less overhead)."""
-    _, vec = symmetric_eigh((U if w is None else U * w[:, None]).T @ U)
-    u, s, vt = svd3(vec[:, 0].reshape(3, 3))
+    By :func:`least_eigenvector` and :func:`~explorer.geometry.fundamental.design.svd3`
+    (LAPACK called directly, less overhead)."""
+    u, s, vt = svd3(least_eigenvector((U if w is None else U * w[:, None]).T @ U).reshape(3, 3))
     s[2] = 0.0
     F = (u * s) @ vt
     return F / np.sqrt(np.sum(F * F))

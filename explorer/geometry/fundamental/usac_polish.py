@@ -53,12 +53,18 @@ def _rotation(w: np.ndarray) -> np.ndarray:
     )
 
 
+def _det3(M: np.ndarray) -> float:
+    """det M of a 3 x 3 matrix by the rule of Sarrus (numpy's LU costs several microseconds)."""
+    (a, b, c), (d, e, f), (g, h, i) = M.tolist()
+    return a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
+
+
 def _orthonormal(F: np.ndarray):
     """(U, V, t): rotations and angle with F / |F| = U diag(cos t, sin t, 0) V^T (F rank 2)."""
     U, s, Vt, info = lapack.dgesdd(F)  # numpy's svd calls it too (bitwise), with more overhead
     if info:
         U, s, Vt = np.linalg.svd(F)
-    U, V = U * np.linalg.det(U), Vt.T * np.linalg.det(Vt)  # proper rotations; the signs cancel
+    U, V = U * _det3(U), Vt.T * _det3(Vt)  # proper rotations; the signs cancel
     return U, V, float(np.arctan2(s[1], s[0]))
 
 
