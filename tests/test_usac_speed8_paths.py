@@ -21,10 +21,9 @@ from explorer.synthetic.scenes import random_scene
 @settings(max_examples=200, deadline=None)
 @given(arrays(np.float64, st.integers(0, 60), elements=st.floats(allow_nan=True, allow_infinity=True, width=64)))
 def test_median_is_numpys_to_the_bit(x):
-    with np.errstate(invalid="ignore"):  # np.median of an empty array or of infinities
-        want = float(np.median(x)) if x.size else None
     if x.size:
-        got = median(x)
+        with np.errstate(all="ignore"):  # infinities of both signs, or two middle values whose sum overflows
+            want, got = float(np.median(x)), median(x)
         assert (np.isnan(got) and np.isnan(want)) or got == want
 
 
@@ -100,3 +99,19 @@ def test_the_3x3_determinant_is_numpys(M):
 
     scale = max(1.0, float(np.prod(np.linalg.norm(M, axis=1))))  # Hadamard's bound
     assert abs(_det3(M) - np.linalg.det(M)) <= 1e-12 * scale
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_the_reweighted_fit_from_moments_is_the_plain_weighted_fit(seed):
+    from explorer.geometry.fundamental.usac_kernel import _MOMENT_FIT, UsacFundamentalKernel, rank2_least_squares
+
+    rng = np.random.default_rng(seed)
+    s = random_scene(600, rng=rng, noise=0.5, outlier_fraction=0.3)
+    k = UsacFundamentalKernel(s.x1, s.x2, 1.5)
+    for size in (_MOMENT_FIT + 1, 300, 600):
+        keep = np.sort(rng.choice(600, size, replace=False))
+        w = rng.random(size) * 5.0
+        got = k.fit_weighted(keep[None], w[None])[0]
+        want = rank2_least_squares(k.U[keep][None], (w / w.max())[None])[0]
+        assert min(np.abs(got - want).max(), np.abs(got + want).max()) < 1e-10
+        assert np.isclose(np.linalg.norm(got), 1.0) and abs(np.linalg.det(got)) < 1e-12

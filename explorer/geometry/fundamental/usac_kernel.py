@@ -141,6 +141,23 @@ def _solve_each(A: np.ndarray, b: np.ndarray) -> np.ndarray:
         return out
 
 
+#: Reweighted fits of more matches than this take their normal matrix from moments
+#: (:meth:`UsacFundamentalKernel._fit_moments`).
+_MOMENT_FIT = 64
+#: The monomial (of u^2, u v, u, v^2, v, 1) of the product h_i h_k of a point's coordinates.
+_SYM = np.array([[0, 1, 2], [1, 3, 4], [2, 4, 5]])
+#: Entry (3 i + j, 3 k + l) of kron(x2, x1) kron(x2, x1)^T is x2_i x2_k x1_j x1_l: the moment
+#: (image 2's _SYM[i, k], image 1's _SYM[j, l]).
+_KRON_ROWS = np.array([_SYM[i, k] for i in range(3) for j in range(3) for k in range(3) for l in range(3)])
+_KRON_COLS = np.array([_SYM[j, l] for i in range(3) for j in range(3) for k in range(3) for l in range(3)])
+
+
+def _monomials(hT: np.ndarray) -> np.ndarray:
+    """(6, N) monomials (u^2, u v, u, v^2, v, 1) of homogeneous points hT (3, N) (w = 1)."""
+    u, v = hT[0], hT[1]
+    return np.array([u * u, u * v, u, v * v, v, np.ones_like(u)])
+
+
 #: Eight bytes of 1, read as one word (whatever the byte order).
 _ALL_ONES = np.frombuffer(np.ones(8, bool).tobytes(), np.uint64)[0]
 
@@ -196,6 +213,8 @@ class UsacFundamentalKernel:
         self._h12T, self._B = self._polish_rows[:6], np.zeros((5, 6))  # :meth:`_sampson_one`
         self._row_scales = np.array([self.scales[1], self.scales[1], 1.0])  # of F's rows in _sampson
         self.forms = EpipolarForms(self.norm.x1, self.norm.x2, self.scales)
+        self._mono1 = np.ascontiguousarray(_monomials(self.h1T).T)  # (N, 6): :meth:`_fit_moments`
+        self._mono2 = _monomials(self.h2T)  # (6, N)
         self.h_t2 = (homography_factor * lo_threshold) ** 2
         self._memo = {}
         self._last_subset = None  # (indices, their forms): :meth:`_subset_forms`
@@ -378,7 +397,26 @@ class UsacFundamentalKernel:
         ndarray, shape (S, 3, 3)
             Rank-2 unit-norm models, normalized frame.
         """
+        if w is not None and len(idx) == 1 and idx.shape[1] > _MOMENT_FIT:
+            return self._fit_moments(idx[0], w[0])[None]
         return rank2_least_squares(self.U[idx], None if w is None else w / w.max(axis=1, keepdims=True))
+
+    def _fit_moments(self, idx: np.ndarray, w: np.ndarray) -> np.ndarray:
+        """:func:`rank2_least_squares` of one weighted sample (the reweighted fits, on hundreds
+        of matches), its normal matrix U^T diag(w) U from the 36 moments
+        sum_i w_i m2_a(x2_i) m1_b(x1_i) of the monomials m(x) = (u^2, u v, u, v^2, v, 1) of both
+        images' points (kron(x2, x1) kron(x2, x1)^T = kron(x2 x2^T, x1 x1^T)): one (6, N) by
+        (N, 6) product over all matches (zero weights elsewhere) instead of gathering and
+        weighting the sample's (n, 9) rows and their (9, n) by (n, 9) product. The same fit
+        to rounding (the sums grouped otherwise)."""
+        full = np.zeros(self.n)
+        full[idx] = w / w.max()
+        m = (self._mono2 * full) @ self._mono1  # (6, 6): image 2's monomial, image 1's
+        N = m[_KRON_ROWS, _KRON_COLS].reshape(9, 9)
+        u, s, vt = svd3(least_eigenvector(N).reshape(3, 3))
+        s[2] = 0.0
+        F = (u * s) @ vt
+        return F / np.sqrt(np.sum(F * F))
 
     def irls_weights(self, F: np.ndarray, r2: np.ndarray, score) -> np.ndarray:
         """Weights of a reweighted fit: the score's weights over the squared Sampson gradient.
