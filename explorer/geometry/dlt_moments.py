@@ -79,12 +79,15 @@ class DltMoments:
         c = np.array([[m[0, 2], m[0, 4]], [m[1, 5], m[2, 5]]]) / m[0, 5]  # centroids (image, x or y)
         d = self.coords - c[:, :, None]
         mean = (np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1]) @ w) / m[0, 5]
-        s = np.where(mean > 1e-12 * (1.0 + np.abs(c).max(axis=1)), np.sqrt(2.0) / mean, 1.0)  # Hartley's
-        (cu, cv), s2 = c[1], s[1]
+        (x1, y1), (cu, cv) = c.tolist()
+        s1, s2 = (  # Hartley's scales (as hartley_normalize: 1 for coincident points)
+            np.sqrt(2.0) / mk if mk > 1e-12 * (1.0 + max(abs(a), abs(b))) else 1.0
+            for mk, (a, b) in zip(mean.tolist(), ((x1, y1), (cu, cv)))
+        )
         shift = np.array([[1, 0, 0, 0], [-cu, 1, 0, 0], [-cv, 0, 1, 0], [cu * cu + cv * cv, -2 * cu, -2 * cv, 1]])
-        T1 = np.array([[s[0], 0.0, -s[0] * c[0, 0]], [0.0, s[0], -s[0] * c[0, 1]], [0.0, 0.0, 1.0]])
+        shift *= np.array([1.0, s2, s2, s2 * s2])[:, None]
+        T1 = np.array([[s1, 0.0, -s1 * x1], [0.0, s1, -s1 * y1], [0.0, 0.0, 1.0]])
         blocks = T1 @ (shift @ m)[:, _SYM] @ T1.T  # (4, 3, 3)
-        blocks *= np.array([1.0, s2, s2, s2 * s2])[:, None, None]
         ev, vec = symmetric_eigh((blocks.ravel()[_INDEX] * _SIGN).reshape(9, 9))
         if not ev[1] - ev[0] > EIGH_GAP * ev[-1]:  # ill-conditioned (or NaN): the SVD of the system
             return normalized_dlt(self.x1[mask], self.x2[mask])
