@@ -440,7 +440,7 @@ class UsacFundamentalKernel:
         """
         w = score.weights(r2)
         g2 = self._single(F[None])[1][0]
-        return np.where(g2 > 0, w / np.where(g2 > 0, g2, 1.0), 0.0)
+        return np.divide(w, g2, out=np.zeros_like(w), where=g2 > 0)
 
     # ------------------------------------------------------------- degeneracy
     def transfer_sq(self, H: np.ndarray) -> np.ndarray:
