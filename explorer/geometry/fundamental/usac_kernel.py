@@ -98,8 +98,8 @@ def rank2_least_squares(U: np.ndarray, w=None) -> np.ndarray:
     if len(U) == 1:
         return _rank2_one(U[0], None if w is None else w[0])[None]
     Uw = U if w is None else U * w[..., None]
-    N = np.swapaxes(Uw, 1, 2) @ U
-    u, s, vt = np.linalg.svd(np.array([least_eigenvector(M) for M in N]).reshape(-1, 3, 3))
+    _, vec = np.linalg.eigh(np.swapaxes(Uw, 1, 2) @ U)  # batched: faster than one dsyevr a system
+    u, s, vt = np.linalg.svd(vec[:, :, 0].reshape(-1, 3, 3))
     s[:, 2] = 0.0
     F = (u * s[:, None, :]) @ vt
     return F / np.linalg.norm(F, axis=(1, 2), keepdims=True)
