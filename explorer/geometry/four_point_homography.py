@@ -31,17 +31,22 @@ def _adjugate_rows(X: np.ndarray):
     point, sample; homogeneous with w = 1): image 1's adjugate rows c_i of [p_0 p_1 p_2]
     (coordinate, i, sample), d_i = p_3 . c_i of both images, and whether no three of the
     four points are collinear in either image (module docstring)."""
+    B = X.shape[-1]
     a, b = X[:, :, [1, 2, 0]], X[:, :, [2, 0, 1]]  # c_i = a_i x b_i
-    cx, cy = a[1] - b[1], b[0] - a[0]  # (2, 3, B) each
-    cz = a[0] * b[1] - a[1] * b[0]
+    C = np.empty((3, 2, 3, B))  # coordinate of c_i, image, i, sample
+    np.subtract(a[1], b[1], out=C[0])
+    np.subtract(b[0], a[0], out=C[1])
+    np.multiply(a[0], b[1], out=C[2])
+    C[2] -= a[1] * b[0]
+    D = np.empty((2, 4, B))  # image, the determinant of the triple without point k
     p0, p3 = X[:, :, 0], X[:, :, 3]  # (2, 2, B)
-    d = p3[0][:, None] * cx + p3[1][:, None] * cy + cz  # (2, 3, B)
-    det = p0[0] * cx[:, 0] + p0[1] * cy[:, 0] + cz[:, 0]  # (2, B)
+    D[:, :3] = p3[0][:, None] * C[0] + p3[1][:, None] * C[1] + C[2]  # d_i = det of the triple without p_i
+    D[:, 3] = p0[0] * C[0, :, 0] + p0[1] * C[1, :, 0] + C[2, :, 0]  # det [p_0 p_1 p_2]
     norms = np.sqrt(X[0] * X[0] + X[1] * X[1] + 1.0)  # (2, 4, B)
     bound = COLLINEAR_TOL * (norms[:, 0] * norms[:, 1] * norms[:, 2] * norms[:, 3])  # (2, B)
-    # |det of a triple| x |the point it lacks| against the bound: d_i lacks p_i, det p_3
-    ok = (np.abs(d) * norms[:, :3] > bound[:, None]).all(axis=(0, 1)) & (np.abs(det) * norms[:, 3] > bound).all(axis=0)
-    return np.stack([cx[0], cy[0], cz[0]]), d, ok
+    # |det of a triple| x |the point it lacks| against Hadamard's bound times the tolerance
+    ok = (np.abs(D) * norms > bound[:, None]).all(axis=(0, 1))
+    return C[:, 0], D[:, :3], ok
 
 
 def four_point_homographies(x1: np.ndarray, x2: np.ndarray):
