@@ -306,7 +306,7 @@ class UsacFundamentalKernel:
         scores on one random subset), not once per call and product."""
         last = self._last_subset
         if last is None or not np.array_equal(last[0], subset):
-            forms = copy.copy(self.forms)
+            forms = last[1] if last is not None else copy.copy(self.forms)  # one copy a kernel, rebased
             forms.basis = self.forms.basis[:, subset]
             last = self._last_subset = (np.array(subset), forms)
         return last[1]
