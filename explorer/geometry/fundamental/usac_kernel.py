@@ -23,8 +23,9 @@ from __future__ import annotations
 import copy
 
 import numpy as np
+from scipy.linalg import lapack
 
-from explorer.geometry.fundamental.design import Normalization, design_matrix, svd3, symmetric_eigh
+from explorer.geometry.fundamental.design import Normalization, design_matrix, svd3
 from explorer.geometry.fundamental.residual_forms import EpipolarForms
 from explorer.geometry.fundamental.seven_point import seven_point_batch
 from explorer.geometry.fundamental.usac_polish import _Points, polish_points
@@ -97,20 +98,30 @@ def rank2_least_squares(U: np.ndarray, w=None) -> np.ndarray:
     if len(U) == 1:
         return _rank2_one(U[0], None if w is None else w[0])[None]
     Uw = U if w is None else U * w[..., None]
-    _, vec = np.linalg.eigh(np.swapaxes(Uw, 1, 2) @ U)
+    _, vec = np.linalg.eigh(np.swapaxes(Uw, 1, 2) @ U)  # batched: faster than one dsyevr a system
     u, s, vt = np.linalg.svd(vec[:, :, 0].reshape(-1, 3, 3))
     s[:, 2] = 0.0
     F = (u * s[:, None, :]) @ vt
     return F / np.linalg.norm(F, axis=(1, 2), keepdims=True)
 
 
+def least_eigenvector(N: np.ndarray) -> np.ndarray:
+    """The unit eigenvector (k,) of the least eigenvalue of one symmetric matrix N (k, k):
+    LAPACK's dsyevr asked for that one eigenpair only (a third less time than all of them
+    by dsyevd: the same vector to rounding, up to sign); numpy's eigh where N is not finite
+    or the routine reports an error (numpy raises as before)."""
+    if np.isfinite(N).all():
+        _, z, _, _, info = lapack.dsyevr(N, compute_v=1, range="I", il=1, iu=1)
+        if not info:
+            return z[:, 0]
+    return np.linalg.eigh(N)[1][:, 0]
+
+
 def _rank2_one(U: np.ndarray, w) -> np.ndarray:
     """:func:`rank2_least_squares` of one system U (n, 9), weights w (n,) or None: F (3, 3).
-    By :func:`~explorer.geometry.fundamental.design.symmetric_eigh` and
-    :func:`~explorer.geometry.fundamental.design.svd3` (LAPACK called directly: numpy's
-    bits, less overhead)."""
-    _, vec = symmetric_eigh((U if w is None else U * w[:, None]).T @ U)
-    u, s, vt = svd3(vec[:, 0].reshape(3, 3))
+    By :func:`least_eigenvector` and :func:`~explorer.geometry.fundamental.design.svd3`
+    (LAPACK called directly, less overhead)."""
+    u, s, vt = svd3(least_eigenvector((U if w is None else U * w[:, None]).T @ U).reshape(3, 3))
     s[2] = 0.0
     F = (u * s) @ vt
     return F / np.sqrt(np.sum(F * F))
@@ -128,6 +139,23 @@ def _solve_each(A: np.ndarray, b: np.ndarray) -> np.ndarray:
             except np.linalg.LinAlgError:
                 pass
         return out
+
+
+#: Reweighted fits of more matches than this take their normal matrix from moments
+#: (:meth:`UsacFundamentalKernel._fit_moments`).
+_MOMENT_FIT = 64
+#: The monomial (of u^2, u v, u, v^2, v, 1) of the product h_i h_k of a point's coordinates.
+_SYM = np.array([[0, 1, 2], [1, 3, 4], [2, 4, 5]])
+#: Entry (3 i + j, 3 k + l) of kron(x2, x1) kron(x2, x1)^T is x2_i x2_k x1_j x1_l: the moment
+#: (image 2's _SYM[i, k], image 1's _SYM[j, l]).
+_KRON_ROWS = np.array([_SYM[i, k] for i in range(3) for j in range(3) for k in range(3) for l in range(3)])
+_KRON_COLS = np.array([_SYM[j, l] for i in range(3) for j in range(3) for k in range(3) for l in range(3)])
+
+
+def _monomials(hT: np.ndarray) -> np.ndarray:
+    """(6, N) monomials (u^2, u v, u, v^2, v, 1) of homogeneous points hT (3, N) (w = 1)."""
+    u, v = hT[0], hT[1]
+    return np.array([u * u, u * v, u, v * v, v, np.ones_like(u)])
 
 
 #: Eight bytes of 1, read as one word (whatever the byte order).
@@ -185,6 +213,8 @@ class UsacFundamentalKernel:
         self._h12T, self._B = self._polish_rows[:6], np.zeros((5, 6))  # :meth:`_sampson_one`
         self._row_scales = np.array([self.scales[1], self.scales[1], 1.0])  # of F's rows in _sampson
         self.forms = EpipolarForms(self.norm.x1, self.norm.x2, self.scales)
+        self._mono1 = np.ascontiguousarray(_monomials(self.h1T).T)  # (N, 6): :meth:`_fit_moments`
+        self._mono2 = _monomials(self.h2T)  # (6, N)
         self.h_t2 = (homography_factor * lo_threshold) ** 2
         self._memo = {}
         self._last_subset = None  # (indices, their forms): :meth:`_subset_forms`
@@ -276,7 +306,7 @@ class UsacFundamentalKernel:
         scores on one random subset), not once per call and product."""
         last = self._last_subset
         if last is None or not np.array_equal(last[0], subset):
-            forms = copy.copy(self.forms)
+            forms = last[1] if last is not None else copy.copy(self.forms)  # one copy a kernel, rebased
             forms.basis = self.forms.basis[:, subset]
             last = self._last_subset = (np.array(subset), forms)
         return last[1]
@@ -367,7 +397,26 @@ class UsacFundamentalKernel:
         ndarray, shape (S, 3, 3)
             Rank-2 unit-norm models, normalized frame.
         """
+        if w is not None and len(idx) == 1 and idx.shape[1] > _MOMENT_FIT:
+            return self._fit_moments(idx[0], w[0])[None]
         return rank2_least_squares(self.U[idx], None if w is None else w / w.max(axis=1, keepdims=True))
+
+    def _fit_moments(self, idx: np.ndarray, w: np.ndarray) -> np.ndarray:
+        """:func:`rank2_least_squares` of one weighted sample (the reweighted fits, on hundreds
+        of matches), its normal matrix U^T diag(w) U from the 36 moments
+        sum_i w_i m2_a(x2_i) m1_b(x1_i) of the monomials m(x) = (u^2, u v, u, v^2, v, 1) of both
+        images' points (kron(x2, x1) kron(x2, x1)^T = kron(x2 x2^T, x1 x1^T)): one (6, N) by
+        (N, 6) product over all matches (zero weights elsewhere) instead of gathering and
+        weighting the sample's (n, 9) rows and their (9, n) by (n, 9) product. The same fit
+        to rounding (the sums grouped otherwise)."""
+        full = np.zeros(self.n)
+        full[idx] = w / w.max()
+        m = (self._mono2 * full) @ self._mono1  # (6, 6): image 2's monomial, image 1's
+        N = m[_KRON_ROWS, _KRON_COLS].reshape(9, 9)
+        u, s, vt = svd3(least_eigenvector(N).reshape(3, 3))
+        s[2] = 0.0
+        F = (u * s) @ vt
+        return F / np.sqrt(np.sum(F * F))
 
     def irls_weights(self, F: np.ndarray, r2: np.ndarray, score) -> np.ndarray:
         """Weights of a reweighted fit: the score's weights over the squared Sampson gradient.
@@ -391,7 +440,7 @@ class UsacFundamentalKernel:
         """
         w = score.weights(r2)
         g2 = self._single(F[None])[1][0]
-        return np.where(g2 > 0, w / np.where(g2 > 0, g2, 1.0), 0.0)
+        return np.divide(w, g2, out=np.zeros_like(w), where=g2 > 0)
 
     # ------------------------------------------------------------- degeneracy
     def transfer_sq(self, H: np.ndarray) -> np.ndarray:
