@@ -194,35 +194,49 @@ REFINE_FTOL = 1e-8
 #: read literally) or two were measured worse for ransac, msac and lmeds on the synthetic
 #: cases and the real pairs (docs/estimators.md): the inliers of a minimal model miss many.
 REFINE_ROUNDS = 3
-#: The LM tolerance of the rounds before the last: they only choose the next round's
-#: inliers. A cost within this share of the minimum puts F within ~sqrt(2 N 1e-6) < 0.05
-#: standard errors of it (N <= 1,000 inliers), far below what moves a match across the
-#: threshold; the last round converges to REFINE_FTOL.
-CHOOSING_FTOL = 1e-6
+
+
+def _inliers(kernel, model, limit_sq):
+    """(N,) whether each match's squared residual (the kernel's kind, px^2) under the
+    normalized-frame ``model`` (3, 3) is at most ``limit_sq``."""
+    return kernel.residuals_sq(model[None])[0] <= limit_sq
 
 
 def _refine_inliers(x1, x2, kernel, outcome, rng, control, refine_f, limit_sq, rounds=REFINE_ROUNDS):
-    """Step 5 of LMedS / the final fit of RANSAC: the nonlinear method (eq. 15) on the
-    inliers, the inliers recomputed under the refined F (squared residual <= limit_sq),
-    repeated while the inlier set changes, at most ``rounds`` times. The rounds before the
-    last fit to :data:`CHOOSING_FTOL`; the last (also the one after a round that leaves the
-    inliers as they were) to :data:`REFINE_FTOL`, stopped where the next step's predicted
-    gain is below it."""
-    F, inliers = kernel.to_pixels(outcome.model), outcome.inliers
-    k = 0 if refine_f else rounds
-    while k < rounds and np.count_nonzero(inliers) >= 8:
-        last = k == rounds - 1
-        stop = {"ftol": REFINE_FTOL} if last else {"ftol": CHOOSING_FTOL, "gtol": np.inf}
-        out = _minimize(
-            x1[inliers], x2[inliers], rng, control, "epipolar", init=None, max_iter=50, F0=F, predicted=True, **stop
-        )
-        if isinstance(out, Undetermined):
+    """Step 5 of LMedS / the final fit of RANSAC: fit F to the inliers, recompute the inliers
+    under it (squared residual <= limit_sq), repeated while the inlier set changes, at most
+    ``rounds`` fits. The fits before the last only choose the next inliers: the normalized
+    8-point method (3.2.5) on them. The last is the nonlinear method (eq. 15, LM to
+    :data:`REFINE_FTOL`) on the final set, from the 8-point F; the inliers returned are
+    those of its F. Returns the pixel F (3, 3) and the inliers (N,) bool."""
+    model, inliers = outcome.model, outcome.inliers
+    if not refine_f:
+        return kernel.to_pixels(model), inliers
+    for _ in range(rounds - 1):
+        fitted = kernel.fit(inliers)
+        if fitted is None:  # fewer than 8 inliers
+            return kernel.to_pixels(model), inliers
+        model, previous, inliers = fitted, inliers, _inliers(kernel, fitted, limit_sq)
+        if np.array_equal(inliers, previous):
             break
-        F = out["F"]
-        new = kernel.residuals_sq(kernel.from_pixels(F)[None])[0] <= limit_sq
-        k = rounds - 1 if np.array_equal(new, inliers) and not last else k + 1
-        inliers = new
-    return F, inliers
+    F = kernel.to_pixels(model)
+    if np.count_nonzero(inliers) < 8:
+        return F, inliers
+    out = _minimize(
+        x1[inliers],
+        x2[inliers],
+        rng,
+        control,
+        "epipolar",
+        init=None,
+        max_iter=50,
+        F0=F,
+        predicted=True,
+        ftol=REFINE_FTOL,
+    )
+    if isinstance(out, Undetermined):
+        return F, inliers
+    return out["F"], _inliers(kernel, kernel.from_pixels(out["F"]), limit_sq)
 
 
 def lmeds(
