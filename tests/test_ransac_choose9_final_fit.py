@@ -3,6 +3,8 @@ last only choose the inliers, by the normalized 8-point method (3.2.5); the F re
 eq.-15 LM (the review's nonlinear method) on the final inlier set, converged to REFINE_FTOL,
 and the inliers returned are those of that F."""
 
+from types import SimpleNamespace
+
 import numpy as np
 import pytest
 
@@ -102,3 +104,18 @@ def test_the_error_is_within_a_bound_of_the_noise(method):
         to_oracle.append(err / rms(symmetric_residuals(oracle, g1, g2)))
     assert np.median(ratios) <= 3.0
     assert np.median(to_oracle) <= 2.0
+
+
+def test_a_choosing_fit_that_would_leave_fewer_than_8_inliers_is_not_taken(monkeypatch):
+    """An 8-point fit whose F keeps almost no match (here a wrong F forced on the kernel) does
+    not replace the loop's inliers: the LM runs on them and returns F near the truth."""
+    s = random_scene(300, rng=np.random.default_rng(2), noise=0.5, outlier_fraction=0.3)
+    kernel = kernel_module.FundamentalKernel(s.x1, s.x2, "sampson")
+    start = np.abs(sampson_residuals(s.F, s.x1, s.x2)) <= 1.0
+    wrong = kernel.from_pixels(np.array([[0.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]]))
+    assert np.count_nonzero(np.abs(sampson_residuals(kernel.to_pixels(wrong), s.x1, s.x2)) <= 1.0) < 8
+    monkeypatch.setattr(kernel, "fit", lambda mask: wrong)
+    outcome = SimpleNamespace(model=kernel.from_pixels(s.F), inliers=start)
+    F, inliers = methods._refine_inliers(s.x1, s.x2, kernel, outcome, np.random.default_rng(0), None, True, 1.0)
+    assert np.count_nonzero(inliers) >= 0.9 * np.count_nonzero(start)
+    assert rms(symmetric_residuals(F, s.x1_true[~s.outliers], s.x2_true[~s.outliers])) < 0.5

@@ -206,18 +206,20 @@ def _refine_inliers(x1, x2, kernel, outcome, rng, control, refine_f, limit_sq, r
     """Step 5 of LMedS / the final fit of RANSAC: fit F to the inliers, recompute the inliers
     under it (squared residual <= limit_sq), repeated while the inlier set changes, at most
     ``rounds`` fits. The fits before the last only choose the next inliers: the normalized
-    8-point method (3.2.5) on them. The last is the nonlinear method (eq. 15, LM to
-    :data:`REFINE_FTOL`) on the final set, from the 8-point F; the inliers returned are
-    those of its F. Returns the pixel F (3, 3) and the inliers (N,) bool."""
+    8-point method (3.2.5) on them (a set it would shrink below 8 is not taken). The last is
+    the nonlinear method (eq. 15, LM to :data:`REFINE_FTOL`) on the final set, from the
+    8-point F; the inliers returned are those of its F. Returns the pixel F (3, 3) and the
+    inliers (N,) bool."""
     model, inliers = outcome.model, outcome.inliers
     if not refine_f:
         return kernel.to_pixels(model), inliers
     for _ in range(rounds - 1):
-        fitted = kernel.fit(inliers)
-        if fitted is None:  # fewer than 8 inliers
-            return kernel.to_pixels(model), inliers
-        model, previous, inliers = fitted, inliers, _inliers(kernel, fitted, limit_sq)
-        if np.array_equal(inliers, previous):
+        fitted = kernel.fit(inliers)  # None with fewer than 8 inliers
+        chosen = None if fitted is None else _inliers(kernel, fitted, limit_sq)
+        if chosen is None or np.count_nonzero(chosen) < 8:  # keep the set the fit came from
+            break
+        model, same, inliers = fitted, np.array_equal(chosen, inliers), chosen
+        if same:
             break
     F = kernel.to_pixels(model)
     if np.count_nonzero(inliers) < 8:
