@@ -69,8 +69,11 @@ def test_the_final_f_is_the_eq15_lm_on_the_final_inliers(method, seed, monkeypat
     assert out["info"]["cost"] - tight.lm.cost <= 2 * methods.REFINE_FTOL * tight.lm.cost
     assert not out["warnings"]
     assert np.allclose(_unit(res.F), _unit(out["F"]), atol=1e-12)
-    if method != "lmeds":  # the RANSAC family's final mask: Sampson distance <= the threshold (1 px)
+    if method != "lmeds":  # the RANSAC family's masks: Sampson distance <= the threshold (1 px)
         assert np.array_equal(res.inliers, np.abs(sampson_residuals(res.F, s.x1, s.x2)) <= 1.0)
+        kernel = kernel_module.FundamentalKernel(s.x1, s.x2, "sampson")
+        last = kernel.to_pixels(kernel.fit(eight[-1]))  # the last 8-point fit: its inliers are the LM's
+        assert np.array_equal(x1, s.x1[np.abs(sampson_residuals(last, s.x1, s.x2)) <= 1.0])
 
 
 def test_a_fit_that_keeps_the_inliers_is_followed_by_the_lm_on_them(monkeypatch):
