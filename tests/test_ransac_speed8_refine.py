@@ -1,13 +1,10 @@
-"""The final fit of LMedS and RANSAC (methods._refine_inliers) after the speed pass: the LM's
-predicted-gain stop ends where the plain LM ends, to its tolerance; the rounds before the
-last, which only choose inliers, end within CHOOSING_FTOL of their minimum and the last
-within REFINE_FTOL."""
+"""The LM's predicted-gain stop, used by the final fit of LMedS and RANSAC
+(methods._refine_inliers): it ends where the plain LM ends, to its tolerance. The final fit's
+rounds themselves are tested in tests/test_ransac_choose9_final_fit.py."""
 
 import numpy as np
 import pytest
 
-import explorer
-from explorer.geometry.fundamental import methods
 from explorer.geometry.fundamental.criteria import epipolar_criterion
 from explorer.geometry.fundamental.design import Normalization
 from explorer.geometry.fundamental.nonlinear import FTOL, refine
@@ -83,47 +80,3 @@ def test_predicted_stop_needs_the_gradient_test(rng):
     assert res.converged and np.allclose(res.p, plain.p, rtol=1e-5)
     r, J = fun(res.p)
     assert gradient_cosine(J.T @ r, J.T @ J, r @ r) <= GTOL
-
-
-@pytest.mark.parametrize("method", ["ransac", "msac", "lo_ransac", "lmeds"])
-@pytest.mark.parametrize("seed", [0, 1])
-def test_the_rounds_reach_their_tolerances(method, seed, monkeypatch):
-    """The rounds before the last end within CHOOSING_FTOL of the minimum of eq. 15 on their
-    inliers, the last within REFINE_FTOL, without a warning (a tight LM from their F lowers
-    the cost by less than twice that share of it); the returned F is the last round's."""
-    fits = []
-    original = methods._minimize
-
-    def spy(x1, x2, *a, **k):
-        out = original(x1, x2, *a, **k)
-        fits.append((x1, x2, k["ftol"], out))
-        return out
-
-    monkeypatch.setattr(methods, "_minimize", spy)
-    s = random_scene(600, rng=np.random.default_rng(seed), noise=0.5, outlier_fraction=0.3)
-    res = explorer.estimate_fundamental(s.x1, s.x2, method, rng=seed)
-    assert res and 1 <= len(fits) <= methods.REFINE_ROUNDS
-    assert [f[2] for f in fits] == [methods.CHOOSING_FTOL] * (len(fits) - 1) + [methods.REFINE_FTOL]
-    for x1, x2, ftol, out in fits:
-        tight = refine(x1, x2, out["F"], epipolar_criterion, norm=Normalization(x1, x2), ftol=1e-13)
-        assert out["info"]["cost"] - tight.lm.cost <= 2 * ftol * tight.lm.cost
-    assert not fits[-1][3]["warnings"]
-    G = fits[-1][3]["F"] / np.linalg.norm(fits[-1][3]["F"])
-    assert min(np.linalg.norm(res.F - G), np.linalg.norm(res.F + G)) < 1e-9
-
-
-def test_a_round_that_keeps_the_inliers_is_followed_by_the_last(monkeypatch):
-    """Where a choosing round leaves the inlier set as it was, the next fit is the converged
-    one, on the same inliers (not a second choosing fit)."""
-    fits = []
-    original = methods._minimize
-
-    def spy(x1, x2, *a, **k):
-        fits.append((x1.copy(), k["ftol"]))
-        return original(x1, x2, *a, **k)
-
-    monkeypatch.setattr(methods, "_minimize", spy)
-    s = random_scene(200, rng=np.random.default_rng(5), noise=0.0, outlier_fraction=0.2)
-    assert explorer.estimate_fundamental(s.x1, s.x2, "ransac", rng=0)
-    assert [f[1] for f in fits] == [methods.CHOOSING_FTOL, methods.REFINE_FTOL]
-    assert np.array_equal(fits[0][0], fits[1][0])
