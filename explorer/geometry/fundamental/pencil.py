@@ -2,7 +2,10 @@
 
 Used by the 7-point method (review section 3.1: the cubic in alpha) and by the analytic
 rank-2 method (section 3.3: the homogeneous cubic in f8, f9). Vectorized over a stack of
-pencils so that LMedS and RANSAC solve all their subsamples at once.
+pencils so that LMedS and RANSAC solve all their subsamples at once. The per-pencil scalars
+(the cubic's coefficients and roots) are kept in rows (k, B): each operation runs over one
+contiguous stack, and there are only as many as the formulas need (for the small stacks of
+the robust loops their count, not their size, sets the time).
 """
 
 from __future__ import annotations
@@ -19,47 +22,87 @@ def _cofactors(A):
     return a.take(_NEXT, axis=2) * b.take(_PREV, axis=2) - a.take(_PREV, axis=2) * b.take(_NEXT, axis=2)
 
 
+def _coefficient_rows(S):
+    """The cubic p(t) = det(F2 + t D) of the pencils S (2, B, 3, 3) = [F2, D] in rows: c0..c3
+    (4, B). c0 = det F2, c3 = det D, c1 = tr(adj(F2) D), c2 = tr(F2 adj(D)): the traces as
+    sums of entrywise products with the cofactors, one cofactor pass for both matrices."""
+    B = S.shape[1]
+    C = _cofactors(S.reshape(2 * B, 3, 3)).reshape(2, B, 3, 3)
+    coef = np.empty((4, B))
+    np.add.reduce(S[:, :, 0] * C[:, :, 0], axis=-1, out=coef[::3])  # det F2, det D
+    np.add.reduce((C * S[::-1]).reshape(2, B, 9), axis=-1, out=coef[1:3])
+    return coef
+
+
+def _pencil_stack(F1, F2):
+    """[F2, F1 - F2] (2, B, 3, 3) of a stack of pencils F1, F2 (B, 3, 3)."""
+    S = np.empty((2, len(F1), 3, 3))
+    S[0] = F2
+    np.subtract(F1, F2, out=S[1])
+    return S
+
+
 def _cubic_coefficients(F1, F2):
-    """c0..c3 of p(t) = det(F2 + t (F1 - F2)) = det F2 + t tr(adj(F2) D) + t^2 tr(F2 adj(D))
-    + t^3 det D, D = F1 - F2 (the traces as sums of entrywise products with cofactors)."""
-    D = F1 - F2
-    C2, CD = _cofactors(F2), _cofactors(D)
-    c0 = (F2[:, 0] * C2[:, 0]).sum(axis=1)
-    c3 = (D[:, 0] * CD[:, 0]).sum(axis=1)
-    c1 = (C2 * D).sum(axis=(1, 2))
-    c2 = (F2 * CD).sum(axis=(1, 2))
-    return np.stack([c0, c1, c2, c3], axis=1), D
+    """c0..c3 (B, 4) of p(t) = det(F2 + t D) = det F2 + t tr(adj(F2) D) + t^2 tr(F2 adj(D))
+    + t^3 det D, and D = F1 - F2 (B, 3, 3)."""
+    S = _pencil_stack(F1, F2)
+    return _coefficient_rows(S).T, S[1]
 
 
 def _real_roots_monic(a):
     """Roots of z^3 + a2 z^2 + a1 z + a0 for a stack (B, 3) = [a0, a1, a2]: (re (B, 3), im
-    (B, 3)) (a complex pair for one real root). Closed form in real arithmetic (the
+    (B, 3)) (a complex pair for one real root); :func:`_monic_root_rows` in columns."""
+    re, im = _monic_root_rows(np.array(a, float).T)
+    return re.T, im.T
+
+
+def _monic_root_rows(a):
+    """Roots of z^3 + a2 z^2 + a1 z + a0 for rows a (3, B) = [a0, a1, a2]: (re (3, B), im
+    (3, B)) (a complex pair for one real root). Closed form in real arithmetic (the
     trigonometric solution for three real roots, Cardano's for one, both evaluated for the
     whole stack and chosen by the discriminant), each real root polished by one Newton
     step: the batched eigenvalues of the companion matrix cost five times as much."""
-    a0, a1, a2 = a[:, 0, None], a[:, 1, None], a[:, 2, None]
-    p = a1 - a2 * a2 / 3.0
-    q = 2.0 * a2**3 / 27.0 - a2 * a1 / 3.0 + a0
-    disc = (q / 2.0) ** 2 + (p / 3.0) ** 3
-    three = disc < 0
+    a0, a1, a2 = a
     with np.errstate(all="ignore"):
-        m = 2.0 * np.sqrt(-p / 3.0)
+        p = a1 - a2 * a2 / 3.0
+        q = 2.0 * a2**3 / 27.0 - a2 * a1 / 3.0 + a0
+        q2, p3 = q / 2.0, p / 3.0
+        disc = q2**2 + p3**3
+        re, im = _cardano(q2, disc)
+        three = disc < 0
+        m = 2.0 * np.sqrt(-p3)
         th = np.arccos(np.minimum(np.maximum(3.0 * q / (p * m), -1.0), 1.0)) / 3.0  # np.clip's values
-        z3 = m * np.cos(th - _THIRDS)
-        sq, half_q = np.sqrt(disc), -q / 2.0
-        u, w = np.cbrt(half_q + sq), np.cbrt(half_q - sq)
-        s, d = u + w, (u - w) * _SQRT3_2
-        half_s = -s / 2.0
-        re = np.where(three, z3, np.concatenate([s, half_s, half_s], axis=1)) - a2 / 3.0
-        im = np.where(three, 0.0, np.concatenate([np.zeros_like(d), d, -d], axis=1))
-        f = a0 + re * (a1 + re * (a2 + re))
-        df = a1 + re * (2.0 * a2 + 3.0 * re)
-        step = np.where(np.abs(df) > 0, f / np.where(df == 0, 1.0, df), 0.0)
-        polished = np.where(np.isfinite(step) & (im == 0), re - step, re)
-    return np.where(np.isfinite(polished), polished, re), im
+        np.copyto(re, m * np.cos(th - _THIRDS), where=three)
+        np.copyto(im, 0.0, where=three)
+        re -= a2 / 3.0
+        _newton_step(a0, a1, a2, re, im)
+    return re, im
 
 
-_THIRDS = 2.0 * np.pi * np.arange(3) / 3.0  # the three trigonometric branches
+def _cardano(q2, disc):
+    """Cardano's roots (re (3, B), im (3, B)) of the depressed cubic z^3 + p z + q with
+    q2 = q / 2 and disc = q2^2 + (p / 3)^3 >= 0: s = u + w and the pair -s/2 +- i d."""
+    sq = np.sqrt(disc)
+    u, w = np.cbrt(sq - q2), np.cbrt(-q2 - sq)
+    re, im = np.empty((3, len(disc))), np.zeros((3, len(disc)))
+    np.add(u, w, out=re[0])
+    np.multiply(re[0], -0.5, out=re[1])
+    re[2] = re[1]
+    np.multiply(u - w, _SQRT3_2, out=im[1])
+    np.negative(im[1], out=im[2])
+    return re, im
+
+
+def _newton_step(a0, a1, a2, re, im):
+    """One Newton step on the real roots re (3, B) of z^3 + a2 z^2 + a1 z + a0, in place: kept
+    where the step is not finite (a zero or overflowing derivative)."""
+    f = a0 + re * (a1 + re * (a2 + re))
+    df = a1 + re * (2.0 * a2 + 3.0 * re)
+    polished = re - f / df
+    np.copyto(re, polished, where=np.isfinite(polished) & (im == 0))
+
+
+_THIRDS = 2.0 * np.pi * np.arange(3)[:, None] / 3.0  # the three trigonometric branches
 _SQRT3_2 = np.sqrt(3.0) / 2.0
 _BACKWARD = np.array([3, 2, 1])  # u^3 p(1/u)'s coefficients c3, c2, c1 over c0
 
@@ -77,24 +120,36 @@ def rank2_members(F1: np.ndarray, F2: np.ndarray, *, imag_tol: float = 1e-7):
     valid (B, 3) bool. A pencil whose determinant vanishes identically (every member
     singular: the data do not determine F) gets no valid solution.
     """
-    coef, D = _cubic_coefficients(F1, F2)
-    scale = np.max(np.abs(coef), axis=1)
+    return _stack_members(_pencil_stack(F1, F2), imag_tol)
+
+
+def _stack_members(S, imag_tol=1e-7):
+    """:func:`rank2_members` of the pencils S (2, B, 3, 3) = [F2, D]: F = F2 + t D at the
+    roots t of det(F2 + t D) (or u F2 + D at the roots u of u^3 p(1/u), where |c0| > |c3|)."""
+    coef = _coefficient_rows(S)
+    scale = np.abs(coef).max(axis=0)
     degenerate = scale <= 1e-300
-    scale = np.where(degenerate, 1.0, scale)
-    coef = coef / scale[:, None]
-    forward = np.abs(coef[:, 3]) >= np.abs(coef[:, 0])
-    # forward: roots t of p(t); F = F2 + t D. Else roots u of u^3 p(1/u); F = u F2 + D.
-    lead = np.where(forward, coef[:, 3], coef[:, 0])
-    lead = np.where(lead == 0, 1.0, lead)
-    mon_f = coef[:, :3] / lead[:, None]
-    mon_b = coef.take(_BACKWARD, axis=1) / lead[:, None]
-    t, im = _real_roots_monic(np.where(forward[:, None], mon_f, mon_b))
+    np.copyto(scale, 1.0, where=degenerate)
+    coef /= scale
+    forward = np.abs(coef[3]) >= np.abs(coef[0])
+    lead = np.where(forward, coef[3], coef[0])
+    np.copyto(lead, 1.0, where=lead == 0)
+    mon = np.where(forward, coef[:3], coef[_BACKWARD])
+    mon /= lead
+    t, im = _monic_root_rows(mon)
     with np.errstate(invalid="ignore"):
         real = np.abs(im) <= imag_tol * (1.0 + np.hypot(t, im))
-    alpha = np.where(forward[:, None], 1.0, t)[:, :, None, None]
-    beta = np.where(forward[:, None], t, 1.0)[:, :, None, None]
-    Fs = alpha * F2[:, None] + beta * D[:, None]
-    norms = frobenius(Fs.reshape(Fs.shape[0], 3, 9), 2)
-    valid = real & (norms > 1e-12) & ~degenerate[:, None]
-    Fs = Fs / np.where(norms > 0, norms, 1.0)[:, :, None, None]
-    return Fs, valid
+    return _unit_members(S, np.where(forward, 1.0, t), np.where(forward, t, 1.0), real & ~degenerate)
+
+
+def _unit_members(S, alpha, beta, valid):
+    """The members alpha F2 + beta D of the pencils S (2, B, 3, 3) = [F2, D] for alpha, beta
+    (3, B), at unit Frobenius norm: (F (B, 3, 3, 3), valid (B, 3) & a nonzero norm)."""
+    B = S.shape[1]
+    F2, D = S.reshape(2, B, 1, 9)
+    Fs = alpha.T[:, :, None] * F2 + beta.T[:, :, None] * D
+    norms = frobenius(Fs, 2)
+    ok = norms > 1e-12
+    ok &= valid.T
+    Fs /= np.where(norms > 0, norms, 1.0)[:, :, None]
+    return Fs.reshape(B, 3, 3, 3), ok
