@@ -12,31 +12,49 @@ from __future__ import annotations
 
 import numpy as np
 
-_NEXT, _PREV = np.array([1, 2, 0]), np.array([2, 0, 1])
-
 
 def _cofactors(A):
-    """Cofactor matrices (B, 3, 3) of a stack A (B, 3, 3): rows A1 x A2, A2 x A0, A0 x A1,
-    the three cross products at once (``take``: the entries of fancy indexing, faster)."""
-    a, b = A.take(_NEXT, axis=1), A.take(_PREV, axis=1)
-    return a.take(_NEXT, axis=2) * b.take(_PREV, axis=2) - a.take(_PREV, axis=2) * b.take(_NEXT, axis=2)
+    """Cofactor matrices (B, 3, 3) of a stack A (B, 3, 3): rows A1 x A2, A2 x A0, A0 x A1
+    (:func:`_cofactor_rows` with the batch first)."""
+    return _cofactor_rows(np.transpose(A, (1, 2, 0))[None])[0].transpose(2, 0, 1)
+
+
+def _cofactor_rows(A):
+    """Cofactor matrices (k, 3, 3, B) of stacks A (k, 3, 3, B), the batch last: C_ij =
+    A_i+1,j+1 A_i+2,j+2 - A_i+1,j+2 A_i+2,j+1 (indices mod 3), the four products read from
+    one copy E (k, 4, 4, B) of A's rows and columns 1, 2, 0, 1 (E_ij = A_i+1,j+1)."""
+    k, B = A.shape[0], A.shape[-1]
+    E = A.reshape(k, 9, B).take(_WRAP, axis=1).reshape(k, 4, 4, B)
+    return E[:, :3, :3] * E[:, 1:, 1:] - E[:, :3, 1:] * E[:, 1:, :3]
+
+
+_WRAP = (3 * np.array([1, 2, 0, 1])[:, None] + np.array([1, 2, 0, 1])).ravel()
 
 
 def _coefficient_rows(S):
-    """The cubic p(t) = det(F2 + t D) of the pencils S (2, B, 3, 3) = [F2, D] in rows: c0..c3
-    (4, B). c0 = det F2, c3 = det D, c1 = tr(adj(F2) D), c2 = tr(F2 adj(D)): the traces as
-    sums of entrywise products with the cofactors, one cofactor pass for both matrices."""
-    B = S.shape[1]
-    C = _cofactors(S.reshape(2 * B, 3, 3)).reshape(2, B, 3, 3)
+    """The cubic p(t) = det(F2 + t D) of the pencils S (2, 9, B) = [F2, D] (row-major 3 x 3
+    entries, the batch last) in rows: c0..c3 (4, B). c0 = det F2, c3 = det D, c1 =
+    tr(adj(F2) D), c2 = tr(F2 adj(D)): the traces as sums of entrywise products with the
+    cofactors, one cofactor pass for both matrices."""
+    B = S.shape[-1]
+    M = S.reshape(2, 3, 3, B)
+    C = _cofactor_rows(M)
     coef = np.empty((4, B))
-    np.add.reduce(S[:, :, 0] * C[:, :, 0], axis=-1, out=coef[::3])  # det F2, det D
-    np.add.reduce((C * S[::-1]).reshape(2, B, 9), axis=-1, out=coef[1:3])
+    np.add.reduce(M[:, 0] * C[:, 0], axis=1, out=coef[::3])  # det F2, det D
+    np.add.reduce((C * M[::-1]).reshape(2, 9, B), axis=1, out=coef[1:3])
     return coef
 
 
 def _pencil_stack(F1, F2):
-    """[F2, F1 - F2] (2, B, 3, 3) of a stack of pencils F1, F2 (B, 3, 3)."""
-    S = np.empty((2, len(F1), 3, 3))
+    """[F2, F1 - F2] (2, 9, B) of a stack of pencils F1, F2 (B, 3, 3): the entries in rows."""
+    B = len(F1)
+    return pencil_rows(F1.reshape(B, 9).T, F2.reshape(B, 9).T)
+
+
+def pencil_rows(F1: np.ndarray, F2: np.ndarray) -> np.ndarray:
+    """The pencil [F2, F1 - F2] (2, 9, B) of F1, F2 (9, B) (row-major entries, the batch
+    last): the input of :func:`stack_members`."""
+    S = np.empty((2, *F1.shape))
     S[0] = F2
     np.subtract(F1, F2, out=S[1])
     return S
@@ -46,7 +64,7 @@ def _cubic_coefficients(F1, F2):
     """c0..c3 (B, 4) of p(t) = det(F2 + t D) = det F2 + t tr(adj(F2) D) + t^2 tr(F2 adj(D))
     + t^3 det D, and D = F1 - F2 (B, 3, 3)."""
     S = _pencil_stack(F1, F2)
-    return _coefficient_rows(S).T, S[1]
+    return _coefficient_rows(S).T, S[1].T.reshape(-1, 3, 3)
 
 
 def _real_roots_monic(a):
@@ -65,9 +83,9 @@ def _monic_root_rows(a):
     a0, a1, a2 = a
     with np.errstate(all="ignore"):
         p = a1 - a2 * a2 / 3.0
-        q = 2.0 * a2**3 / 27.0 - a2 * a1 / 3.0 + a0
+        q = 2.0 * (a2 * a2 * a2) / 27.0 - a2 * a1 / 3.0 + a0  # products: ** 3 is pow()
         q2, p3 = q / 2.0, p / 3.0
-        disc = q2**2 + p3**3
+        disc = q2 * q2 + p3 * p3 * p3
         re, im = _cardano(q2, disc)
         three = disc < 0
         m = 2.0 * np.sqrt(-p3)
@@ -120,12 +138,14 @@ def rank2_members(F1: np.ndarray, F2: np.ndarray, *, imag_tol: float = 1e-7):
     valid (B, 3) bool. A pencil whose determinant vanishes identically (every member
     singular: the data do not determine F) gets no valid solution.
     """
-    return _stack_members(_pencil_stack(F1, F2), imag_tol)
+    return stack_members(_pencil_stack(F1, F2), imag_tol)
 
 
-def _stack_members(S, imag_tol=1e-7):
-    """:func:`rank2_members` of the pencils S (2, B, 3, 3) = [F2, D]: F = F2 + t D at the
-    roots t of det(F2 + t D) (or u F2 + D at the roots u of u^3 p(1/u), where |c0| > |c3|)."""
+def stack_members(S: np.ndarray, imag_tol: float = 1e-7):
+    """:func:`rank2_members` of the pencils S (2, 9, B) = [F2, D] (the row-major entries of F2
+    and D = F1 - F2, the batch last): F = F2 + t D at the roots t of det(F2 + t D) (or
+    u F2 + D at the roots u of u^3 p(1/u), where |c0| > |c3|). Returns (F (B, 3, 3, 3),
+    valid (B, 3))."""
     coef = _coefficient_rows(S)
     scale = np.abs(coef).max(axis=0)
     degenerate = scale <= 1e-300
@@ -143,13 +163,12 @@ def _stack_members(S, imag_tol=1e-7):
 
 
 def _unit_members(S, alpha, beta, valid):
-    """The members alpha F2 + beta D of the pencils S (2, B, 3, 3) = [F2, D] for alpha, beta
+    """The members alpha F2 + beta D of the pencils S (2, 9, B) = [F2, D] for alpha, beta
     (3, B), at unit Frobenius norm: (F (B, 3, 3, 3), valid (B, 3) & a nonzero norm)."""
-    B = S.shape[1]
-    F2, D = S.reshape(2, B, 1, 9)
-    Fs = alpha.T[:, :, None] * F2 + beta.T[:, :, None] * D
-    norms = frobenius(Fs, 2)
+    Fs = alpha[:, None] * S[0] + beta[:, None] * S[1]  # (3, 9, B)
+    norms = frobenius(Fs, 1)
     ok = norms > 1e-12
-    ok &= valid.T
-    Fs /= np.where(norms > 0, norms, 1.0)[:, :, None]
-    return Fs.reshape(B, 3, 3, 3), ok
+    ok &= valid
+    Fs /= np.where(norms > 0, norms, 1.0)[:, None]
+    B = S.shape[-1]
+    return np.ascontiguousarray(Fs.transpose(2, 0, 1)).reshape(B, 3, 3, 3), np.ascontiguousarray(ok.T)

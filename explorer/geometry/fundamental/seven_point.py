@@ -10,35 +10,43 @@ from __future__ import annotations
 import numpy as np
 
 from explorer.geometry.fundamental.design import design_matrix, unique_matches
-from explorer.geometry.fundamental.pencil import frobenius, rank2_members
+from explorer.geometry.fundamental.pencil import frobenius, pencil_rows, rank2_members, stack_members
 
 _LU_LIMIT = 1e6  # |A^-1 b| beyond this: the LU solve is left to the SVD
 
 
 def _null_space_lu(U: np.ndarray):
     """The null space of 7 x 9 systems U (B, 7, 9) by one batched LU solve: with U = [A | b8 b9]
-    (A the first 7 columns), f = (-A^-1 b8, 1, 0) and (-A^-1 b9, 0, 1). Returns (F1, F2,
-    ok): ok False where A is singular or ill-conditioned (those go to the SVD)."""
-    A, b = U[:, :, :7], U[:, :, 7:]
+    (A the first 7 columns), f = (-A^-1 b8, 1, 0) and (-A^-1 b9, 0, 1), made orthonormal.
+    Returns (F1, F2, ok) (B, 3, 3): ok False where A is singular or ill-conditioned (those go
+    to the SVD). :func:`_null_pencil` with the entries in rows."""
+    F1, F2, ok = _null_rows(U)
+    return F1.T.reshape(-1, 3, 3), F2.T.reshape(-1, 3, 3), ok
+
+
+def _null_rows(U: np.ndarray):
+    """The null spaces of 7 x 9 systems U (B, 7, 9) as an orthonormal basis F1, F2 (9, B)
+    (row-major entries, the batch last): Gram-Schmidt of (-A^-1 b8, 1, 0), (-A^-1 b9, 0, 1),
+    so that the pencil is as well conditioned as the SVD's, and so are the roots of its
+    cubic. ok (B,): False where A is singular or ill-conditioned (left to the SVD)."""
+    B = len(U)
     try:
-        X = np.linalg.solve(A, -b)
+        Y = np.linalg.solve(U[:, :, :7], U[:, :, 7:])  # -A^-1 b exactly: LU is sign-symmetric
     except np.linalg.LinAlgError:
-        X, ok = np.zeros((len(U), 7, 2)), np.zeros(len(U), bool)
+        Y, ok = np.zeros((B, 7, 2)), np.zeros(B, bool)
     else:
         # columns of U are O(1) in the Hartley frame: a large solution means A is near
         # singular (NaN and inf compare False: not ok either)
-        ok = np.abs(X).max(axis=(1, 2)) < _LU_LIMIT
+        ok = np.ones(B, bool) if np.abs(Y).max() < _LU_LIMIT else np.abs(Y).max(axis=(1, 2)) < _LU_LIMIT
         if not ok.all():
-            X[~ok] = 0.0  # those go to the SVD: zeros keep their pencil finite
-    N = np.zeros((len(U), 2, 9))
-    N[:, :, :7] = np.swapaxes(X, 1, 2)
-    N[:, 0, 7] = N[:, 1, 8] = 1.0
-    # an orthonormal basis of the null space (Gram-Schmidt): the pencil is then as well
-    # conditioned as the SVD's, and so are the roots of its cubic
-    a = N[:, 0] / frobenius(N[:, 0], 1, keepdims=True)
-    b = N[:, 1] - np.einsum("bi,bi->b", N[:, 1], a)[:, None] * a
-    b /= frobenius(b, 1, keepdims=True)
-    return a.reshape(-1, 3, 3), b.reshape(-1, 3, 3), ok
+            Y[~ok] = 0.0  # those go to the SVD: zeros keep their pencil finite
+    N = np.zeros((2, 9, B))
+    np.negative(Y.transpose(2, 1, 0), out=N[:, :7])
+    N[0, 7] = N[1, 8] = 1.0
+    a = N[0] / frobenius(N[0], 0)
+    b = N[1] - np.add.reduce(N[1] * a, axis=0) * a
+    b /= frobenius(b, 0)
+    return a, b, ok
 
 
 def seven_point_batch(U: np.ndarray, *, rank_tol: float = 1e-10, repeats: bool = True):
@@ -53,8 +61,8 @@ def seven_point_batch(U: np.ndarray, *, rank_tol: float = 1e-10, repeats: bool =
     of 128).
     """
     if U.shape[-2] == 7 and len(U):
-        F1, F2, ok = _null_space_lu(U)
-        Fs, valid = rank2_members(F1, F2)
+        F1, F2, ok = _null_rows(U)
+        Fs, valid = stack_members(pencil_rows(F1, F2))
         valid &= ok[:, None]
         if not ok.all():
             Fb, vb = _seven_point_svd(U[~ok], rank_tol)
