@@ -2,10 +2,11 @@
 
 Used by the 7-point method (review section 3.1: the cubic in alpha) and by the analytic
 rank-2 method (section 3.3: the homogeneous cubic in f8, f9). Vectorized over a stack of
-pencils so that LMedS and RANSAC solve all their subsamples at once. The per-pencil scalars
-(the cubic's coefficients and roots) are kept in rows (k, B): each operation runs over one
-contiguous stack, and there are only as many as the formulas need (for the small stacks of
-the robust loops their count, not their size, sets the time).
+pencils so that LMedS and RANSAC solve all their subsamples at once. Inside, the batch is
+the last axis (the pencil's entries (2, 9, B), the cubic's coefficients (4, B), its roots
+(3, B)): each operation's inner loop then runs over the batch, not over 3 or 9 entries, and
+there are only as many operations as the formulas need (for the small stacks of the robust
+loops their count, not their size, sets the time).
 """
 
 from __future__ import annotations

@@ -15,15 +15,6 @@ from explorer.geometry.fundamental.pencil import frobenius, pencil_rows, rank2_m
 _LU_LIMIT = 1e6  # |A^-1 b| beyond this: the LU solve is left to the SVD
 
 
-def _null_space_lu(U: np.ndarray):
-    """The null space of 7 x 9 systems U (B, 7, 9) by one batched LU solve: with U = [A | b8 b9]
-    (A the first 7 columns), f = (-A^-1 b8, 1, 0) and (-A^-1 b9, 0, 1), made orthonormal.
-    Returns (F1, F2, ok) (B, 3, 3): ok False where A is singular or ill-conditioned (those go
-    to the SVD). :func:`_null_pencil` with the entries in rows."""
-    F1, F2, ok = _null_rows(U)
-    return F1.T.reshape(-1, 3, 3), F2.T.reshape(-1, 3, 3), ok
-
-
 def _null_rows(U: np.ndarray):
     """The null spaces of 7 x 9 systems U (B, 7, 9) as an orthonormal basis F1, F2 (9, B)
     (row-major entries, the batch last): Gram-Schmidt of (-A^-1 b8, 1, 0), (-A^-1 b9, 0, 1),
@@ -31,12 +22,14 @@ def _null_rows(U: np.ndarray):
     cubic. ok (B,): False where A is singular or ill-conditioned (left to the SVD)."""
     B = len(U)
     try:
-        Y = np.linalg.solve(U[:, :, :7], U[:, :, 7:])  # -A^-1 b exactly: LU is sign-symmetric
+        # A^-1 b: the LU is sign-symmetric, so these are exactly the negated first entries of f
+        Y = np.linalg.solve(U[:, :, :7], U[:, :, 7:])
     except np.linalg.LinAlgError:
         Y, ok = np.zeros((B, 7, 2)), np.zeros(B, bool)
     else:
         # columns of U are O(1) in the Hartley frame: a large solution means A is near
         # singular (NaN and inf compare False: not ok either)
+        # (one maximum over the whole stack first: the per-sample one only when it is needed)
         ok = np.ones(B, bool) if np.abs(Y).max() < _LU_LIMIT else np.abs(Y).max(axis=(1, 2)) < _LU_LIMIT
         if not ok.all():
             Y[~ok] = 0.0  # those go to the SVD: zeros keep their pencil finite
@@ -54,7 +47,7 @@ def seven_point_batch(U: np.ndarray, *, rank_tol: float = 1e-10, repeats: bool =
 
     Returns (F, valid): F (B, 3, 3, 3) unit-norm solutions, valid (B, 3). A system whose
     rank is below 7 (repeated or degenerate samples) has no valid solution. Seven rows are
-    solved by one batched LU (:func:`_null_space_lu`, five times faster than the SVD, the
+    solved by one batched LU (:func:`_null_rows`, five times faster than the SVD, the
     same pencil); its ill-conditioned systems, and more rows, by the SVD. ``repeats=False``
     says the rows come from distinct matches (:func:`has_repeated_matches` False), which
     skips the test for a match repeated in a sample (:func:`_repeated_rows`, ~50 us a batch
@@ -88,10 +81,13 @@ def _repeated_rows(U: np.ndarray) -> np.ndarray:
     """(B,) bool: the 7-row systems U (B, 7, 9) with a match twice (as exact duplicates in the
     data give). Their A is singular in exact arithmetic, but the LU can round its zero pivot
     to a tiny one and solve it to an arbitrary member of the 3-D null space: such a sample
-    determines no F. Compared exactly, on the coordinates themselves."""
-    k = U[:, :, _MATCH_COLUMNS]
-    same = np.all(k[:, :, None] == k[:, None], axis=-1)
-    return np.count_nonzero(same, axis=(1, 2)) > U.shape[1]
+    determines no F. Compared exactly, on the coordinates themselves, for each of the 21
+    pairs of rows (the batch last, so that the comparisons run over the batch)."""
+    k = U[:, :, _MATCH_COLUMNS].transpose(1, 2, 0)  # (7, 4, B)
+    return (k[_PAIRS[0]] == k[_PAIRS[1]]).all(axis=1).any(axis=0)
+
+
+_PAIRS = np.triu_indices(7, 1)
 
 
 def _seven_point_svd(U: np.ndarray, rank_tol: float):
