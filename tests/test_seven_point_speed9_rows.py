@@ -8,7 +8,13 @@ from hypothesis import strategies as st
 
 from explorer.geometry.fundamental.design import design_matrix, normalization
 from explorer.geometry.fundamental.pencil import _cofactor_rows, _monic_root_rows, pencil_rows, stack_members
-from explorer.geometry.fundamental.seven_point import _null_rows, _seven_point_svd, seven_point_batch
+from explorer.geometry.fundamental.seven_point import (
+    _MATCH_COLUMNS,
+    _null_rows,
+    _repeated_rows,
+    _seven_point_svd,
+    seven_point_batch,
+)
 from explorer.synthetic import random_scene
 
 
@@ -117,3 +123,14 @@ def test_stack_members_are_the_rank2_members_of_the_plain_determinant(seed, B):
         cos = np.abs(got @ ref.reshape(-1, 9).T)
         assert np.allclose(cos.max(axis=1), 1, atol=1e-8)
         assert np.all(np.abs(np.linalg.det(Fs[k][valid[k]])) < 1e-10)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(0, 2**31), st.integers(1, 40), st.integers(2, 6))
+def test_repeated_rows_is_the_plain_pairwise_comparison(seed, B, levels):
+    rng = np.random.default_rng(seed)
+    U = rng.integers(0, levels, (B, 7, 9)).astype(float)  # few levels: many equal rows
+    U[rng.random(U.shape) < 0.05] = -0.0  # -0.0 equals 0.0
+    k = U[:, :, _MATCH_COLUMNS]
+    same = np.all(k[:, :, None] == k[:, None], axis=-1)  # (B, 7, 7): every pair, the diagonal too
+    assert np.array_equal(_repeated_rows(U), np.count_nonzero(same, axis=(1, 2)) > 7)
