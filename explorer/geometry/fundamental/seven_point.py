@@ -28,8 +28,8 @@ def _null_rows(U: np.ndarray):
         Y, ok = np.zeros((B, 7, 2)), np.zeros(B, bool)
     else:
         # columns of U are O(1) in the Hartley frame: a large solution means A is near
-        # singular (NaN and inf compare False: not ok either)
-        # (one maximum over the whole stack first: the per-sample one only when it is needed)
+        # singular (NaN and inf compare False: not ok either); the whole stack's maximum
+        # first, the per-sample ones only when it is too large
         ok = np.ones(B, bool) if np.abs(Y).max() < _LU_LIMIT else np.abs(Y).max(axis=(1, 2)) < _LU_LIMIT
         if not ok.all():
             Y[~ok] = 0.0  # those go to the SVD: zeros keep their pencil finite
@@ -50,7 +50,7 @@ def seven_point_batch(U: np.ndarray, *, rank_tol: float = 1e-10, repeats: bool =
     solved by one batched LU (:func:`_null_rows`, five times faster than the SVD, the
     same pencil); its ill-conditioned systems, and more rows, by the SVD. ``repeats=False``
     says the rows come from distinct matches (:func:`has_repeated_matches` False), which
-    skips the test for a match repeated in a sample (:func:`_repeated_rows`, ~50 us a batch
+    skips the test for a match repeated in a sample (:func:`_repeated_rows`, ~30 us a batch
     of 128).
     """
     if U.shape[-2] == 7 and len(U):
