@@ -98,7 +98,9 @@ def test_the_3x3_determinant_is_numpys(M):
     from explorer.geometry.fundamental.usac_polish import _det3
 
     scale = max(1.0, float(np.prod(np.linalg.norm(M, axis=1))))  # Hadamard's bound
-    assert abs(_det3(M) - np.linalg.det(M)) <= 1e-12 * scale
+    with np.errstate(divide="ignore", invalid="ignore"):  # numpy's det (the reference) on subnormal entries
+        want = np.linalg.det(M)
+    assert abs(_det3(M) - want) <= 1e-12 * scale
 
 
 @pytest.mark.parametrize("seed", range(4))
