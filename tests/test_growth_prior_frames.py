@@ -69,3 +69,13 @@ def test_a_prior_sending_the_centroid_to_infinity_is_a_value_error():
     A[2] = [1.0, 1.0, -(c[0] + c[1]) / c[2]]  # its third row vanishes at the centroid
     with pytest.raises(ValueError, match="prior"):
         prior_in_frames(((A / A[2, 2]).ravel()[:8], np.eye(8)), frames)
+
+
+def test_a_prior_at_the_end_of_the_float_range_is_a_value_error():
+    """Entries near 1e300 (a finite prior) overflow once moved (the inverse of the frames'
+    Jacobian): refused naming prior, not a NaN information handed to the filter (a
+    hypothesis example of tests/test_fuzz_planar.py grew a NaN hypothesis from it)."""
+    frames = _frames(np.random.default_rng(4))
+    a = np.array([1.1, 0.02, 5.0, 0.01, 0.95, -3.0, 1e-5, 2e-5]) * 1e300
+    with pytest.raises(ValueError, match="prior: its parameters or information are not finite"):
+        prior_in_frames((a, np.eye(8) * 1e300), frames)

@@ -86,4 +86,6 @@ def prior_in_frames(prior, frames) -> tuple:
             "prior: its homography sends the centroid of image 1's matches to infinity"
             " (a'33 = 0 in the growth's frames)"
         )
+    if not all(np.all(np.isfinite(m)) for m in moved):  # e.g. entries near the float range's end
+        raise ValueError("prior: its parameters or information are not finite once moved into the growth's frames")
     return moved
