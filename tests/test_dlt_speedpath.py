@@ -185,17 +185,17 @@ _SLOW = {"homography_rows": _rows_reference, "null_vectors_8x9": _null_vectors_r
 
 def _use_slow(monkeypatch):
     """The reference DLT everywhere the estimators import it."""
+    import explorer.geometry.dlt_moments as dlt_moments
     import explorer.geometry.fundamental.usac_kernel as usac_kernel
     import explorer.geometry.model_selection as model_selection
-    import explorer.geometry.plane_search as plane_search
     import explorer.planar.usac_homography as usac_homography
 
     for name, fn in _SLOW.items():
         monkeypatch.setattr(dlt, name, fn)  # dlt_homographies looks homography_rows up here
-    for mod in (plane_search, usac_homography):
-        monkeypatch.setattr(mod, "null_vectors_8x9", _null_vectors_reference)
-    monkeypatch.setattr(plane_search, "homography_rows", _rows_reference)
-    for mod in (plane_search, model_selection):
+    monkeypatch.setattr(usac_homography, "null_vectors_8x9", _null_vectors_reference)
+    # the plane search has its own closed-form samples and moment refits (tested against the
+    # plain pieces in tests/test_usac_speed8_plane.py); its moments fall back on normalized_dlt
+    for mod in (dlt_moments, model_selection):
         monkeypatch.setattr(mod, "normalized_dlt", _normalized_dlt_reference)
     assert usac_kernel.dlt_homographies is dlt.dlt_homographies
 
