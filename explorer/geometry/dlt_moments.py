@@ -27,10 +27,8 @@ from __future__ import annotations
 import numpy as np
 
 from explorer.geometry.fundamental.design import EIGH_GAP, symmetric_eigh
+from explorer.geometry.homogeneous import PRODUCT_MONOMIAL, quadratic_monomials
 from explorer.geometry.homography_dlt import normalized_dlt
-
-#: The moment (of x^2, x y, x, y^2, y, 1) of each entry of p p^T, p = (x, y, 1).
-_SYM = np.array([[0, 1, 2], [1, 3, 4], [2, 4, 5]])
 
 
 def _normal_matrix_map():
@@ -67,7 +65,7 @@ class DltMoments:
         self.coords = np.array([x1.T, x2.T])  # (2, 2, n): image, x or y, match
         x, y = self.coords[0]
         u, v = self.coords[1]
-        pp = np.array([x * x, x * y, x, y * y, y, np.ones_like(x)])  # (6, n)
+        pp = quadratic_monomials(x, y)  # (6, n)
         self.monomials = np.vstack([pp, u * pp, v * pp, (u * u + v * v) * pp]).T  # (n, 24)
 
     def homography(self, mask: np.ndarray):
@@ -87,7 +85,7 @@ class DltMoments:
         shift = np.array([[1, 0, 0, 0], [-cu, 1, 0, 0], [-cv, 0, 1, 0], [cu * cu + cv * cv, -2 * cu, -2 * cv, 1]])
         shift *= np.array([1.0, s2, s2, s2 * s2])[:, None]
         T1 = np.array([[s1, 0.0, -s1 * x1], [0.0, s1, -s1 * y1], [0.0, 0.0, 1.0]])
-        blocks = T1 @ (shift @ m)[:, _SYM] @ T1.T  # (4, 3, 3)
+        blocks = T1 @ (shift @ m)[:, PRODUCT_MONOMIAL] @ T1.T  # (4, 3, 3)
         ev, vec = symmetric_eigh((blocks.ravel()[_INDEX] * _SIGN).reshape(9, 9))
         if not ev[1] - ev[0] > EIGH_GAP * ev[-1]:  # ill-conditioned (or NaN): the SVD of the system
             return normalized_dlt(self.x1[mask], self.x2[mask])

@@ -8,6 +8,18 @@ from __future__ import annotations
 
 import numpy as np
 
+#: The index of the monomial of the product h_i h_k of the coordinates of h = (u, v, 1) in
+#: :func:`quadratic_monomials`' order (u^2, u v, u, v^2, v, 1): the six distinct products
+#: h_a h_b (a <= b) of a point's coordinates, in the order h_0 h_0..h_2, h_1 h_1..h_2, h_2 h_2.
+PRODUCT_MONOMIAL = np.array([[0, 1, 2], [1, 3, 4], [2, 4, 5]])
+
+
+def quadratic_monomials(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """(6, N) monomials (u^2, u v, u, v^2, v, 1) of points (u, v) (each (N,)): the products
+    h_i h_k of h = (u, v, 1) at :data:`PRODUCT_MONOMIAL` [i, k] (the moments of the DLT's
+    and the 8-point fit's normal matrices are their weighted sums)."""
+    return np.array([u * u, u * v, u, v * v, v, np.ones_like(u)])
+
 
 def to_homogeneous(x: np.ndarray) -> np.ndarray:
     """Points as homogeneous points.

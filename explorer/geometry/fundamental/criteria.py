@@ -30,6 +30,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from explorer.geometry.homogeneous import PRODUCT_MONOMIAL
+
 _PIXELS = np.ones(2)
 
 
@@ -47,15 +49,11 @@ def _weights(X, L, c, inv_s):
     return W
 
 
-#: The distinct products h_a h_b (a <= b) of the 3 coordinates of a point, as index pairs.
-_PAIR_A, _PAIR_B = np.array([0, 0, 0, 1, 1, 2]), np.array([0, 1, 2, 1, 2, 2])
-
-
 def _pair_table():
     """(9, 9) flat indices into a (6, 6) table of products of pairs: entry ((i, j), (k, l))
-    is at (pair (i, k), pair (j, l))."""
-    S = np.zeros((3, 3), dtype=np.intp)
-    S[_PAIR_A, _PAIR_B] = S[_PAIR_B, _PAIR_A] = np.arange(6)
+    is at (pair (i, k), pair (j, l)), the pairs numbered as
+    :data:`~explorer.geometry.homogeneous.PRODUCT_MONOMIAL`."""
+    S = PRODUCT_MONOMIAL
     i, j, k, m = np.indices((3, 3, 3, 3))
     return (6 * S[i, k] + S[j, m]).reshape(9, 9)
 
@@ -67,7 +65,8 @@ def point_moments(X):
     """(2, 6, N): the products h_a h_b (a <= b) of the coordinates of the points X (2, 3, N)
     (:func:`stacked_points`), what :func:`epipolar_normal_equations` needs of the points
     beyond X (the same at every F: computed once for a minimization). In the order of
-    _PAIR_A, _PAIR_B: h_0 times h_0..h_2, h_1 times h_1..h_2, h_2 h_2 (by slices, no gather)."""
+    :data:`~explorer.geometry.homogeneous.PRODUCT_MONOMIAL`: h_0 times h_0..h_2, h_1 times
+    h_1..h_2, h_2 h_2 (by slices, no gather)."""
     P = np.empty((2, 6) + X.shape[2:])
     np.multiply(X[:, :1], X[:, 0:3], out=P[:, 0:3])
     np.multiply(X[:, 1:2], X[:, 1:3], out=P[:, 3:5])

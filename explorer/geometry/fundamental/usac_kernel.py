@@ -29,7 +29,7 @@ from explorer.geometry.fundamental.design import Normalization, design_matrix, s
 from explorer.geometry.fundamental.residual_forms import EpipolarForms
 from explorer.geometry.fundamental.seven_point import seven_point_batch
 from explorer.geometry.fundamental.usac_polish import _Points, polish_points
-from explorer.geometry.homogeneous import to_homogeneous
+from explorer.geometry.homogeneous import PRODUCT_MONOMIAL, quadratic_monomials, to_homogeneous
 from explorer.geometry.homography_dlt import dlt_homographies
 from explorer.robust.sampling import distinct_subsets
 
@@ -144,18 +144,10 @@ def _solve_each(A: np.ndarray, b: np.ndarray) -> np.ndarray:
 #: Reweighted fits of more matches than this take their normal matrix from moments
 #: (:meth:`UsacFundamentalKernel._fit_moments`).
 _MOMENT_FIT = 64
-#: The monomial (of u^2, u v, u, v^2, v, 1) of the product h_i h_k of a point's coordinates.
-_SYM = np.array([[0, 1, 2], [1, 3, 4], [2, 4, 5]])
 #: Entry (3 i + j, 3 k + l) of kron(x2, x1) kron(x2, x1)^T is x2_i x2_k x1_j x1_l: the moment
-#: (image 2's _SYM[i, k], image 1's _SYM[j, l]).
-_KRON_ROWS = np.array([_SYM[i, k] for i in range(3) for j in range(3) for k in range(3) for l in range(3)])
-_KRON_COLS = np.array([_SYM[j, l] for i in range(3) for j in range(3) for k in range(3) for l in range(3)])
-
-
-def _monomials(hT: np.ndarray) -> np.ndarray:
-    """(6, N) monomials (u^2, u v, u, v^2, v, 1) of homogeneous points hT (3, N) (w = 1)."""
-    u, v = hT[0], hT[1]
-    return np.array([u * u, u * v, u, v * v, v, np.ones_like(u)])
+#: (image 2's PRODUCT_MONOMIAL[i, k], image 1's PRODUCT_MONOMIAL[j, l]).
+_I, _J, _K, _L = np.indices((3, 3, 3, 3)).reshape(4, 81)
+_KRON_ROWS, _KRON_COLS = PRODUCT_MONOMIAL[_I, _K], PRODUCT_MONOMIAL[_J, _L]
 
 
 #: Eight bytes of 1, read as one word (whatever the byte order).
@@ -213,8 +205,8 @@ class UsacFundamentalKernel:
         self._h12T, self._B = self._polish_rows[:6], np.zeros((5, 6))  # :meth:`_sampson_one`
         self._row_scales = np.array([self.scales[1], self.scales[1], 1.0])  # of F's rows in _sampson
         self.forms = EpipolarForms(self.norm.x1, self.norm.x2, self.scales)
-        self._mono1 = np.ascontiguousarray(_monomials(self.h1T).T)  # (N, 6): :meth:`_fit_moments`
-        self._mono2 = _monomials(self.h2T)  # (6, N)
+        self._mono1 = np.ascontiguousarray(quadratic_monomials(*self.h1T[:2]).T)  # (N, 6): :meth:`_fit_moments`
+        self._mono2 = quadratic_monomials(*self.h2T[:2])  # (6, N)
         self.h_t2 = (homography_factor * lo_threshold) ** 2
         self._memo = {}
         self._last_subset = None  # (indices, their forms): :meth:`_subset_forms`
