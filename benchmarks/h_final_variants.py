@@ -23,14 +23,33 @@ from scipy.sparse import lil_matrix
 
 import explorer.planar.usac_homography as uh
 import explorer.robust.sigma_consensus as sigma_consensus
+from explorer.robust.least_variance import FinalReweighting
 from explorer.robust.scores import MagsacScore, make_score
 
 #: The M-estimators' tuning constants in units of the scale (95 % efficiency at a Gaussian).
 M_CONSTANTS = {"cauchy": 2.385, "huber": 1.345, "tukey": 4.685}
 #: At least this many residuals within T give a scale (fewer: the default's final stage).
 MIN_SCALE = 10
-#: The default's final stage (the variants take its module-level name while they run).
-DEFAULT_FINAL = uh.final_refinement
+
+
+def _sigma_step(kernel, model, cost, sc, threshold):
+    """The last step as it was before the least-variance choice (issue 11): sigma-consensus
+    alone. (model, cost, its FinalReweighting)."""
+    last = sigma_consensus.sigma_consensus(model, kernel.final_residuals_sq, kernel.polish, threshold, 8)
+    if last.rounds:
+        model, cost = last.model, _cost(kernel, last.model, sc)
+    return model, cost, FinalReweighting(last.model, "sigma-consensus", last.threshold, last.rounds, {})
+
+
+def sigma_final(kernel, model, cost, sc, rs):
+    """The final stage before the least-variance choice: the LM step, then :func:`_sigma_step`."""
+    model, cost, refined = uh.lm_step(kernel, model, cost, sc, rs)
+    return (*_sigma_step(kernel, model, cost, sc, rs.threshold)[:2], refined, None)
+
+
+#: The final stage the variants below were measured against, and fall back on: the default's
+#: before the least-variance choice (the variants take its module-level name while they run).
+DEFAULT_FINAL = sigma_final
 
 
 def chi_quantile(q: float, dof: int = 2) -> float:
@@ -82,7 +101,7 @@ def adaptive_set(q: float, consensus: str | None = "adaptive", fixed_point: bool
         model, cost, refined = uh.lm_step(kernel, model, cost, sc, make_score(rs.name, float(t)))
         if consensus is None:
             return model, cost, refined, None
-        model, cost, last = uh.consensus_step(kernel, model, cost, sc, t if consensus == "adaptive" else T)
+        model, cost, last = _sigma_step(kernel, model, cost, sc, t if consensus == "adaptive" else T)
         return model, cost, refined, last
 
     return final
@@ -168,7 +187,7 @@ def mixture(hard: bool = False, consensus: bool = False):
         model, cost, refined, _ = _irls(kernel, model, sc, weights_of, rounds=5)
         if not consensus:
             return model, cost, refined, None
-        model, cost, last = uh.consensus_step(kernel, model, cost, sc, T)
+        model, cost, last = _sigma_step(kernel, model, cost, sc, T)
         return model, cost, refined, last
 
     return final
@@ -193,7 +212,7 @@ def consensus_two_dof(lm_first: bool = True, prior: float = 2.0):
         saved = sigma_consensus.MagsacScore, sigma_consensus.adaptive_threshold
         sigma_consensus.MagsacScore, sigma_consensus.adaptive_threshold = partial(MagsacScore, dof=2), threshold
         try:
-            model, cost, last = uh.consensus_step(kernel, model, cost, sc, rs.threshold)
+            model, cost, last = _sigma_step(kernel, model, cost, sc, rs.threshold)
         finally:
             sigma_consensus.MagsacScore, sigma_consensus.adaptive_threshold = saved
         return model, cost, refined, last
@@ -281,4 +300,5 @@ FINAL_STAGES = {
     "sigma-consensus with 2 dof": consensus_two_dof(),
     "sigma-consensus with 2 dof, no LM step": consensus_two_dof(lm_first=False),
     "gold-standard LM (not Sampson)": gold_standard,
+    "sigma-consensus alone (before the least-variance choice)": sigma_final,
 }

@@ -28,6 +28,7 @@ from h_final_variants import FINAL_STAGES, AdaptiveLoKernel  # noqa: E402
 import explorer  # noqa: E402
 import explorer.io  # noqa: E402
 import explorer.planar.usac_homography as uh  # noqa: E402
+import explorer.robust.least_variance as lv  # noqa: E402
 
 #: name: (options of estimate_homography, {constant of usac_homography: value})
 VARIANTS = {
@@ -41,22 +42,29 @@ VARIANTS = {
     "no final refinement": ({"refine": False}, {}),
     **{name: ({}, {"final_refinement": final}) for name, final in FINAL_STAGES.items()},
     "LO's reweighting within k_0.99 s_hat": ({}, {"UsacHomographyKernel": AdaptiveLoKernel}),
+    "least-variance weights untested (the smallest factor wins)": ({}, {"lv.Z_TEST": -np.inf}),
+    "least-variance weights, Huber alone": ({}, {"lv.M_CONSTANTS": {"huber": 1.345}}),
+    "least-variance weights, Cauchy alone": ({}, {"lv.M_CONSTANTS": {"cauchy": 2.385}}),
 }
 
 
 def variant(options, constants):
     """A method (x1, x2, seed) -> H of robust.py: the default with ``options`` and the module
-    ``constants`` set during the call."""
+    ``constants`` set during the call (a name of :mod:`explorer.planar.usac_homography`, or
+    ``lv.NAME`` of :mod:`explorer.robust.least_variance`)."""
+
+    def where(k):
+        return (lv, k[3:]) if k.startswith("lv.") else (uh, k)
 
     def run(x1, x2, seed):
-        saved = {k: getattr(uh, k) for k in constants}
+        saved = {k: getattr(*where(k)) for k in constants}
         try:
             for k, value in constants.items():
-                setattr(uh, k, value)
+                setattr(*where(k), value)
             r = explorer.estimate_homography(x1, x2, rng=seed, **options)
         finally:
             for k, value in saved.items():
-                setattr(uh, k, value)
+                setattr(*where(k), value)
         return r.H if r else None
 
     return run

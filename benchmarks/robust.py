@@ -26,6 +26,9 @@ case: the input is that plane's matches and the scene's outliers (label 0), the 
 transfer error of the plane's own labelled matches under the estimate -- a self-consistency
 proxy, since those matches carry their own localisation noise (the floor: a DLT of them
 alone). A harder variant adds the other planes' matches to the input as structured outliers.
+Real images under known warps (benchmarks/h_warps.py): the first image of each real pair on
+disk warped by a random homography, matched by SIFT, scored on a grid against the true warp --
+a real detector's noise and a real matcher's outliers with an exact ground truth.
 ``--h-only`` runs the H sections alone (to --out), ``--f-only`` the F sections alone; with
 ``--keep-f`` (and --h-only) it keeps the F summary rows and F sections of the file already at
 --out (from an earlier full run) and replaces its H ones, the header saying which command gave
@@ -55,6 +58,7 @@ sys.path.insert(0, str(ROOT))
 
 import cv2  # noqa: E402
 from anchors import usac_params  # noqa: E402  (benchmarks/anchors.py)
+from h_warps import warp_cases  # noqa: E402  (benchmarks/h_warps.py)
 from planes import BUNDLED, load_scene  # noqa: E402  (benchmarks/planes.py)
 from planes import DEV as PLANES_DEV  # noqa: E402
 
@@ -433,6 +437,14 @@ def h_cases(seeds, scenes):
         f"the labelled matches of the plane the estimate fits best ({len(scenes_)} scenes, every match)",
         nearest_plane_rms,
         [_floor(g1, g2) for *_, g1, g2 in scenes_],
+    )
+    warps = warp_cases()[0]
+    out["real images under known warps"] = (
+        lambda s: warps,
+        f"a grid of image 1 against the true warp ({len(warps)} warped real images, SIFT matches; "
+        "benchmarks/h_warps.py)",
+        transfer_rms,
+        None,
     )
     for e in (0.3, 0.5, 0.7):
         data = [[(e, *synthetic_h(e, s, k)) for k in range(scenes)] for s in range(seeds)]

@@ -15,6 +15,7 @@ from explorer.geometry.fundamental.usac import _polish
 from explorer.geometry.fundamental.usac_kernel import UsacFundamentalKernel
 from explorer.planar.primitives import as_primitives
 from explorer.planar.usac_homography import REFINE_FACTOR, UsacHomographyKernel
+from explorer.robust.least_variance import FinalReweighting
 from explorer.robust.scores import make_score
 from explorer.robust.sigma_consensus import SigmaConsensus
 from explorer.robust.usac import UsacOptions
@@ -84,13 +85,17 @@ def test_the_fundamental_matrix_refinement_fits_the_matches_within_its_own_thres
 
 
 def _without_sigma_consensus(monkeypatch):
-    """Both defaults with their refinement's last step (sigma-consensus) switched off."""
+    """Both defaults with their refinement's last step (sigma-consensus; for H, the
+    least-variance choice of its weights) switched off."""
 
     def identity(model, *args, **kwargs):
         return SigmaConsensus(model, None, 0)
 
-    for module in ("explorer.geometry.fundamental.usac", "explorer.planar.usac_homography"):
-        monkeypatch.setattr(sys.modules[module], "sigma_consensus", identity)
+    def identity_h(model, *args, **kwargs):
+        return FinalReweighting(model, "sigma-consensus", None, 0, {})
+
+    monkeypatch.setattr(sys.modules["explorer.geometry.fundamental.usac"], "sigma_consensus", identity)
+    monkeypatch.setattr(sys.modules["explorer.planar.usac_homography"], "final_reweighting", identity_h)
 
 
 def _f_error(F, sc, m=30):

@@ -42,8 +42,8 @@ from scipy.optimize import least_squares
 from explorer._validate import MAX_SAMPLES
 from explorer.geometry.homography_dlt import null_vectors_8x9
 from explorer.planar.primitives import Primitives, design, normalizing_transforms, residuals, transform
+from explorer.robust.least_variance import final_reweighting
 from explorer.robust.scores import make_score
-from explorer.robust.sigma_consensus import sigma_consensus
 from explorer.robust.usac import CLOSING_POOL, UsacOptions, usac_loop
 
 _TRIANGLES = np.array(list(combinations(range(4), 3)))
@@ -250,25 +250,28 @@ def lm_step(kernel: UsacHomographyKernel, model, cost, sc, rs):
 
 
 def consensus_step(kernel: UsacHomographyKernel, model, cost, sc, threshold: float):
-    """The last step of the final refinement: sigma-consensus from ``model`` (of cost
-    ``cost`` under the loop's score ``sc``), its noise scale from the residuals within
-    ``threshold`` (pixels). Returns (model, its cost under ``sc``, sigma-consensus's largest
-    threshold or None)."""
-    last = sigma_consensus(model, kernel.final_residuals_sq, kernel.polish, threshold, 8)
+    """The last step of the final refinement from ``model`` (of cost ``cost`` under the loop's
+    score ``sc``): sigma-consensus, its noise scale from the residuals within ``threshold``
+    (pixels), or the M-estimator whose asymptotic variance is measured smaller on them
+    (:func:`explorer.robust.least_variance.final_reweighting`; the residual of a point has
+    two degrees of freedom). Returns (model, its cost under ``sc``, the
+    :class:`~explorer.robust.least_variance.FinalReweighting`)."""
+    last = final_reweighting(model, kernel.final_residuals_sq, kernel.polish, threshold, 8, 2)
     if last.rounds:
         model, cost = last.model, float(sc.loss(kernel.residuals_sq(last.model[None])).sum())
-    return model, cost, last.threshold
+    return model, cost, last
 
 
 def final_refinement(kernel: UsacHomographyKernel, model, cost, sc, rs):
     """The final refinement of the loop's best ``model``: :func:`lm_step` weighted by ``rs``
     (the score at the refinement threshold), then :func:`consensus_step` at that threshold
     (module docstring). Returns (model, its cost under the loop's score ``sc``, whether the
-    LM step was kept, sigma-consensus's largest threshold or None). A module-level name, so
-    that benchmarks/h_variants.py can measure other final stages in its place."""
+    LM step was kept, the last step's
+    :class:`~explorer.robust.least_variance.FinalReweighting` or None). A module-level name,
+    so that benchmarks/h_variants.py can measure other final stages in its place."""
     model, cost, refined = lm_step(kernel, model, cost, sc, rs)
-    model, cost, threshold = consensus_step(kernel, model, cost, sc, rs.threshold)
-    return model, cost, refined, threshold
+    model, cost, last = consensus_step(kernel, model, cost, sc, rs.threshold)
+    return model, cost, refined, last
 
 
 def usac_homography(
@@ -306,9 +309,9 @@ def usac_homography(
     out = usac_loop(kernel, sc, opts, rng, control)
     if out.model is None:
         return None
-    model, cost, refined, sigma_t = out.model, out.cost, False, None
+    model, cost, refined, last = out.model, out.cost, False, None
     if refine:
-        model, cost, refined, sigma_t = final_refinement(kernel, model, cost, sc, make_score(score, float(lo_t)))
+        model, cost, refined, last = final_refinement(kernel, model, cost, sc, make_score(score, float(lo_t)))
     r2 = kernel.residuals_sq(model[None])[0]  # of the returned model
     inliers = r2 <= mask_t**2
     info = {
@@ -318,7 +321,11 @@ def usac_homography(
         "local_optimizations": out.info["local_optimizations"],
         "refined": refined,
         "refinement_cost": POLISH_COST,
-        "sigma_consensus_threshold": sigma_t,  # MAGSAC++'s largest threshold of the last step (px)
+        # the last step: MAGSAC++'s largest threshold (px) where it is sigma-consensus, the weights
+        # chosen ('sigma-consensus', 'huber' or 'cauchy') and the variance factors that chose them (px^2)
+        "sigma_consensus_threshold": None if last is None else last.threshold,
+        "final_weights": None if last is None else last.weights,
+        "variance_factors": {} if last is None else dict(last.factors),
         "refinement_inliers": int(np.count_nonzero(r2 <= lo_t**2)),
     }
     return {"H": kernel.to_pixels(model), "inliers": inliers, "iterations": out.iterations, "info": info}
