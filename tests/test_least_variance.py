@@ -5,6 +5,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from fuzz_strategies import fuzz
+from hypothesis import given
+from hypothesis import strategies as st
 
 import explorer
 import explorer.planar.usac_homography as uh
@@ -157,3 +160,26 @@ def test_sigma_consensus_weights_are_the_ones_its_step_uses():
     _, _, f = lv.choose(r, 5.0, t, 2)
     a, b = lv.variance_terms(lambda x: MagsacScore(t).weights(x * x), r[r <= 5.0], 2)
     assert f["sigma-consensus"] == pytest.approx(a.mean() / b.mean() ** 2)
+
+
+@fuzz(60)
+@given(
+    values=st.lists(st.one_of(st.floats(-1e3, 1e3), st.just(0.0), st.just(np.inf)), min_size=0, max_size=60),
+    lo=st.floats(1e-3, 1e3),
+)
+def test_final_reweighting_of_any_residuals_is_a_finite_model(values, lo):
+    # a location problem: the model is one number, its residuals the distances to it
+    x = np.array(values, float)
+
+    def residuals_sq(m):
+        with np.errstate(invalid="ignore"):
+            r2 = (x - m[0]) ** 2
+        return np.where(np.isfinite(r2), r2, np.inf)
+
+    def fit(m, w):
+        w = np.where(np.isfinite(x), w, 0.0)
+        return np.array([np.sum(w * np.where(np.isfinite(x), x, 0.0)) / w.sum()]) if w.sum() > 0 else m
+
+    out = lv.final_reweighting(np.array([0.0]), residuals_sq, fit, lo, 1, 1)
+    assert out.weights in ("sigma-consensus", "huber", "cauchy")
+    assert np.all(np.isfinite(out.model)) and out.rounds >= 0

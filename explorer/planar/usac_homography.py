@@ -24,7 +24,10 @@ sqrt((|x2 - H x1|^2 + |x1 - H^-1 x2|^2) / 2) in pixels; of a line, the one of
   ``lo_threshold`` of sqrt(2) times the Sampson distances, on the scale of the transfer
   error) does not get worse; then MAGSAC++'s sigma-consensus on every match on the same
   residuals, with a largest threshold from the noise of the refinement inliers
-  (:mod:`explorer.robust.sigma_consensus`), each round kept only when its own loss falls.
+  (:mod:`explorer.robust.sigma_consensus`), each round kept only when its own loss falls —
+  unless Huber's or Cauchy's M-estimator has a significantly smaller asymptotic variance on
+  those residuals (a heavier tail than a Gaussian, as real matches have), which then
+  reweights them instead (:mod:`explorer.robust.least_variance`; ``info['final_weights']``).
 * Closing: after the loop, the ``CLOSING`` least-cost minimal models that LO did not see go
   through it too (:func:`explorer.robust.usac._closing`), as for F.
 * Samples: at most ``MAX_SAMPLES`` (100,000), as for F: a cap of 10,000 cuts the stopping

@@ -35,7 +35,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import optimize, special
 
-from explorer.robust.sigma_consensus import MagsacScore, adaptive_threshold, sigma_consensus
+from explorer.robust.sigma_consensus import MIN_SIGMA, MagsacScore, adaptive_threshold, sigma_consensus
 
 #: The M-estimators' tuning constants in units of the noise scale (95 % efficiency at a Gaussian).
 M_CONSTANTS = {"huber": 1.345, "cauchy": 2.385}
@@ -64,9 +64,10 @@ class FinalReweighting:
 def chi_scale(r: np.ndarray, T: float, dof: int) -> float:
     """The scale s of a chi distribution of ``dof`` degrees of freedom (a Rayleigh for 2),
     truncated at ``T``, whose median is that of the residuals ``r`` (all <= T, pixels): the
-    noise scale of an inlier set, corrected for its cut. 0 for a zero median."""
+    noise scale of an inlier set, corrected for its cut. 0 for a median of at most
+    ``MIN_SIGMA`` (no noise to measure)."""
     m = float(np.median(r))
-    if m <= 0:
+    if not m > MIN_SIGMA:
         return 0.0
     s0 = m / np.sqrt(2.0 * special.gammaincinv(dof / 2.0, 0.5))  # the untruncated median
 
@@ -138,17 +139,23 @@ def choose(r: np.ndarray, T: float, t_sigma: float, dof: int):
     factors = {"sigma-consensus": factor(base)}
     s = chi_scale(inl, T, dof)
     best, best_c = "sigma-consensus", None
+    if not s > 0:  # no noise to measure (every residual within T is zero)
+        return best, best_c, factors
     for kind, k in M_CONSTANTS.items():
-        c = k * s
-        terms = variance_terms(m_weights(kind, c, T), inl, dof)
+        terms = variance_terms(m_weights(kind, k * s, T), inl, dof)
         factors[kind] = factor(terms)
-        if c > 0 and factors[kind] < factors.get(best, np.inf) and tighter(terms, base):
-            best, best_c = kind, c
+        if factors[kind] < factors[best] and tighter(terms, base):
+            best, best_c = kind, k * s
     return best, best_c, factors
 
 
-def _unit(m):
-    return m / np.linalg.norm(m)
+def _moved(a, b) -> float:
+    """How far model ``b`` is from ``a`` as homogeneous models (unit norm, either sign);
+    the plain distance where either is zero."""
+    na, nb = np.linalg.norm(a), np.linalg.norm(b)
+    if not (na > 0 and nb > 0):
+        return float(np.linalg.norm(a - b))
+    return float(min(np.linalg.norm(a / na - b / nb), np.linalg.norm(a / na + b / nb)))
 
 
 def m_estimate(model, residuals_sq, fit, kind: str, T: float, dof: int):
@@ -166,11 +173,11 @@ def m_estimate(model, residuals_sq, fit, kind: str, T: float, dof: int):
             break
         cand = fit(model, m_weights(kind, c, T)(r))
         rc = np.sqrt(residuals_sq(cand))
-        if not np.all(np.isfinite(cand)) or not np.isfinite(m_loss(kind, c, T, rc)):
+        if not (np.all(np.isfinite(cand)) and np.isfinite(m_loss(kind, c, T, rc))):
             break
         if m_loss(kind, c, T, rc) > m_loss(kind, c, T, r) * (1.0 + 1e-9) + 1e-12:
             break
-        moved = min(np.linalg.norm(_unit(cand) - _unit(model)), np.linalg.norm(_unit(cand) + _unit(model)))
+        moved = _moved(model, cand)
         model, kept = cand, kept + 1
         if moved < 1e-8:
             break

@@ -27,6 +27,9 @@ from explorer.robust.scores import MagsacScore
 
 #: sigma_max / sigma_hat: the uniform prior of MAGSAC++ on [0, sigma_max] has mean sigma_hat.
 NOISE_PRIOR = 2.0
+#: A noise scale (pixels) at or below this is none: far below any measurement, and it keeps the
+#: threshold's square and MagsacScore's table scale finite.
+MIN_SIGMA = 1e-100
 #: IRLS rounds (each a weighted least-squares refit of every match of positive weight).
 ROUNDS = 4
 _K = float(np.sqrt(special.chdtri(4, 0.01)))  # MagsacScore's k: threshold = k sigma_max
@@ -46,12 +49,13 @@ class SigmaConsensus:
 def adaptive_threshold(r2: np.ndarray, lo_threshold: float, n_params: int) -> float | None:
     """MAGSAC++'s largest threshold (pixels) from the squared residuals ``r2`` (N,) of all
     matches: k NOISE_PRIOR sigma_hat, sigma_hat eq. 29 on those within ``lo_threshold``;
-    None with fewer than ``n_params + 2`` such inliers or a zero noise scale."""
+    None with fewer than ``n_params + 2`` such inliers or a noise scale of at most
+    ``MIN_SIGMA`` (exact data: nothing to marginalise)."""
     r = np.sqrt(r2[r2 <= lo_threshold**2])
     if r.size < n_params + 2:
         return None
     sigma = robust_sigma(r, n_params)
-    return _K * NOISE_PRIOR * sigma if sigma > 0 else None
+    return _K * NOISE_PRIOR * sigma if sigma > MIN_SIGMA else None
 
 
 def sigma_consensus(model, residuals_sq, fit, lo_threshold: float, n_params: int) -> SigmaConsensus:
