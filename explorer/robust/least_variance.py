@@ -36,6 +36,7 @@ import numpy as np
 from scipy import optimize, special
 
 from explorer.robust.sigma_consensus import MIN_SIGMA, MagsacScore, adaptive_threshold, sigma_consensus
+from explorer.robust.sigma_consensus import ROUNDS as SIGMA_ROUNDS
 
 #: The M-estimators' tuning constants in units of the noise scale (95 % efficiency at a Gaussian).
 M_CONSTANTS = {"huber": 1.345, "cauchy": 2.385}
@@ -43,8 +44,8 @@ M_CONSTANTS = {"huber": 1.345, "cauchy": 2.385}
 Z_TEST = 1.645
 #: At least this many residuals within the threshold give a noise scale and a test.
 MIN_RESIDUALS = 10
-#: The M-estimator's IRLS rounds at most.
-ROUNDS = 10
+#: The M-estimator's IRLS rounds at most: sigma-consensus's budget (each an LM refit).
+ROUNDS = SIGMA_ROUNDS
 
 
 @dataclass(frozen=True)
@@ -160,26 +161,23 @@ def _moved(a, b) -> float:
 
 def m_estimate(model, residuals_sq, fit, kind: str, T: float, dof: int):
     """IRLS of the M-estimator ``kind`` from ``model``, its scale (M_CONSTANTS x
-    :func:`chi_scale`) re-measured on each round's residuals within ``T``; a round is kept
-    when its loss at that scale does not rise. (model, rounds kept)."""
+    :func:`chi_scale`) re-measured on each round's residuals within ``T``: at most ROUNDS
+    rounds, each kept only when its loss at that scale falls, and the last when it falls by
+    at most 1e-4 of itself (sigma-consensus's rules). (model, rounds kept)."""
     kept = 0
     for _ in range(ROUNDS):
         r = np.sqrt(residuals_sq(model))
         inl = r[r <= T]
-        if inl.size < MIN_RESIDUALS:
-            break
-        c = M_CONSTANTS[kind] * chi_scale(inl, T, dof)
-        if c <= 0:
+        c = M_CONSTANTS[kind] * chi_scale(inl, T, dof) if inl.size >= MIN_RESIDUALS else 0.0
+        if not c > 0:
             break
         cand = fit(model, m_weights(kind, c, T)(r))
-        rc = np.sqrt(residuals_sq(cand))
-        if not (np.all(np.isfinite(cand)) and np.isfinite(m_loss(kind, c, T, rc))):
+        before, after = m_loss(kind, c, T, r), m_loss(kind, c, T, np.sqrt(residuals_sq(cand)))
+        if not (np.all(np.isfinite(cand)) and np.isfinite(after) and after < before):
             break
-        if m_loss(kind, c, T, rc) > m_loss(kind, c, T, r) * (1.0 + 1e-9) + 1e-12:
-            break
-        moved = _moved(model, cand)
+        settled = before - after <= 1e-4 * after or _moved(model, cand) < 1e-8
         model, kept = cand, kept + 1
-        if moved < 1e-8:
+        if settled:
             break
     return model, kept
 
