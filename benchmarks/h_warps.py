@@ -35,8 +35,12 @@ from explorer.matching import match_points  # noqa: E402
 
 #: Warps per image, the largest corner move (a share of the image's size), pixel noise (grey levels).
 WARPS, STRENGTH, PIXEL_NOISE, MAX_SIDE = 2, (0.15, 0.35), 3.0, 1024
+#: The warps' random stream (another value: a fresh set of cases, to check a result on data not seen).
+SEED = 40_000
 #: The score's grid (GRID x GRID over image 1) and the true inliers' largest error (px), whose hull it fills.
 GRID, INLIER = 20, 3.0
+#: A case needs this many true inliers (a warp that SIFT cannot match is left out).
+MIN_INLIERS = 8
 
 
 def images() -> list[Path]:
@@ -96,11 +100,13 @@ def warp_cases() -> tuple:
     for i, path in enumerate(images()):
         im = gray(path)
         for j in range(WARPS):
-            rng = np.random.default_rng((40_000, i, j))
+            rng = np.random.default_rng((SEED, i, j))
             H = random_warp(im.shape, rng)
             im2 = cv2.warpPerspective(im, H, (im.shape[1], im.shape[0]), flags=cv2.INTER_LINEAR)
             im2 = np.clip(im2 + rng.normal(0.0, PIXEL_NOISE, im2.shape), 0, 255).astype(np.uint8)
             m = match_points(im, im2)
+            if np.count_nonzero(np.linalg.norm(transfer(H, m.x1) - m.x2, axis=1) < INLIER) < MIN_INLIERS:
+                continue  # no H is determined: nothing to score (none in the default set)
             out.append((f"{path.stem}/{j}", m.x1, m.x2, *grid(H, im.shape, m.x1, m.x2), H))
     return tuple(c[:5] for c in out), tuple(c[5] for c in out)
 
