@@ -22,8 +22,8 @@ Cauchy's weights (their 95 %-efficiency constants times the noise scale of those
 weight 0 beyond T), and takes an M-estimator only when its factor is smaller than
 sigma-consensus's by more than 1.645 standard errors of the log of their ratio (the delta
 method over the residuals: a one-sided test at 5 %). Gaussian noise therefore keeps
-sigma-consensus, to the bit (on 300 synthetic planes at 0.5-1 px of noise no M-estimator
-passes the test); SIFT matches of real images under known warps take an M-estimator
+sigma-consensus, to the bit (of the 300 synthetic planes at 0.5-1 px of noise of
+benchmarks/robust.py one passes the test, at 70 % outliers); SIFT matches of real images under known warps take an M-estimator
 (their factor ratio Huber / sigma-consensus is about 0.78) and gain in accuracy: 5.9 % on
 the median of the 42 cases it was found on, 2-2.5 % on two fresh sets of warps
 (docs/estimators.md, "The last step's weights, chosen by the data").
