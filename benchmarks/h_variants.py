@@ -5,13 +5,14 @@
 Each variant is the default (``explorer.estimate_homography``) with options or module
 constants of :mod:`explorer.planar.usac_homography` (or, named ``lv.NAME``, of
 :mod:`explorer.robust.least_variance`) set for its calls only (its final stage,
-``final_refinement``, among them: the noise-adaptive ones of benchmarks/h_final_variants.py);
-the tables are those of benchmarks/robust.py's H sections (whiteboard, AdelaideRMF planes and
-scenes, real images under known warps, synthetic planes), with USAC_MAGSAC as the one anchor. How the H default's changes
-were measured (docs/estimators.md). ``--only``: the default and the variants whose name
-holds TEXT. ``--cache-loop``: the USAC loop's outcome is computed once per input, options,
-score and random state and reused by every variant (the same results: the loop reads
-nothing else; its times are then not comparable).
+``final_refinement``, among them: the noise-adaptive ones of
+benchmarks/h_final_variants.py); the tables are those of benchmarks/robust.py's H sections
+(whiteboard, AdelaideRMF planes and scenes, real images under known warps, synthetic
+planes), with USAC_MAGSAC as the one anchor. How the H default's changes were measured
+(docs/estimators.md). ``--only``: the default and the variants whose name holds TEXT.
+``--cache-loop``: the USAC loop's outcome is computed once per input, options, score and
+random state and reused by every variant (the same results: the loop reads nothing else; its
+times are then not comparable).
 """
 
 from __future__ import annotations

@@ -23,10 +23,10 @@ weight 0 beyond T), and takes an M-estimator only when its factor is smaller tha
 sigma-consensus's by more than 1.645 standard errors of the log of their ratio (the delta
 method over the residuals: a one-sided test at 5 %). Gaussian noise therefore keeps
 sigma-consensus, to the bit (of the 300 synthetic planes at 0.5-1 px of noise of
-benchmarks/robust.py one passes the test, at 70 % outliers); SIFT matches of real images under known warps take an M-estimator
-(their factor ratio Huber / sigma-consensus is about 0.78) and gain in accuracy: 5.9 % on
-the median of the 42 cases it was found on, 2-2.5 % on two fresh sets of warps
-(docs/estimators.md, "The last step's weights, chosen by the data").
+benchmarks/robust.py one passes the test, at 70 % outliers); SIFT matches of real images
+under known warps take an M-estimator (their factor ratio Huber / sigma-consensus is about
+0.78) and gain in accuracy: 5.9 % on the median of the 42 cases it was found on, 2-2.5 %
+on two fresh sets of warps (docs/estimators.md, "The last step's weights, chosen by the data").
 """
 
 from __future__ import annotations
@@ -161,7 +161,8 @@ def _moved(a, b) -> float:
 
 
 def m_estimate(model, residuals_sq, fit, kind: str, T: float, dof: int):
-    """IRLS of the M-estimator ``kind`` from ``model``, its scale (M_CONSTANTS x
+    """IRLS of the M-estimator ``kind`` from ``model`` (``residuals_sq`` and ``fit`` as for
+    :func:`final_reweighting`; ``T`` pixels), its scale (M_CONSTANTS x
     :func:`chi_scale`) re-measured on each round's residuals within ``T``: at most ROUNDS
     rounds, each kept only when its loss at that scale falls, and the last when it falls by
     at most 1e-4 of itself (sigma-consensus's rules). (model, rounds kept)."""
@@ -189,9 +190,11 @@ def final_reweighting(model, residuals_sq, fit, lo_threshold: float, n_params: i
     M-estimator that :func:`choose` finds tighter on the residuals within ``lo_threshold``
     (pixels), of ``dof`` degrees of freedom each.
 
-    residuals_sq(model) -> (N,) squared residuals in pixels of every match (inf where
-    undefined); fit(model, weights (N,)) -> the model minimising the weighted squared
-    residuals of the matches of positive weight."""
+    ``model``: a homogeneous model array (H or F, (3, 3), in the caller's frame: usac's
+    normalized one); residuals_sq(model) -> (N,) squared residuals in pixels of every match
+    (inf where undefined); fit(model, weights (N,)) -> the model minimising the weighted
+    squared residuals of the matches of positive weight; ``n_params``: the model's degrees
+    of freedom (8 for H). Returns a :class:`FinalReweighting` (its model in the same frame)."""
     r2 = residuals_sq(model)
     r = np.sqrt(np.where(np.isfinite(r2), r2, np.inf))
     t = adaptive_threshold(r2, lo_threshold, n_params)
