@@ -157,7 +157,7 @@ def test_sigma_consensus_weights_are_the_ones_its_step_uses():
     # choose() scores sigma-consensus by MagsacScore's weights at the step's own threshold
     r = _gaussian_norms(np.random.default_rng(4), 500, 0.5, 2)
     t = lv.adaptive_threshold(r * r, 5.0, 8)
-    _, _, f = lv.choose(r, 5.0, t, 2)
+    _, f = lv.choose(r, 5.0, t, 2)
     a, b = lv.variance_terms(lambda x: MagsacScore(t).weights(x * x), r[r <= 5.0], 2)
     assert f["sigma-consensus"] == pytest.approx(a.mean() / b.mean() ** 2)
 

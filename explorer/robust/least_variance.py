@@ -133,22 +133,23 @@ def tighter(new, old, z: float | None = None) -> bool:
 
 
 def choose(r: np.ndarray, T: float, t_sigma: float, dof: int):
-    """(name, scale c or None, factors): the weight function of least variance factor for the
-    residuals ``r`` (N,) of every match — sigma-consensus at its largest threshold
-    ``t_sigma`` unless an M-estimator is :func:`tighter` (the residuals within ``T``)."""
+    """(name, factors): the weight function of least variance factor for the residuals ``r``
+    (N,) of every match — sigma-consensus at its largest threshold ``t_sigma`` unless an
+    M-estimator is :func:`tighter` (the residuals within ``T``)."""
     inl = r[r <= T]
-    base = variance_terms(lambda x: MagsacScore(t_sigma).weights(x * x), inl, dof)
+    magsac = MagsacScore(t_sigma)
+    base = variance_terms(lambda x: magsac.weights(x * x), inl, dof)
     factors = {"sigma-consensus": factor(base)}
     s = chi_scale(inl, T, dof)
-    best, best_c = "sigma-consensus", None
+    best = "sigma-consensus"
     if not s > 0:  # no noise to measure (every residual within T is zero)
-        return best, best_c, factors
+        return best, factors
     for kind, k in M_CONSTANTS.items():
         terms = variance_terms(m_weights(kind, k * s, T), inl, dof)
         factors[kind] = factor(terms)
         if factors[kind] < factors[best] and tighter(terms, base):
-            best, best_c = kind, k * s
-    return best, best_c, factors
+            best = kind
+    return best, factors
 
 
 def _moved(a, b) -> float:
@@ -166,19 +167,19 @@ def m_estimate(model, residuals_sq, fit, kind: str, T: float, dof: int):
     :func:`chi_scale`) re-measured on each round's residuals within ``T``: at most ROUNDS
     rounds, each kept only when its loss at that scale falls, and the last when it falls by
     at most 1e-4 of itself (sigma-consensus's rules). (model, rounds kept)."""
-    kept = 0
+    kept, r = 0, np.sqrt(residuals_sq(model))
     for _ in range(ROUNDS):
-        r = np.sqrt(residuals_sq(model))
         inl = r[r <= T]
         c = M_CONSTANTS[kind] * chi_scale(inl, T, dof) if inl.size >= MIN_RESIDUALS else 0.0
         if not c > 0:
             break
         cand = fit(model, m_weights(kind, c, T)(r))
-        before, after = m_loss(kind, c, T, r), m_loss(kind, c, T, np.sqrt(residuals_sq(cand)))
+        rc = np.sqrt(residuals_sq(cand))
+        before, after = m_loss(kind, c, T, r), m_loss(kind, c, T, rc)
         if not (np.all(np.isfinite(cand)) and np.isfinite(after) and after < before):
             break
         settled = before - after <= 1e-4 * after or _moved(model, cand) < 1e-8
-        model, kept = cand, kept + 1
+        model, r, kept = cand, rc, kept + 1
         if settled:
             break
     return model, kept
@@ -198,10 +199,9 @@ def final_reweighting(model, residuals_sq, fit, lo_threshold: float, n_params: i
     r2 = residuals_sq(model)
     r = np.sqrt(np.where(np.isfinite(r2), r2, np.inf))
     t = adaptive_threshold(r2, lo_threshold, n_params)
-    if t is None or np.count_nonzero(r <= lo_threshold) < MIN_RESIDUALS:
-        last = sigma_consensus(model, residuals_sq, fit, lo_threshold, n_params)
-        return FinalReweighting(last.model, "sigma-consensus", last.threshold, last.rounds, {})
-    kind, _, factors = choose(r, lo_threshold, t, dof)
+    kind, factors = "sigma-consensus", {}
+    if t is not None and np.count_nonzero(r <= lo_threshold) >= MIN_RESIDUALS:
+        kind, factors = choose(r, lo_threshold, t, dof)
     if kind == "sigma-consensus":
         last = sigma_consensus(model, residuals_sq, fit, lo_threshold, n_params)
         return FinalReweighting(last.model, kind, last.threshold, last.rounds, factors)
