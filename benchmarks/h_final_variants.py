@@ -17,17 +17,18 @@ from __future__ import annotations
 from functools import partial
 
 import numpy as np
-from scipy import optimize, special
+from scipy import special
 from scipy.optimize import least_squares
 from scipy.sparse import lil_matrix
 
 import explorer.planar.usac_homography as uh
 import explorer.robust.sigma_consensus as sigma_consensus
-from explorer.robust.least_variance import FinalReweighting
+from explorer.robust.least_variance import M_CONSTANTS as LV_CONSTANTS
+from explorer.robust.least_variance import FinalReweighting, chi_scale
 from explorer.robust.scores import MagsacScore, make_score
 
 #: The M-estimators' tuning constants in units of the scale (95 % efficiency at a Gaussian).
-M_CONSTANTS = {"cauchy": 2.385, "huber": 1.345, "tukey": 4.685}
+M_CONSTANTS = {**LV_CONSTANTS, "tukey": 4.685}
 #: At least this many residuals within T give a scale (fewer: the default's final stage).
 MIN_SCALE = 10
 
@@ -59,16 +60,9 @@ def chi_quantile(q: float, dof: int = 2) -> float:
 
 def rayleigh_scale(r: np.ndarray, T: float) -> float:
     """The scale s of a Rayleigh distribution truncated at ``T`` whose median is that of the
-    residuals ``r`` (all <= T): the robust noise scale of a consensus, corrected for its cut."""
-    m = float(np.median(r))
-    s0 = m / np.sqrt(2.0 * np.log(2.0))
-    if m <= 0:
-        return 0.0
-
-    def gap(s):  # F(m) - F(T) / 2, F the Rayleigh CDF of scale s: decreasing in s
-        return -np.expm1(-m * m / (2 * s * s)) + 0.5 * np.expm1(-T * T / (2 * s * s))
-
-    return float(optimize.brentq(gap, s0, 50 * s0)) if gap(s0) > 0 > gap(50 * s0) else s0
+    residuals ``r`` (all <= T): the robust noise scale of a consensus, corrected for its cut
+    (:func:`explorer.robust.least_variance.chi_scale` of two degrees of freedom)."""
+    return chi_scale(r, T, 2)
 
 
 def _residuals(kernel, model):
